@@ -1,0 +1,27 @@
+# Sliding block (paper section V-A; parameters from the authors' code).
+# Units: SI. Forces are reported in newtons (force_units: force).
+model: block
+duration: 1.0            # s
+knots: 101               # N, equal steps h = duration / (knots - 1)
+initial_state: [0.0, 0.5, 0.0, 0.0]   # (x, z, vx, vz)
+goal_state:    [5.0, 0.5, 0.0, 0.0]
+state_weights: [1.0, 1.0, 1.0, 1.0]   # diagonal of Q, on (x - x_goal)
+control_weights: [100.0]              # diagonal of R
+terrain:
+  height_mean: 0.0       # m, nominal terrain height
+  height_sigma: 0.0      # m, standard deviation of the contact distance phi
+  friction_mean: 0.5
+  friction_sigma: 0.0    # standard deviation of the friction coefficient
+erm_weight: 1.0e6        # beta (the authors' code; the paper's text says 1e4 by default)
+force_units: force       # contact forces in N; "impulse" uses N*s per knot
+distance_scale: 1.0      # phi and sigma_phi are multiplied by this inside the ERM term
+initial_guess: linear    # linear interpolation of the boundary states, or zeros
+reference:
+  relaxation_schedule: [0.0]          # strict complementarity
+erm:
+  default_handling: erm-friction
+  relaxation_schedule: [0.0]
+  sigma_sweep: [1.0e-4, 3.1623e-4, 1.0e-3, 3.1623e-3, 1.0e-2, 3.1623e-2, 1.0e-1, 3.1623e-1, 1.0]
+worst_case:
+  frictions: [0.3, 0.3444, 0.3889, 0.4333, 0.4778, 0.5222, 0.5667, 0.6111, 0.6556, 0.7]
+solver: {}

@@ -1,0 +1,29 @@
+# Footed single-legged hopper (paper section V-C). Standing pose: base 1.5 m high,
+# hip = acos(0.75), knee = -2 hip, ankle = pi/2 + hip, so toe and heel touch z = 0
+# (the paper's rounded angles 0.723, -1.445, 2.294 would put them 0.1-0.5 mm below).
+model: hopper
+duration: 3.0
+knots: 101
+initial_state: [0.0, 1.5, 0.7227342478, -1.4454684956, 2.2935305746, 0.0, 0.0, 0.0, 0.0, 0.0]
+goal_state:    [4.0, 1.5, 0.7227342478, -1.4454684956, 2.2935305746, 0.0, 0.0, 0.0, 0.0, 0.0]
+state_weights: [1.0, 10.0, 10.0, 100.0, 100.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+control_weights: [0.01, 0.01, 0.01]
+terrain:
+  height_mean: 0.0
+  height_sigma: 0.0
+  friction_mean: 0.5
+  friction_sigma: 0.0
+erm_weight: 1.0e4
+force_units: impulse     # the authors' hopper used contact impulses (N*s per knot)
+distance_scale: 1.0
+initial_guess: zeros
+reference:
+  relaxation_schedule: [10.0, 1.0, 0.1, 0.01, 1.0e-3, 1.0e-4, 0.0]   # Scholtes relaxation, ends strict
+erm:
+  default_handling: erm-combined
+  relaxation_schedule: [0.0]
+  sigma_sweep: [0.05, 0.28, 0.5]
+  friction_sigma: 0.01
+worst_case:
+  frictions: [0.3, 0.7]
+solver: {}

@@ -1,0 +1,85 @@
+"""The ``erm-plan`` command line.
+
+Sub-commands are registered by the modules that implement them:
+``plan`` here; ``replay`` and ``study`` in :mod:`erm_planner.simulation.commands`;
+``request``, ``replay-mcap`` and ``demo`` in :mod:`erm_planner.ros.commands`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .request import METHODS, InvalidRequestError, PlanRequest
+from .scenario import MODELS, load_scenario
+
+
+def _plan_command(args) -> int:
+    from .planner import Planner
+
+    scenario = load_scenario(args.scenario) if args.scenario else None
+    model = args.model or (scenario.model if scenario else "block")
+    request = PlanRequest(model=model, method=args.method,
+                          contact_handling=args.contact_handling,
+                          friction_mean=args.friction_mean, friction_sigma=args.friction_sigma,
+                          height_mean=args.height_mean, height_sigma=args.height_sigma,
+                          erm_weight=args.erm_weight, knots=args.knots, duration=args.duration,
+                          max_solve_time=args.max_solve_time, request_id=args.request_id or "")
+    result = Planner().plan(request, scenario=scenario)
+    result.to_json(args.output)
+    print(result.summary())
+    print(f"wrote {args.output}")
+    return 0 if result.success else 3
+
+
+def add_plan_parser(subparsers) -> None:
+    p = subparsers.add_parser("plan", help="solve one trajectory optimization and write JSON")
+    p.add_argument("--model", choices=MODELS, default=None,
+                   help="robot model (default: the scenario's, else block)")
+    p.add_argument("--method", choices=METHODS, default="reference")
+    p.add_argument("--contact-handling", default=None,
+                   help="override: strict, relaxed, erm-friction, erm-distance, erm-combined, "
+                        "robust-lcp")
+    p.add_argument("--friction-mean", type=float, default=None, help="mean friction coefficient")
+    p.add_argument("--friction-sigma", type=float, default=None,
+                   help="standard deviation of the friction coefficient (sigma_mu)")
+    p.add_argument("--height-mean", type=float, default=None, help="terrain height (m)")
+    p.add_argument("--height-sigma", type=float, default=None,
+                   help="standard deviation of the contact distance (sigma_phi, m)")
+    p.add_argument("--erm-weight", type=float, default=None, help="ERM weight beta")
+    p.add_argument("--knots", type=int, default=None)
+    p.add_argument("--duration", type=float, default=None, help="horizon (s)")
+    p.add_argument("--max-solve-time", type=float, default=None, help="wall-clock limit (s)")
+    p.add_argument("--scenario", default=None, help="scenario YAML (default config/<model>.yaml)")
+    p.add_argument("--request-id", default=None)
+    p.add_argument("--output", required=True, help="result JSON path")
+    p.set_defaults(func=_plan_command)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .ros import commands as ros_commands
+    from .simulation import commands as simulation_commands
+
+    parser = argparse.ArgumentParser(prog="erm-plan", description=__doc__.splitlines()[0])
+    subparsers = parser.add_subparsers(dest="command", required=True)
+    add_plan_parser(subparsers)
+    simulation_commands.register(subparsers)
+    ros_commands.register(subparsers)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except InvalidRequestError as exc:
+        print(f"erm-plan: invalid request: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f"erm-plan: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,163 @@
+"""Planar rigid-body models with point contacts, as symbolic CasADi functions.
+
+Every model in this package is built by a factory (``block()``, ``cart()``,
+``hopper()``) that returns a :class:`RobotModel`: the manipulator equation
+
+    M(q) qdd + C(q, v) = B u + J_N(q)^T lambda_N + J_T(q)^T (lambda_T+ - lambda_T-)
+
+with ``C`` holding the Coriolis, centrifugal and gravity terms, plus the contact
+geometry. The terrain is flat; its height is *not* part of the model: the signed
+normal distance of contact ``i`` to terrain at height ``h`` is
+
+    phi_i(q; h) = z_i(q) - h,
+
+so the planner (which sees an uncertain height) and the simulator (which owns the
+true height) both pass the height they believe in.
+
+The equations are derived once, symbolically, from the Lagrangian of a set of
+bodies (:class:`Body`), so every model shares the same derivation code:
+``M = sum_b m_b Jp_b^T Jp_b + I_b Jw_b^T Jw_b``, ``C = dM/dt v - dT/dq + dV/dq``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import casadi as ca
+import numpy as np
+
+GRAVITY = 9.81
+
+
+@dataclass(frozen=True)
+class Body:
+    """A rigid body of the planar chain.
+
+    ``com`` maps the symbolic configuration to the (x, z) centre of mass and
+    ``angle`` to its absolute orientation (None for a point mass).
+    """
+
+    name: str
+    mass: float
+    inertia: float
+    com: Callable[[ca.SX], ca.SX]
+    angle: Callable[[ca.SX], ca.SX] | None = None
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """Symbolic dynamics and contact geometry of one planar robot.
+
+    All functions take and return CasADi types (SX, MX or DM); call them with
+    numpy arrays for numeric values.
+
+    Attributes:
+        mass_matrix: ``M(q)``, nq x nq.
+        bias_forces: ``C(q, v)``, nq: Coriolis, centrifugal and gravity terms.
+        B: control selection matrix, nq x nu.
+        contact_positions: ``(q) -> 2 x nc`` matrix, row 0 the x and row 1 the
+            z coordinate of each contact point.
+        normal_jacobian: ``J_N(q)``, nc x nq: d z_i / dq (terrain normal is +z).
+        tangent_jacobian: ``J_T(q)``, nc x nq: d x_i / dq (the +t direction;
+            the -t direction is its negative).
+        energy: ``(q, v) -> (kinetic, potential)``.
+        q_lower, q_upper: configuration bounds (joint limits), +-inf if free.
+    """
+
+    name: str
+    coordinate_names: tuple[str, ...]
+    control_names: tuple[str, ...]
+    contact_names: tuple[str, ...]
+    mass_matrix: ca.Function
+    bias_forces: ca.Function
+    B: np.ndarray
+    contact_positions: ca.Function
+    normal_jacobian: ca.Function
+    tangent_jacobian: ca.Function
+    energy: ca.Function
+    q_lower: np.ndarray
+    q_upper: np.ndarray
+    description: str = ""
+    parameters: dict = field(default_factory=dict)
+
+    @property
+    def nq(self) -> int:
+        return len(self.coordinate_names)
+
+    @property
+    def nu(self) -> int:
+        return len(self.control_names)
+
+    @property
+    def nc(self) -> int:
+        return len(self.contact_names)
+
+    @property
+    def nx(self) -> int:
+        return 2 * self.nq
+
+    def phi(self, q, terrain_height=0.0):
+        """Signed normal distance of each contact to flat terrain at ``terrain_height``."""
+        return self.contact_positions(q)[1, :].T - terrain_height
+
+    def contact_generalized_force(self, q, lambda_normal, lambda_tangent_pos, lambda_tangent_neg):
+        """J_N^T lambda_N + J_T^T (lambda_T+ - lambda_T-) for per-contact force vectors."""
+        return (self.normal_jacobian(q).T @ lambda_normal
+                + self.tangent_jacobian(q).T @ (lambda_tangent_pos - lambda_tangent_neg))
+
+
+def build_model(name: str,
+                coordinate_names: Sequence[str],
+                control_names: Sequence[str],
+                bodies: Sequence[Body],
+                B: np.ndarray,
+                contact_names: Sequence[str],
+                contact_points: Callable[[ca.SX], Sequence[ca.SX]],
+                q_lower: Sequence[float] | None = None,
+                q_upper: Sequence[float] | None = None,
+                description: str = "",
+                parameters: dict | None = None) -> RobotModel:
+    """Derive M, C and the contact Jacobians from the bodies' kinematics."""
+    nq = len(coordinate_names)
+    q = ca.SX.sym("q", nq)
+    v = ca.SX.sym("v", nq)
+
+    M = ca.SX.zeros(nq, nq)
+    V = ca.SX(0)
+    for body in bodies:
+        p = body.com(q)
+        Jp = ca.jacobian(p, q)
+        M += body.mass * (Jp.T @ Jp)
+        if body.angle is not None and body.inertia > 0:
+            Jw = ca.jacobian(body.angle(q), q)
+            M += body.inertia * (Jw.T @ Jw)
+        V += body.mass * GRAVITY * p[1]
+    M = ca.simplify(M)
+    T = 0.5 * v.T @ M @ v
+    # d/dt(dT/dv) - dT/dq + dV/dq with dT/dv = M v
+    C = ca.jacobian(M @ v, q) @ v - ca.gradient(T, q) + ca.gradient(V, q)
+
+    points = [ca.vertcat(*pt) for pt in contact_points(q)]
+    P = ca.horzcat(*points)  # 2 x nc
+    J_N = ca.jacobian(P[1, :].T, q)
+    J_T = ca.jacobian(P[0, :].T, q)
+
+    inf = np.full(nq, np.inf)
+    return RobotModel(
+        name=name,
+        coordinate_names=tuple(coordinate_names),
+        control_names=tuple(control_names),
+        contact_names=tuple(contact_names),
+        mass_matrix=ca.Function(f"{name}_M", [q], [M], ["q"], ["M"]),
+        bias_forces=ca.Function(f"{name}_C", [q, v], [C], ["q", "v"], ["C"]),
+        B=np.asarray(B, dtype=float).reshape(nq, len(control_names)),
+        contact_positions=ca.Function(f"{name}_contacts", [q], [P], ["q"], ["p"]),
+        normal_jacobian=ca.Function(f"{name}_JN", [q], [J_N], ["q"], ["J_N"]),
+        tangent_jacobian=ca.Function(f"{name}_JT", [q], [J_T], ["q"], ["J_T"]),
+        energy=ca.Function(f"{name}_energy", [q, v], [T, V], ["q", "v"], ["kinetic", "potential"]),
+        q_lower=-inf.copy() if q_lower is None else np.asarray(q_lower, dtype=float),
+        q_upper=inf.copy() if q_upper is None else np.asarray(q_upper, dtype=float),
+        description=description,
+        parameters=dict(parameters or {}),
+    )

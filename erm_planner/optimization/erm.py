@@ -1,0 +1,67 @@
+"""The Gaussian expected residual of the min-function (paper eq. 6).
+
+For a scalar decision variable ``z`` and an uncertain complementarity function
+``F ~ N(mu_F, sigma_F^2)`` (``sigma_F`` a standard deviation),
+
+    E[min(z, F)^2] = z^2 - sigma_F^2 (z + mu_F) p(z) + (sigma_F^2 + mu_F^2 - z^2) P(z)
+
+with ``p`` and ``P`` the normal pdf and cdf of F evaluated at ``z``. We evaluate
+the algebraically identical form
+
+    z^2 (1 - Phi(x)) + (mu_F^2 + sigma_F^2) Phi(x) - sigma_F (z + mu_F) varphi(x),
+    x = (z - mu_F) / sigma_F,
+
+where ``varphi``/``Phi`` are the standard normal pdf/cdf: it has no 1/sigma
+factor outside the exponent, so it stays finite as sigma -> 0 (where it tends to
+``min(z, mu_F)^2``, the paper's Remark 1) and for sigma up to 1e6. A floor
+``SIGMA_FLOOR`` keeps x finite when sigma_F is exactly zero, as happens for the
+friction ERM whenever lambda_N = 0 (sigma_F = sigma_mu * lambda_N).
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+SIGMA_FLOOR = 1e-12
+_SQRT2 = math.sqrt(2.0)
+_INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
+
+
+def _smooth_sigma(sigma):
+    # sqrt(sigma^2 + floor^2) is smooth at sigma = 0 and equal to |sigma| beyond the floor.
+    return ca.sqrt(sigma ** 2 + SIGMA_FLOOR ** 2)
+
+
+def gaussian_erm(z, mu_F, sigma_F):
+    """E[min(z, F)^2] for F ~ N(mu_F, sigma_F^2); CasADi symbolic or numeric inputs."""
+    s = _smooth_sigma(sigma_F)
+    x = (z - mu_F) / s
+    cdf = 0.5 * (1.0 + ca.erf(x / _SQRT2))
+    pdf = _INV_SQRT_2PI * ca.exp(-0.5 * x ** 2)
+    return z ** 2 * (1.0 - cdf) + (mu_F ** 2 + s ** 2) * cdf - s * (z + mu_F) * pdf
+
+
+def _numeric_function():
+    z, m, s = ca.SX.sym("z"), ca.SX.sym("mu_F"), ca.SX.sym("sigma_F")
+    value = gaussian_erm(z, m, s)
+    grad = ca.gradient(value, ca.vertcat(z, m, s))
+    return ca.Function("gaussian_erm", [z, m, s], [value, grad])
+
+
+_ERM_FUNCTION = None
+
+
+def gaussian_erm_numeric(z, mu_F, sigma_F):
+    """Vectorized numeric value and gradient (d/dz, d/dmu_F, d/dsigma_F) as numpy arrays."""
+    global _ERM_FUNCTION
+    if _ERM_FUNCTION is None:
+        _ERM_FUNCTION = _numeric_function()
+    z, mu_F, sigma_F = np.broadcast_arrays(np.asarray(z, float), np.asarray(mu_F, float),
+                                           np.asarray(sigma_F, float))
+    fmap = _ERM_FUNCTION.map(z.size)
+    value, grad = fmap(z.ravel(), mu_F.ravel(), sigma_F.ravel())
+    return (np.asarray(value).reshape(z.shape),
+            np.asarray(grad).T.reshape(z.shape + (3,)))

@@ -1,0 +1,244 @@
+"""Backward-Euler direct transcription of contact-implicit trajectory optimization.
+
+Knots k = 0..N-1 carry the state x_k = (q_k, v_k). Interval k (from knot k to
+k+1) carries the control u_k and, per contact, lambda_N, lambda_T+, lambda_T- and
+the sliding slack gamma; they pair with x_{k+1}:
+
+    q_{k+1} - q_k - h v_{k+1} = 0
+    M(q_{k+1}) (v_{k+1} - v_k) + h (C(q_{k+1}, v_{k+1}) - B u_k) - c J(q_{k+1})^T lambda_k = 0
+
+with ``c = h`` when lambda is a force (``force_units: force``) and ``c = 1`` when it
+is an impulse (``force_units: impulse``). The contact conditions (see
+:mod:`.contact`) hold at every knot k+1. The cost is
+
+    h * sum_k 1/2 [(x_{k+1} - x_f)^T Q (x_{k+1} - x_f) + u_k^T R u_k]
+      + beta * sum_k (ERM terms or robust-LCP slacks).
+
+Everything that varies between requests of the same shape (step, terrain,
+uncertainty, beta, relaxation, weights, goal, friction set) is an NLP *parameter*,
+and the boundary states and joint limits are variable *bounds*, so one built
+solver serves every request of the same shape (model, knots, handling, force
+units, size of the friction set).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..models import RobotModel
+from .contact import PAIR_NAMES, ContactHandling
+from .erm import gaussian_erm
+
+FORCE_UNITS = ("force", "impulse")
+
+
+@dataclass(frozen=True)
+class ProblemShape:
+    """What fixes the NLP's structure: requests of equal shape share a solver."""
+
+    model: str
+    knots: int
+    handling: str          # ContactHandling.structure
+    force_units: str
+    n_frictions: int       # size of the robust-LCP friction set (0 otherwise)
+
+
+class ParameterLayout:
+    """Named slices of the NLP parameter vector p."""
+
+    SCALARS = ("h", "friction_mean", "friction_sigma", "height_mean", "height_sigma",
+               "erm_weight", "relaxation", "distance_scale")
+
+    def __init__(self, nx: int, nu: int, n_frictions: int):
+        sizes = [(name, 1) for name in self.SCALARS]
+        sizes += [("goal_state", nx), ("state_weights", nx), ("control_weights", nu),
+                  ("frictions", n_frictions)]
+        self.slices = {}
+        start = 0
+        for name, size in sizes:
+            self.slices[name] = slice(start, start + size)
+            start += size
+        self.size = start
+
+    def pack(self, **values) -> np.ndarray:
+        p = np.zeros(self.size)
+        for name, sl in self.slices.items():
+            value = np.atleast_1d(np.asarray(values[name], dtype=float))
+            if value.size != sl.stop - sl.start:
+                raise ValueError(f"parameter {name}: expected {sl.stop - sl.start} values, "
+                                 f"got {value.size}")
+            p[sl] = value
+        return p
+
+    def split(self, p):
+        out = {}
+        for name, sl in self.slices.items():
+            out[name] = p[sl.start] if name in self.SCALARS else p[sl]
+        return out
+
+
+class VariableLayout:
+    """Named blocks of the decision vector w (each block stored column-major)."""
+
+    def __init__(self, model: RobotModel, knots: int, robust_lcp: bool):
+        nx, nu, nc, n_int = model.nx, model.nu, model.nc, knots - 1
+        self.blocks = [("x", (nx, knots)), ("u", (nu, n_int)), ("lambda_normal", (nc, n_int)),
+                       ("lambda_tangent_pos", (nc, n_int)), ("lambda_tangent_neg", (nc, n_int)),
+                       ("gamma", (nc, n_int))]
+        if robust_lcp:
+            self.blocks.append(("eps", (nc, n_int)))
+        self.slices = {}
+        start = 0
+        for name, (rows, cols) in self.blocks:
+            self.slices[name] = (slice(start, start + rows * cols), (rows, cols))
+            start += rows * cols
+        self.size = start
+
+    def symbols(self):
+        w = ca.SX.sym("w", self.size)
+        return w, {name: ca.reshape(w[sl], *shape) for name, (sl, shape) in self.slices.items()}
+
+    def unpack(self, w: np.ndarray) -> dict[str, np.ndarray]:
+        w = np.asarray(w, dtype=float).ravel()
+        return {name: w[sl].reshape(shape, order="F") for name, (sl, shape) in self.slices.items()}
+
+    def pack(self, blocks: dict[str, np.ndarray]) -> np.ndarray:
+        w = np.zeros(self.size)
+        for name, (sl, shape) in self.slices.items():
+            if name in blocks:
+                w[sl] = np.asarray(blocks[name], dtype=float).reshape(shape).ravel(order="F")
+        return w
+
+
+@dataclass
+class Transcription:
+    """The symbolic NLP and the functions to inspect a solution of it."""
+
+    shape: ProblemShape
+    model: RobotModel
+    handling: ContactHandling
+    variables: VariableLayout
+    parameters: ParameterLayout
+    nlp: dict                 # {'x', 'p', 'f', 'g'} for casadi.nlpsol
+    lbg: np.ndarray
+    ubg: np.ndarray
+    diagnostics: ca.Function  # (w, p) -> dynamics defects, pair a's, pair b's, ERM cost, running cost
+    lagrangian_gradient: ca.Function  # (w, p, lam_g) -> d/dw (f + lam_g^T g)
+
+    def bounds(self, initial_state, goal_state) -> tuple[np.ndarray, np.ndarray]:
+        """Variable bounds: fixed boundary states, joint limits, non-negative forces."""
+        m, N = self.model, self.shape.knots
+        lower = {"x": np.tile(np.concatenate([m.q_lower, np.full(m.nq, -np.inf)])[:, None], N),
+                 "u": np.full((m.nu, N - 1), -np.inf)}
+        upper = {"x": np.tile(np.concatenate([m.q_upper, np.full(m.nq, np.inf)])[:, None], N),
+                 "u": np.full((m.nu, N - 1), np.inf)}
+        for name in ("lambda_normal", "lambda_tangent_pos", "lambda_tangent_neg", "gamma", "eps"):
+            if name in self.variables.slices:
+                lower[name] = np.zeros((m.nc, N - 1))
+                upper[name] = np.full((m.nc, N - 1), np.inf)
+        lower["x"][:, 0] = upper["x"][:, 0] = initial_state
+        lower["x"][:, -1] = upper["x"][:, -1] = goal_state
+        return self.variables.pack(lower), self.variables.pack(upper)
+
+
+def build_transcription(model: RobotModel, knots: int, handling: ContactHandling,
+                        force_units: str = "force", n_frictions: int = 0) -> Transcription:
+    if force_units not in FORCE_UNITS:
+        raise ValueError(f"force_units: expected one of {FORCE_UNITS}, got {force_units!r}")
+    if handling.robust_lcp and n_frictions < 1:
+        raise ValueError("robust-lcp handling needs at least one friction in the set")
+    nq, nc, N = model.nq, model.nc, knots
+    shape = ProblemShape(model.name, knots, handling.structure, force_units,
+                         n_frictions if handling.robust_lcp else 0)
+    variables = VariableLayout(model, knots, handling.robust_lcp)
+    params = ParameterLayout(model.nx, model.nu, shape.n_frictions)
+    w, V = variables.symbols()
+    p = ca.SX.sym("p", params.size)
+    P = params.split(p)
+    h = P["h"]
+    force_scale = h if force_units == "force" else 1.0
+    enforced = handling.enforced_pairs()
+
+    g, lbg, ubg = [], [], []
+
+    def constrain(expr, lower, upper):
+        expr = ca.vec(expr)
+        g.append(expr)
+        lbg.append(np.full(expr.shape[0], lower))
+        ubg.append(np.full(expr.shape[0], upper))
+
+    X, U = V["x"], V["u"]
+    defects, pair_a, pair_b = [], {n: [] for n in PAIR_NAMES}, {n: [] for n in PAIR_NAMES}
+    running_cost, erm_cost = 0, 0
+    Qd, Rd, xf = P["state_weights"], P["control_weights"], P["goal_state"]
+    for k in range(N - 1):
+        q, v = X[:nq, k], X[nq:, k]
+        q_next, v_next = X[:nq, k + 1], X[nq:, k + 1]
+        u = U[:, k]
+        lam_n = V["lambda_normal"][:, k]
+        lam_tp = V["lambda_tangent_pos"][:, k]
+        lam_tm = V["lambda_tangent_neg"][:, k]
+        gamma = V["gamma"][:, k]
+
+        kinematics = q_next - q - h * v_next
+        contact_force = model.contact_generalized_force(q_next, lam_n, lam_tp, lam_tm)
+        dynamics = (model.mass_matrix(q_next) @ (v_next - v)
+                    + h * (model.bias_forces(q_next, v_next) - model.B @ u)
+                    - force_scale * contact_force)
+        defect = ca.vertcat(kinematics, dynamics)
+        defects.append(defect)
+        constrain(defect, 0.0, 0.0)
+
+        phi = model.phi(q_next, P["height_mean"])
+        tangential_velocity = model.tangent_jacobian(q_next) @ v_next
+        friction_cone = P["friction_mean"] * lam_n - lam_tp - lam_tm
+        pairs = {"normal": (phi, lam_n),
+                 "sliding_pos": (gamma + tangential_velocity, lam_tp),
+                 "sliding_neg": (gamma - tangential_velocity, lam_tm),
+                 "friction": (friction_cone, gamma)}
+        for name, (a, b) in pairs.items():
+            pair_a[name].append(a)
+            pair_b[name].append(b)
+            if name in enforced:
+                constrain(a, 0.0, np.inf)
+                constrain(a * b - P["relaxation"], -np.inf, 0.0)
+
+        if handling.erm_friction:
+            erm_cost += ca.sum1(gaussian_erm(gamma, friction_cone,
+                                             P["friction_sigma"] * lam_n))
+        if handling.erm_distance:
+            scale = P["distance_scale"]
+            erm_cost += ca.sum1(gaussian_erm(lam_n, scale * phi, scale * P["height_sigma"]))
+        if handling.robust_lcp:
+            eps = V["eps"][:, k]
+            for j in range(shape.n_frictions):
+                cone_j = P["frictions"][j] * lam_n - lam_tp - lam_tm
+                constrain(cone_j, 0.0, np.inf)
+                constrain(gamma * cone_j - eps, -np.inf, 0.0)
+            erm_cost += ca.sum1(eps)
+
+        dx = X[:, k + 1] - xf
+        running_cost += 0.5 * h * (ca.dot(Qd * dx, dx) + ca.dot(Rd * u, u))
+
+    f = running_cost + P["erm_weight"] * erm_cost
+    g_all = ca.vertcat(*g)
+    lam_g = ca.SX.sym("lam_g", g_all.shape[0])
+    diagnostics = ca.Function(
+        "diagnostics", [w, p],
+        [ca.horzcat(*defects)]
+        + [ca.horzcat(*pair_a[n]) for n in PAIR_NAMES]
+        + [ca.horzcat(*pair_b[n]) for n in PAIR_NAMES]
+        + [erm_cost, running_cost],
+        ["w", "p"],
+        ["defects"] + [f"a_{n}" for n in PAIR_NAMES] + [f"b_{n}" for n in PAIR_NAMES]
+        + ["erm_cost", "running_cost"])
+    lagrangian_gradient = ca.Function("lagrangian_gradient", [w, p, lam_g],
+                                      [ca.gradient(f + ca.dot(lam_g, g_all), w)])
+    return Transcription(
+        shape=shape, model=model, handling=handling, variables=variables, parameters=params,
+        nlp={"x": w, "p": p, "f": f, "g": g_all},
+        lbg=np.concatenate(lbg), ubg=np.concatenate(ubg),
+        diagnostics=diagnostics, lagrangian_gradient=lagrangian_gradient)

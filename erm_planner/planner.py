@@ -1,0 +1,230 @@
+"""The planner: a request in, a PlanResult out.
+
+Methods and the stages they run:
+
+* ``reference``: the non-robust problem at the mean terrain, through the scenario's
+  relaxation schedule (one strict stage for block and cart; s = 10 ... 0 for the
+  hopper), each stage warm-started from the last.
+* ``erm``: the reference first (or a given ``warm_start`` result), then the ERM
+  problem warm-started from it, through the ERM schedule.
+* ``worst-case``: the reference solved at the lowest friction of the set (as the
+  paper's results do), or with ``contact_handling: robust-lcp`` the robust LCP
+  counterpart of section IV-B over the whole set, warm-started from the reference.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .models import RobotModel, make_model
+from .optimization.contact import ContactHandling, get_contact_handling
+from .optimization.solver import CachedSolver, IterationInfo, SolverCache, merge_solver_options
+from .optimization.transcription import ProblemShape, build_transcription
+from .request import InvalidRequestError, PlanRequest, ResolvedRequest, resolve_request
+from .result import PlanResult, StageReport
+from .scenario import Scenario
+
+
+@dataclass
+class Progress:
+    """Reported once per solver iteration while a plan is being solved."""
+
+    stage: int               # 0-based index of the stage running
+    stages: int              # number of stages planned
+    stage_label: str
+    iteration: IterationInfo
+
+
+@dataclass
+class _Stage:
+    label: str
+    handling: ContactHandling
+    relaxation: float
+    friction: float
+
+
+class Planner:
+    """Plans requests; keeps built models and solvers across requests.
+
+    Thread-safe: concurrent ``plan`` calls on the same problem shape run one at a time.
+    """
+
+    def __init__(self):
+        self.solvers = SolverCache()
+        self._models: dict[str, RobotModel] = {}
+
+    def model(self, name: str) -> RobotModel:
+        if name not in self._models:
+            self._models[name] = make_model(name)
+        return self._models[name]
+
+    # -- stages ---------------------------------------------------------------------
+    def _stages(self, req: ResolvedRequest, have_warm_start: bool) -> list[_Stage]:
+        handling = get_contact_handling(req.contact_handling)
+        ref_handling = get_contact_handling(
+            "strict" if req.reference_schedule == [0.0] else "relaxed")
+
+        def reference(friction, prefix="reference"):
+            return [_Stage(f"{prefix} s={s:g}", ref_handling, s, friction)
+                    for s in req.reference_schedule]
+
+        if req.method == "reference":
+            return reference(req.friction_mean)
+        if req.method == "worst-case":
+            lowest = min(req.worst_case_frictions)
+            if handling.robust_lcp:
+                return reference(req.friction_mean) + [
+                    _Stage(f"robust-lcp s={s:g}", handling, s, req.friction_mean)
+                    for s in req.relaxation_schedule]
+            return reference(lowest, prefix=f"worst-case mu={lowest:g}")
+        stages = [] if have_warm_start else reference(req.friction_mean)
+        return stages + [_Stage(f"{req.contact_handling} s={s:g}", handling, s,
+                                req.friction_mean) for s in req.relaxation_schedule]
+
+    def _solver(self, model: RobotModel, req: ResolvedRequest, handling: ContactHandling,
+                options: dict) -> CachedSolver:
+        n_frictions = len(req.worst_case_frictions) if handling.robust_lcp else 0
+        shape = ProblemShape(model.name, req.knots, handling.structure, req.force_units,
+                             n_frictions)
+        return self.solvers.get(
+            shape,
+            lambda: build_transcription(model, req.knots, handling, req.force_units,
+                                        n_frictions),
+            options)
+
+    @staticmethod
+    def initial_guess(model: RobotModel, req: ResolvedRequest) -> dict[str, np.ndarray]:
+        N = req.knots
+        x0, xf = np.asarray(req.initial_state), np.asarray(req.goal_state)
+        if req.initial_guess == "zeros":
+            x = np.zeros((model.nx, N))
+        else:
+            s = np.linspace(0.0, 1.0, N)
+            x = x0[:, None] + (xf - x0)[:, None] * s[None, :]
+            x[model.nq:, 1:-1] = ((xf - x0)[:model.nq] / req.duration)[:, None]
+        x[:, 0], x[:, -1] = x0, xf
+        return {"x": x}
+
+    # -- planning -------------------------------------------------------------------
+    def plan(self, request: PlanRequest | ResolvedRequest, *,
+             scenario: Scenario | None = None,
+             warm_start: PlanResult | None = None,
+             on_progress: Callable[[Progress], None] | None = None,
+             should_stop: Callable[[], bool] | None = None) -> PlanResult:
+        """Solve ``request``. Invalid requests raise :class:`InvalidRequestError`.
+
+        A solve that does not converge is returned with its failure status
+        (``result.success`` is False), never as a success.
+        """
+        req = request if isinstance(request, ResolvedRequest) else \
+            resolve_request(request, scenario)
+        model = self.model(req.model)
+        options = merge_solver_options(req.solver_options)
+        start = time.monotonic()
+        deadline = start + req.max_solve_time if req.max_solve_time > 0 else None
+
+        usable_warm = (warm_start is not None and warm_start.success
+                       and warm_start.q is not None and warm_start.q.shape[0] == req.knots)
+        stages = self._stages(req, usable_warm)
+        blocks = self.initial_guess(model, req)
+        if usable_warm:
+            blocks = _blocks_from_result(warm_start)
+
+        reports: list[StageReport] = []
+        outcome = None
+        solver = None
+        for index, stage in enumerate(stages):
+            solver = self._solver(model, req, stage.handling, options)
+            tr = solver.transcription
+            p = self._parameters(tr, req, stage)
+            lbx, ubx = tr.bounds(req.initial_state, req.goal_state)
+            w0 = np.clip(tr.variables.pack(blocks), lbx, ubx)
+
+            def report(info: IterationInfo, _i=index, _label=stage.label):
+                if on_progress is not None:
+                    on_progress(Progress(_i, len(stages), _label, info))
+
+            outcome = solver.solve(w0, p, lbx, ubx, on_iteration=report,
+                                   should_stop=should_stop, deadline=deadline)
+            reports.append(StageReport(stage.label, stage.handling.name, stage.relaxation,
+                                       stage.friction, outcome.outcome, outcome.solver_status,
+                                       outcome.iterations, outcome.solve_time,
+                                       outcome.objective))
+            blocks = tr.variables.unpack(outcome.w)
+            if outcome.outcome in ("canceled", "timeout", "numerical_error"):
+                break
+        last = stages[len(reports) - 1]
+        return self._result(req, model, solver, self._parameters(solver.transcription, req, last),
+                            outcome, reports, time.monotonic() - start)
+
+    @staticmethod
+    def _parameters(tr, req: ResolvedRequest, stage: _Stage) -> np.ndarray:
+        return tr.parameters.pack(
+            h=req.duration / (req.knots - 1), friction_mean=stage.friction,
+            friction_sigma=req.friction_sigma, height_mean=req.height_mean,
+            height_sigma=req.height_sigma, erm_weight=req.erm_weight,
+            relaxation=stage.relaxation, distance_scale=req.distance_scale,
+            goal_state=req.goal_state, state_weights=req.state_weights,
+            control_weights=req.control_weights,
+            frictions=req.worst_case_frictions if tr.shape.n_frictions else [])
+
+    def _result(self, req: ResolvedRequest, model: RobotModel, solver: CachedSolver,
+                p: np.ndarray, outcome, reports, total_time: float) -> PlanResult:
+        tr = solver.transcription
+        blocks = tr.variables.unpack(outcome.w)
+        diag = tr.diagnostics(outcome.w, p)
+        defects = np.asarray(diag[0])
+        names = tr.diagnostics.name_out()
+        values = {name: np.asarray(d) for name, d in zip(names, diag)}
+        violation = 0.0
+        for pair in tr.handling.enforced_pairs():
+            a, b = values[f"a_{pair}"], values[f"b_{pair}"]
+            violation = max(violation, float(np.max(np.maximum(a * b, 0.0))),
+                            float(np.max(-np.minimum(a, 0.0))), float(np.max(-np.minimum(b, 0.0))))
+        x = blocks["x"]
+        status = outcome.outcome
+        message = outcome.message or ("converged" if status == "success" else
+                                      f"solver stopped: {outcome.solver_status}")
+        if status == "success" and req.method == "erm" and any(
+                r.outcome != "success" for r in reports[:-1]):
+            message = "converged (an earlier warm-start stage did not)"
+        return PlanResult(
+            status=status, message=message, request=req.to_dict(),
+            solver_status=outcome.solver_status,
+            iterations=sum(r.iterations for r in reports), solve_time=total_time,
+            cost=outcome.objective, erm_cost=float(values["erm_cost"].item()),
+            max_complementarity_violation=violation,
+            max_dynamics_residual=float(np.max(np.abs(defects))) if defects.size else 0.0,
+            coordinate_names=list(model.coordinate_names), control_names=list(model.control_names),
+            contact_names=list(model.contact_names), force_units=req.force_units,
+            time=np.linspace(0.0, req.duration, req.knots),
+            q=x[:model.nq].T.copy(), v=x[model.nq:].T.copy(), u=blocks["u"].T.copy(),
+            lambda_normal=blocks["lambda_normal"].T.copy(),
+            lambda_tangent_pos=blocks["lambda_tangent_pos"].T.copy(),
+            lambda_tangent_neg=blocks["lambda_tangent_neg"].T.copy(),
+            gamma=blocks["gamma"].T.copy(), stages=reports, build_time=solver.build_time)
+
+
+def _blocks_from_result(result: PlanResult) -> dict[str, np.ndarray]:
+    return {"x": np.vstack([result.q.T, result.v.T]), "u": result.u.T,
+            "lambda_normal": result.lambda_normal.T,
+            "lambda_tangent_pos": result.lambda_tangent_pos.T,
+            "lambda_tangent_neg": result.lambda_tangent_neg.T, "gamma": result.gamma.T}
+
+
+_DEFAULT_PLANNER: Planner | None = None
+
+
+def plan(request: PlanRequest, **kwargs) -> PlanResult:
+    """Plan with a process-wide :class:`Planner` (its solver cache is shared)."""
+    global _DEFAULT_PLANNER
+    if _DEFAULT_PLANNER is None:
+        _DEFAULT_PLANNER = Planner()
+    return _DEFAULT_PLANNER.plan(request, **kwargs)
+
+
+__all__ = ["Planner", "Progress", "plan", "PlanRequest", "PlanResult", "InvalidRequestError"]

@@ -1,0 +1,254 @@
+"""Plan requests: what a user asks for, validated and completed from the scenario."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from .models import MODEL_DIMENSIONS, MODEL_FACTORIES
+from .optimization.contact import CONTACT_HANDLINGS
+from .scenario import Scenario, load_scenario
+
+METHODS = ("reference", "erm", "worst-case")
+MAX_KNOTS = 1001
+MAX_DURATION = 60.0
+MAX_SIGMA = 100.0
+MAX_FRICTION = 10.0
+MAX_HEIGHT = 100.0
+MAX_STATE_ABS = 1e4
+
+
+class InvalidRequestError(ValueError):
+    """A request field is missing, out of range or inconsistent.
+
+    ``code`` is one of: invalid_request, unknown_model, unknown_method,
+    invalid_terrain, invalid_state, invalid_horizon; ``field`` names the field.
+    """
+
+    def __init__(self, code: str, field_name: str, message: str):
+        super().__init__(f"{field_name}: {message}")
+        self.code = code
+        self.field = field_name
+
+
+@dataclass
+class PlanRequest:
+    """A planning request. ``None`` fields take the scenario's defaults.
+
+    Attributes:
+        model: block, cart or hopper.
+        method: reference (non-robust), erm, or worst-case.
+        contact_handling: override of the method's contact handling
+            (strict, relaxed, erm-friction, erm-distance, erm-combined, robust-lcp).
+        friction_mean, friction_sigma: the friction coefficient's mean and standard
+            deviation (sigma_mu).
+        height_mean, height_sigma: the terrain height (m) and the standard deviation
+            of the contact distance phi (sigma_phi, m).
+        erm_weight: beta.
+        initial_state, goal_state: (q, v), 2 nq values each.
+        duration (s), knots: the horizon and its number of knots N.
+        worst_case_frictions: the friction set of the worst-case method.
+        max_solve_time: wall-clock limit (s) for the whole plan; 0/None = none.
+        solver_options: IPOPT option overrides.
+        request_id: echoed back in the result.
+    """
+
+    model: str = "block"
+    method: str = "reference"
+    contact_handling: str | None = None
+    friction_mean: float | None = None
+    friction_sigma: float | None = None
+    height_mean: float | None = None
+    height_sigma: float | None = None
+    erm_weight: float | None = None
+    initial_state: list | None = None
+    goal_state: list | None = None
+    duration: float | None = None
+    knots: int | None = None
+    worst_case_frictions: list | None = None
+    max_solve_time: float | None = None
+    solver_options: dict = field(default_factory=dict)
+    request_id: str = ""
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class ResolvedRequest:
+    """A validated request with every default filled in."""
+
+    request_id: str
+    model: str
+    method: str
+    contact_handling: str
+    friction_mean: float
+    friction_sigma: float
+    height_mean: float
+    height_sigma: float
+    erm_weight: float
+    initial_state: list
+    goal_state: list
+    duration: float
+    knots: int
+    worst_case_frictions: list
+    max_solve_time: float
+    relaxation_schedule: list
+    reference_schedule: list
+    force_units: str
+    distance_scale: float
+    state_weights: list
+    control_weights: list
+    initial_guess: str
+    solver_options: dict
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _finite(value, field_name, code="invalid_request", lower=None, upper=None,
+            lower_open=False) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InvalidRequestError(code, field_name, f"expected a number, got {value!r}") from None
+    if not math.isfinite(x):
+        raise InvalidRequestError(code, field_name, f"must be finite, got {x}")
+    if lower is not None and (x <= lower if lower_open else x < lower):
+        rel = ">" if lower_open else ">="
+        raise InvalidRequestError(code, field_name, f"must be {rel} {lower}, got {x}")
+    if upper is not None and x > upper:
+        raise InvalidRequestError(code, field_name, f"must be <= {upper}, got {x}")
+    return x
+
+
+def _state(values, field_name, nx) -> list:
+    try:
+        arr = np.asarray(values, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise InvalidRequestError("invalid_state", field_name,
+                                  f"expected {nx} numbers, got {values!r}") from None
+    if arr.size != nx:
+        raise InvalidRequestError("invalid_state", field_name,
+                                  f"expected {nx} values (q and v), got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidRequestError("invalid_state", field_name, "must be finite")
+    if np.any(np.abs(arr) > MAX_STATE_ABS):
+        raise InvalidRequestError("invalid_state", field_name,
+                                  f"values must be within +-{MAX_STATE_ABS:g}")
+    return arr.tolist()
+
+
+def _is_integer(value) -> bool:
+    if isinstance(value, bool):
+        return False
+    if isinstance(value, (int, np.integer)):
+        return True
+    return isinstance(value, float) and value.is_integer()
+
+
+def _pick(value, default):
+    return default if value is None else value
+
+
+def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> ResolvedRequest:
+    """Validate ``request`` and fill its defaults from ``scenario`` (or config/<model>.yaml)."""
+    if not isinstance(request.model, str) or request.model not in MODEL_FACTORIES:
+        raise InvalidRequestError("unknown_model", "model",
+                                  f"unknown model {request.model!r}; expected one of "
+                                  f"{sorted(MODEL_FACTORIES)}")
+    if not isinstance(request.method, str) or request.method not in METHODS:
+        raise InvalidRequestError("unknown_method", "method",
+                                  f"unknown method {request.method!r}; expected one of "
+                                  f"{list(METHODS)}")
+    scenario = scenario or load_scenario(request.model)
+    if scenario.model != request.model:
+        raise InvalidRequestError("invalid_request", "scenario",
+                                  f"scenario is for model {scenario.model!r}, "
+                                  f"request is for {request.model!r}")
+    nq, nu, _ = MODEL_DIMENSIONS[request.model]
+    nx = 2 * nq
+    terrain = scenario.terrain
+    friction_mean = _finite(_pick(request.friction_mean, terrain.get("friction_mean", 0.5)),
+                            "friction_mean", "invalid_terrain", 0.0, MAX_FRICTION,
+                            lower_open=True)
+    friction_sigma = _finite(_pick(request.friction_sigma, terrain.get("friction_sigma", 0.0)),
+                             "friction_sigma", "invalid_terrain", 0.0, MAX_SIGMA)
+    height_mean = _finite(_pick(request.height_mean, terrain.get("height_mean", 0.0)),
+                          "height_mean", "invalid_terrain", -MAX_HEIGHT, MAX_HEIGHT)
+    height_sigma = _finite(_pick(request.height_sigma, terrain.get("height_sigma", 0.0)),
+                           "height_sigma", "invalid_terrain", 0.0, MAX_SIGMA)
+    erm_weight = _finite(_pick(request.erm_weight, scenario.erm_weight), "erm_weight",
+                         "invalid_request", 0.0, 1e12)
+    duration = _finite(_pick(request.duration, scenario.duration), "duration",
+                       "invalid_horizon", 0.0, MAX_DURATION, lower_open=True)
+    knots_value = _pick(request.knots, scenario.knots)
+    if not _is_integer(knots_value):
+        raise InvalidRequestError("invalid_horizon", "knots",
+                                  f"expected an integer, got {knots_value!r}")
+    knots = int(knots_value)
+    if not 2 <= knots <= MAX_KNOTS:
+        raise InvalidRequestError("invalid_horizon", "knots",
+                                  f"must be between 2 and {MAX_KNOTS}, got {knots}")
+    initial_state = _state(_pick(request.initial_state, scenario.initial_state),
+                           "initial_state", nx)
+    goal_state = _state(_pick(request.goal_state, scenario.goal_state), "goal_state", nx)
+    frictions = _pick(request.worst_case_frictions, scenario.worst_case_frictions)
+    if not isinstance(frictions, (list, tuple)) or len(frictions) == 0:
+        raise InvalidRequestError("invalid_terrain", "worst_case_frictions",
+                                  "expected a non-empty list of friction coefficients")
+    frictions = [_finite(m, "worst_case_frictions", "invalid_terrain", 0.0, MAX_FRICTION,
+                         lower_open=True) for m in frictions]
+    max_solve_time = _finite(_pick(request.max_solve_time, 0.0), "max_solve_time",
+                             "invalid_request", 0.0, 86400.0)
+
+    handling = request.contact_handling or None
+    if handling is not None and handling not in CONTACT_HANDLINGS:
+        raise InvalidRequestError("unknown_method", "contact_handling",
+                                  f"unknown contact handling {handling!r}; expected one of "
+                                  f"{sorted(CONTACT_HANDLINGS)}")
+    reference_schedule = scenario.reference_schedule
+    if request.method == "reference":
+        handling = handling or ("strict" if reference_schedule == [0.0] else "relaxed")
+        allowed = ("strict", "relaxed")
+    elif request.method == "erm":
+        if handling is None:
+            if friction_sigma > 0 and height_sigma > 0:
+                handling = "erm-combined"
+            elif friction_sigma > 0:
+                handling = "erm-friction"
+            elif height_sigma > 0:
+                handling = "erm-distance"
+            else:
+                handling = scenario.default_erm_handling
+        allowed = ("erm-friction", "erm-distance", "erm-combined")
+    else:
+        handling = handling or ("strict" if reference_schedule == [0.0] else "relaxed")
+        allowed = ("strict", "relaxed", "robust-lcp")
+    if handling not in allowed:
+        raise InvalidRequestError("unknown_method", "contact_handling",
+                                  f"{handling!r} does not fit method {request.method!r}; "
+                                  f"expected one of {list(allowed)}")
+    if handling == "strict":
+        reference_schedule = [0.0]
+    schedule = scenario.erm_schedule if request.method == "erm" else reference_schedule
+    if not isinstance(request.solver_options, dict):
+        raise InvalidRequestError("invalid_request", "solver_options", "expected a mapping")
+    state_weights = [float(w) for w in scenario.state_weights]
+    control_weights = [float(w) for w in scenario.control_weights]
+    if len(state_weights) != nx or len(control_weights) != nu:
+        raise InvalidRequestError("invalid_request", "scenario",
+                                  "state_weights / control_weights have the wrong length")
+    return ResolvedRequest(
+        request_id=str(request.request_id or ""), model=request.model, method=request.method,
+        contact_handling=handling, friction_mean=friction_mean, friction_sigma=friction_sigma,
+        height_mean=height_mean, height_sigma=height_sigma, erm_weight=erm_weight,
+        initial_state=initial_state, goal_state=goal_state, duration=duration, knots=knots,
+        worst_case_frictions=frictions, max_solve_time=max_solve_time,
+        relaxation_schedule=schedule, reference_schedule=reference_schedule,
+        force_units=scenario.force_units, distance_scale=float(scenario.distance_scale),
+        state_weights=state_weights, control_weights=control_weights,
+        initial_guess=scenario.initial_guess,
+        solver_options={**(scenario.solver or {}), **request.solver_options})
