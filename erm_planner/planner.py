@@ -107,7 +107,26 @@ class Planner:
             x = x0[:, None] + (xf - x0)[:, None] * s[None, :]
             x[model.nq:, 1:-1] = ((xf - x0)[:model.nq] / req.duration)[:, None]
         x[:, 0], x[:, -1] = x0, xf
-        return {"x": x}
+        if req.initial_guess == "zeros":
+            return {"x": x}
+        # Contacts touching the ground in the guess carry the weight and slide with
+        # Coulomb friction opposing their velocity: a guess on the sliding branch
+        # rather than at lambda = 0, where the complementarity corner traps IPOPT.
+        q, v = x[:model.nq, 1:], x[model.nq:, 1:]
+        n_int = N - 1
+        phi = np.hstack([np.asarray(model.phi(q[:, k], req.height_mean)) for k in range(n_int)])
+        touching = np.abs(phi) < 1e-3
+        weight = model.total_mass * 9.81 / model.nc
+        if req.force_units == "impulse":
+            weight *= req.duration / (N - 1)
+        lam_n = np.where(touching, weight, 0.0)
+        vt = np.hstack([np.asarray(model.tangent_jacobian(q[:, k])) @ v[:, k:k + 1]
+                        for k in range(n_int)])
+        friction = req.friction_mean * lam_n
+        return {"x": x, "lambda_normal": lam_n,
+                "lambda_tangent_pos": np.where(vt < 0, friction, 0.0),
+                "lambda_tangent_neg": np.where(vt > 0, friction, 0.0),
+                "gamma": np.where(touching, np.abs(vt), 0.0)}
 
     # -- planning -------------------------------------------------------------------
     def plan(self, request: PlanRequest | ResolvedRequest, *,

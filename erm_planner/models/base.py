@@ -80,6 +80,7 @@ class RobotModel:
     q_upper: np.ndarray
     description: str = ""
     parameters: dict = field(default_factory=dict)
+    total_mass: float = 0.0
 
     @property
     def nq(self) -> int:
@@ -160,4 +161,5 @@ def build_model(name: str,
         q_upper=inf.copy() if q_upper is None else np.asarray(q_upper, dtype=float),
         description=description,
         parameters=dict(parameters or {}),
+        total_mass=float(sum(body.mass for body in bodies)),
     )

@@ -1,0 +1,62 @@
+"""The Gaussian ERM function against independent computations."""
+
+import numpy as np
+import pytest
+
+from erm_planner.optimization.erm import gaussian_erm_numeric
+
+
+def test_matches_monte_carlo():
+    rng = np.random.default_rng(0)
+    n = 400_000
+    for z in (-0.5, 0.0, 0.3, 1.2):
+        for mean in (-0.4, 0.0, 0.5, 2.0):
+            for sigma in (0.05, 0.3, 1.0):
+                samples = rng.normal(mean, sigma, n)
+                residual = np.minimum(z, samples) ** 2
+                estimate = residual.mean()
+                stderr = residual.std() / np.sqrt(n)
+                # events rarer than ~1/n may show up in no sample: allow their share
+                rare = 20.0 / n * max(z ** 2, (abs(mean) + 6 * sigma) ** 2)
+                value, _ = gaussian_erm_numeric(z, mean, sigma)
+                assert abs(float(value) - estimate) <= 5 * stderr + rare, (z, mean, sigma)
+
+
+@pytest.mark.parametrize("z,mean", [(0.3, 0.5), (0.5, 0.3), (-1.0, 0.2), (2.0, -1.0), (0.0, 0.0)])
+def test_tends_to_min_squared_as_sigma_vanishes(z, mean):
+    for sigma in (1e-3, 1e-6, 1e-9, 0.0):
+        value, _ = gaussian_erm_numeric(z, mean, sigma)
+        assert abs(float(value) - min(z, mean) ** 2) <= 2 * sigma * (abs(z) + abs(mean)) + sigma ** 2 + 1e-12
+
+
+def test_gradient_matches_finite_differences():
+    rng = np.random.default_rng(4)
+    eps = 1e-6
+    for _ in range(50):
+        z, mean = rng.normal(0, 1, 2)
+        sigma = rng.uniform(0.05, 2.0)
+        point = np.array([z, mean, sigma])
+        _, grad = gaussian_erm_numeric(*point)
+        for i in range(3):
+            step = np.zeros(3)
+            step[i] = eps
+            fd = (float(gaussian_erm_numeric(*(point + step))[0])
+                  - float(gaussian_erm_numeric(*(point - step))[0])) / (2 * eps)
+            assert abs(grad[i] - fd) <= 1e-5 * max(1.0, abs(fd))
+
+
+def test_finite_for_extreme_arguments():
+    z = np.array([-1e6, -1e3, -1.0, 0.0, 1e-9, 1.0, 1e3, 1e6])
+    mean = np.array([-1e6, -1.0, 0.0, 1.0, 1e6])
+    sigma = np.logspace(-12, 6, 19)
+    Z, Mn, S = np.meshgrid(z, mean, sigma, indexing="ij")
+    value, grad = gaussian_erm_numeric(Z, Mn, S)
+    assert np.all(np.isfinite(value))
+    assert np.all(np.isfinite(grad))
+    assert np.all(value >= -1e-9 * np.maximum(1.0, Z ** 2 + Mn ** 2))
+
+
+def test_zero_sigma_is_finite_with_gradient():
+    value, grad = gaussian_erm_numeric(0.2, 0.5, 0.0)
+    assert np.isfinite(value) and np.all(np.isfinite(grad))
+    assert abs(float(value) - 0.04) < 1e-12

@@ -1,0 +1,151 @@
+"""The sliding block (paper V-A): reference, ERM limits, the Fig. 2 pattern.
+
+Residuals are recomputed from the JSON with plain numpy written from the
+block's equations of motion, not from the transcription's functions.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from erm_planner.planner import PlanRequest
+from erm_planner.result import PlanResult
+
+G = 9.81
+
+
+def block_residuals(data: dict):
+    """Backward-Euler defects and complementarity pairs of a 1 kg block plan (force units)."""
+    q, v, u = (np.asarray(data[k]) for k in ("q", "v", "u"))
+    lam_n = np.asarray(data["lambda_normal"])[:, 0]
+    lam_tp = np.asarray(data["lambda_tangent_pos"])[:, 0]
+    lam_tm = np.asarray(data["lambda_tangent_neg"])[:, 0]
+    gamma = np.asarray(data["gamma"])[:, 0]
+    t = np.asarray(data["time"])
+    h = t[1] - t[0]
+    mu = data["request"]["friction_mean"]
+    mass = 1.0
+    x, z, vx, vz = q[:, 0], q[:, 1], v[:, 0], v[:, 1]
+    defects = np.concatenate([
+        x[1:] - x[:-1] - h * vx[1:],
+        z[1:] - z[:-1] - h * vz[1:],
+        mass * (vx[1:] - vx[:-1]) - h * (u[:, 0] + lam_tp - lam_tm),
+        mass * (vz[1:] - vz[:-1]) + h * mass * G - h * lam_n,
+    ])
+    phi = z[1:] - 0.5
+    pairs = {
+        "normal": (phi, lam_n),
+        "sliding_pos": (gamma + vx[1:], lam_tp),
+        "sliding_neg": (gamma - vx[1:], lam_tm),
+        "friction": (mu * lam_n - lam_tp - lam_tm, gamma),
+    }
+    return defects, pairs
+
+
+def test_reference_converges_to_goal(block_reference):
+    result, path = block_reference
+    data = json.loads(path.read_text())
+    assert data["status"] == "success"
+    assert data["solver_status"] == "Solve_Succeeded"
+    final = np.concatenate([data["q"][-1], data["v"][-1]])
+    np.testing.assert_allclose(final, data["request"]["goal_state"], atol=1e-6)
+    initial = np.concatenate([data["q"][0], data["v"][0]])
+    np.testing.assert_allclose(initial, data["request"]["initial_state"], atol=1e-6)
+
+
+def test_reference_residuals_recomputed_from_json(block_reference):
+    _, path = block_reference
+    data = json.loads(path.read_text())
+    defects, pairs = block_residuals(data)
+    assert np.max(np.abs(defects)) <= 1e-8
+    for name, (a, b) in pairs.items():
+        assert np.min(a) >= -1e-6, name
+        assert np.min(b) >= -1e-6, name
+        assert np.max(a * b) <= 1e-6, name
+    # the reported figures agree with the recomputed ones
+    assert data["max_dynamics_residual"] <= 1e-8
+    assert data["max_complementarity_violation"] <= 1e-6
+
+
+def test_reference_physics(block_reference):
+    """It slides the whole way: normal force = weight, kinetic friction = mu m g."""
+    result, _ = block_reference
+    np.testing.assert_allclose(result.lambda_normal[:, 0], G, atol=1e-4)
+    friction = result.lambda_tangent_pos[:, 0] - result.lambda_tangent_neg[:, 0]
+    moving = np.abs(result.v[1:, 0]) > 1e-3
+    np.testing.assert_allclose(friction[moving], -0.5 * G * np.sign(result.v[1:, 0][moving]),
+                               atol=1e-4)
+
+
+def test_json_round_trip(block_reference, tmp_path):
+    result, path = block_reference
+    back = PlanResult.from_json(path)
+    for key in PlanResult.ARRAYS:
+        np.testing.assert_array_equal(getattr(back, key), getattr(result, key))
+    assert back.request == result.request
+    assert back.request["request_id"] == "ref"
+
+
+def test_erm_converges_to_reference_as_sigma_vanishes(planner, block_reference):
+    """Remark 1 / section VI-C: sigma_mu = 1e-4 gives (nearly) the reference."""
+    reference, _ = block_reference
+    erm = planner.plan(PlanRequest(model="block", method="erm", friction_sigma=1e-4),
+                       warm_start=reference)
+    assert erm.success, erm.summary()
+    assert erm.request["contact_handling"] == "erm-friction"
+    assert np.mean((erm.states - reference.states) ** 2) < 1e-6
+    assert np.mean((erm.u - reference.u) ** 2) < 1e-4
+
+
+def test_erm_without_warm_start_solves_reference_first(planner):
+    erm = planner.plan(PlanRequest(model="block", method="erm", friction_sigma=1e-3))
+    assert erm.success
+    assert [s.handling for s in erm.stages] == ["strict", "erm-friction"]
+
+
+def test_worst_case_uses_lowest_friction(planner):
+    result = planner.plan(PlanRequest(model="block", method="worst-case",
+                                      worst_case_frictions=[0.7, 0.3, 0.5]))
+    assert result.success
+    assert result.stages[-1].friction == pytest.approx(0.3)
+    friction = result.lambda_tangent_pos[:, 0] - result.lambda_tangent_neg[:, 0]
+    moving = np.abs(result.v[1:, 0]) > 1e-3
+    np.testing.assert_allclose(np.abs(friction[moving]), 0.3 * G, atol=1e-4)
+
+
+def test_robust_lcp_counterpart_solves(planner, block_reference):
+    result = planner.plan(PlanRequest(model="block", method="worst-case",
+                                      contact_handling="robust-lcp",
+                                      worst_case_frictions=[0.3, 0.7]))
+    assert result.success, result.summary()
+    # the friction force obeys the cone of the lowest friction in the set
+    friction = result.lambda_tangent_pos[:, 0] + result.lambda_tangent_neg[:, 0]
+    assert np.all(friction <= 0.3 * result.lambda_normal[:, 0] + 1e-6)
+
+
+def test_second_request_of_same_shape_reuses_solver(planner):
+    planner.plan(PlanRequest(model="block", method="reference", knots=21))
+    builds = planner.solvers.builds
+    other = planner.plan(PlanRequest(model="block", method="reference", knots=21,
+                                     friction_mean=0.4, goal_state=[3.0, 0.5, 0.0, 0.0]))
+    assert other.success
+    assert planner.solvers.builds == builds
+    np.testing.assert_allclose(other.q[-1], [3.0, 0.5], atol=1e-6)
+
+
+@pytest.mark.slow
+def test_erm_moderate_sigma_shortens_sliding_and_pushes_harder(planner, block_reference):
+    """Fig. 2: at sigma_mu = 0.3 friction acts over fewer knots and the push is stronger."""
+    reference, _ = block_reference
+    erm = planner.plan(PlanRequest(model="block", method="erm", friction_sigma=0.3),
+                       warm_start=reference)
+    assert erm.success, erm.summary()
+    np.testing.assert_allclose(erm.q[-1], reference.q[-1], atol=1e-6)
+
+    def sliding_knots(res):
+        friction = res.lambda_tangent_pos[:, 0] - res.lambda_tangent_neg[:, 0]
+        return int(np.sum(np.abs(friction) > 1e-3))
+
+    assert sliding_knots(erm) < sliding_knots(reference)
+    assert np.max(np.abs(erm.u)) > 2 * np.max(np.abs(reference.u))
