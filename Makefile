@@ -1,0 +1,49 @@
+# erm_planner developer entry points. Everything runs from .venv/ (created and
+# kept up to date by scripts/setup.sh; every target below runs it first, and it
+# is a ~1 s no-op when nothing changed).
+SHELL := /bin/bash
+.DEFAULT_GOAL := test
+
+VENV := $(CURDIR)/.venv
+PY   := $(VENV)/bin/python
+PYTEST_ARGS ?=
+
+# ROS 2 isolation for tests and demos: traffic stays on this machine, and each
+# make invocation gets its own random DDS domain unless ROS_DOMAIN_ID is set.
+ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+ifeq ($(origin ROS_DOMAIN_ID),undefined)
+ROS_DOMAIN_ID := $(shell echo $$(( RANDOM % 100 + 1 )))
+endif
+export ROS_AUTOMATIC_DISCOVERY_RANGE ROS_DOMAIN_ID
+# ament_index (get_package_share_directory) finds packages installed in .venv.
+export AMENT_PREFIX_PATH := $(VENV)$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH))
+# A guard inherited from another venv's Python would keep the ROS wheels'
+# bootstrapper from putting .venv/lib on LD_LIBRARY_PATH.
+unexport _ROS_WHEELS_BOOTSTRAP_COMPLETE
+
+.PHONY: setup test test-fast demo bench clean distclean
+
+setup:
+	bash scripts/setup.sh
+
+test: setup
+	@echo "[make] ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE)"
+	$(PY) -m pytest -q test $(PYTEST_ARGS)
+
+test-fast: setup
+	@echo "[make] ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE)"
+	$(PY) -m pytest -q test -m "not slow" $(PYTEST_ARGS)
+
+demo: setup
+	$(VENV)/bin/erm-plan demo
+
+bench: setup
+	$(PY) bench/run_bench.py
+
+# Remove the CMake build tree (the installed interfaces stay in .venv).
+clean:
+	rm -rf build
+
+# Remove everything setup.sh made; the next `make setup` starts from scratch.
+distclean: clean
+	rm -rf .venv

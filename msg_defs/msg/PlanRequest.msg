@@ -1,0 +1,55 @@
+# A request to plan a contact-implicit trajectory.
+# Empty strings, empty arrays and zero numbers mean "use the scenario default
+# from config/<model>.yaml" for that field.
+
+# Stamp = time the request was made; frame_id = world frame of the states
+# (empty = "world").
+std_msgs/Header header
+
+# Caller-chosen id echoed back in the result and in feedback (empty = the
+# planner assigns one). Used to detect duplicate requests.
+string request_id
+
+# Which model to plan for: "block" (sliding block), "cart" (cart with a
+# contact), "hopper" (planar hopper).
+string model
+
+# Planning method: "reference" (nominal terrain, strict complementarity),
+# "erm" (expected residual minimization over the terrain distribution),
+# "worst-case" (robust over the frictions in worst_case_frictions).
+string method
+
+# Optional override of how complementarity constraints are handled:
+# "" (method default), "strict", "relaxed", "erm-friction", "erm-distance",
+# "erm-combined".
+string contact_handling
+
+# Initial state [q; v] of the model: generalized positions (m or rad)
+# followed by generalized velocities (m/s or rad/s). Length 2*nq, or empty
+# for the scenario default.
+float64[] initial_state
+
+# Goal state [q; v], same layout and units as initial_state. Empty = default.
+float64[] goal_state
+
+# Trajectory duration, in seconds (s). 0 = default.
+float64 duration
+
+# Number of knot points of the transcription (>= 2). 0 = default.
+uint32 knots
+
+# Uncertain terrain model (ground height and friction, see
+# TerrainUncertainty.msg). All zeros = default.
+TerrainUncertainty terrain
+
+# Weight of the ERM (expected residual) term in the cost (dimensionless,
+# >= 0). 0 = default.
+float64 erm_weight
+
+# Friction coefficients (dimensionless) the worst-case method must be robust
+# to. Empty = default.
+float64[] worst_case_frictions
+
+# Wall-clock limit on the solve, in seconds (s). 0 = default (no explicit
+# limit beyond the configured one).
+float64 max_solve_time

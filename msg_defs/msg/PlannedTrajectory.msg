@@ -1,0 +1,94 @@
+# Result of a planning request: either a trajectory (error_code == NONE) or
+# an error (error_code != NONE, error_msg says why). Error codes follow the
+# nav2 convention: 0 is success, small values are request errors, 10+ are
+# solver/run-time errors.
+
+uint16 NONE=0
+uint16 UNKNOWN=1
+uint16 INVALID_REQUEST=2
+uint16 UNKNOWN_MODEL=3
+uint16 UNKNOWN_METHOD=4
+uint16 INVALID_TERRAIN=5
+uint16 INVALID_STATE=6
+uint16 INVALID_HORIZON=7
+uint16 SOLVER_FAILED=10
+uint16 INFEASIBLE=11
+uint16 MAX_ITERATIONS=12
+uint16 TIMEOUT=13
+uint16 NUMERICAL_ERROR=14
+uint16 CANCELED=15
+uint16 BUSY=16
+uint16 DUPLICATE_REQUEST=17
+
+# Stamp = time the result was produced; frame_id = world frame of q.
+std_msgs/Header header
+
+# Id of the request this answers (copied from the request, or assigned).
+string request_id
+
+# One of the constants above; NONE (0) on success.
+uint16 error_code
+
+# Human-readable explanation when error_code != NONE (empty on success).
+string error_msg
+
+# The request as it was actually solved: every defaulted field filled in
+# from the scenario config.
+PlanRequest request
+
+# Solver's own return status text (e.g. IPOPT "Solve_Succeeded").
+string solver_status
+
+# Number of solver iterations (summed over relaxation stages).
+uint32 iterations
+
+# Wall-clock solve time, in seconds (s).
+float64 solve_time
+
+# Final objective value (dimensionless, problem-dependent scale).
+float64 cost
+
+# Largest complementarity violation over all knots and contacts, in the
+# units of the products (gap [m] x force [N], or velocity [m/s] x force [N]).
+float64 max_complementarity_violation
+
+# Largest absolute residual of the discretized dynamics constraints
+# (m for positions, m/s for velocities).
+float64 max_dynamics_residual
+
+# Names of the nq generalized coordinates (e.g. "x", "z", "theta").
+string[] coordinate_names
+
+# Names of the nu actuated inputs.
+string[] control_names
+
+# Names of the nc contact points.
+string[] contact_names
+
+# Time of each knot, in seconds (s) from the start; length num_knots.
+float64[] time
+
+# Dimensions of the arrays below.
+uint32 num_knots
+uint32 nq
+uint32 nu
+uint32 nc
+
+# Generalized positions (m or rad), row-major num_knots x nq.
+float64[] q
+
+# Generalized velocities (m/s or rad/s), row-major num_knots x nq.
+float64[] v
+
+# Control inputs (N or N*m), row-major num_knots x nu.
+float64[] u
+
+# Normal contact forces (N), row-major num_knots x nc.
+float64[] lambda_normal
+
+# Tangential (friction) contact forces (N), row-major num_knots x 2*nc; for
+# each contact the +t component then the -t component (both >= 0).
+float64[] lambda_tangent
+
+# Sliding-velocity slack of each contact (m/s), row-major num_knots x nc.
+float64[] gamma

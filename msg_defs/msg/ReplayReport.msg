@@ -1,0 +1,36 @@
+# Outcome of replaying a planned trajectory's controls open-loop in the
+# time-stepping (LCP) simulator on one sampled terrain.
+
+# Stamp = time the replay finished.
+std_msgs/Header header
+
+# Id of the plan request whose trajectory was replayed.
+string request_id
+
+# Planning method of that trajectory ("reference", "erm", "worst-case").
+string method
+
+# Index of this replay among the sampled terrains (0-based).
+uint32 replay_index
+
+# Coulomb friction coefficient used in this replay (dimensionless).
+float64 friction
+
+# Ground height offset used in this replay, in metres (m).
+float64 height_offset
+
+# State [q; v] at the end of the replay (m or rad, then m/s or rad/s).
+float64[] final_state
+
+# Euclidean distance between the final and goal positions q, in the units of
+# q (m for the block and cart).
+float64 final_position_error
+
+# Number of simulation steps whose LCP solve failed.
+uint32 lcp_failures
+
+# Simulation times of those failures, in seconds (s).
+float64[] lcp_failure_times
+
+# Path of the MCAP file the replay was recorded to (empty = not recorded).
+string mcap_path

@@ -1,0 +1,18 @@
+# Gaussian model of the uncertain terrain under the robot's contacts.
+# The planner treats the ground height and the Coulomb friction coefficient
+# as independent normal random variables: N(mean, sigma^2).
+# A sigma of 0 means "known exactly". All-zero fields in a PlanRequest mean
+# "use the scenario default from config/".
+
+# Mean ground height offset, in metres (m), relative to the nominal ground
+# plane z = 0 of the model (positive = ground higher).
+float64 height_mean
+
+# Standard deviation of the ground height, in metres (m). Must be >= 0.
+float64 height_sigma
+
+# Mean Coulomb friction coefficient (dimensionless, >= 0).
+float64 friction_mean
+
+# Standard deviation of the friction coefficient (dimensionless, >= 0).
+float64 friction_sigma

@@ -1,0 +1,35 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>erm_planner</name>
+  <version>0.1.0</version>
+  <description>
+    Contact-implicit trajectory planning under terrain uncertainty
+    (reference, expected-residual-minimization and worst-case methods) for
+    simple contact models (block, cart, hopper), with ROS 2 planner and
+    simulator nodes and MCAP replay logs.
+  </description>
+  <maintainer email="erm_planner@example.com">erm_planner maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>erm_planner_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- tf2_msgs is not available as a PyPI wheel (not part of
+       ros-jazzy-common-interfaces), so it is deliberately not a dependency. -->
+  <!-- pip-only dependencies (no rosdep keys used here; see requirements.txt):
+         casadi==3.8.2          (IPOPT NLP solver)
+         mcap==1.6.0, mcap-ros2-support==0.6.0   (MCAP replay logs)
+         matplotlib             (plots in the CLI demo / bench) -->
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
