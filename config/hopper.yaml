@@ -21,7 +21,9 @@ reference:
   relaxation_schedule: [10.0, 1.0, 0.1, 0.01, 1.0e-3, 1.0e-4, 0.0]   # Scholtes relaxation, ends strict
 erm:
   default_handling: erm-combined
-  relaxation_schedule: [0.0]
+  # the sliding complementarity that stays enforced is relaxed again and re-tightened
+  # from the reference: straight to s = 0, IPOPT stalls (3000 iterations at sigma 0.05)
+  relaxation_schedule: [1.0e-2, 1.0e-4, 0.0]
   sigma_sweep: [0.05, 0.28, 0.5]
   friction_sigma: 0.01
 worst_case:
