@@ -164,10 +164,10 @@ class Planner:
             w0 = np.clip(tr.variables.pack(blocks), lbx, ubx)
 
             def report(info: IterationInfo, _i=index, _label=stage.label):
-                if on_progress is not None:
-                    on_progress(Progress(_i, len(stages), _label, info))
+                on_progress(Progress(_i, len(stages), _label, info))
 
-            outcome = solver.solve(w0, p, lbx, ubx, on_iteration=report,
+            outcome = solver.solve(w0, p, lbx, ubx,
+                                   on_iteration=report if on_progress is not None else None,
                                    should_stop=should_stop, deadline=deadline)
             reports.append(StageReport(stage.label, stage.handling.name, stage.relaxation,
                                        stage.friction, outcome.outcome, outcome.solver_status,

@@ -149,3 +149,43 @@ def test_erm_moderate_sigma_shortens_sliding_and_pushes_harder(planner, block_re
 
     assert sliding_knots(erm) < sliding_knots(reference)
     assert np.max(np.abs(erm.u)) > 2 * np.max(np.abs(reference.u))
+
+
+def test_progress_is_reported_per_iteration(planner):
+    seen = []
+    result = planner.plan(PlanRequest(model="block", knots=31), on_progress=seen.append)
+    assert result.success
+    assert len(seen) >= result.iterations
+    assert seen[0].stages == 1 and seen[0].stage_label.startswith("reference")
+    assert all(np.isfinite(p.iteration.primal_infeasibility) for p in seen)
+    assert seen[-1].iteration.primal_infeasibility <= 1e-6
+
+
+def test_stop_request_cancels_the_solve(planner):
+    calls = {"n": 0}
+
+    def should_stop():
+        calls["n"] += 1
+        return calls["n"] >= 3
+
+    result = planner.plan(PlanRequest(model="block", knots=31), should_stop=should_stop)
+    assert result.status == "canceled"
+    assert result.solver_status == "User_Requested_Stop"
+    assert result.iterations <= 3
+
+
+def test_time_limit_gives_timeout(planner):
+    result = planner.plan(PlanRequest(model="block", method="erm", friction_sigma=0.3,
+                                      knots=51, max_solve_time=1e-3))
+    assert result.status == "timeout"
+    assert not result.success
+
+
+def test_unreachable_goal_is_a_failure_not_a_success(planner):
+    # the block has no vertical actuation: it cannot end 2 m above the ground at rest
+    result = planner.plan(PlanRequest(model="block", knots=21,
+                                      goal_state=[5.0, 2.5, 0.0, 0.0],
+                                      solver_options={"max_iter": 300}))
+    assert not result.success
+    assert result.status in ("infeasible", "solver_failed", "max_iterations")
+    assert result.solver_status != "Solve_Succeeded"
