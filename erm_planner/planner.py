@@ -143,6 +143,9 @@ class Planner:
             resolve_request(request, scenario)
         model = self.model(req.model)
         options = merge_solver_options(req.solver_options)
+        # stages that start from a converged plan (ERM, robust LCP) may use options of
+        # their own (the scenario's erm.warm_start_solver); the request's overrides win
+        warm_options = merge_solver_options(req.warm_stage_solver_options, req.solver_options)
         start = time.monotonic()
         deadline = start + req.max_solve_time if req.max_solve_time > 0 else None
 
@@ -157,7 +160,9 @@ class Planner:
         outcome = None
         solver = None
         for index, stage in enumerate(stages):
-            solver = self._solver(model, req, stage.handling, options)
+            warm_stage = stage.handling.uses_erm or stage.handling.robust_lcp
+            solver = self._solver(model, req, stage.handling,
+                                  warm_options if warm_stage else options)
             tr = solver.transcription
             p = self._parameters(tr, req, stage)
             lbx, ubx = tr.bounds(req.initial_state, req.goal_state)

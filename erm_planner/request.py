@@ -103,6 +103,7 @@ class ResolvedRequest:
     control_weights: list
     initial_guess: str
     solver_options: dict
+    warm_stage_solver_options: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -251,4 +252,5 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
         force_units=scenario.force_units, distance_scale=float(scenario.distance_scale),
         state_weights=state_weights, control_weights=control_weights,
         initial_guess=scenario.initial_guess,
-        solver_options={**(scenario.solver or {}), **request.solver_options})
+        solver_options={**(scenario.solver or {}), **request.solver_options},
+        warm_stage_solver_options=dict(scenario.erm.get("warm_start_solver", {}) or {}))

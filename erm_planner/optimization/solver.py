@@ -24,7 +24,7 @@ DEFAULT_SOLVER_OPTIONS = {
     "tol": 1e-8,
     "constr_viol_tol": 1e-8,
     "acceptable_iter": 0,          # never stop at the "acceptable" level: converge or fail
-    "max_iter": 3000,
+    "max_iter": 5000,
     "mu_strategy": "adaptive",     # needed by the relaxation schedules (see notes)
     "print_level": 0,
     "sb": "yes",
