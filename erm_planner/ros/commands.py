@@ -1,5 +1,403 @@
-"""erm-plan sub-commands of this package (filled in by its implementation)."""
+"""erm-plan sub-commands of the ROS 2 side: ``request``, ``replay-mcap`` and ``demo``.
+
+ROS 2 imports happen inside the commands, so ``erm-plan plan`` works without them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+# The README's example requests for the block, in the YAML form `ros2 topic pub` takes:
+#   ros2 topic pub --once /erm_planner/goal erm_planner_msgs/msg/PlanRequest "<yaml>"
+DEMO_REQUESTS = [
+    "{request_id: block-reference, model: block, method: reference}",
+    "{request_id: block-erm, model: block, method: erm, "
+    "terrain: {friction_mean: 0.5, friction_sigma: 0.1}}",
+]
+
+EXIT_PLAN_ERROR = 3
+EXIT_TIMEOUT = 4
 
 
 def register(subparsers) -> None:
     """Add this package's sub-commands to the erm-plan parser."""
+    p = subparsers.add_parser(
+        "request", help="send a PlanRequest (YAML, as `ros2 topic pub` takes it) to a "
+                        "running planner node and print the PlannedTrajectory")
+    p.add_argument("--yaml", required=True, metavar="YAML",
+                   help='the request, e.g. "{request_id: demo, model: block, method: erm, '
+                        'terrain: {friction_mean: 0.5, friction_sigma: 0.1}}"')
+    p.add_argument("--via", choices=("topic", "service", "action"), default="topic",
+                   help="~/goal topic (answer on ~/trajectory), ~/plan service, or "
+                        "~/plan_trajectory action (prints feedback)")
+    p.add_argument("--timeout", type=float, default=300.0, help="seconds to wait (default 300)")
+    p.add_argument("--planner", default="/erm_planner", help="planner node's namespace+name")
+    p.add_argument("--output", default=None, help="write the PlannedTrajectory as JSON here")
+    p.set_defaults(func=_request_command)
+
+    p = subparsers.add_parser(
+        "replay-mcap", help="replay every PlannedTrajectory recorded in an MCAP file under "
+                            "the simulator's perturbations, writing new MCAP files")
+    p.add_argument("mcap", help="an MCAP file (e.g. one the simulator node wrote)")
+    p.add_argument("--params-file", default=None,
+                   help="ROS 2 params file with an erm_simulator section (default: "
+                        "config/simulator.yaml)")
+    p.add_argument("--frictions", default=None, help="'START:STOP:COUNT', 'a,b,c' or ''")
+    p.add_argument("--height-offsets", default=None, help="same forms, metres")
+    p.add_argument("--samples", type=int, default=None)
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--dt", type=float, default=None, help="simulation step (s)")
+    p.add_argument("--output-dir", default=None, help="where the new MCAP files go")
+    p.add_argument("--replay-failed", action="store_true",
+                   help="also replay plans whose error_code is not NONE")
+    p.add_argument("--no-record", action="store_true", help="do not write MCAP files")
+    p.add_argument("--json", default=None, help="write the reports as JSON here")
+    p.set_defaults(func=_replay_mcap_command)
+
+    p = subparsers.add_parser(
+        "demo", help="start planner_node and simulator_node, send the README's block "
+                     "requests (reference and ERM), wait for plans and replays, summarize")
+    p.add_argument("--output-dir", default="out", help="MCAP files, plot and logs (default out/)")
+    p.add_argument("--timeout", type=float, default=600.0,
+                   help="seconds to wait for all plans and replays (default 600)")
+    p.add_argument("--request", action="append", default=None, metavar="YAML",
+                   help="send this request instead of the README's (repeatable)")
+    p.set_defaults(func=_demo_command)
+
+
+# ---------------------------------------------------------------------- request
+def _write_json(path: str, data) -> None:
+    from . import conversions as conv
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    tmp = f"{path}.tmp"
+    with open(tmp, "w") as f:
+        json.dump(conv.json_safe(data), f, indent=1)
+    os.replace(tmp, path)
+
+
+def _request_command(args) -> int:
+    from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest
+
+    from . import conversions as conv
+    from .client import PlanClient, RosSession, isolate_ros_environment, summarize
+
+    request = conv.message_from_yaml(PlanRequest, args.yaml)   # ValueError -> exit 2
+    isolate_ros_environment()
+    last = {"t": 0.0}
+
+    def on_feedback(fb):
+        now = time.monotonic()
+        if now - last["t"] >= 1.0:
+            last["t"] = now
+            print(f"  [{fb.elapsed_time:7.2f} s] stage {fb.relaxation_stage + 1}/"
+                  f"{fb.relaxation_stages} {fb.stage_label}: iteration {fb.iteration}, "
+                  f"objective {fb.objective:.6g}, primal inf {fb.primal_infeasibility:.2e}",
+                  file=sys.stderr)
+
+    with RosSession("erm_plan_request") as session:
+        client = PlanClient(session.node, args.planner)
+        try:
+            answer = client.request(request, via=args.via, timeout=args.timeout,
+                                    on_feedback=on_feedback)
+        except TimeoutError as exc:
+            print(f"erm-plan request: {exc}", file=sys.stderr)
+            return EXIT_TIMEOUT
+    print(summarize(answer))
+    if args.output:
+        _write_json(args.output, conv.message_to_dict(answer))
+        print(f"wrote {args.output}")
+    return 0 if answer.error_code == PlannedTrajectory.NONE else EXIT_PLAN_ERROR
+
+
+# ---------------------------------------------------------------------- replay-mcap
+def _replay_settings(args):
+    from .params import load_yaml_parameters, package_config
+    from .simulator_node import NODE_NAME, PARAMETERS, settings_from
+
+    values = {spec.name: spec.default for spec in PARAMETERS}
+    values.update(load_yaml_parameters(NODE_NAME, package_config("simulator.yaml")))
+    if args.params_file:
+        if not Path(args.params_file).exists():
+            raise ValueError(f"--params-file: no such file {args.params_file!r}")
+        values.update(load_yaml_parameters(NODE_NAME, args.params_file))
+    for name in ("frictions", "height_offsets", "samples", "seed", "dt", "output_dir"):
+        value = getattr(args, name)
+        if value is not None:
+            values[name] = value
+    if args.replay_failed:
+        values["replay_failed_plans"] = True
+    if args.no_record:
+        values["record_mcap"] = False
+    settings = settings_from(values)
+    settings.validate()
+    return settings
+
+
+def _replay_mcap_command(args) -> int:
+    from . import conversions as conv
+    from .replay import ReplayEngine, SkipPlan, safe_name, spread_summary
+
+    source = Path(args.mcap)
+    if not source.is_file():
+        raise ValueError(f"replay-mcap: no such file {args.mcap!r}")
+    settings = _replay_settings(args)
+    try:
+        plans = ReplayEngine.plans_in_mcap(source)
+    except Exception as exc:  # noqa: BLE001 - not an MCAP file, truncated, ...
+        raise ValueError(f"replay-mcap: cannot read {args.mcap!r}: {exc}") from None
+    if not plans:
+        print(f"replay-mcap: {args.mcap} holds no erm_planner_msgs/msg/PlannedTrajectory",
+              file=sys.stderr)
+        return 1
+    engine = ReplayEngine(settings)
+    print(f"{source}: {len(plans)} planned trajectories; frictions {settings.frictions!r}, "
+          f"height offsets {settings.height_offsets!r}, samples {settings.samples}")
+    everything, replayed = [], 0
+    for msg in plans:
+        target = Path(settings.output_dir) / f"{safe_name(msg.request_id)}.mcap"
+        if target.resolve() == source.resolve():
+            target = target.with_name(f"{target.stem}-replayed.mcap")
+        try:
+            batch = engine.process(msg, mcap_path=target)
+        except SkipPlan as exc:
+            print(f"  skipped: {exc}")
+            continue
+        except ValueError as exc:
+            print(f"  {msg.request_id}: cannot replay: {exc}")
+            continue
+        replayed += 1
+        for error in batch.errors:
+            print(f"  {msg.request_id}: {error}")
+        for r in batch.reports:
+            print(f"  {r.request_id} #{r.replay_index}: mu={r.friction:.4g} "
+                  f"h={r.height_offset:+.4g}: final error {r.final_position_error:+.4f} m, "
+                  f"{r.lcp_failures} LCP failures")
+        s = spread_summary(batch.reports)
+        if s.get("finite"):
+            print(f"  {msg.request_id} ({msg.request.method}): {s['count']} replays, mean "
+                  f"{s['mean']:+.4f} m, range [{s['min']:+.4f}, {s['max']:+.4f}], spread "
+                  f"{s['spread']:.4f} m" + (f"; MCAP {batch.mcap_path}" if batch.mcap_path
+                                            else ""))
+        everything += [conv.message_to_dict(r) for r in batch.reports]
+    if args.json:
+        _write_json(args.json, everything)
+        print(f"wrote {args.json}")
+    return 0 if replayed else 1
+
+
+# ---------------------------------------------------------------------- demo
+def _console_script(name: str) -> list[str]:
+    """The console script next to this Python (.venv/bin), else ``python -m``."""
+    candidate = Path(sys.executable).parent / name
+    if candidate.exists():
+        return [str(candidate)]
+    found = shutil.which(name)
+    if found:
+        return [found]
+    return [sys.executable, "-m", f"erm_planner.ros.{name}"]
+
+
+def start_node(name: str, ros_args: list[str], log_path: Path, env=None) -> subprocess.Popen:
+    """Start ``planner_node`` / ``simulator_node`` as a user would, logging to a file."""
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    log = open(log_path, "w")
+    try:
+        return subprocess.Popen(_console_script(name) + ["--ros-args", *ros_args],
+                                stdout=log, stderr=subprocess.STDOUT, env=env,
+                                stdin=subprocess.DEVNULL)
+    finally:
+        log.close()
+
+
+def stop_node(proc: subprocess.Popen, timeout: float = 15.0) -> int:
+    """SIGINT (what Ctrl-C sends), then SIGKILL after ``timeout``."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+    return proc.returncode
+
+
+def _tail(path: Path, lines: int = 15) -> str:
+    try:
+        return "\n".join(path.read_text().splitlines()[-lines:])
+    except OSError:
+        return ""
+
+
+def _replay_count() -> int:
+    """How many replays the simulator node makes per plan with config/simulator.yaml."""
+    from ..simulation.terrain import Terrain, parse_values, terrain_set
+    from .params import load_yaml_parameters, package_config
+    from .simulator_node import NODE_NAME, PARAMETERS, settings_from
+
+    values = {spec.name: spec.default for spec in PARAMETERS}
+    values.update(load_yaml_parameters(NODE_NAME, package_config("simulator.yaml")))
+    s = settings_from(values)
+    return len(terrain_set(Terrain(), parse_values(s.frictions), parse_values(s.height_offsets),
+                           samples=s.samples, seed=s.seed, friction_sigma=0.1,
+                           height_sigma=0.1))
+
+
+def _plot(path: Path, rows) -> bool:
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return False
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for label, reports in rows:
+        pts = sorted((r.friction, r.final_position_error) for r in reports)
+        if pts:
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=label)
+    ax.axhline(0.0, color="k", lw=0.5)
+    ax.set_xlabel("friction coefficient of the replay")
+    ax.set_ylabel("final x - goal x (m)")
+    ax.set_title("Open-loop replays of the block plans")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return True
+
+
+def _demo_command(args) -> int:
+    from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest
+
+    from . import conversions as conv
+    from .client import (PlanClient, ReplayCollector, RosSession, isolate_ros_environment,
+                         wait_until)
+    from .replay import spread_summary
+
+    requests = args.request or DEMO_REQUESTS
+    messages = [conv.message_from_yaml(PlanRequest, text) for text in requests]
+    env = isolate_ros_environment(os.environ)
+    out = Path(args.output_dir).resolve()
+    logs = out / "logs"
+    print(f"erm-plan demo: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} "
+          f"ROS_AUTOMATIC_DISCOVERY_RANGE={env['ROS_AUTOMATIC_DISCOVERY_RANGE']}; "
+          f"output in {out}")
+    count = _replay_count()
+    procs = {
+        "planner_node": start_node("planner_node", [], logs / "planner_node.log", env),
+        "simulator_node": start_node(
+            "simulator_node", ["-p", f"output_dir:={out}", "-p", "replay_failed_plans:=true"],
+            logs / "simulator_node.log", env),
+    }
+    start = time.monotonic()
+    deadline = start + args.timeout
+    answers: dict[str, PlannedTrajectory] = {}
+    reports: dict[str, list] = {}
+    status = 0
+    try:
+        with RosSession("erm_plan_demo") as session:
+            client = PlanClient(session.node)
+            collector = ReplayCollector(session.node)
+
+            def simulator_listening() -> bool:
+                infos = session.node.get_subscriptions_info_by_topic("/erm_planner/trajectory")
+                return any(i.node_name == "erm_simulator" for i in infos)
+
+            def nodes_alive() -> bool:
+                return all(p.poll() is None for p in procs.values())
+
+            ready = wait_until(lambda: (client.wait_for_planner("topic", 0.0)
+                                        and simulator_listening()) or not nodes_alive(), 60.0)
+            if not ready or not nodes_alive():
+                for name, proc in procs.items():
+                    print(f"{name} (exit {proc.poll()}):\n{_tail(logs / f'{name}.log')}",
+                          file=sys.stderr)
+                raise RuntimeError("planner_node / simulator_node did not come up")
+            print(f"nodes up in {time.monotonic() - start:.1f} s; sending "
+                  f"{len(messages)} requests on /erm_planner/goal")
+            waiters = []
+            for text, msg in zip(requests, messages):
+                client.prepare(msg)
+                waiters.append((msg, client.expect(msg)))
+                print(f"  ros2 topic pub --once /erm_planner/goal "
+                      f"erm_planner_msgs/msg/PlanRequest \"{text}\"")
+                client.goal_pub.publish(msg)
+
+            def wait_alive(step) -> bool:
+                """Repeat ``step()`` (a wait of at most 0.5 s that returns whether it is
+                done) until the deadline; give up if a node process died."""
+                while not step():
+                    if not nodes_alive():
+                        dead = [n for n, p in procs.items() if p.poll() is not None]
+                        raise RuntimeError(f"{', '.join(dead)} exited early; see "
+                                           f"{logs}:\n" + "\n".join(
+                                               _tail(logs / f"{n}.log") for n in dead))
+                    if time.monotonic() > deadline:
+                        return False
+                return True
+
+            for msg, waiter in waiters:
+                if not wait_alive(lambda: waiter[0].wait(0.5)):
+                    raise TimeoutError(f"no plan for {msg.request_id!r} in {args.timeout:g} s")
+                answer = waiter[1]
+                answers[msg.request_id] = answer
+                print(f"  plan {msg.request_id}: {conv.error_code_name(answer.error_code)} "
+                      f"({answer.solver_status}, {answer.iterations} iterations, "
+                      f"{answer.solve_time:.2f} s)"
+                      + (f" - {answer.error_msg}" if answer.error_msg else ""))
+            for request_id, answer in answers.items():
+                expected = count if answer.num_knots else 0
+                wait_alive(lambda: len(collector.wait(request_id, expected, 0.5)) >= expected)
+                got = collector.wait(request_id, expected, 0.0)
+                reports[request_id] = got
+                if len(got) < expected:
+                    print(f"  replays of {request_id}: only {len(got)} of {expected} "
+                          f"arrived", file=sys.stderr)
+                    status = EXIT_TIMEOUT
+    except (TimeoutError, RuntimeError) as exc:
+        print(f"erm-plan demo: {exc}", file=sys.stderr)
+        status = EXIT_TIMEOUT
+    finally:
+        codes = {name: stop_node(proc) for name, proc in procs.items()}
+    print(f"nodes stopped with SIGINT (exit codes {codes}); logs in {logs}")
+    if not answers:
+        return status or EXIT_TIMEOUT
+
+    print("\nFinal position error (final x - goal x, m) of the open-loop replays on "
+          f"{count} terrains:")
+    print(f"  {'method':<11} {'request':<17} {'plan':<16} {'n':>3} {'mean':>8} {'min':>8} "
+          f"{'max':>8} {'spread':>7}")
+    mcaps, rows = [], []
+    for request_id, answer in answers.items():
+        got = reports.get(request_id, [])
+        s = spread_summary(got)
+        plan = conv.error_code_name(answer.error_code)
+        if s.get("finite"):
+            print(f"  {answer.request.method:<11} {request_id:<17} {plan:<16} {s['count']:>3} "
+                  f"{s['mean']:>+8.3f} {s['min']:>+8.3f} {s['max']:>+8.3f} "
+                  f"{s['spread']:>7.3f}")
+        else:
+            print(f"  {answer.request.method:<11} {request_id:<17} {plan:<16} {len(got):>3}   "
+                  f"(no replay)")
+        if answer.error_code != PlannedTrajectory.NONE:
+            status = status or EXIT_PLAN_ERROR
+        rows.append((f"{answer.request.method} ({request_id})", got))
+        mcaps += sorted({r.mcap_path for r in got if r.mcap_path})
+    if any(conv.error_code_name(a.error_code) != "NONE" for a in answers.values()):
+        print("  (a plan with an error code other than NONE was replayed anyway: "
+              "replay_failed_plans:=true)")
+    print("\nMCAP files (Foxglove: open the file, 3D panel with fixed frame 'world'; "
+          "`ros2 bag info FILE` on a ROS 2 install):")
+    for path in mcaps:
+        print(f"  {path}")
+    plot = out / "demo_final_error.png"
+    if _plot(plot, rows):
+        print(f"plot: {plot}")
+    return status

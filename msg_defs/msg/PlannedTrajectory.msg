@@ -74,21 +74,28 @@ uint32 nq
 uint32 nu
 uint32 nc
 
-# Generalized positions (m or rad), row-major num_knots x nq.
+# Generalized positions (m or rad), row-major num_knots x nq: row k is the
+# configuration at time[k].
 float64[] q
 
 # Generalized velocities (m/s or rad/s), row-major num_knots x nq.
 float64[] v
 
-# Control inputs (N or N*m), row-major num_knots x nu.
+# The arrays below have ONE ROW PER INTERVAL, (num_knots - 1) rows: row k acts
+# between knot k and knot k+1 (zero-order hold) and pairs with the state at
+# knot k+1 in the backward-Euler dynamics.
+# Forces are in N; for a scenario with force_units "impulse" (the hopper) the
+# contact values are impulses per interval in N*s.
+
+# Control inputs (N or N*m), row-major (num_knots - 1) x nu.
 float64[] u
 
-# Normal contact forces (N), row-major num_knots x nc.
+# Normal contact forces (N), row-major (num_knots - 1) x nc.
 float64[] lambda_normal
 
-# Tangential (friction) contact forces (N), row-major num_knots x 2*nc; for
-# each contact the +t component then the -t component (both >= 0).
+# Tangential (friction) contact forces (N), row-major (num_knots - 1) x 2*nc;
+# for each contact the +t component then the -t component (both >= 0).
 float64[] lambda_tangent
 
-# Sliding-velocity slack of each contact (m/s), row-major num_knots x nc.
+# Sliding-velocity slack of each contact (m/s), row-major (num_knots - 1) x nc.
 float64[] gamma

@@ -1,0 +1,19 @@
+# Parameters of the planner node (ros2 run erm_planner planner_node).
+# These are the node's declared defaults; override them with
+#   planner_node --ros-args --params-file my_planner.yaml   (or -p name:=value)
+# Scenario defaults of a request (horizon, knots, states, terrain, weights) come
+# from config/<model>.yaml, not from here.
+erm_planner:
+  ros__parameters:
+    frame_id: world                 # fixed frame of the trajectories
+    queue_depth: 4                  # requests waiting behind the running solve; more -> BUSY
+    trajectory_history_depth: 10    # latched answers on ~/trajectory for late subscribers
+    max_solve_time: 0.0             # s, limit for requests that set none (0 = none)
+    feedback_min_period: 0.0        # s between action feedback messages (0 = every iteration)
+    publish_joint_trajectory: true  # also publish trajectory_msgs/JointTrajectory
+    scenario_dir: ""                # "" = the package's config/<model>.yaml
+    solver:
+      max_iter: 0                   # IPOPT max_iter (0 = scenario / library default, 3000)
+      tol: 0.0                      # IPOPT tol (0 = default, 1e-8)
+      print_level: -1               # IPOPT print_level (-1 = default, silent)
+      extra_options: ""             # more IPOPT options, YAML mapping, e.g. "{mu_init: 0.01}"

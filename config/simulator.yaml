@@ -1,0 +1,24 @@
+# Parameters of the simulator node (ros2 run erm_planner simulator_node) and the
+# defaults of `erm-plan replay-mcap`. Override with
+#   simulator_node --ros-args --params-file my_simulator.yaml   (or -p name:=value)
+erm_simulator:
+  ros__parameters:
+    plan_topic: /erm_planner/trajectory
+    # Terrains each plan is replayed on: every combination of the friction list and
+    # the height-offset list. A list is "START:STOP:COUNT" (linspace), "a,b,c", or
+    # "" (keep the plan's mean). Default: the paper's block study, ten frictions
+    # linspace(0.3, 0.7, 10) at the plan's mean height.
+    frictions: "0.3:0.7:10"
+    height_offsets: ""              # m, added to the plan's mean terrain height
+    samples: 0                      # > 0: draw unlisted quantities from the plan's N(mean, sigma^2)
+    seed: 0
+    dt: 0.0                         # s, simulation step (0 = the plan's knot step)
+    output_dir: out                 # one MCAP per plan: <output_dir>/<request_id>.mcap
+    record_mcap: true
+    marker_period: 0.02             # s of simulated time between MarkerArray frames
+    lane_spacing: 1.5               # m between the replays in the 3-D view
+    max_marker_lanes: 20
+    frame_id: world
+    replay_failed_plans: false      # also replay plans with error_code != NONE
+    replay_mcap: ""                 # MCAP file whose plans are replayed at start-up
+    queue_depth: 16

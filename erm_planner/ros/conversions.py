@@ -1,0 +1,487 @@
+"""Conversions between the ROS 2 interfaces and the core library.
+
+* :func:`request_from_msg` / :func:`request_to_msg`: ``erm_planner_msgs/PlanRequest``
+  <-> :class:`erm_planner.request.PlanRequest`. Empty strings, empty arrays and
+  zero numbers in the message mean "scenario default" (``None`` in the library).
+* :func:`trajectory_from_result` / :func:`error_trajectory`: a
+  :class:`~erm_planner.result.PlanResult` (or a refused request) ->
+  ``erm_planner_msgs/PlannedTrajectory`` with its nav2-style ``error_code``.
+* :func:`result_from_trajectory`: the way back (the simulator node replays
+  trajectories it received or read from an MCAP file).
+* :func:`joint_trajectory_from_result`: ``trajectory_msgs/JointTrajectory``.
+* :func:`message_from_yaml` / :func:`set_message_fields` / :func:`message_to_dict`:
+  what ``ros2 topic pub`` does with its YAML argument (ros2cli and
+  rosidl_runtime_py are not on PyPI), from the messages' own introspection.
+"""
+
+from __future__ import annotations
+
+import array
+import importlib
+import math
+import re
+from typing import Any
+
+import numpy as np
+import yaml
+from builtin_interfaces.msg import Duration, Time
+from erm_planner_msgs.msg import PlannedTrajectory
+from erm_planner_msgs.msg import PlanRequest as PlanRequestMsg
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from ..request import InvalidRequestError, PlanRequest, resolve_request
+from ..result import PlanResult
+
+DEFAULT_FRAME_ID = "world"
+
+# Library outcome (PlanResult.status or InvalidRequestError.code) -> error code name.
+STATUS_ERROR_CODES = {
+    "success": "NONE",
+    "invalid_request": "INVALID_REQUEST",
+    "unknown_model": "UNKNOWN_MODEL",
+    "unknown_method": "UNKNOWN_METHOD",
+    "invalid_terrain": "INVALID_TERRAIN",
+    "invalid_state": "INVALID_STATE",
+    "invalid_horizon": "INVALID_HORIZON",
+    "solver_failed": "SOLVER_FAILED",
+    "infeasible": "INFEASIBLE",
+    "max_iterations": "MAX_ITERATIONS",
+    "timeout": "TIMEOUT",
+    "numerical_error": "NUMERICAL_ERROR",
+    "canceled": "CANCELED",
+    "busy": "BUSY",
+    "duplicate_request": "DUPLICATE_REQUEST",
+    "unknown": "UNKNOWN",
+}
+ERROR_CODE_NAMES = {getattr(PlannedTrajectory, name): name
+                    for name in set(STATUS_ERROR_CODES.values())}
+CODE_STATUSES = {getattr(PlannedTrajectory, name): status
+                 for status, name in STATUS_ERROR_CODES.items()}
+
+
+def error_code(status: str) -> int:
+    """The PlannedTrajectory error code of a library status / error code string."""
+    return getattr(PlannedTrajectory, STATUS_ERROR_CODES.get(status, "UNKNOWN"))
+
+
+def error_code_name(code: int) -> str:
+    return ERROR_CODE_NAMES.get(int(code), f"CODE_{int(code)}")
+
+
+# --------------------------------------------------------------------- requests
+def _opt_number(value: float) -> float | None:
+    """0 means "default"; anything else (NaN included) is passed on for validation."""
+    return None if value == 0 else float(value)
+
+
+def request_from_msg(msg: PlanRequestMsg) -> PlanRequest:
+    """A library request from a PlanRequest message (empty / zero -> ``None``).
+
+    An empty ``model`` or ``method`` takes the library's default (``block``,
+    ``reference``), like every other field left empty. NaN and infinities are passed
+    through: :func:`erm_planner.request.resolve_request` rejects them with an error
+    naming the field.
+    """
+    terrain = msg.terrain
+    return PlanRequest(
+        model=msg.model or PlanRequest.model,
+        method=msg.method or PlanRequest.method,
+        contact_handling=msg.contact_handling or None,
+        friction_mean=_opt_number(terrain.friction_mean),
+        friction_sigma=_opt_number(terrain.friction_sigma),
+        height_mean=_opt_number(terrain.height_mean),
+        height_sigma=_opt_number(terrain.height_sigma),
+        erm_weight=_opt_number(msg.erm_weight),
+        initial_state=list(msg.initial_state) or None,
+        goal_state=list(msg.goal_state) or None,
+        duration=_opt_number(msg.duration),
+        knots=int(msg.knots) or None,
+        worst_case_frictions=list(msg.worst_case_frictions) or None,
+        max_solve_time=_opt_number(msg.max_solve_time),
+        request_id=msg.request_id,
+    )
+
+
+def request_to_msg(request: dict | PlanRequest, header=None) -> PlanRequestMsg:
+    """A PlanRequest message from a library request (``None`` -> empty / zero).
+
+    ``request`` may be a :class:`PlanRequest` or the dict of a resolved request
+    (``PlanResult.request``): the echo of the request as it was solved.
+    """
+    data = request.to_dict() if hasattr(request, "to_dict") else dict(request)
+    msg = PlanRequestMsg()
+    if header is not None:
+        msg.header = header
+    msg.request_id = str(data.get("request_id") or "")
+    msg.model = str(data.get("model") or "")
+    msg.method = str(data.get("method") or "")
+    msg.contact_handling = str(data.get("contact_handling") or "")
+    msg.initial_state = [float(x) for x in data.get("initial_state") or []]
+    msg.goal_state = [float(x) for x in data.get("goal_state") or []]
+    msg.duration = float(data.get("duration") or 0.0)
+    msg.knots = int(data.get("knots") or 0)
+    msg.terrain.height_mean = float(data.get("height_mean") or 0.0)
+    msg.terrain.height_sigma = float(data.get("height_sigma") or 0.0)
+    msg.terrain.friction_mean = float(data.get("friction_mean") or 0.0)
+    msg.terrain.friction_sigma = float(data.get("friction_sigma") or 0.0)
+    msg.erm_weight = float(data.get("erm_weight") or 0.0)
+    msg.worst_case_frictions = [float(x) for x in data.get("worst_case_frictions") or []]
+    msg.max_solve_time = float(data.get("max_solve_time") or 0.0)
+    return msg
+
+
+# --------------------------------------------------------------------- results
+def _flat(array_2d) -> list[float]:
+    if array_2d is None:
+        return []
+    return np.asarray(array_2d, dtype=float).ravel(order="C").tolist()
+
+
+def _stamp(stamp) -> Time:
+    return stamp if stamp is not None else Time()
+
+
+def error_trajectory(request_msg: PlanRequestMsg, status: str, message: str, *,
+                     request_id: str | None = None, stamp=None,
+                     frame_id: str = DEFAULT_FRAME_ID) -> PlannedTrajectory:
+    """A PlannedTrajectory that carries only an error (no arrays)."""
+    out = PlannedTrajectory()
+    out.header.stamp = _stamp(stamp)
+    out.header.frame_id = request_msg.header.frame_id or frame_id
+    out.request_id = request_msg.request_id if request_id is None else request_id
+    out.error_code = error_code(status)
+    out.error_msg = message
+    out.request = request_msg
+    return out
+
+
+def error_from_exception(request_msg: PlanRequestMsg, exc: InvalidRequestError,
+                         **kwargs) -> PlannedTrajectory:
+    """The answer to a request the library refused (``exc.field`` is in the message)."""
+    return error_trajectory(request_msg, exc.code, str(exc), **kwargs)
+
+
+def trajectory_from_result(result: PlanResult, request_msg: PlanRequestMsg | None = None, *,
+                           stamp=None, frame_id: str = DEFAULT_FRAME_ID) -> PlannedTrajectory:
+    """A PlannedTrajectory from a solved (or failed) plan.
+
+    ``request`` echoes the resolved request (every default filled in) with the
+    original request's header, so a client can match the answer by request id and
+    stamp. q and v are num_knots x nq row-major; u, lambda_normal, gamma
+    (num_knots - 1) x nu / nc (one row per interval, as in :class:`PlanResult`);
+    lambda_tangent (num_knots - 1) x 2 nc with, per contact, +t then -t.
+    """
+    header = request_msg.header if request_msg is not None else None
+    out = PlannedTrajectory()
+    out.header.stamp = _stamp(stamp)
+    out.header.frame_id = (header.frame_id if header is not None and header.frame_id
+                           else frame_id)
+    out.request_id = result.request_id
+    out.error_code = error_code(result.status)
+    out.error_msg = "" if result.success else f"{result.status}: {result.message}"
+    out.request = request_to_msg(result.request, header)
+    out.solver_status = result.solver_status
+    out.iterations = int(result.iterations)
+    out.solve_time = float(result.solve_time)
+    out.cost = float(result.cost)
+    out.max_complementarity_violation = float(result.max_complementarity_violation)
+    out.max_dynamics_residual = float(result.max_dynamics_residual)
+    out.coordinate_names = list(result.coordinate_names)
+    out.control_names = list(result.control_names)
+    out.contact_names = list(result.contact_names)
+    if result.q is not None:
+        q = np.asarray(result.q, dtype=float)
+        out.num_knots, out.nq = q.shape
+        out.nu = len(result.control_names)
+        out.nc = len(result.contact_names)
+        out.time = _flat(result.time)
+        out.q = _flat(q)
+        out.v = _flat(result.v)
+        out.u = _flat(result.u)
+        out.lambda_normal = _flat(result.lambda_normal)
+        pos = np.asarray(result.lambda_tangent_pos, dtype=float)
+        neg = np.asarray(result.lambda_tangent_neg, dtype=float)
+        tangent = np.empty((pos.shape[0], 2 * pos.shape[1]))
+        tangent[:, 0::2], tangent[:, 1::2] = pos, neg
+        out.lambda_tangent = _flat(tangent)
+        out.gamma = _flat(result.gamma)
+    return out
+
+
+def trajectory_arrays(msg: PlannedTrajectory) -> dict[str, np.ndarray]:
+    """The arrays of a PlannedTrajectory, reshaped (see :func:`trajectory_from_result`)."""
+    n, nq, nu, nc = int(msg.num_knots), int(msg.nq), int(msg.nu), int(msg.nc)
+    if n == 0:
+        return {}
+    m = max(n - 1, 0)
+
+    def shaped(values, rows, cols, name):
+        arr = np.asarray(values, dtype=float)
+        if arr.size != rows * cols:
+            raise ValueError(f"{name}: expected {rows} x {cols} = {rows * cols} values, "
+                             f"got {arr.size}")
+        return arr.reshape(rows, cols)
+
+    tangent = shaped(msg.lambda_tangent, m, 2 * nc, "lambda_tangent")
+    return {
+        "time": shaped(msg.time, n, 1, "time").ravel(),
+        "q": shaped(msg.q, n, nq, "q"), "v": shaped(msg.v, n, nq, "v"),
+        "u": shaped(msg.u, m, nu, "u"),
+        "lambda_normal": shaped(msg.lambda_normal, m, nc, "lambda_normal"),
+        "lambda_tangent_pos": tangent[:, 0::2].copy(),
+        "lambda_tangent_neg": tangent[:, 1::2].copy(),
+        "gamma": shaped(msg.gamma, m, nc, "gamma"),
+    }
+
+
+def result_from_trajectory(msg: PlannedTrajectory) -> PlanResult:
+    """A PlanResult (what the simulator replays) from a PlannedTrajectory.
+
+    The request dict is the echoed request resolved again against the scenario
+    config (it holds every value explicitly, so it resolves to what was solved).
+    Raises ValueError / InvalidRequestError for a malformed message.
+    """
+    resolved = resolve_request(request_from_msg(msg.request))
+    resolved.request_id = msg.request_id
+    arrays = trajectory_arrays(msg)
+    return PlanResult(
+        status=CODE_STATUSES.get(int(msg.error_code), "unknown"),
+        message=msg.error_msg or "converged", request=resolved.to_dict(),
+        solver_status=msg.solver_status, iterations=int(msg.iterations),
+        solve_time=float(msg.solve_time), cost=float(msg.cost),
+        max_complementarity_violation=float(msg.max_complementarity_violation),
+        max_dynamics_residual=float(msg.max_dynamics_residual),
+        coordinate_names=list(msg.coordinate_names), control_names=list(msg.control_names),
+        contact_names=list(msg.contact_names), force_units=resolved.force_units, **arrays)
+
+
+def _duration(seconds: float) -> Duration:
+    ns = int(round(seconds * 1e9))
+    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def joint_trajectory_from_result(result: PlanResult, B=None, *, stamp=None,
+                                 frame_id: str = DEFAULT_FRAME_ID) -> JointTrajectory:
+    """The plan as a JointTrajectory: one point per knot with positions q and velocities v.
+
+    ``effort`` is the generalized force of the controls, ``B u`` (nq values, one per
+    joint): point k carries the control held over [t_k, t_k+1) (zero-order hold), the
+    last point repeats the last control. Without ``B`` the effort is ``u`` itself
+    (nu values), which is only per-joint when nu == nq.
+    """
+    out = JointTrajectory()
+    out.header.stamp = _stamp(stamp)
+    out.header.frame_id = frame_id
+    out.joint_names = list(result.coordinate_names)
+    q = np.asarray(result.q, dtype=float)
+    v = np.asarray(result.v, dtype=float)
+    u = np.asarray(result.u, dtype=float)
+    effort = u @ np.asarray(B, dtype=float).T if B is not None else u
+    for k, t in enumerate(np.asarray(result.time, dtype=float)):
+        point = JointTrajectoryPoint()
+        point.positions = q[k].tolist()
+        point.velocities = v[k].tolist()
+        if effort.shape[0]:
+            point.effort = effort[min(k, effort.shape[0] - 1)].tolist()
+        point.time_from_start = _duration(float(t))
+        out.points.append(point)
+    return out
+
+
+# --------------------------------------------------------------------- YAML <-> msg
+class MessageFieldError(ValueError):
+    """A YAML / dict value does not fit a message field (``path`` names the field)."""
+
+    def __init__(self, path: str, message: str):
+        super().__init__(f"{path}: {message}" if path else message)
+        self.path = path
+
+
+_INT_RANGES = {
+    "int8": (-2 ** 7, 2 ** 7 - 1), "uint8": (0, 2 ** 8 - 1),
+    "int16": (-2 ** 15, 2 ** 15 - 1), "uint16": (0, 2 ** 16 - 1),
+    "int32": (-2 ** 31, 2 ** 31 - 1), "uint32": (0, 2 ** 32 - 1),
+    "int64": (-2 ** 63, 2 ** 63 - 1), "uint64": (0, 2 ** 64 - 1),
+    "octet": (0, 255), "byte": (0, 255), "char": (0, 255),
+}
+_FLOAT_TYPES = {"float", "double", "long double", "float32", "float64"}
+_SEQUENCE = re.compile(r"^sequence<(?P<type>[^,>]+(?:<=\d+)?)(?:,\s*(?P<bound>\d+))?>$")
+_ARRAY = re.compile(r"^(?P<type>.+)\[(?P<size>\d+)\]$")
+_STRING = re.compile(r"^w?string(?:<=(?P<bound>\d+))?$")
+
+
+def message_class(type_name: str):
+    """``pkg/Type`` or ``pkg/msg/Type`` -> the message class."""
+    parts = type_name.split("/")
+    if len(parts) == 2:
+        parts = [parts[0], "msg", parts[1]]
+    if len(parts) != 3:
+        raise ValueError(f"not a message type name: {type_name!r}")
+    try:
+        module = importlib.import_module(f"{parts[0]}.{parts[1]}")
+        return getattr(module, parts[2])
+    except (ImportError, AttributeError) as exc:
+        raise ValueError(f"unknown message type {type_name!r}: {exc}") from None
+
+
+def _is_message(value) -> bool:
+    return hasattr(type(value), "get_fields_and_field_types")
+
+
+def _convert_scalar(type_name: str, value, path: str):
+    if type_name in _FLOAT_TYPES:
+        if isinstance(value, bool):
+            raise MessageFieldError(path, f"expected a number, got {value!r}")
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            raise MessageFieldError(path, f"expected a number, got {value!r}") from None
+    if type_name in _INT_RANGES:
+        if isinstance(value, bool):
+            raise MessageFieldError(path, f"expected an integer, got {value!r}")
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if isinstance(value, str):
+            try:
+                value = int(value, 0)
+            except ValueError:
+                pass
+        if not isinstance(value, (int, np.integer)):
+            raise MessageFieldError(path, f"expected an integer, got {value!r}")
+        low, high = _INT_RANGES[type_name]
+        if not low <= int(value) <= high:
+            raise MessageFieldError(path, f"{type_name} must be in [{low}, {high}], "
+                                          f"got {value}")
+        return int(value)
+    if type_name == "boolean":
+        if not isinstance(value, bool):
+            raise MessageFieldError(path, f"expected true or false, got {value!r}")
+        return value
+    match = _STRING.match(type_name)
+    if match:
+        if isinstance(value, (dict, list)) or value is None:
+            raise MessageFieldError(path, f"expected a string, got {value!r}")
+        text = value if isinstance(value, str) else str(value)
+        bound = match.group("bound")
+        if bound is not None and len(text) > int(bound):
+            raise MessageFieldError(path, f"at most {bound} characters, got {len(text)}")
+        return text
+    raise MessageFieldError(path, f"unsupported field type {type_name!r}")
+
+
+def _convert(type_name: str, current, value, path: str):
+    """The value to assign to a field of type ``type_name`` (rosidl type string)."""
+    match = _SEQUENCE.match(type_name) or _ARRAY.match(type_name)
+    if match:
+        if not isinstance(value, (list, tuple)):
+            raise MessageFieldError(path, f"expected a list, got {value!r}")
+        element = match.group("type").strip()
+        size = match.groupdict().get("size")
+        bound = match.groupdict().get("bound")
+        if size is not None and len(value) != int(size):
+            raise MessageFieldError(path, f"expected exactly {size} values, got {len(value)}")
+        if bound is not None and len(value) > int(bound):
+            raise MessageFieldError(path, f"at most {bound} values, got {len(value)}")
+        if "/" in element:
+            cls = message_class(element)
+            return [_message_value(cls(), item, f"{path}[{i}]") for i, item in enumerate(value)]
+        return [_convert_scalar(element, item, f"{path}[{i}]") for i, item in enumerate(value)]
+    if "/" in type_name:
+        return _message_value(current if _is_message(current) else message_class(type_name)(),
+                              value, path)
+    return _convert_scalar(type_name, value, path)
+
+
+def _message_value(msg, value, path: str):
+    if not isinstance(value, dict):
+        raise MessageFieldError(path, f"expected a mapping for {_type_name(msg)}, got {value!r}")
+    set_message_fields(msg, value, path)
+    return msg
+
+
+def _type_name(msg) -> str:
+    cls = type(msg)
+    module = cls.__module__.split(".")
+    return f"{module[0]}/{module[1] if len(module) > 1 else 'msg'}/{cls.__name__}"
+
+
+def set_message_fields(msg, values: dict, path: str = ""):
+    """Set ``msg``'s fields from a (YAML-loaded) dict, recursively.
+
+    Unknown field names and values of the wrong type raise
+    :class:`MessageFieldError` naming the field (``terrain.friction_mean``).
+    """
+    fields = msg.get_fields_and_field_types()
+    for key, value in values.items():
+        name = str(key)
+        where = f"{path}.{name}" if path else name
+        if name not in fields:
+            raise MessageFieldError(where, f"{_type_name(msg)} has no field {name!r} "
+                                           f"(fields: {', '.join(fields)})")
+        converted = _convert(fields[name], getattr(msg, name), value, where)
+        try:
+            setattr(msg, name, converted)
+        except (AssertionError, TypeError, ValueError) as exc:
+            raise MessageFieldError(where, f"invalid value {value!r}: {exc}") from None
+    return msg
+
+
+def message_from_yaml(msg_type, text: str | dict | None):
+    """A message of ``msg_type`` from YAML text (``ros2 topic pub`` syntax) or a dict.
+
+    ``"{request_id: demo, model: block, terrain: {friction_mean: 0.5}}"``; an empty
+    string gives the default message. Raises :class:`MessageFieldError` (a
+    ValueError) for bad YAML, unknown fields or wrong types.
+    """
+    if isinstance(text, str):
+        try:
+            data = yaml.safe_load(text) if text.strip() else {}
+        except yaml.YAMLError as exc:
+            raise MessageFieldError("", f"invalid YAML: {exc}") from None
+    else:
+        data = text
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise MessageFieldError("", f"expected a YAML mapping like '{{field: value}}', "
+                                    f"got {data!r}")
+    return set_message_fields(msg_type(), data)
+
+
+def message_to_dict(msg) -> dict:
+    """A message as plain Python data (lists, dicts, floats; NaN kept)."""
+    out = {}
+    for name in msg.get_fields_and_field_types():
+        out[name] = _plain(getattr(msg, name))
+    return out
+
+
+def _plain(value: Any):
+    if _is_message(value):
+        return message_to_dict(value)
+    if isinstance(value, (array.array, np.ndarray)):
+        return [v.item() if hasattr(v, "item") else v for v in value]
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, (bytes, bytearray)):
+        return list(value)
+    return value
+
+
+def json_safe(value):
+    """Replace non-finite floats by None (for JSON output)."""
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [json_safe(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def stamp_to_ns(stamp) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int) -> Time:
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))

@@ -1,0 +1,257 @@
+"""The simulator node: ``ros2 run erm_planner simulator_node`` (node name ``erm_simulator``).
+
+* Subscribes ``plan_topic`` (default ``/erm_planner/trajectory``, reliable +
+  transient_local, so plans published before it started are replayed too).
+* Replays each successful plan open loop on the terrains its parameters name
+  (``frictions`` / ``height_offsets`` lists, or ``samples`` draws from the plan's own
+  uncertainty with ``seed``; by default the paper's ten frictions 0.3 ... 0.7) and
+  publishes one ``erm_planner_msgs/ReplayReport`` per replay on ``~/replay``, after
+  the plan's MCAP file (``output_dir/<request_id>.mcap``) is complete.
+* ``replay_mcap``: an MCAP file whose PlannedTrajectory messages are replayed at
+  start-up (``erm-plan replay-mcap FILE`` does the same without a node).
+
+Replays run on a worker thread with a bounded queue; a plan that cannot be
+replayed (failed plan, malformed message, full queue) is logged with the reason.
+See :mod:`erm_planner.ros.replay` for what the MCAP files hold.
+"""
+
+from __future__ import annotations
+
+import collections
+import sys
+import threading
+import traceback
+
+import rclpy
+from erm_planner_msgs.msg import PlannedTrajectory, ReplayReport
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+
+from ..simulation.terrain import parse_values
+from .params import ParamSpec, declare, load_yaml_parameters, on_set_validator, package_config
+from .replay import (PAPER_FRICTIONS, PLAN_QOS, REPORT_QOS, ReplayEngine, ReplaySettings,
+                     SkipPlan, spread_summary)
+
+NODE_NAME = "erm_simulator"
+
+
+def values_text(value) -> str:
+    """A list parameter as text: '0.3:0.7:10' and 'a,b,c' stay, numbers and lists of
+    numbers (``-p frictions:=0.5``, ``-p frictions:=[0.4,0.6]``) become 'a,b,c'."""
+    if isinstance(value, str):
+        return value
+    if isinstance(value, bool):
+        raise ValueError(f"expected numbers, got {value!r}")
+    if isinstance(value, (int, float)):
+        return repr(float(value))
+    return ",".join(repr(float(v)) for v in value)
+
+
+def _values_check(name):
+    def check(value):
+        try:
+            parse_values(values_text(value))
+        except (TypeError, ValueError) as exc:
+            return f"{name}: {exc} (expected 'START:STOP:COUNT', 'a,b,c', a number, a " \
+                   f"list of numbers, or '')"
+        return None
+    return check
+
+
+PARAMETERS = [
+    ParamSpec("plan_topic", "/erm_planner/trajectory",
+              "PlannedTrajectory topic to replay (read-only).", read_only=True),
+    ParamSpec("frictions", PAPER_FRICTIONS, "Friction coefficients to replay on: "
+              "'START:STOP:COUNT' (linspace), 'a,b,c' (or a number / list of numbers), "
+              "or '' for the plan's mean.", check=_values_check("frictions"), dynamic=True),
+    ParamSpec("height_offsets", "", "Terrain height offsets (m) added to the plan's mean "
+              "height, same forms as frictions; '' = none.",
+              check=_values_check("height_offsets"), dynamic=True),
+    ParamSpec("samples", 0, "If > 0: draw this many terrains from the plan's own "
+              "N(mean, sigma^2) for each quantity without a list.", 0, 10000),
+    ParamSpec("seed", 0, "Seed of the samples.", 0, 2 ** 31 - 1),
+    ParamSpec("dt", 0.0, "Simulation step (s); 0 = the plan's knot step.", 0.0, 1.0),
+    ParamSpec("output_dir", "out", "Directory of the MCAP files (one per plan)."),
+    ParamSpec("record_mcap", True, "Write an MCAP file per plan."),
+    ParamSpec("marker_period", 0.02, "Simulated time (s) between MarkerArray frames "
+              "(0 = every step).", 0.0, 10.0),
+    ParamSpec("lane_spacing", 1.5, "Distance (m) between replays in the 3-D view.",
+              0.0, 100.0),
+    ParamSpec("max_marker_lanes", 20, "Replays drawn as markers at most.", 0, 1000),
+    ParamSpec("frame_id", "world", "Fixed frame of the markers and /tf_static."),
+    ParamSpec("replay_failed_plans", False, "Replay plans whose error_code is not NONE "
+              "(when they carry a trajectory)."),
+    ParamSpec("replay_mcap", "", "MCAP file whose PlannedTrajectory messages are "
+              "replayed at start-up ('' = none).", read_only=True),
+    ParamSpec("queue_depth", 16, "Plans that may wait for replay; more are refused "
+              "(logged).", 1, 1000, read_only=True),
+]
+
+SETTINGS_FIELDS = ("frictions", "height_offsets", "samples", "seed", "dt", "output_dir",
+                   "record_mcap", "marker_period", "lane_spacing", "max_marker_lanes",
+                   "frame_id", "replay_failed_plans")
+
+
+def settings_from(values: dict) -> ReplaySettings:
+    fields = {k: values[k] for k in SETTINGS_FIELDS if k in values}
+    for name in ("frictions", "height_offsets"):
+        if name in fields:
+            fields[name] = values_text(fields[name])
+    return ReplaySettings(**fields)
+
+
+class SimulatorNode(Node):
+    """Replays planned trajectories and records them."""
+
+    def __init__(self, *, defaults_file: str | None = None, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        yaml_file = defaults_file if defaults_file is not None else \
+            package_config("simulator.yaml")
+        self._p = declare(self, PARAMETERS, load_yaml_parameters(NODE_NAME, yaml_file))
+        settings_from(self._p).validate()
+        self.add_on_set_parameters_callback(on_set_validator(PARAMETERS, self._apply))
+
+        self._lock = threading.Condition()
+        self._queue: collections.deque = collections.deque()
+        self._seen: set[tuple] = set()
+        self._stopping = False
+        self.processed = 0
+
+        self.report_pub = self.create_publisher(ReplayReport, "~/replay", REPORT_QOS)
+        self.plan_sub = self.create_subscription(PlannedTrajectory, self._p["plan_topic"],
+                                                 self._on_plan, PLAN_QOS)
+        self._worker = threading.Thread(target=self._work, name="erm_simulator_worker",
+                                        daemon=True)
+        self._worker.start()
+        if self._p["replay_mcap"]:
+            self._enqueue_mcap(self._p["replay_mcap"])
+        self.get_logger().info(
+            f"ready: replaying {self.plan_sub.topic_name} on frictions "
+            f"{self._p['frictions']!r}, height offsets {self._p['height_offsets']!r}, "
+            f"samples {self._p['samples']}; MCAP files in {self._p['output_dir']!r}")
+
+    def _apply(self, changes: dict) -> str | None:
+        try:
+            settings_from({**self._p, **changes}).validate()
+        except ValueError as exc:
+            return str(exc)
+        self._p.update(changes)
+        return None
+
+    # ------------------------------------------------------------------ intake
+    def _enqueue_mcap(self, path: str):
+        try:
+            plans = ReplayEngine.plans_in_mcap(path)
+        except Exception as exc:  # noqa: BLE001 - a bad file is reported, not fatal
+            self.get_logger().error(f"replay_mcap {path!r}: cannot read: {exc}")
+            return
+        self.get_logger().info(f"replay_mcap {path!r}: {len(plans)} planned trajectories")
+        for msg in plans:
+            self._enqueue(msg, source=f"mcap {path}", dedupe=False)
+
+    def _on_plan(self, msg: PlannedTrajectory):
+        self._enqueue(msg, source=self.plan_sub.topic_name)
+
+    def _enqueue(self, msg: PlannedTrajectory, source: str, dedupe: bool = True):
+        key = (msg.request_id, msg.header.stamp.sec, msg.header.stamp.nanosec)
+        with self._lock:
+            if dedupe and key in self._seen:
+                return      # the same message again (latched history): already replayed
+            self._seen.add(key)
+            if len(self._queue) >= int(self._p["queue_depth"]):
+                full = True
+            else:
+                full = False
+                self._queue.append((msg, source))
+                self._lock.notify_all()
+        if full:
+            self.get_logger().error(f"[{msg.request_id}] not replayed: replay queue full "
+                                    f"({self._p['queue_depth']} plans waiting)")
+
+    # ------------------------------------------------------------------ worker
+    def _work(self):
+        while True:
+            with self._lock:
+                while not self._queue and not self._stopping:
+                    self._lock.wait()
+                if self._stopping:
+                    return
+                msg, source = self._queue.popleft()
+            self._process(msg, source)
+
+    def _process(self, msg: PlannedTrajectory, source: str):
+        logger = self.get_logger()
+        engine = ReplayEngine(settings_from(dict(self._p)),
+                              clock_ns=lambda: self.get_clock().now().nanoseconds)
+        try:
+            batch = engine.process(msg)
+        except SkipPlan as exc:
+            logger.warning(f"[{msg.request_id}] {exc}")
+            return
+        except ValueError as exc:            # a malformed message / unknown model
+            logger.error(f"[{msg.request_id}] not replayed: {exc}")
+            return
+        except Exception as exc:  # noqa: BLE001 - a bad plan is reported, the node goes on
+            logger.error(f"[{msg.request_id}] replay failed: {exc}\n{traceback.format_exc()}")
+            return
+        for error in batch.errors:
+            logger.error(f"[{msg.request_id}] {error}")
+        self.processed += 1
+        s = spread_summary(batch.reports)
+        if s.get("finite"):
+            logger.info(f"[{msg.request_id}] {s['count']} replays ({source}): final error "
+                        f"mean {s['mean']:+.4f} m, range [{s['min']:+.4f}, {s['max']:+.4f}] "
+                        f"(spread {s['spread']:.4f} m), {s['lcp_failures']} LCP failures; "
+                        f"MCAP {batch.mcap_path or '(not recorded)'}")
+        else:
+            logger.warning(f"[{msg.request_id}] {len(batch.reports)} replays, no finite "
+                           f"final error; MCAP {batch.mcap_path or '(not recorded)'}")
+        for report in batch.reports:
+            try:
+                self.report_pub.publish(report)
+            except Exception as exc:  # noqa: BLE001 - shutting down
+                print(f"[{NODE_NAME}] report not published: {exc}", file=sys.stderr)
+                return
+
+    # ------------------------------------------------------------------ shutdown
+    def stop(self, timeout: float = 30.0):
+        with self._lock:
+            self._stopping = True
+            pending = len(self._queue)
+            self._queue.clear()
+            self._lock.notify_all()
+        if pending:
+            print(f"[{NODE_NAME}] shutting down: {pending} queued plans not replayed",
+                  file=sys.stderr)
+        if self._worker.is_alive() and threading.current_thread() is not self._worker:
+            self._worker.join(timeout)
+
+    def destroy_node(self):
+        self.stop()
+        return super().destroy_node()
+
+
+def main(args=None):
+    argv = list(sys.argv if args is None else args)
+    rclpy.init(args=argv)
+    node = None
+    try:
+        node = SimulatorNode()
+        executor = MultiThreadedExecutor(num_threads=2)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, InvalidParameterValueException, InvalidParameterTypeException) as exc:
+        print(f"{NODE_NAME}: invalid parameter: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

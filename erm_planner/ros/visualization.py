@@ -1,0 +1,165 @@
+"""visualization_msgs/MarkerArray frames of replays (for Foxglove's 3D panel / RViz).
+
+The planar models move in their x-z plane; in 3-D that is the world's x-z plane
+(y = 0). Every replay is drawn in a frame of its own, ``replay_NN``, placed by a
+static transform ``world -> replay_NN`` at y = (NN + 1) * spacing, so the replays of
+one plan stand side by side and their spread is visible; the plan itself (what the
+optimizer predicted) is drawn the same way, translucent, in frame ``plan`` at y = 0.
+Each frame holds the terrain (coloured by friction: blue slippery ... red grippy),
+the robot, its contact points (red while a contact carries force), the goal line
+and a label.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Duration
+from geometry_msgs.msg import Point
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker, MarkerArray
+
+
+def _direction(angle):
+    return np.array([math.sin(angle), -math.cos(angle)])
+
+
+def skeleton(model: str, parameters: dict, q) -> dict:
+    """Key points (x, z) of the robot at configuration ``q``.
+
+    Returns {"body": [(x, z), ...] the chain to draw as a line, "base": (x, z),
+    "size": a body size for the base marker}.
+    """
+    q = np.asarray(q, dtype=float)
+    if model == "block":
+        side = float(parameters.get("side", 1.0))
+        return {"base": q[0:2], "size": side, "body": []}
+    if model == "cart":
+        l = float(parameters.get("link_length", 1.0))
+        pivot = np.array([q[0], float(parameters.get("pivot_height", 1.5))])
+        elbow = pivot + l * _direction(q[1])
+        tip = elbow + l * _direction(q[1] + q[2])
+        return {"base": pivot, "size": 0.3, "body": [pivot, elbow, tip]}
+    if model == "hopper":
+        l = float(parameters.get("link_length", 1.0))
+        half = float(parameters.get("foot_length", 1.0 / 3.0)) / 2.0
+        base = q[0:2]
+        knee = base + l * _direction(q[2])
+        ankle = knee + l * _direction(q[2] + q[3])
+        foot = q[2] + q[3] + q[4]
+        toe, heel = ankle + half * _direction(foot), ankle - half * _direction(foot)
+        return {"base": base, "size": 0.3, "body": [base, knee, ankle, toe, heel, ankle]}
+    return {"base": q[0:2] if q.size >= 2 else np.array([q[0], 0.0]), "size": 0.3, "body": []}
+
+
+def _point(xz) -> Point:
+    return Point(x=float(xz[0]), y=0.0, z=float(xz[1]))
+
+
+def _color(r, g, b, a=1.0) -> ColorRGBA:
+    return ColorRGBA(r=float(r), g=float(g), b=float(b), a=float(a))
+
+
+def friction_color(mu: float, low: float = 0.3, high: float = 0.7) -> ColorRGBA:
+    s = 0.5 if high <= low else min(1.0, max(0.0, (mu - low) / (high - low)))
+    return _color(s, 0.35, 1.0 - s, 1.0)
+
+
+class FrameBuilder:
+    """Builds the MarkerArray of one time instant for a set of lanes (replays / plan)."""
+
+    def __init__(self, model: str, parameters: dict, x_range: tuple[float, float],
+                 goal_x: float, friction_range: tuple[float, float] = (0.3, 0.7)):
+        self.model = model
+        self.parameters = parameters
+        self.x_range = x_range
+        self.goal_x = goal_x
+        self.friction_range = friction_range
+
+    def _marker(self, frame: str, stamp, ns: str, marker_id: int, kind: int) -> Marker:
+        m = Marker()
+        m.header.frame_id = frame
+        m.header.stamp = stamp
+        m.ns = ns
+        m.id = marker_id
+        m.type = kind
+        m.action = Marker.ADD
+        m.pose.orientation.w = 1.0
+        m.lifetime = Duration()
+        m.frame_locked = True
+        return m
+
+    def lane(self, frame: str, stamp, q, contact_points, contact_active, *, height: float,
+             friction: float, label: str, ghost: bool = False) -> list[Marker]:
+        out = []
+        alpha = 0.45 if ghost else 1.0
+        x0, x1 = self.x_range
+        # terrain
+        t = self._marker(frame, stamp, "terrain", 0, Marker.CUBE)
+        t.pose.position.x, t.pose.position.z = (x0 + x1) / 2, height - 0.025
+        t.scale.x, t.scale.y, t.scale.z = x1 - x0, 1.2, 0.05
+        t.color = friction_color(friction, *self.friction_range)
+        t.color.a = 0.8 * alpha
+        out.append(t)
+        # goal line
+        g = self._marker(frame, stamp, "goal", 0, Marker.LINE_STRIP)
+        g.scale.x = 0.03
+        g.points = [_point((self.goal_x, height)), _point((self.goal_x, height + 2.0))]
+        g.color = _color(0.1, 0.8, 0.1, 0.8)
+        out.append(g)
+        # robot
+        sk = skeleton(self.model, self.parameters, q)
+        body_color = _color(0.9, 0.9, 0.9, alpha) if ghost else _color(1.0, 0.6, 0.1, 1.0)
+        base = self._marker(frame, stamp, "robot", 0,
+                            Marker.CUBE if self.model in ("block", "cart") else Marker.SPHERE)
+        base.pose.position.x, base.pose.position.z = float(sk["base"][0]), float(sk["base"][1])
+        size = float(sk["size"])
+        base.scale.x, base.scale.y, base.scale.z = size, size * (0.6 if self.model == "block"
+                                                                 else 1.0), size
+        if self.model == "cart":
+            base.scale.z = size * 0.5
+        base.color = body_color
+        out.append(base)
+        if sk["body"]:
+            line = self._marker(frame, stamp, "robot", 1, Marker.LINE_STRIP)
+            line.scale.x = 0.06
+            line.points = [_point(p) for p in sk["body"]]
+            line.color = body_color
+            out.append(line)
+        # contacts
+        c = self._marker(frame, stamp, "contacts", 0, Marker.SPHERE_LIST)
+        c.scale.x = c.scale.y = c.scale.z = 0.08
+        for point, active in zip(contact_points, contact_active):
+            c.points.append(_point(point))
+            c.colors.append(_color(1.0, 0.1, 0.1, alpha) if active
+                            else _color(0.5, 0.5, 0.5, alpha))
+        c.color = _color(1.0, 1.0, 1.0, alpha)
+        out.append(c)
+        # label
+        text = self._marker(frame, stamp, "label", 0, Marker.TEXT_VIEW_FACING)
+        text.pose.position.x, text.pose.position.z = x0 + 0.2, height + 1.6
+        text.scale.z = 0.25
+        text.text = label
+        text.color = _color(1.0, 1.0, 1.0, 1.0)
+        out.append(text)
+        return out
+
+    @staticmethod
+    def array(markers: list[Marker]) -> MarkerArray:
+        return MarkerArray(markers=markers)
+
+
+def static_transforms(frames: list[tuple[str, float]], parent: str, stamp) -> dict:
+    """A tf2_msgs/TFMessage (as a dict, see :mod:`.mcap_io`) placing each frame at
+    y = offset in ``parent``."""
+    transforms = []
+    for child, y in frames:
+        transforms.append({
+            "header": {"stamp": {"sec": int(stamp.sec), "nanosec": int(stamp.nanosec)},
+                       "frame_id": parent},
+            "child_frame_id": child,
+            "transform": {"translation": {"x": 0.0, "y": float(y), "z": 0.0},
+                          "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
+        })
+    return {"transforms": transforms}

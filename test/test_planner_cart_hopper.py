@@ -1,0 +1,84 @@
+"""Cart (paper V-B) and hopper (V-C): the reference solves and ERM raises clearance.
+
+Clearances are recomputed from the returned joint trajectories with the model's
+forward kinematics written out here (not the model's own contact function).
+"""
+
+import numpy as np
+import pytest
+
+from erm_planner.planner import PlanRequest
+
+pytestmark = pytest.mark.slow
+
+
+def cart_tip_height(q, pivot_height=1.5, link=1.0):
+    theta1, theta2 = q[:, 1], q[:, 2]
+    return pivot_height - link * np.cos(theta1) - link * np.cos(theta1 + theta2)
+
+
+def hopper_foot_heights(q, link=1.0, half_foot=1.0 / 6.0):
+    """Heights of toe and heel, N x 2."""
+    y, a1 = q[:, 1], q[:, 2]
+    a2, a3 = a1 + q[:, 3], a1 + q[:, 3] + q[:, 4]
+    ankle = y - link * np.cos(a1) - link * np.cos(a2)
+    return np.stack([ankle - half_foot * np.cos(a3), ankle + half_foot * np.cos(a3)], axis=1)
+
+
+@pytest.fixture(scope="module")
+def cart_reference(planner):
+    return planner.plan(PlanRequest(model="cart", method="reference"))
+
+
+def test_cart_reference_solves(cart_reference):
+    ref = cart_reference
+    assert ref.success, ref.summary()
+    assert ref.max_complementarity_violation <= 1e-6
+    assert ref.max_dynamics_residual <= 1e-8
+    np.testing.assert_allclose(cart_tip_height(ref.q)[[0, -1]], [0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(ref.q[-1, 0], 5.0, atol=1e-6)
+
+
+@pytest.mark.parametrize("sigma_phi", [0.01, 0.0464])   # m; the paper's 0.1 and 0.46 (x 0.1 m)
+def test_cart_distance_erm_raises_mean_tip_height(planner, cart_reference, sigma_phi):
+    erm = planner.plan(PlanRequest(model="cart", method="erm", height_sigma=sigma_phi),
+                       warm_start=cart_reference)
+    assert erm.success, erm.summary()
+    assert erm.request["contact_handling"] == "erm-distance"
+    assert cart_tip_height(erm.q).mean() > cart_tip_height(cart_reference.q).mean() + 1e-3
+
+
+@pytest.fixture(scope="module")
+def hopper_reference(planner):
+    return planner.plan(PlanRequest(model="hopper", method="reference"))
+
+
+def test_hopper_reference_from_zero_guess_through_relaxation(hopper_reference):
+    ref = hopper_reference
+    assert ref.success, ref.summary()
+    assert ref.request["initial_guess"] == "zeros"
+    assert [s.relaxation for s in ref.stages] == [10.0, 1.0, 0.1, 0.01, 1e-3, 1e-4, 0.0]
+    assert ref.stages[-1].relaxation == 0.0 and ref.stages[-1].outcome == "success"
+    assert ref.max_complementarity_violation <= 1e-6
+    feet = hopper_foot_heights(ref.q)
+    assert feet.min() >= -1e-6
+    assert np.all(ref.q[:, 2:] >= np.radians([-90, -120, 30]) - 1e-6)
+    assert np.all(ref.q[:, 2:] <= np.radians([90, 60, 150]) + 1e-6)
+
+
+def test_hopper_combined_erm_raises_foot_clearance(planner, hopper_reference):
+    ref_feet = hopper_foot_heights(hopper_reference.q).max()
+    ref_base = hopper_reference.q[:, 1].mean()
+    clearances, base_rise = [], []
+    for sigma_phi in (0.05, 0.28, 0.5):
+        erm = planner.plan(PlanRequest(model="hopper", method="erm", friction_sigma=0.01,
+                                       height_sigma=sigma_phi), warm_start=hopper_reference)
+        assert erm.success, erm.summary()
+        assert erm.request["contact_handling"] == "erm-combined"
+        clearances.append(hopper_foot_heights(erm.q).max())
+        base_rise.append(erm.q[:, 1].mean() - ref_base)
+    assert clearances[0] > ref_feet
+    assert clearances == sorted(clearances), clearances
+    # the base rises much less than the foot does
+    for clearance, rise in zip(clearances, base_rise):
+        assert rise < 0.5 * (clearance - ref_feet)

@@ -1,0 +1,163 @@
+"""Message <-> library conversions, the YAML -> message converter and the MCAP schema
+texts (no node, no DDS, no solve)."""
+import math
+
+import numpy as np
+import pytest
+import yaml
+from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest
+from mcap_ros2._dynamic import generate_dynamic
+
+from erm_planner.request import InvalidRequestError, resolve_request
+from erm_planner.result import OUTCOMES, PlanResult
+from erm_planner.ros import conversions as conv
+from erm_planner.ros.mcap_io import SEPARATOR, message_definition, qos_metadata
+from erm_planner.ros.replay import LATCHED
+
+README_YAML = ("{request_id: demo, model: block, method: erm, "
+               "terrain: {friction_mean: 0.5, friction_sigma: 0.1}}")
+
+
+def test_readme_yaml_is_a_complete_request():
+    msg = conv.message_from_yaml(PlanRequest, README_YAML)
+    assert (msg.request_id, msg.model, msg.method) == ("demo", "block", "erm")
+    assert msg.terrain.friction_mean == 0.5 and msg.terrain.friction_sigma == 0.1
+    lib = conv.request_from_msg(msg)
+    assert lib.friction_mean == 0.5 and lib.friction_sigma == 0.1
+    # everything left out takes the scenario default
+    for name in ("duration", "knots", "initial_state", "goal_state", "height_mean",
+                 "height_sigma", "erm_weight", "worst_case_frictions", "max_solve_time",
+                 "contact_handling"):
+        assert getattr(lib, name) is None, name
+    resolved = resolve_request(lib)
+    assert resolved.knots == 101 and resolved.duration == 1.0
+    assert resolved.goal_state == [5.0, 0.5, 0.0, 0.0]
+    assert resolved.contact_handling == "erm-friction"
+
+
+def test_yaml_nested_messages_arrays_and_header():
+    msg = conv.message_from_yaml(
+        PlanRequest, "{header: {frame_id: map, stamp: {sec: 7, nanosec: 9}}, knots: 51, "
+                     "duration: 2, initial_state: [0, 0.5, 0, 0], worst_case_frictions: "
+                     "[0.3, 0.7], terrain: {height_mean: 0.1}}")
+    assert msg.header.frame_id == "map" and msg.header.stamp.sec == 7
+    assert msg.knots == 51 and msg.duration == 2.0      # an int YAML value in a float field
+    assert list(msg.initial_state) == [0.0, 0.5, 0.0, 0.0]
+    assert list(msg.worst_case_frictions) == [0.3, 0.7]
+    assert msg.terrain.height_mean == 0.1
+    assert conv.message_from_yaml(PlanRequest, "") == PlanRequest()
+    # dict in, dict out
+    data = conv.message_to_dict(msg)
+    assert data["terrain"]["height_mean"] == 0.1 and data["initial_state"][1] == 0.5
+    assert conv.message_from_yaml(PlanRequest, data) == msg
+
+
+@pytest.mark.parametrize("text,field", [
+    ("{modle: block}", "modle"),
+    ("{terrain: {fricton_mean: 0.5}}", "terrain.fricton_mean"),
+    ("{knots: -1}", "knots"),
+    ("{knots: 2.5}", "knots"),
+    ("{initial_state: 3}", "initial_state"),
+    ("{initial_state: [0, a, 0, 0]}", "initial_state[1]"),
+    ("{model: [block]}", "model"),
+    ("{terrain: 0.5}", "terrain"),
+])
+def test_yaml_errors_name_the_field(text, field):
+    with pytest.raises(conv.MessageFieldError) as info:
+        conv.message_from_yaml(PlanRequest, text)
+    assert info.value.path == field
+    assert str(info.value).startswith(field)
+
+
+@pytest.mark.parametrize("text", ["[1, 2]", "{a: [}", "just text"])
+def test_yaml_that_is_not_a_mapping(text):
+    with pytest.raises(ValueError):
+        conv.message_from_yaml(PlanRequest, text)
+
+
+def test_zero_means_default_and_nan_is_rejected_by_field():
+    lib = conv.request_from_msg(PlanRequest())
+    assert lib.model == "block" and lib.method == "reference"
+    assert lib.knots is None and lib.duration is None and lib.friction_mean is None
+    msg = conv.message_from_yaml(PlanRequest, "{model: block, duration: .nan}")
+    with pytest.raises(InvalidRequestError) as info:
+        resolve_request(conv.request_from_msg(msg))
+    assert (info.value.code, info.value.field) == ("invalid_horizon", "duration")
+    answer = conv.error_from_exception(msg, info.value)
+    assert answer.error_code == PlannedTrajectory.INVALID_HORIZON
+    assert "duration" in answer.error_msg and answer.num_knots == 0
+
+
+def test_every_library_outcome_has_an_error_code():
+    for outcome in OUTCOMES:
+        code = conv.error_code(outcome)
+        assert code != PlannedTrajectory.UNKNOWN, outcome
+        assert conv.CODE_STATUSES[code] == outcome
+    assert conv.error_code("success") == PlannedTrajectory.NONE
+    assert conv.error_code("busy") == PlannedTrajectory.BUSY
+    assert conv.error_code("no such status") == PlannedTrajectory.UNKNOWN
+
+
+def _fake_result(n=6, nq=2, nu=1, nc=1) -> PlanResult:
+    rng = np.random.default_rng(3)
+    req = resolve_request(conv.request_from_msg(
+        conv.message_from_yaml(PlanRequest, f"{{request_id: fake, knots: {n}}}"))).to_dict()
+    return PlanResult(
+        status="success", message="converged", request=req, solver_status="Solve_Succeeded",
+        iterations=5, solve_time=0.1, cost=1.5, max_complementarity_violation=1e-9,
+        max_dynamics_residual=1e-12, coordinate_names=["x", "z"], control_names=["force_x"],
+        contact_names=["bottom"], time=np.linspace(0, 1, n), q=rng.normal(size=(n, nq)),
+        v=rng.normal(size=(n, nq)), u=rng.normal(size=(n - 1, nu)),
+        lambda_normal=rng.normal(size=(n - 1, nc)),
+        lambda_tangent_pos=rng.normal(size=(n - 1, nc)),
+        lambda_tangent_neg=rng.normal(size=(n - 1, nc)), gamma=rng.normal(size=(n - 1, nc)))
+
+
+def test_result_message_round_trip_has_one_row_per_interval():
+    result = _fake_result()
+    request = conv.message_from_yaml(PlanRequest, "{request_id: fake, header: {stamp: {sec: 5}}}")
+    msg = conv.trajectory_from_result(result, request)
+    assert msg.error_code == PlannedTrajectory.NONE and msg.error_msg == ""
+    assert (msg.num_knots, msg.nq, msg.nu, msg.nc) == (6, 2, 1, 1)
+    assert len(msg.q) == 6 * 2 and len(msg.u) == 5 * 1 and len(msg.gamma) == 5
+    assert len(msg.lambda_tangent) == 5 * 2
+    assert list(msg.lambda_tangent[:2]) == [result.lambda_tangent_pos[0, 0],
+                                            result.lambda_tangent_neg[0, 0]]
+    assert msg.request.header.stamp.sec == 5          # the request's stamp is echoed
+    assert msg.request.knots == 6 and msg.request.duration == 1.0
+    back = conv.result_from_trajectory(msg)
+    for name in PlanResult.ARRAYS:
+        np.testing.assert_array_equal(getattr(back, name), getattr(result, name), name)
+    assert back.request["knots"] == 6 and back.request["goal_state"] == [5.0, 0.5, 0.0, 0.0]
+
+
+def test_joint_trajectory_has_q_v_and_generalized_effort():
+    result = _fake_result()
+    B = np.array([[1.0], [0.0]])
+    jt = conv.joint_trajectory_from_result(result, B)
+    assert jt.joint_names == ["x", "z"] and len(jt.points) == 6
+    for k, point in enumerate(jt.points):
+        np.testing.assert_array_equal(point.positions, result.q[k])
+        np.testing.assert_array_equal(point.velocities, result.v[k])
+        np.testing.assert_array_equal(point.effort, B @ result.u[min(k, 4)])
+    assert jt.points[-1].time_from_start.sec == 1
+
+
+@pytest.mark.parametrize("type_name", ["erm_planner_msgs/msg/PlannedTrajectory",
+                                       "visualization_msgs/msg/MarkerArray",
+                                       "tf2_msgs/msg/TFMessage", "sensor_msgs/msg/JointState"])
+def test_schema_text_lists_every_dependency_once(type_name):
+    text = message_definition(type_name)
+    names = [line[5:] for line in text.splitlines() if line.startswith("MSG: ")]
+    assert len(names) == len(set(names))
+    assert text.count(SEPARATOR) == len(names)
+    assert "std_msgs/Header" in names and "builtin_interfaces/Time" in names
+    decoders = generate_dynamic(type_name, text)     # mcap-ros2's own parser reads it
+    assert type_name in decoders or type_name.replace("/msg/", "/") in decoders
+
+
+def test_offered_qos_profiles_metadata():
+    profiles = yaml.safe_load(qos_metadata(LATCHED))
+    assert profiles[0]["durability"] == "transient_local"
+    assert profiles[0]["reliability"] == "reliable" and profiles[0]["depth"] == 1
+    assert not math.isnan(profiles[0]["deadline"]["sec"])
