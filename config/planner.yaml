@@ -13,7 +13,7 @@ erm_planner:
     publish_joint_trajectory: true  # also publish trajectory_msgs/JointTrajectory
     scenario_dir: ""                # "" = the package's config/<model>.yaml
     solver:
-      max_iter: 0                   # IPOPT max_iter (0 = scenario / library default, 3000)
+      max_iter: 0                   # IPOPT max_iter (0 = scenario / library default, 5000)
       tol: 0.0                      # IPOPT tol (0 = default, 1e-8)
       print_level: -1               # IPOPT print_level (-1 = default, silent)
       extra_options: ""             # more IPOPT options, YAML mapping, e.g. "{mu_init: 0.01}"
