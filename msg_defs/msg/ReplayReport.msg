@@ -22,8 +22,7 @@ float64 height_offset
 # State [q; v] at the end of the replay (m or rad, then m/s or rad/s).
 float64[] final_state
 
-# Euclidean distance between the final and goal positions q, in the units of
-# q (m for the block and cart).
+# Signed final position error as in the paper: final x minus goal x (m).
 float64 final_position_error
 
 # Number of simulation steps whose LCP solve failed.

@@ -1,0 +1,185 @@
+"""PNG figures of a robustness study, after the paper's (matplotlib, Agg backend).
+
+* ``fig3ab_trajectories.png``: x against time of the reference's controls (a) and of
+  ERM's (b) replayed on every perturbed terrain, with the planned x dashed.
+* ``fig3c_error_vs_sigma.png``: mean final error against sigma with its range
+  (min to max) as error bars; the reference and the worst case as bands.
+* ``fig2_control_friction.png``: the planned control and the planned friction force
+  against time, one curve per sigma.
+* ``fig4_terrain_distance.png`` (cart): the tip's distance to the terrain against time;
+  ``fig5_foot_height.png`` (hopper): the foot's height (lower of toe and heel) and the
+  base height against time, one curve per sigma.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _erm_labels(result):
+    rows = [r for r in result.table if r["method"] == "erm"]
+    return [r["label"] for r in sorted(rows, key=lambda r: r["sigma"])]
+
+
+def highlighted_erm(result) -> str | None:
+    """The ERM plan shown in Fig. 3b: the smallest final-error range among converged ones."""
+    rows = [r for r in result.table
+            if r["method"] == "erm" and math.isfinite(r["final_error_range"])]
+    ok = [r for r in rows if r["plan_status"] == "success"] or rows
+    if not ok:
+        return None
+    return min(ok, key=lambda r: (r["final_error_range"], r["sigma"]))["label"]
+
+
+def _x_index(plan) -> int:
+    names = list(plan.coordinate_names or [])
+    return names.index("x") if "x" in names else 0
+
+
+def _forces(plan, name):
+    value = getattr(plan, name)
+    if value is None:
+        return None
+    if plan.force_units == "impulse":
+        h = float(np.diff(plan.time).min())
+        return value / h
+    return value
+
+
+def study_figures(result, out: Path) -> list[Path]:
+    plt = _pyplot()
+    out = Path(out)
+    paths = []
+    cmap = plt.get_cmap("viridis")
+    erm = _erm_labels(result)
+    sigma_of = {r["label"]: r["sigma"] for r in result.table}
+    param = "sigma_mu" if result.config.model == "block" else "sigma_phi (m)"
+
+    # Fig. 3a, b: perturbed trajectories
+    shown = [lab for lab in ("reference", highlighted_erm(result)) if lab in result.replays]
+    if shown:
+        fig, axes = plt.subplots(1, len(shown), figsize=(5.5 * len(shown), 4), sharey=True,
+                                 squeeze=False)
+        for ax, label in zip(axes[0], shown):
+            plan = result.plans[label]
+            xi = _x_index(plan)
+            reps = result.replays[label]
+            values = [_perturbation_value(r.terrain, result) for r in reps]
+            lo, hi = (min(values), max(values)) if values else (0, 1)
+            for r, val in zip(reps, values):
+                c = cmap(0.5 if hi == lo else (val - lo) / (hi - lo))
+                ax.plot(r.time, r.q[:, xi], color=c, lw=1.2)
+            ax.plot(plan.time, plan.q[:, xi], "k--", lw=1.5, label="planned")
+            goal = plan.request.get("goal_state", [np.nan])[xi]
+            ax.axhline(goal, color="0.5", lw=0.8, ls=":")
+            ax.set_title(f"{label} controls" + (f" ({_perturbation_name(result)} "
+                                                f"{lo:.3g} to {hi:.3g})" if values else ""))
+            ax.set_xlabel("time (s)")
+            ax.legend(loc="upper left")
+        axes[0][0].set_ylabel(f"{plan.coordinate_names[xi] if plan.coordinate_names else 'x'} (m)")
+        fig.tight_layout()
+        paths.append(_save(fig, out / "fig3ab_trajectories.png", plt))
+
+    # Fig. 3c: final error against sigma
+    rows = {r["label"]: r for r in result.table}
+    if erm:
+        fig, ax = plt.subplots(figsize=(6, 4))
+        s = np.array([sigma_of[lab] for lab in erm])
+        mean = np.array([rows[lab]["final_error_mean"] for lab in erm])
+        lo = np.array([rows[lab]["final_error_min"] for lab in erm])
+        hi = np.array([rows[lab]["final_error_max"] for lab in erm])
+        ax.errorbar(s, mean, yerr=[mean - lo, hi - mean], fmt="o-", capsize=4, color="C0",
+                    label="ERM: mean, range")
+        for label, color in (("reference", "C1"), ("worst-case", "C3")):
+            if label in rows and math.isfinite(rows[label]["final_error_mean"]):
+                r = rows[label]
+                ax.axhline(r["final_error_mean"], color=color, lw=1.2, label=f"{label}: mean")
+                ax.axhspan(r["final_error_min"], r["final_error_max"], color=color, alpha=0.12,
+                           label=f"{label}: range")
+        ax.set_xscale("log")
+        ax.set_xlabel(param)
+        ax.set_ylabel("final position error (m)")
+        ax.axhline(0.0, color="0.3", lw=0.6)
+        ax.legend(fontsize=8)
+        ax.set_title(f"{result.config.model}: final error over {len(result.terrains)} terrains")
+        fig.tight_layout()
+        paths.append(_save(fig, out / "fig3c_error_vs_sigma.png", plt))
+
+    # Fig. 2: planned control and friction force across sigma
+    curves = [lab for lab in ["reference"] + erm if lab in result.plans
+              and result.plans[lab].u is not None]
+    if curves:
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+        for i, label in enumerate(curves):
+            plan = result.plans[label]
+            color = "k" if label == "reference" else cmap(i / max(1, len(curves) - 1))
+            t = plan.time[1:]
+            # u_k is held on [t_k, t_k+1): a step plot; the forces pair with knot k+1
+            axes[0].step(plan.time[:-1], plan.u[:, 0], where="post", color=color, lw=1.2,
+                         label=label)
+            ft = _forces(plan, "lambda_tangent_pos")
+            fn = _forces(plan, "lambda_tangent_neg")
+            if ft is not None and fn is not None:
+                axes[1].plot(t, (ft - fn).sum(axis=1), color=color, lw=1.2, label=label)
+        axes[0].set_ylabel(f"planned {result.plans[curves[0]].control_names[0]}"
+                           if result.plans[curves[0]].control_names else "control")
+        axes[1].set_ylabel("planned friction force (N)")
+        for ax in axes:
+            ax.set_xlabel("time (s)")
+        axes[1].legend(fontsize=7)
+        fig.tight_layout()
+        paths.append(_save(fig, out / "fig2_control_friction.png", plt))
+
+    # Fig. 4 / 5: clearance
+    if result.config.model in ("cart", "hopper") and curves:
+        from ..models import make_model
+
+        model = make_model(result.config.model)
+        hopper = result.config.model == "hopper"
+        fig, axes = plt.subplots(1, 2 if hopper else 1, figsize=(11 if hopper else 6, 4),
+                                 squeeze=False)
+        for i, label in enumerate(curves):
+            plan = result.plans[label]
+            color = "k" if label == "reference" else cmap(i / max(1, len(curves) - 1))
+            height = float(plan.request.get("height_mean", 0.0))
+            phi = np.array([np.asarray(model.phi(q, height)).ravel() for q in plan.q])
+            axes[0][0].plot(plan.time, phi.min(axis=1), color=color, lw=1.2, label=label)
+            if hopper:
+                axes[0][1].plot(plan.time, plan.q[:, 1], color=color, lw=1.2, label=label)
+        axes[0][0].set_ylabel("foot height (m)" if hopper else "tip distance to terrain (m)")
+        if hopper:
+            axes[0][1].set_ylabel("base height (m)")
+        for ax in axes[0]:
+            ax.set_xlabel("time (s)")
+            ax.legend(fontsize=7)
+        fig.tight_layout()
+        name = "fig5_foot_height.png" if hopper else "fig4_terrain_distance.png"
+        paths.append(_save(fig, out / name, plt))
+    return paths
+
+
+def _perturbation_name(result) -> str:
+    frictions = {t.friction for t in result.terrains}
+    return "mu" if len(frictions) > 1 else "height"
+
+
+def _perturbation_value(terrain, result) -> float:
+    return terrain.friction if _perturbation_name(result) == "mu" else terrain.height
+
+
+def _save(fig, path: Path, plt) -> Path:
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,669 @@
+"""Open-loop replay: a time-stepping rigid-body simulator with an LCP for contact.
+
+The contact model is the planner's (Stewart-Trinkle / Anitescu-Potra, velocity
+level, the friction cone linearized with the two tangent directions +t and -t). One
+step of length ``dt`` from ``(q_k, v_k)`` with the control ``u_k`` held (zero-order
+hold) solves for the contact impulses ``p = dt * lambda`` and the sliding speed
+``gamma``, then updates semi-implicitly (v first, then q with the new v):
+
+    M(q_k) (v_{k+1} - v_k) = dt (B u_k - C(q_k, v_k)) + J_N^T p_N + J_T^T (p_T+ - p_T-)
+    q_{k+1} = q_k + dt v_{k+1}
+
+    0 <= p_N   _|_  phi(q_k)/dt + J_N v_{k+1}           >= 0
+    0 <= p_T+  _|_  gamma + J_T v_{k+1}                 >= 0
+    0 <= p_T-  _|_  gamma - J_T v_{k+1}                 >= 0
+    0 <= gamma _|_  mu p_N - p_T+ - p_T-                >= 0
+
+with M, C, J_N, J_T and phi evaluated at ``q_k``. With ``G = [J_N; J_T; -J_T]`` and
+``v_free = v_k + dt M^-1 (B u_k - C)`` that is LCP(A, b) in ``z = (p_N, p_T+, p_T-,
+gamma)`` (4 nc unknowns):
+
+    A = [[G M^-1 G^T, E], [mu I, -I, -I, 0]],   E = [0; I; I],
+    b = (phi/dt + J_N v_free, J_T v_free, -J_T v_free, 0).
+
+The normal row carries ``phi(q_k)/dt``: it is the first-order prediction
+``phi(q_{k+1})/dt ~ phi(q_k)/dt + J_N v_{k+1}``, so the contact may close a gap
+within the step but not overshoot it, and a penetration (phi < 0) left by the
+linearization is pushed out in the next step (a Baumgarte-like correction with
+gain 1/dt). For a contact whose height is linear in q (the block) the prediction is
+exact and the condition equals the planner's ``phi(q_{k+1}) >= 0 _|_ lambda_N``.
+
+Differences from the planner's backward Euler, which evaluates M, C and J at
+``q_{k+1}`` (and C at ``v_{k+1}``): none for the block (M, J constant and C = m g),
+first order in dt for the cart and the hopper.
+
+Speed: one CasADi function per model evaluates, at once, A, b, v_free, M^-1 G^T,
+phi, and the solution of the LCP for a guessed complementary basis (the previous
+step's) with its residual and the next state; it is called through CasADi's buffer
+interface (no argument conversion). The guess is accepted when its residual
+``max(-min z, -min w, max |z_i w_i|)`` is within ``feasibility_tol``; otherwise the
+step's LCP is solved by Lemke's method (:mod:`.lcp`) in numpy. A step whose LCP
+Lemke cannot solve is retried on a slightly regularized matrix (A + eps I) and
+*recorded* in ``lcp_failures`` with its time and reason (and its residual against
+the true LCP in ``lcp_residual``); if the regularized problem fails too the replay
+stops there (status ``aborted``). No step is ever silently given zero force.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import time as _time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import casadi as ca
+import numpy as np
+
+from ..models import RobotModel, make_model
+from .lcp import complementarity_residual, lemke
+from .terrain import Terrain
+
+# Residual (absolute) under which a warm-started LCP solution is accepted. Lemke's
+# solutions are re-solved exactly from their basis, so both paths end at round-off.
+FEASIBILITY_TOL = 1e-10
+REGULARIZATIONS = (1e-10, 1e-8, 1e-6)
+# A replay whose state grows past this is stopped and reported as diverged.
+DIVERGENCE = 1e6
+
+STATUS_OK = "ok"
+STATUS_LCP_FAILURES = "lcp_failures"
+STATUS_ABORTED = "aborted"
+
+
+@dataclass
+class StepResult:
+    """One simulation step."""
+
+    q: np.ndarray            # q_{k+1}
+    v: np.ndarray            # v_{k+1}
+    z: np.ndarray            # LCP solution (p_N, p_T+, p_T-, gamma), impulses and m/s
+    residual: float          # complementarity residual of z against the step's LCP
+    pivots: int              # Lemke pivots (0: the warm-start basis held)
+    basis: np.ndarray        # complementary basis of z (1.0 where z is basic)
+    failure: str = ""        # non-empty when Lemke failed on the true LCP
+
+
+INTEGRATORS = ("semi-implicit", "implicit")
+
+
+class _Kernel:
+    """One CasADi function (called through its buffers) that sets up and tries a step.
+
+    Input ``x = (q, v, u, dt, mu, height, s, v_hat, p_hat)``: the state, the held
+    control, the step, the terrain, a guessed complementary basis ``s`` and (implicit
+    integrator only) the current iterate of v_{k+1} and of the impulses. Output: the
+    step's LCP (A, b), v_free and W with ``v_{k+1} = v_free + W p``, phi at the point
+    the contacts are evaluated, and the guessed basis's solution z, v_{k+1}, q_{k+1}
+    and complementarity residual.
+    """
+
+    def __init__(self, model: RobotModel, implicit: bool):
+        m = model
+        nq, nu, nc = m.nq, m.nu, m.nc
+        n = 4 * nc
+        x = ca.SX.sym("x", 2 * nq + nu + 3 + n + nq + 3 * nc + 1)
+        o = 0
+        sl = {}
+        for name, size in (("q", nq), ("v", nq), ("u", nu), ("dt", 1), ("mu", 1),
+                           ("height", 1), ("s", n), ("v_hat", nq), ("p_hat", 3 * nc),
+                           ("newton", 1)):
+            sl[name] = slice(o, o + size)
+            o += size
+        q, v, u = x[sl["q"]], x[sl["v"]], x[sl["u"]]
+        dt, mu, height = x[sl["dt"]], x[sl["mu"]], x[sl["height"]]
+        s, v_hat, p_hat, newton = x[sl["s"]], x[sl["v_hat"]], x[sl["p_hat"]], x[sl["newton"]]
+        Bu = ca.DM(m.B) @ u
+
+        def contact_matrix(qc):
+            JN, JT = m.normal_jacobian(qc), m.tangent_jacobian(qc)
+            return JN, JT, ca.vertcat(JN, JT, -JT)
+
+        if not implicit:
+            # M, C, J, phi at q_k (and C at v_k): v_{k+1} = v_free + M^-1 G^T p
+            JN, JT, G = contact_matrix(q)
+            M = m.mass_matrix(q)
+            W = ca.solve(M, G.T)
+            v_free = v + dt * ca.solve(M, Bu - m.bias_forces(q, v))
+            phi = m.phi(q, height)
+            b_normal = phi / dt + JN @ v_free
+        else:
+            # The planner's backward Euler, solved by Newton on the smooth part about the
+            # iterate (v_hat, p_hat) with q_hat = q + dt v_hat:
+            #   R(v+) = M(q+)(v+ - v) + dt (C(q+, v+) - B u) - G(q+)^T p_hat,
+            #   R(v_hat) + H (v+ - v_hat) - G(q_hat)^T (p - p_hat) = 0,  H = dR/dv+,
+            # and the contacts linearized about q_hat:
+            #   phi(q+) ~ phi(q_hat) + dt J_N(q_hat) (v+ - v_hat),  J_T(q+) v+ ~ J_T(q_hat) v+.
+            # At a fixed point (v_hat = v+, p_hat = p) these are the planner's equations.
+            # newton = 0 replaces H by M(q_hat) (a fixed-point iteration with the same
+            # fixed points): its LCP keeps the symmetric G M^-1 G^T block, which Lemke
+            # always processes, where Newton's non-symmetric H may defeat it.
+            vp = ca.SX.sym("vp", nq)
+            qp = q + dt * vp
+            _, _, Gp = contact_matrix(qp)
+            R = (m.mass_matrix(qp) @ (vp - v) + dt * (m.bias_forces(qp, vp) - Bu)
+                 - Gp.T @ p_hat)
+            q_hat = q + dt * v_hat
+            H = (newton * ca.substitute(ca.jacobian(R, vp), vp, v_hat)
+                 + (1 - newton) * m.mass_matrix(q_hat))
+            R_hat = ca.substitute(R, vp, v_hat)
+            JN, JT, G = contact_matrix(q_hat)
+            W = ca.solve(H, G.T)
+            v_free = v_hat - ca.solve(H, R_hat + G.T @ p_hat)
+            phi = m.phi(q_hat, height)
+            b_normal = phi / dt + JN @ (v_free - v_hat)
+        I, Z = ca.SX.eye(nc), ca.SX.zeros(nc, nc)
+        A = ca.blockcat([[G @ W, ca.vertcat(Z, I, I)],
+                         [ca.horzcat(mu * I, -I, -I, Z)]])
+        b = ca.vertcat(b_normal, JT @ v_free, -JT @ v_free, ca.SX.zeros(nc))
+        # Guessed basis s (1: z_i basic, w_i = 0; 0: z_i = 0, w_i basic):
+        # w - A z = b with z = s y, w = (1 - s) y  =>  (diag(1 - s) - A diag(s)) y = b.
+        AS = ca.diag(1 - s) - A @ ca.diag(s)
+        y = ca.solve(AS, b)
+        zg = s * y
+        wg = A @ zg + b
+        residual = ca.fmax(ca.fmax(0, -ca.mmin(zg)),
+                           ca.fmax(-ca.mmin(wg), ca.mmax(ca.fabs(zg * wg))))
+        v_next = v_free + W @ zg[:3 * nc]
+        q_next = q + dt * v_next
+        pieces = [("A", ca.vec(A)), ("b", b), ("v_free", v_free), ("W", ca.vec(W)),
+                  ("phi", phi), ("z", zg), ("v_next", v_next), ("q_next", q_next),
+                  ("residual", residual)]
+        self.out_slices = {}
+        start = 0
+        for name, expr in pieces:
+            self.out_slices[name] = slice(start, start + expr.numel())
+            start += expr.numel()
+        out = ca.densify(ca.vertcat(*[e for _, e in pieces]))
+        kind = "implicit" if implicit else "semi_implicit"
+        self.function = ca.Function(f"{m.name}_{kind}_step", [x], [out], ["x"], ["out"])
+        self.input_slices = sl
+        self.in_order = tuple(sl[k] for k in ("q", "v", "u", "dt", "mu", "height", "s",
+                                              "v_hat", "p_hat", "newton"))
+        self.x = np.zeros(x.shape[0])
+        self.out = np.zeros(out.shape[0])
+        self._buffer, self.evaluate = self.function.buffer()
+        self._buffer.set_arg(0, memoryview(self.x))
+        self._buffer.set_res(0, memoryview(self.out))
+
+
+class Simulator:
+    """Time-stepping simulator of one model; not thread-safe (it owns its buffers).
+
+    ``integrator``: ``semi-implicit`` (default; the paper's replay: M, C, J, phi at
+    q_k) or ``implicit`` (the planner's backward Euler: M, C, J at q_{k+1}, solved by
+    a Newton/fixed-point iteration with one LCP per iteration; for the block both are
+    the same equations).
+    """
+
+    def __init__(self, model: RobotModel | str, feasibility_tol: float = FEASIBILITY_TOL,
+                 integrator: str = "semi-implicit", max_newton: int = 30,
+                 newton_tol: float = 1e-9):
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"integrator: expected one of {INTEGRATORS}, got {integrator!r}")
+        self.model = make_model(model) if isinstance(model, str) else model
+        self.feasibility_tol = float(feasibility_tol)
+        self.integrator = integrator
+        self.max_newton = int(max_newton)
+        self.newton_tol = float(newton_tol)
+        m = self.model
+        self.n_lcp = 4 * m.nc
+        self.n_impulse = 3 * m.nc
+        self._semi = _Kernel(m, implicit=False)
+        self._implicit = _Kernel(m, implicit=True) if integrator == "implicit" else None
+        self._kernel = self._semi
+        self.step_function = self._semi.function
+        q, height = ca.SX.sym("q", m.nq), ca.SX.sym("h")
+        self._phi_function = ca.Function(f"{m.name}_sim_phi", [q, height], [m.phi(q, height)])
+
+    # -- one step -----------------------------------------------------------------------
+    def lcp(self, q, v, u, dt: float, terrain: Terrain) -> tuple[np.ndarray, np.ndarray]:
+        """The semi-implicit step's LCP (A, b) at (q, v, u) (for inspection and tests)."""
+        self._load(self._semi, q, v, u, dt, terrain, np.zeros(self.n_lcp))
+        return self.last_lcp(self._semi)
+
+    def last_lcp(self, kernel=None) -> tuple[np.ndarray, np.ndarray]:
+        """(A, b) of the LCP the last step solved (its last iteration, if implicit)."""
+        k = kernel or self._kernel
+        n = self.n_lcp
+        return (k.out[k.out_slices["A"]].reshape((n, n), order="F").copy(),
+                k.out[k.out_slices["b"]].copy())
+
+    @staticmethod
+    def _load(kernel, q, v, u, dt, terrain, basis, v_hat=None, p_hat=None, newton=1.0):
+        buf, (sq, sv, su, sdt, smu, sh, ss, svh, sph, sn) = kernel.x, kernel.in_order
+        buf[sq] = q
+        buf[sv] = v
+        buf[su] = u
+        buf[sdt] = dt
+        buf[smu] = terrain.friction
+        buf[sh] = terrain.height
+        buf[ss] = basis
+        if v_hat is not None:
+            buf[svh] = v_hat
+            buf[sph] = p_hat
+            buf[sn] = newton
+        kernel.evaluate()
+
+    def step(self, q, v, u, dt: float, terrain: Terrain, basis=None) -> StepResult:
+        """Advance (q, v) by ``dt`` under the control ``u``.
+
+        ``basis`` is the guessed complementary basis (the previous step's
+        ``StepResult.basis``); None guesses "no contact force".
+        """
+        if basis is None:
+            basis = np.zeros(self.n_lcp)
+        q = np.asarray(q, dtype=float)
+        self._kernel = self._semi
+        result = self._solve(self._semi, q, v, u, dt, terrain, basis)
+        if self._implicit is None or result.failure:
+            return result
+        kernel = self._implicit
+        self._kernel = kernel
+        semi = result
+        newton = 1.0
+        change = float("inf")
+        for _ in range(self.max_newton):
+            v_hat, p_hat = result.v, result.z[:self.n_impulse]
+            trial = self._solve(kernel, q, v, u, dt, terrain, result.basis, v_hat, p_hat,
+                                newton)
+            if trial.failure and newton:
+                newton = 0.0      # Lemke failed on Newton's LCP: go on by fixed point
+                continue
+            if trial.failure:
+                break
+            result = trial
+            change = float(np.max(np.abs(result.v - v_hat)))
+            if change <= self.newton_tol * (1.0 + float(np.max(np.abs(result.v)))):
+                return result
+        if not math.isfinite(change):
+            semi.failure = ("implicit step: no iteration solved its LCP; "
+                            "kept the semi-implicit step")
+            self._kernel = self._semi
+            return semi
+        result.failure = (f"implicit step: no convergence in {self.max_newton} iterations "
+                          f"(last change of v {change:.1e}); kept the last iterate")
+        return result
+
+    def _solve(self, kernel, q, v, u, dt, terrain, basis, v_hat=None, p_hat=None,
+               newton=1.0) -> StepResult:
+        self._load(kernel, q, v, u, dt, terrain, basis, v_hat, p_hat, newton)
+        out, sl = kernel.out, kernel.out_slices
+        residual = out[sl["residual"]][0]
+        if residual <= self.feasibility_tol:
+            z = np.maximum(out[sl["z"]], 0.0)
+            return StepResult(out[sl["q_next"]].copy(), out[sl["v_next"]].copy(), z,
+                              float(residual), 0, np.asarray(basis, dtype=float).copy())
+        return self._lemke_step(kernel, q, dt)
+
+    def _lemke_step(self, kernel, q, dt) -> StepResult:
+        out, sl, n = kernel.out, kernel.out_slices, self.n_lcp
+        A = out[sl["A"]].reshape((n, n), order="F").copy()
+        b = out[sl["b"]].copy()
+        v_free = out[sl["v_free"]].copy()
+        W = out[sl["W"]].reshape((self.model.nq, self.n_impulse), order="F").copy()
+        z, w, status = lemke(A, b)
+        failure = ""
+        if not status.ok:
+            failure = f"Lemke: {status.code} after {status.pivots} pivots ({status.message})"
+            scale = 1.0 + float(np.abs(A).max())
+            for eps in REGULARIZATIONS:
+                z, w, reg = lemke(A + eps * scale * np.eye(n), b)
+                if reg.ok:
+                    failure += f"; solved the regularized LCP A + {eps * scale:.1e} I instead"
+                    status = reg
+                    break
+            else:
+                failure += "; the regularized LCPs failed too"
+                return StepResult(np.full_like(q, np.nan), np.full_like(q, np.nan),
+                                  np.full(n, np.nan), float("nan"), status.pivots,
+                                  np.zeros(n), failure)
+        residual = complementarity_residual(A, b, z)
+        v_next = v_free + W @ z[:self.n_impulse]
+        q_next = q + dt * v_next
+        basis = np.asarray(status.basis, dtype=float) if status.basis else (z > 0).astype(float)
+        return StepResult(q_next, v_next, z, residual, max(status.pivots, 1), basis, failure)
+
+    def contact_distance(self, q, height: float) -> np.ndarray:
+        """phi(q) against terrain at ``height``, one value per contact."""
+        return np.asarray(self._phi_function(q, height)).ravel()
+
+    # -- a whole run ----------------------------------------------------------------------
+    def simulate(self, q0, v0, controls, knot_times, terrain: Terrain, dt: float,
+                 record_lcp: bool = False) -> dict:
+        """Replay ``controls`` (row k held on [knot_times[k], knot_times[k+1])).
+
+        Runs from knot_times[0] to knot_times[-1] in steps of ``dt`` (the last one
+        shortened if ``dt`` does not divide the horizon). Returns the arrays of a
+        :class:`ReplayResult` (see there) as a dict.
+        """
+        m = self.model
+        nq, nc = m.nq, m.nc
+        controls = np.atleast_2d(np.asarray(controls, dtype=float))
+        knot_times = np.asarray(knot_times, dtype=float)
+        t0, t_end = float(knot_times[0]), float(knot_times[-1])
+        horizon = t_end - t0
+        if not dt > 0:
+            raise ValueError(f"dt: must be > 0, got {dt}")
+        steps = max(1, int(math.ceil(horizon / dt - 1e-9)))
+        times = t0 + dt * np.arange(steps + 1)
+        times[-1] = t_end
+        K = steps
+        q = np.empty((K + 1, nq)); v = np.empty((K + 1, nq))
+        u_used = np.empty((K, m.nu))
+        z_all = np.full((K, self.n_lcp), np.nan)
+        residuals = np.full(K, np.nan)
+        pivots = np.zeros(K, dtype=int)
+        failures = []
+        q[0], v[0] = q0, v0
+        basis = np.zeros(self.n_lcp)
+        # zero-order hold: the knot interval containing each step's start time
+        eps = 1e-9 * max(dt, 1e-12)
+        k_index = np.clip(np.searchsorted(knot_times, times[:-1] + eps, side="right") - 1,
+                          0, controls.shape[0] - 1)
+        lcps = [] if record_lcp else None
+        phi = np.full((K + 1, nc), np.nan)
+        phi_slice = self._semi.out_slices["phi"]
+        status = STATUS_OK
+        done = K
+        for i in range(K):
+            h = times[i + 1] - times[i]
+            u = controls[k_index[i]]
+            u_used[i] = u
+            step = self.step(q[i], v[i], u, h, terrain, basis)
+            phi[i] = self._semi.out[phi_slice]
+            if record_lcp:
+                lcps.append(self.last_lcp())
+            if step.failure:
+                failures.append((float(times[i]), step.failure))
+                status = STATUS_LCP_FAILURES
+            if step.failure and not math.isfinite(step.residual):
+                status = STATUS_ABORTED
+                done = i
+                break
+            # (one dot product each: NaN fails the comparison too)
+            if not (step.q @ step.q < DIVERGENCE ** 2 and step.v @ step.v < DIVERGENCE ** 2):
+                failures.append((float(times[i]), f"state diverged (|q| or |v| >= {DIVERGENCE:g} "
+                                 "or not finite): replay stopped"))
+                status = STATUS_ABORTED
+                done = i
+                break
+            q[i + 1], v[i + 1] = step.q, step.v
+            z_all[i] = step.z
+            residuals[i] = step.residual
+            pivots[i] = step.pivots
+            basis = step.basis
+        if status == STATUS_ABORTED:
+            q[done + 1:] = np.nan
+            v[done + 1:] = np.nan
+        if status != STATUS_ABORTED:
+            phi[K] = self.contact_distance(q[K], terrain.height)
+        h_steps = np.diff(times)[:, None]
+        p = z_all[:, :3 * nc]
+        out = {
+            "time": times, "q": q, "v": v, "u": u_used,
+            "lambda_normal": p[:, :nc] / h_steps,
+            "lambda_tangent": (np.stack([p[:, nc:2 * nc], p[:, 2 * nc:3 * nc]], axis=2)
+                               / h_steps[:, :, None]),
+            "gamma": z_all[:, 3 * nc:],
+            "contact_distance": phi,
+            "lcp_residual": residuals, "lcp_pivots": pivots,
+            "lcp_failures": failures, "status": status,
+        }
+        if record_lcp:
+            out["lcp_problems"] = lcps
+            out["lcp_solutions"] = z_all
+        return out
+
+
+_SIMULATORS: dict[tuple, Simulator] = {}
+
+
+def get_simulator(model: str, integrator: str = "semi-implicit") -> Simulator:
+    """This process's simulator for ``model`` (built once, well under a second)."""
+    key = (model, integrator)
+    if key not in _SIMULATORS:
+        _SIMULATORS[key] = Simulator(model, integrator=integrator)
+    return _SIMULATORS[key]
+
+
+@dataclass
+class ReplayResult:
+    """One open-loop replay of a plan's controls on one terrain.
+
+    Arrays: ``time``, ``q``, ``v``, ``contact_distance`` have one row per time step
+    point (K + 1); ``u``, ``lambda_normal`` (N), ``lambda_tangent`` (N, K x nc x 2:
+    +t then -t), ``gamma`` (m/s), ``lcp_residual`` and ``lcp_pivots`` one per step
+    (K). Forces are contact impulses divided by the step length, whatever the
+    plan's ``force_units``. ``final_position_error`` is the final x minus the goal's
+    x (signed: negative is short of the goal), the paper's metric.
+    ``lcp_failures`` lists (time, message) of the steps whose LCP Lemke's method
+    did not solve.
+    """
+
+    model: str
+    terrain: Terrain
+    dt: float
+    time: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    u: np.ndarray
+    lambda_normal: np.ndarray
+    lambda_tangent: np.ndarray
+    gamma: np.ndarray
+    contact_distance: np.ndarray
+    lcp_residual: np.ndarray
+    lcp_pivots: np.ndarray
+    final_state: np.ndarray
+    goal_state: np.ndarray
+    final_position_error: float
+    lcp_failures: list = field(default_factory=list)
+    status: str = STATUS_OK
+    joint_limit_violation: float = 0.0
+    plan: dict = field(default_factory=dict)
+    coordinate_names: list = field(default_factory=list)
+    contact_names: list = field(default_factory=list)
+    wall_time: float = 0.0
+    force_units: str = "force"
+    integrator: str = "semi-implicit"
+
+    ARRAYS = ("time", "q", "v", "u", "lambda_normal", "lambda_tangent", "gamma",
+              "contact_distance", "lcp_residual", "lcp_pivots", "final_state", "goal_state")
+
+    @property
+    def steps(self) -> int:
+        return int(self.u.shape[0])
+
+    @property
+    def max_lcp_residual(self) -> float:
+        r = self.lcp_residual[np.isfinite(self.lcp_residual)]
+        return float(r.max()) if r.size else float("nan")
+
+    @property
+    def clearance(self) -> np.ndarray:
+        """Lowest contact's distance to the true terrain at each time point."""
+        return np.min(self.contact_distance, axis=1)
+
+    def to_dict(self) -> dict:
+        out = {}
+        for key in self.__dataclass_fields__:
+            value = getattr(self, key)
+            if isinstance(value, np.ndarray):
+                value = np.where(np.isfinite(value), value, np.nan).tolist() \
+                    if value.dtype.kind == "f" else value.tolist()
+                value = _nan_to_none(value)
+            elif isinstance(value, Terrain):
+                value = value.to_dict()
+            elif isinstance(value, float) and not math.isfinite(value):
+                value = None
+            elif key == "lcp_failures":
+                value = [[float(t), str(msg)] for t, msg in value]
+            out[key] = value
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "ReplayResult":
+        data = dict(data)
+        for key in cls.ARRAYS:
+            if key in data:
+                dtype = int if key == "lcp_pivots" else float
+                data[key] = np.asarray(_none_to_nan(data[key]), dtype=dtype)
+        data["terrain"] = Terrain.from_dict(data["terrain"])
+        if data.get("final_position_error") is None:
+            data["final_position_error"] = float("nan")
+        data["lcp_failures"] = [(float(t), str(msg)) for t, msg in data.get("lcp_failures", [])]
+        known = set(cls.__dataclass_fields__)
+        return cls(**{k: v for k, v in data.items() if k in known})
+
+    def summary(self) -> str:
+        return (f"{self.model} {self.plan.get('method', '?')} on {self.terrain.label()}: "
+                f"final error {self.final_position_error:+.4f} m, {self.steps} steps, "
+                f"max LCP residual {self.max_lcp_residual:.1e}, "
+                f"{len(self.lcp_failures)} LCP failures ({self.status})")
+
+
+def _nan_to_none(value):
+    if isinstance(value, list):
+        return [_nan_to_none(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _none_to_nan(value):
+    if isinstance(value, list):
+        return [_none_to_nan(v) for v in value]
+    return float("nan") if value is None else value
+
+
+def plan_info(plan) -> dict:
+    """What a replay records of the plan it replays."""
+    req = plan.request
+    return {key: req.get(key) for key in
+            ("request_id", "model", "method", "contact_handling", "friction_mean",
+             "friction_sigma", "height_mean", "height_sigma", "duration", "knots")
+            } | {"status": plan.status, "force_units": plan.force_units}
+
+
+def replay(plan, terrain: Terrain, dt: float | None = None, *,
+           simulator: Simulator | None = None, record_lcp: bool = False,
+           integrator: str = "semi-implicit") -> ReplayResult:
+    """Replay ``plan``'s controls open loop on ``terrain``.
+
+    Starts at the plan's first state and runs its whole horizon with the controls
+    held between knots; ``dt`` defaults to the plan's knot step and may be smaller
+    (not larger: a step longer than a knot interval would skip controls).
+    ``integrator`` picks the simulator's (see :class:`Simulator`) unless
+    ``simulator`` is given.
+    """
+    if plan.u is None or plan.q is None or plan.time is None:
+        raise ValueError(f"replay: the plan has no trajectory (status {plan.status!r})")
+    model_name = plan.request.get("model")
+    sim = simulator or get_simulator(model_name, integrator)
+    if sim.model.name != model_name:
+        raise ValueError(f"replay: simulator is for {sim.model.name!r}, plan for {model_name!r}")
+    knot_times = np.asarray(plan.time, dtype=float)
+    h = float(np.min(np.diff(knot_times)))
+    dt = h if dt is None else float(dt)
+    if not (dt > 0 and math.isfinite(dt)):
+        raise ValueError(f"dt: must be a positive number, got {dt}")
+    if dt > h * (1 + 1e-9):
+        raise ValueError(f"dt: {dt} is longer than the plan's knot step {h}")
+    start = _time.perf_counter()
+    arrays = sim.simulate(plan.q[0], plan.v[0], plan.u, knot_times, terrain, dt, record_lcp)
+    wall = _time.perf_counter() - start
+    m = sim.model
+    goal = np.asarray(plan.request.get("goal_state", np.concatenate([plan.q[-1], plan.v[-1]])),
+                      dtype=float)
+    valid = np.flatnonzero(np.all(np.isfinite(arrays["q"]), axis=1))
+    last = valid[-1]
+    final = np.concatenate([arrays["q"][last], arrays["v"][last]])
+    x_index = list(m.coordinate_names).index("x") if "x" in m.coordinate_names else 0
+    error = float(final[x_index] - goal[x_index]) if arrays["status"] != STATUS_ABORTED \
+        else float("nan")
+    qv = arrays["q"][valid]
+    violation = float(max(0.0, np.max(np.maximum(m.q_lower - qv, qv - m.q_upper),
+                                      initial=0.0)))
+    extra = {k: arrays.pop(k) for k in ("lcp_problems", "lcp_solutions") if k in arrays}
+    result = ReplayResult(
+        model=model_name, terrain=terrain, dt=dt, final_state=final, goal_state=goal,
+        final_position_error=error, joint_limit_violation=violation, plan=plan_info(plan),
+        coordinate_names=list(m.coordinate_names), contact_names=list(m.contact_names),
+        wall_time=wall, integrator=sim.integrator, **arrays)
+    if record_lcp:
+        result.lcp_problems = extra["lcp_problems"]      # type: ignore[attr-defined]
+        result.lcp_solutions = extra["lcp_solutions"]    # type: ignore[attr-defined]
+    return result
+
+
+def _replay_chunk(plan_dict: dict, terrains: list[dict], dt, integrator="semi-implicit"):
+    from ..result import PlanResult
+    plan = PlanResult.from_dict(plan_dict)
+    return [replay(plan, Terrain.from_dict(t), dt, integrator=integrator).to_dict()
+            for t in terrains]
+
+
+def replay_many(plan, terrains: Sequence[Terrain], dt: float | None = None,
+                workers: int = 1, integrator: str = "semi-implicit") -> list[ReplayResult]:
+    """Replay ``plan`` on every terrain; ``workers > 1`` spreads them over processes.
+
+    The results are in the order of ``terrains`` and do not depend on ``workers``.
+    """
+    terrains = list(terrains)
+    if workers is None or workers <= 1 or len(terrains) <= 1:
+        return [replay(plan, t, dt, integrator=integrator) for t in terrains]
+    import multiprocessing
+
+    workers = min(int(workers), len(terrains))
+    chunks = [terrains[i::workers] for i in range(workers)]
+    plan_dict = plan.to_dict()
+    with ProcessPoolExecutor(max_workers=workers,
+                             mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = [pool.submit(_replay_chunk, plan_dict, [t.to_dict() for t in c], dt,
+                               integrator) for c in chunks]
+        parts = [f.result() for f in futures]
+    out: list = [None] * len(terrains)
+    for i, part in enumerate(parts):
+        for j, r in enumerate(part):
+            out[i + j * workers] = ReplayResult.from_dict(r)
+    return out
+
+
+def write_replays(path: str | os.PathLike, replays: Sequence[ReplayResult],
+                  extra: dict | None = None) -> None:
+    """Write a replay set as JSON (atomically)."""
+    errors = np.array([r.final_position_error for r in replays], dtype=float)
+    finite = errors[np.isfinite(errors)]
+    data = dict(extra or {})
+    data["summary"] = {
+        "count": len(replays),
+        "final_error_mean": float(finite.mean()) if finite.size else None,
+        "final_error_std": float(finite.std()) if finite.size else None,
+        "final_error_min": float(finite.min()) if finite.size else None,
+        "final_error_max": float(finite.max()) if finite.size else None,
+        "final_error_range": float(np.ptp(finite)) if finite.size else None,
+        "lcp_failures": int(sum(len(r.lcp_failures) for r in replays)),
+        "max_lcp_residual": float(np.nanmax([r.max_lcp_residual for r in replays]))
+        if replays else None,
+    }
+    data["replays"] = [r.to_dict() for r in replays]
+    path = os.fspath(path)
+    directory = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".replay-", suffix=".json", dir=directory)
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(data, f, indent=1)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def read_replays(path: str | os.PathLike) -> tuple[list[ReplayResult], dict]:
+    with open(path) as f:
+        data = json.load(f)
+    return [ReplayResult.from_dict(r) for r in data.get("replays", [])], data

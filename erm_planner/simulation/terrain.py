@@ -1,0 +1,123 @@
+"""The "true" terrain of an open-loop replay, owned by the simulator.
+
+The planner only ever sees a *distribution* of the terrain (a friction mean and
+standard deviation, a height mean and standard deviation); the simulator replays a
+plan on one concrete :class:`Terrain`: flat ground at ``height`` with friction
+coefficient ``friction``. Sets of terrains come from lists (a friction sweep like
+the paper's ``linspace(0.3, 0.7, 10)``, height offsets), from samples of the plan's
+distributions with a seed, or from both (:func:`terrain_set`).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import asdict, dataclass
+from typing import Iterable, Sequence
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Terrain:
+    """Flat terrain: Coulomb friction coefficient and surface height (m).
+
+    ``height`` is the absolute height of the surface in the world frame; the
+    paper's nominal terrain is at 0, so it is also the offset from nominal.
+    """
+
+    friction: float = 0.5
+    height: float = 0.0
+
+    def __post_init__(self):
+        if not np.isfinite(self.friction) or self.friction < 0.0:
+            raise ValueError(f"terrain: friction must be finite and >= 0, got {self.friction}")
+        if not np.isfinite(self.height):
+            raise ValueError(f"terrain: height must be finite, got {self.height}")
+        object.__setattr__(self, "friction", float(self.friction))
+        object.__setattr__(self, "height", float(self.height))
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "Terrain":
+        return cls(friction=float(data["friction"]), height=float(data.get("height", 0.0)))
+
+    def label(self) -> str:
+        return f"mu={self.friction:.4g} h={self.height:+.4g}"
+
+
+def nominal_terrain(request: dict) -> Terrain:
+    """The terrain a plan was made for: the mean friction and mean height of its request."""
+    return Terrain(friction=float(request.get("friction_mean", 0.5)),
+                   height=float(request.get("height_mean", 0.0)))
+
+
+def parse_values(text: str | Sequence[float] | None) -> list[float] | None:
+    """``"a:b:n"`` -> ``linspace(a, b, n)``; ``"a,b,c"`` -> that list; a sequence -> floats."""
+    if text is None:
+        return None
+    if not isinstance(text, str):
+        return [float(x) for x in text]
+    text = text.strip()
+    if not text:
+        return None
+    if ":" in text:
+        parts = text.split(":")
+        if len(parts) != 3:
+            raise ValueError(f"expected START:STOP:COUNT, got {text!r}")
+        start, stop = float(parts[0]), float(parts[1])
+        count = int(parts[2])
+        if count < 1:
+            raise ValueError(f"COUNT must be >= 1, got {count}")
+        return np.linspace(start, stop, count).tolist()
+    return [float(x) for x in text.split(",") if x.strip()]
+
+
+def sample_terrains(count: int, seed: int, friction_mean: float, friction_sigma: float = 0.0,
+                    height_mean: float = 0.0, height_sigma: float = 0.0) -> list[Terrain]:
+    """``count`` terrains with friction ~ N(mean, sigma^2) and height ~ N(mean, sigma^2).
+
+    Frictions are drawn first, then heights, from ``numpy.random.default_rng(seed)``,
+    so a seed fixes the whole set. A negative friction draw (possible for a large
+    sigma) is clipped to 0: a negative Coulomb coefficient has no meaning.
+    """
+    if count < 0:
+        raise ValueError(f"samples: must be >= 0, got {count}")
+    rng = np.random.default_rng(seed)
+    mus = friction_mean + friction_sigma * rng.standard_normal(count)
+    heights = height_mean + height_sigma * rng.standard_normal(count)
+    return [Terrain(max(0.0, float(m)), float(h)) for m, h in zip(mus, heights)]
+
+
+def terrain_set(nominal: Terrain, frictions: Iterable[float] | None = None,
+                height_offsets: Iterable[float] | None = None, samples: int = 0,
+                seed: int = 0, friction_sigma: float = 0.0,
+                height_sigma: float = 0.0) -> list[Terrain]:
+    """The terrains of a replay set, from lists, samples, or both.
+
+    * Lists: every combination of ``frictions`` and ``height_offsets`` (offsets are
+      added to the nominal height); a quantity without a list keeps its nominal value.
+    * ``samples = N``: each quantity *without* a list is drawn N times from
+      N(nominal, sigma^2) (seeded), for every combination of the listed ones. With
+      neither list, that is N samples of both.
+    """
+    frictions = None if frictions is None else [float(m) for m in frictions]
+    heights = None if height_offsets is None else [nominal.height + float(o)
+                                                   for o in height_offsets]
+    if samples and frictions is not None and heights is not None:
+        raise ValueError("samples: both frictions and height offsets are listed, "
+                         "nothing is left to sample")
+    if not samples:
+        return [Terrain(m, h) for m, h in itertools.product(
+            frictions if frictions is not None else [nominal.friction],
+            heights if heights is not None else [nominal.height])]
+    draws = sample_terrains(samples, seed, nominal.friction,
+                            friction_sigma if frictions is None else 0.0,
+                            nominal.height, height_sigma if heights is None else 0.0)
+    out = []
+    for m, h in itertools.product(frictions if frictions is not None else [None],
+                                  heights if heights is not None else [None]):
+        for d in draws:
+            out.append(Terrain(d.friction if m is None else m, d.height if h is None else h))
+    return out

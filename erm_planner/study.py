@@ -1,0 +1,485 @@
+"""The robustness study of the paper (section V): plan, replay on perturbed terrain, tabulate.
+
+For one model the study plans
+
+* the reference (non-robust, at the mean terrain),
+* ERM at each sigma of a sweep, each warm-started from the reference
+  (``friction_sigma`` for the block, ``height_sigma`` for the cart and the hopper;
+  the hopper's ERM also keeps the scenario's friction sigma, as in the paper),
+* the worst case (the reference at the lowest friction of the set, as the paper's
+  results do),
+
+then replays each plan's controls open loop (:mod:`erm_planner.simulation`) on
+every terrain of a perturbation set (frictions, height offsets, samples), and
+writes to an output directory:
+
+* ``table.csv`` and ``table.json``: per plan, the mean, standard deviation, min,
+  max and range of the final position error (final x minus goal x) over the
+  perturbations, the plan's status and solve time, LCP failures, and for the cart
+  and the hopper the clearance statistics (mean and max over time of the lowest
+  contact's distance to the terrain: the pendulum tip, the lower of toe and heel),
+  from the planned trajectory and averaged over the replays;
+* ``plans/*.json`` and ``replays/*.json``: every plan and replay in full;
+* PNG figures: ``fig3ab_trajectories.png`` (x against time under every perturbation,
+  reference vs ERM controls), ``fig3c_error_vs_sigma.png`` (mean and range of the
+  final error against sigma), ``fig2_control_friction.png`` (planned control and
+  friction force against time across sigma), ``fig4_terrain_distance.png`` (cart)
+  or ``fig5_foot_height.png`` (hopper).
+
+Parallelism: plans and replays are tasks run by a local process pool
+(``concurrent.futures.ProcessPoolExecutor``, one worker per core by default), or,
+given ``scheduler="tcp://host:port"``, by an existing Dask distributed cluster
+(``distributed.Client``); the cluster's workers must be able to import
+``erm_planner``. The results do not depend on where the tasks ran: the terrain
+samples are drawn here, from the seed, before any task starts.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import csv
+import json
+import math
+import multiprocessing
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .scenario import load_scenario
+from .simulation.terrain import Terrain, nominal_terrain, terrain_set
+
+# What each model's sweep varies, and the perturbations of its replays by default.
+MODEL_STUDIES = {
+    "block": {"sigma_field": "friction_sigma",
+              "frictions": np.linspace(0.3, 0.7, 10).tolist(), "height_offsets": None},
+    "cart": {"sigma_field": "height_sigma",
+             "frictions": None, "height_offsets": np.linspace(-0.05, 0.05, 5).tolist()},
+    "hopper": {"sigma_field": "height_sigma",
+               "frictions": None, "height_offsets": np.linspace(-0.05, 0.05, 5).tolist()},
+}
+
+TABLE_COLUMNS = ("label", "method", "sigma", "plan_status", "solve_time", "replays",
+                 "final_error_mean", "final_error_std", "final_error_min", "final_error_max",
+                 "final_error_range", "lcp_failures", "max_lcp_residual",
+                 "plan_clearance_mean", "plan_clearance_max",
+                 "replay_clearance_mean", "replay_clearance_max")
+
+
+@dataclass
+class StudyConfig:
+    """What a study plans and replays.
+
+    ``sigmas`` defaults to the scenario's ``erm.sigma_sweep``; ``frictions`` and
+    ``height_offsets`` to :data:`MODEL_STUDIES`; ``samples`` (with ``seed``) draws
+    the unlisted terrain quantities from the reference request's distribution with
+    ``sample_friction_sigma`` / ``sample_height_sigma`` (see
+    :func:`erm_planner.simulation.terrain.terrain_set`). ``knots`` and
+    ``duration`` override the scenario's horizon (for quick runs). ``workers``:
+    local processes (default: one per core; 1 runs in this process).
+    """
+
+    model: str = "block"
+    sigmas: list | None = None
+    frictions: list | None = None
+    height_offsets: list | None = None
+    samples: int = 0
+    seed: int = 0
+    sample_friction_sigma: float = 0.0
+    sample_height_sigma: float = 0.0
+    dt: float | None = None
+    integrator: str = "semi-implicit"
+    workers: int | None = None
+    scheduler: str | None = None
+    knots: int | None = None
+    duration: float | None = None
+    worst_case: bool = True
+    figures: bool = True
+    max_solve_time: float | None = None
+
+    def resolved(self) -> "StudyConfig":
+        if self.model not in MODEL_STUDIES:
+            raise ValueError(f"model: expected one of {sorted(MODEL_STUDIES)}, got {self.model!r}")
+        scenario = load_scenario(self.model)
+        defaults = MODEL_STUDIES[self.model]
+        out = StudyConfig(**asdict(self))
+        if out.sigmas is None:
+            out.sigmas = [float(s) for s in scenario.erm.get("sigma_sweep", [])]
+        out.sigmas = [float(s) for s in out.sigmas]
+        if any(not (s > 0 and math.isfinite(s)) for s in out.sigmas):
+            raise ValueError(f"sigmas: must be positive numbers, got {out.sigmas}")
+        if out.frictions is None and out.height_offsets is None and not out.samples:
+            out.frictions = defaults["frictions"]
+            out.height_offsets = defaults["height_offsets"]
+        if out.workers is None:
+            out.workers = os.cpu_count() or 1
+        return out
+
+
+@dataclass
+class StudyResult:
+    config: StudyConfig
+    table: list                       # rows: dicts with TABLE_COLUMNS
+    terrains: list                    # Terrain per replay index
+    plans: dict = field(default_factory=dict)     # label -> PlanResult
+    replays: dict = field(default_factory=dict)   # label -> [ReplayResult]
+    output: str = ""
+    wall_time: float = 0.0
+
+    def row(self, label: str) -> dict:
+        for r in self.table:
+            if r["label"] == label:
+                return r
+        raise KeyError(label)
+
+
+# ----------------------------------------------------------------------- tasks ---
+# Module-level functions, so that worker processes (local or Dask) import them.
+
+_PLANNER = None
+
+
+def plan_task(request: dict, warm_start: dict | None = None) -> dict:
+    """Solve one request (a PlanRequest as a dict); returns the PlanResult as a dict."""
+    global _PLANNER
+    from .planner import Planner
+    from .request import PlanRequest
+    from .result import PlanResult
+
+    if _PLANNER is None:
+        _PLANNER = Planner()
+    warm = PlanResult.from_dict(warm_start) if warm_start else None
+    result = _PLANNER.plan(PlanRequest(**request), warm_start=warm)
+    return result.to_dict()
+
+
+def replay_task(plan: dict, terrains: list, dt: float | None,
+                integrator: str = "semi-implicit") -> list:
+    """Replay one plan on terrains (dicts); returns ReplayResult dicts."""
+    from .result import PlanResult
+    from .simulation.simulator import replay
+
+    p = PlanResult.from_dict(plan)
+    return [replay(p, Terrain.from_dict(t), dt, integrator=integrator).to_dict()
+            for t in terrains]
+
+
+# --------------------------------------------------------------------- engines ---
+# Every engine is a concurrent.futures.Executor: this process (workers = 1), a local
+# ProcessPoolExecutor, or a Dask cluster through distributed's ClientExecutor. The
+# study only submits tasks and waits on their futures.
+
+class _InlineExecutor(concurrent.futures.Executor):
+    """Runs each task at submission, in this process (workers = 1)."""
+
+    name = "this process"
+
+    def submit(self, fn, /, *args, **kwargs):
+        future = concurrent.futures.Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller via the future
+            future.set_exception(exc)
+        return future
+
+
+class _DaskExecutor:
+    """An existing Dask distributed cluster, by scheduler address."""
+
+    def __init__(self, address: str):
+        from distributed import Client
+
+        self.client = Client(address, set_as_default=False)
+        self.executor = self.client.get_executor(pure=False)
+        self.name = f"dask cluster at {address}"
+
+    def submit(self, fn, *args):
+        return self.executor.submit(fn, *args)
+
+    def shutdown(self, wait=True, cancel_futures=False):
+        self.executor.shutdown(wait=wait)
+        self.client.close()
+
+
+def _executor(config: StudyConfig):
+    if config.scheduler:
+        return _DaskExecutor(config.scheduler)
+    if config.workers <= 1:
+        return _InlineExecutor()
+    pool = concurrent.futures.ProcessPoolExecutor(
+        max_workers=config.workers, mp_context=multiprocessing.get_context("spawn"))
+    pool.name = f"local pool ({config.workers} processes)"
+    return pool
+
+
+# ----------------------------------------------------------------------- study ---
+
+def _requests(config: StudyConfig) -> tuple[dict, list[tuple[str, float, dict]]]:
+    scenario = load_scenario(config.model)
+    base = {"model": config.model}
+    for key in ("knots", "duration", "max_solve_time"):
+        if getattr(config, key) is not None:
+            base[key] = getattr(config, key)
+    field_name = MODEL_STUDIES[config.model]["sigma_field"]
+    reference = {**base, "method": "reference", "request_id": "reference"}
+    others = []
+    for s in config.sigmas:
+        req = {**base, "method": "erm", field_name: s, "request_id": f"erm sigma={s:g}"}
+        if config.model == "hopper" and "friction_sigma" in scenario.erm:
+            req["friction_sigma"] = float(scenario.erm["friction_sigma"])
+        others.append((f"erm sigma={s:g}", s, req))
+    if config.worst_case:
+        others.append(("worst-case", float("nan"),
+                       {**base, "method": "worst-case", "request_id": "worst-case"}))
+    return reference, others
+
+
+def _stats(values) -> dict:
+    a = np.asarray(values, dtype=float)
+    a = a[np.isfinite(a)]
+    if not a.size:
+        return {"mean": float("nan"), "std": float("nan"), "min": float("nan"),
+                "max": float("nan"), "range": float("nan")}
+    return {"mean": float(a.mean()), "std": float(a.std()), "min": float(a.min()),
+            "max": float(a.max()), "range": float(a.max() - a.min())}
+
+
+def _plan_clearance(model, plan) -> np.ndarray:
+    height = float(plan.request.get("height_mean", 0.0))
+    return np.array([float(np.min(np.asarray(model.phi(q, height)))) for q in plan.q])
+
+
+def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
+              progress: Callable[[str], None] | None = None) -> StudyResult:
+    """Run the study; write its table, plans, replays and figures under ``output``."""
+    from .models import make_model
+    from .result import PlanResult
+    from .simulation.simulator import ReplayResult, write_replays
+
+    say = progress or (lambda line: print(line, flush=True))
+    config = config.resolved()
+    start = time.monotonic()
+    reference_req, others = _requests(config)
+    scenario = load_scenario(config.model)
+    nominal = nominal_terrain({"friction_mean": scenario.terrain.get("friction_mean", 0.5),
+                               "height_mean": scenario.terrain.get("height_mean", 0.0)})
+    terrains = terrain_set(nominal, config.frictions, config.height_offsets, config.samples,
+                           config.seed, config.sample_friction_sigma, config.sample_height_sigma)
+    terrain_dicts = [t.to_dict() for t in terrains]
+    labels = ["reference"] + [label for label, _, _ in others]
+    sigma_of = {"reference": float("nan"), **{label: s for label, s, _ in others}}
+    method_of = {"reference": "reference",
+                 **{label: req["method"] for label, _, req in others}}
+    total = 2 * len(labels)
+    done_count = 0
+    engine = _executor(config)
+    say(f"[study] {config.model}: {len(labels)} plans x {len(terrains)} terrains on {engine.name}")
+
+    plans: dict[str, PlanResult] = {}
+    replays: dict[str, list] = {}
+    try:
+        def tick(text):
+            nonlocal done_count
+            done_count += 1
+            say(f"[study {done_count}/{total}] {text} ({time.monotonic() - start:.1f} s)")
+
+        chunks = max(1, min(len(terrains), config.workers))
+        pending: dict = {}
+
+        def submit_replays(label, plan_dict):
+            parts = [terrain_dicts[i::chunks] for i in range(chunks)]
+            parts = [p for p in parts if p]
+            for j, part in enumerate(parts):
+                pending[engine.submit(replay_task, plan_dict, part, config.dt,
+                                      config.integrator)] = \
+                    ("replay", label, j, len(parts))
+
+        ref_future = engine.submit(plan_task, reference_req, None)
+        ref_dict = ref_future.result()
+        plans["reference"] = PlanResult.from_dict(ref_dict)
+        tick(f"planned reference: {plans['reference'].summary()}")
+        warm = ref_dict if plans["reference"].success else None
+        submit_replays("reference", ref_dict)
+        for label, _, req in others:
+            pending[engine.submit(plan_task, req, warm if req["method"] == "erm" else None)] = \
+                ("plan", label, 0, 1)
+        parts_done: dict[str, dict] = {}
+        while pending:
+            done, _ = concurrent.futures.wait(
+                list(pending), return_when=concurrent.futures.FIRST_COMPLETED)
+            for future in done:
+                kind, label, j, n_parts = pending.pop(future)
+                value = future.result()
+                if kind == "plan":
+                    plans[label] = PlanResult.from_dict(value)
+                    tick(f"planned {label}: {plans[label].summary()}")
+                    if plans[label].u is not None:
+                        submit_replays(label, value)
+                    else:
+                        replays[label] = []
+                        tick(f"no replays of {label}: the plan has no trajectory")
+                else:
+                    parts_done.setdefault(label, {})[j] = value
+                    if len(parts_done[label]) == n_parts:
+                        merged = [None] * len(terrains)
+                        for jj, part in parts_done[label].items():
+                            for k, r in enumerate(part):
+                                merged[jj + k * n_parts] = ReplayResult.from_dict(r)
+                        replays[label] = merged
+                        errs = _stats([r.final_position_error for r in merged])
+                        tick(f"replayed {label} on {len(merged)} terrains: final error "
+                             f"mean {errs['mean']:+.3f} m, range {errs['range']:.3f} m")
+    finally:
+        engine.shutdown(wait=True, cancel_futures=True)
+
+    model = make_model(config.model)
+    table = []
+    for label in labels:
+        plan = plans[label]
+        reps = replays.get(label, [])
+        err = _stats([r.final_position_error for r in reps])
+        row = {"label": label, "method": method_of[label], "sigma": sigma_of[label],
+               "plan_status": plan.status, "solve_time": float(plan.solve_time),
+               "replays": len(reps),
+               "final_error_mean": err["mean"], "final_error_std": err["std"],
+               "final_error_min": err["min"], "final_error_max": err["max"],
+               "final_error_range": err["range"],
+               "lcp_failures": int(sum(len(r.lcp_failures) for r in reps)),
+               "max_lcp_residual": float(max((r.max_lcp_residual for r in reps),
+                                             default=float("nan")))}
+        if config.model != "block" and plan.q is not None:
+            c = _plan_clearance(model, plan)
+            rc = [float(np.nanmean(r.clearance)) for r in reps]
+            rmax = [float(np.nanmax(r.clearance)) for r in reps]
+            row.update(plan_clearance_mean=float(c.mean()), plan_clearance_max=float(c.max()),
+                       replay_clearance_mean=float(np.mean(rc)) if rc else float("nan"),
+                       replay_clearance_max=float(np.mean(rmax)) if rmax else float("nan"))
+        else:
+            row.update(plan_clearance_mean=float("nan"), plan_clearance_max=float("nan"),
+                       replay_clearance_mean=float("nan"), replay_clearance_max=float("nan"))
+        table.append(row)
+
+    result = StudyResult(config=config, table=table, terrains=terrains, plans=plans,
+                         replays=replays, output=str(output or ""),
+                         wall_time=time.monotonic() - start)
+    if output is not None:
+        out = Path(output)
+        (out / "plans").mkdir(parents=True, exist_ok=True)
+        (out / "replays").mkdir(parents=True, exist_ok=True)
+        for label in labels:
+            name = _file_name(label)
+            plans[label].to_json(out / "plans" / f"{name}.json")
+            write_replays(out / "replays" / f"{name}.json", replays.get(label, []),
+                          {"label": label, "plan": plans[label].request})
+        write_table(result, out)
+        if config.figures:
+            from .simulation import figures
+            for path in figures.study_figures(result, out):
+                say(f"[study] wrote {path}")
+        say(f"[study] wrote {out / 'table.csv'} and {out / 'table.json'}")
+    result.wall_time = time.monotonic() - start
+    say(f"[study] done in {result.wall_time:.1f} s")
+    return result
+
+
+def _file_name(label: str) -> str:
+    return label.replace(" sigma=", "_sigma_").replace(" ", "_").replace("/", "_")
+
+
+def _json_number(x):
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def write_table(result: StudyResult, out: Path) -> None:
+    rows = result.table
+    with open(out / "table.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(TABLE_COLUMNS))
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: ("" if isinstance(row[k], float) and not math.isfinite(row[k])
+                                 else (f"{row[k]:.6g}" if isinstance(row[k], float) else row[k]))
+                             for k in TABLE_COLUMNS})
+    config = asdict(result.config)
+    data = {
+        "model": result.config.model,
+        "config": config,
+        "terrains": [t.to_dict() for t in result.terrains],
+        "table": [{k: _json_number(v) for k, v in row.items()} for row in rows],
+        "final_errors": {label: [_json_number(r.final_position_error) for r in reps]
+                         for label, reps in result.replays.items()},
+        "wall_time": result.wall_time,
+        "command": study_command(result.config, out),
+    }
+    with open(out / "table.json", "w") as f:
+        json.dump(data, f, indent=1)
+
+
+def study_command(config: StudyConfig, output) -> str:
+    """The ``erm-plan study`` command line that runs ``config`` (for tables and docs)."""
+    def values(v, log=False):
+        v = [float(x) for x in v]
+        if len(v) > 2:
+            spaced = np.geomspace(v[0], v[-1], len(v)) if log and v[0] > 0 and v[-1] > 0 \
+                else np.linspace(v[0], v[-1], len(v))
+            if np.allclose(v, spaced, rtol=1e-12, atol=1e-15):
+                return f"{v[0]!r}:{v[-1]!r}:{len(v)}"
+        return ",".join(repr(x) for x in v)
+
+    parts = ["erm-plan", "study", "--model", config.model]
+    if config.sigmas is not None:
+        parts += ["--sigmas", values(config.sigmas, log=True)]
+    if config.frictions is not None:
+        parts += ["--frictions", values(config.frictions)]
+    if config.height_offsets is not None:
+        # "=" keeps argparse from reading a leading minus as an option
+        parts.append(f"--height-offsets={values(config.height_offsets)}")
+    if config.samples:
+        parts += ["--samples", str(config.samples), "--seed", str(config.seed)]
+        if config.sample_friction_sigma:
+            parts += ["--sample-friction-sigma", f"{config.sample_friction_sigma:g}"]
+        if config.sample_height_sigma:
+            parts += ["--sample-height-sigma", f"{config.sample_height_sigma:g}"]
+    for flag, value in (("--dt", config.dt), ("--knots", config.knots),
+                        ("--duration", config.duration),
+                        ("--max-solve-time", config.max_solve_time)):
+        if value is not None:
+            parts += [flag, f"{value:g}"]
+    if config.integrator != "semi-implicit":
+        parts += ["--integrator", config.integrator]
+    if not config.worst_case:
+        parts.append("--no-worst-case")
+    if config.scheduler:
+        parts += ["--scheduler", config.scheduler]
+    elif config.workers is not None:
+        parts += ["--workers", str(config.workers)]
+    parts += ["--output", str(output)]
+    return " ".join(parts)
+
+
+def format_table(rows: list) -> str:
+    """The table as aligned text (for the terminal and the README)."""
+    cols = ["label", "plan_status", "final_error_mean", "final_error_std", "final_error_range",
+            "final_error_min", "final_error_max"]
+    if any(math.isfinite(r.get("plan_clearance_mean", float("nan"))) for r in rows):
+        cols += ["plan_clearance_mean", "replay_clearance_mean"]
+    cols += ["solve_time"]
+
+    signed = {"final_error_mean", "final_error_min", "final_error_max"}
+
+    def fmt(col, v):
+        if isinstance(v, float):
+            if not math.isfinite(v):
+                return ""
+            if col == "solve_time":
+                return f"{v:.1f}"
+            return f"{v:+.3f}" if col in signed else f"{v:.3f}"
+        return str(v)
+
+    cells = [cols] + [[fmt(c, r[c]) for c in cols] for r in rows]
+    widths = [max(len(row[i]) for row in cells) for i in range(len(cols))]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(row, widths)) for row in cells)
