@@ -189,3 +189,15 @@ def test_unreachable_goal_is_a_failure_not_a_success(planner):
     assert not result.success
     assert result.status in ("infeasible", "solver_failed", "max_iterations")
     assert result.solver_status != "Solve_Succeeded"
+
+
+def test_terrain_mean_height_shifts_phi(planner):
+    """Terrain 0.2 m higher: the block rides 0.2 m higher, with the same horizontal plan."""
+    base = planner.plan(PlanRequest(model="block", knots=21))
+    raised = planner.plan(PlanRequest(model="block", knots=21, height_mean=0.2,
+                                      initial_state=[0.0, 0.7, 0.0, 0.0],
+                                      goal_state=[5.0, 0.7, 0.0, 0.0]))
+    assert raised.success
+    np.testing.assert_allclose(raised.q[:, 1], 0.7, atol=1e-6)
+    np.testing.assert_allclose(raised.q[:, 0], base.q[:, 0], atol=1e-5)
+    np.testing.assert_allclose(raised.u, base.u, atol=1e-4)
