@@ -102,13 +102,11 @@ class Planner:
         x0, xf = np.asarray(req.initial_state), np.asarray(req.goal_state)
         if req.initial_guess == "zeros":
             x = np.zeros((model.nx, N))
-        else:
-            s = np.linspace(0.0, 1.0, N)
-            x = x0[:, None] + (xf - x0)[:, None] * s[None, :]
-            x[model.nq:, 1:-1] = ((xf - x0)[:model.nq] / req.duration)[:, None]
-        x[:, 0], x[:, -1] = x0, xf
-        if req.initial_guess == "zeros":
+            x[:, 0], x[:, -1] = x0, xf
             return {"x": x}
+        s = np.linspace(0.0, 1.0, N)
+        x = x0[:, None] + (xf - x0)[:, None] * s[None, :]
+        x[model.nq:, 1:-1] = ((xf - x0)[:model.nq] / req.duration)[:, None]
         # Contacts touching the ground in the guess carry the weight and slide with
         # Coulomb friction opposing their velocity: a guess on the sliding branch
         # rather than at lambda = 0, where the complementarity corner traps IPOPT.
