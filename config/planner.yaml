@@ -12,6 +12,12 @@ erm_planner:
     feedback_min_period: 0.0        # s between action feedback messages (0 = every iteration)
     publish_joint_trajectory: true  # also publish trajectory_msgs/JointTrajectory
     scenario_dir: ""                # "" = the package's config/<model>.yaml
+    # Robustness (docs/reliability.md)
+    solver_isolation: process       # solve in a worker process (crash isolation, hard stop) | thread
+    worker_start_method: forkserver # forkserver (fast restarts) | spawn; never a fork of the node
+    stop_grace: 2.0                 # s a solve may take to stop after a cancel / its time limit before its worker is killed
+    max_request_values: 10000       # most values an array field of a request may hold
+    allow_fault_injection: false    # TESTING ONLY: request ids ending in '#fault=KIND' inject faults
     solver:
       max_iter: 0                   # IPOPT max_iter (0 = scenario / library default, 5000)
       tol: 0.0                      # IPOPT tol (0 = default, 1e-8)

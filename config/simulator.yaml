@@ -15,6 +15,10 @@ erm_simulator:
     dt: 0.0                         # s, simulation step (0 = the plan's knot step)
     output_dir: out                 # one MCAP per plan: <output_dir>/<request_id>.mcap
     record_mcap: true
+    # Crash safety: a chunk is closed (written out) at this size, after each replay and
+    # when it has been open mcap_flush_period s; SIGKILL loses at most that chunk.
+    mcap_chunk_size: 262144         # bytes of messages per MCAP chunk
+    mcap_flush_period: 1.0          # s
     marker_period: 0.02             # s of simulated time between MarkerArray frames
     lane_spacing: 1.5               # m between the replays in the 3-D view
     max_marker_lanes: 20

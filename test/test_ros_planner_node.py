@@ -100,7 +100,7 @@ def test_readme_request_on_goal_topic_equals_library(harness, shared_planner,
     # A subscriber that starts after the answer still gets it (transient_local).
     late = Inbox(harness.client, PlannedTrajectory, "/erm_planner/trajectory", LATCHED)
     assert late.wait_for(lambda m: m.request_id == "block-reference", 30.0) is not None
-    assert node.planner.solvers.builds >= 1
+    assert node.solver_builds >= 1
 
 
 def test_service_answers_bad_input_then_a_valid_request(harness, shared_planner,

@@ -176,6 +176,8 @@ def _replay_mcap_command(args) -> int:
         replayed += 1
         for error in batch.errors:
             print(f"  {msg.request_id}: {error}")
+        if batch.recording_error:
+            print(f"  {msg.request_id}: {batch.recording_error}", file=sys.stderr)
         for r in batch.reports:
             print(f"  {r.request_id} #{r.replay_index}: mu={r.friction:.4g} "
                   f"h={r.height_offset:+.4g}: final error {r.final_position_error:+.4f} m, "

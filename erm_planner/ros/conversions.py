@@ -130,6 +130,77 @@ def request_to_msg(request: dict | PlanRequest, header=None) -> PlanRequestMsg:
     return msg
 
 
+# Size limits of a request message, checked before anything else looks at it (a
+# hostile request of millions of values must cost neither memory nor an answer of
+# the same size). Each limit's error code is the one of the field it guards.
+MAX_REQUEST_VALUES = 10000          # default of the node's max_request_values
+MAX_ID_CHARS = 256
+MAX_NAME_CHARS = 64
+_ARRAY_LIMIT_CODES = {"initial_state": "invalid_state", "goal_state": "invalid_state",
+                      "worst_case_frictions": "invalid_terrain"}
+_STRING_LIMITS = {"request_id": (MAX_ID_CHARS, "invalid_request"),
+                  "model": (MAX_NAME_CHARS, "unknown_model"),
+                  "method": (MAX_NAME_CHARS, "unknown_method"),
+                  "contact_handling": (MAX_NAME_CHARS, "unknown_method")}
+
+
+def check_request_limits(msg: PlanRequestMsg, max_values: int = MAX_REQUEST_VALUES) -> None:
+    """Raise InvalidRequestError (naming the field) for an oversized request."""
+    for name, code in _ARRAY_LIMIT_CODES.items():
+        n = len(getattr(msg, name))
+        if n > max_values:
+            raise InvalidRequestError(code, name, f"{n} values, more than the {max_values} a "
+                                                  f"request may carry (max_request_values)")
+    for name, (limit, code) in _STRING_LIMITS.items():
+        n = len(getattr(msg, name))
+        if n > limit:
+            raise InvalidRequestError(code, name, f"{n} characters, more than {limit}")
+    if len(msg.header.frame_id) > MAX_ID_CHARS:
+        raise InvalidRequestError("invalid_request", "header.frame_id",
+                                  f"{len(msg.header.frame_id)} characters, more than "
+                                  f"{MAX_ID_CHARS}")
+
+
+def trimmed_request(msg: PlanRequestMsg, max_values: int = MAX_REQUEST_VALUES
+                    ) -> PlanRequestMsg:
+    """``msg`` for echoing in an answer: oversized arrays emptied, oversized strings cut
+    (the answer's own request_id field keeps the id in full, so it can be matched)."""
+    over = [n for n in _ARRAY_LIMIT_CODES if len(getattr(msg, n)) > max_values]
+    long = [n for n, (limit, _) in _STRING_LIMITS.items() if len(getattr(msg, n)) > limit]
+    long_frame = len(msg.header.frame_id) > MAX_ID_CHARS
+    if not over and not long and not long_frame:
+        return msg
+    out = PlanRequestMsg()
+    for name in PlanRequestMsg.get_fields_and_field_types():
+        setattr(out, name, getattr(msg, name))
+    for name in over:
+        setattr(out, name, [])
+    for name in long:
+        setattr(out, name, getattr(msg, name)[:_STRING_LIMITS[name][0]])
+    if long_frame:
+        out.header = type(msg.header)(stamp=msg.header.stamp,
+                                      frame_id=msg.header.frame_id[:MAX_ID_CHARS])
+    return out
+
+
+def nonfinite_arrays(result: PlanResult) -> list[str]:
+    """Names of the result's arrays (and cost) that hold NaN or infinity."""
+    bad = [name for name in PlanResult.ARRAYS
+           if getattr(result, name) is not None
+           and not np.all(np.isfinite(np.asarray(getattr(result, name), dtype=float)))]
+    if result.success and not math.isfinite(float(result.cost)):
+        bad.append("cost")
+    return bad
+
+
+def strip_arrays(msg: PlannedTrajectory) -> PlannedTrajectory:
+    """Remove the trajectory from an answer (keep its statistics and error)."""
+    msg.num_knots = 0
+    for name in ("time", "q", "v", "u", "lambda_normal", "lambda_tangent", "gamma"):
+        setattr(msg, name, [])
+    return msg
+
+
 # --------------------------------------------------------------------- results
 def _flat(array_2d) -> list[float]:
     if array_2d is None:

@@ -17,13 +17,16 @@ from __future__ import annotations
 
 import os
 import re
+import struct
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import yaml
+from mcap.exceptions import EndOfFile, InvalidMagic, McapError
 from mcap.reader import make_reader
+from mcap.records import Channel, Message, Schema
+from mcap.stream_reader import StreamReader
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
@@ -149,30 +152,95 @@ def qos_metadata(qos: QoSProfile) -> str:
     return yaml.safe_dump([profile], sort_keys=False, default_flow_style=False)
 
 
-class McapRecorder:
-    """Writes one MCAP file (atomically: to a temporary name, renamed on close).
+DEFAULT_CHUNK_SIZE = 256 * 1024     # bytes of message data per chunk (before compression)
+DEFAULT_FLUSH_PERIOD = 1.0          # s: a chunk open longer than this is closed at the next write
 
-    Messages may be added in any order; they are written sorted by log time on
-    :meth:`close`, so a reader sees a time-ordered file.
+
+class _WriteThroughFile:
+    """A file whose every write goes to the OS at once (no user-space buffer).
+
+    The MCAP writer writes a chunk (and its message indexes) in a few ``write``
+    calls when it closes the chunk; with this file under it, a closed chunk is in
+    the kernel's page cache as soon as the writer returns, so a process killed with
+    SIGKILL loses nothing it had closed. (``fsync`` on close guards against an OS
+    crash too.) Not an ``io.RawIOBase``: the MCAP writer would wrap that in a buffer.
+    """
+
+    def __init__(self, path: Path):
+        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+        self._pos = 0
+        self.closed = False
+
+    def write(self, data) -> int:
+        view = memoryview(data)
+        while view:
+            n = os.write(self._fd, view)
+            view = view[n:]
+        self._pos += len(data)
+        return len(data)
+
+    def tell(self) -> int:
+        return self._pos
+
+    def flush(self):
+        pass
+
+    def fsync(self):
+        os.fsync(self._fd)
+
+    def close(self):
+        if not self.closed:
+            self.closed = True
+            os.close(self._fd)
+
+
+class McapRecorder:
+    """Writes one MCAP file as it goes, so that a crash loses little of it.
+
+    Crash safety: messages are written to ``path`` (its final name) in the order
+    they are given, in chunks. A chunk is closed, and written through to the OS
+    (:class:`_WriteThroughFile`), when it holds ``chunk_size`` bytes, when it has been
+    open ``flush_period`` seconds (checked at each write) and at each
+    :meth:`checkpoint`. A process killed at any moment (SIGKILL included) leaves a
+    file whose every message up to the last closed chunk reads back with a
+    streaming reader (:func:`recover_messages`, or ``mcap``'s ``StreamReader``); it
+    has no summary or index. :meth:`close` writes the summary, the indexes and a
+    ``recording`` metadata record with ``status`` (complete / interrupted / failed)
+    and the message count, and fsyncs.
+
+    Messages need not be in time order (readers order by log time through the
+    chunk and message indexes, as rosbag2's recordings need them to).
     """
 
     def __init__(self, path: str | os.PathLike, metadata: dict | None = None,
-                 compression: CompressionType = CompressionType.ZSTD):
+                 compression: CompressionType = CompressionType.ZSTD,
+                 chunk_size: int = DEFAULT_CHUNK_SIZE,
+                 flush_period: float = DEFAULT_FLUSH_PERIOD):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, self._tmp = tempfile.mkstemp(prefix=f".{self.path.stem}-", suffix=".mcap.tmp",
-                                         dir=self.path.parent)
-        self._file = os.fdopen(fd, "wb")
-        self._writer = McapWriter(self._file, compression=compression)
-        self._writer.start(profile="ros2", library="erm_planner mcap writer")
+        self._file = _WriteThroughFile(self.path)
+        self._writer = McapWriter(self._file, compression=compression,
+                                  chunk_size=int(chunk_size))
+        self._flush_period = float(flush_period)
+        self._chunk_opened: float | None = None
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, tuple[int, str]] = {}
         self._encoders: dict[str, object] = {}
-        self._pending: list[tuple[int, int, int, int, bytes]] = []
         self._sequence = 0
         self._closed = False
-        if metadata:
-            self._writer.add_metadata("erm_planner", {k: str(v) for k, v in metadata.items()})
+        self.checkpoints = 0
+        try:
+            self._writer.start(profile="ros2", library="erm_planner mcap writer")
+            if metadata:
+                self._writer.add_metadata("erm_planner",
+                                          {k: str(v) for k, v in metadata.items()})
+        except BaseException:
+            self._file.close()
+            raise
+
+    @property
+    def messages(self) -> int:
+        return self._sequence
 
     def channel(self, topic: str, type_name: str, qos: QoSProfile) -> int:
         if topic in self._channels:
@@ -189,16 +257,28 @@ class McapRecorder:
         return channel_id
 
     def write(self, topic: str, msg, log_time_ns: int, publish_time_ns: int | None = None):
-        """Queue ``msg`` (an rclpy message, or a dict for a builtin-definition type)."""
+        """Write ``msg`` (an rclpy message, or a dict for a builtin-definition type)."""
         channel_id, full = self._channels[topic]
         if isinstance(msg, dict):
             data = self._encode_dynamic(full, msg)
         else:
             data = serialize_message(msg)
         self._sequence += 1
-        self._pending.append((int(log_time_ns), self._sequence, channel_id,
-                              int(publish_time_ns if publish_time_ns is not None
-                                  else log_time_ns), data))
+        now = time.monotonic()
+        if self._chunk_opened is None:
+            self._chunk_opened = now
+        self._writer.add_message(channel_id=channel_id, log_time=int(log_time_ns),
+                                 publish_time=int(publish_time_ns if publish_time_ns is not None
+                                                  else log_time_ns),
+                                 data=data, sequence=self._sequence)
+        if self._flush_period >= 0 and now - self._chunk_opened >= self._flush_period:
+            self.checkpoint()
+
+    def checkpoint(self):
+        """Close the open chunk now: everything written so far survives a crash."""
+        self._writer.flush()
+        self._chunk_opened = None
+        self.checkpoints += 1
 
     def _encode_dynamic(self, full: str, msg: dict) -> bytes:
         encoder = self._encoders.get(full)
@@ -208,48 +288,88 @@ class McapRecorder:
             self._encoders[full] = encoder
         return encoder(msg)
 
-    def close(self) -> Path:
+    def close(self, status: str = "complete", **info) -> Path:
+        """Finish the file: summary, indexes, a ``recording`` metadata record, fsync."""
         if self._closed:
             return self.path
         self._closed = True
         try:
-            for log_time, sequence, channel_id, publish_time, data in sorted(self._pending):
-                self._writer.add_message(channel_id=channel_id, log_time=log_time,
-                                         publish_time=publish_time, data=data,
-                                         sequence=sequence)
+            self._writer.add_metadata("recording", {"status": status,
+                                                    "messages": str(self._sequence),
+                                                    **{k: str(v) for k, v in info.items()}})
             self._writer.finish()
-            self._file.flush()
-            os.fsync(self._file.fileno())
+            self._file.fsync()
+        finally:
             self._file.close()
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(self._tmp, 0o666 & ~umask)     # mkstemp makes it 0600
-            os.replace(self._tmp, self.path)
-        except BaseException:
-            self.abort()
-            raise
         return self.path
 
     def abort(self):
+        """Stop writing (after a write error): the file stays as far as it got, readable
+        up to its last closed chunk."""
         self._closed = True
-        try:
-            self._file.close()
-        finally:
-            if os.path.exists(self._tmp):
-                os.unlink(self._tmp)
+        self._file.close()
+
+
+def recover_messages(path: str | os.PathLike):
+    """(schema, channel, message) for every message of an MCAP file, complete or not.
+
+    Reads the file front to back with ``mcap``'s StreamReader, which needs no summary
+    or index, and stops quietly at a torn end (a file whose writer was killed):
+    every message of every complete chunk is returned. Raises McapError only when the
+    file does not start as an MCAP file.
+    """
+    schemas, channels = {}, {}
+    with open(path, "rb") as f:
+        reader = StreamReader(f, record_size_limit=1 << 30)
+        records = reader.records
+        while True:
+            try:
+                record = next(records)
+            except StopIteration:
+                return
+            except InvalidMagic:
+                if not schemas and not channels:
+                    raise
+                return                # the end magic of a file cut after its footer
+            except (EndOfFile, McapError, struct.error, ValueError, EOFError):
+                return                # the torn end of an unfinished file
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Message):
+                channel = channels.get(record.channel_id)
+                yield (schemas.get(channel.schema_id) if channel else None), channel, record
 
 
 def read_messages(path: str | os.PathLike, msg_type, schema_name: str | None = None):
     """(topic, log_time_ns, message) for every message of ``msg_type`` in an MCAP file,
-    deserialized with rclpy (the type must be installed)."""
+    deserialized with rclpy (the type must be installed).
+
+    A complete file is read through its index in log-time order; a file without a
+    readable summary (its writer was killed) is read front to back with
+    :func:`recover_messages`, in file order.
+    """
     module = msg_type.__module__.split(".")
     wanted = schema_name or f"{module[0]}/msg/{msg_type.__name__}"
-    with open(path, "rb") as f:
-        reader = make_reader(f)
-        for schema, channel, message in reader.iter_messages(log_time_order=True):
-            if schema is None or schema.name != wanted:
-                continue
-            yield channel.topic, message.log_time, deserialize_message(message.data, msg_type)
+    try:
+        with open(path, "rb") as f:
+            reader = make_reader(f)
+            if reader.get_summary() is not None:
+                found = [(channel.topic, message.log_time, message.data)
+                         for schema, channel, message in reader.iter_messages(
+                             log_time_order=True)
+                         if schema is not None and schema.name == wanted]
+            else:
+                found = None
+    except (McapError, struct.error, ValueError, EOFError):
+        found = None
+    if found is None:
+        found = [(channel.topic, message.log_time, message.data)
+                 for schema, channel, message in recover_messages(path)
+                 if schema is not None and schema.name == wanted]
+    for topic, log_time, data in found:
+        yield topic, log_time, deserialize_message(data, msg_type)
 
 
 def now_ns() -> int:

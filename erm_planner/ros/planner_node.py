@@ -14,12 +14,30 @@ Interfaces (relative names, so ``/erm_planner/...`` by default):
 * ``~/joint_trajectory`` (trajectory_msgs/JointTrajectory): every successful plan.
 * ``~/status`` (std_srvs/srv/Trigger): a JSON summary of the running and queued work.
 
-Threading: callbacks run on a MultiThreadedExecutor in a reentrant callback group
-and only validate and enqueue; one worker thread solves the queued requests in
-order with a single :class:`~erm_planner.planner.Planner` (its solver cache keeps
-built NLPs per problem shape). A request that finds ``queue_depth`` requests
+Threading and isolation: callbacks run on a MultiThreadedExecutor in a reentrant
+callback group and only validate and enqueue; one worker thread takes the queued
+requests in order and has them solved by a worker *process* (``solver_isolation:
+process``, see :mod:`.solver_worker`): a crash there (abort, segfault, a Python
+error) costs only the request being solved, which is answered with an error code,
+and the next request gets a fresh worker; a worker that does not stop within
+``stop_grace`` s of a cancel or of its time limit is killed. The worker keeps one
+:class:`~erm_planner.planner.Planner`, so its solver cache (built NLPs per problem
+shape) stays warm across requests. A request that finds ``queue_depth`` requests
 already waiting is answered BUSY at once; an invalid one is answered at once with
 the error code of its first bad field; every request gets exactly one answer.
+
+Intake QoS: ``~/goal`` is reliable KEEP_ALL, and the service and the action's
+services keep 1000 requests, so a burst is queued in DDS (and answered BUSY by the
+node) rather than dropped. Answers on ``~/trajectory`` are reliable within its
+history depth (``trajectory_history_depth``): a subscriber that falls further
+behind can miss answers on the topic; the service and the action answer each
+caller directly.
+
+Message conventions: empty strings, empty arrays and zero numbers mean "scenario
+default" (so ``knots: 0`` or ``friction_mean: 0`` cannot be asked for, and are not
+errors); an empty ``request_id`` gets one assigned by the node (``req-N-xxxxxxxx``),
+which the answer carries; a request whose id is queued or being solved is answered
+DUPLICATE_REQUEST (ids may be reused once answered).
 """
 
 from __future__ import annotations
@@ -50,12 +68,20 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from ..planner import Planner, Progress
-from ..request import InvalidRequestError, resolve_request
+from ..request import InvalidRequestError, ResolvedRequest, resolve_request
 from ..scenario import load_scenario
 from . import conversions as conv
 from .params import ParamSpec, declare, load_yaml_parameters, on_set_validator, package_config
+from .solver_worker import (FAULTS, START_METHODS, ProcessSolver, ThreadSolver, fault_of,
+                            parse_fault)
 
 NODE_NAME = "erm_planner"
+
+# Services (~/plan and the action's goal / cancel / result services): requests wait
+# in DDS rather than being dropped when many callers come at once.
+SERVICE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
 
 
 def _solver_options_check(value: str) -> str | None:
@@ -92,6 +118,25 @@ PARAMETERS = [
               -1, 12),
     ParamSpec("solver.extra_options", "", "More IPOPT options as a YAML mapping, e.g. "
               "'{mu_init: 0.01}'.", check=_solver_options_check),
+    ParamSpec("solver_isolation", "process", "Where plans are solved: 'process' (a worker "
+              "process; a crash or a stuck solve costs only its request) or 'thread' (in "
+              "the node's process) (read-only).", read_only=True,
+              check=lambda v: None if v in ("process", "thread") else
+              f"solver_isolation: expected 'process' or 'thread', got {v!r}"),
+    ParamSpec("worker_start_method", "forkserver", "How the worker process starts: "
+              "'forkserver' (fast restarts) or 'spawn'; never a fork of the node "
+              "(read-only).", read_only=True,
+              check=lambda v: None if v in START_METHODS else
+              f"worker_start_method: expected one of {list(START_METHODS)}, got {v!r}"),
+    ParamSpec("stop_grace", 2.0, "Seconds a solve may take to stop after a cancel, after "
+              "its max_solve_time or at shutdown before its worker process is killed and "
+              "replaced (process isolation only; read-only).", 0.05, 3600.0, read_only=True),
+    ParamSpec("max_request_values", conv.MAX_REQUEST_VALUES, "Most values an array field "
+              "of a request may hold; a longer one is refused (read-only).", 1, 10000000,
+              read_only=True),
+    ParamSpec("allow_fault_injection", False, "TESTING ONLY: a request_id ending in "
+              "'#fault=KIND' or '#fault=KIND@ITERATION' (" + ", ".join(FAULTS) + ") makes "
+              "its solve fail that way (read-only).", read_only=True),
 ]
 
 
@@ -103,6 +148,8 @@ class Job:
     request_id: str
     source: str                                   # topic | service | action
     library_request: object = None
+    resolved: ResolvedRequest | None = None
+    fault: str | None = None
     on_progress: Callable[[Progress, float], None] | None = None
     is_canceled: Callable[[], bool] = lambda: False
     received: float = field(default_factory=time.monotonic)
@@ -110,6 +157,7 @@ class Job:
     started: float | None = None
     progress: Progress | None = None
     result: PlannedTrajectory | None = None
+    answers: int = 0
     done: threading.Event = field(default_factory=threading.Event)
 
 
@@ -125,6 +173,11 @@ class PlannerNode(Node):
         self.add_on_set_parameters_callback(on_set_validator(PARAMETERS, self._p.update))
 
         self.planner = planner or Planner()
+        if self._p["solver_isolation"] == "process":
+            self.solver = ProcessSolver(self._p["worker_start_method"],
+                                        float(self._p["stop_grace"]), log=self._log)
+        else:
+            self.solver = ThreadSolver(self.planner)
         self._lock = threading.Condition()
         self._queue: collections.deque[Job] = collections.deque()
         self._active_ids: set[str] = set()
@@ -132,6 +185,8 @@ class PlannerNode(Node):
         self._stopping = False
         self._counter = itertools.count(1)
         self._answered = 0
+        self._received = 0
+        self._codes: collections.Counter = collections.Counter()
 
         self.callback_group = ReentrantCallbackGroup()
         depth = int(self._p["trajectory_history_depth"])
@@ -141,19 +196,31 @@ class PlannerNode(Node):
         self.trajectory_pub = self.create_publisher(PlannedTrajectory, "~/trajectory", latched)
         self.joint_trajectory_pub = self.create_publisher(JointTrajectory,
                                                           "~/joint_trajectory", latched)
-        goal_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+        # A burst waits in DDS rather than being dropped: every request gets its answer.
+        goal_qos = QoSProfile(history=HistoryPolicy.KEEP_ALL,
                               reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.VOLATILE)
         self.goal_sub = self.create_subscription(PlanRequest, "~/goal", self._on_goal, goal_qos,
                                                  callback_group=self.callback_group)
         self.plan_srv = self.create_service(PlanTrajectoryService, "~/plan", self._on_plan,
+                                            qos_profile=SERVICE_QOS,
                                             callback_group=self.callback_group)
         self.status_srv = self.create_service(Trigger, "~/status", self._on_status,
                                               callback_group=self.callback_group)
         self.action_server = ActionServer(
             self, PlanTrajectoryAction, "~/plan_trajectory", self._execute_action,
             callback_group=self.callback_group, goal_callback=self._on_action_goal,
-            cancel_callback=self._on_action_cancel)
+            cancel_callback=self._on_action_cancel,
+            goal_service_qos_profile=SERVICE_QOS, result_service_qos_profile=SERVICE_QOS,
+            cancel_service_qos_profile=SERVICE_QOS)
+        if self._p["allow_fault_injection"]:
+            self.get_logger().warning("allow_fault_injection is on: request ids ending in "
+                                      "'#fault=KIND' make their solves fail (testing only)")
+        try:
+            self.solver.start()
+        except Exception as exc:  # noqa: BLE001 - retried by the first solve
+            self.get_logger().error(f"cannot start the solver worker process: {exc}; "
+                                    f"retrying at the first request")
 
         self._worker = threading.Thread(target=self._work, name="erm_planner_worker",
                                         daemon=True)
@@ -162,7 +229,21 @@ class PlannerNode(Node):
             f"ready: goal {self.goal_sub.topic_name}, "
             f"service {self.resolve_service_name('~/plan')}, "
             f"action {self.resolve_topic_name('~/plan_trajectory')}, "
-            f"queue_depth {self._p['queue_depth']}")
+            f"queue_depth {self._p['queue_depth']}, solver isolation "
+            f"{self._p['solver_isolation']}")
+
+    def _log(self, level: str, text: str):
+        logger = self.get_logger()
+        try:
+            {"info": logger.info, "warn": logger.warning,
+             "error": logger.error}.get(level, logger.info)(text)
+        except Exception:  # noqa: BLE001 - logging after shutdown
+            print(f"[{NODE_NAME}] {text}", file=sys.stderr)
+
+    @property
+    def solver_builds(self) -> int:
+        """Solver (NLP) builds of the current worker (or of the in-process planner)."""
+        return int(self.solver.builds)
 
     # ------------------------------------------------------------------ intake
     @property
@@ -179,18 +260,38 @@ class PlannerNode(Node):
     def _submit(self, msg: PlanRequest, source: str, *, on_progress=None,
                 is_canceled=None) -> Job:
         """Validate and enqueue ``msg``; a refused request's job is done at once."""
+        with self._lock:
+            self._received += 1
         request_id = msg.request_id or f"req-{next(self._counter)}-{uuid.uuid4().hex[:8]}"
         if not msg.request_id:
             msg.request_id = request_id
         job = Job(msg, request_id, source, on_progress=on_progress)
         if is_canceled is not None:
             job.is_canceled = is_canceled
+        max_values = int(self._p["max_request_values"])
         try:
+            conv.check_request_limits(msg, max_values)
+        except InvalidRequestError as exc:
+            job.request_msg = conv.trimmed_request(msg, max_values)
+            self._finish(job, conv.error_from_exception(
+                job.request_msg, exc, request_id=request_id, stamp=self._now(),
+                frame_id=self._frame_id(job.request_msg)), level="warn")
+            return job
+        try:
+            if self._p["allow_fault_injection"]:
+                job.fault = fault_of(request_id)
+                if job.fault is not None:
+                    try:
+                        parse_fault(job.fault)
+                    except ValueError as exc:
+                        raise InvalidRequestError("invalid_request", "request_id",
+                                                  str(exc)) from None
             library_request = conv.request_from_msg(msg)
             if self._p["max_solve_time"] > 0 and library_request.max_solve_time is None:
                 library_request.max_solve_time = float(self._p["max_solve_time"])
             library_request.solver_options = self._solver_options()
-            resolve_request(library_request, self._scenario(library_request.model))
+            job.resolved = resolve_request(library_request,
+                                           self._scenario(library_request.model))
             job.library_request = library_request
         except InvalidRequestError as exc:
             self._finish(job, conv.error_from_exception(
@@ -291,19 +392,28 @@ class PlannerNode(Node):
         def should_stop() -> bool:
             return self._stopping or job.is_canceled()
 
-        self.get_logger().info(f"[{job.request_id}] solving")
-        scenario = self._scenario(job.library_request.model)
-        try:
-            result = self.planner.plan(job.library_request, scenario=scenario,
-                                       on_progress=on_progress, should_stop=should_stop)
-        except InvalidRequestError as exc:
-            return conv.error_from_exception(job.request_msg, exc, request_id=job.request_id,
-                                             stamp=self._now(),
-                                             frame_id=self._frame_id(job.request_msg))
+        self.get_logger().info(f"[{job.request_id}] solving"
+                               + (f" (injected fault: {job.fault})" if job.fault else ""))
+        outcome = self.solver.solve(job.resolved, fault=job.fault, on_progress=on_progress,
+                                    should_cancel=should_stop)
+        if outcome.error is not None:
+            status, message = outcome.error
+            if status == "canceled" and self._stopping and not job.is_canceled():
+                message = "the planner is shutting down; " + message
+            return self._error(job, status, message)
+        result = outcome.result
         if result.status == "canceled" and self._stopping and not job.is_canceled():
             result.message = "the planner is shutting down"
+        # A plan with NaN / infinity is never published as a plan.
+        bad = conv.nonfinite_arrays(result)
+        if bad and result.success:
+            result.status = "numerical_error"
+            result.message = (f"the solver reported success but {', '.join(bad)} hold NaN or "
+                              f"infinity; not a usable plan")
         answer = conv.trajectory_from_result(result, job.request_msg, stamp=self._now(),
                                              frame_id=self._frame_id(job.request_msg))
+        if bad or result.status == "numerical_error":
+            conv.strip_arrays(answer)
         if result.success and self._p["publish_joint_trajectory"]:
             self._publish_joint_trajectory(job, result)
         return answer
@@ -319,11 +429,21 @@ class PlannerNode(Node):
 
     def _finish(self, job: Job, answer: PlannedTrajectory, level: str = "info"):
         """Record, publish and log the one answer of ``job``."""
-        job.result = answer
         with self._lock:
-            if job.accepted:
-                self._active_ids.discard(job.request_id)
-            self._answered += 1
+            job.answers += 1
+            if job.answers > 1:          # never answer twice (a bug if it happens)
+                second = True
+            else:
+                second = False
+                job.result = answer
+                if job.accepted:
+                    self._active_ids.discard(job.request_id)
+                self._answered += 1
+                self._codes[conv.error_code_name(answer.error_code)] += 1
+        if second:
+            self._log("error", f"[{job.request_id}] second answer suppressed "
+                               f"({conv.error_code_name(answer.error_code)})")
+            return
         try:
             self.trajectory_pub.publish(answer)
         except Exception as exc:  # noqa: BLE001 - e.g. the context is already shut down
@@ -404,9 +524,13 @@ class PlannerNode(Node):
             running = self._running
             queued = [j.request_id for j in self._queue]
             answered = self._answered
+            received = self._received
+            codes = dict(self._codes)
         state = {"state": "solving" if running else "idle", "queued": queued,
-                 "answered": answered, "solver_builds": self.planner.solvers.builds,
-                 "queue_depth": int(self._p["queue_depth"])}
+                 "received": received, "answered": answered, "answers_by_code": codes,
+                 "solver_builds": self.solver_builds,
+                 "queue_depth": int(self._p["queue_depth"]),
+                 "worker": self.solver.status()}
         if running is not None:
             current = {"request_id": running.request_id, "source": running.source,
                        "elapsed": time.monotonic() - (running.started or running.received)}
@@ -428,6 +552,7 @@ class PlannerNode(Node):
             self._lock.notify_all()
         if self._worker.is_alive() and threading.current_thread() is not self._worker:
             self._worker.join(timeout)
+        self.solver.close()
 
     def destroy_node(self):
         self.stop()

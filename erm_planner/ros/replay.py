@@ -27,6 +27,14 @@ topic                                       type
 ``/erm_simulator/markers``                  visualization_msgs/msg/MarkerArray frames
 ==========================================  ==========================================
 
+Recording is streamed (see :class:`~.mcap_io.McapRecorder`): the plan and request
+first, then each replay's states and forces as soon as that replay is simulated,
+then the marker frames and the reports, with a chunk closed after the plan and
+after each replay, so a simulator killed mid-recording leaves a file whose every
+message up to its last closed chunk reads back. A recording that cannot be written
+(an unwritable or full ``output_dir``) costs only the file: the replays go on, the
+reports are published with an empty ``mcap_path`` and the batch carries the error.
+
 Standard message types were chosen over a custom "replay state" message so that
 Foxglove's plot and 3D panels and ``ros2 topic echo`` read everything without
 this package's interfaces; the replays of one plan share a time axis (t = 0 at the
@@ -51,7 +59,8 @@ from visualization_msgs.msg import MarkerArray
 from ..simulation.simulator import ReplayResult, get_simulator, replay
 from ..simulation.terrain import Terrain, nominal_terrain, parse_values, terrain_set
 from . import conversions as conv
-from .mcap_io import McapRecorder, now_ns, read_messages
+from .mcap_io import (DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_PERIOD, McapRecorder, now_ns,
+                      read_messages)
 from .visualization import FrameBuilder, static_transforms
 
 PAPER_FRICTIONS = "0.3:0.7:10"     # the paper's block study: linspace(0.3, 0.7, 10)
@@ -96,6 +105,8 @@ class ReplaySettings:
     max_marker_lanes: int = 20
     frame_id: str = "world"
     replay_failed_plans: bool = False
+    mcap_chunk_size: int = DEFAULT_CHUNK_SIZE     # bytes of messages per MCAP chunk
+    mcap_flush_period: float = DEFAULT_FLUSH_PERIOD   # s a chunk may stay open
 
     def validate(self):
         for name in ("frictions", "height_offsets"):
@@ -118,8 +129,10 @@ class ReplayBatch:
     request_id: str
     reports: list[ReplayReport]
     results: list[ReplayResult]
-    mcap_path: str = ""
+    mcap_path: str = ""                 # "" when nothing (complete) was recorded
     errors: list[str] = field(default_factory=list)
+    recording_error: str = ""           # why the MCAP file could not be written
+    interrupted: bool = False           # stopped early (shutdown): fewer replays
 
 
 def safe_name(text: str) -> str:
@@ -151,14 +164,18 @@ class ReplayEngine:
                            height_sigma=float(req.get("height_sigma", 0)))
 
     # -------------------------------------------------------------- one plan
-    def process(self, msg: PlannedTrajectory, mcap_path: str | Path | None = None
-                ) -> ReplayBatch:
+    def process(self, msg: PlannedTrajectory, mcap_path: str | Path | None = None,
+                should_stop: Callable[[], bool] | None = None) -> ReplayBatch:
         """Replay ``msg`` on every configured terrain; record and report.
 
         Raises :class:`SkipPlan` for a plan that is not to be replayed and
-        ValueError for a malformed message.
+        ValueError for a malformed message. A recording that fails (disk full,
+        unwritable directory) does not raise: see ``ReplayBatch.recording_error``.
+        ``should_stop`` (polled between replays and marker frames) ends the work
+        early with the recording finalized as ``interrupted``.
         """
         s = self.settings
+        stop = should_stop or (lambda: False)
         if msg.error_code != PlannedTrajectory.NONE and not s.replay_failed_plans:
             raise SkipPlan(f"plan {msg.request_id!r} has error_code "
                            f"{conv.error_code_name(msg.error_code)} ({msg.error_msg}); "
@@ -168,28 +185,142 @@ class ReplayEngine:
                            f"({conv.error_code_name(msg.error_code)}: {msg.error_msg})")
         plan = conv.result_from_trajectory(msg)
         terrains = self.terrains(plan)
+        path = None
         if s.record_mcap:
             path = Path(mcap_path) if mcap_path else \
                 Path(s.output_dir) / f"{safe_name(msg.request_id)}.mcap"
-            path = path.resolve()
-        else:
-            path = None
+            path = path.parent.resolve() / path.name
         base_ns = self.clock_ns()
-        results, errors, used = [], [], []
+        batch = ReplayBatch(msg.request_id, [], [])
+        model = get_simulator(plan.request["model"]).model
+        rec = self._open(path, msg, plan, terrains, base_ns, batch) if path else None
+
+        results, used = [], []
         dt = s.dt if s.dt > 0 else None
         for index, terrain in enumerate(terrains):
+            if stop():
+                batch.interrupted = True
+                break
             try:
-                results.append(replay(plan, terrain, dt))
-                used.append(index)
+                result = replay(plan, terrain, dt)
             except Exception as exc:  # noqa: BLE001 - one bad terrain does not stop the rest
-                errors.append(f"replay {index} on {terrain.label()}: {exc}")
+                batch.errors.append(f"replay {index} on {terrain.label()}: {exc}")
+                continue
+            results.append(result)
+            used.append(index)
+            if rec is not None:
+                rec = self._guard(rec, batch, self._record_replay, rec, model, index, result,
+                                  base_ns)
         finished = self.clock_ns()
-        reports = [self._report(msg, plan, r, i, str(path) if path else "", finished)
-                   for i, r in zip(used, results)]
-        batch = ReplayBatch(msg.request_id, reports, results, str(path) if path else "", errors)
-        if path is not None:
-            self._record(path, msg, plan, results, used, reports, base_ns)
+        reports = [self._report(msg, plan, r, i, str(path) if rec is not None else "",
+                                finished) for i, r in zip(used, results)]
+        if rec is not None:
+            rec = self._guard(rec, batch, self._record_end, rec, model, plan, results, used,
+                              reports, base_ns, stop)
+        if rec is not None:
+            status = "interrupted" if batch.interrupted else "complete"
+            rec = self._guard(rec, batch, rec.close, status, replays=len(results),
+                              replays_planned=len(terrains))
+        if rec is not None:
+            batch.mcap_path = str(path)
+        else:
+            for report in reports:
+                report.mcap_path = ""
+        batch.reports, batch.results = reports, results
         return batch
+
+    def _open(self, path: Path, msg, plan, terrains, base_ns: int, batch: ReplayBatch):
+        """Start the recording: the transforms, the request and the plan (one chunk)."""
+        s = self.settings
+        try:
+            rec = McapRecorder(path, metadata={"request_id": msg.request_id,
+                                               "model": plan.request["model"],
+                                               "method": plan.request.get("method", ""),
+                                               "replays": len(terrains)},
+                               chunk_size=s.mcap_chunk_size, flush_period=s.mcap_flush_period)
+        except Exception as exc:  # noqa: BLE001 - unwritable directory, full disk, ...
+            batch.recording_error = (f"MCAP file {str(path)!r} not written: cannot create it: "
+                                     f"{exc}")
+            return None
+        lanes = [(f"replay_{i:02d}", (k + 1) * s.lane_spacing)
+                 for k, i in enumerate(range(len(terrains))[:s.max_marker_lanes])]
+
+        def header():
+            stamp0 = _time_msg(base_ns)
+            rec.channel(TOPIC_TF_STATIC, "tf2_msgs/msg/TFMessage", LATCHED)
+            rec.write(TOPIC_TF_STATIC, static_transforms(
+                [("plan", 0.0)] + lanes, s.frame_id, stamp0), base_ns)
+            rec.channel(TOPIC_GOAL, "erm_planner_msgs/msg/PlanRequest", STREAM_QOS)
+            rec.write(TOPIC_GOAL, msg.request, base_ns)
+            rec.channel(TOPIC_TRAJECTORY, "erm_planner_msgs/msg/PlannedTrajectory", PLAN_QOS)
+            rec.write(TOPIC_TRAJECTORY, msg, base_ns)
+            rec.checkpoint()
+        return self._guard(rec, batch, header)
+
+    def _guard(self, rec: McapRecorder, batch: ReplayBatch, fn, *args, **kwargs):
+        """Run a recording step; on failure end the recording (not the replays)."""
+        try:
+            fn(*args, **kwargs)
+            return rec
+        except Exception as exc:  # noqa: BLE001 - ENOSPC, EIO, ... or a bug: the file only
+            written = rec.messages
+            try:
+                rec.abort()
+            except OSError:
+                pass
+            batch.recording_error = (
+                f"MCAP file {str(rec.path)!r} incomplete: writing failed after {written} "
+                f"messages: {exc}; what it holds up to its last complete chunk is readable")
+            return None
+
+    def _record_replay(self, rec: McapRecorder, model, index: int, result: ReplayResult,
+                       base_ns: int):
+        """One replay's joint states and contact wrenches, then a checkpoint."""
+        B = np.asarray(model.B, dtype=float)
+        names = list(model.coordinate_names)
+        prefix = f"/erm_simulator/replay_{index:02d}"
+        rec.channel(f"{prefix}/joint_states", "sensor_msgs/msg/JointState", STREAM_QOS)
+        contact_topics = [f"{prefix}/contact/{c}" for c in model.contact_names]
+        for topic in contact_topics:
+            rec.channel(topic, "geometry_msgs/msg/WrenchStamped", STREAM_QOS)
+        effort = np.asarray(result.u, dtype=float) @ B.T
+        for k, t in enumerate(result.time):
+            t_ns = base_ns + int(round(float(t) * 1e9))
+            if not np.all(np.isfinite(result.q[k])):
+                break
+            js = JointState()
+            js.header.stamp = _time_msg(t_ns)
+            js.header.frame_id = f"replay_{index:02d}"
+            js.name = names
+            js.position = result.q[k].tolist()
+            js.velocity = result.v[k].tolist()
+            if effort.shape[0]:
+                js.effort = effort[min(k, effort.shape[0] - 1)].tolist()
+            rec.write(f"{prefix}/joint_states", js, t_ns)
+            if k < result.lambda_normal.shape[0]:
+                for c, topic in enumerate(contact_topics):
+                    w = WrenchStamped()
+                    w.header = js.header
+                    w.wrench.force.z = _finite(result.lambda_normal[k, c])
+                    w.wrench.force.x = _finite(result.lambda_tangent[k, c, 0]
+                                               - result.lambda_tangent[k, c, 1])
+                    rec.write(topic, w, t_ns)
+        rec.checkpoint()
+
+    def _record_end(self, rec: McapRecorder, model, plan, results, used, reports,
+                    base_ns: int, stop: Callable[[], bool]):
+        """The marker frames (of the replays done) and the reports."""
+        rec.channel(TOPIC_MARKERS, "visualization_msgs/msg/MarkerArray", STREAM_QOS)
+        if results:
+            for t_ns, frame in self._marker_frames(model, plan, results, used, base_ns):
+                if stop():
+                    break
+                rec.write(TOPIC_MARKERS, frame, t_ns)
+        rec.channel(TOPIC_REPLAY, "erm_planner_msgs/msg/ReplayReport", REPORT_QOS)
+        end_ns = base_ns + int(round(float(plan.time[-1]) * 1e9))
+        for report in reports:
+            rec.write(TOPIC_REPLAY, report,
+                      max(conv.stamp_to_ns(report.header.stamp), end_ns + 1))
 
     def _report(self, msg, plan, result: ReplayResult, index: int, path: str,
                 stamp_ns: int) -> ReplayReport:
@@ -207,72 +338,6 @@ class ReplayEngine:
         report.lcp_failure_times = [float(t) for t, _ in result.lcp_failures]
         report.mcap_path = path
         return report
-
-    # -------------------------------------------------------------- recording
-    def _record(self, path: Path, msg: PlannedTrajectory, plan, results, used, reports,
-                base_ns: int):
-        s = self.settings
-        model_name = plan.request["model"]
-        model = get_simulator(model_name).model
-        B = np.asarray(model.B, dtype=float)
-        lanes = [(f"replay_{i:02d}", (k + 1) * s.lane_spacing)
-                 for k, i in enumerate(used[:s.max_marker_lanes])]
-        rec = McapRecorder(path, metadata={"request_id": msg.request_id, "model": model_name,
-                                           "method": plan.request.get("method", ""),
-                                           "replays": len(results)})
-        try:
-            stamp0 = _time_msg(base_ns)
-            rec.channel(TOPIC_TF_STATIC, "tf2_msgs/msg/TFMessage", LATCHED)
-            rec.write(TOPIC_TF_STATIC, static_transforms(
-                [("plan", 0.0)] + lanes, s.frame_id, stamp0), base_ns)
-            rec.channel(TOPIC_GOAL, "erm_planner_msgs/msg/PlanRequest", STREAM_QOS)
-            rec.write(TOPIC_GOAL, msg.request, base_ns)
-            rec.channel(TOPIC_TRAJECTORY, "erm_planner_msgs/msg/PlannedTrajectory", PLAN_QOS)
-            rec.write(TOPIC_TRAJECTORY, msg, base_ns)
-
-            names = list(model.coordinate_names)
-            for index, result in zip(used, results):
-                prefix = f"/erm_simulator/replay_{index:02d}"
-                rec.channel(f"{prefix}/joint_states", "sensor_msgs/msg/JointState", STREAM_QOS)
-                contact_topics = [f"{prefix}/contact/{c}" for c in model.contact_names]
-                for topic in contact_topics:
-                    rec.channel(topic, "geometry_msgs/msg/WrenchStamped", STREAM_QOS)
-                effort = np.asarray(result.u, dtype=float) @ B.T
-                for k, t in enumerate(result.time):
-                    t_ns = base_ns + int(round(float(t) * 1e9))
-                    if not np.all(np.isfinite(result.q[k])):
-                        break
-                    js = JointState()
-                    js.header.stamp = _time_msg(t_ns)
-                    js.header.frame_id = f"replay_{index:02d}"
-                    js.name = names
-                    js.position = result.q[k].tolist()
-                    js.velocity = result.v[k].tolist()
-                    if effort.shape[0]:
-                        js.effort = effort[min(k, effort.shape[0] - 1)].tolist()
-                    rec.write(f"{prefix}/joint_states", js, t_ns)
-                    if k < result.lambda_normal.shape[0]:
-                        for c, topic in enumerate(contact_topics):
-                            w = WrenchStamped()
-                            w.header = js.header
-                            w.wrench.force.z = _finite(result.lambda_normal[k, c])
-                            w.wrench.force.x = _finite(result.lambda_tangent[k, c, 0]
-                                                       - result.lambda_tangent[k, c, 1])
-                            rec.write(topic, w, t_ns)
-
-            rec.channel(TOPIC_MARKERS, "visualization_msgs/msg/MarkerArray", STREAM_QOS)
-            for t_ns, frame in self._marker_frames(model, plan, results, used, base_ns):
-                rec.write(TOPIC_MARKERS, frame, t_ns)
-
-            rec.channel(TOPIC_REPLAY, "erm_planner_msgs/msg/ReplayReport", REPORT_QOS)
-            end_ns = base_ns + int(round(float(plan.time[-1]) * 1e9))
-            for report in reports:
-                rec.write(TOPIC_REPLAY, report,
-                          max(conv.stamp_to_ns(report.header.stamp), end_ns + 1))
-            rec.close()
-        except BaseException:
-            rec.abort()
-            raise
 
     def _marker_frames(self, model, plan, results, used, base_ns: int):
         s = self.settings

@@ -13,12 +13,26 @@
 Replays run on a worker thread with a bounded queue; a plan that cannot be
 replayed (failed plan, malformed message, full queue) is logged with the reason.
 See :mod:`erm_planner.ros.replay` for what the MCAP files hold.
+
+Crash safety of the recordings: each MCAP file is written as the replays run, in
+chunks of at most ``mcap_chunk_size`` bytes, each closed (and handed to the OS)
+after the plan, after every replay and whenever it has been open
+``mcap_flush_period`` s; SIGKILL at any moment leaves a file whose messages up to
+its last closed chunk read back with a streaming reader. SIGINT (and any other
+shutdown) stops the replay in progress and finalizes its file (summary, indexes,
+``recording`` metadata ``status: interrupted``). An unwritable or full
+``output_dir`` costs only the file: the node logs the error, keeps replaying and
+publishing (reports with an empty ``mcap_path``) and reports the error on
+``~/status`` (std_srvs/Trigger, JSON).
 """
 
 from __future__ import annotations
 
 import collections
+import json
+import os
 import sys
+import tempfile
 import threading
 import traceback
 
@@ -27,8 +41,10 @@ from erm_planner_msgs.msg import PlannedTrajectory, ReplayReport
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
+from std_srvs.srv import Trigger
 
 from ..simulation.terrain import parse_values
+from .mcap_io import DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_PERIOD
 from .params import ParamSpec, declare, load_yaml_parameters, on_set_validator, package_config
 from .replay import (PAPER_FRICTIONS, PLAN_QOS, REPORT_QOS, ReplayEngine, ReplaySettings,
                      SkipPlan, spread_summary)
@@ -74,6 +90,11 @@ PARAMETERS = [
     ParamSpec("dt", 0.0, "Simulation step (s); 0 = the plan's knot step.", 0.0, 1.0),
     ParamSpec("output_dir", "out", "Directory of the MCAP files (one per plan)."),
     ParamSpec("record_mcap", True, "Write an MCAP file per plan."),
+    ParamSpec("mcap_chunk_size", DEFAULT_CHUNK_SIZE, "Bytes of messages per MCAP chunk: "
+              "a crash loses at most the chunk being written.", 1024, 1 << 30),
+    ParamSpec("mcap_flush_period", DEFAULT_FLUSH_PERIOD, "Seconds an MCAP chunk may stay "
+              "open before it is closed and written out (0 = after every message).",
+              0.0, 3600.0),
     ParamSpec("marker_period", 0.02, "Simulated time (s) between MarkerArray frames "
               "(0 = every step).", 0.0, 10.0),
     ParamSpec("lane_spacing", 1.5, "Distance (m) between replays in the 3-D view.",
@@ -90,7 +111,7 @@ PARAMETERS = [
 
 SETTINGS_FIELDS = ("frictions", "height_offsets", "samples", "seed", "dt", "output_dir",
                    "record_mcap", "marker_period", "lane_spacing", "max_marker_lanes",
-                   "frame_id", "replay_failed_plans")
+                   "frame_id", "replay_failed_plans", "mcap_chunk_size", "mcap_flush_period")
 
 
 def settings_from(values: dict) -> ReplaySettings:
@@ -116,14 +137,22 @@ class SimulatorNode(Node):
         self._queue: collections.deque = collections.deque()
         self._seen: set[tuple] = set()
         self._stopping = False
+        self._busy = False
         self.processed = 0
+        self.recording_errors = 0
+        self.last_recording_error = ""
+        self.recorded = 0
+        self.interrupted = 0
 
         self.report_pub = self.create_publisher(ReplayReport, "~/replay", REPORT_QOS)
         self.plan_sub = self.create_subscription(PlannedTrajectory, self._p["plan_topic"],
                                                  self._on_plan, PLAN_QOS)
+        self.status_srv = self.create_service(Trigger, "~/status", self._on_status)
         self._worker = threading.Thread(target=self._work, name="erm_simulator_worker",
                                         daemon=True)
         self._worker.start()
+        if self._p["record_mcap"]:
+            self._check_output_dir(self._p["output_dir"])
         if self._p["replay_mcap"]:
             self._enqueue_mcap(self._p["replay_mcap"])
         self.get_logger().info(
@@ -137,7 +166,41 @@ class SimulatorNode(Node):
         except ValueError as exc:
             return str(exc)
         self._p.update(changes)
+        if "output_dir" in changes and self._p["record_mcap"]:
+            self._check_output_dir(changes["output_dir"])
         return None
+
+    def _check_output_dir(self, directory: str) -> str:
+        """Log a clear error now if MCAP files cannot be written to ``directory``
+        (the node still runs: replays are published, unrecorded)."""
+        try:
+            os.makedirs(directory, exist_ok=True)
+            with tempfile.TemporaryFile(dir=directory):
+                pass
+        except OSError as exc:
+            text = (f"output_dir {directory!r} is not writable ({exc}): plans will be "
+                    f"replayed and reported, but not recorded")
+            self._recording_failed(text)
+            return text
+        return ""
+
+    def _recording_failed(self, text: str):
+        with self._lock:
+            self.recording_errors += 1
+            self.last_recording_error = text
+        self.get_logger().error(text)
+
+    def _on_status(self, request, response):
+        with self._lock:
+            state = {"state": "replaying" if self._busy else "idle",
+                     "queued": len(self._queue), "processed": self.processed,
+                     "recorded": self.recorded, "interrupted": self.interrupted,
+                     "recording_errors": self.recording_errors,
+                     "last_recording_error": self.last_recording_error,
+                     "output_dir": self._p["output_dir"]}
+        response.success = not state["recording_errors"]
+        response.message = json.dumps(state)
+        return response
 
     # ------------------------------------------------------------------ intake
     def _enqueue_mcap(self, path: str):
@@ -178,14 +241,19 @@ class SimulatorNode(Node):
                 if self._stopping:
                     return
                 msg, source = self._queue.popleft()
-            self._process(msg, source)
+                self._busy = True
+            try:
+                self._process(msg, source)
+            finally:
+                with self._lock:
+                    self._busy = False
 
     def _process(self, msg: PlannedTrajectory, source: str):
         logger = self.get_logger()
         engine = ReplayEngine(settings_from(dict(self._p)),
                               clock_ns=lambda: self.get_clock().now().nanoseconds)
         try:
-            batch = engine.process(msg)
+            batch = engine.process(msg, should_stop=lambda: self._stopping)
         except SkipPlan as exc:
             logger.warning(f"[{msg.request_id}] {exc}")
             return
@@ -197,7 +265,16 @@ class SimulatorNode(Node):
             return
         for error in batch.errors:
             logger.error(f"[{msg.request_id}] {error}")
-        self.processed += 1
+        if batch.recording_error:
+            self._recording_failed(f"[{msg.request_id}] {batch.recording_error}")
+        with self._lock:
+            self.processed += 1
+            self.recorded += bool(batch.mcap_path)
+            self.interrupted += batch.interrupted
+        if batch.interrupted:
+            logger.warning(f"[{msg.request_id}] stopped after {len(batch.reports)} replays "
+                           f"(shutting down); MCAP {batch.mcap_path or '(not recorded)'} "
+                           f"finalized as interrupted")
         s = spread_summary(batch.reports)
         if s.get("finite"):
             logger.info(f"[{msg.request_id}] {s['count']} replays ({source}): final error "

@@ -7,6 +7,9 @@
   and one MultiThreadedExecutor spinning in a background thread; closed at the end
   of each test.
 * :class:`Inbox`: a subscription that collects messages; waits on a condition.
+* :class:`AnswerLog`, :func:`load_request_corpus`: for the robustness tests
+  (test/test_ros_robustness_*.py): answers counted by request id, the corpus of
+  hostile requests.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import time
 
 import rclpy
 from rclpy.executors import MultiThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .client import isolate_ros_environment
 
@@ -106,3 +110,174 @@ class Inbox:
                 if len(found) >= count or remaining <= 0:
                     return found
                 self._cond.wait(remaining)
+
+
+# ---------------------------------------------------------------- robustness tests
+# Queues that never drop: a burst waits in DDS (the node's ~/goal is KEEP_ALL too).
+KEEP_ALL_VOLATILE = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                               reliability=ReliabilityPolicy.RELIABLE,
+                               durability=DurabilityPolicy.VOLATILE)
+KEEP_ALL_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                              reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
+DEEP_SERVICE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+
+
+class AnswerLog:
+    """Every PlannedTrajectory on the planner's ~/trajectory, by request id and stamp.
+
+    The subscription keeps all samples (KEEP_ALL), so a burst of answers is counted
+    exactly: ``count(id)`` is how many answers carried that id.
+    """
+
+    def __init__(self, node, planner: str = "/erm_planner"):
+        from erm_planner_msgs.msg import PlannedTrajectory
+
+        self._cond = threading.Condition()
+        self.by_id: dict[str, list] = {}
+        self.total = 0
+        self.sub = node.create_subscription(PlannedTrajectory, f"{planner}/trajectory",
+                                            self._on_msg, KEEP_ALL_LATCHED)
+
+    def _on_msg(self, msg):
+        with self._cond:
+            self.by_id.setdefault(msg.request_id, []).append(msg)
+            self.total += 1
+            self._cond.notify_all()
+
+    def count(self, request_id: str) -> int:
+        with self._cond:
+            return len(self.by_id.get(request_id, []))
+
+    def wait_ids(self, ids, timeout: float) -> set:
+        """Wait until every id in ``ids`` has an answer; the ids still missing."""
+        ids = set(ids)
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                missing = {i for i in ids if i not in self.by_id}
+                remaining = deadline - time.monotonic()
+                if not missing or remaining <= 0:
+                    return missing
+                self._cond.wait(remaining)
+
+    def wait_stamp(self, stamp, timeout: float, request_id: str | None = None):
+        """The answer to the request stamped ``stamp`` (and with ``request_id``)."""
+        key = (int(stamp.sec), int(stamp.nanosec))
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                for rid, msgs in self.by_id.items():
+                    if request_id is not None and rid != request_id:
+                        continue
+                    for m in msgs:
+                        s = m.request.header.stamp
+                        if (int(s.sec), int(s.nanosec)) == key:
+                            return m
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return None
+                self._cond.wait(remaining)
+
+
+def load_request_corpus(path) -> list[dict]:
+    """The hostile-request corpus (test/data/hostile_requests.yaml) as a flat list.
+
+    Each case: ``name``, ``request`` (a dict in the YAML form ``ros2 topic pub`` takes,
+    without request_id), ``code`` (PlannedTrajectory error code name), ``field`` (a
+    name the error_msg must contain, or None) and optional flags ``request_id``
+    (a fixed id; "" = let the node assign one), ``request_id_suffix``,
+    ``inflight_duplicate`` (sent with the id of a request being solved). Values
+    ``{repeat: X, count: N}`` expand to N copies of X (a string when X is one).
+    The ``non_finite`` matrix expands to one case per field and value.
+    """
+    import copy
+
+    import yaml
+
+    with open(path) as f:
+        data = yaml.safe_load(f)
+    base = data.get("base", {})
+
+    def expand(value):
+        if isinstance(value, dict):
+            if set(value) == {"repeat", "count"}:
+                x, n = value["repeat"], int(value["count"])
+                return x * n if isinstance(x, str) else [x] * n
+            return {k: expand(v) for k, v in value.items()}
+        if isinstance(value, list):
+            return [expand(v) for v in value]
+        return value
+
+    def merged(extra: dict) -> dict:
+        out = copy.deepcopy(base)
+        for key, value in extra.items():
+            if isinstance(value, dict) and isinstance(out.get(key), dict):
+                out[key] = {**out[key], **value}
+            else:
+                out[key] = value
+        return out
+
+    cases = []
+    for case in data["cases"]:
+        case = dict(case)
+        case["request"] = expand(merged(case.get("request", {})))
+        if "request_id" in case:
+            case["request_id"] = expand(case["request_id"])
+        case.setdefault("field", None)
+        cases.append(case)
+    matrix = data.get("non_finite")
+    if matrix:
+        for entry in matrix["fields"]:
+            for label, value in zip(matrix["labels"], matrix["values"]):
+                path = entry["path"]
+                template = entry.get("template")
+                if template is not None:
+                    field_value = [value if t == "X" else t for t in template]
+                else:
+                    field_value = value
+                request = {}
+                node = request
+                parts = path.split(".")
+                for part in parts[:-1]:
+                    node = node.setdefault(part, {})
+                node[parts[-1]] = field_value
+                cases.append({"name": f"{label}-{path.replace('.', '-')}",
+                              "request": merged(request), "code": entry["code"],
+                              "field": entry.get("field", parts[-1])})
+    names = [c["name"] for c in cases]
+    assert len(names) == len(set(names)), "corpus case names must be unique"
+    return cases
+
+
+def record_figures(section: str, **values):
+    """Add ``values`` under ``section`` to the JSON file named by
+    $ERM_RELIABILITY_FIGURES (scripts/reliability_figures.py sets it); no-op otherwise."""
+    import json
+
+    path = os.environ.get("ERM_RELIABILITY_FIGURES")
+    if not path:
+        return
+    lock = _FIGURES_LOCK
+    with lock:
+        try:
+            with open(path) as f:
+                data = json.load(f)
+        except (OSError, ValueError):
+            data = {}
+        section_data = data.setdefault(section, {})
+        for key, value in values.items():
+            if isinstance(value, (int, float)) and isinstance(section_data.get(key), (int, float)) \
+                    and key.endswith("_total"):
+                section_data[key] += value
+            else:
+                section_data[key] = value
+        tmp = f"{path}.tmp"
+        with open(tmp, "w") as f:
+            json.dump(data, f, indent=1, sort_keys=True)
+        os.replace(tmp, path)
+
+
+_FIGURES_LOCK = threading.Lock()

@@ -1,0 +1,488 @@
+"""Where the planner node's solves run: a worker process (default) or a thread.
+
+Why a process. CasADi 3.8.2's Python module is built with SWIG ``-threads`` and
+``CASADI_WITH_PYTHON_GIL_RELEASE``: a solve releases the GIL while IPOPT runs and
+takes it back for each Python callback (the per-iteration callback that reports
+progress and polls for a stop). Measured here (``scripts/reliability_figures.py``):
+a Python thread counting while a 101-knot ERM solve runs in another thread keeps
+going with its longest pause about 20 ms (one iteration is about 50 ms), against
+1.9 s while a GIL-holding C call (``sorted`` of 3 M floats) runs. So a solve on a
+thread does not starve the executor; what a thread cannot give is
+
+* crash isolation: an abort or segfault in IPOPT / MUMPS / CasADi (C++) ends the
+  whole node, every queued request and every open action goal with it;
+* a hard stop: a solve stuck in C++ (a long build, one huge iteration) or in a
+  callback cannot be interrupted from another thread; only a process can be killed.
+
+So the node solves in one long-lived worker process (``solver_isolation: process``).
+It is started with ``forkserver`` (or ``spawn``), never by forking the node, whose
+rclpy context and DDS threads must not be copied. The forkserver preloads this
+module (numpy, CasADi and the library, no rclpy), so a fresh worker after a crash
+is ready in tens of milliseconds. The worker keeps one :class:`Planner`, so its
+solver cache stays warm across requests (a crash or a kill loses it; the next
+request of that shape rebuilds).
+
+Protocol (one duplex pipe, one Event):
+
+* node -> worker: ``("plan", job, ResolvedRequest, fault)`` and ``("stop",)``;
+* worker -> node: ``("progress", job, Progress)`` per solver iteration, then one of
+  ``("result", job, PlanResult, builds)``, ``("invalid", job, code, field, text)``,
+  ``("error", job, text, traceback)``;
+* the ``cancel`` Event: set by the node on cancel, time-out backstop or shutdown;
+  the worker's ``should_stop`` polls it at every IPOPT iteration.
+
+The node's side (:class:`ProcessSolver`) waits on the pipe and the process sentinel
+together, so a worker that dies (any signal, any exit) is seen at once; a worker
+that does not stop within ``stop_grace`` seconds of a cancel, of its time limit or
+of shutdown is killed (SIGKILL). Either way the request gets an error code and the
+next request gets a fresh worker. :class:`ThreadSolver` runs the same job function
+in the node's own worker thread (``solver_isolation: thread``).
+
+Fault injection, for tests only (the node's ``allow_fault_injection`` parameter,
+default false): a request_id ending in ``#fault=KIND`` makes the solve misbehave,
+see :data:`FAULTS`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import dataclasses
+import math
+import multiprocessing
+import multiprocessing.connection
+import os
+import signal
+import sys
+import threading
+import time
+import traceback
+import types
+from dataclasses import dataclass
+from typing import Callable
+
+from ..planner import Planner, Progress
+from ..request import InvalidRequestError, ResolvedRequest
+from ..result import PlanResult
+
+FAULT_MARKER = "#fault="
+FAULTS = {
+    "abort": "os.abort() in the solver at its third iteration (SIGABRT)",
+    "segfault": "a NULL pointer read in the solver at its third iteration (SIGSEGV)",
+    "exit": "os._exit(3) in the solver at its third iteration",
+    "exception": "a Python exception raised before the solve",
+    "hang": "the solver stops answering (ignores cancels and time limits) at its third "
+            "iteration",
+    "nan": "a NaN in the NLP's parameters (the solver meets NaN: Invalid_Number_Detected)",
+    "nan-result": "a converged solve whose returned trajectory holds a NaN",
+}
+FAULT_ITERATION = 2          # iteration (0-based progress report) at which faults fire
+START_METHODS = ("forkserver", "spawn")
+
+
+def fault_of(request_id: str) -> str | None:
+    """The fault a request_id asks for (``...#fault=KIND`` or ``...#fault=KIND@ITERATION``),
+    or None."""
+    if FAULT_MARKER not in request_id:
+        return None
+    return request_id.rsplit(FAULT_MARKER, 1)[1]
+
+
+def parse_fault(fault: str) -> tuple[str, int]:
+    """``KIND`` or ``KIND@ITERATION`` -> (kind, iteration); ValueError if malformed."""
+    kind, _, at = fault.partition("@")
+    if kind not in FAULTS:
+        raise ValueError(f"unknown fault {kind!r}; expected one of {sorted(FAULTS)}")
+    iteration = FAULT_ITERATION
+    if at:
+        if not at.isdigit():
+            raise ValueError(f"fault iteration must be a number, got {at!r}")
+        iteration = int(at)
+    return kind, iteration
+
+
+# ---------------------------------------------------------------- the job itself
+def run_job(planner: Planner, request: ResolvedRequest, fault: str | None,
+            on_progress: Callable[[Progress], None] | None,
+            should_stop: Callable[[], bool]) -> PlanResult:
+    """Solve ``request`` with ``planner`` (with the injected ``fault``, if any)."""
+    kind, at = parse_fault(fault) if fault else (None, 0)
+    if kind == "exception":
+        raise RuntimeError("injected fault: exception")
+    if kind == "nan":
+        request = dataclasses.replace(
+            request, state_weights=[math.nan] + list(request.state_weights[1:]))
+    count = {"n": 0}
+    crash = kind in ("abort", "segfault", "exit", "hang")
+
+    def progress(p: Progress):
+        if crash and count["n"] == at:
+            _fire(kind)
+        count["n"] += 1
+        if on_progress is not None:
+            on_progress(p)
+
+    wants_progress = on_progress is not None or crash
+    result = planner.plan(request, on_progress=progress if wants_progress else None,
+                          should_stop=should_stop)
+    if kind == "nan-result" and result.q is not None and result.q.size:
+        result.q = result.q.copy()
+        result.q[result.q.shape[0] // 2, 0] = math.nan
+    return result
+
+
+def _fire(fault: str):
+    if fault == "abort":
+        os.abort()
+    if fault == "segfault":
+        ctypes.string_at(0)
+    if fault == "exit":
+        os._exit(3)
+    if fault == "hang":
+        while True:              # deaf to the cancel Event and to the deadline
+            time.sleep(3600)
+
+
+# ---------------------------------------------------------------- worker process
+def worker_main(conn, cancel, parent_pid: int):
+    """The worker process: solve the jobs the node sends, one at a time."""
+    # Ctrl-C in a terminal signals the whole process group: the node decides when
+    # the worker stops (it cancels the solve, then sends "stop").
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    planner = Planner()
+
+    # The worker's parent is the node (spawn) or the node's forkserver, which exits
+    # with the node: a changed parent means the node is gone.
+    first_parent = os.getppid()
+
+    def orphaned() -> bool:
+        if os.getppid() != first_parent:
+            return True
+        try:
+            os.kill(parent_pid, 0)
+        except ProcessLookupError:
+            return True
+        except PermissionError:
+            pass
+        return False
+
+    while True:
+        try:
+            message = conn.recv()
+        except (EOFError, OSError):
+            return                       # the node is gone
+        if message[0] != "plan":
+            return
+        _, job, request, fault = message
+
+        def on_progress(p: Progress, _job=job):
+            conn.send(("progress", _job, p))
+
+        try:
+            result = run_job(planner, request, fault, on_progress,
+                             lambda: cancel.is_set() or orphaned())
+            reply = ("result", job, result, planner.solvers.builds)
+        except InvalidRequestError as exc:
+            reply = ("invalid", job, exc.code, exc.field, str(exc))
+        except (BrokenPipeError, EOFError):
+            return
+        except Exception as exc:  # noqa: BLE001 - reported to the node, the worker goes on
+            reply = ("error", job, f"{type(exc).__name__}: {exc}", traceback.format_exc())
+        try:
+            conn.send(reply)
+        except (BrokenPipeError, EOFError, OSError):
+            return
+
+
+# ---------------------------------------------------------------- node side
+@dataclass
+class SolveOutcome:
+    """What a solve gave: a result, or an error (library status, message)."""
+
+    result: PlanResult | None = None
+    error: tuple[str, str] | None = None
+    builds: int | None = None
+
+
+class ProcessSolver:
+    """Solves in a worker process; restarts it after a crash or a kill."""
+
+    isolation = "process"
+
+    def __init__(self, start_method: str = "forkserver", stop_grace: float = 2.0,
+                 log: Callable[[str, str], None] | None = None, poll_period: float = 0.02):
+        if start_method not in START_METHODS:
+            raise ValueError(f"worker_start_method: expected one of {START_METHODS}, "
+                             f"got {start_method!r}")
+        self._ctx = multiprocessing.get_context(start_method)
+        if start_method == "forkserver":
+            # No effect once this process's forkserver runs (then it already has it).
+            self._ctx.set_forkserver_preload([__name__])
+        self.start_method = start_method
+        self.stop_grace = float(stop_grace)
+        self.poll_period = float(poll_period)
+        self._log = log or (lambda level, text: None)
+        self._lock = threading.Lock()
+        self._process = None
+        self._conn = None
+        self._cancel = None
+        self._job = 0
+        self.starts = 0
+        self.crashes = 0          # worker died during a solve
+        self.kills = 0            # worker killed because it did not stop in time
+        self.builds = 0           # solver builds of the current worker
+        self.last_exit = ""
+        self.last_cancel_iterations: int | None = None
+        self._progress = 0
+
+    # -- lifecycle
+    @property
+    def pid(self) -> int | None:
+        return self._process.pid if self._process is not None else None
+
+    def alive(self) -> bool:
+        return self._process is not None and self._process.is_alive()
+
+    def start(self):
+        """Start a worker if none is running (the node calls it at start-up)."""
+        with self._lock:
+            if self.alive():
+                return
+            self._discard()
+            parent, child = self._ctx.Pipe(duplex=True)
+            cancel = self._ctx.Event()
+            process = self._ctx.Process(target=worker_main, args=(child, cancel, os.getpid()),
+                                        name="erm_planner_solver", daemon=True)
+            with _main_module_hidden():
+                process.start()
+            child.close()
+            self._process, self._conn, self._cancel = process, parent, cancel
+            self.starts += 1
+            self.builds = 0
+        self._log("info", f"solver worker process {process.pid} started "
+                          f"({self.start_method}, start #{self.starts})")
+
+    def _restart(self):
+        """Start the next worker now (if that fails, the next solve tries again)."""
+        try:
+            self.start()
+        except Exception as exc:  # noqa: BLE001 - retried at the next request
+            self._log("error", f"cannot start a fresh solver worker: {exc}")
+
+    def _discard(self):
+        """Forget a dead (or killed) worker."""
+        if self._conn is not None:
+            try:
+                self._conn.close()
+            except OSError:
+                pass
+        if self._process is not None:
+            self._process.join(timeout=5.0)
+        self._process = self._conn = self._cancel = None
+
+    def _kill(self):
+        process = self._process
+        if process is not None and process.is_alive():
+            process.kill()
+            process.join(timeout=10.0)
+        self.last_exit = _exit_text(process.exitcode if process is not None else None)
+        self._discard()
+
+    def close(self, timeout: float = 5.0):
+        """Stop the worker (it is idle when the node calls this)."""
+        with self._lock:
+            process, conn = self._process, self._conn
+            if process is None:
+                return
+            if self._cancel is not None:
+                self._cancel.set()
+            try:
+                conn.send(("stop",))
+            except (OSError, ValueError):
+                pass
+            process.join(timeout)
+            if process.is_alive():
+                process.kill()
+                process.join(timeout)
+            self._discard()
+
+    # -- one solve
+    def solve(self, request: ResolvedRequest, *, fault: str | None = None,
+              on_progress: Callable[[Progress], None] | None = None,
+              should_cancel: Callable[[], bool] = lambda: False) -> SolveOutcome:
+        """Solve ``request`` in the worker; never raises for what the worker does."""
+        try:
+            self.start()
+        except Exception as exc:  # noqa: BLE001 - e.g. out of processes / memory
+            return SolveOutcome(error=("unknown", f"cannot start the solver worker: {exc}"))
+        self._job += 1
+        job = self._job
+        conn, process, cancel = self._conn, self._process, self._cancel
+        cancel.clear()
+        try:
+            conn.send(("plan", job, request, fault))
+        except (OSError, ValueError) as exc:
+            self._kill()
+            return SolveOutcome(error=("solver_failed",
+                                       f"solver worker unreachable ({exc}); restarted"))
+        started = time.monotonic()
+        limit = float(request.max_solve_time or 0.0)
+        # The library ends a solve at its deadline by itself (checked every iteration);
+        # the node kills the worker only if it has not answered stop_grace s later.
+        backstop = started + limit + self.stop_grace if limit > 0 else None
+        cancel_sent: float | None = None
+        self._progress = 0
+        progress_at_cancel = 0
+        eof = False
+        while True:
+            if not eof:
+                try:
+                    multiprocessing.connection.wait([conn, process.sentinel], self.poll_period)
+                    while conn.poll():
+                        outcome = self._handle(conn.recv(), job, on_progress)
+                        if outcome is not None:
+                            if cancel_sent is not None:
+                                # iterations the solver ran after the cancel was sent
+                                # (progress still in the pipe then counts too)
+                                self.last_cancel_iterations = \
+                                    self._progress - progress_at_cancel
+                            return outcome
+                except (EOFError, OSError):
+                    eof = True                   # the worker is gone (or going)
+                except Exception as exc:  # noqa: BLE001 - a message that cannot be read
+                    self._kill()
+                    return SolveOutcome(error=("unknown", f"unreadable answer from the solver "
+                                                          f"worker ({exc}); worker restarted"))
+            else:
+                process.join(self.poll_period)
+            if eof or not process.is_alive():
+                if process.is_alive():
+                    process.join(1.0)
+                if not process.is_alive():
+                    self.crashes += 1
+                    self.last_exit = _exit_text(process.exitcode)
+                    pid = process.pid
+                    self._discard()
+                    self._log("error", f"solver worker process {pid} died during a solve "
+                                       f"({self.last_exit}); starting a fresh one")
+                    self._restart()
+                    return SolveOutcome(error=(
+                        "solver_failed", f"the solver worker process died during the solve "
+                                         f"({self.last_exit}); the planner started a fresh one"))
+            now = time.monotonic()
+            why = ""
+            if cancel_sent is None and should_cancel():
+                cancel_sent = now
+                progress_at_cancel = self._progress
+                cancel.set()
+            if cancel_sent is not None and now - cancel_sent > self.stop_grace:
+                why = "canceled"
+            elif backstop is not None and now > backstop:
+                why = "timeout"
+            if why:
+                self.kills += 1
+                pid = process.pid
+                self._kill()
+                self._log("error", f"solver worker process {pid} did not stop within "
+                                   f"{self.stop_grace:g} s of a "
+                                   f"{'cancel' if why == 'canceled' else 'time limit'}; "
+                                   f"killed, starting a fresh one")
+                self._restart()
+                text = ("canceled" if why == "canceled" else
+                        f"max_solve_time {limit:g} s exceeded")
+                return SolveOutcome(error=(why, f"{text}; the solver did not stop within "
+                                                f"{self.stop_grace:g} s, so its worker "
+                                                f"process was killed and restarted"))
+
+    def _handle(self, message, job: int, on_progress) -> SolveOutcome | None:
+        kind, message_job = message[0], message[1]
+        if message_job != job:
+            return None                      # late words of an earlier job
+        if kind == "progress":
+            self._progress += 1
+            if on_progress is not None:
+                on_progress(message[2])
+            return None
+        if kind == "result":
+            self.builds = int(message[3])
+            return SolveOutcome(result=message[2], builds=self.builds)
+        if kind == "invalid":
+            _, _, code, _field, text = message
+            return SolveOutcome(error=(code, text))
+        if kind == "error":
+            self._log("error", f"planner error in the solver worker: {message[2]}\n"
+                               f"{message[3]}")
+            return SolveOutcome(error=("unknown", f"internal planner error: {message[2]}"))
+        return None
+
+    def status(self) -> dict:
+        return {"isolation": self.isolation, "start_method": self.start_method,
+                "pid": self.pid, "alive": self.alive(), "starts": self.starts,
+                "crashes": self.crashes, "kills": self.kills, "last_exit": self.last_exit,
+                "last_cancel_iterations": self.last_cancel_iterations}
+
+
+class ThreadSolver:
+    """Solves in the calling thread with the node's own :class:`Planner`."""
+
+    isolation = "thread"
+
+    def __init__(self, planner: Planner):
+        self.planner = planner
+        self.starts = self.crashes = self.kills = 0
+
+    @property
+    def builds(self) -> int:
+        return self.planner.solvers.builds
+
+    def start(self):
+        pass
+
+    def close(self, timeout: float = 5.0):
+        pass
+
+    def solve(self, request: ResolvedRequest, *, fault: str | None = None,
+              on_progress: Callable[[Progress], None] | None = None,
+              should_cancel: Callable[[], bool] = lambda: False) -> SolveOutcome:
+        try:
+            result = run_job(self.planner, request, fault, on_progress, should_cancel)
+        except InvalidRequestError as exc:
+            return SolveOutcome(error=(exc.code, str(exc)))
+        return SolveOutcome(result=result, builds=self.builds)
+
+    def status(self) -> dict:
+        return {"isolation": self.isolation, "pid": os.getpid(), "alive": True}
+
+
+_MAIN_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def _main_module_hidden():
+    """Start a process without it re-running the node's ``__main__``.
+
+    spawn and forkserver children import the parent's main module (by name, or by
+    running its file) before they run their target; for a script that creates a
+    PlannerNode without an ``if __name__ == "__main__"`` guard that would start a
+    second node in the worker. The worker needs nothing from ``__main__``, so the
+    parent shows it an empty one while the process starts.
+    """
+    with _MAIN_LOCK:
+        real = sys.modules.get("__main__")
+        sys.modules["__main__"] = types.ModuleType("__main__")
+        try:
+            yield
+        finally:
+            if real is not None:
+                sys.modules["__main__"] = real
+
+
+def _exit_text(code: int | None) -> str:
+    if code is None:
+        return "exit status unknown"
+    if code < 0:
+        try:
+            return f"killed by signal {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit code {code}"
