@@ -21,7 +21,7 @@ export AMENT_PREFIX_PATH := $(VENV)$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PAT
 # bootstrapper from putting .venv/lib on LD_LIBRARY_PATH.
 unexport _ROS_WHEELS_BOOTSTRAP_COMPLETE
 
-.PHONY: setup test test-fast demo bench clean distclean
+.PHONY: setup test test-fast demo bench reliability clean distclean
 
 setup:
 	bash scripts/setup.sh
@@ -39,6 +39,10 @@ demo: setup
 
 bench: setup
 	$(PY) bench/run_bench.py
+
+# Re-measure the figures of docs/reliability.md (runs the robustness tests).
+reliability: setup
+	$(PY) scripts/reliability_figures.py --write docs/reliability.md
 
 # Remove the CMake build tree (the installed interfaces stay in .venv).
 clean:

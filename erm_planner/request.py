@@ -18,6 +18,7 @@ MAX_SIGMA = 100.0
 MAX_FRICTION = 10.0
 MAX_HEIGHT = 100.0
 MAX_STATE_ABS = 1e4
+MAX_FRICTION_SET = 50      # the robust LCP adds 2 constraints per friction, knot and contact
 
 
 class InvalidRequestError(ValueError):
@@ -200,6 +201,9 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
     if not isinstance(frictions, (list, tuple)) or len(frictions) == 0:
         raise InvalidRequestError("invalid_terrain", "worst_case_frictions",
                                   "expected a non-empty list of friction coefficients")
+    if len(frictions) > MAX_FRICTION_SET:
+        raise InvalidRequestError("invalid_terrain", "worst_case_frictions",
+                                  f"at most {MAX_FRICTION_SET} frictions, got {len(frictions)}")
     frictions = [_finite(m, "worst_case_frictions", "invalid_terrain", 0.0, MAX_FRICTION,
                          lower_open=True) for m in frictions]
     max_solve_time = _finite(_pick(request.max_solve_time, 0.0), "max_solve_time",

@@ -34,6 +34,7 @@ CASES = [
     (dict(erm_weight=-1.0), "invalid_request", "erm_weight"),
     (dict(worst_case_frictions=[]), "invalid_terrain", "worst_case_frictions"),
     (dict(worst_case_frictions=[0.3, -0.1]), "invalid_terrain", "worst_case_frictions"),
+    (dict(worst_case_frictions=[0.5] * 51), "invalid_terrain", "worst_case_frictions"),
 ]
 
 

@@ -201,3 +201,18 @@ def test_terrain_mean_height_shifts_phi(planner):
     np.testing.assert_allclose(raised.q[:, 1], 0.7, atol=1e-6)
     np.testing.assert_allclose(raised.q[:, 0], base.q[:, 0], atol=1e-5)
     np.testing.assert_allclose(raised.u, base.u, atol=1e-4)
+
+
+def test_solver_cache_is_bounded():
+    from erm_planner.planner import Planner
+
+    small = Planner()
+    small.solvers.max_size = 2
+    for knots in (5, 6, 7):
+        assert small.plan(PlanRequest(model="block", knots=knots)).success
+    assert len(small.solvers) == 2
+    builds = small.solvers.builds
+    small.plan(PlanRequest(model="block", knots=7))      # still cached
+    assert small.solvers.builds == builds
+    small.plan(PlanRequest(model="block", knots=5))      # evicted: rebuilt
+    assert small.solvers.builds == builds + 1

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -190,11 +191,16 @@ class CachedSolver:
 
 
 class SolverCache:
-    """Built solvers keyed by problem shape and options; thread-safe."""
+    """Built solvers keyed by problem shape and options; thread-safe.
 
-    def __init__(self):
-        self._solvers: dict = {}
+    Holds at most ``max_size`` solvers and drops the least recently used beyond
+    that, so a client cycling through many shapes cannot grow memory without bound.
+    """
+
+    def __init__(self, max_size: int = 32):
+        self._solvers: OrderedDict = OrderedDict()
         self._lock = threading.Lock()
+        self.max_size = max_size
         self.builds = 0
 
     def get(self, key, build_transcription: Callable[[], Transcription],
@@ -203,15 +209,21 @@ class SolverCache:
         with self._lock:
             cached = self._solvers.get(full_key)
             if cached is not None:
+                self._solvers.move_to_end(full_key)
                 return cached
             start = time.monotonic()
             tr = build_transcription()
             nx, ng, np_ = tr.nlp["x"].shape[0], tr.nlp["g"].shape[0], tr.nlp["p"].shape[0]
-            callback = _IterationCallback(f"iter_cb_{len(self._solvers)}", nx, ng, np_)
+            callback = _IterationCallback(f"iter_cb_{self.builds}", nx, ng, np_)
             opts = _casadi_options(options)
             opts["iteration_callback"] = callback
             solver = ca.nlpsol("erm_nlp", "ipopt", tr.nlp, opts)
             cached = CachedSolver(tr, solver, callback, time.monotonic() - start)
             self._solvers[full_key] = cached
             self.builds += 1
+            while len(self._solvers) > self.max_size:
+                self._solvers.popitem(last=False)
             return cached
+
+    def __len__(self) -> int:
+        return len(self._solvers)
