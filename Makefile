@@ -21,7 +21,7 @@ export AMENT_PREFIX_PATH := $(VENV)$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PAT
 # bootstrapper from putting .venv/lib on LD_LIBRARY_PATH.
 unexport _ROS_WHEELS_BOOTSTRAP_COMPLETE
 
-.PHONY: setup test test-fast demo bench reliability clean distclean
+.PHONY: setup test test-fast demo bench bench-drake reliability clean distclean
 
 setup:
 	bash scripts/setup.sh
@@ -39,6 +39,12 @@ demo: setup
 
 bench: setup
 	$(PY) bench/run_bench.py
+
+# Optional peer baseline (Drake + SNOPT / IPOPT on the identical block NLP) in its own
+# venv bench/.venv-drake; never a runtime dependency.
+bench-drake: setup
+	bash bench/setup-drake.sh
+	$(PY) bench/drake_baseline.py $(BENCH_ARGS)
 
 # Re-measure the figures of docs/reliability.md (runs the robustness tests).
 reliability: setup

@@ -112,14 +112,16 @@ class Planner:
         # rather than at lambda = 0, where the complementarity corner traps IPOPT.
         q, v = x[:model.nq, 1:], x[model.nq:, 1:]
         n_int = N - 1
-        phi = np.hstack([np.asarray(model.phi(q[:, k], req.height_mean)) for k in range(n_int)])
+        # one mapped call per function for all knots (two casadi calls per knot cost ~20 ms)
+        z = np.asarray(model.contact_positions.map(n_int)(q))[1].reshape(n_int, model.nc).T
+        phi = z - req.height_mean
         touching = np.abs(phi) < 1e-3
         weight = model.total_mass * 9.81 / model.nc
         if req.force_units == "impulse":
             weight *= req.duration / (N - 1)
         lam_n = np.where(touching, weight, 0.0)
-        vt = np.hstack([np.asarray(model.tangent_jacobian(q[:, k])) @ v[:, k:k + 1]
-                        for k in range(n_int)])
+        jt = np.asarray(model.tangent_jacobian.map(n_int)(q)).reshape(model.nc, n_int, model.nq)
+        vt = np.einsum("ckq,qk->ck", jt, v)
         friction = req.friction_mean * lam_n
         return {"x": x, "lambda_normal": lam_n,
                 "lambda_tangent_pos": np.where(vt < 0, friction, 0.0),

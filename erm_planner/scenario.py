@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import os
 import sys
 from dataclasses import dataclass, field
@@ -71,6 +72,19 @@ class Scenario:
         return [float(m) for m in self.worst_case.get("frictions", [0.3, 0.7])]
 
 
+_YAML_CACHE: dict = {}
+
+
+def _parsed_yaml(path: Path):
+    """yaml.safe_load of ``path``, parsed again only when the file changes (~6 ms a request)."""
+    st = path.stat()
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _YAML_CACHE:
+        with open(path) as f:
+            _YAML_CACHE[key] = yaml.safe_load(f) or {}
+    return _YAML_CACHE[key]
+
+
 def load_scenario(name_or_path: str) -> Scenario:
     """Load ``config/<name>.yaml`` for a model name, or a YAML file by path."""
     path = Path(name_or_path)
@@ -78,8 +92,7 @@ def load_scenario(name_or_path: str) -> Scenario:
         path = config_dir() / f"{name_or_path}.yaml"
     if not path.exists():
         raise ValueError(f"scenario: no scenario file {str(path)!r}")
-    with open(path) as f:
-        data = yaml.safe_load(f) or {}
+    data = copy.deepcopy(_parsed_yaml(path))
     if not isinstance(data, dict):
         raise ValueError(f"scenario: {path} does not hold a mapping")
     known = set(Scenario.__dataclass_fields__) - {"source"}

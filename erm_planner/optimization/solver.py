@@ -147,11 +147,11 @@ class CachedSolver:
         iteration = {"n": 0}
 
         def handler(values) -> bool:
-            x = np.asarray(values["x"]).ravel()
-            gval = np.asarray(values["g"]).ravel()
-            primal = float(np.max(np.concatenate([[0.0], tr.lbg - gval, gval - tr.ubg]),
-                               initial=0.0))
             if on_iteration is not None:
+                x = np.asarray(values["x"]).ravel()
+                gval = np.asarray(values["g"]).ravel()
+                primal = float(np.max(np.concatenate([[0.0], tr.lbg - gval, gval - tr.ubg]),
+                                   initial=0.0))
                 lam_g = np.asarray(values["lam_g"]).ravel()
                 lam_x = np.asarray(values["lam_x"]).ravel()
                 grad = np.asarray(tr.lagrangian_gradient(x, p, lam_g)).ravel() + lam_x
