@@ -91,13 +91,13 @@ class RosSession:
         self._extra_nodes.append(node)
         return node
 
-    def close(self):
-        self.executor.shutdown(timeout_sec=5.0)
+    def close(self, timeout_sec: float = 5.0):
+        self.executor.shutdown(timeout_sec=timeout_sec)
         for node in self._extra_nodes:
             node.destroy_node()
         self.node.destroy_node()
         self.context.try_shutdown()
-        self._thread.join(5.0)
+        self._thread.join(timeout_sec)
 
     def __enter__(self):
         return self

@@ -19,10 +19,9 @@ import threading
 import time
 
 import rclpy
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .client import isolate_ros_environment
+from .client import RosSession, isolate_ros_environment
 
 _DOMAIN_ID: int | None = None
 
@@ -38,41 +37,29 @@ def test_domain_id() -> int:
 test_domain_id.__test__ = False   # not a test, whatever pytest's name patterns say
 
 
-class NodeHarness:
+class NodeHarness(RosSession):
     """A context with a client node and an executor thread; add nodes under test."""
 
     def __init__(self, threads: int = 8):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=test_domain_id())
-        self.executor = MultiThreadedExecutor(num_threads=threads, context=self.context)
-        self.client = rclpy.create_node("test_client", context=self.context)
-        self.executor.add_node(self.client)
-        self.nodes = []
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
+        super().__init__("test_client", domain_id=test_domain_id(), threads=threads)
 
-    def _spin(self):
-        try:
-            self.executor.spin()
-        except Exception:  # noqa: BLE001 - context shut down under the executor
-            pass
+    @property
+    def client(self):
+        return self.node
+
+    @property
+    def nodes(self):
+        return self._extra_nodes
 
     def add(self, node):
-        self.nodes.append(node)
-        self.executor.add_node(node)
-        return node
+        return self.add_node(node)
 
-    def close(self):
-        for node in self.nodes:
+    def close(self, timeout_sec: float = 10.0):
+        for node in self._extra_nodes:
             stop = getattr(node, "stop", None)
             if stop is not None:
                 stop()
-        self.executor.shutdown(timeout_sec=10.0)
-        for node in self.nodes:
-            node.destroy_node()
-        self.client.destroy_node()
-        self.context.try_shutdown()
-        self._thread.join(10.0)
+        super().close(timeout_sec)
 
 
 class Inbox:
