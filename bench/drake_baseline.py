@@ -126,7 +126,7 @@ class Case:
         self.warm_stage = stage.handling.uses_erm or stage.handling.robust_lcp
         options = merge_solver_options(req.solver_options)
         if self.warm_stage:
-            options = merge_solver_options(req.warm_stage_solver_options, req.solver_options)
+            options = merge_solver_options(req.warm_stage_solver_options)
         self.ipopt_options = {k: v for k, v in options.items()
                               if k not in ("print_level", "sb", "print_time")}
         cached = planner._solver(model, req, stage.handling, options)

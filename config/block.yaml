@@ -27,4 +27,10 @@ erm:
   warm_start_solver: {bound_push: 1.0e-6, bound_frac: 1.0e-6, mu_init: 1.0e-3}
 worst_case:
   frictions: [0.3, 0.3444, 0.3889, 0.4333, 0.4778, 0.5222, 0.5667, 0.6111, 0.6556, 0.7]
-solver: {}
+# IPOPT options for every block solve (erm.warm_start_solver adds to them for the ERM stage).
+# MUMPS scaling 8 (iterative row/column scaling) avoids the delayed pivots that make the
+# default scaling ~3x slower per factorization here, and the initial guess, built on the
+# sliding branch, satisfies the complementarity conditions, so it is kept close to its
+# bounds (bound_push/frac 1e-8 instead of 1e-2): block reference 45 -> 19 iterations,
+# 0.55 -> 0.075 s (docs/performance.md)
+solver: {mumps_scaling: 8, bound_push: 1.0e-8, bound_frac: 1.0e-8}

@@ -145,7 +145,7 @@ class Planner:
         options = merge_solver_options(req.solver_options)
         # stages that start from a converged plan (ERM, robust LCP) may use options of
         # their own (the scenario's erm.warm_start_solver); the request's overrides win
-        warm_options = merge_solver_options(req.warm_stage_solver_options, req.solver_options)
+        warm_options = merge_solver_options(req.warm_stage_solver_options)
         start = time.monotonic()
         deadline = start + req.max_solve_time if req.max_solve_time > 0 else None
 

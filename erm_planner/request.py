@@ -103,6 +103,9 @@ class ResolvedRequest:
     state_weights: list
     control_weights: list
     initial_guess: str
+    # IPOPT options, layered (later wins): library defaults, the scenario's ``solver``,
+    # the request's ``solver_options``; the warm-started stages (ERM, robust LCP) put
+    # the scenario's ``erm.warm_start_solver`` between the scenario's and the request's
     solver_options: dict
     warm_stage_solver_options: dict = field(default_factory=dict)
 
@@ -257,4 +260,6 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
         state_weights=state_weights, control_weights=control_weights,
         initial_guess=scenario.initial_guess,
         solver_options={**(scenario.solver or {}), **request.solver_options},
-        warm_stage_solver_options=dict(scenario.erm.get("warm_start_solver", {}) or {}))
+        warm_stage_solver_options={**(scenario.solver or {}),
+                                   **(scenario.erm.get("warm_start_solver", {}) or {}),
+                                   **request.solver_options})
