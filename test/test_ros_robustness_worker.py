@@ -38,7 +38,9 @@ from erm_planner.ros.testing import (DEEP_SERVICE, Inbox, NodeHarness, record_fi
 pytestmark = pytest.mark.ros
 
 CHEAP = "{request_id: '%s', model: block, method: reference, knots: 11}"
-REFERENCE = "{request_id: '%s', model: block, method: reference}"
+# a long solve (the block reference, ~20 iterations, then ~2700 ERM iterations)
+LONG = ("{request_id: '%s', model: block, method: erm, "
+        "terrain: {friction_mean: 0.5, friction_sigma: 0.1}}")
 ERM = ("{request_id: '%s', model: block, method: erm, knots: %d, "
        "terrain: {friction_mean: 0.5, friction_sigma: 0.1}%s}")
 TIMEOUT = 120.0
@@ -137,10 +139,10 @@ def test_worker_crashes_cost_only_their_request(harness):
     pids = [calls.status()["worker"]["pid"]]
     crashes = {"abort": "SIGABRT", "segfault": "SIGSEGV", "exit": "exit code 3"}
     for kind, how in crashes.items():
-        # the crash comes at iteration 30 of a 101-knot solve: the next request is
-        # queued behind it by then
-        crash_id = f"crash-{kind}#fault={kind}@30"
-        crash = calls.call_async(REFERENCE % crash_id)
+        # the crash comes at progress report 200 of a long solve (in its ERM stage,
+        # ~1 s in): the next request is queued behind it by then
+        crash_id = f"crash-{kind}#fault={kind}@200"
+        crash = calls.call_async(LONG % crash_id)
         assert wait_until(lambda: crash.done() or (node._running is not None
                                                    and node._running.request_id == crash_id),
                           TIMEOUT)
