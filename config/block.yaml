@@ -22,9 +22,11 @@ erm:
   default_handling: erm-friction
   relaxation_schedule: [0.0]
   sigma_sweep: [1.0e-4, 3.1623e-4, 1.0e-3, 3.1623e-3, 1.0e-2, 3.1623e-2, 1.0e-1, 3.1623e-1, 1.0]
-  # IPOPT options for the warm-started ERM stage: keep the reference's point close to
-  # its bounds and start the barrier low (sigma 0.1: ~2000 instead of >3000 iterations)
-  warm_start_solver: {bound_push: 1.0e-6, bound_frac: 1.0e-6, mu_init: 1.0e-3}
+  # IPOPT options for the warm-started ERM stage (on top of solver: below): keep the
+  # reference's point close to its bounds (with the library's bound_push 1e-2, sigma 0.1
+  # took >3000 iterations). mu_init is not set: under mu_strategy adaptive IPOPT ignores it
+  # (the same iterations to the last digit with 1e-4, 1e-3, 1e-2 or none)
+  warm_start_solver: {bound_push: 1.0e-6, bound_frac: 1.0e-6}
 worst_case:
   frictions: [0.3, 0.3444, 0.3889, 0.4333, 0.4778, 0.5222, 0.5667, 0.6111, 0.6556, 0.7]
 # IPOPT options for every block solve (erm.warm_start_solver adds to them for the ERM stage).
