@@ -31,7 +31,11 @@ writes it into a Drake MathematicalProgram:
   C library's, accurate to ~1 ulp, so no rational approximation is needed) and its exact
   analytic gradient, as one vectorized Drake cost;
 * the same initial guess (Planner.initial_guess, packed and clipped to the bounds, as
-  Planner.plan does; for the ERM, erm_planner's reference solution);
+  Planner.plan does; for the ERM, erm_planner's reference solution). For the block ERM
+  erm_planner also starts from the reference's multipliers (the block scenario's
+  ``erm.warm_start_multipliers``); Drake's Solve takes a primal initial guess only, so
+  SNOPT and Drake's IPOPT start from the primal point (and Drake's IPOPT without
+  ``warm_start_init_point``);
 * the same tolerances where the solvers share them: IPOPT gets erm_planner's option set
   (tol, constr_viol_tol 1e-8, acceptable_iter 0, mu_strategy adaptive, MUMPS, and for the
   ERM the scenario's warm_start_solver options); SNOPT gets major feasibility and major
@@ -379,9 +383,11 @@ def _solver_options(solver_id, options: dict, print_file: str | None = None):
 def ipopt_options_for(case: Case) -> dict:
     opts = {}
     for key, value in case.ipopt_options.items():
-        if key in ("hessian_approximation", "linear_solver") or key.startswith("mumps_"):
-            # Drake provides no Hessian: its IPOPT runs limited-memory (L-BFGS); and the
-            # wheel's IPOPT is built with SPRAL only (linear_solver=mumps is refused)
+        if (key in ("hessian_approximation", "linear_solver", "warm_start_init_point")
+                or key.startswith("mumps_")):
+            # Drake provides no Hessian: its IPOPT runs limited-memory (L-BFGS); the
+            # wheel's IPOPT is built with SPRAL only (linear_solver=mumps is refused); and
+            # Drake's Solve takes a primal initial guess only, no multipliers to warm-start
             continue
         opts[key] = float(value) if isinstance(value, float) else value
     opts["print_level"] = 0

@@ -27,6 +27,10 @@ erm:
   # took >3000 iterations). mu_init is not set: under mu_strategy adaptive IPOPT ignores it
   # (the same iterations to the last digit with 1e-4, 1e-3, 1e-2 or none)
   warm_start_solver: {bound_push: 1.0e-6, bound_frac: 1.0e-6}
+  # start the ERM stage from the reference's multipliers too (IPOPT warm_start_init_point;
+  # the rows both NLPs share, by constraint group): sigma 1 71 -> 34 iterations, 1e-3
+  # 16 -> 11; at 0.01-0.3 the counts move either way by up to 2x, same optima
+  warm_start_multipliers: true
 worst_case:
   frictions: [0.3, 0.3444, 0.3889, 0.4333, 0.4778, 0.5222, 0.5667, 0.6111, 0.6556, 0.7]
 # IPOPT options for every block solve (erm.warm_start_solver adds to them for the ERM stage).

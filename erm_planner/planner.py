@@ -156,29 +156,42 @@ class Planner:
         if usable_warm:
             blocks = _blocks_from_result(warm_start)
 
+        # the multipliers of the point the next stage starts from (by constraint group)
+        multipliers = warm_start.multipliers if usable_warm else None
+
         reports: list[StageReport] = []
         outcome = None
         solver = None
         for index, stage in enumerate(stages):
             warm_stage = stage.handling.uses_erm or stage.handling.robust_lcp
-            solver = self._solver(model, req, stage.handling,
-                                  warm_options if warm_stage else options)
+            stage_options = warm_options if warm_stage else options
+            # IPOPT's warm_start_init_point starts from given multipliers as well: only
+            # for stages that start from a converged plan, and only when there are some
+            reuse_multipliers = (warm_stage and multipliers is not None
+                                 and stage_options.get("warm_start_init_point") == "yes")
+            if not reuse_multipliers:
+                stage_options = {k: v for k, v in stage_options.items()
+                                 if k != "warm_start_init_point"}
+            solver = self._solver(model, req, stage.handling, stage_options)
             tr = solver.transcription
             p = self._parameters(tr, req, stage)
             lbx, ubx = tr.bounds(req.initial_state, req.goal_state)
             w0 = np.clip(tr.variables.pack(blocks), lbx, ubx)
+            lam_g0, lam_x0 = tr.pack_multipliers(multipliers) if reuse_multipliers else (None, None)
 
             def report(info: IterationInfo, _i=index, _label=stage.label):
                 on_progress(Progress(_i, len(stages), _label, info))
 
             outcome = solver.solve(w0, p, lbx, ubx,
                                    on_iteration=report if on_progress is not None else None,
-                                   should_stop=should_stop, deadline=deadline)
+                                   should_stop=should_stop, deadline=deadline,
+                                   lam_g0=lam_g0, lam_x0=lam_x0)
             reports.append(StageReport(stage.label, stage.handling.name, stage.relaxation,
                                        stage.friction, outcome.outcome, outcome.solver_status,
                                        outcome.iterations, outcome.solve_time,
                                        outcome.objective))
             blocks = tr.variables.unpack(outcome.w)
+            multipliers = tr.multipliers_by_group(outcome.lam_g, outcome.lam_x)
             if outcome.outcome in ("canceled", "timeout", "numerical_error"):
                 break
         last = stages[len(reports) - 1]
@@ -230,7 +243,8 @@ class Planner:
             lambda_normal=blocks["lambda_normal"].T.copy(),
             lambda_tangent_pos=blocks["lambda_tangent_pos"].T.copy(),
             lambda_tangent_neg=blocks["lambda_tangent_neg"].T.copy(),
-            gamma=blocks["gamma"].T.copy(), stages=reports, build_time=solver.build_time)
+            gamma=blocks["gamma"].T.copy(), stages=reports, build_time=solver.build_time,
+            multipliers=tr.multipliers_by_group(outcome.lam_g, outcome.lam_x))
 
 
 def _blocks_from_result(result: PlanResult) -> dict[str, np.ndarray]:

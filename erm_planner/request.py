@@ -105,7 +105,10 @@ class ResolvedRequest:
     initial_guess: str
     # IPOPT options, layered (later wins): library defaults, the scenario's ``solver``,
     # the request's ``solver_options``; the warm-started stages (ERM, robust LCP) put
-    # the scenario's ``erm.warm_start_solver`` between the scenario's and the request's
+    # the scenario's ``erm.warm_start_solver`` between the scenario's and the request's,
+    # and ``warm_start_init_point: yes`` when the scenario sets
+    # ``erm.warm_start_multipliers`` (the planner then passes the previous solution's
+    # multipliers along with its primal point)
     solver_options: dict
     warm_stage_solver_options: dict = field(default_factory=dict)
 
@@ -262,4 +265,6 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
         solver_options={**(scenario.solver or {}), **request.solver_options},
         warm_stage_solver_options={**(scenario.solver or {}),
                                    **(scenario.erm.get("warm_start_solver", {}) or {}),
+                                   **({"warm_start_init_point": "yes"}
+                                      if scenario.erm.get("warm_start_multipliers") else {}),
                                    **request.solver_options})

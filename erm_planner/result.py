@@ -62,6 +62,9 @@ class PlanResult:
     gamma: np.ndarray | None = None
     stages: list = field(default_factory=list)
     build_time: float = 0.0
+    # The last stage's IPOPT multipliers by constraint group and variable block
+    # (Transcription.multipliers_by_group), for warm starts that reuse them
+    multipliers: dict | None = None
 
     ARRAYS = ("time", "q", "v", "u", "lambda_normal", "lambda_tangent_pos",
               "lambda_tangent_neg", "gamma")
@@ -84,6 +87,8 @@ class PlanResult:
         for key, value in asdict(self).items():
             if isinstance(value, np.ndarray):
                 value = value.tolist()
+            elif key == "multipliers" and value is not None:
+                value = {name: np.asarray(v).tolist() for name, v in value.items()}
             elif isinstance(value, float) and not np.isfinite(value):
                 value = None
             out[key] = value
@@ -95,6 +100,9 @@ class PlanResult:
         for key in cls.ARRAYS:
             if data.get(key) is not None:
                 data[key] = np.asarray(data[key], dtype=float)
+        if data.get("multipliers") is not None:
+            data["multipliers"] = {name: np.asarray(v, dtype=float)
+                                   for name, v in data["multipliers"].items()}
         for key in ("cost", "max_complementarity_violation", "max_dynamics_residual"):
             if data.get(key) is None:
                 data[key] = float("nan")

@@ -216,3 +216,42 @@ def test_solver_cache_is_bounded():
     assert small.solvers.builds == builds
     small.plan(PlanRequest(model="block", knots=5))      # evicted: rebuilt
     assert small.solvers.builds == builds + 1
+
+
+def test_multipliers_are_the_kkt_multipliers(block_reference):
+    """The result's multipliers, read back from JSON, satisfy stationarity in u.
+
+    With L = f + lambda^T g, d/du_k of the running cost h/2 R u_k^2 and of the vx
+    dynamics defect m (vx_{k+1} - vx_k) - h (u_k + ...) gives h R u_k - h nu_k = 0:
+    the defect multiplier of the x-velocity row equals R u_k at every knot.
+    """
+    _, path = block_reference
+    data = json.loads(path.read_text())
+    multipliers = PlanResult.from_dict(data).multipliers
+    u = np.asarray(data["u"])[:, 0]
+    R = data["request"]["control_weights"][0]
+    nu = np.asarray(multipliers["defect"]).reshape(-1, 4)[:, 2]    # (x, z, vx, vz) rows
+    assert np.max(np.abs(nu - R * u)) <= 1e-6 * np.max(np.abs(R * u))
+    assert np.abs(R * u).max() > 1.0                                # not trivially zero
+    assert np.all(np.asarray(multipliers["bound_u"]) == 0.0)        # u has no bounds
+
+
+def test_erm_warm_start_reuses_multipliers_to_the_same_optimum(planner, block_reference):
+    """The block scenario warm-starts the ERM from the reference's multipliers too: a
+    result read from JSON warm-starts exactly as the in-memory one, and the optimum is the
+    one a primal-only warm start reaches."""
+    result, path = block_reference
+    from_json = PlanResult.from_json(path)
+    request = PlanRequest(model="block", method="erm", friction_sigma=1e-3)
+    in_memory = planner.plan(request, warm_start=result)
+    read_back = planner.plan(request, warm_start=from_json)
+    assert in_memory.success and read_back.success
+    assert in_memory.iterations == read_back.iterations
+    assert in_memory.cost == pytest.approx(read_back.cost, rel=1e-12)
+    primal_only = planner.plan(
+        PlanRequest(model="block", method="erm", friction_sigma=1e-3,
+                    solver_options={"warm_start_init_point": "no"}), warm_start=result)
+    assert primal_only.success
+    assert in_memory.cost == pytest.approx(primal_only.cost, rel=1e-6)
+    assert "friction_a" not in in_memory.multipliers      # the ERM NLP has no friction rows
+    assert "friction_a" in result.multipliers

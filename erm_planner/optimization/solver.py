@@ -138,9 +138,13 @@ class CachedSolver:
     def solve(self, w0, p, lbx, ubx, *,
               on_iteration: Callable[[IterationInfo], None] | None = None,
               should_stop: Callable[[], bool] | None = None,
-              deadline: float | None = None) -> SolveOutcome:
+              deadline: float | None = None,
+              lam_g0: np.ndarray | None = None,
+              lam_x0: np.ndarray | None = None) -> SolveOutcome:
         """Run IPOPT once. ``deadline`` is a time.monotonic() value; past it the solve
-        stops with outcome 'timeout'. ``should_stop`` returning True gives 'canceled'."""
+        stops with outcome 'timeout'. ``should_stop`` returning True gives 'canceled'.
+        ``lam_g0``/``lam_x0``: initial multipliers (used by IPOPT with
+        ``warm_start_init_point: yes``)."""
         tr = self.transcription
         start = time.monotonic()
         stop_reason = {"why": None}
@@ -170,7 +174,12 @@ class CachedSolver:
         with self.lock:
             self.callback.handler = handler
             try:
-                sol = self.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=tr.lbg, ubg=tr.ubg)
+                args = dict(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=tr.lbg, ubg=tr.ubg)
+                if lam_g0 is not None:
+                    args["lam_g0"] = lam_g0
+                if lam_x0 is not None:
+                    args["lam_x0"] = lam_x0
+                sol = self.solver(**args)
             finally:
                 self.callback.handler = None
             stats = self.solver.stats()

@@ -127,6 +127,33 @@ class Transcription:
     ubg: np.ndarray
     diagnostics: ca.Function  # (w, p) -> dynamics defects, pair a's, pair b's, ERM cost, running cost
     lagrangian_gradient: ca.Function  # (w, p, lam_g) -> d/dw (f + lam_g^T g)
+    constraint_groups: dict   # group name ("defect", "<pair>_a", "<pair>_product", ...) -> rows of g
+
+    def multipliers_by_group(self, lam_g: np.ndarray, lam_x: np.ndarray) -> dict[str, np.ndarray]:
+        """A solution's multipliers, named so that another handling's NLP can reuse them:
+        one array per constraint group (rows of g, knot-major) and per variable block
+        (``bound_<block>``, the multipliers of the variable bounds)."""
+        lam_g, lam_x = np.asarray(lam_g, float).ravel(), np.asarray(lam_x, float).ravel()
+        out = {name: lam_g[rows] for name, rows in self.constraint_groups.items()}
+        out.update({f"bound_{name}": block.ravel(order="F")
+                    for name, block in self.variables.unpack(lam_x).items()})
+        return out
+
+    def pack_multipliers(self, groups: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """(lam_g, lam_x) of this NLP from :meth:`multipliers_by_group` output of this or
+        another handling's NLP of the same model and knots; groups this NLP does not have
+        are dropped, groups the source lacks (or with another size) are zero."""
+        lam_g = np.zeros(len(self.lbg))
+        for name, rows in self.constraint_groups.items():
+            values = groups.get(name)
+            if values is not None and np.size(values) == len(rows):
+                lam_g[rows] = values
+        blocks = {}
+        for name, (sl, shape) in self.variables.slices.items():
+            values = groups.get(f"bound_{name}")
+            if values is not None and np.size(values) == sl.stop - sl.start:
+                blocks[name] = np.asarray(values, float).reshape(shape, order="F")
+        return lam_g, self.variables.pack(blocks)
 
     def bounds(self, initial_state, goal_state) -> tuple[np.ndarray, np.ndarray]:
         """Variable bounds: fixed boundary states, joint limits, non-negative forces."""
@@ -163,12 +190,16 @@ def build_transcription(model: RobotModel, knots: int, handling: ContactHandling
     enforced = handling.enforced_pairs()
 
     g, lbg, ubg = [], [], []
+    groups: dict[str, list[int]] = {}     # constraint group -> its rows of g, knot by knot
+    row_count = [0]
 
-    def constrain(expr, lower, upper):
+    def constrain(expr, lower, upper, group):
         expr = ca.vec(expr)
         g.append(expr)
         lbg.append(np.full(expr.shape[0], lower))
         ubg.append(np.full(expr.shape[0], upper))
+        groups.setdefault(group, []).extend(range(row_count[0], row_count[0] + expr.shape[0]))
+        row_count[0] += expr.shape[0]
 
     X, U = V["x"], V["u"]
     defects, pair_a, pair_b = [], {n: [] for n in PAIR_NAMES}, {n: [] for n in PAIR_NAMES}
@@ -190,7 +221,7 @@ def build_transcription(model: RobotModel, knots: int, handling: ContactHandling
                     - force_scale * contact_force)
         defect = ca.vertcat(kinematics, dynamics)
         defects.append(defect)
-        constrain(defect, 0.0, 0.0)
+        constrain(defect, 0.0, 0.0, "defect")
 
         phi = model.phi(q_next, P["height_mean"])
         tangential_velocity = model.tangent_jacobian(q_next) @ v_next
@@ -203,8 +234,8 @@ def build_transcription(model: RobotModel, knots: int, handling: ContactHandling
             pair_a[name].append(a)
             pair_b[name].append(b)
             if name in enforced:
-                constrain(a, 0.0, np.inf)
-                constrain(a * b - P["relaxation"], -np.inf, 0.0)
+                constrain(a, 0.0, np.inf, f"{name}_a")
+                constrain(a * b - P["relaxation"], -np.inf, 0.0, f"{name}_product")
 
         if handling.erm_friction:
             erm_cost += ca.sum1(gaussian_erm(gamma, friction_cone,
@@ -216,8 +247,8 @@ def build_transcription(model: RobotModel, knots: int, handling: ContactHandling
             eps = V["eps"][:, k]
             for j in range(shape.n_frictions):
                 cone_j = P["frictions"][j] * lam_n - lam_tp - lam_tm
-                constrain(cone_j, 0.0, np.inf)
-                constrain(gamma * cone_j - eps, -np.inf, 0.0)
+                constrain(cone_j, 0.0, np.inf, f"robust_cone_{j}")
+                constrain(gamma * cone_j - eps, -np.inf, 0.0, f"robust_product_{j}")
             erm_cost += ca.sum1(eps)
 
         dx = X[:, k + 1] - xf
@@ -241,4 +272,5 @@ def build_transcription(model: RobotModel, knots: int, handling: ContactHandling
         shape=shape, model=model, handling=handling, variables=variables, parameters=params,
         nlp={"x": w, "p": p, "f": f, "g": g_all},
         lbg=np.concatenate(lbg), ubg=np.concatenate(ubg),
-        diagnostics=diagnostics, lagrangian_gradient=lagrangian_gradient)
+        diagnostics=diagnostics, lagrangian_gradient=lagrangian_gradient,
+        constraint_groups={name: np.asarray(rows, dtype=int) for name, rows in groups.items()})
