@@ -196,7 +196,7 @@ class Planner:
                 break
         last = stages[len(reports) - 1]
         return self._result(req, model, solver, self._parameters(solver.transcription, req, last),
-                            outcome, reports, time.monotonic() - start)
+                            outcome, reports, time.monotonic() - start, multipliers)
 
     @staticmethod
     def _parameters(tr, req: ResolvedRequest, stage: _Stage) -> np.ndarray:
@@ -210,7 +210,8 @@ class Planner:
             frictions=req.worst_case_frictions if tr.shape.n_frictions else [])
 
     def _result(self, req: ResolvedRequest, model: RobotModel, solver: CachedSolver,
-                p: np.ndarray, outcome, reports, total_time: float) -> PlanResult:
+                p: np.ndarray, outcome, reports, total_time: float,
+                multipliers: dict | None) -> PlanResult:
         tr = solver.transcription
         blocks = tr.variables.unpack(outcome.w)
         diag = tr.diagnostics(outcome.w, p)
@@ -244,7 +245,7 @@ class Planner:
             lambda_tangent_pos=blocks["lambda_tangent_pos"].T.copy(),
             lambda_tangent_neg=blocks["lambda_tangent_neg"].T.copy(),
             gamma=blocks["gamma"].T.copy(), stages=reports, build_time=solver.build_time,
-            multipliers=tr.multipliers_by_group(outcome.lam_g, outcome.lam_x))
+            multipliers=multipliers)
 
 
 def _blocks_from_result(result: PlanResult) -> dict[str, np.ndarray]:
