@@ -12,7 +12,11 @@ terrain:
   height_sigma: 0.0      # m, standard deviation of the contact distance phi
   friction_mean: 0.5
   friction_sigma: 0.0    # standard deviation of the friction coefficient
-erm_weight: 1.0e6        # beta (the authors' code; the paper's text says 1e4 by default)
+# beta: 1e4, as the script that made the paper's block sigma sweep (Fig. 3, Table I:
+# PushBlock_Robust_MultipleSigma.m, contactCostMultiplier = 10000) and the paper's text.
+# beta = 1e6 (`--erm-weight 1e6`, PlanRequest(erm_weight=1e6)) gives more robust mid-sigma
+# plans than the paper's, at several times the IPOPT iterations.
+erm_weight: 1.0e4
 force_units: force       # contact forces in N; "impulse" uses N*s per knot
 distance_scale: 1.0      # phi and sigma_phi are multiplied by this inside the ERM term
 initial_guess: linear    # linear interpolation of the boundary states, or zeros

@@ -99,6 +99,7 @@ class StudyConfig:
     worst_case: bool = True
     figures: bool = True
     max_solve_time: float | None = None
+    erm_weight: float | None = None       # beta of the ERM plans; None: the scenario's
 
     def resolved(self) -> "StudyConfig":
         if self.model not in MODEL_STUDIES:
@@ -223,11 +224,13 @@ def _requests(config: StudyConfig) -> tuple[dict, list[tuple[str, float, dict]]]
     for key in ("knots", "duration", "max_solve_time"):
         if getattr(config, key) is not None:
             base[key] = getattr(config, key)
+    erm_weight = {} if config.erm_weight is None else {"erm_weight": float(config.erm_weight)}
     field_name = MODEL_STUDIES[config.model]["sigma_field"]
     reference = {**base, "method": "reference", "request_id": "reference"}
     others = []
     for s in config.sigmas:
-        req = {**base, "method": "erm", field_name: s, "request_id": f"erm sigma={s:g}"}
+        req = {**base, **erm_weight, "method": "erm", field_name: s,
+               "request_id": f"erm sigma={s:g}"}
         if config.model == "hopper" and "friction_sigma" in scenario.erm:
             req["friction_sigma"] = float(scenario.erm["friction_sigma"])
         others.append((f"erm sigma={s:g}", s, req))

@@ -93,7 +93,7 @@ def _study_command(args) -> int:
         integrator=args.integrator, workers=args.workers,
         scheduler=args.scheduler, knots=args.knots, duration=args.duration,
         worst_case=not args.no_worst_case, figures=not args.no_figures,
-        max_solve_time=args.max_solve_time)
+        max_solve_time=args.max_solve_time, erm_weight=args.erm_weight)
     result = run_study(config, args.output)
     print(format_table(result.table))
     failed = [r["label"] for r in result.table if r["plan_status"] != "success"]
@@ -177,6 +177,9 @@ def register(subparsers) -> None:
     s.add_argument("--duration", type=float, default=None, help="override the horizon (s)")
     s.add_argument("--max-solve-time", type=float, default=None,
                    help="wall-clock limit of each plan (s)")
+    s.add_argument("--erm-weight", type=float, default=None,
+                   help="beta of the ERM plans (default: the scenario's erm_weight; the "
+                        "block's 1e4 as in the paper, 1e6 for more robust, slower plans)")
     s.add_argument("--no-worst-case", action="store_true", help="skip the worst-case plan")
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     s.add_argument("--output", required=True, help="output directory")
