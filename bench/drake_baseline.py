@@ -27,7 +27,7 @@ writes it into a Drake MathematicalProgram:
 * the same cost: the quadratic running cost exactly (AddQuadraticCost), plus, for the ERM,
   beta * sum_k E[min(gamma, F)^2] with F ~ N(mu lambda_N - lambda_T+ - lambda_T-,
   (sigma_mu lambda_N)^2), the same closed form and the same sigma floor as
-  erm_planner.optimization.erm, in numpy with math.erf (pydrake has no erf; math.erf is the
+  erm_planner.optimization.distributions.gaussian, in numpy with math.erf (pydrake has no erf; math.erf is the
   C library's, accurate to ~1 ulp, so no rational approximation is needed) and its exact
   analytic gradient, as one vectorized Drake cost;
 * the same initial guess (Planner.initial_guess, packed and clipped to the bounds, as
@@ -80,6 +80,12 @@ DRAKE_VENV_PYTHON = ROOT / "bench" / ".venv-drake" / "bin" / "python"
 SETUP_HINT = "bash bench/setup-drake.sh   (or: make bench-drake)"
 
 
+
+def _erm_pairs(tr) -> tuple:
+    """The pairs that the transcription's handling treats by expected residual."""
+    from erm_planner.optimization.treatments.expected_residual import ExpectedResidual
+    return tr.handling.pairs_with(ExpectedResidual)
+
 def _reexec_in_drake_venv(argv) -> int | None:
     """Without pydrake here, run this script again with bench/.venv-drake's Python."""
     if os.environ.get("ERM_BENCH_DRAKE_REEXEC") or not DRAKE_VENV_PYTHON.exists():
@@ -127,7 +133,7 @@ class Case:
             raise SystemExit(f"drake_baseline: {request.model} {request.method} has "
                              f"{len(stages)} stages; only single-stage cases are mirrored")
         stage = stages[0]
-        self.warm_stage = stage.handling.uses_erm or stage.handling.robust_lcp
+        self.warm_stage = stage.handling.starts_from_plan
         options = merge_solver_options(req.solver_options)
         if self.warm_stage:
             options = merge_solver_options(req.warm_stage_solver_options)
@@ -145,7 +151,7 @@ class Case:
             blocks = planner.initial_guess(model, req)
         self.w0 = np.clip(tr.variables.pack(blocks), self.lbx, self.ubx)
         self.label = f"{req.model} {req.method}" + (
-            f" sigma_mu={req.friction_sigma:g}" if tr.handling.erm_friction else "")
+            f" sigma_mu={req.friction_sigma:g}" if "friction" in _erm_pairs(tr) else "")
 
     # erm_planner's own evaluation of a point: cost, complementarity, dynamics
     def score(self, w) -> dict:
@@ -240,7 +246,7 @@ class FrictionErmCost:
     """beta * sum_k E[min(gamma_k, F_k)^2] over the block's knots, for Drake (float or AutoDiff)."""
 
     def __init__(self, tr, p):
-        from erm_planner.optimization.erm import SIGMA_FLOOR
+        from erm_planner.optimization.distributions.gaussian import SIGMA_FLOOR
         P = tr.parameters.split(p)
         self.mu, self.sigma_mu = float(P["friction_mean"]), float(P["friction_sigma"])
         self.beta, self.floor = float(P["erm_weight"]), SIGMA_FLOOR
@@ -307,8 +313,8 @@ class DrakeProgram:
         prog.AddQuadraticCost(Q[np.ix_(support, support)], b0[support], f0, w[support],
                               is_convex=True)
         self.erm = None
-        if tr.handling.uses_erm:
-            if tr.handling.erm_distance or float(P["erm_weight"]) == 0.0:
+        if _erm_pairs(tr):
+            if "normal" in _erm_pairs(tr) or float(P["erm_weight"]) == 0.0:
                 raise SystemExit("drake_baseline: only the friction ERM (block) is mirrored")
             self.erm = FrictionErmCost(tr, p)
             prog.AddCost(self.erm, w[self.erm.index])

@@ -21,7 +21,7 @@ from typing import Callable
 import numpy as np
 
 from .models import RobotModel, make_model
-from .optimization.contact import ContactHandling, get_contact_handling
+from .optimization.treatments import ContactHandling, get_contact_handling
 from .optimization.solver import CachedSolver, IterationInfo, SolverCache, merge_solver_options
 from .optimization.transcription import ProblemShape, build_transcription
 from .request import InvalidRequestError, PlanRequest, ResolvedRequest, resolve_request
@@ -76,7 +76,7 @@ class Planner:
             return reference(req.friction_mean)
         if req.method == "worst-case":
             lowest = min(req.worst_case_frictions)
-            if handling.robust_lcp:
+            if handling.needs_friction_set:
                 return reference(req.friction_mean) + [
                     _Stage(f"robust-lcp s={s:g}", handling, s, req.friction_mean)
                     for s in req.relaxation_schedule]
@@ -87,7 +87,7 @@ class Planner:
 
     def _solver(self, model: RobotModel, req: ResolvedRequest, handling: ContactHandling,
                 options: dict) -> CachedSolver:
-        n_frictions = len(req.worst_case_frictions) if handling.robust_lcp else 0
+        n_frictions = len(req.worst_case_frictions) if handling.needs_friction_set else 0
         shape = ProblemShape(model.name, req.knots, handling.structure, req.force_units,
                              n_frictions)
         return self.solvers.get(
@@ -163,7 +163,7 @@ class Planner:
         outcome = None
         solver = None
         for index, stage in enumerate(stages):
-            warm_stage = stage.handling.uses_erm or stage.handling.robust_lcp
+            warm_stage = stage.handling.starts_from_plan
             stage_options = warm_options if warm_stage else options
             # IPOPT's warm_start_init_point starts from given multipliers as well: only
             # for stages that start from a converged plan, and only when there are some

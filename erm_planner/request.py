@@ -8,7 +8,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from .models import MODEL_DIMENSIONS, MODEL_FACTORIES
-from .optimization.contact import CONTACT_HANDLINGS
+from .optimization.treatments import CONTACT_HANDLINGS, default_handling, handlings_for
 from .scenario import Scenario, load_scenario
 
 METHODS = ("reference", "erm", "worst-case")
@@ -221,23 +221,14 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
                                   f"unknown contact handling {handling!r}; expected one of "
                                   f"{sorted(CONTACT_HANDLINGS)}")
     reference_schedule = scenario.reference_schedule
-    if request.method == "reference":
-        handling = handling or ("strict" if reference_schedule == [0.0] else "relaxed")
-        allowed = ("strict", "relaxed")
-    elif request.method == "erm":
-        if handling is None:
-            if friction_sigma > 0 and height_sigma > 0:
-                handling = "erm-combined"
-            elif friction_sigma > 0:
-                handling = "erm-friction"
-            elif height_sigma > 0:
-                handling = "erm-distance"
-            else:
-                handling = scenario.default_erm_handling
-        allowed = ("erm-friction", "erm-distance", "erm-combined")
-    else:
-        handling = handling or ("strict" if reference_schedule == [0.0] else "relaxed")
-        allowed = ("strict", "relaxed", "robust-lcp")
+    allowed = handlings_for(request.method)
+    if handling is None:
+        if request.method == "erm":
+            uncertain = {name for name, sigma in (("friction_sigma", friction_sigma),
+                                                  ("height_sigma", height_sigma)) if sigma > 0}
+            handling = default_handling("erm", uncertain) or scenario.default_erm_handling
+        else:
+            handling = "strict" if reference_schedule == [0.0] else "relaxed"
     if handling not in allowed:
         raise InvalidRequestError("unknown_method", "contact_handling",
                                   f"{handling!r} does not fit method {request.method!r}; "

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from erm_planner.optimization.erm import gaussian_erm_numeric
+from erm_planner.optimization.distributions.gaussian import gaussian_erm_numeric
 
 
 def test_matches_monte_carlo():

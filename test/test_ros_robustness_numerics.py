@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from erm_planner.models import make_model
-from erm_planner.optimization.contact import get_contact_handling
-from erm_planner.optimization.erm import gaussian_erm
+from erm_planner.optimization.treatments import get_contact_handling
+from erm_planner.optimization.distributions.gaussian import gaussian_erm
 from erm_planner.optimization.transcription import build_transcription
 from erm_planner.request import MAX_DURATION, MAX_FRICTION, MAX_HEIGHT, MAX_SIGMA
 from erm_planner.ros.testing import record_figures

@@ -12,7 +12,7 @@ is an impulse (``force_units: impulse``). The contact conditions (see
 :mod:`.contact`) hold at every knot k+1. The cost is
 
     h * sum_k 1/2 [(x_{k+1} - x_f)^T Q (x_{k+1} - x_f) + u_k^T R u_k]
-      + beta * sum_k (ERM terms or robust-LCP slacks).
+      + beta * sum_k (the treatments' cost terms: expected residuals, robust-LCP slacks).
 
 Everything that varies between requests of the same shape (step, terrain,
 uncertainty, beta, relaxation, weights, goal, friction set) is an NLP *parameter*,
@@ -29,8 +29,8 @@ import casadi as ca
 import numpy as np
 
 from ..models import RobotModel
-from .contact import PAIR_NAMES, ContactHandling
-from .erm import gaussian_erm
+from .treatments import (CONTACT_BLOCKS, COST_ORDER, PAIR_NAMES, ContactHandling, KnotTerms,
+                         PairTerms)
 
 FORCE_UNITS = ("force", "impulse")
 
@@ -83,13 +83,12 @@ class ParameterLayout:
 class VariableLayout:
     """Named blocks of the decision vector w (each block stored column-major)."""
 
-    def __init__(self, model: RobotModel, knots: int, robust_lcp: bool):
+    def __init__(self, model: RobotModel, knots: int, extra_blocks: tuple[str, ...] = ()):
         nx, nu, nc, n_int = model.nx, model.nu, model.nc, knots - 1
-        self.blocks = [("x", (nx, knots)), ("u", (nu, n_int)), ("lambda_normal", (nc, n_int)),
-                       ("lambda_tangent_pos", (nc, n_int)), ("lambda_tangent_neg", (nc, n_int)),
-                       ("gamma", (nc, n_int))]
-        if robust_lcp:
-            self.blocks.append(("eps", (nc, n_int)))
+        self.blocks = [("x", (nx, knots)), ("u", (nu, n_int))]
+        # the contact blocks, then the treatments' own (each contacts x intervals, >= 0)
+        self.blocks += [(name, (nc, n_int)) for name in CONTACT_BLOCKS + tuple(extra_blocks)]
+        self.nonnegative = CONTACT_BLOCKS + tuple(extra_blocks)
         self.slices = {}
         start = 0
         for name, (rows, cols) in self.blocks:
@@ -162,115 +161,132 @@ class Transcription:
                  "u": np.full((m.nu, N - 1), -np.inf)}
         upper = {"x": np.tile(np.concatenate([m.q_upper, np.full(m.nq, np.inf)])[:, None], N),
                  "u": np.full((m.nu, N - 1), np.inf)}
-        for name in ("lambda_normal", "lambda_tangent_pos", "lambda_tangent_neg", "gamma", "eps"):
-            if name in self.variables.slices:
-                lower[name] = np.zeros((m.nc, N - 1))
-                upper[name] = np.full((m.nc, N - 1), np.inf)
+        for name in self.variables.nonnegative:
+            lower[name] = np.zeros((m.nc, N - 1))
+            upper[name] = np.full((m.nc, N - 1), np.inf)
         lower["x"][:, 0] = upper["x"][:, 0] = initial_state
         lower["x"][:, -1] = upper["x"][:, -1] = goal_state
         return self.variables.pack(lower), self.variables.pack(upper)
 
 
+class TranscriptionBuilder:
+    """Builds the NLP knot by knot; each complementarity pair is added by its treatment.
+
+    Per knot, in this order (the order is part of the NLP: rows of g, and the order of
+    floating-point sums): the dynamics defect; each pair's constraints in PAIR_NAMES
+    order; each pair's cost term in COST_ORDER (a treatment may add constraints there
+    too); the running cost.
+    """
+
+    def __init__(self, model: RobotModel, knots: int, handling: ContactHandling,
+                 force_units: str = "force", n_frictions: int = 0):
+        if force_units not in FORCE_UNITS:
+            raise ValueError(f"force_units: expected one of {FORCE_UNITS}, got {force_units!r}")
+        if handling.needs_friction_set and n_frictions < 1:
+            raise ValueError(f"{handling.name} handling needs at least one friction in the set")
+        self.model, self.knots, self.handling = model, knots, handling
+        self.force_units = force_units
+        self.shape = ProblemShape(model.name, knots, handling.structure, force_units,
+                                  n_frictions if handling.needs_friction_set else 0)
+        self.variables = VariableLayout(model, knots, handling.extra_variables)
+        self.parameters = ParameterLayout(model.nx, model.nu, self.shape.n_frictions)
+        self._g: list = []
+        self._lbg: list = []
+        self._ubg: list = []
+        self._groups: dict[str, list[int]] = {}   # constraint group -> its rows of g, knot by knot
+        self._rows = 0
+
+    def constrain(self, expr, lower: float, upper: float, group: str) -> None:
+        """Add the rows ``lower <= expr <= upper`` under the constraint group ``group``."""
+        expr = ca.vec(expr)
+        n = expr.shape[0]
+        self._g.append(expr)
+        self._lbg.append(np.full(n, lower))
+        self._ubg.append(np.full(n, upper))
+        self._groups.setdefault(group, []).extend(range(self._rows, self._rows + n))
+        self._rows += n
+
+    def build(self) -> "Transcription":
+        model, handling, N = self.model, self.handling, self.knots
+        nq = model.nq
+        w, V = self.variables.symbols()
+        p = ca.SX.sym("p", self.parameters.size)
+        P = self.parameters.split(p)
+        h = P["h"]
+        force_scale = h if self.force_units == "force" else 1.0
+        treatments = {name: handling.treatment(name) for name in PAIR_NAMES}
+
+        X, U = V["x"], V["u"]
+        defects, pair_a, pair_b = [], {n: [] for n in PAIR_NAMES}, {n: [] for n in PAIR_NAMES}
+        running_cost, treatment_cost = 0, 0
+        Qd, Rd, xf = P["state_weights"], P["control_weights"], P["goal_state"]
+        for k in range(N - 1):
+            q, v = X[:nq, k], X[nq:, k]
+            q_next, v_next = X[:nq, k + 1], X[nq:, k + 1]
+            u = U[:, k]
+            at_k = {name: V[name][:, k] for name in self.variables.nonnegative}
+            lam_n, lam_tp, lam_tm = (at_k["lambda_normal"], at_k["lambda_tangent_pos"],
+                                     at_k["lambda_tangent_neg"])
+            gamma = at_k["gamma"]
+
+            kinematics = q_next - q - h * v_next
+            contact_force = model.contact_generalized_force(q_next, lam_n, lam_tp, lam_tm)
+            dynamics = (model.mass_matrix(q_next) @ (v_next - v)
+                        + h * (model.bias_forces(q_next, v_next) - model.B @ u)
+                        - force_scale * contact_force)
+            defect = ca.vertcat(kinematics, dynamics)
+            defects.append(defect)
+            self.constrain(defect, 0.0, 0.0, "defect")
+
+            phi = model.phi(q_next, P["height_mean"])
+            tangential_velocity = model.tangent_jacobian(q_next) @ v_next
+            friction_cone = P["friction_mean"] * lam_n - lam_tp - lam_tm
+            scale = P["distance_scale"]
+            pairs = {
+                "normal": PairTerms("normal", phi, lam_n,
+                                    lambda: (scale * phi, scale * P["height_sigma"])),
+                "sliding_pos": PairTerms("sliding_pos", gamma + tangential_velocity, lam_tp),
+                "sliding_neg": PairTerms("sliding_neg", gamma - tangential_velocity, lam_tm),
+                "friction": PairTerms("friction", friction_cone, gamma,
+                                      lambda: (friction_cone, P["friction_sigma"] * lam_n)),
+            }
+            knot = KnotTerms(k, P, at_k, self.constrain, self.shape.n_frictions)
+            for name in PAIR_NAMES:
+                pair_a[name].append(pairs[name].a)
+                pair_b[name].append(pairs[name].b)
+                treatments[name].constraints(pairs[name], knot)
+            for name in COST_ORDER:
+                term = treatments[name].cost(pairs[name], knot)
+                if term is not None:
+                    treatment_cost += term
+
+            dx = X[:, k + 1] - xf
+            running_cost += 0.5 * h * (ca.dot(Qd * dx, dx) + ca.dot(Rd * u, u))
+
+        f = running_cost + P["erm_weight"] * treatment_cost
+        g_all = ca.vertcat(*self._g)
+        lam_g = ca.SX.sym("lam_g", g_all.shape[0])
+        diagnostics = ca.Function(
+            "diagnostics", [w, p],
+            [ca.horzcat(*defects)]
+            + [ca.horzcat(*pair_a[n]) for n in PAIR_NAMES]
+            + [ca.horzcat(*pair_b[n]) for n in PAIR_NAMES]
+            + [treatment_cost, running_cost],
+            ["w", "p"],
+            ["defects"] + [f"a_{n}" for n in PAIR_NAMES] + [f"b_{n}" for n in PAIR_NAMES]
+            + ["erm_cost", "running_cost"])
+        lagrangian_gradient = ca.Function("lagrangian_gradient", [w, p, lam_g],
+                                          [ca.gradient(f + ca.dot(lam_g, g_all), w)])
+        return Transcription(
+            shape=self.shape, model=model, handling=handling, variables=self.variables,
+            parameters=self.parameters, nlp={"x": w, "p": p, "f": f, "g": g_all},
+            lbg=np.concatenate(self._lbg), ubg=np.concatenate(self._ubg),
+            diagnostics=diagnostics, lagrangian_gradient=lagrangian_gradient,
+            constraint_groups={name: np.asarray(rows, dtype=int)
+                               for name, rows in self._groups.items()})
+
+
 def build_transcription(model: RobotModel, knots: int, handling: ContactHandling,
                         force_units: str = "force", n_frictions: int = 0) -> Transcription:
-    if force_units not in FORCE_UNITS:
-        raise ValueError(f"force_units: expected one of {FORCE_UNITS}, got {force_units!r}")
-    if handling.robust_lcp and n_frictions < 1:
-        raise ValueError("robust-lcp handling needs at least one friction in the set")
-    nq, nc, N = model.nq, model.nc, knots
-    shape = ProblemShape(model.name, knots, handling.structure, force_units,
-                         n_frictions if handling.robust_lcp else 0)
-    variables = VariableLayout(model, knots, handling.robust_lcp)
-    params = ParameterLayout(model.nx, model.nu, shape.n_frictions)
-    w, V = variables.symbols()
-    p = ca.SX.sym("p", params.size)
-    P = params.split(p)
-    h = P["h"]
-    force_scale = h if force_units == "force" else 1.0
-    enforced = handling.enforced_pairs()
-
-    g, lbg, ubg = [], [], []
-    groups: dict[str, list[int]] = {}     # constraint group -> its rows of g, knot by knot
-    row_count = [0]
-
-    def constrain(expr, lower, upper, group):
-        expr = ca.vec(expr)
-        g.append(expr)
-        lbg.append(np.full(expr.shape[0], lower))
-        ubg.append(np.full(expr.shape[0], upper))
-        groups.setdefault(group, []).extend(range(row_count[0], row_count[0] + expr.shape[0]))
-        row_count[0] += expr.shape[0]
-
-    X, U = V["x"], V["u"]
-    defects, pair_a, pair_b = [], {n: [] for n in PAIR_NAMES}, {n: [] for n in PAIR_NAMES}
-    running_cost, erm_cost = 0, 0
-    Qd, Rd, xf = P["state_weights"], P["control_weights"], P["goal_state"]
-    for k in range(N - 1):
-        q, v = X[:nq, k], X[nq:, k]
-        q_next, v_next = X[:nq, k + 1], X[nq:, k + 1]
-        u = U[:, k]
-        lam_n = V["lambda_normal"][:, k]
-        lam_tp = V["lambda_tangent_pos"][:, k]
-        lam_tm = V["lambda_tangent_neg"][:, k]
-        gamma = V["gamma"][:, k]
-
-        kinematics = q_next - q - h * v_next
-        contact_force = model.contact_generalized_force(q_next, lam_n, lam_tp, lam_tm)
-        dynamics = (model.mass_matrix(q_next) @ (v_next - v)
-                    + h * (model.bias_forces(q_next, v_next) - model.B @ u)
-                    - force_scale * contact_force)
-        defect = ca.vertcat(kinematics, dynamics)
-        defects.append(defect)
-        constrain(defect, 0.0, 0.0, "defect")
-
-        phi = model.phi(q_next, P["height_mean"])
-        tangential_velocity = model.tangent_jacobian(q_next) @ v_next
-        friction_cone = P["friction_mean"] * lam_n - lam_tp - lam_tm
-        pairs = {"normal": (phi, lam_n),
-                 "sliding_pos": (gamma + tangential_velocity, lam_tp),
-                 "sliding_neg": (gamma - tangential_velocity, lam_tm),
-                 "friction": (friction_cone, gamma)}
-        for name, (a, b) in pairs.items():
-            pair_a[name].append(a)
-            pair_b[name].append(b)
-            if name in enforced:
-                constrain(a, 0.0, np.inf, f"{name}_a")
-                constrain(a * b - P["relaxation"], -np.inf, 0.0, f"{name}_product")
-
-        if handling.erm_friction:
-            erm_cost += ca.sum1(gaussian_erm(gamma, friction_cone,
-                                             P["friction_sigma"] * lam_n))
-        if handling.erm_distance:
-            scale = P["distance_scale"]
-            erm_cost += ca.sum1(gaussian_erm(lam_n, scale * phi, scale * P["height_sigma"]))
-        if handling.robust_lcp:
-            eps = V["eps"][:, k]
-            for j in range(shape.n_frictions):
-                cone_j = P["frictions"][j] * lam_n - lam_tp - lam_tm
-                constrain(cone_j, 0.0, np.inf, f"robust_cone_{j}")
-                constrain(gamma * cone_j - eps, -np.inf, 0.0, f"robust_product_{j}")
-            erm_cost += ca.sum1(eps)
-
-        dx = X[:, k + 1] - xf
-        running_cost += 0.5 * h * (ca.dot(Qd * dx, dx) + ca.dot(Rd * u, u))
-
-    f = running_cost + P["erm_weight"] * erm_cost
-    g_all = ca.vertcat(*g)
-    lam_g = ca.SX.sym("lam_g", g_all.shape[0])
-    diagnostics = ca.Function(
-        "diagnostics", [w, p],
-        [ca.horzcat(*defects)]
-        + [ca.horzcat(*pair_a[n]) for n in PAIR_NAMES]
-        + [ca.horzcat(*pair_b[n]) for n in PAIR_NAMES]
-        + [erm_cost, running_cost],
-        ["w", "p"],
-        ["defects"] + [f"a_{n}" for n in PAIR_NAMES] + [f"b_{n}" for n in PAIR_NAMES]
-        + ["erm_cost", "running_cost"])
-    lagrangian_gradient = ca.Function("lagrangian_gradient", [w, p, lam_g],
-                                      [ca.gradient(f + ca.dot(lam_g, g_all), w)])
-    return Transcription(
-        shape=shape, model=model, handling=handling, variables=variables, parameters=params,
-        nlp={"x": w, "p": p, "f": f, "g": g_all},
-        lbg=np.concatenate(lbg), ubg=np.concatenate(ubg),
-        diagnostics=diagnostics, lagrangian_gradient=lagrangian_gradient,
-        constraint_groups={name: np.asarray(rows, dtype=int) for name, rows in groups.items()})
+    """The NLP of ``model`` over ``knots`` knots with ``handling``'s treatments."""
+    return TranscriptionBuilder(model, knots, handling, force_units, n_frictions).build()

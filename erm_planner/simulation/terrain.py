@@ -16,6 +16,8 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from ..optimization.distributions import GAUSSIAN, Distribution
+
 
 @dataclass(frozen=True)
 class Terrain:
@@ -75,8 +77,10 @@ def parse_values(text: str | Sequence[float] | None) -> list[float] | None:
 
 
 def sample_terrains(count: int, seed: int, friction_mean: float, friction_sigma: float = 0.0,
-                    height_mean: float = 0.0, height_sigma: float = 0.0) -> list[Terrain]:
-    """``count`` terrains with friction ~ N(mean, sigma^2) and height ~ N(mean, sigma^2).
+                    height_mean: float = 0.0, height_sigma: float = 0.0,
+                    distribution: Distribution = GAUSSIAN) -> list[Terrain]:
+    """``count`` terrains with friction and height drawn from ``distribution`` (the law the
+    planner's ERM assumed; Gaussian by default) with these means and standard deviations.
 
     Frictions are drawn first, then heights, from ``numpy.random.default_rng(seed)``,
     so a seed fixes the whole set. A negative friction draw (possible for a large
@@ -85,8 +89,8 @@ def sample_terrains(count: int, seed: int, friction_mean: float, friction_sigma:
     if count < 0:
         raise ValueError(f"samples: must be >= 0, got {count}")
     rng = np.random.default_rng(seed)
-    mus = friction_mean + friction_sigma * rng.standard_normal(count)
-    heights = height_mean + height_sigma * rng.standard_normal(count)
+    mus = distribution.sample(rng, friction_mean, friction_sigma, count)
+    heights = distribution.sample(rng, height_mean, height_sigma, count)
     return [Terrain(max(0.0, float(m)), float(h)) for m, h in zip(mus, heights)]
 
 

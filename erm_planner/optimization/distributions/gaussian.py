@@ -25,6 +25,8 @@ import math
 import casadi as ca
 import numpy as np
 
+from . import Distribution, register
+
 SIGMA_FLOOR = 1e-12
 _SQRT2 = math.sqrt(2.0)
 _INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
@@ -65,3 +67,18 @@ def gaussian_erm_numeric(z, mu_F, sigma_F):
     value, grad = fmap(z.ravel(), mu_F.ravel(), sigma_F.ravel())
     return (np.asarray(value).reshape(z.shape),
             np.asarray(grad).T.reshape(z.shape + (3,)))
+
+
+class Gaussian(Distribution):
+    """F ~ N(mean, sigma^2): the paper's distribution, eq. 6 in closed form."""
+
+    name = "gaussian"
+
+    def expected_residual(self, z, mean, sigma):
+        return gaussian_erm(z, mean, sigma)
+
+    def sample(self, rng, mean, sigma, size):
+        return mean + sigma * rng.standard_normal(size)
+
+
+register(Gaussian())

@@ -1,0 +1,68 @@
+"""Distributions of an uncertain complementarity function, as objects.
+
+A distribution answers the two questions the method asks of it:
+
+* the planner's: the expected residual ``E[min(z, F)^2]`` of the min-function when
+  ``F`` follows the distribution with location ``mean`` and standard deviation
+  ``sigma`` (closed form, CasADi-symbolic, smooth in all three arguments; paper eq. 6
+  for the Gaussian);
+* the simulator's: samples of the uncertain quantity, so that replays perturb the
+  terrain by the same law the planner assumed.
+
+Adding a distribution is one file: a module in this package that defines a
+:class:`Distribution` subclass and calls :func:`register` on an instance. Every module
+here is imported by this package, so the new name is at once accepted wherever a
+distribution is named (``get_distribution(name)``).
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+
+class Distribution(ABC):
+    """The law of an uncertain scalar with a location and a standard deviation."""
+
+    name: str = ""
+
+    @abstractmethod
+    def expected_residual(self, z, mean, sigma):
+        """E[min(z, F)^2] for F of this law with ``mean`` and standard deviation ``sigma``
+        (CasADi symbolic or numeric inputs; tends to ``min(z, mean)^2`` as sigma -> 0)."""
+
+    @abstractmethod
+    def sample(self, rng: np.random.Generator, mean, sigma, size: int) -> np.ndarray:
+        """``size`` draws of F with ``mean`` and standard deviation ``sigma`` from ``rng``."""
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
+
+
+DISTRIBUTIONS: dict[str, Distribution] = {}
+
+
+def register(distribution: Distribution) -> Distribution:
+    if not distribution.name:
+        raise ValueError(f"{distribution!r}: a distribution needs a name")
+    DISTRIBUTIONS[distribution.name] = distribution
+    return distribution
+
+
+def get_distribution(name: str) -> Distribution:
+    try:
+        return DISTRIBUTIONS[name]
+    except KeyError:
+        raise ValueError(f"distribution: unknown distribution {name!r}; expected one of "
+                         f"{sorted(DISTRIBUTIONS)}") from None
+
+
+for _module in pkgutil.iter_modules(__path__):
+    importlib.import_module(f"{__name__}.{_module.name}")
+
+GAUSSIAN = get_distribution("gaussian")
+
+__all__ = ["Distribution", "DISTRIBUTIONS", "GAUSSIAN", "get_distribution", "register"]

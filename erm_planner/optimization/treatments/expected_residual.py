@@ -1,0 +1,52 @@
+"""Expected residual minimization (the paper's method, section IV-C).
+
+The pair's complementarity condition is dropped and replaced by the cost
+``E[min(b, F)^2]``, ``F`` the pair's function ``a`` under the terrain uncertainty, with
+the law of a :class:`~erm_planner.optimization.distributions.Distribution`:
+
+* friction pair: ``F = mu lambda_N - e^T lambda_T ~ D(mu_bar lambda_N - e^T lambda_T,
+  sigma_mu lambda_N)`` (paper eq. 10);
+* normal pair: ``F = phi(q) ~ D(phi(q; h_bar), sigma_phi)`` (section IV-C.2), both scaled
+  by the scenario's ``distance_scale`` inside the term, as the authors' code did.
+
+The sliding pairs have no uncertainty in the method and stay enforced.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from ..distributions import GAUSSIAN, Distribution
+from . import ContactHandling, KnotTerms, PairTerms, Treatment, register_handling
+
+
+class ExpectedResidual(Treatment):
+    name = "expected-residual"
+    starts_from_plan = True
+
+    def __init__(self, distribution: Distribution = GAUSSIAN):
+        self.distribution = distribution
+
+    def cost(self, pair: PairTerms, knot: KnotTerms):
+        if pair.uncertainty is None:
+            raise ValueError(f"the {pair.name} pair has no uncertain quantity for an ERM term")
+        mean, sigma = pair.uncertainty()
+        return ca.sum1(self.distribution.expected_residual(pair.b, mean, sigma))
+
+    def __repr__(self) -> str:
+        return f"ExpectedResidual({self.distribution.name})"
+
+
+_ERM = ExpectedResidual(GAUSSIAN)
+register_handling(ContactHandling(
+    "erm-friction", {"friction": _ERM}, methods=("erm",),
+    uncertain=frozenset({"friction_sigma"}),
+    description="ERM cost replaces the friction-cone condition"))
+register_handling(ContactHandling(
+    "erm-distance", {"normal": _ERM}, methods=("erm",),
+    uncertain=frozenset({"height_sigma"}),
+    description="ERM cost replaces the normal-distance condition"))
+register_handling(ContactHandling(
+    "erm-combined", {"friction": _ERM, "normal": _ERM}, methods=("erm",),
+    uncertain=frozenset({"friction_sigma", "height_sigma"}),
+    description="ERM on both friction and distance"))
