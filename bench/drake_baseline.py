@@ -145,8 +145,7 @@ class Case:
         self.p = planner._parameters(tr, req, stage)
         self.lbx, self.ubx = tr.bounds(req.initial_state, req.goal_state)
         if warm_start is not None:
-            from erm_planner.planner import _blocks_from_result
-            blocks = _blocks_from_result(warm_start)
+            blocks = warm_start.iterate().blocks
         else:
             blocks = planner.initial_guess(model, req)
         self.w0 = np.clip(tr.variables.pack(blocks), self.lbx, self.ubx)
@@ -494,8 +493,7 @@ def run_case(case: Case, runs: int, rng) -> dict:
 
 
 def _result_blocks(result):
-    from erm_planner.planner import _blocks_from_result
-    return _blocks_from_result(result)
+    return result.iterate().blocks
 
 
 def print_case(entry: dict):

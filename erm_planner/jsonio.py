@@ -7,6 +7,7 @@ NaN where the reader expects a float.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -19,9 +20,12 @@ import numpy as np
 
 def to_jsonable(value: Any) -> Any:
     """``value`` with numpy arrays and scalars as lists / Python numbers, non-finite
-    floats as None, enums as their values, recursively through dicts, lists and tuples."""
+    floats as None, enums as their values, dataclasses as dicts, recursively through
+    dicts, lists and tuples."""
     if isinstance(value, Enum):
         return value.value
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return to_jsonable(dataclasses.asdict(value))
     if isinstance(value, dict):
         return {str(k.value if isinstance(k, Enum) else k): to_jsonable(v)
                 for k, v in value.items()}

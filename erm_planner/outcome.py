@@ -2,17 +2,17 @@
 
 The library, the CLI and the ROS layer all speak :class:`Outcome`. Its values are the
 strings that plan JSON files and study tables carry (``"success"``, ``"timeout"``, ...),
-so ``Outcome("timeout")`` reads them back and an ``Outcome`` compares equal to its
-string. The ROS error codes of ``erm_planner_msgs/PlannedTrajectory`` are mapped from it
-in one table, :data:`erm_planner.ros.conversions.OUTCOME_ERROR_CODES`.
+so ``Outcome("timeout")`` reads them back, and an ``Outcome`` is a ``str`` equal to its
+value (it formats, hashes and JSON-encodes as that string). The ROS error codes of
+``erm_planner_msgs/PlannedTrajectory`` are mapped from it in one table, :data:`erm_planner.ros.conversions.OUTCOME_ERROR_CODES`.
 """
 
 from __future__ import annotations
 
-from enum import Enum
+from enum import StrEnum
 
 
-class Outcome(str, Enum):
+class Outcome(StrEnum):
     """How a request ended. Only ``SUCCESS`` carries a usable plan."""
 
     SUCCESS = "success"
@@ -34,9 +34,6 @@ class Outcome(str, Enum):
     BUSY = "busy"
     DUPLICATE_REQUEST = "duplicate_request"
     UNKNOWN = "unknown"
-
-    def __str__(self) -> str:
-        return self.value
 
     @property
     def is_success(self) -> bool:

@@ -23,7 +23,8 @@ import numpy as np
 from .models import RobotModel, make_model
 from .optimization.treatments import ContactHandling, get_contact_handling
 from .optimization.solver import CachedSolver, IterationInfo, SolverCache, merge_solver_options
-from .optimization.transcription import ProblemShape, build_transcription
+from .optimization.transcription import Iterate, ProblemShape, build_transcription
+from .outcome import Outcome
 from .request import InvalidRequestError, PlanRequest, ResolvedRequest, resolve_request
 from .result import PlanResult, StageReport
 from .scenario import Scenario
@@ -131,13 +132,15 @@ class Planner:
     # -- planning -------------------------------------------------------------------
     def plan(self, request: PlanRequest | ResolvedRequest, *,
              scenario: Scenario | None = None,
-             warm_start: PlanResult | None = None,
+             warm_start: PlanResult | Iterate | None = None,
              on_progress: Callable[[Progress], None] | None = None,
              should_stop: Callable[[], bool] | None = None) -> PlanResult:
         """Solve ``request``. Invalid requests raise :class:`InvalidRequestError`.
 
         A solve that does not converge is returned with its failure status
-        (``result.success`` is False), never as a success.
+        (``result.success`` is False), never as a success. ``warm_start``: a converged
+        earlier plan (or an :class:`Iterate`) of the same knots; the ERM and robust-LCP
+        methods then start from it instead of solving the reference first.
         """
         req = request if isinstance(request, ResolvedRequest) else \
             resolve_request(request, scenario)
@@ -149,15 +152,13 @@ class Planner:
         start = time.monotonic()
         deadline = start + req.max_solve_time if req.max_solve_time > 0 else None
 
-        usable_warm = (warm_start is not None and warm_start.success
-                       and warm_start.q is not None and warm_start.q.shape[0] == req.knots)
-        stages = self._stages(req, usable_warm)
-        blocks = self.initial_guess(model, req)
-        if usable_warm:
-            blocks = _blocks_from_result(warm_start)
-
+        iterate = _usable_iterate(warm_start, req.knots)
+        stages = self._stages(req, iterate is not None)
+        if iterate is None:
+            iterate = Iterate(self.initial_guess(model, req))
+        blocks = iterate.blocks
         # the multipliers of the point the next stage starts from (by constraint group)
-        multipliers = warm_start.multipliers if usable_warm else None
+        multipliers = iterate.multipliers
 
         reports: list[StageReport] = []
         outcome = None
@@ -192,7 +193,7 @@ class Planner:
                                        outcome.objective))
             blocks = tr.variables.unpack(outcome.w)
             multipliers = tr.multipliers_by_group(outcome.lam_g, outcome.lam_x)
-            if outcome.outcome in ("canceled", "timeout", "numerical_error"):
+            if outcome.outcome.stops_the_plan:
                 break
         last = stages[len(reports) - 1]
         return self._result(req, model, solver, self._parameters(solver.transcription, req, last),
@@ -225,13 +226,13 @@ class Planner:
                             float(np.max(-np.minimum(a, 0.0))), float(np.max(-np.minimum(b, 0.0))))
         x = blocks["x"]
         status = outcome.outcome
-        message = outcome.message or ("converged" if status == "success" else
+        message = outcome.message or ("converged" if status is Outcome.SUCCESS else
                                       f"solver stopped: {outcome.solver_status}")
-        if status == "success" and req.method == "erm" and any(
-                r.outcome != "success" for r in reports[:-1]):
+        if status is Outcome.SUCCESS and req.method == "erm" and any(
+                r.outcome is not Outcome.SUCCESS for r in reports[:-1]):
             message = "converged (an earlier warm-start stage did not)"
         return PlanResult(
-            status=status, message=message, request=req.to_dict(),
+            status=status, message=message, request=ResolvedRequest.from_dict(req.to_dict()),
             solver_status=outcome.solver_status,
             iterations=sum(r.iterations for r in reports), solve_time=total_time,
             cost=outcome.objective, erm_cost=float(values["erm_cost"].item()),
@@ -248,11 +249,16 @@ class Planner:
             multipliers=multipliers)
 
 
-def _blocks_from_result(result: PlanResult) -> dict[str, np.ndarray]:
-    return {"x": np.vstack([result.q.T, result.v.T]), "u": result.u.T,
-            "lambda_normal": result.lambda_normal.T,
-            "lambda_tangent_pos": result.lambda_tangent_pos.T,
-            "lambda_tangent_neg": result.lambda_tangent_neg.T, "gamma": result.gamma.T}
+def _usable_iterate(warm_start: PlanResult | Iterate | None, knots: int) -> Iterate | None:
+    """The warm start as an Iterate, or None when there is none to use: a failed plan, or
+    one with another number of knots."""
+    if isinstance(warm_start, PlanResult):
+        if not warm_start.success or warm_start.q is None:
+            return None
+        warm_start = warm_start.iterate()
+    if warm_start is None or warm_start.knots != knots:
+        return None
+    return warm_start
 
 
 _DEFAULT_PLANNER: Planner | None = None

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
 from .models import MODEL_DIMENSIONS, MODEL_FACTORIES
 from .optimization.treatments import CONTACT_HANDLINGS, default_handling, handlings_for
+from .outcome import REQUEST_ERRORS, Outcome
 from .scenario import Scenario, load_scenario
 
 METHODS = ("reference", "erm", "worst-case")
@@ -24,13 +25,17 @@ MAX_FRICTION_SET = 50      # the robust LCP adds 2 constraints per friction, kno
 class InvalidRequestError(ValueError):
     """A request field is missing, out of range or inconsistent.
 
-    ``code`` is one of: invalid_request, unknown_model, unknown_method,
-    invalid_terrain, invalid_state, invalid_horizon; ``field`` names the field.
+    ``code`` is the :class:`~erm_planner.outcome.Outcome` (one of
+    :data:`~erm_planner.outcome.REQUEST_ERRORS`: invalid_request, unknown_model,
+    unknown_method, invalid_terrain, invalid_state, invalid_horizon); ``field`` names
+    the field.
     """
 
-    def __init__(self, code: str, field_name: str, message: str):
+    def __init__(self, code: Outcome | str, field_name: str, message: str):
         super().__init__(f"{field_name}: {message}")
-        self.code = code
+        self.code = Outcome(code)
+        if self.code not in REQUEST_ERRORS:
+            raise ValueError(f"{self.code!r} is not a request error")
         self.field = field_name
 
 
@@ -114,6 +119,34 @@ class ResolvedRequest:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "ResolvedRequest":
+        """The inverse of :meth:`to_dict` (a plan JSON's ``request``). Keys this version
+        does not know are an error naming them; fields with a default may be missing."""
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"request: unknown keys {unknown}")
+        try:
+            return cls(**data)
+        except TypeError as exc:
+            raise ValueError(f"request: {exc}") from None
+
+    # TRANSITIONAL mapping access for call sites not yet converted to attributes
+    def get(self, key, default=None):
+        return getattr(self, key, default)
+
+    def __getitem__(self, key):
+        return getattr(self, key)
+
+    def __setitem__(self, key, value):
+        setattr(self, key, value)
+
+    @property
+    def step(self) -> float:
+        """The knot step h = duration / (knots - 1)."""
+        return self.duration / (self.knots - 1)
 
 
 def _finite(value, field_name, code="invalid_request", lower=None, upper=None,

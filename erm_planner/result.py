@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
-import json
 import os
-import tempfile
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-# Outcomes a plan can end with ("success" is the only one that carries a usable plan).
-OUTCOMES = ("success", "invalid_request", "unknown_model", "unknown_method", "invalid_terrain",
-            "invalid_state", "invalid_horizon", "solver_failed", "infeasible", "max_iterations",
-            "timeout", "numerical_error", "canceled")
+from .optimization.transcription import Iterate
+from .jsonio import read_json, to_jsonable, write_json_atomic
+from .outcome import Outcome
+from .request import ResolvedRequest
+
+# Outcomes a plan can end with (SUCCESS is the only one that carries a usable plan).
+OUTCOMES = tuple(o.value for o in Outcome
+                 if o not in (Outcome.BUSY, Outcome.DUPLICATE_REQUEST, Outcome.UNKNOWN))
 
 
 @dataclass
@@ -21,11 +23,16 @@ class StageReport:
     handling: str
     relaxation: float
     friction: float
-    outcome: str
+    outcome: Outcome
     solver_status: str
     iterations: int
     solve_time: float
     objective: float
+
+    def __post_init__(self):
+        self.outcome = Outcome.parse(self.outcome)
+        if self.objective is None:          # NaN in JSON
+            self.objective = float("nan")
 
 
 @dataclass
@@ -38,9 +45,9 @@ class PlanResult:
     pairs with the state at knot k+1 in the backward-Euler dynamics.
     """
 
-    status: str
+    status: Outcome
     message: str
-    request: dict
+    request: ResolvedRequest
     solver_status: str = ""
     iterations: int = 0
     solve_time: float = 0.0
@@ -69,13 +76,27 @@ class PlanResult:
     ARRAYS = ("time", "q", "v", "u", "lambda_normal", "lambda_tangent_pos",
               "lambda_tangent_neg", "gamma")
 
+    def __post_init__(self):
+        self.status = Outcome.parse(self.status)
+        if isinstance(self.request, dict):
+            self.request = ResolvedRequest.from_dict(self.request)
+
     @property
     def success(self) -> bool:
-        return self.status == "success"
+        return self.status is Outcome.SUCCESS
 
     @property
     def request_id(self) -> str:
-        return str(self.request.get("request_id", ""))
+        return self.request.request_id
+
+    def iterate(self) -> Iterate:
+        """This plan as a starting point for another solve (primal blocks and multipliers)."""
+        return Iterate(blocks={"x": np.vstack([self.q.T, self.v.T]), "u": self.u.T,
+                               "lambda_normal": self.lambda_normal.T,
+                               "lambda_tangent_pos": self.lambda_tangent_pos.T,
+                               "lambda_tangent_neg": self.lambda_tangent_neg.T,
+                               "gamma": self.gamma.T},
+                       multipliers=self.multipliers)
 
     @property
     def states(self) -> np.ndarray:
@@ -83,16 +104,8 @@ class PlanResult:
         return np.hstack([self.q, self.v])
 
     def to_dict(self) -> dict:
-        out = {}
-        for key, value in asdict(self).items():
-            if isinstance(value, np.ndarray):
-                value = value.tolist()
-            elif key == "multipliers" and value is not None:
-                value = {name: np.asarray(v).tolist() for name, v in value.items()}
-            elif isinstance(value, float) and not np.isfinite(value):
-                value = None
-            out[key] = value
-        return out
+        """JSON-ready: arrays as lists, NaN and infinity as None, enums as strings."""
+        return to_jsonable(asdict(self))
 
     @classmethod
     def from_dict(cls, data: dict) -> "PlanResult":
@@ -112,29 +125,16 @@ class PlanResult:
 
     def to_json(self, path: str | os.PathLike) -> None:
         """Write atomically: a failed write never leaves a half-written file."""
-        path = os.fspath(path)
-        directory = os.path.dirname(os.path.abspath(path))
-        fd, tmp = tempfile.mkstemp(prefix=".plan-", suffix=".json", dir=directory)
-        try:
-            with os.fdopen(fd, "w") as f:
-                json.dump(self.to_dict(), f, indent=1)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        write_json_atomic(path, self.to_dict(), prefix=".plan-")
 
     @classmethod
     def from_json(cls, path: str | os.PathLike) -> "PlanResult":
-        with open(path) as f:
-            return cls.from_dict(json.load(f))
+        return cls.from_dict(read_json(path))
 
     def summary(self) -> str:
         req = self.request
-        head = (f"{req.get('model')} {req.get('method')} ({req.get('contact_handling')}): "
-                f"{self.status}")
-        if self.status in ("success", "solver_failed", "infeasible", "max_iterations",
-                           "timeout", "canceled", "numerical_error") and self.solver_status:
+        head = f"{req.model} {req.method} ({req.contact_handling}): {self.status}"
+        if self.solver_status:
             return (f"{head} [{self.solver_status}] cost={self.cost:.6g} "
                     f"iterations={self.iterations} time={self.solve_time:.3f}s "
                     f"max_compl={self.max_complementarity_violation:.2e} "

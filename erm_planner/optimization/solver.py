@@ -17,6 +17,7 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
+from ..outcome import IPOPT_STATUS_OUTCOMES, Outcome
 from .transcription import Transcription
 
 DEFAULT_SOLVER_OPTIONS = {
@@ -34,20 +35,6 @@ DEFAULT_SOLVER_OPTIONS = {
 _CASADI_OPTIONS = {"print_time", "expand", "record_time", "error_on_fail", "bound_consistency",
                    "calc_lam_p", "calc_lam_x", "calc_f", "calc_g", "jit", "jit_options",
                    "compiler", "verbose"}
-
-# IPOPT return statuses and the library's outcome for each.
-SUCCESS_STATUSES = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
-STATUS_OUTCOMES = {
-    "Solve_Succeeded": "success",
-    "Solved_To_Acceptable_Level": "success",
-    "Infeasible_Problem_Detected": "infeasible",
-    "Maximum_Iterations_Exceeded": "max_iterations",
-    "Maximum_CpuTime_Exceeded": "timeout",
-    "Maximum_WallTime_Exceeded": "timeout",
-    "Invalid_Number_Detected": "numerical_error",
-    "User_Requested_Stop": "canceled",
-}
-
 
 def merge_solver_options(*layers: dict | None) -> dict:
     options = dict(DEFAULT_SOLVER_OPTIONS)
@@ -116,10 +103,12 @@ class _IterationCallback(ca.Callback):
 
 @dataclass
 class SolveOutcome:
+    """One IPOPT run: the point it ended at, its multipliers, and how it ended."""
+
     w: np.ndarray
     lam_g: np.ndarray
     lam_x: np.ndarray
-    outcome: str             # success | infeasible | max_iterations | timeout | canceled | ...
+    outcome: Outcome
     solver_status: str       # IPOPT's own return status
     iterations: int
     solve_time: float
@@ -147,7 +136,7 @@ class CachedSolver:
         ``warm_start_init_point: yes``)."""
         tr = self.transcription
         start = time.monotonic()
-        stop_reason = {"why": None}
+        stop_reason: dict[str, Outcome | None] = {"why": None}
         iteration = {"n": 0}
 
         def handler(values) -> bool:
@@ -164,10 +153,10 @@ class CachedSolver:
                                            time.monotonic() - start))
             iteration["n"] += 1
             if should_stop is not None and should_stop():
-                stop_reason["why"] = "canceled"
+                stop_reason["why"] = Outcome.CANCELED
                 return True
             if deadline is not None and time.monotonic() > deadline:
-                stop_reason["why"] = "timeout"
+                stop_reason["why"] = Outcome.TIMEOUT
                 return True
             return False
 
@@ -185,14 +174,14 @@ class CachedSolver:
             stats = self.solver.stats()
         elapsed = time.monotonic() - start
         status = str(stats.get("return_status", "unknown"))
-        outcome = STATUS_OUTCOMES.get(status, "solver_failed")
-        if status == "User_Requested_Stop" and stop_reason["why"]:
+        outcome = IPOPT_STATUS_OUTCOMES.get(status, Outcome.SOLVER_FAILED)
+        if status == "User_Requested_Stop" and stop_reason["why"] is not None:
             outcome = stop_reason["why"]
         w = np.asarray(sol["x"]).ravel()
         objective = float(np.asarray(sol["f"]).item())
         message = ""
-        if outcome == "success" and not (np.all(np.isfinite(w)) and math.isfinite(objective)):
-            outcome, message = "numerical_error", "solution contains NaN or infinity"
+        if outcome is Outcome.SUCCESS and not (np.all(np.isfinite(w)) and math.isfinite(objective)):
+            outcome, message = Outcome.NUMERICAL_ERROR, "solution contains NaN or infinity"
         return SolveOutcome(w=w, lam_g=np.asarray(sol["lam_g"]).ravel(),
                             lam_x=np.asarray(sol["lam_x"]).ravel(), outcome=outcome,
                             solver_status=status, iterations=int(stats.get("iter_count", 0)),

@@ -113,6 +113,22 @@ class VariableLayout:
 
 
 @dataclass
+class Iterate:
+    """A point a solve starts from: the primal variable blocks by name (``x`` as
+    (2 nq, N), the per-interval blocks as (rows, N - 1), see :class:`VariableLayout`)
+    and, optionally, IPOPT multipliers by constraint group and variable block (as
+    :meth:`Transcription.multipliers_by_group` names them), so that a stage of another
+    handling can reuse them. Blocks an NLP has but the iterate lacks start at zero."""
+
+    blocks: dict[str, np.ndarray]
+    multipliers: dict[str, np.ndarray] | None = None
+
+    @property
+    def knots(self) -> int:
+        return int(np.shape(self.blocks["x"])[1])
+
+
+@dataclass
 class Transcription:
     """The symbolic NLP and the functions to inspect a solution of it."""
 

@@ -46,10 +46,8 @@ stops there (status ``aborted``). No step is ever silently given zero force.
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import tempfile
 import time as _time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -58,6 +56,7 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
+from ..jsonio import nan_to_none, none_to_nan, read_json, write_json_atomic
 from ..models import RobotModel, make_model
 from .lcp import complementarity_residual, lemke
 from .terrain import Terrain
@@ -494,7 +493,7 @@ class ReplayResult:
             if isinstance(value, np.ndarray):
                 value = np.where(np.isfinite(value), value, np.nan).tolist() \
                     if value.dtype.kind == "f" else value.tolist()
-                value = _nan_to_none(value)
+                value = nan_to_none(value)
             elif isinstance(value, Terrain):
                 value = value.to_dict()
             elif isinstance(value, float) and not math.isfinite(value):
@@ -510,7 +509,7 @@ class ReplayResult:
         for key in cls.ARRAYS:
             if key in data:
                 dtype = int if key == "lcp_pivots" else float
-                data[key] = np.asarray(_none_to_nan(data[key]), dtype=dtype)
+                data[key] = np.asarray(none_to_nan(data[key]), dtype=dtype)
         data["terrain"] = Terrain.from_dict(data["terrain"])
         if data.get("final_position_error") is None:
             data["final_position_error"] = float("nan")
@@ -525,27 +524,13 @@ class ReplayResult:
                 f"{len(self.lcp_failures)} LCP failures ({self.status})")
 
 
-def _nan_to_none(value):
-    if isinstance(value, list):
-        return [_nan_to_none(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
-def _none_to_nan(value):
-    if isinstance(value, list):
-        return [_none_to_nan(v) for v in value]
-    return float("nan") if value is None else value
-
-
 def plan_info(plan) -> dict:
     """What a replay records of the plan it replays."""
     req = plan.request
-    return {key: req.get(key) for key in
+    return {key: getattr(req, key) for key in
             ("request_id", "model", "method", "contact_handling", "friction_mean",
              "friction_sigma", "height_mean", "height_sigma", "duration", "knots")
-            } | {"status": plan.status, "force_units": plan.force_units}
+            } | {"status": str(plan.status), "force_units": plan.force_units}
 
 
 def replay(plan, terrain: Terrain, dt: float | None = None, *,
@@ -650,20 +635,9 @@ def write_replays(path: str | os.PathLike, replays: Sequence[ReplayResult],
         if replays else None,
     }
     data["replays"] = [r.to_dict() for r in replays]
-    path = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".replay-", suffix=".json", dir=directory)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=1)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_json_atomic(path, data, prefix=".replay-")
 
 
 def read_replays(path: str | os.PathLike) -> tuple[list[ReplayResult], dict]:
-    with open(path) as f:
-        data = json.load(f)
+    data = read_json(path)
     return [ReplayResult.from_dict(r) for r in data.get("replays", [])], data
