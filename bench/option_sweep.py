@@ -51,9 +51,8 @@ def scenario_with(base, spec: str):
     if spec == "scenario":
         return base
     options = json.loads(spec)
-    erm = dict(base.erm)
-    erm["warm_start_solver"] = {}
-    return dataclasses.replace(base, solver=options, erm=erm)
+    return dataclasses.replace(base, solver=options,
+                               erm=dataclasses.replace(base.erm, warm_start_solver={}))
 
 
 def main(argv=None) -> int:

@@ -212,14 +212,14 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
     nq, nu, _ = MODEL_DIMENSIONS[request.model]
     nx = 2 * nq
     terrain = scenario.terrain
-    friction_mean = _finite(_pick(request.friction_mean, terrain.get("friction_mean", 0.5)),
+    friction_mean = _finite(_pick(request.friction_mean, terrain.friction_mean),
                             "friction_mean", "invalid_terrain", 0.0, MAX_FRICTION,
                             lower_open=True)
-    friction_sigma = _finite(_pick(request.friction_sigma, terrain.get("friction_sigma", 0.0)),
+    friction_sigma = _finite(_pick(request.friction_sigma, terrain.friction_sigma),
                              "friction_sigma", "invalid_terrain", 0.0, MAX_SIGMA)
-    height_mean = _finite(_pick(request.height_mean, terrain.get("height_mean", 0.0)),
+    height_mean = _finite(_pick(request.height_mean, terrain.height_mean),
                           "height_mean", "invalid_terrain", -MAX_HEIGHT, MAX_HEIGHT)
-    height_sigma = _finite(_pick(request.height_sigma, terrain.get("height_sigma", 0.0)),
+    height_sigma = _finite(_pick(request.height_sigma, terrain.height_sigma),
                            "height_sigma", "invalid_terrain", 0.0, MAX_SIGMA)
     erm_weight = _finite(_pick(request.erm_weight, scenario.erm_weight), "erm_weight",
                          "invalid_request", 0.0, 1e12)
@@ -286,9 +286,9 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
         force_units=scenario.force_units, distance_scale=float(scenario.distance_scale),
         state_weights=state_weights, control_weights=control_weights,
         initial_guess=scenario.initial_guess,
-        solver_options={**(scenario.solver or {}), **request.solver_options},
-        warm_stage_solver_options={**(scenario.solver or {}),
-                                   **(scenario.erm.get("warm_start_solver", {}) or {}),
+        solver_options={**scenario.solver, **request.solver_options},
+        warm_stage_solver_options={**scenario.solver,
+                                   **scenario.erm.warm_start_solver,
                                    **({"warm_start_init_point": "yes"}
-                                      if scenario.erm.get("warm_start_multipliers") else {}),
+                                      if scenario.erm.warm_start_multipliers else {}),
                                    **request.solver_options})

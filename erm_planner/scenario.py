@@ -5,7 +5,7 @@ from __future__ import annotations
 import copy
 import os
 import sys
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field, fields, replace
 from pathlib import Path
 
 import yaml
@@ -35,8 +35,78 @@ def config_dir() -> Path:
         return source
 
 
+def _section(cls, data, where: str):
+    """``cls(**data)`` for a YAML mapping; an unknown key is an error naming it."""
+    if data is None:
+        return cls()
+    if not isinstance(data, dict):
+        raise ValueError(f"scenario: {where}: expected a mapping, got {data!r}")
+    known = [f.name for f in fields(cls)]
+    unknown = sorted(set(data) - set(known))
+    if unknown:
+        raise ValueError(f"scenario: {where}: unknown key{'s' if len(unknown) > 1 else ''} "
+                         f"{', '.join(map(repr, unknown))}; expected one of {known}")
+    return cls(**data)
+
+
+def _floats(values, where: str) -> list[float]:
+    try:
+        return [float(v) for v in values]
+    except (TypeError, ValueError):
+        raise ValueError(f"scenario: {where}: expected a list of numbers, got {values!r}") \
+            from None
+
+
+@dataclass(frozen=True)
+class TerrainSection:
+    """The planner's terrain model: flat ground, mean and standard deviation of the
+    height (m; sigma_phi) and of the friction coefficient (sigma_mu)."""
+
+    height_mean: float = 0.0
+    height_sigma: float = 0.0
+    friction_mean: float = 0.5
+    friction_sigma: float = 0.0
+
+
+@dataclass(frozen=True)
+class ReferenceSection:
+    """The reference (non-robust) solve: its relaxation schedule s_1 > ... > 0."""
+
+    relaxation_schedule: tuple[float, ...] = (0.0,)
+
+
+@dataclass(frozen=True)
+class ErmSection:
+    """The ERM method's defaults.
+
+    ``default_handling``: the handling of an ERM request that sets no sigma;
+    ``relaxation_schedule``: of the complementarity pairs that stay enforced;
+    ``sigma_sweep``: the sigmas of the study; ``friction_sigma``: a friction sigma the
+    study's ERM plans add (the hopper's combined ERM); ``warm_start_solver``: IPOPT
+    options of the warm-started stages (on top of ``solver``);
+    ``warm_start_multipliers``: start those stages from the previous solution's IPOPT
+    multipliers too (IPOPT ``warm_start_init_point``).
+    """
+
+    default_handling: str = "erm-friction"
+    relaxation_schedule: tuple[float, ...] = (0.0,)
+    sigma_sweep: tuple[float, ...] = ()
+    friction_sigma: float | None = None
+    warm_start_solver: dict = field(default_factory=dict)
+    warm_start_multipliers: bool = False
+
+
+@dataclass(frozen=True)
+class WorstCaseSection:
+    """The friction set of the worst-case and robust-LCP methods."""
+
+    frictions: tuple[float, ...] = (0.3, 0.7)
+
+
 @dataclass
 class Scenario:
+    """A robot's defaults (``config/<model>.yaml``), with typed sections."""
+
     model: str
     duration: float
     knots: int
@@ -44,32 +114,66 @@ class Scenario:
     goal_state: list
     state_weights: list
     control_weights: list
-    terrain: dict
+    terrain: TerrainSection
     erm_weight: float
     force_units: str = "force"
     distance_scale: float = 1.0
     initial_guess: str = "linear"
-    reference: dict = field(default_factory=lambda: {"relaxation_schedule": [0.0]})
-    erm: dict = field(default_factory=dict)
-    worst_case: dict = field(default_factory=dict)
-    solver: dict = field(default_factory=dict)
+    reference: ReferenceSection = field(default_factory=ReferenceSection)
+    erm: ErmSection = field(default_factory=ErmSection)
+    worst_case: WorstCaseSection = field(default_factory=WorstCaseSection)
+    solver: dict = field(default_factory=dict)     # IPOPT options (checked by IPOPT)
     source: str = ""
 
     @property
     def reference_schedule(self) -> list[float]:
-        return [float(s) for s in self.reference.get("relaxation_schedule", [0.0])]
+        return list(self.reference.relaxation_schedule)
 
     @property
     def erm_schedule(self) -> list[float]:
-        return [float(s) for s in self.erm.get("relaxation_schedule", [0.0])]
+        return list(self.erm.relaxation_schedule)
 
     @property
     def default_erm_handling(self) -> str:
-        return self.erm.get("default_handling", "erm-friction")
+        return self.erm.default_handling
 
     @property
     def worst_case_frictions(self) -> list[float]:
-        return [float(m) for m in self.worst_case.get("frictions", [0.3, 0.7])]
+        return list(self.worst_case.frictions)
+
+    @classmethod
+    def from_mapping(cls, data: dict, source: str = "") -> "Scenario":
+        """A scenario from its YAML mapping; unknown or missing keys are errors naming them."""
+        where = source or "scenario"
+        if not isinstance(data, dict):
+            raise ValueError(f"scenario: {where} does not hold a mapping")
+        known = [f.name for f in fields(cls) if f.name != "source"]
+        unknown = sorted(set(data) - set(known))
+        if unknown:
+            raise ValueError(f"scenario: {where}: unknown keys {unknown}")
+        required = [f.name for f in fields(cls) if f.default is MISSING
+                    and f.default_factory is MISSING]
+        missing = [k for k in required if k not in data]
+        if missing:
+            raise ValueError(f"scenario: {where}: missing keys {missing}")
+        data = dict(data)
+        data["terrain"] = _section(TerrainSection, data.get("terrain"), f"{where}: terrain")
+        reference = _section(ReferenceSection, data.get("reference"), f"{where}: reference")
+        data["reference"] = replace(reference, relaxation_schedule=tuple(_floats(
+            reference.relaxation_schedule, f"{where}: reference: relaxation_schedule")))
+        erm = _section(ErmSection, data.get("erm"), f"{where}: erm")
+        data["erm"] = replace(
+            erm, relaxation_schedule=tuple(_floats(erm.relaxation_schedule,
+                                                   f"{where}: erm: relaxation_schedule")),
+            sigma_sweep=tuple(_floats(erm.sigma_sweep, f"{where}: erm: sigma_sweep")),
+            friction_sigma=None if erm.friction_sigma is None else float(erm.friction_sigma),
+            warm_start_solver=dict(erm.warm_start_solver or {}),
+            warm_start_multipliers=bool(erm.warm_start_multipliers))
+        worst = _section(WorstCaseSection, data.get("worst_case"), f"{where}: worst_case")
+        data["worst_case"] = replace(worst, frictions=tuple(_floats(
+            worst.frictions, f"{where}: worst_case: frictions")))
+        data["solver"] = dict(data.get("solver") or {})
+        return cls(**data, source=source)
 
 
 _YAML_CACHE: dict = {}
@@ -92,16 +196,4 @@ def load_scenario(name_or_path: str) -> Scenario:
         path = config_dir() / f"{name_or_path}.yaml"
     if not path.exists():
         raise ValueError(f"scenario: no scenario file {str(path)!r}")
-    data = copy.deepcopy(_parsed_yaml(path))
-    if not isinstance(data, dict):
-        raise ValueError(f"scenario: {path} does not hold a mapping")
-    known = set(Scenario.__dataclass_fields__) - {"source"}
-    unknown = set(data) - known
-    if unknown:
-        raise ValueError(f"scenario: {path}: unknown keys {sorted(unknown)}")
-    missing = [k for k in ("model", "duration", "knots", "initial_state", "goal_state",
-                           "state_weights", "control_weights", "terrain", "erm_weight")
-               if k not in data]
-    if missing:
-        raise ValueError(f"scenario: {path}: missing keys {missing}")
-    return Scenario(**data, source=str(path))
+    return Scenario.from_mapping(copy.deepcopy(_parsed_yaml(path)), source=str(path))

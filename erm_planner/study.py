@@ -50,7 +50,7 @@ from typing import Callable
 import numpy as np
 
 from .scenario import load_scenario
-from .simulation.terrain import Terrain, nominal_terrain, terrain_set
+from .simulation.terrain import Terrain, terrain_set
 
 # What each model's sweep varies, and the perturbations of its replays by default.
 MODEL_STUDIES = {
@@ -108,7 +108,7 @@ class StudyConfig:
         defaults = MODEL_STUDIES[self.model]
         out = StudyConfig(**asdict(self))
         if out.sigmas is None:
-            out.sigmas = [float(s) for s in scenario.erm.get("sigma_sweep", [])]
+            out.sigmas = list(scenario.erm.sigma_sweep)
         out.sigmas = [float(s) for s in out.sigmas]
         if any(not (s > 0 and math.isfinite(s)) for s in out.sigmas):
             raise ValueError(f"sigmas: must be positive numbers, got {out.sigmas}")
@@ -231,8 +231,8 @@ def _requests(config: StudyConfig) -> tuple[dict, list[tuple[str, float, dict]]]
     for s in config.sigmas:
         req = {**base, **erm_weight, "method": "erm", field_name: s,
                "request_id": f"erm sigma={s:g}"}
-        if config.model == "hopper" and "friction_sigma" in scenario.erm:
-            req["friction_sigma"] = float(scenario.erm["friction_sigma"])
+        if scenario.erm.friction_sigma is not None:
+            req["friction_sigma"] = scenario.erm.friction_sigma
         others.append((f"erm sigma={s:g}", s, req))
     if config.worst_case:
         others.append(("worst-case", float("nan"),
@@ -267,8 +267,8 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
     start = time.monotonic()
     reference_req, others = _requests(config)
     scenario = load_scenario(config.model)
-    nominal = nominal_terrain({"friction_mean": scenario.terrain.get("friction_mean", 0.5),
-                               "height_mean": scenario.terrain.get("height_mean", 0.0)})
+    nominal = Terrain(friction=scenario.terrain.friction_mean,
+                      height=scenario.terrain.height_mean)
     terrains = terrain_set(nominal, config.frictions, config.height_offsets, config.samples,
                            config.seed, config.sample_friction_sigma, config.sample_height_sigma)
     terrain_dicts = [t.to_dict() for t in terrains]
