@@ -22,7 +22,8 @@ import numpy as np
 
 from .models import RobotModel, make_model
 from .optimization.treatments import ContactHandling, get_contact_handling
-from .optimization.solver import CachedSolver, IterationInfo, SolverCache, merge_solver_options
+from .optimization.solver import (CachedSolver, IterationInfo, SolveOutcome, SolverCache,
+                                  merge_solver_options)
 from .optimization.transcription import Iterate, ProblemShape, build_transcription
 from .outcome import Outcome
 from .request import InvalidRequestError, PlanRequest, ResolvedRequest, resolve_request
@@ -161,16 +162,16 @@ class Planner:
         multipliers = iterate.multipliers
 
         reports: list[StageReport] = []
-        outcome = None
-        solver = None
+        outcome: SolveOutcome | None = None
+        solver: CachedSolver | None = None
         for index, stage in enumerate(stages):
             warm_stage = stage.handling.starts_from_plan
             stage_options = warm_options if warm_stage else options
             # IPOPT's warm_start_init_point starts from given multipliers as well: only
             # for stages that start from a converged plan, and only when there are some
-            reuse_multipliers = (warm_stage and multipliers is not None
-                                 and stage_options.get("warm_start_init_point") == "yes")
-            if not reuse_multipliers:
+            reuse = (multipliers if warm_stage
+                     and stage_options.get("warm_start_init_point") == "yes" else None)
+            if reuse is None:
                 stage_options = {k: v for k, v in stage_options.items()
                                  if k != "warm_start_init_point"}
             solver = self._solver(model, req, stage.handling, stage_options)
@@ -178,13 +179,14 @@ class Planner:
             p = self._parameters(tr, req, stage)
             lbx, ubx = tr.bounds(req.initial_state, req.goal_state)
             w0 = np.clip(tr.variables.pack(blocks), lbx, ubx)
-            lam_g0, lam_x0 = tr.pack_multipliers(multipliers) if reuse_multipliers else (None, None)
+            lam_g0, lam_x0 = tr.pack_multipliers(reuse) if reuse is not None else (None, None)
+            report = None
+            if on_progress is not None:
+                def report(info: IterationInfo, _i=index, _label=stage.label,
+                           _listener=on_progress):
+                    _listener(Progress(_i, len(stages), _label, info))
 
-            def report(info: IterationInfo, _i=index, _label=stage.label):
-                on_progress(Progress(_i, len(stages), _label, info))
-
-            outcome = solver.solve(w0, p, lbx, ubx,
-                                   on_iteration=report if on_progress is not None else None,
+            outcome = solver.solve(w0, p, lbx, ubx, on_iteration=report,
                                    should_stop=should_stop, deadline=deadline,
                                    lam_g0=lam_g0, lam_x0=lam_x0)
             reports.append(StageReport(stage.label, stage.handling.name, stage.relaxation,
@@ -195,6 +197,7 @@ class Planner:
             multipliers = tr.multipliers_by_group(outcome.lam_g, outcome.lam_x)
             if outcome.outcome.stops_the_plan:
                 break
+        assert solver is not None and outcome is not None, "a plan has at least one stage"
         last = stages[len(reports) - 1]
         return self._result(req, model, solver, self._parameters(solver.transcription, req, last),
                             outcome, reports, time.monotonic() - start, multipliers)

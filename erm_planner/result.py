@@ -91,6 +91,10 @@ class PlanResult:
 
     def iterate(self) -> Iterate:
         """This plan as a starting point for another solve (primal blocks and multipliers)."""
+        assert self.q is not None and self.v is not None and self.u is not None, \
+            "a result without trajectories (a refused request) has no iterate"
+        assert (self.lambda_normal is not None and self.lambda_tangent_pos is not None
+                and self.lambda_tangent_neg is not None and self.gamma is not None)
         return Iterate(blocks={"x": np.vstack([self.q.T, self.v.T]), "u": self.u.T,
                                "lambda_normal": self.lambda_normal.T,
                                "lambda_tangent_pos": self.lambda_tangent_pos.T,
@@ -101,6 +105,7 @@ class PlanResult:
     @property
     def states(self) -> np.ndarray:
         """x = (q, v) per knot, N x 2nq."""
+        assert self.q is not None and self.v is not None
         return np.hstack([self.q, self.v])
 
     def to_dict(self) -> dict:

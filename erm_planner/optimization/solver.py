@@ -46,12 +46,13 @@ def merge_solver_options(*layers: dict | None) -> dict:
 
 
 def _casadi_options(options: dict) -> dict:
-    out = {"print_time": False, "ipopt": {}}
+    ipopt: dict = {}
+    out: dict = {"print_time": False, "ipopt": ipopt}
     for key, value in options.items():
         if key in _CASADI_OPTIONS:
             out[key] = value
         else:
-            out["ipopt"][key] = value
+            ipopt[key] = value
     return out
 
 

@@ -231,9 +231,12 @@ class TranscriptionBuilder:
         h = P["h"]
         force_scale = h if self.force_units == "force" else 1.0
         treatments = {name: handling.treatment(name) for name in PAIR_NAMES}
+        scale = P["distance_scale"]
 
         X, U = V["x"], V["u"]
-        defects, pair_a, pair_b = [], {n: [] for n in PAIR_NAMES}, {n: [] for n in PAIR_NAMES}
+        defects: list = []
+        pair_a: dict[str, list] = {n: [] for n in PAIR_NAMES}
+        pair_b: dict[str, list] = {n: [] for n in PAIR_NAMES}
         running_cost, treatment_cost = 0, 0
         Qd, Rd, xf = P["state_weights"], P["control_weights"], P["goal_state"]
         for k in range(N - 1):
@@ -257,14 +260,14 @@ class TranscriptionBuilder:
             phi = model.phi(q_next, P["height_mean"])
             tangential_velocity = model.tangent_jacobian(q_next) @ v_next
             friction_cone = P["friction_mean"] * lam_n - lam_tp - lam_tm
-            scale = P["distance_scale"]
             pairs = {
                 "normal": PairTerms("normal", phi, lam_n,
-                                    lambda: (scale * phi, scale * P["height_sigma"])),
+                                    lambda phi=phi: (scale * phi, scale * P["height_sigma"])),
                 "sliding_pos": PairTerms("sliding_pos", gamma + tangential_velocity, lam_tp),
                 "sliding_neg": PairTerms("sliding_neg", gamma - tangential_velocity, lam_tm),
                 "friction": PairTerms("friction", friction_cone, gamma,
-                                      lambda: (friction_cone, P["friction_sigma"] * lam_n)),
+                                      lambda cone=friction_cone, lam_n=lam_n:
+                                      (cone, P["friction_sigma"] * lam_n)),
             }
             knot = KnotTerms(k, P, at_k, self.constrain, self.shape.n_frictions)
             for name in PAIR_NAMES:

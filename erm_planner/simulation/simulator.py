@@ -185,8 +185,9 @@ class _Kernel:
         self.x = np.zeros(x.shape[0])
         self.out = np.zeros(out.shape[0])
         self._buffer, self.evaluate = self.function.buffer()
-        self._buffer.set_arg(0, memoryview(self.x))
-        self._buffer.set_res(0, memoryview(self.out))
+        # casadi's stubs declare (index, buffer, size); the size is optional at run time
+        self._buffer.set_arg(0, memoryview(self.x))  # type: ignore[call-arg,arg-type]
+        self._buffer.set_res(0, memoryview(self.out))  # type: ignore[call-arg,arg-type]
 
 
 class Simulator:
@@ -363,7 +364,7 @@ class Simulator:
         eps = 1e-9 * max(dt, 1e-12)
         k_index = np.clip(np.searchsorted(knot_times, times[:-1] + eps, side="right") - 1,
                           0, controls.shape[0] - 1)
-        lcps = [] if record_lcp else None
+        lcps: list | None = [] if record_lcp else None
         phi = np.full((K + 1, nc), np.nan)
         phi_slice = self._semi.out_slices["phi"]
         status = STATUS_OK
@@ -374,7 +375,7 @@ class Simulator:
             u_used[i] = u
             step = self.step(q[i], v[i], u, h, terrain, basis)
             phi[i] = self._semi.out[phi_slice]
-            if record_lcp:
+            if lcps is not None:
                 lcps.append(self.last_lcp())
             if step.failure:
                 failures.append((float(times[i]), step.failure))

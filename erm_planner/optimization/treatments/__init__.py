@@ -32,7 +32,7 @@ from __future__ import annotations
 import importlib
 import pkgutil
 from dataclasses import dataclass, field
-from typing import Callable, Mapping
+from typing import Any, Callable, Mapping
 
 PAIR_NAMES = ("normal", "sliding_pos", "sliding_neg", "friction")
 # Cost terms are summed per knot in this order (the friction pair's first): the order
@@ -56,9 +56,9 @@ class PairTerms:
     """
 
     name: str
-    a: object
-    b: object
-    uncertainty: Callable[[], tuple] | None = None
+    a: Any
+    b: Any
+    uncertainty: Callable[[], tuple[Any, Any]] | None = None
 
 
 @dataclass
@@ -73,9 +73,9 @@ class KnotTerms:
     """
 
     knot: int
-    parameters: Mapping[str, object]
-    variables: Mapping[str, object]
-    constrain: Callable[[object, float, float, str], None]
+    parameters: Mapping[str, Any]
+    variables: Mapping[str, Any]
+    constrain: Callable[[Any, float, float, str], None]
     n_frictions: int = 0
 
 
@@ -102,7 +102,7 @@ class Treatment:
     def constraints(self, pair: PairTerms, knot: KnotTerms) -> None:
         """Add the pair's constraints at this knot (called pair by pair, in PAIR_NAMES order)."""
 
-    def cost(self, pair: PairTerms, knot: KnotTerms):
+    def cost(self, pair: PairTerms, knot: KnotTerms) -> Any:
         """The pair's cost term at this knot (weighted by beta), or None; called in
         COST_ORDER after every pair's constraints. It may add constraints too."""
         return None
