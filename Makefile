@@ -21,7 +21,7 @@ export AMENT_PREFIX_PATH := $(VENV)$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PAT
 # bootstrapper from putting .venv/lib on LD_LIBRARY_PATH.
 unexport _ROS_WHEELS_BOOTSTRAP_COMPLETE
 
-.PHONY: setup test test-fast demo bench bench-drake reliability clean distclean
+.PHONY: setup test test-fast lint demo bench bench-drake reliability clean distclean
 
 setup:
 	bash scripts/setup.sh
@@ -33,6 +33,12 @@ test: setup
 test-fast: setup
 	@echo "[make] ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE)"
 	$(PY) -m pytest -q test -m "not slow" $(PYTEST_ARGS)
+
+# ruff (pycodestyle, pyflakes, bugbear, pyupgrade; ruff.toml) over the tree and mypy
+# (mypy.ini) over the library; .ci/run runs it before the tests.
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy
 
 demo: setup
 	$(VENV)/bin/erm-plan demo
