@@ -1,7 +1,8 @@
 """The ``erm-plan`` command line.
 
 Sub-commands are registered by the modules that implement them:
-``plan`` here; ``replay`` and ``study`` in :mod:`erm_planner.simulation.commands`;
+``plan`` here; ``replay`` in :mod:`erm_planner.simulation.commands`; ``study`` in
+:mod:`erm_planner.study.commands`;
 ``request``, ``replay-mcap`` and ``demo`` in :mod:`erm_planner.ros.commands`.
 """
 
@@ -11,7 +12,8 @@ import argparse
 import sys
 
 from .request import METHODS, InvalidRequestError, PlanRequest
-from .scenario import MODELS, load_scenario
+from .robots import robot_names
+from .scenario import load_scenario
 
 
 def _plan_command(args) -> int:
@@ -34,7 +36,7 @@ def _plan_command(args) -> int:
 
 def add_plan_parser(subparsers) -> None:
     p = subparsers.add_parser("plan", help="solve one trajectory optimization and write JSON")
-    p.add_argument("--model", choices=MODELS, default=None,
+    p.add_argument("--model", choices=robot_names(), default=None,
                    help="robot model (default: the scenario's, else block)")
     p.add_argument("--method", choices=METHODS, default="reference")
     p.add_argument("--contact-handling", default=None,
@@ -59,11 +61,13 @@ def add_plan_parser(subparsers) -> None:
 def build_parser() -> argparse.ArgumentParser:
     from .ros import commands as ros_commands
     from .simulation import commands as simulation_commands
+    from .study import commands as study_commands
 
     parser = argparse.ArgumentParser(prog="erm-plan", description=__doc__.splitlines()[0])
     subparsers = parser.add_subparsers(dest="command", required=True)
     add_plan_parser(subparsers)
     simulation_commands.register(subparsers)
+    study_commands.register(subparsers)
     ros_commands.register(subparsers)
     return parser
 

@@ -20,7 +20,7 @@ from typing import Callable
 
 import numpy as np
 
-from .models import RobotModel, make_model
+from .robots import RobotModel, get_robot
 from .optimization.contact import ContactHandling, get_contact_handling
 from .optimization.solver import CachedSolver, IterationInfo, SolverCache, merge_solver_options
 from .optimization.transcription import ProblemShape, build_transcription
@@ -59,7 +59,7 @@ class Planner:
 
     def model(self, name: str) -> RobotModel:
         if name not in self._models:
-            self._models[name] = make_model(name)
+            self._models[name] = get_robot(name).build()
         return self._models[name]
 
     # -- stages ---------------------------------------------------------------------

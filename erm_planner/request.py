@@ -7,7 +7,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .models import MODEL_DIMENSIONS, MODEL_FACTORIES
+from .robots import get_robot, robot_names
 from .optimization.contact import CONTACT_HANDLINGS
 from .scenario import Scenario, load_scenario
 
@@ -163,10 +163,10 @@ def _pick(value, default):
 
 def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> ResolvedRequest:
     """Validate ``request`` and fill its defaults from ``scenario`` (or config/<model>.yaml)."""
-    if not isinstance(request.model, str) or request.model not in MODEL_FACTORIES:
+    if not isinstance(request.model, str) or request.model not in robot_names():
         raise InvalidRequestError("unknown_model", "model",
                                   f"unknown model {request.model!r}; expected one of "
-                                  f"{sorted(MODEL_FACTORIES)}")
+                                  f"{list(robot_names())}")
     if not isinstance(request.method, str) or request.method not in METHODS:
         raise InvalidRequestError("unknown_method", "method",
                                   f"unknown method {request.method!r}; expected one of "
@@ -176,7 +176,7 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
         raise InvalidRequestError("invalid_request", "scenario",
                                   f"scenario is for model {scenario.model!r}, "
                                   f"request is for {request.model!r}")
-    nq, nu, _ = MODEL_DIMENSIONS[request.model]
+    nq, nu, _ = get_robot(request.model).dimensions
     nx = 2 * nq
     terrain = scenario.terrain
     friction_mean = _finite(_pick(request.friction_mean, terrain.get("friction_mean", 0.5)),

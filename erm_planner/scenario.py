@@ -10,7 +10,7 @@ from pathlib import Path
 
 import yaml
 
-MODELS = ("block", "cart", "hopper")
+from .robots import get_robot, robot_names
 
 
 def config_dir() -> Path:
@@ -88,8 +88,8 @@ def _parsed_yaml(path: Path):
 def load_scenario(name_or_path: str) -> Scenario:
     """Load ``config/<name>.yaml`` for a model name, or a YAML file by path."""
     path = Path(name_or_path)
-    if name_or_path in MODELS:
-        path = config_dir() / f"{name_or_path}.yaml"
+    if name_or_path in robot_names():
+        path = config_dir() / get_robot(name_or_path).scenario
     if not path.exists():
         raise ValueError(f"scenario: no scenario file {str(path)!r}")
     data = copy.deepcopy(_parsed_yaml(path))

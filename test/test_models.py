@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
-from erm_planner.models import cart_tip_state, make_model
+from erm_planner.robots import get_robot, robot_names
+from erm_planner.robots.cart import cart_tip_state
 
-MODELS = ["block", "cart", "hopper"]
+MODELS = list(robot_names())
 
 
 def random_configurations(model, rng, count=20):
@@ -16,7 +17,7 @@ def random_configurations(model, rng, count=20):
 
 @pytest.mark.parametrize("name", MODELS)
 def test_mass_matrix_symmetric_positive_definite(name):
-    model = make_model(name)
+    model = get_robot(name).build()
     rng = np.random.default_rng(1)
     for q in random_configurations(model, rng):
         M = np.asarray(model.mass_matrix(q))
@@ -38,7 +39,7 @@ def _total_energy(model, q, v):
 @pytest.mark.parametrize("name", MODELS)
 def test_passive_rollout_conserves_energy(name):
     """No contact, no control: RK4 with a small step keeps T + V constant."""
-    model = make_model(name)
+    model = get_robot(name).build()
     rng = np.random.default_rng(2)
     q = random_configurations(model, rng, 1)[0]
     v = rng.normal(0.0, 1.0, model.nq)
@@ -63,7 +64,7 @@ def test_passive_rollout_conserves_energy(name):
 
 @pytest.mark.parametrize("name", MODELS)
 def test_contact_jacobians_match_finite_differences(name):
-    model = make_model(name)
+    model = get_robot(name).build()
     rng = np.random.default_rng(3)
     eps = 1e-6
     for q in random_configurations(model, rng, 5):
@@ -84,17 +85,17 @@ def test_contact_jacobians_match_finite_differences(name):
 
 def test_gravity_term_is_weight_at_rest():
     """C(q, 0) = dV/dq: for the block, (0, m g)."""
-    model = make_model("block")
+    model = get_robot("block").build()
     C = np.asarray(model.bias_forces([0.3, 2.0], [0.0, 0.0])).ravel()
     np.testing.assert_allclose(C, [0.0, 9.81], atol=1e-12)
 
 
 def test_boundary_poses_touch_the_ground():
-    cart = make_model("cart")
+    cart = get_robot("cart").build()
     q = cart_tip_state(2.0)
     np.testing.assert_allclose(np.asarray(cart.contact_positions(q)).ravel(), [2.0, 0.0],
                                atol=1e-12)
-    hopper = make_model("hopper")
+    hopper = get_robot("hopper").build()
     hip = np.arccos(0.75)
     q = np.array([0.0, 1.5, hip, -2 * hip, np.pi / 2 + hip])
     np.testing.assert_allclose(np.asarray(hopper.phi(q)).ravel(), [0.0, 0.0], atol=1e-12)

@@ -16,7 +16,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from erm_planner.models import make_model
+from erm_planner.robots import get_robot
 from erm_planner.optimization.contact import get_contact_handling
 from erm_planner.optimization.erm import gaussian_erm
 from erm_planner.optimization.transcription import build_transcription
@@ -32,7 +32,7 @@ STEPS = [1e-6, MAX_DURATION / (KNOTS - 1)]
 
 
 def nlp_functions(model_name: str, handling_name: str):
-    model = make_model(model_name)
+    model = get_robot(model_name).build()
     tr = build_transcription(model, KNOTS, get_contact_handling(handling_name))
     w, p, f, g = tr.nlp["x"], tr.nlp["p"], tr.nlp["f"], tr.nlp["g"]
     lam_f = ca.SX.sym("lam_f")

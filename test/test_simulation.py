@@ -12,7 +12,7 @@ import json
 import numpy as np
 import pytest
 
-from erm_planner.models import GRAVITY
+from erm_planner.robots import GRAVITY
 from erm_planner.simulation import lcp as lcp_module
 from erm_planner.simulation.lcp import complementarity_residual, lemke, solve_with_basis
 from erm_planner.simulation.simulator import (ReplayResult, Simulator, get_simulator,

@@ -1,17 +1,27 @@
-"""Robot models: factories returning symbolic dynamics (see :mod:`.base`)."""
+"""Deprecated alias of :mod:`erm_planner.robots` (import from there).
 
-from .base import GRAVITY, Body, RobotModel, build_model
-from .robots import MODEL_DIMENSIONS, MODEL_FACTORIES, block, cart, cart_tip_state, hopper
+Kept so that old imports (``from erm_planner.models import RobotModel``, ``make_model``,
+``MODEL_FACTORIES``, ``MODEL_DIMENSIONS``) keep working; every name comes from the
+robot registry.
+"""
+
+from ..robots import GRAVITY, Body, RobotModel, build_model, get_robot, robot_names
+from ..robots.block import block
+from ..robots.cart import cart, cart_tip_state
+from ..robots.hopper import hopper
 
 
 def make_model(name: str) -> RobotModel:
-    """Build the model called ``name`` (one of ``MODEL_FACTORIES``)."""
-    try:
-        factory = MODEL_FACTORIES[name]
-    except KeyError:
-        raise ValueError(f"model: unknown model {name!r}; expected one of "
-                         f"{sorted(MODEL_FACTORIES)}") from None
-    return factory()
+    """Deprecated: ``get_robot(name).build()``."""
+    return get_robot(name).build()
+
+
+def __getattr__(name):
+    if name == "MODEL_FACTORIES":
+        return {n: get_robot(n).factory for n in robot_names()}
+    if name == "MODEL_DIMENSIONS":
+        return {n: get_robot(n).dimensions for n in robot_names()}
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 __all__ = ["GRAVITY", "Body", "RobotModel", "build_model", "MODEL_DIMENSIONS", "MODEL_FACTORIES",

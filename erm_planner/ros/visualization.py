@@ -7,50 +7,21 @@ one plan stand side by side and their spread is visible; the plan itself (what t
 optimizer predicted) is drawn the same way, translucent, in frame ``plan`` at y = 0.
 Each frame holds the terrain (coloured by friction: blue slippery ... red grippy),
 the robot, its contact points (red while a contact carries force), the goal line
-and a label.
+and a label. What the robot looks like is its display in the robot registry
+(:mod:`erm_planner.robots`): the keypoints of its symbolic model (the base body at the
+first, the links as a line through all of them) and the base body's shape and size.
 """
 
 from __future__ import annotations
 
-import math
-
-import numpy as np
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
+from ..robots import get_robot
 
-def _direction(angle):
-    return np.array([math.sin(angle), -math.cos(angle)])
-
-
-def skeleton(model: str, parameters: dict, q) -> dict:
-    """Key points (x, z) of the robot at configuration ``q``.
-
-    Returns {"body": [(x, z), ...] the chain to draw as a line, "base": (x, z),
-    "size": a body size for the base marker}.
-    """
-    q = np.asarray(q, dtype=float)
-    if model == "block":
-        side = float(parameters.get("side", 1.0))
-        return {"base": q[0:2], "size": side, "body": []}
-    if model == "cart":
-        l = float(parameters.get("link_length", 1.0))
-        pivot = np.array([q[0], float(parameters.get("pivot_height", 1.5))])
-        elbow = pivot + l * _direction(q[1])
-        tip = elbow + l * _direction(q[1] + q[2])
-        return {"base": pivot, "size": 0.3, "body": [pivot, elbow, tip]}
-    if model == "hopper":
-        l = float(parameters.get("link_length", 1.0))
-        half = float(parameters.get("foot_length", 1.0 / 3.0)) / 2.0
-        base = q[0:2]
-        knee = base + l * _direction(q[2])
-        ankle = knee + l * _direction(q[2] + q[3])
-        foot = q[2] + q[3] + q[4]
-        toe, heel = ankle + half * _direction(foot), ankle - half * _direction(foot)
-        return {"base": base, "size": 0.3, "body": [base, knee, ankle, toe, heel, ankle]}
-    return {"base": q[0:2] if q.size >= 2 else np.array([q[0], 0.0]), "size": 0.3, "body": []}
+_SHAPES = {"cube": Marker.CUBE, "sphere": Marker.SPHERE}
 
 
 def _point(xz) -> Point:
@@ -73,6 +44,7 @@ class FrameBuilder:
                  goal_x: float, friction_range: tuple[float, float] = (0.3, 0.7)):
         self.model = model
         self.parameters = parameters
+        self.robot = get_robot(model)
         self.x_range = x_range
         self.goal_x = goal_x
         self.friction_range = friction_range
@@ -109,22 +81,20 @@ class FrameBuilder:
         g.color = _color(0.1, 0.8, 0.1, 0.8)
         out.append(g)
         # robot
-        sk = skeleton(self.model, self.parameters, q)
+        keypoints = self.robot.keypoints(q, self.parameters).T        # K x (x, z)
+        display = self.robot.display
         body_color = _color(0.9, 0.9, 0.9, alpha) if ghost else _color(1.0, 0.6, 0.1, 1.0)
-        base = self._marker(frame, stamp, "robot", 0,
-                            Marker.CUBE if self.model in ("block", "cart") else Marker.SPHERE)
-        base.pose.position.x, base.pose.position.z = float(sk["base"][0]), float(sk["base"][1])
-        size = float(sk["size"])
-        base.scale.x, base.scale.y, base.scale.z = size, size * (0.6 if self.model == "block"
-                                                                 else 1.0), size
-        if self.model == "cart":
-            base.scale.z = size * 0.5
+        base = self._marker(frame, stamp, "robot", 0, _SHAPES[display.shape])
+        base.pose.position.x, base.pose.position.z = (float(keypoints[0][0]),
+                                                      float(keypoints[0][1]))
+        base.scale.x, base.scale.y, base.scale.z = (float(s) for s in
+                                                    display.scale(self.parameters))
         base.color = body_color
         out.append(base)
-        if sk["body"]:
+        if len(keypoints) >= 2:
             line = self._marker(frame, stamp, "robot", 1, Marker.LINE_STRIP)
             line.scale.x = 0.06
-            line.points = [_point(p) for p in sk["body"]]
+            line.points = [_point(p) for p in keypoints]
             line.color = body_color
             out.append(line)
         # contacts

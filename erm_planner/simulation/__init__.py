@@ -4,16 +4,17 @@
 * :mod:`.simulator`: :class:`Simulator`, :func:`replay`, :func:`replay_many`,
   :class:`ReplayResult`;
 * :mod:`.terrain`: :class:`Terrain`, :func:`terrain_set`, :func:`sample_terrains`;
-* :mod:`.figures`: the study's PNG figures; :mod:`.commands`: ``erm-plan replay`` and
-  ``erm-plan study``.
+* :mod:`.commands`: ``erm-plan replay``.
 
+A leaf: it imports the robots (:mod:`erm_planner.robots`) and the plan results, never
+the study (:mod:`erm_planner.study`, which uses it) nor the ROS nodes.
 Names are imported lazily (on first use), so importing the package is cheap.
 """
 
 _EXPORTS = {
     "lemke": "lcp", "LCPStatus": "lcp", "complementarity_residual": "lcp",
     "Simulator": "simulator", "ReplayResult": "simulator", "replay": "simulator",
-    "replay_many": "simulator", "get_simulator": "simulator",
+    "replay_many": "simulator", "get_simulator": "simulator", "error_stats": "simulator",
     "read_replays": "simulator", "write_replays": "simulator",
     "Terrain": "terrain", "terrain_set": "terrain", "sample_terrains": "terrain",
     "nominal_terrain": "terrain", "parse_values": "terrain",

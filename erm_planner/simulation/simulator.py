@@ -58,7 +58,7 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
-from ..models import RobotModel, make_model
+from ..robots import RobotModel, get_robot
 from .lcp import complementarity_residual, lemke
 from .terrain import Terrain
 
@@ -204,7 +204,7 @@ class Simulator:
                  newton_tol: float = 1e-9):
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator: expected one of {INTEGRATORS}, got {integrator!r}")
-        self.model = make_model(model) if isinstance(model, str) else model
+        self.model = get_robot(model).build() if isinstance(model, str) else model
         self.feasibility_tol = float(feasibility_tol)
         self.integrator = integrator
         self.max_newton = int(max_newton)
@@ -632,19 +632,32 @@ def replay_many(plan, terrains: Sequence[Terrain], dt: float | None = None,
     return out
 
 
+def error_stats(values) -> dict:
+    """Statistics of final errors: {"count", "mean", "std", "min", "max", "range"}.
+
+    Over the finite values only (``count`` of them); NaN for each statistic when
+    there is none. ``std`` is the population standard deviation (numpy's default),
+    ``range`` is max - min. The one definition of the replay summaries, the
+    ``erm-plan replay`` printout and the study's table.
+    """
+    a = np.asarray(values, dtype=float).ravel()
+    a = a[np.isfinite(a)]
+    if not a.size:
+        nan = float("nan")
+        return {"count": 0, "mean": nan, "std": nan, "min": nan, "max": nan, "range": nan}
+    return {"count": int(a.size), "mean": float(a.mean()), "std": float(a.std()),
+            "min": float(a.min()), "max": float(a.max()), "range": float(a.max() - a.min())}
+
+
 def write_replays(path: str | os.PathLike, replays: Sequence[ReplayResult],
                   extra: dict | None = None) -> None:
     """Write a replay set as JSON (atomically)."""
-    errors = np.array([r.final_position_error for r in replays], dtype=float)
-    finite = errors[np.isfinite(errors)]
+    stats = error_stats([r.final_position_error for r in replays])
     data = dict(extra or {})
     data["summary"] = {
         "count": len(replays),
-        "final_error_mean": float(finite.mean()) if finite.size else None,
-        "final_error_std": float(finite.std()) if finite.size else None,
-        "final_error_min": float(finite.min()) if finite.size else None,
-        "final_error_max": float(finite.max()) if finite.size else None,
-        "final_error_range": float(np.ptp(finite)) if finite.size else None,
+        **{f"final_error_{key}": stats[key] if stats["count"] else None
+           for key in ("mean", "std", "min", "max", "range")},
         "lcp_failures": int(sum(len(r.lcp_failures) for r in replays)),
         "max_lcp_residual": float(np.nanmax([r.max_lcp_residual for r in replays]))
         if replays else None,

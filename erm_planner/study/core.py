@@ -49,18 +49,10 @@ from typing import Callable
 
 import numpy as np
 
-from .scenario import load_scenario
-from .simulation.terrain import Terrain, nominal_terrain, terrain_set
-
-# What each model's sweep varies, and the perturbations of its replays by default.
-MODEL_STUDIES = {
-    "block": {"sigma_field": "friction_sigma",
-              "frictions": np.linspace(0.3, 0.7, 10).tolist(), "height_offsets": None},
-    "cart": {"sigma_field": "height_sigma",
-             "frictions": None, "height_offsets": np.linspace(-0.05, 0.05, 5).tolist()},
-    "hopper": {"sigma_field": "height_sigma",
-               "frictions": None, "height_offsets": np.linspace(-0.05, 0.05, 5).tolist()},
-}
+from ..robots import get_robot, robot_names
+from ..scenario import load_scenario
+from ..simulation.simulator import error_stats
+from ..simulation.terrain import Terrain, nominal_terrain, terrain_set
 
 TABLE_COLUMNS = ("label", "method", "sigma", "plan_status", "solve_time", "replays",
                  "final_error_mean", "final_error_std", "final_error_min", "final_error_max",
@@ -74,7 +66,8 @@ class StudyConfig:
     """What a study plans and replays.
 
     ``sigmas`` defaults to the scenario's ``erm.sigma_sweep``; ``frictions`` and
-    ``height_offsets`` to :data:`MODEL_STUDIES`; ``samples`` (with ``seed``) draws
+    ``height_offsets`` to the robot's study defaults
+    (:attr:`erm_planner.robots.RobotSpec.study`); ``samples`` (with ``seed``) draws
     the unlisted terrain quantities from the reference request's distribution with
     ``sample_friction_sigma`` / ``sample_height_sigma`` (see
     :func:`erm_planner.simulation.terrain.terrain_set`). ``knots`` and
@@ -102,10 +95,10 @@ class StudyConfig:
     erm_weight: float | None = None       # beta of the ERM plans; None: the scenario's
 
     def resolved(self) -> "StudyConfig":
-        if self.model not in MODEL_STUDIES:
-            raise ValueError(f"model: expected one of {sorted(MODEL_STUDIES)}, got {self.model!r}")
+        if self.model not in robot_names():
+            raise ValueError(f"model: expected one of {list(robot_names())}, got {self.model!r}")
         scenario = load_scenario(self.model)
-        defaults = MODEL_STUDIES[self.model]
+        defaults = get_robot(self.model).study
         out = StudyConfig(**asdict(self))
         if out.sigmas is None:
             out.sigmas = [float(s) for s in scenario.erm.get("sigma_sweep", [])]
@@ -113,11 +106,15 @@ class StudyConfig:
         if any(not (s > 0 and math.isfinite(s)) for s in out.sigmas):
             raise ValueError(f"sigmas: must be positive numbers, got {out.sigmas}")
         if out.frictions is None and out.height_offsets is None and not out.samples:
-            out.frictions = defaults["frictions"]
-            out.height_offsets = defaults["height_offsets"]
+            out.frictions = _list(defaults.frictions)
+            out.height_offsets = _list(defaults.height_offsets)
         if out.workers is None:
             out.workers = os.cpu_count() or 1
         return out
+
+
+def _list(values):
+    return None if values is None else list(values)
 
 
 @dataclass
@@ -146,9 +143,9 @@ _PLANNER = None
 def plan_task(request: dict, warm_start: dict | None = None) -> dict:
     """Solve one request (a PlanRequest as a dict); returns the PlanResult as a dict."""
     global _PLANNER
-    from .planner import Planner
-    from .request import PlanRequest
-    from .result import PlanResult
+    from ..planner import Planner
+    from ..request import PlanRequest
+    from ..result import PlanResult
 
     if _PLANNER is None:
         _PLANNER = Planner()
@@ -160,8 +157,8 @@ def plan_task(request: dict, warm_start: dict | None = None) -> dict:
 def replay_task(plan: dict, terrains: list, dt: float | None,
                 integrator: str = "semi-implicit") -> list:
     """Replay one plan on terrains (dicts); returns ReplayResult dicts."""
-    from .result import PlanResult
-    from .simulation.simulator import replay
+    from ..result import PlanResult
+    from ..simulation.simulator import replay
 
     p = PlanResult.from_dict(plan)
     return [replay(p, Terrain.from_dict(t), dt, integrator=integrator).to_dict()
@@ -225,29 +222,21 @@ def _requests(config: StudyConfig) -> tuple[dict, list[tuple[str, float, dict]]]
         if getattr(config, key) is not None:
             base[key] = getattr(config, key)
     erm_weight = {} if config.erm_weight is None else {"erm_weight": float(config.erm_weight)}
-    field_name = MODEL_STUDIES[config.model]["sigma_field"]
+    study = get_robot(config.model).study
+    field_name = study.sigma_field
     reference = {**base, "method": "reference", "request_id": "reference"}
     others = []
     for s in config.sigmas:
         req = {**base, **erm_weight, "method": "erm", field_name: s,
                "request_id": f"erm sigma={s:g}"}
-        if config.model == "hopper" and "friction_sigma" in scenario.erm:
-            req["friction_sigma"] = float(scenario.erm["friction_sigma"])
+        for key in study.erm_scenario_fields:
+            if key in scenario.erm:
+                req[key] = float(scenario.erm[key])
         others.append((f"erm sigma={s:g}", s, req))
     if config.worst_case:
         others.append(("worst-case", float("nan"),
                        {**base, "method": "worst-case", "request_id": "worst-case"}))
     return reference, others
-
-
-def _stats(values) -> dict:
-    a = np.asarray(values, dtype=float)
-    a = a[np.isfinite(a)]
-    if not a.size:
-        return {"mean": float("nan"), "std": float("nan"), "min": float("nan"),
-                "max": float("nan"), "range": float("nan")}
-    return {"mean": float(a.mean()), "std": float(a.std()), "min": float(a.min()),
-            "max": float(a.max()), "range": float(a.max() - a.min())}
 
 
 def _plan_clearance(model, plan) -> np.ndarray:
@@ -258,9 +247,8 @@ def _plan_clearance(model, plan) -> np.ndarray:
 def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
               progress: Callable[[str], None] | None = None) -> StudyResult:
     """Run the study; write its table, plans, replays and figures under ``output``."""
-    from .models import make_model
-    from .result import PlanResult
-    from .simulation.simulator import ReplayResult, write_replays
+    from ..result import PlanResult
+    from ..simulation.simulator import ReplayResult, write_replays
 
     say = progress or (lambda line: print(line, flush=True))
     config = config.resolved()
@@ -332,18 +320,19 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
                             for k, r in enumerate(part):
                                 merged[jj + k * n_parts] = ReplayResult.from_dict(r)
                         replays[label] = merged
-                        errs = _stats([r.final_position_error for r in merged])
+                        errs = error_stats([r.final_position_error for r in merged])
                         tick(f"replayed {label} on {len(merged)} terrains: final error "
                              f"mean {errs['mean']:+.3f} m, range {errs['range']:.3f} m")
     finally:
         engine.shutdown(wait=True, cancel_futures=True)
 
-    model = make_model(config.model)
+    robot = get_robot(config.model)
+    model = robot.model()
     table = []
     for label in labels:
         plan = plans[label]
         reps = replays.get(label, [])
-        err = _stats([r.final_position_error for r in reps])
+        err = error_stats([r.final_position_error for r in reps])
         row = {"label": label, "method": method_of[label], "sigma": sigma_of[label],
                "plan_status": plan.status, "solve_time": float(plan.solve_time),
                "replays": len(reps),
@@ -353,7 +342,7 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
                "lcp_failures": int(sum(len(r.lcp_failures) for r in reps)),
                "max_lcp_residual": float(max((r.max_lcp_residual for r in reps),
                                              default=float("nan")))}
-        if config.model != "block" and plan.q is not None:
+        if robot.study.clearance is not None and plan.q is not None:
             c = _plan_clearance(model, plan)
             rc = [float(np.nanmean(r.clearance)) for r in reps]
             rmax = [float(np.nanmax(r.clearance)) for r in reps]
@@ -379,7 +368,7 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
                           {"label": label, "plan": plans[label].request})
         write_table(result, out)
         if config.figures:
-            from .simulation import figures
+            from . import figures
             for path in figures.study_figures(result, out):
                 say(f"[study] wrote {path}")
         say(f"[study] wrote {out / 'table.csv'} and {out / 'table.json'}")

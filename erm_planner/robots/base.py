@@ -1,7 +1,7 @@
 """Planar rigid-body models with point contacts, as symbolic CasADi functions.
 
-Every model in this package is built by a factory (``block()``, ``cart()``,
-``hopper()``) that returns a :class:`RobotModel`: the manipulator equation
+Every robot of this package (one module each: ``block.py``, ``cart.py``,
+``hopper.py``) has a factory that returns a :class:`RobotModel`: the manipulator equation
 
     M(q) qdd + C(q, v) = B u + J_N(q)^T lambda_N + J_T(q)^T (lambda_T+ - lambda_T-)
 
@@ -28,6 +28,11 @@ import casadi as ca
 import numpy as np
 
 GRAVITY = 9.81
+
+
+def direction(angle):
+    """Unit vector (x, z) of a link at absolute ``angle`` from the downward vertical."""
+    return ca.vertcat(ca.sin(angle), -ca.cos(angle))
 
 
 @dataclass(frozen=True)
@@ -63,6 +68,10 @@ class RobotModel:
             the -t direction is its negative).
         energy: ``(q, v) -> (kinetic, potential)``.
         q_lower, q_upper: configuration bounds (joint limits), +-inf if free.
+        keypoints: ``(q) -> 2 x K`` matrix, the points of the robot's drawing
+            (row 0 x, row 1 z): the first is where the base body is drawn, all K
+            (when K >= 2) the polyline of its links. Built from the same body
+            kinematics as the contact points (see :func:`build_model`).
     """
 
     name: str
@@ -81,6 +90,7 @@ class RobotModel:
     description: str = ""
     parameters: dict = field(default_factory=dict)
     total_mass: float = 0.0
+    keypoints: ca.Function | None = None
 
     @property
     def nq(self) -> int:
@@ -118,8 +128,13 @@ def build_model(name: str,
                 q_lower: Sequence[float] | None = None,
                 q_upper: Sequence[float] | None = None,
                 description: str = "",
-                parameters: dict | None = None) -> RobotModel:
-    """Derive M, C and the contact Jacobians from the bodies' kinematics."""
+                parameters: dict | None = None,
+                keypoints: Callable[[ca.SX], Sequence[ca.SX]] | None = None) -> RobotModel:
+    """Derive M, C and the contact Jacobians from the bodies' kinematics.
+
+    ``keypoints(q)`` lists the (x, z) points of the robot's drawing, as
+    ``contact_points`` does the contacts; default: the first body's centre of mass.
+    """
     nq = len(coordinate_names)
     q = ca.SX.sym("q", nq)
     v = ca.SX.sym("v", nq)
@@ -144,6 +159,10 @@ def build_model(name: str,
     J_N = ca.jacobian(P[1, :].T, q)
     J_T = ca.jacobian(P[0, :].T, q)
 
+    if keypoints is None:
+        keypoints = lambda q: [tuple(ca.vertsplit(bodies[0].com(q)))]  # noqa: E731
+    K = ca.horzcat(*[ca.vertcat(*pt) for pt in keypoints(q)])  # 2 x K
+
     inf = np.full(nq, np.inf)
     return RobotModel(
         name=name,
@@ -162,4 +181,5 @@ def build_model(name: str,
         description=description,
         parameters=dict(parameters or {}),
         total_mass=float(sum(body.mass for body in bodies)),
+        keypoints=ca.Function(f"{name}_keypoints", [q], [K], ["q"], ["p"]),
     )

@@ -6,9 +6,11 @@
   (min to max) as error bars; the reference and the worst case as bands.
 * ``fig2_control_friction.png``: the planned control and the planned friction force
   against time, one curve per sigma.
-* ``fig4_terrain_distance.png`` (cart): the tip's distance to the terrain against time;
-  ``fig5_foot_height.png`` (hopper): the foot's height (lower of toe and heel) and the
-  base height against time, one curve per sigma.
+* the robot's clearance figure, where its study defaults name one
+  (:class:`erm_planner.robots.ClearanceFigure`): ``fig4_terrain_distance.png`` (cart):
+  the tip's distance to the terrain against time; ``fig5_foot_height.png`` (hopper):
+  the foot's height (lower of toe and heel) and the base height against time, one
+  curve per sigma.
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ import math
 from pathlib import Path
 
 import numpy as np
+
+from ..robots import get_robot
 
 
 def _pyplot():
@@ -65,7 +69,8 @@ def study_figures(result, out: Path) -> list[Path]:
     cmap = plt.get_cmap("viridis")
     erm = _erm_labels(result)
     sigma_of = {r["label"]: r["sigma"] for r in result.table}
-    param = "sigma_mu" if result.config.model == "block" else "sigma_phi (m)"
+    robot = get_robot(result.config.model)
+    param = robot.study.sigma_label
 
     # Fig. 3a, b: perturbed trajectories
     shown = [lab for lab in ("reference", highlighted_erm(result)) if lab in result.replays]
@@ -143,12 +148,12 @@ def study_figures(result, out: Path) -> list[Path]:
         paths.append(_save(fig, out / "fig2_control_friction.png", plt))
 
     # Fig. 4 / 5: clearance
-    if result.config.model in ("cart", "hopper") and curves:
-        from ..models import make_model
-
-        model = make_model(result.config.model)
-        hopper = result.config.model == "hopper"
-        fig, axes = plt.subplots(1, 2 if hopper else 1, figsize=(11 if hopper else 6, 4),
+    clearance = robot.study.clearance
+    if clearance is not None and curves:
+        model = robot.model()
+        panels = clearance.coordinate_panels
+        fig, axes = plt.subplots(1, 1 + len(panels), figsize=(5.5 * (1 + len(panels))
+                                                               if panels else 6, 4),
                                  squeeze=False)
         for i, label in enumerate(curves):
             plan = result.plans[label]
@@ -156,17 +161,16 @@ def study_figures(result, out: Path) -> list[Path]:
             height = float(plan.request.get("height_mean", 0.0))
             phi = np.array([np.asarray(model.phi(q, height)).ravel() for q in plan.q])
             axes[0][0].plot(plan.time, phi.min(axis=1), color=color, lw=1.2, label=label)
-            if hopper:
-                axes[0][1].plot(plan.time, plan.q[:, 1], color=color, lw=1.2, label=label)
-        axes[0][0].set_ylabel("foot height (m)" if hopper else "tip distance to terrain (m)")
-        if hopper:
-            axes[0][1].set_ylabel("base height (m)")
+            for ax, (index, _) in zip(axes[0][1:], panels):
+                ax.plot(plan.time, plan.q[:, index], color=color, lw=1.2, label=label)
+        axes[0][0].set_ylabel(clearance.ylabel)
+        for ax, (_, ylabel) in zip(axes[0][1:], panels):
+            ax.set_ylabel(ylabel)
         for ax in axes[0]:
             ax.set_xlabel("time (s)")
             ax.legend(fontsize=7)
         fig.tight_layout()
-        name = "fig5_foot_height.png" if hopper else "fig4_terrain_distance.png"
-        paths.append(_save(fig, out / name, plt))
+        paths.append(_save(fig, out / clearance.file, plt))
     return paths
 
 

@@ -1,0 +1,104 @@
+"""erm-plan sub-command of the study: ``study``.
+
+``erm-plan study --model {block,cart,hopper} [--sigmas ...] [--frictions ...]
+[--workers N] [--scheduler ADDRESS] --output DIR`` runs the paper's robustness study
+(:mod:`erm_planner.study`).
+
+Exit codes: 0 done; 2 invalid arguments; 3 a plan did not converge (the table is
+still written, with the plan's status); 4 a replay was aborted by an LCP that could
+not be solved.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..robots import robot_names
+from ..simulation.commands import _positive
+from ..simulation.simulator import INTEGRATORS
+from ..simulation.terrain import parse_values
+
+
+def _sigmas(text):
+    """``a,b,c`` or ``START:STOP:COUNT`` (logarithmically spaced, as sigma sweeps are)."""
+    if text is None:
+        return None
+    text = text.strip()
+    if ":" in text:
+        parts = text.split(":")
+        if len(parts) != 3:
+            raise ValueError(f"--sigmas: expected START:STOP:COUNT, got {text!r}")
+        start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
+        if start <= 0 or stop <= 0 or count < 1:
+            raise ValueError("--sigmas: START and STOP must be > 0 and COUNT >= 1")
+        return np.geomspace(start, stop, count).tolist()
+    return [float(x) for x in text.split(",") if x.strip()]
+
+
+def _study_command(args) -> int:
+    from .core import StudyConfig, format_table, run_study
+
+    config = StudyConfig(
+        model=args.model, sigmas=_sigmas(args.sigmas), frictions=parse_values(args.frictions),
+        height_offsets=parse_values(args.height_offsets), samples=args.samples or 0,
+        seed=args.seed, sample_friction_sigma=args.sample_friction_sigma,
+        sample_height_sigma=args.sample_height_sigma, dt=args.dt,
+        integrator=args.integrator, workers=args.workers,
+        scheduler=args.scheduler, knots=args.knots, duration=args.duration,
+        worst_case=not args.no_worst_case, figures=not args.no_figures,
+        max_solve_time=args.max_solve_time, erm_weight=args.erm_weight)
+    result = run_study(config, args.output)
+    print(format_table(result.table))
+    failed = [r["label"] for r in result.table if r["plan_status"] != "success"]
+    if failed:
+        print(f"erm-plan study: plans that did not converge: {', '.join(failed)}")
+    aborted = [lab for lab, reps in result.replays.items()
+               if any(r.status == "aborted" for r in reps)]
+    if aborted:
+        print(f"erm-plan study: replays aborted by unsolved LCPs: {', '.join(aborted)}")
+        return 4
+    return 3 if failed else 0
+
+
+def register(subparsers) -> None:
+    """Add ``erm-plan study`` to the erm-plan parser."""
+    s = subparsers.add_parser(
+        "study", help="the paper's robustness study: plan, replay on perturbed terrain, "
+                      "tables and figures")
+    s.add_argument("--model", choices=robot_names(), default="block")
+    s.add_argument("--sigmas", default=None,
+                   help="ERM sigmas: a,b,c or START:STOP:COUNT (log-spaced); default the "
+                        "scenario's erm.sigma_sweep (friction sigma for the block, height "
+                        "sigma in m for the cart and the hopper)")
+    s.add_argument("--frictions", default=None,
+                   help="replay frictions: START:STOP:COUNT or a,b,c "
+                        "(block default 0.3:0.7:10)")
+    s.add_argument("--height-offsets", default=None,
+                   help="replay terrain height offsets (m); cart/hopper default "
+                        "-0.05:0.05:5 (a leading minus needs '=': --height-offsets=-0.1,0)")
+    s.add_argument("--samples", type=int, default=0,
+                   help="sample N terrains for the quantities not listed")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--sample-friction-sigma", type=float, default=0.0,
+                   help="sigma of the sampled friction")
+    s.add_argument("--sample-height-sigma", type=float, default=0.0,
+                   help="sigma of the sampled height (m)")
+    s.add_argument("--dt", type=_positive, default=None, help="replay step (s)")
+    s.add_argument("--integrator", choices=INTEGRATORS, default="semi-implicit",
+                   help="replay integrator (see erm-plan replay --help)")
+    s.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default: one per core; 1: no pool)")
+    s.add_argument("--scheduler", default=None,
+                   help="address of an existing Dask distributed scheduler "
+                        "(tcp://HOST:PORT) to run the tasks on instead of a local pool")
+    s.add_argument("--knots", type=int, default=None, help="override the scenario's knots")
+    s.add_argument("--duration", type=float, default=None, help="override the horizon (s)")
+    s.add_argument("--max-solve-time", type=float, default=None,
+                   help="wall-clock limit of each plan (s)")
+    s.add_argument("--erm-weight", type=float, default=None,
+                   help="beta of the ERM plans (default: the scenario's erm_weight; the "
+                        "block's 1e4 as in the paper, 1e6 for more robust, slower plans)")
+    s.add_argument("--no-worst-case", action="store_true", help="skip the worst-case plan")
+    s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    s.add_argument("--output", required=True, help="output directory")
+    s.set_defaults(func=_study_command)
