@@ -60,7 +60,7 @@ def _replay_command(args) -> int:
     return 4 if any(r.status == STATUS_ABORTED for r in results) else 0
 
 
-def _positive(text):
+def positive_number(text):
     value = float(text)
     if not (value > 0 and math.isfinite(value)):
         raise ValueError(f"expected a positive number, got {text!r}")
@@ -86,7 +86,7 @@ def register(subparsers) -> None:
                    help="sampling sigma of the friction (default: the plan's friction_sigma)")
     p.add_argument("--height-sigma", type=float, default=None,
                    help="sampling sigma of the height (default: the plan's height_sigma)")
-    p.add_argument("--dt", type=_positive, default=None,
+    p.add_argument("--dt", type=positive_number, default=None,
                    help="simulation step (s); default the plan's knot step, at most that")
     p.add_argument("--integrator", choices=INTEGRATORS, default="semi-implicit",
                    help="semi-implicit (the paper's replay, default) or implicit (the "

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..robots import robot_names
-from ..simulation.commands import _positive
+from ..simulation.commands import positive_number
 from ..simulation.simulator import INTEGRATORS
 from ..simulation.terrain import parse_values
 
@@ -83,7 +83,7 @@ def register(subparsers) -> None:
                    help="sigma of the sampled friction")
     s.add_argument("--sample-height-sigma", type=float, default=0.0,
                    help="sigma of the sampled height (m)")
-    s.add_argument("--dt", type=_positive, default=None, help="replay step (s)")
+    s.add_argument("--dt", type=positive_number, default=None, help="replay step (s)")
     s.add_argument("--integrator", choices=INTEGRATORS, default="semi-implicit",
                    help="replay integrator (see erm-plan replay --help)")
     s.add_argument("--workers", type=int, default=None,
