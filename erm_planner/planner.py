@@ -20,12 +20,12 @@ from typing import Callable
 
 import numpy as np
 
-from .models import RobotModel, make_model
-from .optimization.treatments import ContactHandling, get_contact_handling
 from .optimization.solver import (CachedSolver, IterationInfo, SolveOutcome, SolverCache,
                                   merge_solver_options)
 from .optimization.transcription import Iterate, ProblemShape, build_transcription
+from .optimization.treatments import ContactHandling, get_contact_handling
 from .outcome import Outcome
+from .robots import RobotModel, get_robot
 from .request import InvalidRequestError, PlanRequest, ResolvedRequest, resolve_request
 from .result import PlanResult, StageReport
 from .scenario import Scenario
@@ -61,7 +61,7 @@ class Planner:
 
     def model(self, name: str) -> RobotModel:
         if name not in self._models:
-            self._models[name] = make_model(name)
+            self._models[name] = get_robot(name).build()
         return self._models[name]
 
     # -- stages ---------------------------------------------------------------------

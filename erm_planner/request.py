@@ -7,9 +7,9 @@ from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
-from .models import MODEL_DIMENSIONS, MODEL_FACTORIES
 from .optimization.treatments import CONTACT_HANDLINGS, default_handling, handlings_for
 from .outcome import REQUEST_ERRORS, Outcome
+from .robots import get_robot, robot_names
 from .scenario import Scenario, load_scenario
 
 METHODS = ("reference", "erm", "worst-case")
@@ -196,10 +196,10 @@ def _pick(value, default):
 
 def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> ResolvedRequest:
     """Validate ``request`` and fill its defaults from ``scenario`` (or config/<model>.yaml)."""
-    if not isinstance(request.model, str) or request.model not in MODEL_FACTORIES:
+    if not isinstance(request.model, str) or request.model not in robot_names():
         raise InvalidRequestError("unknown_model", "model",
                                   f"unknown model {request.model!r}; expected one of "
-                                  f"{sorted(MODEL_FACTORIES)}")
+                                  f"{list(robot_names())}")
     if not isinstance(request.method, str) or request.method not in METHODS:
         raise InvalidRequestError("unknown_method", "method",
                                   f"unknown method {request.method!r}; expected one of "
@@ -209,7 +209,7 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
         raise InvalidRequestError("invalid_request", "scenario",
                                   f"scenario is for model {scenario.model!r}, "
                                   f"request is for {request.model!r}")
-    nq, nu, _ = MODEL_DIMENSIONS[request.model]
+    nq, nu, _ = get_robot(request.model).dimensions
     nx = 2 * nq
     terrain = scenario.terrain
     friction_mean = _finite(_pick(request.friction_mean, terrain.friction_mean),

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..models import RobotModel
+from ..robots import RobotModel
 from .treatments import (CONTACT_BLOCKS, COST_ORDER, PAIR_NAMES, ContactHandling, KnotTerms,
                          PairTerms)
 
