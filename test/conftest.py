@@ -1,6 +1,17 @@
-"""Shared fixtures: one planner per session so tests reuse built solvers."""
+"""Shared fixtures: one planner per session so tests reuse built solvers.
+
+test/ is put on sys.path so that tests import their support code as
+``from support.ros_harness import ...`` (it is not part of the erm_planner package).
+"""
+
+import os
+import sys
 
 import pytest
+
+_TEST_DIR = os.path.dirname(os.path.abspath(__file__))
+if _TEST_DIR not in sys.path:
+    sys.path.insert(0, _TEST_DIR)
 
 from erm_planner.planner import Planner, PlanRequest
 

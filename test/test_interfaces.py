@@ -36,6 +36,11 @@ def test_error_code_constants(name, value):
     assert getattr(PlannedTrajectory, name) == value
 
 
+def test_force_units_constants():
+    assert PlannedTrajectory.FORCE_UNITS_FORCE == 'force'
+    assert PlannedTrajectory.FORCE_UNITS_IMPULSE == 'impulse'
+
+
 def _fields(msg_type):
     return dict(msg_type.get_fields_and_field_types())
 
@@ -74,6 +79,8 @@ def test_field_names_and_types():
                  'max_dynamics_residual'):
         assert planned[name] == 'double'
     assert planned['solver_status'] == 'string'
+    assert planned['force_units'] == 'string'
+    assert list(planned)[-1] == 'force_units'
 
     assert list(_fields(ReplayReport)) == [
         'header', 'request_id', 'method', 'replay_index', 'friction',
@@ -153,9 +160,10 @@ def test_planned_trajectory_round_trip():
         time=[0.0, 0.5, 1.0], num_knots=n, nq=nq, nu=nu, nc=nc,
         q=[float(i) for i in range(n * nq)], v=[0.0] * (n * nq), u=[1.0] * (n * nu),
         lambda_normal=[9.81] * (n * nc), lambda_tangent=[0.0, 1.0] * (n * nc),
-        gamma=[0.0] * (n * nc),
+        gamma=[0.0] * (n * nc), force_units=PlannedTrajectory.FORCE_UNITS_IMPULSE,
     )
     back = deserialize_message(serialize_message(traj), PlannedTrajectory)
     assert back == traj
+    assert back.force_units == 'impulse'
     assert back.request.model == 'block'
     assert list(back.lambda_tangent) == [0.0, 1.0] * n

@@ -12,7 +12,8 @@ from erm_planner.request import InvalidRequestError, resolve_request
 from erm_planner.result import OUTCOMES, PlanResult
 from erm_planner.ros import conversions as conv
 from erm_planner.ros.mcap_io import SEPARATOR, message_definition, qos_metadata
-from erm_planner.ros.replay import LATCHED
+from erm_planner.ros.qos import TF_STATIC_QOS
+
 
 README_YAML = ("{request_id: demo, model: block, method: erm, "
                "terrain: {friction_mean: 0.5, friction_sigma: 0.1}}")
@@ -92,7 +93,8 @@ def test_every_library_outcome_has_an_error_code():
     for outcome in OUTCOMES:
         code = conv.error_code(outcome)
         assert code != PlannedTrajectory.UNKNOWN, outcome
-        assert conv.CODE_STATUSES[code] == outcome
+        assert conv.ERROR_CODE_OUTCOMES[code] == outcome
+        assert conv.OUTCOME_ERROR_CODES[conv.outcome_of(code)] == code
     assert conv.error_code("success") == PlannedTrajectory.NONE
     assert conv.error_code("busy") == PlannedTrajectory.BUSY
     assert conv.error_code("no such status") == PlannedTrajectory.UNKNOWN
@@ -157,7 +159,7 @@ def test_schema_text_lists_every_dependency_once(type_name):
 
 
 def test_offered_qos_profiles_metadata():
-    profiles = yaml.safe_load(qos_metadata(LATCHED))
+    profiles = yaml.safe_load(qos_metadata(TF_STATIC_QOS))
     assert profiles[0]["durability"] == "transient_local"
     assert profiles[0]["reliability"] == "reliable" and profiles[0]["depth"] == 1
     assert not math.isnan(profiles[0]["deadline"]["sec"])

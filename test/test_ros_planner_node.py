@@ -20,9 +20,10 @@ from trajectory_msgs.msg import JointTrajectory
 from erm_planner.planner import Planner
 from erm_planner.result import PlanResult
 from erm_planner.ros import conversions as conv
-from erm_planner.ros.client import LATCHED, PlanClient, wait_future, wait_until
+from erm_planner.ros.client import PlanClient, wait_future, wait_until
 from erm_planner.ros.planner_node import PlannerNode
-from erm_planner.ros.testing import Inbox, NodeHarness
+from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, LATCHED
+from support.ros_harness import Inbox, NodeHarness
 
 pytestmark = pytest.mark.ros
 
@@ -184,7 +185,7 @@ def test_action_feedback_then_the_library_result(harness, shared_planner, librar
 def test_cancel_busy_duplicate_and_status_while_solving(harness, shared_planner):
     node = make_planner(harness, shared_planner, queue_depth=1)
     client = PlanClient(harness.client)
-    status = harness.client.create_client(Trigger, "/erm_planner/status")
+    status = harness.client.create_client(Trigger, "/erm_planner/status", qos_profile=DEFAULT_SERVICE_QOS)
     first_feedback = []
     running = client.send_goal(conv.message_from_yaml(PlanRequest, SLOW_YAML % "slow-a"),
                                on_feedback=first_feedback.append, timeout=30.0)
@@ -193,7 +194,7 @@ def test_cancel_busy_duplicate_and_status_while_solving(harness, shared_planner)
     # While it solves: a second goal waits in the queue, a third is refused BUSY ...
     queued = client.send_goal(conv.message_from_yaml(PlanRequest, SLOW_YAML % "slow-b"),
                               timeout=30.0)
-    assert wait_until(lambda: len(node._queue) == 1, 30.0)
+    assert wait_until(lambda: len(node.broker.queued) == 1, 30.0)
     busy = client.request(conv.message_from_yaml(PlanRequest, REFERENCE_YAML), via="action",
                           timeout=30.0)
     assert busy.error_code == PlannedTrajectory.BUSY and "queue" in busy.error_msg
@@ -221,7 +222,7 @@ def test_cancel_busy_duplicate_and_status_while_solving(harness, shared_planner)
     future = queued.get_result_async()
     assert wait_future(future, 60.0)
     assert future.result().result.result.error_code == PlannedTrajectory.CANCELED
-    assert wait_until(lambda: node._running is None and not node._queue, 30.0)
+    assert wait_until(node.broker.idle, 30.0)
 
 
 def test_parameters_are_declared_with_ranges_and_validated(harness, shared_planner):
@@ -230,7 +231,7 @@ def test_parameters_are_declared_with_ranges_and_validated(harness, shared_plann
     assert node.get_parameter("queue_depth").value == 4          # from config/planner.yaml
     descriptor = node.describe_parameter("max_solve_time")
     assert descriptor.floating_point_range[0].to_value == 86400.0
-    client = harness.client.create_client(SetParameters, "/erm_planner/set_parameters")
+    client = harness.client.create_client(SetParameters, "/erm_planner/set_parameters", qos_profile=DEFAULT_SERVICE_QOS)
     assert client.wait_for_service(timeout_sec=30.0)
 
     def set_one(name, value):

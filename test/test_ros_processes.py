@@ -16,9 +16,10 @@ from mcap_ros2.decoder import DecoderFactory
 from std_srvs.srv import Trigger
 
 from erm_planner.ros import conversions as conv
-from erm_planner.ros.client import LATCHED, PlanClient, wait_future, wait_until
-from erm_planner.ros.commands import start_node, stop_node
-from erm_planner.ros.testing import Inbox, NodeHarness, test_domain_id
+from erm_planner.ros.client import PlanClient, wait_future, wait_until
+from erm_planner.ros.launch import start_node, stop_node
+from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, LATCHED
+from support.ros_harness import Inbox, NodeHarness, test_domain_id
 
 pytestmark = pytest.mark.ros
 
@@ -80,7 +81,7 @@ def test_nodes_as_processes_plan_replay_and_record(nodes):
             {n: (tmp_path / f"{n}.log").read_text()[-2000:] for n in procs}
 
         # the params file reached the node (its status service reports queue_depth)
-        status = harness.client.create_client(Trigger, "/erm_planner/status")
+        status = harness.client.create_client(Trigger, "/erm_planner/status", qos_profile=DEFAULT_SERVICE_QOS)
         assert status.wait_for_service(timeout_sec=30.0)
         future = status.call_async(Trigger.Request())
         assert wait_future(future, 30.0)

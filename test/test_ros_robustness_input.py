@@ -24,8 +24,8 @@ from erm_planner.result import PlanResult
 from erm_planner.ros import conversions as conv
 from erm_planner.ros.client import PlanClient, wait_future, wait_until
 from erm_planner.ros.planner_node import PlannerNode
-from erm_planner.ros.testing import (DEEP_SERVICE, KEEP_ALL_VOLATILE, AnswerLog, NodeHarness,
-                                     load_request_corpus, record_figures)
+from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, KEEP_ALL_VOLATILE, SERVICE_QOS
+from support.ros_harness import AnswerLog, NodeHarness, load_request_corpus, record_figures
 
 pytestmark = pytest.mark.ros
 
@@ -79,8 +79,8 @@ class Channels:
         self.goal_pub = harness.client.create_publisher(PlanRequest, "/erm_planner/goal",
                                                         KEEP_ALL_VOLATILE)
         self.service = harness.client.create_client(PlanTrajectoryService, "/erm_planner/plan",
-                                                    qos_profile=DEEP_SERVICE)
-        self.status = harness.client.create_client(Trigger, "/erm_planner/status")
+                                                    qos_profile=SERVICE_QOS)
+        self.status = harness.client.create_client(Trigger, "/erm_planner/status", qos_profile=DEFAULT_SERVICE_QOS)
         node = harness.client
         assert self.service.wait_for_service(timeout_sec=30.0)
         assert self.client.action.wait_for_server(timeout_sec=30.0)

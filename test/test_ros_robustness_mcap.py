@@ -31,14 +31,15 @@ from std_srvs.srv import Trigger
 from erm_planner.planner import Planner
 from erm_planner.ros import conversions as conv
 from erm_planner.ros import mcap_io
-from erm_planner.ros.client import LATCHED, wait_future, wait_until
-from erm_planner.ros.commands import start_node, stop_node
+from erm_planner.ros.client import wait_future, wait_until
+from erm_planner.ros.launch import start_node, stop_node
 from erm_planner.ros.mcap_io import recover_messages
-from erm_planner.ros.replay import PLAN_QOS, ReplayEngine, ReplaySettings
+from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, LATCHED, PLAN_QOS
+from erm_planner.ros.replay import ReplayEngine, ReplaySettings
 from erm_planner.ros.simulator_node import SimulatorNode
-from erm_planner.ros.testing import Inbox, NodeHarness, record_figures, test_domain_id
 from erm_planner.simulation.simulator import replay
 from erm_planner.simulation.terrain import Terrain
+from support.ros_harness import Inbox, NodeHarness, record_figures, test_domain_id
 
 pytestmark = pytest.mark.ros
 
@@ -221,7 +222,7 @@ def test_unwritable_and_full_output_dir_do_not_stop_the_replays(tmp_path, plan):
         node = harness.add(SimulatorNode(context=harness.context, parameter_overrides=[
             Parameter("frictions", value="0.4,0.6"),
             Parameter("output_dir", value=str(blocker / "out"))]))
-        status = harness.client.create_client(Trigger, "/erm_simulator/status")
+        status = harness.client.create_client(Trigger, "/erm_simulator/status", qos_profile=DEFAULT_SERVICE_QOS)
         assert status.wait_for_service(timeout_sec=30.0)
 
         def state():

@@ -15,8 +15,8 @@ from std_srvs.srv import Trigger
 from erm_planner.ros import conversions as conv
 from erm_planner.ros.client import PlanClient, wait_future, wait_until
 from erm_planner.ros.planner_node import PlannerNode
-from erm_planner.ros.testing import (DEEP_SERVICE, KEEP_ALL_VOLATILE, AnswerLog, NodeHarness,
-                                     record_figures)
+from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, KEEP_ALL_VOLATILE, SERVICE_QOS
+from support.ros_harness import AnswerLog, NodeHarness, record_figures
 from rclpy.parameter import Parameter
 
 pytestmark = pytest.mark.ros
@@ -51,8 +51,8 @@ def test_burst_and_concurrent_calls_are_each_answered_exactly_once(harness):
     answers = AnswerLog(node)
     goal_pub = node.create_publisher(PlanRequest, "/erm_planner/goal", KEEP_ALL_VOLATILE)
     service = node.create_client(PlanTrajectoryService, "/erm_planner/plan",
-                                 qos_profile=DEEP_SERVICE)
-    status_client = node.create_client(Trigger, "/erm_planner/status")
+                                 qos_profile=SERVICE_QOS)
+    status_client = node.create_client(Trigger, "/erm_planner/status", qos_profile=DEFAULT_SERVICE_QOS)
     assert service.wait_for_service(timeout_sec=30.0)
     assert status_client.wait_for_service(timeout_sec=30.0)
     assert wait_until(lambda: goal_pub.get_subscription_count() > 0

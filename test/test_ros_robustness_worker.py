@@ -29,11 +29,11 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from erm_planner.ros import conversions as conv
-from erm_planner.ros.client import LATCHED, PlanClient, wait_future, wait_until
-from erm_planner.ros.commands import start_node, stop_node
+from erm_planner.ros.client import PlanClient, wait_future, wait_until
+from erm_planner.ros.launch import start_node, stop_node
 from erm_planner.ros.planner_node import PlannerNode
-from erm_planner.ros.testing import (DEEP_SERVICE, Inbox, NodeHarness, record_figures,
-                                     test_domain_id)
+from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, LATCHED, SERVICE_QOS
+from support.ros_harness import Inbox, NodeHarness, record_figures, test_domain_id
 
 pytestmark = pytest.mark.ros
 
@@ -63,8 +63,8 @@ class Calls:
         node = harness.client
         self.client = PlanClient(node)
         self.service = node.create_client(PlanTrajectoryService, "/erm_planner/plan",
-                                          qos_profile=DEEP_SERVICE)
-        self.status_client = node.create_client(Trigger, "/erm_planner/status")
+                                          qos_profile=SERVICE_QOS)
+        self.status_client = node.create_client(Trigger, "/erm_planner/status", qos_profile=DEFAULT_SERVICE_QOS)
         assert self.service.wait_for_service(timeout_sec=30.0)
         assert self.status_client.wait_for_service(timeout_sec=30.0)
 
@@ -143,9 +143,9 @@ def test_worker_crashes_cost_only_their_request(harness):
         # ~1 s in): the next request is queued behind it by then
         crash_id = f"crash-{kind}#fault={kind}@200"
         crash = calls.call_async(LONG % crash_id)
-        assert wait_until(lambda: crash.done() or (node._running is not None
-                                                   and node._running.request_id == crash_id),
-                          TIMEOUT)
+        assert wait_until(lambda: crash.done() or (
+            node.broker.running is not None and node.broker.running.request_id == crash_id),
+            TIMEOUT)
         queued = calls.call_async(CHEAP % f"after-{kind}")
         assert wait_future(crash, TIMEOUT) and wait_future(queued, TIMEOUT)
         crashed, survivor = crash.result().result, queued.result().result
@@ -283,7 +283,7 @@ def test_a_script_without_a_main_guard_is_not_run_again_by_the_worker(tmp_path):
     script.write_text(
         "from erm_planner.planner import PlanRequest\n"
         "from erm_planner.request import resolve_request\n"
-        "from erm_planner.ros.solver_worker import ProcessSolver\n"
+        "from erm_planner.service.solver_worker import ProcessSolver\n"
         "print('top-level code ran', flush=True)\n"
         "solver = ProcessSolver()\n"
         "out = solver.solve(resolve_request(PlanRequest(knots=11)))\n"

@@ -9,12 +9,13 @@ from rclpy.parameter import Parameter
 
 from erm_planner.planner import Planner
 from erm_planner.ros import conversions as conv
-from erm_planner.ros.client import LATCHED, wait_future
-from erm_planner.ros.replay import PLAN_QOS, ReplayEngine, ReplaySettings
+from erm_planner.ros.client import wait_future
+from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, LATCHED, PLAN_QOS
+from erm_planner.ros.replay import ReplayEngine, ReplaySettings
 from erm_planner.ros.simulator_node import SimulatorNode, settings_from
-from erm_planner.ros.testing import Inbox, NodeHarness
 from erm_planner.simulation.simulator import replay
 from erm_planner.simulation.terrain import Terrain
+from support.ros_harness import Inbox, NodeHarness
 
 pytestmark = pytest.mark.ros
 
@@ -83,7 +84,7 @@ def test_perturbation_parameters(harness, reference_plan, tmp_path):
     _, msg = reference_plan
     node = harness.add(SimulatorNode(context=harness.context, parameter_overrides=[
         Parameter("output_dir", value=str(tmp_path))]))
-    client = harness.client.create_client(SetParameters, "/erm_simulator/set_parameters")
+    client = harness.client.create_client(SetParameters, "/erm_simulator/set_parameters", qos_profile=DEFAULT_SERVICE_QOS)
     assert client.wait_for_service(timeout_sec=30.0)
 
     def set_one(name, value):

@@ -20,21 +20,14 @@ from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest, ReplayReport
 from erm_planner_msgs.srv import PlanTrajectory as PlanTrajectoryService
 from rclpy.action import ActionClient
 from rclpy.executors import MultiThreadedExecutor
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from . import conversions as conv
+from .qos import (ACTION_FEEDBACK_QOS, ACTION_STATUS_QOS, DEFAULT_SERVICE_QOS, LATCHED,
+                  REQUEST_QOS)
 
 PLANNER = "/erm_planner"
 SIMULATOR = "/erm_simulator"
 VIA = ("topic", "service", "action")
-
-LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-REQUEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
-
 
 def isolate_ros_environment(env=None) -> dict:
     """Keep DDS traffic on this machine and, if none is set, pick a ROS_DOMAIN_ID."""
@@ -118,8 +111,14 @@ class PlanClient:
         self.goal_pub = node.create_publisher(PlanRequest, f"{planner}/goal", REQUEST_QOS)
         self.trajectory_sub = node.create_subscription(
             PlannedTrajectory, f"{planner}/trajectory", self._on_trajectory, LATCHED)
-        self.service = node.create_client(PlanTrajectoryService, f"{planner}/plan")
-        self.action = ActionClient(node, PlanTrajectoryAction, f"{planner}/plan_trajectory")
+        self.service = node.create_client(PlanTrajectoryService, f"{planner}/plan",
+                                          qos_profile=DEFAULT_SERVICE_QOS)
+        self.action = ActionClient(node, PlanTrajectoryAction, f"{planner}/plan_trajectory",
+                                   goal_service_qos_profile=DEFAULT_SERVICE_QOS,
+                                   result_service_qos_profile=DEFAULT_SERVICE_QOS,
+                                   cancel_service_qos_profile=DEFAULT_SERVICE_QOS,
+                                   feedback_sub_qos_profile=ACTION_FEEDBACK_QOS,
+                                   status_sub_qos_profile=ACTION_STATUS_QOS)
 
     # -- answers on ~/trajectory, matched by (request_id, request stamp)
     @staticmethod

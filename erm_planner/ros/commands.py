@@ -5,14 +5,13 @@ ROS 2 imports happen inside the commands, so ``erm-plan plan`` works without the
 
 from __future__ import annotations
 
-import json
 import os
-import shutil
-import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
+
+from ..jsonio import write_json_atomic
+from .launch import start_node, stop_node  # noqa: F401 - also used by the tests
 
 # The README's example requests for the block, in the YAML form `ros2 topic pub` takes:
 #   ros2 topic pub --once /erm_planner/goal erm_planner_msgs/msg/PlanRequest "<yaml>"
@@ -74,13 +73,8 @@ def register(subparsers) -> None:
 
 # ---------------------------------------------------------------------- request
 def _write_json(path: str, data) -> None:
-    from . import conversions as conv
-
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    tmp = f"{path}.tmp"
-    with open(tmp, "w") as f:
-        json.dump(conv.json_safe(data), f, indent=1)
-    os.replace(tmp, path)
+    write_json_atomic(path, data)
 
 
 def _request_command(args) -> int:
@@ -196,41 +190,6 @@ def _replay_mcap_command(args) -> int:
 
 
 # ---------------------------------------------------------------------- demo
-def _console_script(name: str) -> list[str]:
-    """The console script next to this Python (.venv/bin), else ``python -m``."""
-    candidate = Path(sys.executable).parent / name
-    if candidate.exists():
-        return [str(candidate)]
-    found = shutil.which(name)
-    if found:
-        return [found]
-    return [sys.executable, "-m", f"erm_planner.ros.{name}"]
-
-
-def start_node(name: str, ros_args: list[str], log_path: Path, env=None) -> subprocess.Popen:
-    """Start ``planner_node`` / ``simulator_node`` as a user would, logging to a file."""
-    log_path.parent.mkdir(parents=True, exist_ok=True)
-    log = open(log_path, "w")
-    try:
-        return subprocess.Popen(_console_script(name) + ["--ros-args", *ros_args],
-                                stdout=log, stderr=subprocess.STDOUT, env=env,
-                                stdin=subprocess.DEVNULL)
-    finally:
-        log.close()
-
-
-def stop_node(proc: subprocess.Popen, timeout: float = 15.0) -> int:
-    """SIGINT (what Ctrl-C sends), then SIGKILL after ``timeout``."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
-    return proc.returncode
-
-
 def _tail(path: Path, lines: int = 15) -> str:
     try:
         return "\n".join(path.read_text().splitlines()[-lines:])

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import array
 import importlib
-import math
 import re
 from typing import Any
 
@@ -29,39 +28,55 @@ from erm_planner_msgs.msg import PlannedTrajectory
 from erm_planner_msgs.msg import PlanRequest as PlanRequestMsg
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from ..outcome import Outcome
 from ..request import InvalidRequestError, PlanRequest, resolve_request
 from ..result import PlanResult
+from ..service.broker import nonfinite_arrays  # noqa: F401 - re-exported (adapters' users)
 
 DEFAULT_FRAME_ID = "world"
 
-# Library outcome (PlanResult.status or InvalidRequestError.code) -> error code name.
-STATUS_ERROR_CODES = {
-    "success": "NONE",
-    "invalid_request": "INVALID_REQUEST",
-    "unknown_model": "UNKNOWN_MODEL",
-    "unknown_method": "UNKNOWN_METHOD",
-    "invalid_terrain": "INVALID_TERRAIN",
-    "invalid_state": "INVALID_STATE",
-    "invalid_horizon": "INVALID_HORIZON",
-    "solver_failed": "SOLVER_FAILED",
-    "infeasible": "INFEASIBLE",
-    "max_iterations": "MAX_ITERATIONS",
-    "timeout": "TIMEOUT",
-    "numerical_error": "NUMERICAL_ERROR",
-    "canceled": "CANCELED",
-    "busy": "BUSY",
-    "duplicate_request": "DUPLICATE_REQUEST",
-    "unknown": "UNKNOWN",
+# The one mapping between the library's outcomes and the PlannedTrajectory error codes
+# (an Outcome compares equal to its string, so PlanResult.status and
+# InvalidRequestError.code strings look up here too).
+OUTCOME_ERROR_CODES: dict[Outcome, int] = {
+    Outcome.SUCCESS: PlannedTrajectory.NONE,
+    Outcome.INVALID_REQUEST: PlannedTrajectory.INVALID_REQUEST,
+    Outcome.UNKNOWN_MODEL: PlannedTrajectory.UNKNOWN_MODEL,
+    Outcome.UNKNOWN_METHOD: PlannedTrajectory.UNKNOWN_METHOD,
+    Outcome.INVALID_TERRAIN: PlannedTrajectory.INVALID_TERRAIN,
+    Outcome.INVALID_STATE: PlannedTrajectory.INVALID_STATE,
+    Outcome.INVALID_HORIZON: PlannedTrajectory.INVALID_HORIZON,
+    Outcome.SOLVER_FAILED: PlannedTrajectory.SOLVER_FAILED,
+    Outcome.INFEASIBLE: PlannedTrajectory.INFEASIBLE,
+    Outcome.MAX_ITERATIONS: PlannedTrajectory.MAX_ITERATIONS,
+    Outcome.TIMEOUT: PlannedTrajectory.TIMEOUT,
+    Outcome.NUMERICAL_ERROR: PlannedTrajectory.NUMERICAL_ERROR,
+    Outcome.CANCELED: PlannedTrajectory.CANCELED,
+    Outcome.BUSY: PlannedTrajectory.BUSY,
+    Outcome.DUPLICATE_REQUEST: PlannedTrajectory.DUPLICATE_REQUEST,
+    Outcome.UNKNOWN: PlannedTrajectory.UNKNOWN,
 }
-ERROR_CODE_NAMES = {getattr(PlannedTrajectory, name): name
-                    for name in set(STATUS_ERROR_CODES.values())}
-CODE_STATUSES = {getattr(PlannedTrajectory, name): status
-                 for status, name in STATUS_ERROR_CODES.items()}
+# The reverse: error code -> Outcome.
+ERROR_CODE_OUTCOMES: dict[int, Outcome] = {code: outcome for outcome, code
+                                           in OUTCOME_ERROR_CODES.items()}
+# Error code -> its constant's name in PlannedTrajectory.msg ("NONE", "BUSY", ...).
+ERROR_CODE_NAMES: dict[int, str] = {
+    code: next(name for name in dir(PlannedTrajectory)
+               if name.isupper() and getattr(PlannedTrajectory, name) == code
+               and not name.startswith("FORCE_UNITS"))
+    for code in ERROR_CODE_OUTCOMES}
+FORCE_UNITS = (PlannedTrajectory.FORCE_UNITS_FORCE, PlannedTrajectory.FORCE_UNITS_IMPULSE)
 
 
-def error_code(status: str) -> int:
-    """The PlannedTrajectory error code of a library status / error code string."""
-    return getattr(PlannedTrajectory, STATUS_ERROR_CODES.get(status, "UNKNOWN"))
+def error_code(outcome: Outcome | str) -> int:
+    """The PlannedTrajectory error code of an outcome (or of its string); UNKNOWN for a
+    string that is no outcome."""
+    return OUTCOME_ERROR_CODES[Outcome.parse(outcome)]
+
+
+def outcome_of(code: int) -> Outcome:
+    """The Outcome of a PlannedTrajectory error code (UNKNOWN for a code not listed)."""
+    return ERROR_CODE_OUTCOMES.get(int(code), Outcome.UNKNOWN)
 
 
 def error_code_name(code: int) -> str:
@@ -136,12 +151,13 @@ def request_to_msg(request: dict | PlanRequest, header=None) -> PlanRequestMsg:
 MAX_REQUEST_VALUES = 10000          # default of the node's max_request_values
 MAX_ID_CHARS = 256
 MAX_NAME_CHARS = 64
-_ARRAY_LIMIT_CODES = {"initial_state": "invalid_state", "goal_state": "invalid_state",
-                      "worst_case_frictions": "invalid_terrain"}
-_STRING_LIMITS = {"request_id": (MAX_ID_CHARS, "invalid_request"),
-                  "model": (MAX_NAME_CHARS, "unknown_model"),
-                  "method": (MAX_NAME_CHARS, "unknown_method"),
-                  "contact_handling": (MAX_NAME_CHARS, "unknown_method")}
+_ARRAY_LIMIT_CODES = {"initial_state": Outcome.INVALID_STATE,
+                      "goal_state": Outcome.INVALID_STATE,
+                      "worst_case_frictions": Outcome.INVALID_TERRAIN}
+_STRING_LIMITS = {"request_id": (MAX_ID_CHARS, Outcome.INVALID_REQUEST),
+                  "model": (MAX_NAME_CHARS, Outcome.UNKNOWN_MODEL),
+                  "method": (MAX_NAME_CHARS, Outcome.UNKNOWN_METHOD),
+                  "contact_handling": (MAX_NAME_CHARS, Outcome.UNKNOWN_METHOD)}
 
 
 def check_request_limits(msg: PlanRequestMsg, max_values: int = MAX_REQUEST_VALUES) -> None:
@@ -149,14 +165,14 @@ def check_request_limits(msg: PlanRequestMsg, max_values: int = MAX_REQUEST_VALU
     for name, code in _ARRAY_LIMIT_CODES.items():
         n = len(getattr(msg, name))
         if n > max_values:
-            raise InvalidRequestError(code, name, f"{n} values, more than the {max_values} a "
+            raise InvalidRequestError(code.value, name, f"{n} values, more than the {max_values} a "
                                                   f"request may carry (max_request_values)")
     for name, (limit, code) in _STRING_LIMITS.items():
         n = len(getattr(msg, name))
         if n > limit:
-            raise InvalidRequestError(code, name, f"{n} characters, more than {limit}")
+            raise InvalidRequestError(code.value, name, f"{n} characters, more than {limit}")
     if len(msg.header.frame_id) > MAX_ID_CHARS:
-        raise InvalidRequestError("invalid_request", "header.frame_id",
+        raise InvalidRequestError(Outcome.INVALID_REQUEST.value, "header.frame_id",
                                   f"{len(msg.header.frame_id)} characters, more than "
                                   f"{MAX_ID_CHARS}")
 
@@ -183,16 +199,6 @@ def trimmed_request(msg: PlanRequestMsg, max_values: int = MAX_REQUEST_VALUES
     return out
 
 
-def nonfinite_arrays(result: PlanResult) -> list[str]:
-    """Names of the result's arrays (and cost) that hold NaN or infinity."""
-    bad = [name for name in PlanResult.ARRAYS
-           if getattr(result, name) is not None
-           and not np.all(np.isfinite(np.asarray(getattr(result, name), dtype=float)))]
-    if result.success and not math.isfinite(float(result.cost)):
-        bad.append("cost")
-    return bad
-
-
 def strip_arrays(msg: PlannedTrajectory) -> PlannedTrajectory:
     """Remove the trajectory from an answer (keep its statistics and error)."""
     msg.num_knots = 0
@@ -212,7 +218,7 @@ def _stamp(stamp) -> Time:
     return stamp if stamp is not None else Time()
 
 
-def error_trajectory(request_msg: PlanRequestMsg, status: str, message: str, *,
+def error_trajectory(request_msg: PlanRequestMsg, status: Outcome | str, message: str, *,
                      request_id: str | None = None, stamp=None,
                      frame_id: str = DEFAULT_FRAME_ID) -> PlannedTrajectory:
     """A PlannedTrajectory that carries only an error (no arrays)."""
@@ -276,6 +282,7 @@ def trajectory_from_result(result: PlanResult, request_msg: PlanRequestMsg | Non
         tangent[:, 0::2], tangent[:, 1::2] = pos, neg
         out.lambda_tangent = _flat(tangent)
         out.gamma = _flat(result.gamma)
+        out.force_units = str(result.force_units)
     return out
 
 
@@ -310,20 +317,38 @@ def result_from_trajectory(msg: PlannedTrajectory) -> PlanResult:
 
     The request dict is the echoed request resolved again against the scenario
     config (it holds every value explicitly, so it resolves to what was solved).
-    Raises ValueError / InvalidRequestError for a malformed message.
+    The contact arrays' units come from the message's ``force_units`` (see
+    :func:`force_units_of`). Raises ValueError / InvalidRequestError for a malformed
+    message.
     """
     resolved = resolve_request(request_from_msg(msg.request))
     resolved.request_id = msg.request_id
     arrays = trajectory_arrays(msg)
     return PlanResult(
-        status=CODE_STATUSES.get(int(msg.error_code), "unknown"),
+        status=outcome_of(msg.error_code).value,
         message=msg.error_msg or "converged", request=resolved.to_dict(),
         solver_status=msg.solver_status, iterations=int(msg.iterations),
         solve_time=float(msg.solve_time), cost=float(msg.cost),
         max_complementarity_violation=float(msg.max_complementarity_violation),
         max_dynamics_residual=float(msg.max_dynamics_residual),
         coordinate_names=list(msg.coordinate_names), control_names=list(msg.control_names),
-        contact_names=list(msg.contact_names), force_units=resolved.force_units, **arrays)
+        contact_names=list(msg.contact_names),
+        force_units=force_units_of(msg, resolved.force_units), **arrays)
+
+
+def force_units_of(msg: PlannedTrajectory, default: str | None = None) -> str:
+    """What the message's contact arrays hold (``msg.force_units``).
+
+    A message that does not say (empty: recorded before the field existed, or from
+    another tool) takes ``default`` (the scenario's); a value that is not one of the
+    FORCE_UNITS_* constants raises ValueError.
+    """
+    units = str(msg.force_units)
+    if not units and default is not None:
+        return default
+    if units not in FORCE_UNITS:
+        raise ValueError(f"force_units: expected one of {list(FORCE_UNITS)}, got {units!r}")
+    return units
 
 
 def _duration(seconds: float) -> Duration:
@@ -536,17 +561,6 @@ def _plain(value: Any):
         return [_plain(v) for v in value]
     if isinstance(value, (bytes, bytearray)):
         return list(value)
-    return value
-
-
-def json_safe(value):
-    """Replace non-finite floats by None (for JSON output)."""
-    if isinstance(value, dict):
-        return {k: json_safe(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [json_safe(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
     return value
 
 

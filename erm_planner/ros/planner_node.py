@@ -14,10 +14,16 @@ Interfaces (relative names, so ``/erm_planner/...`` by default):
 * ``~/joint_trajectory`` (trajectory_msgs/JointTrajectory): every successful plan.
 * ``~/status`` (std_srvs/srv/Trigger): a JSON summary of the running and queued work.
 
+This node only wires ROS channels to the ROS-free request broker
+(:mod:`erm_planner.service.broker`: queue, BUSY, duplicates, cancel, exactly-once
+answers) and translates messages (:mod:`.conversions`); its QoS profiles are in
+:mod:`.qos`, its parameters are declared through :mod:`.params`.
+
 Threading and isolation: callbacks run on a MultiThreadedExecutor in a reentrant
-callback group and only validate and enqueue; one worker thread takes the queued
-requests in order and has them solved by a worker *process* (``solver_isolation:
-process``, see :mod:`.solver_worker`): a crash there (abort, segfault, a Python
+callback group and only read the message and hand it to the broker; the broker's
+worker thread takes the queued requests in order and has them solved by a worker
+*process* (``solver_isolation: process``, see :mod:`erm_planner.service.solver_worker`):
+a crash there (abort, segfault, a Python
 error) costs only the request being solved, which is answered with an error code,
 and the next request gets a fresh worker; a worker that does not stop within
 ``stop_grace`` s of a cancel or of its time limit is killed. The worker keeps one
@@ -42,16 +48,10 @@ DUPLICATE_REQUEST (ids may be reused once answered).
 
 from __future__ import annotations
 
-import collections
-import itertools
 import json
 import sys
 import threading
 import time
-import traceback
-import uuid
-from dataclasses import dataclass, field
-from typing import Callable
 
 import rclpy
 import yaml
@@ -63,25 +63,21 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from ..jsonio import to_jsonable
+from ..outcome import Outcome
 from ..planner import Planner, Progress
-from ..request import InvalidRequestError, ResolvedRequest, resolve_request
-from ..scenario import load_scenario
+from ..request import InvalidRequestError
+from ..service.broker import Answer, Job, RequestBroker
+from ..service.solver_worker import FAULTS, START_METHODS, ProcessSolver, ThreadSolver
 from . import conversions as conv
 from .params import ParamSpec, declare, load_yaml_parameters, on_set_validator, package_config
-from .solver_worker import (FAULTS, START_METHODS, ProcessSolver, ThreadSolver, fault_of,
-                            parse_fault)
+from .qos import (ACTION_FEEDBACK_QOS, ACTION_STATUS_QOS, DEFAULT_SERVICE_QOS,
+                  DEFAULT_TRAJECTORY_HISTORY_DEPTH, GOAL_QOS, SERVICE_QOS, latched_qos)
 
 NODE_NAME = "erm_planner"
-
-# Services (~/plan and the action's goal / cancel / result services): requests wait
-# in DDS rather than being dropped when many callers come at once.
-SERVICE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
 
 
 def _solver_options_check(value: str) -> str | None:
@@ -100,7 +96,7 @@ PARAMETERS = [
     ParamSpec("queue_depth", 4, "Requests that may wait behind the running solve; "
               "one more is answered BUSY (read-only: sizes the executor).", 0, 64,
               read_only=True),
-    ParamSpec("trajectory_history_depth", 10, "Latched answers kept on ~/trajectory "
+    ParamSpec("trajectory_history_depth", DEFAULT_TRAJECTORY_HISTORY_DEPTH, "Latched answers kept on ~/trajectory "
               "and ~/joint_trajectory for late subscribers (reliable, transient_local).",
               1, 1000, read_only=True),
     ParamSpec("max_solve_time", 0.0, "Wall-clock limit (s) of a plan whose request sets "
@@ -140,27 +136,6 @@ PARAMETERS = [
 ]
 
 
-@dataclass
-class Job:
-    """One request on its way through the node."""
-
-    request_msg: PlanRequest
-    request_id: str
-    source: str                                   # topic | service | action
-    library_request: object = None
-    resolved: ResolvedRequest | None = None
-    fault: str | None = None
-    on_progress: Callable[[Progress, float], None] | None = None
-    is_canceled: Callable[[], bool] = lambda: False
-    received: float = field(default_factory=time.monotonic)
-    accepted: bool = False
-    started: float | None = None
-    progress: Progress | None = None
-    result: PlannedTrajectory | None = None
-    answers: int = 0
-    done: threading.Event = field(default_factory=threading.Event)
-
-
 class PlannerNode(Node):
     """Serves planning requests over a topic, a service and an action."""
 
@@ -174,63 +149,54 @@ class PlannerNode(Node):
 
         self.planner = planner or Planner()
         if self._p["solver_isolation"] == "process":
-            self.solver = ProcessSolver(self._p["worker_start_method"],
-                                        float(self._p["stop_grace"]), log=self._log)
+            solver = ProcessSolver(self._p["worker_start_method"],
+                                   float(self._p["stop_grace"]), log=self._log)
         else:
-            self.solver = ThreadSolver(self.planner)
-        self._lock = threading.Condition()
-        self._queue: collections.deque[Job] = collections.deque()
-        self._active_ids: set[str] = set()
-        self._running: Job | None = None
-        self._stopping = False
-        self._counter = itertools.count(1)
-        self._answered = 0
-        self._received = 0
-        self._codes: collections.Counter = collections.Counter()
+            solver = ThreadSolver(self.planner)
+        # The ROS-free queue / answers / cancel logic; this node only wires channels to it.
+        self.broker = RequestBroker(solver, queue_depth=int(self._p["queue_depth"]),
+                                    allow_fault_injection=bool(self._p["allow_fault_injection"]),
+                                    on_answer=self._on_answer, log=self._log)
+        self._action_lock = threading.Lock()
+        self._action_jobs: dict[bytes, Job] = {}
 
         self.callback_group = ReentrantCallbackGroup()
-        depth = int(self._p["trajectory_history_depth"])
-        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        latched = latched_qos(int(self._p["trajectory_history_depth"]))
         self.trajectory_pub = self.create_publisher(PlannedTrajectory, "~/trajectory", latched)
         self.joint_trajectory_pub = self.create_publisher(JointTrajectory,
                                                           "~/joint_trajectory", latched)
         # A burst waits in DDS rather than being dropped: every request gets its answer.
-        goal_qos = QoSProfile(history=HistoryPolicy.KEEP_ALL,
-                              reliability=ReliabilityPolicy.RELIABLE,
-                              durability=DurabilityPolicy.VOLATILE)
-        self.goal_sub = self.create_subscription(PlanRequest, "~/goal", self._on_goal, goal_qos,
+        self.goal_sub = self.create_subscription(PlanRequest, "~/goal", self._on_goal, GOAL_QOS,
                                                  callback_group=self.callback_group)
         self.plan_srv = self.create_service(PlanTrajectoryService, "~/plan", self._on_plan,
                                             qos_profile=SERVICE_QOS,
                                             callback_group=self.callback_group)
         self.status_srv = self.create_service(Trigger, "~/status", self._on_status,
+                                              qos_profile=DEFAULT_SERVICE_QOS,
                                               callback_group=self.callback_group)
         self.action_server = ActionServer(
             self, PlanTrajectoryAction, "~/plan_trajectory", self._execute_action,
             callback_group=self.callback_group, goal_callback=self._on_action_goal,
             cancel_callback=self._on_action_cancel,
             goal_service_qos_profile=SERVICE_QOS, result_service_qos_profile=SERVICE_QOS,
-            cancel_service_qos_profile=SERVICE_QOS)
+            cancel_service_qos_profile=SERVICE_QOS,
+            feedback_pub_qos_profile=ACTION_FEEDBACK_QOS,
+            status_pub_qos_profile=ACTION_STATUS_QOS)
         if self._p["allow_fault_injection"]:
             self.get_logger().warning("allow_fault_injection is on: request ids ending in "
                                       "'#fault=KIND' make their solves fail (testing only)")
-        try:
-            self.solver.start()
-        except Exception as exc:  # noqa: BLE001 - retried by the first solve
-            self.get_logger().error(f"cannot start the solver worker process: {exc}; "
-                                    f"retrying at the first request")
-
-        self._worker = threading.Thread(target=self._work, name="erm_planner_worker",
-                                        daemon=True)
-        self._worker.start()
+        self.broker.start()
         self.get_logger().info(
             f"ready: goal {self.goal_sub.topic_name}, "
             f"service {self.resolve_service_name('~/plan')}, "
             f"action {self.resolve_topic_name('~/plan_trajectory')}, "
             f"queue_depth {self._p['queue_depth']}, solver isolation "
             f"{self._p['solver_isolation']}")
+
+    @property
+    def solver(self):
+        """The broker's solver (:class:`ProcessSolver` or :class:`ThreadSolver`)."""
+        return self.broker.solver
 
     def _log(self, level: str, text: str):
         logger = self.get_logger()
@@ -258,83 +224,28 @@ class PlannerNode(Node):
         return self.get_clock().now().to_msg()
 
     def _submit(self, msg: PlanRequest, source: str, *, on_progress=None,
-                is_canceled=None) -> Job:
-        """Validate and enqueue ``msg``; a refused request's job is done at once."""
-        with self._lock:
-            self._received += 1
-        request_id = msg.request_id or f"req-{next(self._counter)}-{uuid.uuid4().hex[:8]}"
+                is_canceled=None, register=None) -> Job:
+        """Read ``msg`` and hand it to the broker; a refused request's job is done at once."""
+        job = self.broker.new_job(msg.request_id, source, payload=msg,
+                                  on_progress=on_progress, is_canceled=is_canceled)
         if not msg.request_id:
-            msg.request_id = request_id
-        job = Job(msg, request_id, source, on_progress=on_progress)
-        if is_canceled is not None:
-            job.is_canceled = is_canceled
+            msg.request_id = job.request_id
+        if register is not None:
+            register(job)
         max_values = int(self._p["max_request_values"])
         try:
             conv.check_request_limits(msg, max_values)
         except InvalidRequestError as exc:
-            job.request_msg = conv.trimmed_request(msg, max_values)
-            self._finish(job, conv.error_from_exception(
-                job.request_msg, exc, request_id=request_id, stamp=self._now(),
-                frame_id=self._frame_id(job.request_msg)), level="warn")
-            return job
+            job.payload = conv.trimmed_request(msg, max_values)
+            return self.broker.refuse(job, Outcome.parse(exc.code), str(exc))
         try:
-            if self._p["allow_fault_injection"]:
-                job.fault = fault_of(request_id)
-                if job.fault is not None:
-                    try:
-                        parse_fault(job.fault)
-                    except ValueError as exc:
-                        raise InvalidRequestError("invalid_request", "request_id",
-                                                  str(exc)) from None
             library_request = conv.request_from_msg(msg)
-            if self._p["max_solve_time"] > 0 and library_request.max_solve_time is None:
-                library_request.max_solve_time = float(self._p["max_solve_time"])
-            library_request.solver_options = self._solver_options()
-            job.resolved = resolve_request(library_request,
-                                           self._scenario(library_request.model))
-            job.library_request = library_request
-        except InvalidRequestError as exc:
-            self._finish(job, conv.error_from_exception(
-                msg, exc, request_id=request_id, stamp=self._now(),
-                frame_id=self._frame_id(msg)), level="warn")
-            return job
-        except ValueError as exc:        # e.g. a scenario file that does not load
-            self._finish(job, self._error(job, "invalid_request", str(exc)), level="warn")
-            return job
         except Exception as exc:  # noqa: BLE001 - every request gets an answer
-            self.get_logger().error(f"[{request_id}] cannot check the request: {exc}\n"
-                                    f"{traceback.format_exc()}")
-            self._finish(job, self._error(job, "unknown", f"internal planner error: {exc}"))
-            return job
-        with self._lock:
-            if self._stopping:
-                refusal = ("canceled", "the planner is shutting down")
-            elif request_id in self._active_ids:
-                refusal = ("duplicate_request",
-                           f"request_id: {request_id!r} is already queued or being solved")
-            elif len(self._queue) >= int(self._p["queue_depth"]) and (
-                    self._running is not None or self._queue):
-                refusal = ("busy", f"queue full: {len(self._queue)} requests waiting "
-                                   f"(queue_depth {self._p['queue_depth']}); try again later")
-            else:
-                refusal = None
-                job.accepted = True
-                ahead = len(self._queue) + (self._running is not None)
-                self.get_logger().info(
-                    f"[{request_id}] {source} request queued: {msg.model or 'block'} "
-                    f"{msg.method or 'reference'} ({ahead} ahead)")
-                self._active_ids.add(request_id)
-                self._queue.append(job)
-                self._lock.notify_all()
-        if refusal is not None:
-            self._finish(job, self._error(job, *refusal), level="warn")
-        return job
-
-    def _scenario(self, model: str):
-        directory = self._p["scenario_dir"]
-        if not directory:
-            return None
-        return load_scenario(f"{directory.rstrip('/')}/{model}.yaml")
+            return self.broker.refuse(job, Outcome.UNKNOWN, f"internal planner error: {exc}")
+        return self.broker.submit(job, library_request,
+                                  max_solve_time=float(self._p["max_solve_time"]),
+                                  solver_options=self._solver_options(),
+                                  scenario_dir=self._p["scenario_dir"])
 
     def _solver_options(self) -> dict:
         options = {}
@@ -349,124 +260,55 @@ class PlannerNode(Node):
             options.update(yaml.safe_load(extra) or {})
         return options
 
-    def _error(self, job: Job, status: str, message: str) -> PlannedTrajectory:
-        return conv.error_trajectory(job.request_msg, status, message,
-                                     request_id=job.request_id, stamp=self._now(),
-                                     frame_id=self._frame_id(job.request_msg))
+    # ------------------------------------------------------------------ answers
+    def _answer_msg(self, job: Job, answer: Answer) -> PlannedTrajectory:
+        """The PlannedTrajectory of an answer (a plan, or only an error)."""
+        request_msg = job.payload
+        frame_id = self._frame_id(request_msg)
+        if answer.result is None:
+            return conv.error_trajectory(request_msg, answer.outcome, answer.message,
+                                         request_id=job.request_id, stamp=self._now(),
+                                         frame_id=frame_id)
+        msg = conv.trajectory_from_result(answer.result, request_msg, stamp=self._now(),
+                                          frame_id=frame_id)
+        if answer.nonfinite or answer.outcome is Outcome.NUMERICAL_ERROR:
+            conv.strip_arrays(msg)       # no NaN is ever published as a plan
+        return msg
 
-    # ------------------------------------------------------------------ worker
-    def _work(self):
-        while True:
-            with self._lock:
-                while not self._queue and not self._stopping:
-                    self._lock.wait()
-                if self._stopping:
-                    pending = list(self._queue)
-                    self._queue.clear()
-                    break
-                job = self._queue.popleft()
-                self._running = job
-            try:
-                answer = self._solve(job)
-            except Exception as exc:  # noqa: BLE001 - every request gets an answer
-                self.get_logger().error(f"[{job.request_id}] planner error: {exc}\n"
-                                        f"{traceback.format_exc()}")
-                answer = self._error(job, "unknown", f"internal planner error: {exc}")
-            with self._lock:
-                self._running = None
-            self._finish(job, answer)
-        for job in pending:
-            self._finish(job, self._error(job, "canceled", "the planner is shutting down"),
-                         level="warn")
-
-    def _solve(self, job: Job) -> PlannedTrajectory:
-        if job.is_canceled():
-            return self._error(job, "canceled", "canceled before the solve started")
-        job.started = time.monotonic()
-
-        def on_progress(progress: Progress):
-            job.progress = progress
-            if job.on_progress is not None:
-                job.on_progress(progress, time.monotonic() - job.started)
-
-        def should_stop() -> bool:
-            return self._stopping or job.is_canceled()
-
-        self.get_logger().info(f"[{job.request_id}] solving"
-                               + (f" (injected fault: {job.fault})" if job.fault else ""))
-        outcome = self.solver.solve(job.resolved, fault=job.fault, on_progress=on_progress,
-                                    should_cancel=should_stop)
-        if outcome.error is not None:
-            status, message = outcome.error
-            if status == "canceled" and self._stopping and not job.is_canceled():
-                message = "the planner is shutting down; " + message
-            return self._error(job, status, message)
-        result = outcome.result
-        if result.status == "canceled" and self._stopping and not job.is_canceled():
-            result.message = "the planner is shutting down"
-        # A plan with NaN / infinity is never published as a plan.
-        bad = conv.nonfinite_arrays(result)
-        if bad and result.success:
-            result.status = "numerical_error"
-            result.message = (f"the solver reported success but {', '.join(bad)} hold NaN or "
-                              f"infinity; not a usable plan")
-        answer = conv.trajectory_from_result(result, job.request_msg, stamp=self._now(),
-                                             frame_id=self._frame_id(job.request_msg))
-        if bad or result.status == "numerical_error":
-            conv.strip_arrays(answer)
-        if result.success and self._p["publish_joint_trajectory"]:
-            self._publish_joint_trajectory(job, result)
-        return answer
+    def _on_answer(self, job: Job, answer: Answer) -> PlannedTrajectory:
+        """The broker's answer sink (called once per job): publish and log the answer."""
+        msg = self._answer_msg(job, answer)
+        if answer.success and self._p["publish_joint_trajectory"]:
+            self._publish_joint_trajectory(job, answer.result)
+        try:
+            self.trajectory_pub.publish(msg)
+        except Exception as exc:  # noqa: BLE001 - e.g. the context is already shut down
+            print(f"[{NODE_NAME}] [{job.request_id}] answer not published: {exc}",
+                  file=sys.stderr)
+        code = conv.error_code_name(msg.error_code)
+        text = (f"[{job.request_id}] {job.source} answer {code}: "
+                + (f"{msg.solver_status}, {msg.iterations} iterations, "
+                   f"{msg.solve_time:.3f} s, cost {msg.cost:.6g}"
+                   if msg.num_knots else msg.error_msg))
+        if msg.error_code != PlannedTrajectory.NONE and msg.num_knots:
+            text += f" ({msg.error_msg})"
+        if msg.error_code == PlannedTrajectory.NONE:
+            level = "info"
+        elif answer.refused or msg.error_code == PlannedTrajectory.CANCELED:
+            level = "warn"
+        else:
+            level = "error"
+        self._log(level, text)
+        return msg
 
     def _publish_joint_trajectory(self, job: Job, result):
         try:
             B = self.planner.model(result.request["model"]).B
             msg = conv.joint_trajectory_from_result(result, B, stamp=self._now(),
-                                                    frame_id=self._frame_id(job.request_msg))
+                                                    frame_id=self._frame_id(job.payload))
             self.joint_trajectory_pub.publish(msg)
         except Exception as exc:  # noqa: BLE001 - a failed side channel is logged
-            self.get_logger().error(f"[{job.request_id}] joint_trajectory not published: {exc}")
-
-    def _finish(self, job: Job, answer: PlannedTrajectory, level: str = "info"):
-        """Record, publish and log the one answer of ``job``."""
-        with self._lock:
-            job.answers += 1
-            if job.answers > 1:          # never answer twice (a bug if it happens)
-                second = True
-            else:
-                second = False
-                job.result = answer
-                if job.accepted:
-                    self._active_ids.discard(job.request_id)
-                self._answered += 1
-                self._codes[conv.error_code_name(answer.error_code)] += 1
-        if second:
-            self._log("error", f"[{job.request_id}] second answer suppressed "
-                               f"({conv.error_code_name(answer.error_code)})")
-            return
-        try:
-            self.trajectory_pub.publish(answer)
-        except Exception as exc:  # noqa: BLE001 - e.g. the context is already shut down
-            print(f"[{NODE_NAME}] [{job.request_id}] answer not published: {exc}",
-                  file=sys.stderr)
-        code = conv.error_code_name(answer.error_code)
-        text = (f"[{job.request_id}] {job.source} answer {code}: "
-                + (f"{answer.solver_status}, {answer.iterations} iterations, "
-                   f"{answer.solve_time:.3f} s, cost {answer.cost:.6g}"
-                   if answer.num_knots else answer.error_msg))
-        if answer.error_code != PlannedTrajectory.NONE and answer.num_knots:
-            text += f" ({answer.error_msg})"
-        logger = self.get_logger()
-        try:
-            if answer.error_code == PlannedTrajectory.NONE:
-                logger.info(text)
-            elif level == "warn" or answer.error_code == PlannedTrajectory.CANCELED:
-                logger.warning(text)
-            else:
-                logger.error(text)
-        except Exception:  # noqa: BLE001 - logging after shutdown
-            print(text, file=sys.stderr)
-        job.done.set()
+            self._log("error", f"[{job.request_id}] joint_trajectory not published: {exc}")
 
     # ------------------------------------------------------------------ channels
     def _on_goal(self, msg: PlanRequest):
@@ -475,7 +317,7 @@ class PlannerNode(Node):
     def _on_plan(self, request, response):
         job = self._submit(request.request, "service")
         job.done.wait()
-        response.result = job.result
+        response.result = job.reply
         return response
 
     def _on_action_goal(self, goal_request) -> GoalResponse:
@@ -484,6 +326,12 @@ class PlannerNode(Node):
         return GoalResponse.ACCEPT
 
     def _on_action_cancel(self, goal_handle) -> CancelResponse:
+        # A queued goal is answered CANCELED at once, a running solve stops at its next
+        # iteration (the broker polls the goal's cancel state as well).
+        with self._action_lock:
+            job = self._action_jobs.get(bytes(goal_handle.goal_id.uuid))
+        if job is not None:
+            self.broker.cancel(job)
         return CancelResponse.ACCEPT
 
     def _execute_action(self, goal_handle):
@@ -507,10 +355,27 @@ class PlannerNode(Node):
             except Exception:  # noqa: BLE001 - goal no longer active
                 pass
 
-        job = self._submit(goal_handle.request.request, "action", on_progress=on_progress,
-                           is_canceled=lambda: goal_handle.is_cancel_requested)
-        job.done.wait()
-        answer = job.result
+        goal_id = bytes(goal_handle.goal_id.uuid)
+
+        def register(job: Job):
+            with self._action_lock:
+                self._action_jobs[goal_id] = job
+
+        try:
+            job = self._submit(goal_handle.request.request, "action", on_progress=on_progress,
+                               is_canceled=lambda: goal_handle.is_cancel_requested,
+                               register=register)
+            job.done.wait()
+        finally:
+            with self._action_lock:
+                self._action_jobs.pop(goal_id, None)
+        answer = job.reply
+        if answer.error_code == PlannedTrajectory.CANCELED and job.cancel_requested:
+            # canceled from the cancel callback: the goal enters CANCELING when it returns
+            deadline = time.monotonic() + 5.0
+            pause = threading.Event()
+            while not goal_handle.is_cancel_requested and time.monotonic() < deadline:
+                pause.wait(0.005)
         if answer.error_code == PlannedTrajectory.CANCELED and goal_handle.is_cancel_requested:
             goal_handle.canceled()
         elif answer.error_code == PlannedTrajectory.NONE:
@@ -520,39 +385,20 @@ class PlannerNode(Node):
         return PlanTrajectoryAction.Result(result=answer)
 
     def _on_status(self, request, response):
-        with self._lock:
-            running = self._running
-            queued = [j.request_id for j in self._queue]
-            answered = self._answered
-            received = self._received
-            codes = dict(self._codes)
-        state = {"state": "solving" if running else "idle", "queued": queued,
-                 "received": received, "answered": answered, "answers_by_code": codes,
-                 "solver_builds": self.solver_builds,
-                 "queue_depth": int(self._p["queue_depth"]),
-                 "worker": self.solver.status()}
-        if running is not None:
-            current = {"request_id": running.request_id, "source": running.source,
-                       "elapsed": time.monotonic() - (running.started or running.received)}
-            if running.progress is not None:
-                p = running.progress
-                current.update(stage=p.stage, stages=p.stages, stage_label=p.stage_label,
-                               iteration=p.iteration.iteration,
-                               objective=p.iteration.objective)
-            state["current"] = current
+        state = self.broker.snapshot()
+        by_outcome = state.pop("answers_by_outcome")
+        state["answers_by_code"] = {conv.error_code_name(conv.error_code(o)): n
+                                    for o, n in by_outcome.items()}
+        state["solver_builds"] = self.solver_builds
+        state["worker"] = self.solver.status()
         response.success = True
-        response.message = json.dumps(conv.json_safe(state))
+        response.message = json.dumps(to_jsonable(state))
         return response
 
     # ------------------------------------------------------------------ shutdown
     def stop(self, timeout: float = 30.0):
-        """Stop the worker: the running solve is canceled, queued requests answered."""
-        with self._lock:
-            self._stopping = True
-            self._lock.notify_all()
-        if self._worker.is_alive() and threading.current_thread() is not self._worker:
-            self._worker.join(timeout)
-        self.solver.close()
+        """Stop the broker: the running solve is canceled, queued requests answered."""
+        self.broker.stop(timeout)
 
     def destroy_node(self):
         self.stop()

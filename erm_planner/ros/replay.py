@@ -52,7 +52,6 @@ from typing import Callable
 import numpy as np
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest, ReplayReport
 from geometry_msgs.msg import WrenchStamped
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
@@ -61,22 +60,10 @@ from ..simulation.terrain import Terrain, nominal_terrain, parse_values, terrain
 from . import conversions as conv
 from .mcap_io import (DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_PERIOD, McapRecorder, now_ns,
                       read_messages)
+from .qos import PLAN_QOS, REPORT_QOS, STREAM_QOS, TF_STATIC_QOS
 from .visualization import FrameBuilder, static_transforms
 
 PAPER_FRICTIONS = "0.3:0.7:10"     # the paper's block study: linspace(0.3, 0.7, 10)
-
-LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-PLAN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-REPORT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
-STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
 
 TOPIC_GOAL = "/erm_planner/goal"
 TOPIC_TRAJECTORY = "/erm_planner/trajectory"
@@ -247,7 +234,7 @@ class ReplayEngine:
 
         def header():
             stamp0 = _time_msg(base_ns)
-            rec.channel(TOPIC_TF_STATIC, "tf2_msgs/msg/TFMessage", LATCHED)
+            rec.channel(TOPIC_TF_STATIC, "tf2_msgs/msg/TFMessage", TF_STATIC_QOS)
             rec.write(TOPIC_TF_STATIC, static_transforms(
                 [("plan", 0.0)] + lanes, s.frame_id, stamp0), base_ns)
             rec.channel(TOPIC_GOAL, "erm_planner_msgs/msg/PlanRequest", STREAM_QOS)

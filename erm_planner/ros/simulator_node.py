@@ -46,8 +46,8 @@ from std_srvs.srv import Trigger
 from ..simulation.terrain import parse_values
 from .mcap_io import DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_PERIOD
 from .params import ParamSpec, declare, load_yaml_parameters, on_set_validator, package_config
-from .replay import (PAPER_FRICTIONS, PLAN_QOS, REPORT_QOS, ReplayEngine, ReplaySettings,
-                     SkipPlan, spread_summary)
+from .qos import DEFAULT_SERVICE_QOS, PLAN_QOS, REPORT_QOS
+from .replay import PAPER_FRICTIONS, ReplayEngine, ReplaySettings, SkipPlan, spread_summary
 
 NODE_NAME = "erm_simulator"
 
@@ -147,7 +147,8 @@ class SimulatorNode(Node):
         self.report_pub = self.create_publisher(ReplayReport, "~/replay", REPORT_QOS)
         self.plan_sub = self.create_subscription(PlannedTrajectory, self._p["plan_topic"],
                                                  self._on_plan, PLAN_QOS)
-        self.status_srv = self.create_service(Trigger, "~/status", self._on_status)
+        self.status_srv = self.create_service(Trigger, "~/status", self._on_status,
+                                              qos_profile=DEFAULT_SERVICE_QOS)
         self._worker = threading.Thread(target=self._work, name="erm_simulator_worker",
                                         daemon=True)
         self._worker.start()

@@ -20,6 +20,10 @@ uint16 CANCELED=15
 uint16 BUSY=16
 uint16 DUPLICATE_REQUEST=17
 
+# Values of force_units: what the contact arrays (lambda_normal, lambda_tangent) hold.
+string FORCE_UNITS_FORCE="force"
+string FORCE_UNITS_IMPULSE="impulse"
+
 # Stamp = time the result was produced; frame_id = world frame of q.
 std_msgs/Header header
 
@@ -84,8 +88,8 @@ float64[] v
 # The arrays below have ONE ROW PER INTERVAL, (num_knots - 1) rows: row k acts
 # between knot k and knot k+1 (zero-order hold) and pairs with the state at
 # knot k+1 in the backward-Euler dynamics.
-# Forces are in N; for a scenario with force_units "impulse" (the hopper) the
-# contact values are impulses per interval in N*s.
+# Forces are in N; when force_units is FORCE_UNITS_IMPULSE (the hopper) the
+# contact values are impulses per interval in N*s (see force_units below).
 
 # Control inputs (N or N*m), row-major (num_knots - 1) x nu.
 float64[] u
@@ -99,3 +103,8 @@ float64[] lambda_tangent
 
 # Sliding-velocity slack of each contact (m/s), row-major (num_knots - 1) x nc.
 float64[] gamma
+
+# Units of lambda_normal and lambda_tangent: FORCE_UNITS_FORCE ("force": N) or
+# FORCE_UNITS_IMPULSE ("impulse": N*s per interval). Set from the plan (the
+# scenario's force_units); empty only in an error answer without arrays.
+string force_units

@@ -1,4 +1,7 @@
-"""Where the planner node's solves run: a worker process (default) or a thread.
+"""Where the planner service's solves run: a worker process (default) or a thread.
+
+ROS-free (no rclpy): the request broker (:mod:`erm_planner.service.broker`) hands each
+queued request to one of these solvers.
 
 Why a process. CasADi 3.8.2's Python module is built with SWIG ``-threads`` and
 ``CASADI_WITH_PYTHON_GIL_RELEASE``: a solve releases the GIL while IPOPT runs and
@@ -61,6 +64,7 @@ import types
 from dataclasses import dataclass
 from typing import Callable
 
+from ..outcome import Outcome
 from ..planner import Planner, Progress
 from ..request import InvalidRequestError, ResolvedRequest
 from ..result import PlanResult
@@ -196,11 +200,15 @@ def worker_main(conn, cancel, parent_pid: int):
 
 # ---------------------------------------------------------------- node side
 @dataclass
-class SolveOutcome:
-    """What a solve gave: a result, or an error (library status, message)."""
+class WorkerAnswer:
+    """What a solve gave: a result, or an error (its :class:`Outcome`, message).
+
+    (Not :class:`erm_planner.optimization.solver.SolveOutcome`, which is one IPOPT
+    solve's outcome inside the library.)
+    """
 
     result: PlanResult | None = None
-    error: tuple[str, str] | None = None
+    error: tuple[Outcome, str] | None = None
     builds: int | None = None
 
 
@@ -309,12 +317,12 @@ class ProcessSolver:
     # -- one solve
     def solve(self, request: ResolvedRequest, *, fault: str | None = None,
               on_progress: Callable[[Progress], None] | None = None,
-              should_cancel: Callable[[], bool] = lambda: False) -> SolveOutcome:
+              should_cancel: Callable[[], bool] = lambda: False) -> WorkerAnswer:
         """Solve ``request`` in the worker; never raises for what the worker does."""
         try:
             self.start()
         except Exception as exc:  # noqa: BLE001 - e.g. out of processes / memory
-            return SolveOutcome(error=("unknown", f"cannot start the solver worker: {exc}"))
+            return WorkerAnswer(error=(Outcome.UNKNOWN, f"cannot start the solver worker: {exc}"))
         self._job += 1
         job = self._job
         conn, process, cancel = self._conn, self._process, self._cancel
@@ -323,7 +331,7 @@ class ProcessSolver:
             conn.send(("plan", job, request, fault))
         except (OSError, ValueError) as exc:
             self._kill()
-            return SolveOutcome(error=("solver_failed",
+            return WorkerAnswer(error=(Outcome.SOLVER_FAILED,
                                        f"solver worker unreachable ({exc}); restarted"))
         started = time.monotonic()
         limit = float(request.max_solve_time or 0.0)
@@ -351,7 +359,7 @@ class ProcessSolver:
                     eof = True                   # the worker is gone (or going)
                 except Exception as exc:  # noqa: BLE001 - a message that cannot be read
                     self._kill()
-                    return SolveOutcome(error=("unknown", f"unreadable answer from the solver "
+                    return WorkerAnswer(error=(Outcome.UNKNOWN, f"unreadable answer from the solver "
                                                           f"worker ({exc}); worker restarted"))
             else:
                 process.join(self.poll_period)
@@ -366,35 +374,35 @@ class ProcessSolver:
                     self._log("error", f"solver worker process {pid} died during a solve "
                                        f"({self.last_exit}); starting a fresh one")
                     self._restart()
-                    return SolveOutcome(error=(
-                        "solver_failed", f"the solver worker process died during the solve "
+                    return WorkerAnswer(error=(
+                        Outcome.SOLVER_FAILED, f"the solver worker process died during the solve "
                                          f"({self.last_exit}); the planner started a fresh one"))
             now = time.monotonic()
-            why = ""
+            why: Outcome | None = None
             if cancel_sent is None and should_cancel():
                 cancel_sent = now
                 progress_at_cancel = self._progress
                 cancel.set()
             if cancel_sent is not None and now - cancel_sent > self.stop_grace:
-                why = "canceled"
+                why = Outcome.CANCELED
             elif backstop is not None and now > backstop:
-                why = "timeout"
-            if why:
+                why = Outcome.TIMEOUT
+            if why is not None:
                 self.kills += 1
                 pid = process.pid
                 self._kill()
                 self._log("error", f"solver worker process {pid} did not stop within "
                                    f"{self.stop_grace:g} s of a "
-                                   f"{'cancel' if why == 'canceled' else 'time limit'}; "
+                                   f"{'cancel' if why is Outcome.CANCELED else 'time limit'}; "
                                    f"killed, starting a fresh one")
                 self._restart()
-                text = ("canceled" if why == "canceled" else
+                text = ("canceled" if why is Outcome.CANCELED else
                         f"max_solve_time {limit:g} s exceeded")
-                return SolveOutcome(error=(why, f"{text}; the solver did not stop within "
+                return WorkerAnswer(error=(why, f"{text}; the solver did not stop within "
                                                 f"{self.stop_grace:g} s, so its worker "
                                                 f"process was killed and restarted"))
 
-    def _handle(self, message, job: int, on_progress) -> SolveOutcome | None:
+    def _handle(self, message, job: int, on_progress) -> WorkerAnswer | None:
         kind, message_job = message[0], message[1]
         if message_job != job:
             return None                      # late words of an earlier job
@@ -405,14 +413,14 @@ class ProcessSolver:
             return None
         if kind == "result":
             self.builds = int(message[3])
-            return SolveOutcome(result=message[2], builds=self.builds)
+            return WorkerAnswer(result=message[2], builds=self.builds)
         if kind == "invalid":
             _, _, code, _field, text = message
-            return SolveOutcome(error=(code, text))
+            return WorkerAnswer(error=(Outcome.parse(code), text))
         if kind == "error":
             self._log("error", f"planner error in the solver worker: {message[2]}\n"
                                f"{message[3]}")
-            return SolveOutcome(error=("unknown", f"internal planner error: {message[2]}"))
+            return WorkerAnswer(error=(Outcome.UNKNOWN, f"internal planner error: {message[2]}"))
         return None
 
     def status(self) -> dict:
@@ -443,12 +451,12 @@ class ThreadSolver:
 
     def solve(self, request: ResolvedRequest, *, fault: str | None = None,
               on_progress: Callable[[Progress], None] | None = None,
-              should_cancel: Callable[[], bool] = lambda: False) -> SolveOutcome:
+              should_cancel: Callable[[], bool] = lambda: False) -> WorkerAnswer:
         try:
             result = run_job(self.planner, request, fault, on_progress, should_cancel)
         except InvalidRequestError as exc:
-            return SolveOutcome(error=(exc.code, str(exc)))
-        return SolveOutcome(result=result, builds=self.builds)
+            return WorkerAnswer(error=(Outcome.parse(exc.code), str(exc)))
+        return WorkerAnswer(result=result, builds=self.builds)
 
     def status(self) -> dict:
         return {"isolation": self.isolation, "pid": os.getpid(), "alive": True}

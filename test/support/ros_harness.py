@@ -1,5 +1,8 @@
 """Helpers for launch-free ROS 2 tests of the nodes (used by test/test_ros_*.py).
 
+Test support only: it lives under test/ (``from support.ros_harness import ...``;
+test/conftest.py puts test/ on sys.path) and nothing under erm_planner/ imports it.
+
 * :func:`test_domain_id`: one ROS_DOMAIN_ID per test run (the environment's if set,
   as ``make test`` does, else a random one), exported so that node processes the
   tests start use it too, with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.
@@ -18,10 +21,9 @@ import os
 import threading
 import time
 
-import rclpy
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-from .client import RosSession, isolate_ros_environment
+from erm_planner.jsonio import write_json_atomic
+from erm_planner.ros.client import RosSession, isolate_ros_environment
+from erm_planner.ros.qos import KEEP_ALL_LATCHED
 
 _DOMAIN_ID: int | None = None
 
@@ -100,18 +102,6 @@ class Inbox:
 
 
 # ---------------------------------------------------------------- robustness tests
-# Queues that never drop: a burst waits in DDS (the node's ~/goal is KEEP_ALL too).
-KEEP_ALL_VOLATILE = QoSProfile(history=HistoryPolicy.KEEP_ALL,
-                               reliability=ReliabilityPolicy.RELIABLE,
-                               durability=DurabilityPolicy.VOLATILE)
-KEEP_ALL_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_ALL,
-                              reliability=ReliabilityPolicy.RELIABLE,
-                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-DEEP_SERVICE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                          reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.VOLATILE)
-
-
 class AnswerLog:
     """Every PlannedTrajectory on the planner's ~/trajectory, by request id and stamp.
 
@@ -261,10 +251,7 @@ def record_figures(section: str, **values):
                 section_data[key] += value
             else:
                 section_data[key] = value
-        tmp = f"{path}.tmp"
-        with open(tmp, "w") as f:
-            json.dump(data, f, indent=1, sort_keys=True)
-        os.replace(tmp, path)
+        write_json_atomic(path, data)
 
 
 _FIGURES_LOCK = threading.Lock()

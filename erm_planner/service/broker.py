@@ -1,0 +1,380 @@
+"""The request broker: queue, exactly-once answers, BUSY, duplicates, cancel, hand-off.
+
+ROS-free (no rclpy): the planner node makes one :class:`RequestBroker` and wires its
+channels to it; tests drive it from plain threads. The life of a request:
+
+1. ``job = broker.new_job(request_id, source, payload=...)`` counts it as received and
+   gives it an id if it has none (``req-<n>-<8 hex>``).
+2. Either ``broker.refuse(job, outcome, text)`` (the caller could not even read the
+   request: oversized, malformed) or ``broker.submit(job, request, ...)``, which
+   validates the library request (:func:`erm_planner.request.resolve_request`), then
+   queues it or refuses it at once: ``BUSY`` when ``queue_depth`` requests already wait
+   behind a running solve, ``DUPLICATE_REQUEST`` when a request with that id is queued
+   or being solved (an id may be reused once answered), ``CANCELED`` while stopping.
+3. One worker thread takes the queued jobs in order and hands each to the solver
+   (:class:`~.solver_worker.ProcessSolver` or :class:`~.solver_worker.ThreadSolver`),
+   passing progress on and polling for a cancel at every solver iteration.
+4. ``broker.cancel(job)``: a queued job is taken out of the queue and answered
+   ``CANCELED`` at once; a running one is stopped by the solver at its next iteration
+   (the worker process is killed if it does not stop within its ``stop_grace``).
+5. Every job gets exactly one :class:`Answer`: the broker calls ``on_answer(job,
+   answer)`` once (a second answer would be a bug; it is logged and dropped), stores
+   what that returns as ``job.reply`` (the node's PlannedTrajectory), then sets
+   ``job.done``.
+
+A result holding NaN or infinity is never a success: it is answered
+``NUMERICAL_ERROR`` with the offending arrays named in ``Answer.nonfinite``.
+"""
+
+from __future__ import annotations
+
+import collections
+import itertools
+import math
+import threading
+import time
+import traceback
+import uuid
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from ..outcome import Outcome
+from ..planner import Progress
+from ..request import InvalidRequestError, PlanRequest, ResolvedRequest, resolve_request
+from ..result import PlanResult
+from ..scenario import load_scenario
+from .solver_worker import fault_of, parse_fault
+
+SHUTTING_DOWN = "the planner is shutting down"
+
+
+@dataclass
+class Answer:
+    """The one answer of a job: its outcome, a text naming the field or the reason, and
+    the result when a solve ran."""
+
+    outcome: Outcome
+    message: str = ""
+    result: PlanResult | None = None
+    refused: bool = False        # answered before any solve (invalid, busy, duplicate, ...)
+    nonfinite: list[str] = field(default_factory=list)  # arrays holding NaN / infinity
+
+    @property
+    def success(self) -> bool:
+        return self.outcome is Outcome.SUCCESS
+
+
+@dataclass(eq=False)
+class Job:
+    """One request on its way through the broker."""
+
+    request_id: str
+    source: str                                   # e.g. topic | service | action
+    payload: Any = None                           # the channel's own request (a message)
+    on_progress: Callable[[Progress, float], None] | None = None
+    is_canceled: Callable[[], bool] = lambda: False
+    request: PlanRequest | None = None
+    resolved: ResolvedRequest | None = None
+    fault: str | None = None
+    received: float = field(default_factory=time.monotonic)
+    accepted: bool = False
+    started: float | None = None
+    progress: Progress | None = None
+    cancel_requested: bool = False
+    answer: Answer | None = None
+    reply: Any = None                             # what on_answer made of the answer
+    answers: int = 0
+    done: threading.Event = field(default_factory=threading.Event)
+
+    def canceled(self) -> bool:
+        return self.cancel_requested or bool(self.is_canceled())
+
+    def wait(self, timeout: float | None = None) -> bool:
+        return self.done.wait(timeout)
+
+
+def nonfinite_arrays(result: PlanResult) -> list[str]:
+    """Names of the result's arrays (and cost) that hold NaN or infinity."""
+    bad = [name for name in PlanResult.ARRAYS
+           if getattr(result, name) is not None
+           and not np.all(np.isfinite(np.asarray(getattr(result, name), dtype=float)))]
+    if result.success and not math.isfinite(float(result.cost)):
+        bad.append("cost")
+    return bad
+
+
+class RequestBroker:
+    """A bounded queue of plan requests in front of one solver."""
+
+    def __init__(self, solver, *, queue_depth: int = 4, allow_fault_injection: bool = False,
+                 on_answer: Callable[[Job, Answer], Any] | None = None,
+                 log: Callable[[str, str], None] | None = None):
+        self.solver = solver
+        self.queue_depth = int(queue_depth)
+        self.allow_fault_injection = bool(allow_fault_injection)
+        self._on_answer = on_answer
+        self._log = log or (lambda level, text: None)
+        self._lock = threading.Condition()
+        self._queue: collections.deque[Job] = collections.deque()
+        self._active_ids: set[str] = set()
+        self._running: Job | None = None
+        self._stopping = False
+        self._counter = itertools.count(1)
+        self.received = 0
+        self.answered = 0
+        self.outcomes: collections.Counter = collections.Counter()
+        self._worker: threading.Thread | None = None
+
+    # ------------------------------------------------------------------ lifecycle
+    def start(self) -> "RequestBroker":
+        """Start the solver (a failure is retried by the first solve) and the worker."""
+        try:
+            self.solver.start()
+        except Exception as exc:  # noqa: BLE001 - retried by the first solve
+            self._log("error", f"cannot start the solver worker process: {exc}; "
+                               f"retrying at the first request")
+        self._worker = threading.Thread(target=self._work, name="erm_planner_worker",
+                                        daemon=True)
+        self._worker.start()
+        return self
+
+    @property
+    def stopping(self) -> bool:
+        return self._stopping
+
+    def stop(self, timeout: float = 30.0):
+        """The running solve is canceled, the queued jobs answered CANCELED, the solver
+        closed. Jobs submitted from now on are answered CANCELED at once."""
+        with self._lock:
+            self._stopping = True
+            self._lock.notify_all()
+        worker = self._worker
+        if worker is not None and worker.is_alive() and threading.current_thread() is not worker:
+            worker.join(timeout)
+        if worker is None:               # never started: answer what is queued here
+            self._cancel_pending()
+        self.solver.close()
+
+    # ------------------------------------------------------------------ intake
+    def new_job(self, request_id: str = "", source: str = "", *, payload=None,
+                on_progress: Callable[[Progress, float], None] | None = None,
+                is_canceled: Callable[[], bool] | None = None) -> Job:
+        """A job for a request just received (an empty id gets one assigned)."""
+        with self._lock:
+            self.received += 1
+            number = next(self._counter)
+        job = Job(request_id or f"req-{number}-{uuid.uuid4().hex[:8]}", source,
+                  payload=payload, on_progress=on_progress)
+        if is_canceled is not None:
+            job.is_canceled = is_canceled
+        return job
+
+    def refuse(self, job: Job, outcome: Outcome, message: str) -> Job:
+        """Answer ``job`` at once without solving it."""
+        self._finish(job, Answer(Outcome.parse(outcome), message, refused=True))
+        return job
+
+    def submit(self, job: Job, request: PlanRequest, *, max_solve_time: float = 0.0,
+               solver_options: dict | None = None, scenario_dir: str = "") -> Job:
+        """Validate ``request`` and queue ``job``, or answer it at once (invalid, busy,
+        duplicate, shutting down). ``max_solve_time`` (> 0) applies when the request sets
+        none; ``solver_options`` are IPOPT options; ``scenario_dir`` holds the
+        ``<model>.yaml`` scenarios ('' = the package's)."""
+        try:
+            if self.allow_fault_injection:
+                job.fault = fault_of(job.request_id)
+                if job.fault is not None:
+                    try:
+                        parse_fault(job.fault)
+                    except ValueError as exc:
+                        raise InvalidRequestError(Outcome.INVALID_REQUEST.value, "request_id",
+                                                  str(exc)) from None
+            if max_solve_time > 0 and request.max_solve_time is None:
+                request.max_solve_time = float(max_solve_time)
+            request.solver_options = dict(solver_options or {})
+            scenario = (load_scenario(f"{scenario_dir.rstrip('/')}/{request.model}.yaml")
+                        if scenario_dir else None)
+            job.resolved = resolve_request(request, scenario)
+            job.request = request
+        except InvalidRequestError as exc:
+            return self.refuse(job, Outcome.parse(exc.code), str(exc))
+        except ValueError as exc:        # e.g. a scenario file that does not load
+            return self.refuse(job, Outcome.INVALID_REQUEST, str(exc))
+        except Exception as exc:  # noqa: BLE001 - every request gets an answer
+            self._log("error", f"[{job.request_id}] cannot check the request: {exc}\n"
+                               f"{traceback.format_exc()}")
+            self._finish(job, Answer(Outcome.UNKNOWN, f"internal planner error: {exc}"))
+            return job
+        with self._lock:
+            if self._stopping:
+                refusal = (Outcome.CANCELED, SHUTTING_DOWN)
+            elif job.request_id in self._active_ids:
+                refusal = (Outcome.DUPLICATE_REQUEST,
+                           f"request_id: {job.request_id!r} is already queued or being solved")
+            elif len(self._queue) >= self.queue_depth and (
+                    self._running is not None or self._queue):
+                refusal = (Outcome.BUSY, f"queue full: {len(self._queue)} requests waiting "
+                                         f"(queue_depth {self.queue_depth}); try again later")
+            else:
+                refusal = None
+                job.accepted = True
+                ahead = len(self._queue) + (self._running is not None)
+                self._active_ids.add(job.request_id)
+                self._queue.append(job)
+                self._lock.notify_all()
+        if refusal is not None:
+            return self.refuse(job, *refusal)
+        self._log("info", f"[{job.request_id}] {job.source} request queued: "
+                          f"{request.model} {request.method} ({ahead} ahead)")
+        return job
+
+    def cancel(self, job: Job) -> bool:
+        """Cancel ``job``: a queued one is answered CANCELED now, a running one is stopped
+        at the solver's next iteration. False if it has already been answered."""
+        with self._lock:
+            if job in self._queue:
+                job.cancel_requested = True
+                self._queue.remove(job)
+            elif self._running is job:
+                job.cancel_requested = True
+                return True
+            else:
+                return False
+        self._finish(job, Answer(Outcome.CANCELED, "canceled while queued, before the "
+                                                    "solve started", refused=True))
+        return True
+
+    def find(self, request_id: str) -> Job | None:
+        """The queued or running job with ``request_id``."""
+        with self._lock:
+            if self._running is not None and self._running.request_id == request_id:
+                return self._running
+            for job in self._queue:
+                if job.request_id == request_id:
+                    return job
+        return None
+
+    # ------------------------------------------------------------------ state
+    @property
+    def running(self) -> Job | None:
+        return self._running
+
+    @property
+    def queued(self) -> list[str]:
+        with self._lock:
+            return [j.request_id for j in self._queue]
+
+    def idle(self) -> bool:
+        with self._lock:
+            return self._running is None and not self._queue
+
+    def snapshot(self) -> dict:
+        """The running job, the queued ids and the counters (``answers_by_outcome``)."""
+        with self._lock:
+            running = self._running
+            state = {"state": "solving" if running else "idle",
+                     "queued": [j.request_id for j in self._queue],
+                     "received": self.received, "answered": self.answered,
+                     "answers_by_outcome": {o.value: n for o, n in self.outcomes.items()},
+                     "queue_depth": self.queue_depth}
+        if running is not None:
+            current = {"request_id": running.request_id, "source": running.source,
+                       "elapsed": time.monotonic() - (running.started or running.received)}
+            p = running.progress
+            if p is not None:
+                current.update(stage=p.stage, stages=p.stages, stage_label=p.stage_label,
+                               iteration=p.iteration.iteration,
+                               objective=p.iteration.objective)
+            state["current"] = current
+        return state
+
+    # ------------------------------------------------------------------ worker
+    def _work(self):
+        while True:
+            with self._lock:
+                while not self._queue and not self._stopping:
+                    self._lock.wait()
+                if self._stopping:
+                    break
+                job = self._queue.popleft()
+                self._running = job
+            try:
+                answer = self._solve(job)
+            except Exception as exc:  # noqa: BLE001 - every request gets an answer
+                self._log("error", f"[{job.request_id}] planner error: {exc}\n"
+                                   f"{traceback.format_exc()}")
+                answer = Answer(Outcome.UNKNOWN, f"internal planner error: {exc}")
+            with self._lock:
+                self._running = None
+            self._finish(job, answer)
+        self._cancel_pending()
+
+    def _cancel_pending(self):
+        with self._lock:
+            pending = list(self._queue)
+            self._queue.clear()
+        for job in pending:
+            self._finish(job, Answer(Outcome.CANCELED, SHUTTING_DOWN, refused=True))
+
+    def _solve(self, job: Job) -> Answer:
+        if job.canceled():
+            return Answer(Outcome.CANCELED, "canceled before the solve started")
+        job.started = time.monotonic()
+
+        def on_progress(progress: Progress):
+            job.progress = progress
+            if job.on_progress is not None:
+                job.on_progress(progress, time.monotonic() - job.started)
+
+        def should_stop() -> bool:
+            return self._stopping or job.canceled()
+
+        self._log("info", f"[{job.request_id}] solving"
+                          + (f" (injected fault: {job.fault})" if job.fault else ""))
+        outcome = self.solver.solve(job.resolved, fault=job.fault, on_progress=on_progress,
+                                    should_cancel=should_stop)
+        by_shutdown = self._stopping and not job.canceled()
+        if outcome.error is not None:
+            status, message = outcome.error
+            status = Outcome.parse(status)
+            if status is Outcome.CANCELED and by_shutdown:
+                message = f"{SHUTTING_DOWN}; {message}"
+            return Answer(status, message)
+        result = outcome.result
+        if result.status == Outcome.CANCELED and by_shutdown:
+            result.message = SHUTTING_DOWN
+        # A plan with NaN / infinity is never a success.
+        bad = nonfinite_arrays(result)
+        if bad and result.success:
+            result.status = Outcome.NUMERICAL_ERROR.value
+            result.message = (f"the solver reported success but {', '.join(bad)} hold NaN or "
+                              f"infinity; not a usable plan")
+        return Answer(Outcome.parse(result.status), result.message, result=result,
+                      nonfinite=bad)
+
+    # ------------------------------------------------------------------ answers
+    def _finish(self, job: Job, answer: Answer):
+        """Record ``answer`` as the one answer of ``job`` and hand it to ``on_answer``."""
+        with self._lock:
+            job.answers += 1
+            second = job.answers > 1
+            if not second:
+                job.answer = answer
+                if job.accepted:
+                    self._active_ids.discard(job.request_id)
+                self.answered += 1
+                self.outcomes[answer.outcome] += 1
+        if second:           # never answer twice (a bug if it happens)
+            self._log("error", f"[{job.request_id}] second answer suppressed "
+                               f"({answer.outcome.value})")
+            return
+        try:
+            if self._on_answer is not None:
+                job.reply = self._on_answer(job, answer)
+        except Exception as exc:  # noqa: BLE001 - the job is answered all the same
+            self._log("error", f"[{job.request_id}] answer handler failed: {exc}\n"
+                               f"{traceback.format_exc()}")
+        finally:
+            job.done.set()
