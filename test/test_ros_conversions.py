@@ -8,6 +8,7 @@ import yaml
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest
 from mcap_ros2._dynamic import generate_dynamic
 
+from erm_planner.outcome import Outcome
 from erm_planner.request import InvalidRequestError, resolve_request
 from erm_planner.result import OUTCOMES, PlanResult
 from erm_planner.ros import conversions as conv
@@ -131,6 +132,37 @@ def test_result_message_round_trip_has_one_row_per_interval():
     for name in PlanResult.ARRAYS:
         np.testing.assert_array_equal(getattr(back, name), getattr(result, name), name)
     assert back.request["knots"] == 6 and back.request["goal_state"] == [5.0, 0.5, 0.0, 0.0]
+
+
+def test_force_units_travel_in_the_message():
+    result = _fake_result()                                 # a block request: forces
+    msg = conv.trajectory_from_result(result, PlanRequest())
+    assert msg.force_units == PlannedTrajectory.FORCE_UNITS_FORCE == result.force_units
+    # The replay side reads the units from the message, not from its scenario files:
+    msg.force_units = PlannedTrajectory.FORCE_UNITS_IMPULSE
+    assert conv.result_from_trajectory(msg).force_units == "impulse"
+    result.force_units = "impulse"
+    assert conv.trajectory_from_result(result).force_units == "impulse"
+    # a message that does not say (recorded before the field existed) takes the scenario's
+    msg.force_units = ""
+    assert conv.result_from_trajectory(msg).force_units == "force"
+    msg.force_units = "newtons"
+    with pytest.raises(ValueError, match="force_units"):
+        conv.result_from_trajectory(msg)
+    # an error answer carries no arrays and no units
+    error = conv.error_trajectory(PlanRequest(), "busy", "queue full")
+    assert error.error_code == PlannedTrajectory.BUSY and error.force_units == ""
+
+
+def test_outcome_table_is_the_one_mapping():
+    assert set(conv.OUTCOME_ERROR_CODES) == set(Outcome)
+    assert len(set(conv.OUTCOME_ERROR_CODES.values())) == len(Outcome)
+    for outcome, code in conv.OUTCOME_ERROR_CODES.items():
+        assert conv.outcome_of(code) is outcome and conv.error_code(outcome) == code
+        name = conv.error_code_name(code)
+        assert getattr(PlannedTrajectory, name) == code
+        assert name == ("NONE" if outcome is Outcome.SUCCESS else outcome.name)
+    assert conv.outcome_of(999) is Outcome.UNKNOWN
 
 
 def test_joint_trajectory_has_q_v_and_generalized_effort():

@@ -72,6 +72,7 @@ def assert_equals_library(msg: PlannedTrajectory, result: PlanResult):
                                    err_msg=name)
     assert msg.cost == pytest.approx(result.cost, rel=1e-9)
     assert msg.coordinate_names == result.coordinate_names
+    assert msg.force_units == result.force_units       # self-describing: the units travel
 
 
 def call(client, request, timeout=TIMEOUT):
@@ -107,7 +108,8 @@ def test_readme_request_on_goal_topic_equals_library(harness, shared_planner,
 def test_service_answers_bad_input_then_a_valid_request(harness, shared_planner,
                                                         library_reference):
     make_planner(harness, shared_planner)
-    service = harness.client.create_client(PlanTrajectoryService, "/erm_planner/plan")
+    service = harness.client.create_client(PlanTrajectoryService, "/erm_planner/plan",
+                                           qos_profile=DEFAULT_SERVICE_QOS)
     assert service.wait_for_service(timeout_sec=30.0)
     trajectories = Inbox(harness.client, PlannedTrajectory, "/erm_planner/trajectory", LATCHED)
     cases = [
@@ -185,7 +187,8 @@ def test_action_feedback_then_the_library_result(harness, shared_planner, librar
 def test_cancel_busy_duplicate_and_status_while_solving(harness, shared_planner):
     node = make_planner(harness, shared_planner, queue_depth=1)
     client = PlanClient(harness.client)
-    status = harness.client.create_client(Trigger, "/erm_planner/status", qos_profile=DEFAULT_SERVICE_QOS)
+    status = harness.client.create_client(Trigger, "/erm_planner/status",
+                                          qos_profile=DEFAULT_SERVICE_QOS)
     first_feedback = []
     running = client.send_goal(conv.message_from_yaml(PlanRequest, SLOW_YAML % "slow-a"),
                                on_feedback=first_feedback.append, timeout=30.0)
@@ -231,7 +234,8 @@ def test_parameters_are_declared_with_ranges_and_validated(harness, shared_plann
     assert node.get_parameter("queue_depth").value == 4          # from config/planner.yaml
     descriptor = node.describe_parameter("max_solve_time")
     assert descriptor.floating_point_range[0].to_value == 86400.0
-    client = harness.client.create_client(SetParameters, "/erm_planner/set_parameters", qos_profile=DEFAULT_SERVICE_QOS)
+    client = harness.client.create_client(SetParameters, "/erm_planner/set_parameters",
+                                          qos_profile=DEFAULT_SERVICE_QOS)
     assert client.wait_for_service(timeout_sec=30.0)
 
     def set_one(name, value):

@@ -81,7 +81,8 @@ def test_nodes_as_processes_plan_replay_and_record(nodes):
             {n: (tmp_path / f"{n}.log").read_text()[-2000:] for n in procs}
 
         # the params file reached the node (its status service reports queue_depth)
-        status = harness.client.create_client(Trigger, "/erm_planner/status", qos_profile=DEFAULT_SERVICE_QOS)
+        status = harness.client.create_client(Trigger, "/erm_planner/status",
+                                              qos_profile=DEFAULT_SERVICE_QOS)
         assert status.wait_for_service(timeout_sec=30.0)
         future = status.call_async(Trigger.Request())
         assert wait_future(future, 30.0)

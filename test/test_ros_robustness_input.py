@@ -80,7 +80,8 @@ class Channels:
                                                         KEEP_ALL_VOLATILE)
         self.service = harness.client.create_client(PlanTrajectoryService, "/erm_planner/plan",
                                                     qos_profile=SERVICE_QOS)
-        self.status = harness.client.create_client(Trigger, "/erm_planner/status", qos_profile=DEFAULT_SERVICE_QOS)
+        self.status = harness.client.create_client(Trigger, "/erm_planner/status",
+                                                   qos_profile=DEFAULT_SERVICE_QOS)
         node = harness.client
         assert self.service.wait_for_service(timeout_sec=30.0)
         assert self.client.action.wait_for_server(timeout_sec=30.0)

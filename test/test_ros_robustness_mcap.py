@@ -222,7 +222,8 @@ def test_unwritable_and_full_output_dir_do_not_stop_the_replays(tmp_path, plan):
         node = harness.add(SimulatorNode(context=harness.context, parameter_overrides=[
             Parameter("frictions", value="0.4,0.6"),
             Parameter("output_dir", value=str(blocker / "out"))]))
-        status = harness.client.create_client(Trigger, "/erm_simulator/status", qos_profile=DEFAULT_SERVICE_QOS)
+        status = harness.client.create_client(Trigger, "/erm_simulator/status",
+                                              qos_profile=DEFAULT_SERVICE_QOS)
         assert status.wait_for_service(timeout_sec=30.0)
 
         def state():

@@ -52,7 +52,8 @@ def test_burst_and_concurrent_calls_are_each_answered_exactly_once(harness):
     goal_pub = node.create_publisher(PlanRequest, "/erm_planner/goal", KEEP_ALL_VOLATILE)
     service = node.create_client(PlanTrajectoryService, "/erm_planner/plan",
                                  qos_profile=SERVICE_QOS)
-    status_client = node.create_client(Trigger, "/erm_planner/status", qos_profile=DEFAULT_SERVICE_QOS)
+    status_client = node.create_client(Trigger, "/erm_planner/status",
+                                       qos_profile=DEFAULT_SERVICE_QOS)
     assert service.wait_for_service(timeout_sec=30.0)
     assert status_client.wait_for_service(timeout_sec=30.0)
     assert wait_until(lambda: goal_pub.get_subscription_count() > 0

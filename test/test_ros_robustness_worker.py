@@ -64,7 +64,8 @@ class Calls:
         self.client = PlanClient(node)
         self.service = node.create_client(PlanTrajectoryService, "/erm_planner/plan",
                                           qos_profile=SERVICE_QOS)
-        self.status_client = node.create_client(Trigger, "/erm_planner/status", qos_profile=DEFAULT_SERVICE_QOS)
+        self.status_client = node.create_client(Trigger, "/erm_planner/status",
+                                                qos_profile=DEFAULT_SERVICE_QOS)
         assert self.service.wait_for_service(timeout_sec=30.0)
         assert self.status_client.wait_for_service(timeout_sec=30.0)
 

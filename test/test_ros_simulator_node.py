@@ -84,7 +84,8 @@ def test_perturbation_parameters(harness, reference_plan, tmp_path):
     _, msg = reference_plan
     node = harness.add(SimulatorNode(context=harness.context, parameter_overrides=[
         Parameter("output_dir", value=str(tmp_path))]))
-    client = harness.client.create_client(SetParameters, "/erm_simulator/set_parameters", qos_profile=DEFAULT_SERVICE_QOS)
+    client = harness.client.create_client(SetParameters, "/erm_simulator/set_parameters",
+                                          qos_profile=DEFAULT_SERVICE_QOS)
     assert client.wait_for_service(timeout_sec=30.0)
 
     def set_one(name, value):

@@ -165,8 +165,9 @@ def check_request_limits(msg: PlanRequestMsg, max_values: int = MAX_REQUEST_VALU
     for name, code in _ARRAY_LIMIT_CODES.items():
         n = len(getattr(msg, name))
         if n > max_values:
-            raise InvalidRequestError(code.value, name, f"{n} values, more than the {max_values} a "
-                                                  f"request may carry (max_request_values)")
+            raise InvalidRequestError(code.value, name,
+                                      f"{n} values, more than the {max_values} a "
+                                      f"request may carry (max_request_values)")
     for name, (limit, code) in _STRING_LIMITS.items():
         n = len(getattr(msg, name))
         if n > limit:

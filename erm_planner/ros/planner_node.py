@@ -96,7 +96,8 @@ PARAMETERS = [
     ParamSpec("queue_depth", 4, "Requests that may wait behind the running solve; "
               "one more is answered BUSY (read-only: sizes the executor).", 0, 64,
               read_only=True),
-    ParamSpec("trajectory_history_depth", DEFAULT_TRAJECTORY_HISTORY_DEPTH, "Latched answers kept on ~/trajectory "
+    ParamSpec("trajectory_history_depth", DEFAULT_TRAJECTORY_HISTORY_DEPTH,
+              "Latched answers kept on ~/trajectory "
               "and ~/joint_trajectory for late subscribers (reliable, transient_local).",
               1, 1000, read_only=True),
     ParamSpec("max_solve_time", 0.0, "Wall-clock limit (s) of a plan whose request sets "

@@ -359,8 +359,9 @@ class ProcessSolver:
                     eof = True                   # the worker is gone (or going)
                 except Exception as exc:  # noqa: BLE001 - a message that cannot be read
                     self._kill()
-                    return WorkerAnswer(error=(Outcome.UNKNOWN, f"unreadable answer from the solver "
-                                                          f"worker ({exc}); worker restarted"))
+                    return WorkerAnswer(error=(Outcome.UNKNOWN,
+                                               f"unreadable answer from the solver "
+                                               f"worker ({exc}); worker restarted"))
             else:
                 process.join(self.poll_period)
             if eof or not process.is_alive():

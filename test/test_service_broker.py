@@ -1,0 +1,211 @@
+"""The request broker (erm_planner/service/broker.py) without ROS or DDS.
+
+Plain Python threads submit requests to a RequestBroker in front of the real solvers:
+a ThreadSolver with the session's Planner, or the real solver worker process
+(ProcessSolver). Covered: every submitted request gets exactly one answer, BUSY when
+the queue is full, DUPLICATE_REQUEST for an id queued or being solved, a canceled
+queued job is answered CANCELED at once, a canceled running job stops, and stop().
+"""
+import sys
+import threading
+
+import pytest
+
+from erm_planner.outcome import Outcome
+from erm_planner.request import PlanRequest
+from erm_planner.service.broker import Answer, RequestBroker
+from erm_planner.service.solver_worker import ProcessSolver, ThreadSolver
+
+CHEAP = dict(model="block", method="reference", knots=11)
+# Slow on purpose (tens of seconds): it runs until the test cancels it.
+LONG = dict(model="block", method="erm", knots=201, friction_mean=0.5, friction_sigma=0.1)
+TIMEOUT = 120.0
+
+
+class AnswerSink:
+    """The broker's on_answer: records every call (one per job, or the test fails)."""
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.calls: list[tuple[str, Outcome]] = []
+
+    def __call__(self, job, answer: Answer):
+        assert isinstance(answer, Answer) and isinstance(answer.outcome, Outcome)
+        with self.lock:
+            self.calls.append((job.request_id, answer.outcome))
+        return f"reply to {job.request_id}"
+
+    def count(self, request_id: str) -> int:
+        with self.lock:
+            return sum(1 for rid, _ in self.calls if rid == request_id)
+
+
+@pytest.fixture
+def make_broker(planner):
+    brokers = []
+
+    def make(queue_depth: int = 2, solver=None, **kwargs):
+        sink = AnswerSink()
+        broker = RequestBroker(solver if solver is not None else ThreadSolver(planner),
+                               queue_depth=queue_depth, on_answer=sink, **kwargs)
+        brokers.append(broker.start())
+        return broker, sink
+
+    yield make
+    for broker in brokers:
+        broker.stop()
+
+
+def submit(broker, request_id: str, fields: dict, **job_kwargs):
+    job = broker.new_job(request_id, "test", **job_kwargs)
+    return broker.submit(job, PlanRequest(request_id=job.request_id, **fields))
+
+
+def start_long(broker, request_id: str = "long"):
+    """Submit the long solve and wait until the solver reports its first iteration."""
+    started = threading.Event()
+    job = submit(broker, request_id, LONG, on_progress=lambda p, elapsed: started.set())
+    assert job.accepted
+    assert started.wait(TIMEOUT), "the long solve did not start"
+    assert broker.running is job
+    return job
+
+
+def test_every_submitted_request_gets_exactly_one_answer(make_broker):
+    broker, sink = make_broker(queue_depth=2)
+    jobs, lock = [], threading.Lock()
+
+    def client(n: int):
+        for i in range(5):
+            job = submit(broker, f"c{n}-{i}", CHEAP)
+            with lock:
+                jobs.append(job)
+
+    threads = [threading.Thread(target=client, args=(n,)) for n in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(TIMEOUT)
+    assert len(jobs) == 40
+    for job in jobs:
+        assert job.wait(TIMEOUT), f"{job.request_id} was never answered"
+    assert broker.idle()
+    for job in jobs:
+        assert job.answers == 1 and sink.count(job.request_id) == 1, job.request_id
+        assert job.reply == f"reply to {job.request_id}"
+        assert job.answer.outcome in (Outcome.SUCCESS, Outcome.BUSY)
+        assert job.answer.refused == (job.answer.outcome is Outcome.BUSY)
+    outcomes = [job.answer.outcome for job in jobs]
+    assert Outcome.SUCCESS in outcomes
+    assert broker.received == broker.answered == len(jobs) == len(sink.calls)
+    assert sum(broker.outcomes.values()) == len(jobs)
+    # An empty id gets one assigned, and an invalid request is refused at once.
+    job = submit(broker, "", dict(CHEAP, friction_sigma=-0.1))
+    assert job.done.is_set() and job.request_id.startswith("req-")
+    assert job.answer.outcome is Outcome.INVALID_TERRAIN and "friction_sigma" in job.answer.message
+
+
+def test_busy_and_duplicate_while_a_solve_runs(make_broker):
+    broker, sink = make_broker(queue_depth=1)
+    long = start_long(broker)
+
+    queued = submit(broker, "queued", CHEAP)
+    assert queued.accepted and broker.queued == ["queued"]
+    busy = submit(broker, "one-too-many", CHEAP)
+    assert busy.done.is_set(), "BUSY must be answered at once"
+    assert busy.answer.outcome is Outcome.BUSY and "queue" in busy.answer.message
+    for request_id in ("long", "queued"):          # the running one and the queued one
+        dup = submit(broker, request_id, CHEAP)
+        assert dup.done.is_set() and dup.answer.outcome is Outcome.DUPLICATE_REQUEST
+        assert request_id in dup.answer.message
+    assert not long.done.is_set() and broker.running is long
+
+    assert broker.cancel(long)
+    assert long.wait(TIMEOUT) and long.answer.outcome is Outcome.CANCELED
+    assert queued.wait(TIMEOUT) and queued.answer.outcome is Outcome.SUCCESS
+    # Once answered, an id may be used again.
+    again = submit(broker, "long", CHEAP)
+    assert again.wait(TIMEOUT) and again.answer.outcome is Outcome.SUCCESS
+    assert sink.count("long") == 3 and sink.count("queued") == 2   # (with the duplicates)
+    assert broker.received == broker.answered == 6
+
+
+def test_cancel_of_a_queued_job_is_answered_at_once(make_broker):
+    broker, sink = make_broker(queue_depth=2)
+    long = start_long(broker)
+    queued = submit(broker, "queued", CHEAP)
+    assert queued.accepted and not queued.done.is_set()
+
+    assert broker.cancel(queued)
+    assert queued.done.is_set(), "a canceled queued job must be answered at once"
+    assert queued.answer.outcome is Outcome.CANCELED and queued.answer.result is None
+    assert broker.queued == [] and broker.running is long and not long.done.is_set()
+    assert not broker.cancel(queued)                  # already answered: nothing to do
+    # its id is free again at once
+    again = submit(broker, "queued", CHEAP)
+    assert again.accepted
+
+    assert broker.cancel(long)
+    assert long.wait(TIMEOUT) and long.answer.outcome is Outcome.CANCELED
+    assert again.wait(TIMEOUT) and again.answer.outcome is Outcome.SUCCESS
+    assert sink.count("queued") == 2 and sink.count("long") == 1
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="forkserver worker")
+def test_cancel_of_a_running_job_in_the_worker_process(make_broker):
+    solver = ProcessSolver("forkserver", stop_grace=5.0)
+    broker, sink = make_broker(queue_depth=2, solver=solver)
+    long = start_long(broker)
+    pid = solver.pid
+    assert pid is not None and solver.alive()
+
+    assert broker.cancel(long)
+    assert long.wait(TIMEOUT), "the canceled solve did not end"
+    assert long.answer.outcome is Outcome.CANCELED
+    assert long.answer.result is not None                    # stopped by the solver itself
+    assert solver.kills == 0 and solver.crashes == 0 and solver.pid == pid
+    assert solver.last_cancel_iterations is not None and solver.last_cancel_iterations <= 10
+    # the same worker solves the next request
+    after = submit(broker, "after", CHEAP)
+    assert after.wait(TIMEOUT) and after.answer.outcome is Outcome.SUCCESS
+    assert solver.pid == pid and sink.count("long") == 1
+
+
+def test_stop_cancels_the_running_and_the_queued_jobs(make_broker):
+    broker, sink = make_broker(queue_depth=2)
+    long = start_long(broker)
+    queued = submit(broker, "queued", CHEAP)
+    broker.stop()
+    assert long.done.is_set() and queued.done.is_set()
+    assert long.answer.outcome is Outcome.CANCELED
+    assert queued.answer.outcome is Outcome.CANCELED
+    assert "shutting down" in queued.answer.message
+    late = submit(broker, "late", CHEAP)
+    assert late.done.is_set() and late.answer.outcome is Outcome.CANCELED
+    assert all(sink.count(i) == 1 for i in ("long", "queued", "late"))
+
+
+def test_the_service_package_does_not_import_ros():
+    import subprocess
+
+    code = ("import sys, erm_planner.service.broker, erm_planner.service.solver_worker\n"
+            "bad = sorted(m for m in sys.modules if m.split('.')[0] in "
+            "('rclpy', 'erm_planner_msgs', 'erm_planner') and m.startswith(('rclpy', "
+            "'erm_planner_msgs', 'erm_planner.ros')))\n"
+            "assert not bad, bad\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_the_package_does_not_import_test_support():
+    from pathlib import Path
+
+    import erm_planner
+
+    root = Path(erm_planner.__file__).parent
+    offenders = [str(path.relative_to(root)) for path in root.rglob("*.py")
+                 if any(marker in path.read_text() for marker in
+                        ("ros_harness", "from support", "import support", "ros.testing"))]
+    assert not offenders, offenders
+    assert not (root / "ros" / "testing.py").exists()
