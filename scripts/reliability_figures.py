@@ -4,7 +4,8 @@
     .venv/bin/python scripts/reliability_figures.py                 # print the figures
     .venv/bin/python scripts/reliability_figures.py --write docs/reliability.md
 
-1. Runs ``pytest test/test_ros_robustness_*.py`` (slow ones included) with
+1. Runs ``pytest test/test_ros_robustness_*.py test/test_service_broker.py`` (slow ones
+   included) with
    $ERM_RELIABILITY_FIGURES pointing at a JSON file the tests add their counts to
    (cases tried, requests sent and answered, crashes and kills survived, ...).
 2. Measures whether CasADi releases the GIL during an IPOPT solve: a Python thread
@@ -83,7 +84,7 @@ def run_tests(figures: Path, extra: list[str]) -> tuple[int, float, str]:
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 101)))
     tests = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "test").glob(
-        "test_ros_robustness_*.py"))
+        "test_ros_robustness_*.py")) + ["test/test_service_broker.py"]
     t0 = time.monotonic()
     done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                            *tests, *extra], cwd=ROOT, env=env, capture_output=True, text=True)

@@ -199,13 +199,15 @@ def test_the_service_package_does_not_import_ros():
 
 
 def test_the_package_does_not_import_test_support():
+    import re
     from pathlib import Path
 
     import erm_planner
 
     root = Path(erm_planner.__file__).parent
+    imports = re.compile(r"^\s*(from|import)\s+[\w.]*(support|ros_harness|ros\.testing)\b",
+                         re.M)
     offenders = [str(path.relative_to(root)) for path in root.rglob("*.py")
-                 if any(marker in path.read_text() for marker in
-                        ("ros_harness", "from support", "import support", "ros.testing"))]
+                 if imports.search(path.read_text())]
     assert not offenders, offenders
     assert not (root / "ros" / "testing.py").exists()

@@ -351,7 +351,7 @@ def _demo_command(args) -> int:
             status = status or EXIT_PLAN_ERROR
         rows.append((f"{answer.request.method} ({request_id})", got))
         mcaps += sorted({r.mcap_path for r in got if r.mcap_path})
-    if any(conv.error_code_name(a.error_code) != "NONE" for a in answers.values()):
+    if any(a.error_code != PlannedTrajectory.NONE for a in answers.values()):
         print("  (a plan with an error code other than NONE was replayed anyway: "
               "replay_failed_plans:=true)")
     print("\nMCAP files (Foxglove: open the file, 3D panel with fixed frame 'world'; "

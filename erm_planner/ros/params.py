@@ -1,5 +1,7 @@
-"""Node parameters: declared with descriptors (description, type, range), with their
-defaults taken from the package's ``config/<node>.yaml`` when it is there.
+"""Node-side ROS code: node parameters declared with descriptors (description, type,
+range), with their defaults taken from the package's ``config/<node>.yaml`` when it is
+there. Used by both nodes; the ROS-free service (:mod:`erm_planner.service`) takes
+plain values from the node instead.
 
 Precedence is the usual ROS 2 one: a ``--ros-args --params-file FILE`` or
 ``-p name:=value`` given to the node overrides the declared default; the declared
