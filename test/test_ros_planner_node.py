@@ -225,6 +225,7 @@ def test_cancel_busy_duplicate_and_status_while_solving(harness, shared_planner)
     future = queued.get_result_async()
     assert wait_future(future, 60.0)
     assert future.result().result.result.error_code == PlannedTrajectory.CANCELED
+    assert future.result().status == GoalStatus.STATUS_CANCELED
     assert wait_until(node.broker.idle, 30.0)
 
 

@@ -31,7 +31,6 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from ..outcome import Outcome
 from ..request import InvalidRequestError, PlanRequest, resolve_request
 from ..result import PlanResult
-from ..service.broker import nonfinite_arrays  # noqa: F401 - re-exported (adapters' users)
 
 DEFAULT_FRAME_ID = "world"
 
