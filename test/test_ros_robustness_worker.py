@@ -1,5 +1,5 @@
 """Time limits, cancels, crashes and NaN (issue 5, items 3 and 5): the planner node
-solves in a worker process (erm_planner/ros/solver_worker.py).
+solves in a worker process (erm_planner/service/solver_worker.py).
 
 * max_solve_time (per request, or the node's parameter) ends a solve with TIMEOUT;
 * an action cancel stops a running solve within a few IPOPT iterations;
