@@ -8,11 +8,13 @@ import yaml
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest
 from mcap_ros2._dynamic import generate_dynamic
 
+from erm_planner.outcome import Outcome
 from erm_planner.request import InvalidRequestError, resolve_request
 from erm_planner.result import OUTCOMES, PlanResult
 from erm_planner.ros import conversions as conv
 from erm_planner.ros.mcap_io import SEPARATOR, message_definition, qos_metadata
-from erm_planner.ros.replay import LATCHED
+from erm_planner.ros.qos import TF_STATIC_QOS
+
 
 README_YAML = ("{request_id: demo, model: block, method: erm, "
                "terrain: {friction_mean: 0.5, friction_sigma: 0.1}}")
@@ -92,7 +94,8 @@ def test_every_library_outcome_has_an_error_code():
     for outcome in OUTCOMES:
         code = conv.error_code(outcome)
         assert code != PlannedTrajectory.UNKNOWN, outcome
-        assert conv.CODE_STATUSES[code] == outcome
+        assert conv.ERROR_CODE_OUTCOMES[code] == outcome
+        assert conv.OUTCOME_ERROR_CODES[conv.outcome_of(code)] == code
     assert conv.error_code("success") == PlannedTrajectory.NONE
     assert conv.error_code("busy") == PlannedTrajectory.BUSY
     assert conv.error_code("no such status") == PlannedTrajectory.UNKNOWN
@@ -131,6 +134,37 @@ def test_result_message_round_trip_has_one_row_per_interval():
     assert back.request["knots"] == 6 and back.request["goal_state"] == [5.0, 0.5, 0.0, 0.0]
 
 
+def test_force_units_travel_in_the_message():
+    result = _fake_result()                                 # a block request: forces
+    msg = conv.trajectory_from_result(result, PlanRequest())
+    assert msg.force_units == PlannedTrajectory.FORCE_UNITS_FORCE == result.force_units
+    # The replay side reads the units from the message, not from its scenario files:
+    msg.force_units = PlannedTrajectory.FORCE_UNITS_IMPULSE
+    assert conv.result_from_trajectory(msg).force_units == "impulse"
+    result.force_units = "impulse"
+    assert conv.trajectory_from_result(result).force_units == "impulse"
+    # a message that does not say (recorded before the field existed) takes the scenario's
+    msg.force_units = ""
+    assert conv.result_from_trajectory(msg).force_units == "force"
+    msg.force_units = "newtons"
+    with pytest.raises(ValueError, match="force_units"):
+        conv.result_from_trajectory(msg)
+    # an error answer carries no arrays and no units
+    error = conv.error_trajectory(PlanRequest(), "busy", "queue full")
+    assert error.error_code == PlannedTrajectory.BUSY and error.force_units == ""
+
+
+def test_outcome_table_is_the_one_mapping():
+    assert set(conv.OUTCOME_ERROR_CODES) == set(Outcome)
+    assert len(set(conv.OUTCOME_ERROR_CODES.values())) == len(Outcome)
+    for outcome, code in conv.OUTCOME_ERROR_CODES.items():
+        assert conv.outcome_of(code) is outcome and conv.error_code(outcome) == code
+        name = conv.error_code_name(code)
+        assert getattr(PlannedTrajectory, name) == code
+        assert name == ("NONE" if outcome is Outcome.SUCCESS else outcome.name)
+    assert conv.outcome_of(999) is Outcome.UNKNOWN
+
+
 def test_joint_trajectory_has_q_v_and_generalized_effort():
     result = _fake_result()
     B = np.array([[1.0], [0.0]])
@@ -157,7 +191,7 @@ def test_schema_text_lists_every_dependency_once(type_name):
 
 
 def test_offered_qos_profiles_metadata():
-    profiles = yaml.safe_load(qos_metadata(LATCHED))
+    profiles = yaml.safe_load(qos_metadata(TF_STATIC_QOS))
     assert profiles[0]["durability"] == "transient_local"
     assert profiles[0]["reliability"] == "reliable" and profiles[0]["depth"] == 1
     assert not math.isnan(profiles[0]["deadline"]["sec"])
