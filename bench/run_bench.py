@@ -106,7 +106,7 @@ def time_case(planner, model, method, fields, warm, runs):
         result = planner.plan(request, warm_start=warm)
         times.append(time.perf_counter() - start)
     return {
-        "model": model, "method": method, "handling": result.request["contact_handling"],
+        "model": model, "method": method, "handling": result.request.contact_handling,
         "parameters": fields, "status": result.status, "iterations": result.iterations,
         "stages": [[s.label, s.iterations] for s in result.stages],
         "warm_started": warm is not None,
@@ -166,7 +166,7 @@ def bench_replay(references, replays: int) -> list[dict]:
             continue
         try:
             sim = get_simulator(model)
-            height = float(plan.request.get("height_mean", 0.0))
+            height = float(plan.request.height_mean)
             replay(plan, Terrain(0.5, height), simulator=sim)         # warm-up, not timed
             steps = 0
             start = time.perf_counter()

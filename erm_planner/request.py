@@ -133,16 +133,6 @@ class ResolvedRequest:
         except TypeError as exc:
             raise ValueError(f"request: {exc}") from None
 
-    # TRANSITIONAL mapping access for call sites not yet converted to attributes
-    def get(self, key, default=None):
-        return getattr(self, key, default)
-
-    def __getitem__(self, key):
-        return getattr(self, key)
-
-    def __setitem__(self, key, value):
-        setattr(self, key, value)
-
     @property
     def step(self) -> float:
         """The knot step h = duration / (knots - 1)."""

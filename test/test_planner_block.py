@@ -84,7 +84,7 @@ def test_json_round_trip(block_reference, tmp_path):
     for key in PlanResult.ARRAYS:
         np.testing.assert_array_equal(getattr(back, key), getattr(result, key))
     assert back.request == result.request
-    assert back.request["request_id"] == "ref"
+    assert back.request.request_id == "ref"
 
 
 def test_erm_converges_to_reference_as_sigma_vanishes(planner, block_reference):
@@ -93,7 +93,7 @@ def test_erm_converges_to_reference_as_sigma_vanishes(planner, block_reference):
     erm = planner.plan(PlanRequest(model="block", method="erm", friction_sigma=1e-4),
                        warm_start=reference)
     assert erm.success, erm.summary()
-    assert erm.request["contact_handling"] == "erm-friction"
+    assert erm.request.contact_handling == "erm-friction"
     assert np.mean((erm.states - reference.states) ** 2) < 1e-6
     assert np.mean((erm.u - reference.u) ** 2) < 1e-4
 

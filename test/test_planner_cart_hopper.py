@@ -44,7 +44,7 @@ def test_cart_distance_erm_raises_mean_tip_height(planner, cart_reference, sigma
     erm = planner.plan(PlanRequest(model="cart", method="erm", height_sigma=sigma_phi),
                        warm_start=cart_reference)
     assert erm.success, erm.summary()
-    assert erm.request["contact_handling"] == "erm-distance"
+    assert erm.request.contact_handling == "erm-distance"
     assert cart_tip_height(erm.q).mean() > cart_tip_height(cart_reference.q).mean() + 1e-3
 
 
@@ -56,7 +56,7 @@ def hopper_reference(planner):
 def test_hopper_reference_from_zero_guess_through_relaxation(hopper_reference):
     ref = hopper_reference
     assert ref.success, ref.summary()
-    assert ref.request["initial_guess"] == "zeros"
+    assert ref.request.initial_guess == "zeros"
     assert [s.relaxation for s in ref.stages] == [10.0, 1.0, 0.1, 0.01, 1e-3, 1e-4, 0.0]
     assert ref.stages[-1].relaxation == 0.0 and ref.stages[-1].outcome == "success"
     assert ref.max_complementarity_violation <= 1e-6
@@ -74,7 +74,7 @@ def test_hopper_combined_erm_raises_foot_clearance(planner, hopper_reference):
         erm = planner.plan(PlanRequest(model="hopper", method="erm", friction_sigma=0.01,
                                        height_sigma=sigma_phi), warm_start=hopper_reference)
         assert erm.success, erm.summary()
-        assert erm.request["contact_handling"] == "erm-combined"
+        assert erm.request.contact_handling == "erm-combined"
         clearances.append(hopper_foot_heights(erm.q).max())
         base_rise.append(erm.q[:, 1].mean() - ref_base)
     assert clearances[0] > ref_feet

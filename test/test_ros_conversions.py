@@ -131,7 +131,7 @@ def test_result_message_round_trip_has_one_row_per_interval():
     back = conv.result_from_trajectory(msg)
     for name in PlanResult.ARRAYS:
         np.testing.assert_array_equal(getattr(back, name), getattr(result, name), name)
-    assert back.request["knots"] == 6 and back.request["goal_state"] == [5.0, 0.5, 0.0, 0.0]
+    assert back.request.knots == 6 and back.request.goal_state == [5.0, 0.5, 0.0, 0.0]
 
 
 def test_force_units_travel_in_the_message():

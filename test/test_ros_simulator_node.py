@@ -108,7 +108,7 @@ def test_perturbation_parameters(harness, reference_plan, tmp_path):
     assert node.get_parameter("frictions").value == ""
 
     plan = conv.result_from_trajectory(msg)
-    plan.request["friction_sigma"] = 0.1
+    plan.request.friction_sigma = 0.1
     settings = ReplaySettings(frictions="", samples=5, seed=7)
     first = ReplayEngine(settings).terrains(plan)
     again = ReplayEngine(ReplaySettings(frictions="", samples=5, seed=7)).terrains(plan)

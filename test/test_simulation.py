@@ -12,6 +12,7 @@ import json
 import numpy as np
 import pytest
 
+from erm_planner.request import PlanRequest, resolve_request
 from erm_planner.robots import GRAVITY
 from erm_planner.simulation import lcp as lcp_module
 from erm_planner.simulation.lcp import complementarity_residual, lemke, solve_with_basis
@@ -259,7 +260,8 @@ def test_terrain_sets():
         Terrain(-0.1)
     with pytest.raises(ValueError):
         terrain_set(nominal, frictions=[0.3], height_offsets=[0.0], samples=3)
-    assert nominal_terrain({"friction_mean": 0.4, "height_mean": 0.1}) == Terrain(0.4, 0.1)
+    req = resolve_request(PlanRequest(model="block", friction_mean=0.4, height_mean=0.1))
+    assert nominal_terrain(req) == Terrain(0.4, 0.1)
 
 
 # ----------------------------------------------------------------------- physics ---

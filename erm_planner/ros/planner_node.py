@@ -304,7 +304,7 @@ class PlannerNode(Node):
 
     def _publish_joint_trajectory(self, job: Job, result):
         try:
-            B = self.planner.model(result.request["model"]).B
+            B = self.planner.model(result.request.model).B
             msg = conv.joint_trajectory_from_result(result, B, stamp=self._now(),
                                                     frame_id=self._frame_id(job.payload))
             self.joint_trajectory_pub.publish(msg)

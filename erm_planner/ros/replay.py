@@ -147,8 +147,8 @@ class ReplayEngine:
         req = plan.request
         return terrain_set(nominal_terrain(req), parse_values(s.frictions),
                            parse_values(s.height_offsets), samples=int(s.samples),
-                           seed=int(s.seed), friction_sigma=float(req.get("friction_sigma", 0)),
-                           height_sigma=float(req.get("height_sigma", 0)))
+                           seed=int(s.seed), friction_sigma=req.friction_sigma,
+                           height_sigma=req.height_sigma)
 
     # -------------------------------------------------------------- one plan
     def process(self, msg: PlannedTrajectory, mcap_path: str | Path | None = None,
@@ -179,7 +179,7 @@ class ReplayEngine:
             path = path.parent.resolve() / path.name
         base_ns = self.clock_ns()
         batch = ReplayBatch(msg.request_id, [], [])
-        model = get_simulator(plan.request["model"]).model
+        model = get_simulator(plan.request.model).model
         rec = self._open(path, msg, plan, terrains, base_ns, batch) if path else None
 
         results, used = [], []
@@ -221,8 +221,8 @@ class ReplayEngine:
         s = self.settings
         try:
             rec = McapRecorder(path, metadata={"request_id": msg.request_id,
-                                               "model": plan.request["model"],
-                                               "method": plan.request.get("method", ""),
+                                               "model": plan.request.model,
+                                               "method": plan.request.method,
                                                "replays": len(terrains)},
                                chunk_size=s.mcap_chunk_size, flush_period=s.mcap_flush_period)
         except Exception as exc:  # noqa: BLE001 - unwritable directory, full disk, ...
@@ -315,7 +315,7 @@ class ReplayEngine:
         report.header.stamp = _time_msg(stamp_ns)
         report.header.frame_id = self.settings.frame_id
         report.request_id = msg.request_id
-        report.method = str(plan.request.get("method", ""))
+        report.method = str(plan.request.method)
         report.replay_index = int(index)
         report.friction = float(result.terrain.friction)
         report.height_offset = float(result.terrain.height)
@@ -339,9 +339,9 @@ class ReplayEngine:
         for r in results:
             xs += [np.nanmin(r.q[:, 0]), np.nanmax(r.q[:, 0])]
         x0, x1 = float(np.nanmin(xs)) - 1.0, float(np.nanmax(xs)) + 1.0
-        goal_x = float(plan.request["goal_state"][0])
-        frictions = [r.terrain.friction for r in results] or [plan.request["friction_mean"]]
-        builder = FrameBuilder(plan.request["model"], model.parameters, (x0, x1), goal_x,
+        goal_x = float(plan.request.goal_state[0])
+        frictions = [r.terrain.friction for r in results] or [plan.request.friction_mean]
+        builder = FrameBuilder(plan.request.model, model.parameters, (x0, x1), goal_x,
                                (min(frictions), max(frictions)))
         nominal = nominal_terrain(plan.request)
         lanes = list(zip(used, results))[:s.max_marker_lanes]
@@ -357,7 +357,7 @@ class ReplayEngine:
                 "plan", stamp, q_plan, _contacts(model, q_plan),
                 plan.lambda_normal[max(k_plan, 0)] > 1e-6, height=nominal.height,
                 friction=nominal.friction,
-                label=f"plan ({plan.request.get('method')}) mu={nominal.friction:.3g}",
+                label=f"plan ({plan.request.method}) mu={nominal.friction:.3g}",
                 ghost=True)
             for index, r in lanes:
                 k = min(int(np.searchsorted(r.time, t + 1e-12, side="right")) - 1,

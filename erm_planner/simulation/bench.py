@@ -33,7 +33,7 @@ def main(argv=None) -> int:
         from ..request import PlanRequest
 
         plan = Planner().plan(PlanRequest(model=args.model, method="reference"))
-    model = plan.request["model"]
+    model = plan.request.model
     start = time.perf_counter()
     sim = get_simulator(model, args.integrator)
     build = time.perf_counter() - start
@@ -41,7 +41,7 @@ def main(argv=None) -> int:
     steps = pivoting = pivots = 0
     start = time.perf_counter()
     for mu in frictions:
-        r = replay(plan, Terrain(float(mu), float(plan.request.get("height_mean", 0.0))),
+        r = replay(plan, Terrain(float(mu), float(plan.request.height_mean)),
                    args.dt, simulator=sim)
         steps += r.steps
         pivoting += int(np.count_nonzero(r.lcp_pivots))

@@ -33,9 +33,9 @@ def _replay_command(args) -> int:
     req = plan.request
     nominal = nominal_terrain(req)
     friction_sigma = args.friction_sigma if args.friction_sigma is not None else \
-        float(req.get("friction_sigma", 0.0))
+        req.friction_sigma
     height_sigma = args.height_sigma if args.height_sigma is not None else \
-        float(req.get("height_sigma", 0.0))
+        req.height_sigma
     terrains = terrain_set(nominal, parse_values(args.frictions),
                            parse_values(args.height_offsets), args.samples or 0, args.seed,
                            friction_sigma, height_sigma)

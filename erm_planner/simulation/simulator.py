@@ -547,7 +547,7 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
     """
     if plan.u is None or plan.q is None or plan.time is None:
         raise ValueError(f"replay: the plan has no trajectory (status {plan.status!r})")
-    model_name = plan.request.get("model")
+    model_name = plan.request.model
     sim = simulator or get_simulator(model_name, integrator)
     if sim.model.name != model_name:
         raise ValueError(f"replay: simulator is for {sim.model.name!r}, plan for {model_name!r}")
@@ -562,7 +562,7 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
     arrays = sim.simulate(plan.q[0], plan.v[0], plan.u, knot_times, terrain, dt, record_lcp)
     wall = _time.perf_counter() - start
     m = sim.model
-    goal = np.asarray(plan.request.get("goal_state", np.concatenate([plan.q[-1], plan.v[-1]])),
+    goal = np.asarray(plan.request.goal_state,
                       dtype=float)
     valid = np.flatnonzero(np.all(np.isfinite(arrays["q"]), axis=1))
     last = valid[-1]

@@ -49,10 +49,9 @@ class Terrain:
         return f"mu={self.friction:.4g} h={self.height:+.4g}"
 
 
-def nominal_terrain(request: dict) -> Terrain:
+def nominal_terrain(request) -> Terrain:
     """The terrain a plan was made for: the mean friction and mean height of its request."""
-    return Terrain(friction=float(request.get("friction_mean", 0.5)),
-                   height=float(request.get("height_mean", 0.0)))
+    return Terrain(friction=float(request.friction_mean), height=float(request.height_mean))
 
 
 def parse_values(text: str | Sequence[float] | None) -> list[float] | None:

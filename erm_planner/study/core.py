@@ -241,7 +241,7 @@ def _requests(config: StudyConfig) -> tuple[dict, list[tuple[str, float, dict]]]
 
 
 def _plan_clearance(model, plan) -> np.ndarray:
-    height = float(plan.request.get("height_mean", 0.0))
+    height = float(plan.request.height_mean)
     return np.array([float(np.min(np.asarray(model.phi(q, height)))) for q in plan.q])
 
 

@@ -87,7 +87,7 @@ def study_figures(result, out: Path) -> list[Path]:
                 c = cmap(0.5 if hi == lo else (val - lo) / (hi - lo))
                 ax.plot(r.time, r.q[:, xi], color=c, lw=1.2)
             ax.plot(plan.time, plan.q[:, xi], "k--", lw=1.5, label="planned")
-            goal = plan.request.get("goal_state", [np.nan])[xi]
+            goal = plan.request.goal_state[xi]
             ax.axhline(goal, color="0.5", lw=0.8, ls=":")
             ax.set_title(f"{label} controls" + (f" ({_perturbation_name(result)} "
                                                 f"{lo:.3g} to {hi:.3g})" if values else ""))
@@ -158,7 +158,7 @@ def study_figures(result, out: Path) -> list[Path]:
         for i, label in enumerate(curves):
             plan = result.plans[label]
             color = "k" if label == "reference" else cmap(i / max(1, len(curves) - 1))
-            height = float(plan.request.get("height_mean", 0.0))
+            height = float(plan.request.height_mean)
             phi = np.array([np.asarray(model.phi(q, height)).ravel() for q in plan.q])
             axes[0][0].plot(plan.time, phi.min(axis=1), color=color, lw=1.2, label=label)
             for ax, (index, _) in zip(axes[0][1:], panels):
