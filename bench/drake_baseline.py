@@ -1,7 +1,7 @@
 """Peer baseline: erm_planner against Drake + SNOPT and Drake + IPOPT on the identical NLP.
 
     make bench-drake                                   # sets up bench/.venv-drake once, then runs
-    bash bench/setup-drake.sh                          # only the set-up (pinned: requirements-drake.txt)
+    bash bench/setup-drake.sh              # only the set-up (pinned: requirements-drake.txt)
     .venv/bin/python bench/drake_baseline.py [--runs 5] [--output bench/results-drake.json]
 
 Drake is an optional *benchmark* dependency, never a runtime one. It lives in its own venv
@@ -27,9 +27,9 @@ writes it into a Drake MathematicalProgram:
 * the same cost: the quadratic running cost exactly (AddQuadraticCost), plus, for the ERM,
   beta * sum_k E[min(gamma, F)^2] with F ~ N(mu lambda_N - lambda_T+ - lambda_T-,
   (sigma_mu lambda_N)^2), the same closed form and the same sigma floor as
-  erm_planner.optimization.distributions.gaussian, in numpy with math.erf (pydrake has no erf; math.erf is the
-  C library's, accurate to ~1 ulp, so no rational approximation is needed) and its exact
-  analytic gradient, as one vectorized Drake cost;
+  erm_planner.optimization.distributions.gaussian, in numpy with math.erf (pydrake has no
+  erf; math.erf is the C library's, accurate to ~1 ulp, so no rational approximation is
+  needed) and its exact analytic gradient, as one vectorized Drake cost;
 * the same initial guess (Planner.initial_guess, packed and clipped to the bounds, as
   Planner.plan does; for the ERM, erm_planner's reference solution). For the block ERM
   erm_planner also starts from the reference's multipliers (the block scenario's
@@ -497,10 +497,11 @@ def _result_blocks(result):
 
 
 def print_case(entry: dict):
+    check = entry["identical_check"]
     print(f"\n== {entry['case']}  ({entry['runs']} interleaved runs; NLP: "
           f"{entry['identical_check']['variables']} variables, "
           f"{entry['identical_check']['constraints']} constraints; Drake program = "
-          f"erm_planner NLP to {max(entry['identical_check']['max_rel_error_g'], entry['identical_check']['max_rel_error_f']):.1e})")
+          f"erm_planner NLP to {max(check['max_rel_error_g'], check['max_rel_error_f']):.1e})")
     print(f"{'solver':42s} {'status':28s} {'iter':>5s} {'median s':>9s} {'[min, max]':>17s} "
           f"{'objective':>14s} {'compl.viol':>10s} {'dyn.res':>8s}  erm_planner time / this")
     for key in ("erm_planner", "snopt", "ipopt"):
@@ -509,11 +510,13 @@ def print_case(entry: dict):
         if "erm_planner_over_this" in r:
             q = r["erm_planner_over_this"]
             ratio = (f"{q['median']:.3f} [{q['min']:.3f}, {q['max']:.3f}]  "
-                     f"(x{q['speedup_median']:.1f} faster; objective {r['objective_rel_diff_vs_erm_planner']:+.2e} rel.)")
+                     f"(x{q['speedup_median']:.1f} faster; objective "
+                     f"{r['objective_rel_diff_vs_erm_planner']:+.2e} rel.)")
         it = "-" if r["iterations"] is None else str(r["iterations"])
         print(f"{r['solver']:42s} {r['status'][:28]:28s} {it:>5s} {r['median_s']:9.3f} "
               f"[{r['min_s']:7.3f}, {r['max_s']:7.3f}] {r['cost']:14.6f} "
-              f"{r['max_complementarity_violation']:10.1e} {r['max_dynamics_residual']:8.1e}  {ratio}")
+              f"{r['max_complementarity_violation']:10.1e} "
+              f"{r['max_dynamics_residual']:8.1e}  {ratio}")
 
 
 def main(argv=None) -> int:
@@ -558,7 +561,8 @@ def main(argv=None) -> int:
     ref_request = PlanRequest(model="block", method="reference", solver_options=options)
     reference = planner.plan(ref_request)
     if not reference.success:
-        raise SystemExit(f"drake_baseline: erm_planner's block reference failed: {reference.message}")
+        raise SystemExit("drake_baseline: erm_planner's block reference failed: "
+                         f"{reference.message}")
     entries = []
     if "reference" in args.cases:
         entries.append(run_case(Case(planner, ref_request), args.runs, rng))

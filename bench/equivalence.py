@@ -109,7 +109,8 @@ def main(argv=None) -> int:
 
     worst = 0.0
     bad = []
-    print(f"\n{'request':24s} {'status':>8s} {'iters':>6s} {'max |d array|':>14s} {'|d cost|':>10s}")
+    print(f"\n{'request':24s} {'status':>8s} {'iters':>6s} {'max |d array|':>14s} "
+          f"{'|d cost|':>10s}")
     for name, new in records.items():
         old = json.loads((Path(args.compare) / f"{name}.json").read_text())
         diff = 0.0

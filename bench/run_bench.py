@@ -173,7 +173,7 @@ def bench_replay(references, replays: int) -> list[dict]:
             for mu in np.linspace(0.3, 0.7, replays):
                 steps += replay(plan, Terrain(float(mu), height), simulator=sim).steps
             wall = time.perf_counter() - start
-        except Exception as exc:  # noqa: BLE001 - report and go on with the other sections
+        except Exception as exc:
             print(f"replay  {model:7s}: FAILED ({exc!r})")
             traceback.print_exc()
             continue
@@ -196,7 +196,7 @@ def bench_node(requests: int) -> dict | None:
         from erm_planner.ros import conversions as conv
         from erm_planner.ros.client import PlanClient, RosSession, isolate_ros_environment
         from erm_planner.ros.planner_node import PlannerNode
-    except Exception as exc:  # noqa: BLE001 - ImportError, or a ROS library that fails to load
+    except Exception as exc:
         print(f"node: SKIP (planner node not available: {exc!r})")
         return None
     isolate_ros_environment(os.environ)
@@ -217,7 +217,7 @@ def bench_node(requests: int) -> dict | None:
                 solves.append(float(answer.solve_time))
                 overheads.append(wall - float(answer.solve_time))
             del node
-    except Exception as exc:  # noqa: BLE001
+    except Exception as exc:
         print(f"node: FAILED ({exc!r})")
         traceback.print_exc()
         return None

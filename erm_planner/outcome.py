@@ -4,7 +4,8 @@ The library, the CLI and the ROS layer all speak :class:`Outcome`. Its values ar
 strings that plan JSON files and study tables carry (``"success"``, ``"timeout"``, ...),
 so ``Outcome("timeout")`` reads them back, and an ``Outcome`` is a ``str`` equal to its
 value (it formats, hashes and JSON-encodes as that string). The ROS error codes of
-``erm_planner_msgs/PlannedTrajectory`` are mapped from it in one table, :data:`erm_planner.ros.conversions.OUTCOME_ERROR_CODES`.
+``erm_planner_msgs/PlannedTrajectory`` are mapped from it in one table,
+:data:`erm_planner.ros.conversions.OUTCOME_ERROR_CODES`.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ class Outcome(StrEnum):
         return self in (Outcome.CANCELED, Outcome.TIMEOUT, Outcome.NUMERICAL_ERROR)
 
     @classmethod
-    def parse(cls, value: "str | Outcome") -> "Outcome":
+    def parse(cls, value: str | Outcome) -> Outcome:
         """The outcome of a string; an unknown string is ``UNKNOWN``."""
         try:
             return cls(value)

@@ -121,7 +121,7 @@ class ResolvedRequest:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict) -> "ResolvedRequest":
+    def from_dict(cls, data: dict) -> ResolvedRequest:
         """The inverse of :meth:`to_dict` (a plan JSON's ``request``). Keys this version
         does not know are an error naming them; fields with a default may be missing."""
         names = {f.name for f in fields(cls)}

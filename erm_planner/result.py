@@ -113,7 +113,7 @@ class PlanResult:
         return to_jsonable(asdict(self))
 
     @classmethod
-    def from_dict(cls, data: dict) -> "PlanResult":
+    def from_dict(cls, data: dict) -> PlanResult:
         data = dict(data)
         for key in cls.ARRAYS:
             if data.get(key) is not None:
@@ -133,7 +133,7 @@ class PlanResult:
         write_json_atomic(path, self.to_dict(), prefix=".plan-")
 
     @classmethod
-    def from_json(cls, path: str | os.PathLike) -> "PlanResult":
+    def from_json(cls, path: str | os.PathLike) -> PlanResult:
         return cls.from_dict(read_json(path))
 
     def summary(self) -> str:

@@ -31,7 +31,7 @@ def config_dir() -> Path:
     try:
         from ament_index_python.packages import get_package_share_directory
         return Path(get_package_share_directory("erm_planner")) / "config"
-    except Exception:  # noqa: BLE001 - ament index absent or package not registered
+    except Exception:
         return source
 
 
@@ -142,7 +142,7 @@ class Scenario:
         return list(self.worst_case.frictions)
 
     @classmethod
-    def from_mapping(cls, data: dict, source: str = "") -> "Scenario":
+    def from_mapping(cls, data: dict, source: str = "") -> Scenario:
         """A scenario from its YAML mapping; unknown or missing keys are errors naming them."""
         where = source or "scenario"
         if not isinstance(data, dict):

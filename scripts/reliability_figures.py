@@ -58,7 +58,7 @@ def gil_probe(solve_seconds: float = 3.0) -> list[dict]:
     for label, work in cases:
         stop, res = threading.Event(), {}
 
-        def count():
+        def count(stop=stop, res=res):
             n, last, gap, cpu0 = 0, time.perf_counter(), 0.0, time.thread_time()
             while not stop.is_set():
                 n += 1

@@ -13,7 +13,7 @@ _TEST_DIR = os.path.dirname(os.path.abspath(__file__))
 if _TEST_DIR not in sys.path:
     sys.path.insert(0, _TEST_DIR)
 
-from erm_planner.planner import Planner, PlanRequest
+from erm_planner.planner import Planner, PlanRequest  # noqa: E402  (after the sys.path entry)
 
 
 @pytest.fixture(scope="session")

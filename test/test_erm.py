@@ -26,7 +26,8 @@ def test_matches_monte_carlo():
 def test_tends_to_min_squared_as_sigma_vanishes(z, mean):
     for sigma in (1e-3, 1e-6, 1e-9, 0.0):
         value, _ = gaussian_erm_numeric(z, mean, sigma)
-        assert abs(float(value) - min(z, mean) ** 2) <= 2 * sigma * (abs(z) + abs(mean)) + sigma ** 2 + 1e-12
+        bound = 2 * sigma * (abs(z) + abs(mean)) + sigma ** 2 + 1e-12
+        assert abs(float(value) - min(z, mean) ** 2) <= bound
 
 
 def test_gradient_matches_finite_differences():

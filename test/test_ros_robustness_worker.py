@@ -144,7 +144,7 @@ def test_worker_crashes_cost_only_their_request(harness):
         # ~1 s in): the next request is queued behind it by then
         crash_id = f"crash-{kind}#fault={kind}@200"
         crash = calls.call_async(LONG % crash_id)
-        assert wait_until(lambda: crash.done() or (
+        assert wait_until(lambda crash=crash, crash_id=crash_id: crash.done() or (
             node.broker.running is not None and node.broker.running.request_id == crash_id),
             TIMEOUT)
         queued = calls.call_async(CHEAP % f"after-{kind}")

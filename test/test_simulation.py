@@ -556,7 +556,7 @@ def test_implicit_integrator_solves_the_planners_equations(model):
               "hopper": np.array([0.0, 1.5, 0.7227342478, -1.4454684956, 2.2935305746])}
     h = 0.01
     contacts = 0
-    for trial in range(20):
+    for _ in range(20):
         q = starts[model] + rng.normal(scale=0.01, size=m.nq)
         if model == "block":
             q[1] = 0.5

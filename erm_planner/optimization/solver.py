@@ -12,7 +12,7 @@ import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
-from typing import Callable
+from collections.abc import Callable
 
 import casadi as ca
 import numpy as np
@@ -149,7 +149,8 @@ class CachedSolver:
                 lam_g = np.asarray(values["lam_g"]).ravel()
                 lam_x = np.asarray(values["lam_x"]).ravel()
                 grad = np.asarray(tr.lagrangian_gradient(x, p, lam_g)).ravel() + lam_x
-                on_iteration(IterationInfo(iteration["n"], float(np.asarray(values["f"]).item()), primal,
+                objective = float(np.asarray(values["f"]).item())
+                on_iteration(IterationInfo(iteration["n"], objective, primal,
                                            float(np.max(np.abs(grad), initial=0.0)),
                                            time.monotonic() - start))
             iteration["n"] += 1

@@ -140,9 +140,11 @@ class Transcription:
     nlp: dict                 # {'x', 'p', 'f', 'g'} for casadi.nlpsol
     lbg: np.ndarray
     ubg: np.ndarray
-    diagnostics: ca.Function  # (w, p) -> dynamics defects, pair a's, pair b's, ERM cost, running cost
+    # (w, p) -> dynamics defects, pair a's, pair b's, treatment (ERM) cost, running cost
+    diagnostics: ca.Function
     lagrangian_gradient: ca.Function  # (w, p, lam_g) -> d/dw (f + lam_g^T g)
-    constraint_groups: dict   # group name ("defect", "<pair>_a", "<pair>_product", ...) -> rows of g
+    # group name ("defect", "<pair>_a", "<pair>_product", ...) -> rows of g
+    constraint_groups: dict
 
     def multipliers_by_group(self, lam_g: np.ndarray, lam_x: np.ndarray) -> dict[str, np.ndarray]:
         """A solution's multipliers, named so that another handling's NLP can reuse them:
@@ -222,7 +224,7 @@ class TranscriptionBuilder:
         self._groups.setdefault(group, []).extend(range(self._rows, self._rows + n))
         self._rows += n
 
-    def build(self) -> "Transcription":
+    def build(self) -> Transcription:
         model, handling, N = self.model, self.handling, self.knots
         nq = model.nq
         w, V = self.variables.symbols()
@@ -260,14 +262,19 @@ class TranscriptionBuilder:
             phi = model.phi(q_next, P["height_mean"])
             tangential_velocity = model.tangent_jacobian(q_next) @ v_next
             friction_cone = P["friction_mean"] * lam_n - lam_tp - lam_tm
+
+            # mean and standard deviation of each uncertain pair function (built on demand)
+            def distance_uncertainty(phi=phi) -> tuple:
+                return scale * phi, scale * P["height_sigma"]
+
+            def friction_uncertainty(cone=friction_cone, lam_n=lam_n) -> tuple:
+                return cone, P["friction_sigma"] * lam_n
+
             pairs = {
-                "normal": PairTerms("normal", phi, lam_n,
-                                    lambda phi=phi: (scale * phi, scale * P["height_sigma"])),
+                "normal": PairTerms("normal", phi, lam_n, distance_uncertainty),
                 "sliding_pos": PairTerms("sliding_pos", gamma + tangential_velocity, lam_tp),
                 "sliding_neg": PairTerms("sliding_neg", gamma - tangential_velocity, lam_tm),
-                "friction": PairTerms("friction", friction_cone, gamma,
-                                      lambda cone=friction_cone, lam_n=lam_n:
-                                      (cone, P["friction_sigma"] * lam_n)),
+                "friction": PairTerms("friction", friction_cone, gamma, friction_uncertainty),
             }
             knot = KnotTerms(k, P, at_k, self.constrain, self.shape.n_frictions)
             for name in PAIR_NAMES:

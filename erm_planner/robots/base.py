@@ -22,7 +22,8 @@ bodies (:class:`Body`), so every model shares the same derivation code:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -124,12 +125,12 @@ def build_model(name: str,
                 bodies: Sequence[Body],
                 B: np.ndarray,
                 contact_names: Sequence[str],
-                contact_points: Callable[[ca.SX], Sequence[ca.SX]],
+                contact_points: Callable[[ca.SX], Sequence[Sequence[Any]]],
                 q_lower: Sequence[float] | None = None,
                 q_upper: Sequence[float] | None = None,
                 description: str = "",
                 parameters: dict | None = None,
-                keypoints: Callable[[ca.SX], Sequence[ca.SX]] | None = None) -> RobotModel:
+                keypoints: Callable[[ca.SX], Sequence[Sequence[Any]]] | None = None) -> RobotModel:
     """Derive M, C and the contact Jacobians from the bodies' kinematics.
 
     ``keypoints(q)`` lists the (x, z) points of the robot's drawing, as
@@ -155,7 +156,7 @@ def build_model(name: str,
     C = ca.jacobian(M @ v, q) @ v - ca.gradient(T, q) + ca.gradient(V, q)
 
     points = [ca.vertcat(*pt) for pt in contact_points(q)]
-    P = ca.horzcat(*points)  # 2 x nc
+    P: Any = ca.horzcat(*points)  # 2 x nc
     J_N = ca.jacobian(P[1, :].T, q)
     J_T = ca.jacobian(P[0, :].T, q)
 

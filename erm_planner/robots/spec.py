@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -91,8 +91,10 @@ class RobotSpec:
 
     def keypoints(self, q, parameters: dict | None = None) -> np.ndarray:
         """The display keypoints at configuration ``q``: a 2 x K array (x row, z row)."""
-        return np.asarray(self.model(parameters).keypoints(np.asarray(q, dtype=float)),
-                          dtype=float).reshape(2, -1)
+        keypoints = self.model(parameters).keypoints
+        assert keypoints is not None, f"{self.name}: the model has no display keypoints"
+        points = keypoints(np.asarray(q, dtype=float))
+        return np.asarray(points, dtype=float).reshape(2, -1)
 
 
 _MODELS: dict = {}

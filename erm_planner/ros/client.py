@@ -12,7 +12,7 @@ import random
 import threading
 import time
 import uuid
-from typing import Callable
+from collections.abc import Callable
 
 import rclpy
 from erm_planner_msgs.action import PlanTrajectory as PlanTrajectoryAction
@@ -68,7 +68,7 @@ class RosSession:
         self.node = rclpy.create_node(node_name, context=self.context)
         self.executor = MultiThreadedExecutor(num_threads=threads, context=self.context)
         self.executor.add_node(self.node)
-        self._extra_nodes = []
+        self._extra_nodes: list = []
         self._thread = threading.Thread(target=self._spin, name=f"{node_name}_spin",
                                         daemon=True)
         self._thread.start()
@@ -76,7 +76,7 @@ class RosSession:
     def _spin(self):
         try:
             self.executor.spin()
-        except Exception:  # noqa: BLE001 - context shut down under the executor
+        except Exception:
             pass
 
     def add_node(self, node):

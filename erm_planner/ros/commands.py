@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from ..jsonio import write_json_atomic
-from .launch import start_node, stop_node  # noqa: F401 - also used by the tests
+from .launch import start_node, stop_node
 
 # The README's example requests for the block, in the YAML form `ros2 topic pub` takes:
 #   ros2 topic pub --once /erm_planner/goal erm_planner_msgs/msg/PlanRequest "<yaml>"
@@ -145,7 +145,7 @@ def _replay_mcap_command(args) -> int:
     settings = _replay_settings(args)
     try:
         plans = ReplayEngine.plans_in_mcap(source)
-    except Exception as exc:  # noqa: BLE001 - not an MCAP file, truncated, ...
+    except Exception as exc:
         raise ValueError(f"replay-mcap: cannot read {args.mcap!r}: {exc}") from None
     if not plans:
         print(f"replay-mcap: {args.mcap} holds no erm_planner_msgs/msg/PlannedTrajectory",
@@ -305,7 +305,7 @@ def _demo_command(args) -> int:
                 return True
 
             for msg, waiter in waiters:
-                if not wait_alive(lambda: waiter[0].wait(0.5)):
+                if not wait_alive(lambda waiter=waiter: waiter[0].wait(0.5)):
                     raise TimeoutError(f"no plan for {msg.request_id!r} in {args.timeout:g} s")
                 answer = waiter[1]
                 answers[msg.request_id] = answer
@@ -315,7 +315,7 @@ def _demo_command(args) -> int:
                       + (f" - {answer.error_msg}" if answer.error_msg else ""))
             for request_id, answer in answers.items():
                 expected = count if answer.num_knots else 0
-                wait_alive(lambda: len(collector.wait(request_id, expected, 0.5)) >= expected)
+                wait_alive(lambda rid=request_id, n=expected: len(collector.wait(rid, n, 0.5)) >= n)
                 got = collector.wait(request_id, expected, 0.0)
                 reports[request_id] = got
                 if len(got) < expected:

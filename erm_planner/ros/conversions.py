@@ -29,7 +29,7 @@ from erm_planner_msgs.msg import PlanRequest as PlanRequestMsg
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ..outcome import Outcome
-from ..request import InvalidRequestError, PlanRequest, resolve_request
+from ..request import InvalidRequestError, PlanRequest, ResolvedRequest, resolve_request
 from ..result import PlanResult
 
 DEFAULT_FRAME_ID = "world"
@@ -116,11 +116,12 @@ def request_from_msg(msg: PlanRequestMsg) -> PlanRequest:
     )
 
 
-def request_to_msg(request: dict | PlanRequest, header=None) -> PlanRequestMsg:
+def request_to_msg(request: dict | PlanRequest | ResolvedRequest,
+                   header=None) -> PlanRequestMsg:
     """A PlanRequest message from a library request (``None`` -> empty / zero).
 
-    ``request`` may be a :class:`PlanRequest` or the dict of a resolved request
-    (``PlanResult.request``): the echo of the request as it was solved.
+    ``request`` may be a :class:`PlanRequest`, a resolved request
+    (``PlanResult.request``: the echo of the request as it was solved) or its dict.
     """
     data = request.to_dict() if hasattr(request, "to_dict") else dict(request)
     msg = PlanRequestMsg()
@@ -325,15 +326,15 @@ def result_from_trajectory(msg: PlannedTrajectory) -> PlanResult:
     resolved.request_id = msg.request_id
     arrays = trajectory_arrays(msg)
     return PlanResult(
-        status=outcome_of(msg.error_code).value,
-        message=msg.error_msg or "converged", request=resolved.to_dict(),
+        status=outcome_of(msg.error_code),
+        message=msg.error_msg or "converged", request=resolved,
         solver_status=msg.solver_status, iterations=int(msg.iterations),
         solve_time=float(msg.solve_time), cost=float(msg.cost),
         max_complementarity_violation=float(msg.max_complementarity_violation),
         max_dynamics_residual=float(msg.max_dynamics_residual),
         coordinate_names=list(msg.coordinate_names), control_names=list(msg.control_names),
         contact_names=list(msg.contact_names),
-        force_units=force_units_of(msg, resolved.force_units), **arrays)
+        force_units=force_units_of(msg, resolved.force_units), **arrays)  # type: ignore[arg-type]
 
 
 def force_units_of(msg: PlannedTrajectory, default: str | None = None) -> str:

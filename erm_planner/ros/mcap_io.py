@@ -20,6 +20,7 @@ import re
 import struct
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import yaml
@@ -219,13 +220,15 @@ class McapRecorder:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = _WriteThroughFile(self.path)
-        self._writer = McapWriter(self._file, compression=compression,
+        # a file-like object (write, tell, flush), not one of the types mcap's hints name
+        self._writer = McapWriter(self._file,  # type: ignore[arg-type]
+                                  compression=compression,
                                   chunk_size=int(chunk_size))
         self._flush_period = float(flush_period)
         self._chunk_opened: float | None = None
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, tuple[int, str]] = {}
-        self._encoders: dict[str, object] = {}
+        self._encoders: dict[str, Callable[[dict], bytes]] = {}
         self._sequence = 0
         self._closed = False
         self.checkpoints = 0
@@ -318,7 +321,8 @@ def recover_messages(path: str | os.PathLike):
     every message of every complete chunk is returned. Raises McapError only when the
     file does not start as an MCAP file.
     """
-    schemas, channels = {}, {}
+    schemas: dict = {}
+    channels: dict = {}
     with open(path, "rb") as f:
         reader = StreamReader(f, record_size_limit=1 << 30)
         records = reader.records

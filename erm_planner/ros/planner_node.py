@@ -149,6 +149,7 @@ class PlannerNode(Node):
         self.add_on_set_parameters_callback(on_set_validator(PARAMETERS, self._p.update))
 
         self.planner = planner or Planner()
+        solver: ProcessSolver | ThreadSolver
         if self._p["solver_isolation"] == "process":
             solver = ProcessSolver(self._p["worker_start_method"],
                                    float(self._p["stop_grace"]), log=self._log)
@@ -204,7 +205,7 @@ class PlannerNode(Node):
         try:
             {"info": logger.info, "warn": logger.warning,
              "error": logger.error}.get(level, logger.info)(text)
-        except Exception:  # noqa: BLE001 - logging after shutdown
+        except Exception:
             print(f"[{NODE_NAME}] {text}", file=sys.stderr)
 
     @property
@@ -241,7 +242,7 @@ class PlannerNode(Node):
             return self.broker.refuse(job, Outcome.parse(exc.code), str(exc))
         try:
             library_request = conv.request_from_msg(msg)
-        except Exception as exc:  # noqa: BLE001 - every request gets an answer
+        except Exception as exc:
             return self.broker.refuse(job, Outcome.UNKNOWN, f"internal planner error: {exc}")
         return self.broker.submit(job, library_request,
                                   max_solve_time=float(self._p["max_solve_time"]),
@@ -249,7 +250,7 @@ class PlannerNode(Node):
                                   scenario_dir=self._p["scenario_dir"])
 
     def _solver_options(self) -> dict:
-        options = {}
+        options: dict[str, int | float] = {}
         if self._p["solver.max_iter"] > 0:
             options["max_iter"] = int(self._p["solver.max_iter"])
         if self._p["solver.tol"] > 0:
@@ -283,7 +284,7 @@ class PlannerNode(Node):
             self._publish_joint_trajectory(job, answer.result)
         try:
             self.trajectory_pub.publish(msg)
-        except Exception as exc:  # noqa: BLE001 - e.g. the context is already shut down
+        except Exception as exc:
             print(f"[{NODE_NAME}] [{job.request_id}] answer not published: {exc}",
                   file=sys.stderr)
         code = conv.error_code_name(msg.error_code)
@@ -308,7 +309,7 @@ class PlannerNode(Node):
             msg = conv.joint_trajectory_from_result(result, B, stamp=self._now(),
                                                     frame_id=self._frame_id(job.payload))
             self.joint_trajectory_pub.publish(msg)
-        except Exception as exc:  # noqa: BLE001 - a failed side channel is logged
+        except Exception as exc:
             self._log("error", f"[{job.request_id}] joint_trajectory not published: {exc}")
 
     # ------------------------------------------------------------------ channels
@@ -353,7 +354,7 @@ class PlannerNode(Node):
                 relaxation_stages=int(progress.stages), stage_label=progress.stage_label)
             try:
                 goal_handle.publish_feedback(feedback)
-            except Exception:  # noqa: BLE001 - goal no longer active
+            except Exception:
                 pass
 
         goal_id = bytes(goal_handle.goal_id.uuid)

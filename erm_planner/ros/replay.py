@@ -47,7 +47,7 @@ import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest, ReplayReport
@@ -190,7 +190,7 @@ class ReplayEngine:
                 break
             try:
                 result = replay(plan, terrain, dt)
-            except Exception as exc:  # noqa: BLE001 - one bad terrain does not stop the rest
+            except Exception as exc:
                 batch.errors.append(f"replay {index} on {terrain.label()}: {exc}")
                 continue
             results.append(result)
@@ -225,7 +225,7 @@ class ReplayEngine:
                                                "method": plan.request.method,
                                                "replays": len(terrains)},
                                chunk_size=s.mcap_chunk_size, flush_period=s.mcap_flush_period)
-        except Exception as exc:  # noqa: BLE001 - unwritable directory, full disk, ...
+        except Exception as exc:
             batch.recording_error = (f"MCAP file {str(path)!r} not written: cannot create it: "
                                      f"{exc}")
             return None
@@ -249,7 +249,7 @@ class ReplayEngine:
         try:
             fn(*args, **kwargs)
             return rec
-        except Exception as exc:  # noqa: BLE001 - ENOSPC, EIO, ... or a bug: the file only
+        except Exception as exc:
             written = rec.messages
             try:
                 rec.abort()

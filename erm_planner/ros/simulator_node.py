@@ -207,7 +207,7 @@ class SimulatorNode(Node):
     def _enqueue_mcap(self, path: str):
         try:
             plans = ReplayEngine.plans_in_mcap(path)
-        except Exception as exc:  # noqa: BLE001 - a bad file is reported, not fatal
+        except Exception as exc:
             self.get_logger().error(f"replay_mcap {path!r}: cannot read: {exc}")
             return
         self.get_logger().info(f"replay_mcap {path!r}: {len(plans)} planned trajectories")
@@ -261,7 +261,7 @@ class SimulatorNode(Node):
         except ValueError as exc:            # a malformed message / unknown model
             logger.error(f"[{msg.request_id}] not replayed: {exc}")
             return
-        except Exception as exc:  # noqa: BLE001 - a bad plan is reported, the node goes on
+        except Exception as exc:
             logger.error(f"[{msg.request_id}] replay failed: {exc}\n{traceback.format_exc()}")
             return
         for error in batch.errors:
@@ -288,7 +288,7 @@ class SimulatorNode(Node):
         for report in batch.reports:
             try:
                 self.report_pub.publish(report)
-            except Exception as exc:  # noqa: BLE001 - shutting down
+            except Exception as exc:
                 print(f"[{NODE_NAME}] report not published: {exc}", file=sys.stderr)
                 return
 

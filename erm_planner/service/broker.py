@@ -36,7 +36,8 @@ import time
 import traceback
 import uuid
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 import numpy as np
 
@@ -128,11 +129,11 @@ class RequestBroker:
         self._worker: threading.Thread | None = None
 
     # ------------------------------------------------------------------ lifecycle
-    def start(self) -> "RequestBroker":
+    def start(self) -> RequestBroker:
         """Start the solver (a failure is retried by the first solve) and the worker."""
         try:
             self.solver.start()
-        except Exception as exc:  # noqa: BLE001 - retried by the first solve
+        except Exception as exc:
             self._log("error", f"cannot start the solver worker process: {exc}; "
                                f"retrying at the first request")
         self._worker = threading.Thread(target=self._work, name="erm_planner_worker",
@@ -202,7 +203,7 @@ class RequestBroker:
             return self.refuse(job, Outcome.parse(exc.code), str(exc))
         except ValueError as exc:        # e.g. a scenario file that does not load
             return self.refuse(job, Outcome.INVALID_REQUEST, str(exc))
-        except Exception as exc:  # noqa: BLE001 - every request gets an answer
+        except Exception as exc:
             self._log("error", f"[{job.request_id}] cannot check the request: {exc}\n"
                                f"{traceback.format_exc()}")
             self._finish(job, Answer(Outcome.UNKNOWN, f"internal planner error: {exc}"))
@@ -274,7 +275,7 @@ class RequestBroker:
         """The running job, the queued ids and the counters (``answers_by_outcome``)."""
         with self._lock:
             running = self._running
-            state = {"state": "solving" if running else "idle",
+            state: dict[str, Any] = {"state": "solving" if running else "idle",
                      "queued": [j.request_id for j in self._queue],
                      "received": self.received, "answered": self.answered,
                      "answers_by_outcome": {o.value: n for o, n in self.outcomes.items()},
@@ -302,7 +303,7 @@ class RequestBroker:
                 self._running = job
             try:
                 answer = self._solve(job)
-            except Exception as exc:  # noqa: BLE001 - every request gets an answer
+            except Exception as exc:
                 self._log("error", f"[{job.request_id}] planner error: {exc}\n"
                                    f"{traceback.format_exc()}")
                 answer = Answer(Outcome.UNKNOWN, f"internal planner error: {exc}")
@@ -321,12 +322,12 @@ class RequestBroker:
     def _solve(self, job: Job) -> Answer:
         if job.canceled():
             return Answer(Outcome.CANCELED, "canceled before the solve started")
-        job.started = time.monotonic()
+        job.started = started = time.monotonic()
 
         def on_progress(progress: Progress):
             job.progress = progress
             if job.on_progress is not None:
-                job.on_progress(progress, time.monotonic() - job.started)
+                job.on_progress(progress, time.monotonic() - started)
 
         def should_stop() -> bool:
             return self._stopping or job.canceled()
@@ -373,7 +374,7 @@ class RequestBroker:
         try:
             if self._on_answer is not None:
                 job.reply = self._on_answer(job, answer)
-        except Exception as exc:  # noqa: BLE001 - the job is answered all the same
+        except Exception as exc:
             self._log("error", f"[{job.request_id}] answer handler failed: {exc}\n"
                                f"{traceback.format_exc()}")
         finally:

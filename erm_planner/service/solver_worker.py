@@ -61,8 +61,9 @@ import threading
 import time
 import traceback
 import types
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
+from typing import Any
 
 from ..outcome import Outcome
 from ..planner import Planner, Progress
@@ -110,7 +111,7 @@ def run_job(planner: Planner, request: ResolvedRequest, fault: str | None,
             on_progress: Callable[[Progress], None] | None,
             should_stop: Callable[[], bool]) -> PlanResult:
     """Solve ``request`` with ``planner`` (with the injected ``fault``, if any)."""
-    kind, at = parse_fault(fault) if fault else (None, 0)
+    kind, at = parse_fault(fault) if fault else ("", 0)
     if kind == "exception":
         raise RuntimeError("injected fault: exception")
     if kind == "nan":
@@ -185,12 +186,12 @@ def worker_main(conn, cancel, parent_pid: int):
         try:
             result = run_job(planner, request, fault, on_progress,
                              lambda: cancel.is_set() or orphaned())
-            reply = ("result", job, result, planner.solvers.builds)
+            reply: tuple = ("result", job, result, planner.solvers.builds)
         except InvalidRequestError as exc:
             reply = ("invalid", job, exc.code, exc.field, str(exc))
         except (BrokenPipeError, EOFError):
             return
-        except Exception as exc:  # noqa: BLE001 - reported to the node, the worker goes on
+        except Exception as exc:
             reply = ("error", job, f"{type(exc).__name__}: {exc}", traceback.format_exc())
         try:
             conn.send(reply)
@@ -222,7 +223,7 @@ class ProcessSolver:
         if start_method not in START_METHODS:
             raise ValueError(f"worker_start_method: expected one of {START_METHODS}, "
                              f"got {start_method!r}")
-        self._ctx = multiprocessing.get_context(start_method)
+        self._ctx: Any = multiprocessing.get_context(start_method)
         if start_method == "forkserver":
             # No effect once this process's forkserver runs (then it already has it).
             self._ctx.set_forkserver_preload([__name__])
@@ -231,9 +232,10 @@ class ProcessSolver:
         self.poll_period = float(poll_period)
         self._log = log or (lambda level, text: None)
         self._lock = threading.Lock()
-        self._process = None
-        self._conn = None
-        self._cancel = None
+        # the worker process, its end of the pipe and its cancel event (None: no worker)
+        self._process: Any = None
+        self._conn: Any = None
+        self._cancel: Any = None
         self._job = 0
         self.starts = 0
         self.crashes = 0          # worker died during a solve
@@ -274,7 +276,7 @@ class ProcessSolver:
         """Start the next worker now (if that fails, the next solve tries again)."""
         try:
             self.start()
-        except Exception as exc:  # noqa: BLE001 - retried at the next request
+        except Exception as exc:
             self._log("error", f"cannot start a fresh solver worker: {exc}")
 
     def _discard(self):
@@ -321,7 +323,7 @@ class ProcessSolver:
         """Solve ``request`` in the worker; never raises for what the worker does."""
         try:
             self.start()
-        except Exception as exc:  # noqa: BLE001 - e.g. out of processes / memory
+        except Exception as exc:
             return WorkerAnswer(error=(Outcome.UNKNOWN, f"cannot start the solver worker: {exc}"))
         self._job += 1
         job = self._job
@@ -357,7 +359,7 @@ class ProcessSolver:
                             return outcome
                 except (EOFError, OSError):
                     eof = True                   # the worker is gone (or going)
-                except Exception as exc:  # noqa: BLE001 - a message that cannot be read
+                except Exception as exc:
                     self._kill()
                     return WorkerAnswer(error=(Outcome.UNKNOWN,
                                                f"unreadable answer from the solver "

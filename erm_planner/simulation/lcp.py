@@ -200,7 +200,7 @@ def lemke(M, q, d=None, max_pivots: int | None = None, pivot_tol: float = 1e-12,
         r = _lexicographic_row(x, Binv, col, rows, basis, z0)
 
     in_basis = np.zeros(n, dtype=bool)
-    for i, var in enumerate(basis):
+    for var in basis:
         if n <= var < 2 * n:
             in_basis[var - n] = True
     polished = _polish(M, q, in_basis, feas_tol)

@@ -51,7 +51,7 @@ import os
 import time as _time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
-from typing import Sequence
+from collections.abc import Sequence
 
 import casadi as ca
 import numpy as np
@@ -352,7 +352,7 @@ class Simulator:
         times = t0 + dt * np.arange(steps + 1)
         times[-1] = t_end
         K = steps
-        q = np.empty((K + 1, nq)); v = np.empty((K + 1, nq))
+        q, v = np.empty((K + 1, nq)), np.empty((K + 1, nq))
         u_used = np.empty((K, m.nu))
         z_all = np.full((K, self.n_lcp), np.nan)
         residuals = np.full(K, np.nan)
@@ -505,7 +505,7 @@ class ReplayResult:
         return out
 
     @classmethod
-    def from_dict(cls, data: dict) -> "ReplayResult":
+    def from_dict(cls, data: dict) -> ReplayResult:
         data = dict(data)
         for key in cls.ARRAYS:
             if key in data:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import asdict, dataclass
-from typing import Iterable, Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 
@@ -42,7 +42,7 @@ class Terrain:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict) -> "Terrain":
+    def from_dict(cls, data: dict) -> Terrain:
         return cls(friction=float(data["friction"]), height=float(data.get("height", 0.0)))
 
     def label(self) -> str:

@@ -45,7 +45,7 @@ import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -94,7 +94,7 @@ class StudyConfig:
     max_solve_time: float | None = None
     erm_weight: float | None = None       # beta of the ERM plans; None: the scenario's
 
-    def resolved(self) -> "StudyConfig":
+    def resolved(self) -> StudyConfig:
         if self.model not in robot_names():
             raise ValueError(f"model: expected one of {list(robot_names())}, got {self.model!r}")
         scenario = load_scenario(self.model)
@@ -176,10 +176,10 @@ class _InlineExecutor(concurrent.futures.Executor):
     name = "this process"
 
     def submit(self, fn, /, *args, **kwargs):
-        future = concurrent.futures.Future()
+        future: concurrent.futures.Future = concurrent.futures.Future()
         try:
             future.set_result(fn(*args, **kwargs))
-        except BaseException as exc:  # noqa: BLE001 - handed to the caller via the future
+        except BaseException as exc:
             future.set_exception(exc)
         return future
 
@@ -205,11 +205,11 @@ class _DaskExecutor:
 def _executor(config: StudyConfig):
     if config.scheduler:
         return _DaskExecutor(config.scheduler)
-    if config.workers <= 1:
+    if (config.workers or 1) <= 1:
         return _InlineExecutor()
     pool = concurrent.futures.ProcessPoolExecutor(
         max_workers=config.workers, mp_context=multiprocessing.get_context("spawn"))
-    pool.name = f"local pool ({config.workers} processes)"
+    pool.name = f"local pool ({config.workers} processes)"  # type: ignore[attr-defined]
     return pool
 
 
@@ -226,7 +226,7 @@ def _requests(config: StudyConfig) -> tuple[dict, list[tuple[str, float, dict]]]
     field_name = study.sigma_field
     reference = {**base, "method": "reference", "request_id": "reference"}
     others = []
-    for s in config.sigmas:
+    for s in config.sigmas or []:
         req = {**base, **erm_weight, "method": "erm", field_name: s,
                "request_id": f"erm sigma={s:g}"}
         for key in study.erm_scenario_fields:
@@ -278,7 +278,7 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
             done_count += 1
             say(f"[study {done_count}/{total}] {text} ({time.monotonic() - start:.1f} s)")
 
-        chunks = max(1, min(len(terrains), config.workers))
+        chunks = max(1, min(len(terrains), config.workers or 1))
         pending: dict = {}
 
         def submit_replays(label, plan_dict):
@@ -316,7 +316,7 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
                 else:
                     parts_done.setdefault(label, {})[j] = value
                     if len(parts_done[label]) == n_parts:
-                        merged = [None] * len(terrains)
+                        merged: list = [None] * len(terrains)
                         for jj, part in parts_done[label].items():
                             for k, r in enumerate(part):
                                 merged[jj + k * n_parts] = ReplayResult.from_dict(r)

@@ -103,9 +103,9 @@ def study_figures(result, out: Path) -> list[Path]:
         fig, ax = plt.subplots(figsize=(6, 4))
         s = np.array([sigma_of[lab] for lab in erm])
         mean = np.array([rows[lab]["final_error_mean"] for lab in erm])
-        lo = np.array([rows[lab]["final_error_min"] for lab in erm])
-        hi = np.array([rows[lab]["final_error_max"] for lab in erm])
-        ax.errorbar(s, mean, yerr=[mean - lo, hi - mean], fmt="o-", capsize=4, color="C0",
+        low = np.array([rows[lab]["final_error_min"] for lab in erm])
+        high = np.array([rows[lab]["final_error_max"] for lab in erm])
+        ax.errorbar(s, mean, yerr=[mean - low, high - mean], fmt="o-", capsize=4, color="C0",
                     label="ERM: mean, range")
         for label, color in (("reference", "C1"), ("worst-case", "C3")):
             if label in rows and math.isfinite(rows[label]["final_error_mean"]):

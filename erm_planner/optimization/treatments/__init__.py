@@ -31,8 +31,9 @@ from __future__ import annotations
 
 import importlib
 import pkgutil
-from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+from collections.abc import Callable, Mapping
 
 PAIR_NAMES = ("normal", "sliding_pos", "sliding_neg", "friction")
 # Cost terms are summed per knot in this order (the friction pair's first): the order
