@@ -12,20 +12,27 @@
   <maintainer email="erm_planner@example.com">erm_planner maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- every package the code imports (checked by test/test_package.py) -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>erm_planner_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <!-- tf2_msgs is not available as a PyPI wheel (not part of
        ros-jazzy-common-interfaces), so it is deliberately not a dependency. -->
   <!-- pip-only dependencies (no rosdep keys used here; see requirements.txt):
          casadi==3.8.2          (IPOPT NLP solver)
          mcap==1.6.0, mcap-ros2-support==0.6.0   (MCAP replay logs)
-         matplotlib             (plots in the CLI demo / bench) -->
+         dask, distributed      (erm-plan study on a Dask cluster) -->
 
   <test_depend>python3-pytest</test_depend>
 
