@@ -24,6 +24,12 @@ reference:
   relaxation_schedule: [0.0]          # strict complementarity
 erm:
   default_handling: erm-friction
+  # the sliding complementarity of the ERM stage as an exact penalty (rho = 0.1 beta,
+  # optimization/treatments/penalty.py); plans that fall short of the strict conditions
+  # are polished on erm-friction. The nine-sigma sweep: 1653 -> 377 IPOPT iterations at
+  # the same optima (docs/performance.md); `formulation: complementarity` (or a request's
+  # contact_handling: erm-friction) is the paper's form
+  formulation: penalty
   relaxation_schedule: [0.0]
   sigma_sweep: [1.0e-4, 3.1623e-4, 1.0e-3, 3.1623e-3, 1.0e-2, 3.1623e-2, 1.0e-1, 3.1623e-1, 1.0]
   # IPOPT options for the warm-started ERM stage (on top of solver: below): keep the

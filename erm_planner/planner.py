@@ -47,6 +47,19 @@ class _Stage:
     handling: ContactHandling
     relaxation: float
     friction: float
+    hessian: str | None = None       # None: the request's
+
+
+def complementarity_violation(values: dict, pairs) -> float:
+    """The largest violation of ``0 <= a _|_ b >= 0`` over ``pairs``: max of a*b, -a, -b
+    (from the transcription's diagnostics ``a_<pair>``, ``b_<pair>``)."""
+    violation = 0.0
+    for pair in pairs:
+        a, b = values[f"a_{pair}"], values[f"b_{pair}"]
+        violation = max(violation, float(np.max(np.maximum(a * b, 0.0), initial=0.0)),
+                        float(np.max(-np.minimum(a, 0.0), initial=0.0)),
+                        float(np.max(-np.minimum(b, 0.0), initial=0.0)))
+    return violation
 
 
 class Planner:
@@ -67,8 +80,7 @@ class Planner:
     # -- stages ---------------------------------------------------------------------
     def _stages(self, req: ResolvedRequest, have_warm_start: bool) -> list[_Stage]:
         handling = get_contact_handling(req.contact_handling)
-        ref_handling = get_contact_handling(
-            "strict" if req.reference_schedule == [0.0] else "relaxed")
+        ref_handling = get_contact_handling(req.reference_handling)
 
         def reference(friction, prefix="reference"):
             return [_Stage(f"{prefix} s={s:g}", ref_handling, s, friction)
@@ -88,15 +100,33 @@ class Planner:
                                 req.friction_mean) for s in req.relaxation_schedule]
 
     def _solver(self, model: RobotModel, req: ResolvedRequest, handling: ContactHandling,
-                options: dict) -> CachedSolver:
+                options: dict, hessian: str | None = None) -> CachedSolver:
         n_frictions = len(req.worst_case_frictions) if handling.needs_friction_set else 0
+        hessian = hessian or req.hessian
         shape = ProblemShape(model.name, req.knots, handling.structure, req.force_units,
-                             n_frictions)
+                             n_frictions, hessian)
         return self.solvers.get(
             shape,
             lambda: build_transcription(model, req.knots, handling, req.force_units,
-                                        n_frictions),
+                                        n_frictions, hessian),
             options)
+
+    def _polish_stage(self, req: ResolvedRequest, stage: _Stage, tr, w, p) -> _Stage | None:
+        """After a stage whose formulation or Hessian is not the strict one, the strict
+        stage that polishes its point, or None when the point already meets the strict
+        complementarity conditions to ``req.complementarity_tolerance``."""
+        handling = stage.handling
+        strict = handling.strict_counterpart
+        if not strict and (stage.hessian or req.hessian) == "exact":
+            return None
+        values = dict(zip(tr.diagnostics.name_out(),
+                          (np.asarray(d) for d in tr.diagnostics(w, p))))
+        if complementarity_violation(values, handling.enforced_pairs()) \
+                <= req.complementarity_tolerance:
+            return None
+        target = get_contact_handling(strict) if strict else handling
+        return _Stage(f"polish ({target.name}) s={stage.relaxation:g}", target,
+                      stage.relaxation, stage.friction, hessian="exact")
 
     @staticmethod
     def initial_guess(model: RobotModel, req: ResolvedRequest) -> dict[str, np.ndarray]:
@@ -164,7 +194,11 @@ class Planner:
         reports: list[StageReport] = []
         outcome: SolveOutcome | None = None
         solver: CachedSolver | None = None
-        for index, stage in enumerate(stages):
+        polished = False
+        index = -1
+        while index + 1 < len(stages):
+            index += 1
+            stage = stages[index]
             warm_stage = stage.handling.starts_from_plan
             stage_options = warm_options if warm_stage else options
             # IPOPT's warm_start_init_point starts from given multipliers as well: only
@@ -174,7 +208,7 @@ class Planner:
             if reuse is None:
                 stage_options = {k: v for k, v in stage_options.items()
                                  if k != "warm_start_init_point"}
-            solver = self._solver(model, req, stage.handling, stage_options)
+            solver = self._solver(model, req, stage.handling, stage_options, stage.hessian)
             tr = solver.transcription
             p = self._parameters(tr, req, stage)
             lbx, ubx = tr.bounds(req.initial_state, req.goal_state)
@@ -197,6 +231,11 @@ class Planner:
             multipliers = tr.multipliers_by_group(outcome.lam_g, outcome.lam_x)
             if outcome.outcome.stops_the_plan:
                 break
+            if index == len(stages) - 1 and not polished and outcome.outcome.is_success:
+                polish = self._polish_stage(req, stage, tr, outcome.w, p)
+                if polish is not None:
+                    stages.append(polish)
+                    polished = True
         assert solver is not None and outcome is not None, "a plan has at least one stage"
         last = stages[len(reports) - 1]
         return self._result(req, model, solver, self._parameters(solver.transcription, req, last),
@@ -209,6 +248,7 @@ class Planner:
             friction_sigma=req.friction_sigma, height_mean=req.height_mean,
             height_sigma=req.height_sigma, erm_weight=req.erm_weight,
             relaxation=stage.relaxation, distance_scale=req.distance_scale,
+            penalty_ratio=req.penalty_ratio,
             goal_state=req.goal_state, state_weights=req.state_weights,
             control_weights=req.control_weights,
             frictions=req.worst_case_frictions if tr.shape.n_frictions else [])
@@ -222,15 +262,16 @@ class Planner:
         defects = np.asarray(diag[0])
         names = tr.diagnostics.name_out()
         values = {name: np.asarray(d) for name, d in zip(names, diag)}
-        violation = 0.0
-        for pair in tr.handling.enforced_pairs():
-            a, b = values[f"a_{pair}"], values[f"b_{pair}"]
-            violation = max(violation, float(np.max(np.maximum(a * b, 0.0))),
-                            float(np.max(-np.minimum(a, 0.0))), float(np.max(-np.minimum(b, 0.0))))
+        violation = complementarity_violation(values, tr.handling.enforced_pairs())
         x = blocks["x"]
         status = outcome.outcome
         message = outcome.message or ("converged" if status is Outcome.SUCCESS else
                                       f"solver stopped: {outcome.solver_status}")
+        if status is Outcome.SUCCESS and violation > req.complementarity_tolerance:
+            # never a converged plan whose complementarity is not met
+            status = Outcome.SOLVER_FAILED
+            message = (f"converged, but the complementarity conditions are violated by "
+                       f"{violation:.2e} > {req.complementarity_tolerance:g}")
         if status is Outcome.SUCCESS and req.method == "erm" and any(
                 r.outcome is not Outcome.SUCCESS for r in reports[:-1]):
             message = "converged (an earlier warm-start stage did not)"

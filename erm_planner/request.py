@@ -7,7 +7,9 @@ from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
-from .optimization.treatments import CONTACT_HANDLINGS, default_handling, handlings_for
+from .optimization.transcription import HESSIANS
+from .optimization.treatments import (CONTACT_HANDLINGS, FORMULATIONS, default_handling,
+                                      handlings_for)
 from .outcome import REQUEST_ERRORS, Outcome
 from .robots import get_robot, robot_names
 from .scenario import Scenario, load_scenario
@@ -59,6 +61,10 @@ class PlanRequest:
         max_solve_time: wall-clock limit (s) for the whole plan; 0/None = none.
         solver_options: IPOPT option overrides.
         request_id: echoed back in the result.
+        hessian: exact or gauss-newton second derivatives (default: the scenario's).
+        formulation: complementarity (the paper's) or penalty (the sliding
+            complementarity as an exact penalty): the form of the ERM method's default
+            contact handling (default: the scenario's ``erm.formulation``).
     """
 
     model: str = "block"
@@ -77,6 +83,8 @@ class PlanRequest:
     max_solve_time: float | None = None
     solver_options: dict = field(default_factory=dict)
     request_id: str = ""
+    hessian: str | None = None
+    formulation: str | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -116,6 +124,17 @@ class ResolvedRequest:
     # multipliers along with its primal point)
     solver_options: dict
     warm_stage_solver_options: dict = field(default_factory=dict)
+    # second derivatives IPOPT uses: exact, or gauss-newton (optimization.transcription)
+    hessian: str = "exact"
+    # rho / beta of the penalty treatment (optimization/treatments/penalty.py)
+    penalty_ratio: float = 0.1
+    formulation: str = "complementarity"
+    # the handling of the reference stages (the reference method's own, or the reference
+    # an ERM / worst-case plan starts from)
+    reference_handling: str = "strict"
+    # largest complementarity violation (max of a*b, -a, -b over the pairs kept) of a plan
+    # reported as converged; a penalty or Gauss-Newton solve above it is polished
+    complementarity_tolerance: float = 1e-6
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -184,6 +203,16 @@ def _pick(value, default):
     return default if value is None else value
 
 
+def _with_formulation(handling: str, formulation: str) -> str:
+    """The scenario's default ERM handling in the request's formulation."""
+    for name, h in CONTACT_HANDLINGS.items():
+        base = CONTACT_HANDLINGS[handling]
+        if (h.formulation == formulation and h.uncertain == base.uncertain
+                and set(h.methods) == set(base.methods) and h.default_for_method):
+            return name
+    return handling
+
+
 def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> ResolvedRequest:
     """Validate ``request`` and fill its defaults from ``scenario`` (or config/<model>.yaml)."""
     if not isinstance(request.model, str) or request.model not in robot_names():
@@ -243,20 +272,34 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
         raise InvalidRequestError("unknown_method", "contact_handling",
                                   f"unknown contact handling {handling!r}; expected one of "
                                   f"{sorted(CONTACT_HANDLINGS)}")
+    formulation = _pick(request.formulation, scenario.erm.formulation)
+    if formulation not in FORMULATIONS:
+        raise InvalidRequestError("invalid_request", "formulation",
+                                  f"expected one of {list(FORMULATIONS)}, got {formulation!r}")
     reference_schedule = scenario.reference_schedule
+    reference_handling = scenario.reference.handling or (
+        "strict" if reference_schedule == [0.0] else "relaxed")
+    if reference_handling not in handlings_for("reference"):
+        raise InvalidRequestError("invalid_request", "scenario",
+                                  f"reference.handling {reference_handling!r} is not a "
+                                  f"reference handling: {handlings_for('reference')}")
     allowed = handlings_for(request.method)
     if handling is None:
         if request.method == "erm":
             uncertain = {name for name, sigma in (("friction_sigma", friction_sigma),
                                                   ("height_sigma", height_sigma)) if sigma > 0}
-            handling = default_handling("erm", uncertain) or scenario.default_erm_handling
+            handling = (default_handling("erm", uncertain, formulation)
+                        or _with_formulation(scenario.default_erm_handling, formulation))
         else:
-            handling = "strict" if reference_schedule == [0.0] else "relaxed"
+            handling = reference_handling
     if handling not in allowed:
         raise InvalidRequestError("unknown_method", "contact_handling",
                                   f"{handling!r} does not fit method {request.method!r}; "
                                   f"expected one of {list(allowed)}")
-    if handling == "strict":
+    if request.method == "reference" or (request.method == "worst-case"
+                                         and "reference" in CONTACT_HANDLINGS[handling].methods):
+        reference_handling = handling
+    if reference_handling == "strict":
         reference_schedule = [0.0]
     schedule = scenario.erm_schedule if request.method == "erm" else reference_schedule
     if not isinstance(request.solver_options, dict):
@@ -266,6 +309,10 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
     if len(state_weights) != nx or len(control_weights) != nu:
         raise InvalidRequestError("invalid_request", "scenario",
                                   "state_weights / control_weights have the wrong length")
+    hessian = _pick(request.hessian, scenario.hessian)
+    if hessian not in HESSIANS:
+        raise InvalidRequestError("invalid_request", "hessian",
+                                  f"expected one of {list(HESSIANS)}, got {hessian!r}")
     return ResolvedRequest(
         request_id=str(request.request_id or ""), model=request.model, method=request.method,
         contact_handling=handling, friction_mean=friction_mean, friction_sigma=friction_sigma,
@@ -281,4 +328,7 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
                                    **scenario.erm.warm_start_solver,
                                    **({"warm_start_init_point": "yes"}
                                       if scenario.erm.warm_start_multipliers else {}),
-                                   **request.solver_options})
+                                   **request.solver_options},
+        hessian=hessian, formulation=formulation, reference_handling=reference_handling,
+        penalty_ratio=scenario.penalty_ratio,
+        complementarity_tolerance=scenario.complementarity_tolerance)

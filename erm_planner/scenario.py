@@ -70,9 +70,11 @@ class TerrainSection:
 
 @dataclass(frozen=True)
 class ReferenceSection:
-    """The reference (non-robust) solve: its relaxation schedule s_1 > ... > 0."""
+    """The reference (non-robust) solve: its relaxation schedule s_1 > ... > 0, and its
+    contact handling (default: strict for a schedule of [0], else relaxed)."""
 
     relaxation_schedule: tuple[float, ...] = (0.0,)
+    handling: str | None = None
 
 
 @dataclass(frozen=True)
@@ -85,10 +87,14 @@ class ErmSection:
     study's ERM plans add (the hopper's combined ERM); ``warm_start_solver``: IPOPT
     options of the warm-started stages (on top of ``solver``);
     ``warm_start_multipliers``: start those stages from the previous solution's IPOPT
-    multipliers too (IPOPT ``warm_start_init_point``).
+    multipliers too (IPOPT ``warm_start_init_point``). ``formulation``: how the ERM
+    handlings keep the deterministic sliding pairs when a request names no handling:
+    ``complementarity`` (the paper's constraints) or ``penalty`` (an exact penalty,
+    optimization/treatments/penalty.py).
     """
 
     default_handling: str = "erm-friction"
+    formulation: str = "complementarity"
     relaxation_schedule: tuple[float, ...] = (0.0,)
     sigma_sweep: tuple[float, ...] = ()
     friction_sigma: float | None = None
@@ -123,6 +129,9 @@ class Scenario:
     erm: ErmSection = field(default_factory=ErmSection)
     worst_case: WorstCaseSection = field(default_factory=WorstCaseSection)
     solver: dict = field(default_factory=dict)     # IPOPT options (checked by IPOPT)
+    hessian: str = "exact"                         # exact | gauss-newton
+    penalty_ratio: float = 0.1                     # rho / beta of the penalty treatment
+    complementarity_tolerance: float = 1e-6        # of a plan reported as converged
     source: str = ""
 
     @property

@@ -51,7 +51,10 @@ def test_defaults_resolve_from_scenario():
     req = resolve_request(PlanRequest(model="block", method="erm", friction_sigma=0.1))
     assert req.knots == 101 and req.duration == 1.0
     assert req.goal_state == [5.0, 0.5, 0.0, 0.0]
-    assert req.contact_handling == "erm-friction"
+    assert req.contact_handling == "erm-friction-penalty"      # the block scenario's formulation
+    assert resolve_request(PlanRequest(model="block", method="erm", friction_sigma=0.1,
+                                       formulation="complementarity")).contact_handling \
+        == "erm-friction"
     assert req.erm_weight == 1e4
     hopper = resolve_request(PlanRequest(model="hopper", method="erm", friction_sigma=0.01,
                                          height_sigma=0.05))

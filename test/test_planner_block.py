@@ -90,18 +90,21 @@ def test_json_round_trip(block_reference, tmp_path):
 def test_erm_converges_to_reference_as_sigma_vanishes(planner, block_reference):
     """Remark 1 / section VI-C: sigma_mu = 1e-4 gives (nearly) the reference."""
     reference, _ = block_reference
-    erm = planner.plan(PlanRequest(model="block", method="erm", friction_sigma=1e-4),
-                       warm_start=reference)
-    assert erm.success, erm.summary()
-    assert erm.request.contact_handling == "erm-friction"
-    assert np.mean((erm.states - reference.states) ** 2) < 1e-6
-    assert np.mean((erm.u - reference.u) ** 2) < 1e-4
+    for formulation, handling in (("complementarity", "erm-friction"),
+                                  ("penalty", "erm-friction-penalty")):
+        erm = planner.plan(PlanRequest(model="block", method="erm", friction_sigma=1e-4,
+                                       formulation=formulation), warm_start=reference)
+        assert erm.success, erm.summary()
+        assert erm.request.contact_handling == handling
+        assert np.mean((erm.states - reference.states) ** 2) < 1e-6
+        assert np.mean((erm.u - reference.u) ** 2) < 1e-4
 
 
 def test_erm_without_warm_start_solves_reference_first(planner):
     erm = planner.plan(PlanRequest(model="block", method="erm", friction_sigma=1e-3))
     assert erm.success
-    assert [s.handling for s in erm.stages] == ["strict", "erm-friction"]
+    # the block scenario: a strict reference, then the ERM with the sliding pairs as a penalty
+    assert [s.handling for s in erm.stages] == ["strict", "erm-friction-penalty"]
 
 
 def test_worst_case_uses_lowest_friction(planner):

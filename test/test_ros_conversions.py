@@ -34,7 +34,7 @@ def test_readme_yaml_is_a_complete_request():
     resolved = resolve_request(lib)
     assert resolved.knots == 101 and resolved.duration == 1.0
     assert resolved.goal_state == [5.0, 0.5, 0.0, 0.0]
-    assert resolved.contact_handling == "erm-friction"
+    assert resolved.contact_handling == "erm-friction-penalty"     # the block scenario's
 
 
 def test_yaml_nested_messages_arrays_and_header():

@@ -31,6 +31,7 @@ REFERENCE_YAML = "{request_id: block-reference, model: block, method: reference}
 # Slow on purpose (tens of seconds; 201 knots for a margin should the solver get faster):
 # it runs until the test cancels it.
 SLOW_YAML = ("{request_id: %s, model: block, method: erm, knots: 201, "
+             "contact_handling: erm-friction, "
              "terrain: {friction_mean: 0.5, friction_sigma: 0.1}}")
 TIMEOUT = 120.0
 

@@ -34,6 +34,7 @@ CORPUS = load_request_corpus(CORPUS_FILE)
 VALID_YAML = "{request_id: %s, model: block, method: reference, knots: 21}"
 # A solve that runs for many seconds (it is canceled once the duplicate is answered).
 INFLIGHT_YAML = ("{request_id: %s, model: block, method: erm, knots: 101, "
+                 "contact_handling: erm-friction, "
                  "terrain: {friction_mean: 0.5, friction_sigma: 0.1}}")
 TIMEOUT = 60.0
 

@@ -26,6 +26,7 @@ SERVICE_CALLS = 50
 QUEUE_DEPTH = 2
 CHEAP_YAML = "{request_id: %s, model: block, method: reference, knots: 11}"
 LONG_YAML = ("{request_id: long-solve, model: block, method: erm, knots: 101, "
+             "contact_handling: erm-friction, "
              "terrain: {friction_mean: 0.5, friction_sigma: 0.1}}")
 TIMEOUT = 120.0
 

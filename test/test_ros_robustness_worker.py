@@ -39,7 +39,8 @@ pytestmark = pytest.mark.ros
 
 CHEAP = "{request_id: '%s', model: block, method: reference, knots: 11}"
 # a long solve (the block reference, ~20 iterations, then ~2700 ERM iterations)
-LONG = ("{request_id: '%s', model: block, method: erm, "
+# the complementarity form of the block ERM: ~700 IPOPT iterations, a few seconds
+LONG = ("{request_id: '%s', model: block, method: erm, contact_handling: erm-friction, "
         "terrain: {friction_mean: 0.5, friction_sigma: 0.1}}")
 ERM = ("{request_id: '%s', model: block, method: erm, knots: %d, "
        "terrain: {friction_mean: 0.5, friction_sigma: 0.1}%s}")

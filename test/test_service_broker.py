@@ -18,7 +18,8 @@ from erm_planner.service.solver_worker import ProcessSolver, ThreadSolver
 
 CHEAP = dict(model="block", method="reference", knots=11)
 # Slow on purpose (tens of seconds): it runs until the test cancels it.
-LONG = dict(model="block", method="erm", knots=201, friction_mean=0.5, friction_sigma=0.1)
+LONG = dict(model="block", method="erm", knots=201, friction_mean=0.5, friction_sigma=0.1,
+            contact_handling="erm-friction")
 TIMEOUT = 120.0
 
 

@@ -217,6 +217,8 @@ class SolverCache:
             callback = _IterationCallback(f"iter_cb_{self.builds}", nx, ng, np_)
             opts = _casadi_options(options)
             opts["iteration_callback"] = callback
+            if tr.hess_lag is not None:
+                opts["hess_lag"] = tr.hess_lag
             solver = ca.nlpsol("erm_nlp", "ipopt", tr.nlp, opts)
             cached = CachedSolver(tr, solver, callback, time.monotonic() - start)
             self._solvers[full_key] = cached

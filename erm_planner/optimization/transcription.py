@@ -29,10 +29,16 @@ import casadi as ca
 import numpy as np
 
 from ..robots import RobotModel
-from .treatments import (CONTACT_BLOCKS, COST_ORDER, PAIR_NAMES, ContactHandling, KnotTerms,
-                         PairTerms)
+from .treatments import (CONTACT_BLOCKS, COST_ORDER, PAIR_NAMES, ContactHandling, Curvature,
+                         KnotTerms, PairTerms)
 
 FORCE_UNITS = ("force", "impulse")
+# How IPOPT gets second derivatives: "exact" (CasADi's exact Hessian of the Lagrangian) or
+# "gauss-newton" (exact for the running cost and the constraints' own curvature, the
+# treatments' Gauss-Newton models for their cost terms, none from complementarity
+# products: see TranscriptionBuilder). Gradients are exact either way, so a converged
+# point is a KKT point of the same NLP.
+HESSIANS = ("exact", "gauss-newton")
 
 
 @dataclass(frozen=True)
@@ -44,13 +50,14 @@ class ProblemShape:
     handling: str          # ContactHandling.structure
     force_units: str
     n_frictions: int       # size of the robust-LCP friction set (0 otherwise)
+    hessian: str = "exact"
 
 
 class ParameterLayout:
     """Named slices of the NLP parameter vector p."""
 
     SCALARS = ("h", "friction_mean", "friction_sigma", "height_mean", "height_sigma",
-               "erm_weight", "relaxation", "distance_scale")
+               "erm_weight", "relaxation", "distance_scale", "penalty_ratio")
 
     def __init__(self, nx: int, nu: int, n_frictions: int):
         sizes = [(name, 1) for name in self.SCALARS]
@@ -145,6 +152,9 @@ class Transcription:
     lagrangian_gradient: ca.Function  # (w, p, lam_g) -> d/dw (f + lam_g^T g)
     # group name ("defect", "<pair>_a", "<pair>_product", ...) -> rows of g
     constraint_groups: dict
+    # (w, p, lam_f, lam_g) -> upper triangle of the Hessian of the Lagrangian that IPOPT
+    # uses (None: CasADi's exact one)
+    hess_lag: ca.Function | None = None
 
     def multipliers_by_group(self, lam_g: np.ndarray, lam_x: np.ndarray) -> dict[str, np.ndarray]:
         """A solution's multipliers, named so that another handling's NLP can reuse them:
@@ -197,15 +207,18 @@ class TranscriptionBuilder:
     """
 
     def __init__(self, model: RobotModel, knots: int, handling: ContactHandling,
-                 force_units: str = "force", n_frictions: int = 0):
+                 force_units: str = "force", n_frictions: int = 0, hessian: str = "exact"):
         if force_units not in FORCE_UNITS:
             raise ValueError(f"force_units: expected one of {FORCE_UNITS}, got {force_units!r}")
+        if hessian not in HESSIANS:
+            raise ValueError(f"hessian: expected one of {HESSIANS}, got {hessian!r}")
+        self.hessian = hessian
         if handling.needs_friction_set and n_frictions < 1:
             raise ValueError(f"{handling.name} handling needs at least one friction in the set")
         self.model, self.knots, self.handling = model, knots, handling
         self.force_units = force_units
         self.shape = ProblemShape(model.name, knots, handling.structure, force_units,
-                                  n_frictions if handling.needs_friction_set else 0)
+                                  n_frictions if handling.needs_friction_set else 0, hessian)
         self.variables = VariableLayout(model, knots, handling.extra_variables)
         self.parameters = ParameterLayout(model.nx, model.nu, self.shape.n_frictions)
         self._g: list = []
@@ -213,11 +226,18 @@ class TranscriptionBuilder:
         self._ubg: list = []
         self._groups: dict[str, list[int]] = {}   # constraint group -> its rows of g, knot by knot
         self._rows = 0
+        self._flat_rows: list[int] = []    # rows whose curvature a Gauss-Newton Hessian drops
+        self._curvatures: list[Curvature] = []
+        self._exact_cost_terms: list = []  # cost terms without a Gauss-Newton model
 
-    def constrain(self, expr, lower: float, upper: float, group: str) -> None:
-        """Add the rows ``lower <= expr <= upper`` under the constraint group ``group``."""
+    def constrain(self, expr, lower: float, upper: float, group: str,
+                  curvature: bool = True) -> None:
+        """Add the rows ``lower <= expr <= upper`` under the constraint group ``group``;
+        ``curvature=False``: a Gauss-Newton Hessian leaves out their second derivatives."""
         expr = ca.vec(expr)
         n = expr.shape[0]
+        if not curvature:
+            self._flat_rows.extend(range(self._rows, self._rows + n))
         self._g.append(expr)
         self._lbg.append(np.full(n, lower))
         self._ubg.append(np.full(n, upper))
@@ -285,6 +305,12 @@ class TranscriptionBuilder:
                 term = treatments[name].cost(pairs[name], knot)
                 if term is not None:
                     treatment_cost += term
+                    if self.hessian == "gauss-newton":
+                        model_k = treatments[name].curvature(pairs[name], knot)
+                        if model_k is None:
+                            self._exact_cost_terms.append(term)
+                        else:
+                            self._curvatures.append(model_k)
 
             dx = X[:, k + 1] - xf
             running_cost += 0.5 * h * (ca.dot(Qd * dx, dx) + ca.dot(Rd * u, u))
@@ -303,16 +329,43 @@ class TranscriptionBuilder:
             + ["erm_cost", "running_cost"])
         lagrangian_gradient = ca.Function("lagrangian_gradient", [w, p, lam_g],
                                           [ca.gradient(f + ca.dot(lam_g, g_all), w)])
+        hess_lag = None
+        if self.hessian == "gauss-newton":
+            hess_lag = self._gauss_newton_hessian(w, p, g_all, running_cost, P["erm_weight"])
         return Transcription(
             shape=self.shape, model=model, handling=handling, variables=self.variables,
             parameters=self.parameters, nlp={"x": w, "p": p, "f": f, "g": g_all},
             lbg=np.concatenate(self._lbg), ubg=np.concatenate(self._ubg),
             diagnostics=diagnostics, lagrangian_gradient=lagrangian_gradient,
             constraint_groups={name: np.asarray(rows, dtype=int)
-                               for name, rows in self._groups.items()})
+                               for name, rows in self._groups.items()},
+            hess_lag=hess_lag)
+
+    def _gauss_newton_hessian(self, w, p, g_all, running_cost, beta) -> ca.Function:
+        """sigma_f (H(running cost) + beta sum_t J_t^T W_t J_t) + sum_i lam_i H(g_i), over
+        the rows i that keep their curvature (every row but complementarity products);
+        cost terms without a Gauss-Newton model keep their exact Hessian."""
+        lam_f = ca.SX.sym("lam_f")
+        lam_g = ca.SX.sym("lam_g", g_all.shape[0])
+        keep = np.ones(g_all.shape[0], dtype=bool)
+        keep[self._flat_rows] = False
+        rows = np.flatnonzero(keep).tolist()
+        exact = lam_f * running_cost + ca.dot(lam_g[rows], g_all[rows])
+        if self._exact_cost_terms:
+            exact += lam_f * beta * ca.sum1(ca.vertcat(*self._exact_cost_terms))
+        H = ca.hessian(exact, w)[0]
+        models = [c for c in self._curvatures if c.inputs.shape[0] > 0]
+        if models:
+            J = ca.jacobian(ca.vertcat(*[c.inputs for c in models]), w)
+            W = ca.diagcat(*[c.weights for c in models])
+            H = H + lam_f * beta * (J.T @ W @ J)
+        return ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [ca.triu(H)],
+                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
 
 
 def build_transcription(model: RobotModel, knots: int, handling: ContactHandling,
-                        force_units: str = "force", n_frictions: int = 0) -> Transcription:
+                        force_units: str = "force", n_frictions: int = 0,
+                        hessian: str = "exact") -> Transcription:
     """The NLP of ``model`` over ``knots`` knots with ``handling``'s treatments."""
-    return TranscriptionBuilder(model, knots, handling, force_units, n_frictions).build()
+    return TranscriptionBuilder(model, knots, handling, force_units, n_frictions,
+                                hessian).build()

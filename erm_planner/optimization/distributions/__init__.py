@@ -38,6 +38,13 @@ class Distribution(ABC):
     def sample(self, rng: np.random.Generator, mean, sigma, size: int) -> np.ndarray:
         """``size`` draws of F with ``mean`` and standard deviation ``sigma`` from ``rng``."""
 
+    def gauss_newton(self, z, mean, sigma):
+        """A Gauss-Newton model of the expected residual's curvature, ``(inputs, W)``:
+        ``E[2 grad r grad r^T] = J^T W J`` with ``J`` the Jacobian of the column
+        ``inputs`` (functions of z, mean, sigma); None: this law offers none (a
+        Gauss-Newton Hessian then uses the exact second derivatives of its term)."""
+        return None
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
 

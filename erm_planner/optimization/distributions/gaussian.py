@@ -80,5 +80,32 @@ class Gaussian(Distribution):
     def sample(self, rng, mean, sigma, size):
         return mean + sigma * rng.standard_normal(size)
 
+    def gauss_newton(self, z, mean, sigma):
+        """r = min(z, F), F = m + s xi with xi ~ N(0, 1) and s the smoothed sigma:
+        r = z where xi > x = (z - m) / s, else grad r = grad m + xi grad s. With
+        E[1; xi < x] = Phi(x), E[xi; xi < x] = -varphi(x), E[xi^2; xi < x] = Phi(x) - x varphi(x):
+
+            E[grad r grad r^T] = (1 - Phi) gz gz^T + Phi gm gm^T
+                                 - varphi (gm gs^T + gs gm^T) + (Phi - x varphi) gs gs^T,
+
+        a Gram matrix (positive semidefinite). Inputs (z, m, s), each a column over the
+        contacts; W block-diagonal per contact."""
+        n = z.shape[0]
+        s = _smooth_sigma(sigma)
+        if s.shape[0] != n:                 # one sigma for every contact
+            s = ca.repmat(s, n, 1)
+        x = (z - mean) / s
+        cdf = 0.5 * (1.0 + ca.erf(x / _SQRT2))
+        pdf = _INV_SQRT_2PI * ca.exp(-0.5 * x ** 2)
+        inputs = ca.vertcat(z, mean, s)
+        W = ca.SX.zeros(3 * n, 3 * n)
+        for i in range(n):
+            iz, im, i_s = i, n + i, 2 * n + i
+            W[iz, iz] = 2.0 * (1.0 - cdf[i])
+            W[im, im] = 2.0 * cdf[i]
+            W[im, i_s] = W[i_s, im] = -2.0 * pdf[i]
+            W[i_s, i_s] = 2.0 * (cdf[i] - x[i] * pdf[i])
+        return inputs, W
+
 
 register(Gaussian())

@@ -63,20 +63,33 @@ class PairTerms:
 
 
 @dataclass
+class Curvature:
+    """A Gauss-Newton model of a cost term's curvature: ``J^T W J``, ``J`` the Jacobian of
+    ``inputs`` (a column of expressions the term is a function of) with respect to the
+    decision variables, ``W`` (``weights``, symmetric positive semidefinite) the
+    term's second-order weight on them. An empty ``inputs`` gives the term no curvature."""
+
+    inputs: Any
+    weights: Any
+
+
+@dataclass
 class KnotTerms:
     """What a treatment may read and add at one knot.
 
     ``parameters``: the NLP parameters by name (see ``ParameterLayout``);
     ``variables``: this knot's column of every variable block (``lambda_normal``,
-    ..., and the treatments' own blocks); ``constrain(expr, lower, upper, group)``
-    adds rows ``lower <= expr <= upper`` to the NLP under a constraint group name
-    (groups carry multipliers across NLPs: give the same name to the same rows).
+    ..., and the treatments' own blocks); ``constrain(expr, lower, upper, group,
+    curvature=True)`` adds rows ``lower <= expr <= upper`` to the NLP under a constraint
+    group name (groups carry multipliers across NLPs: give the same name to the same
+    rows); ``curvature=False`` leaves the rows' second derivatives out of a Gauss-Newton
+    Hessian (complementarity products, whose curvature is indefinite).
     """
 
     knot: int
     parameters: Mapping[str, Any]
     variables: Mapping[str, Any]
-    constrain: Callable[[Any, float, float, str], None]
+    constrain: Callable[..., None]
     n_frictions: int = 0
 
 
@@ -108,6 +121,11 @@ class Treatment:
         COST_ORDER after every pair's constraints. It may add constraints too."""
         return None
 
+    def curvature(self, pair: PairTerms, knot: KnotTerms) -> Curvature | None:
+        """The cost term's curvature in a Gauss-Newton Hessian (called right after
+        :meth:`cost`); None: its exact second derivatives."""
+        return None
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
 
@@ -120,9 +138,11 @@ class ContactHandling:
     ``uncertain``: the request's sigma fields it reads (``friction_sigma``,
     ``height_sigma``); the ERM method picks, by default, the handling whose
     ``uncertain`` set equals the set of sigmas the request gives (> 0) among those with
-    ``default_for_method``. ``structure``: handlings that build the same NLP (they
-    differ only in parameters, e.g. the relaxation) share one name here, and so one
-    built solver.
+    ``default_for_method`` and the request's ``formulation``. ``formulation``: how
+    the pairs that stay deterministic are kept: ``complementarity`` (constraints
+    ``a * b <= s``, the paper's) or ``penalty`` (the sliding pairs as an exact penalty,
+    see penalty.py). ``structure``: handlings that build the same NLP (they differ only
+    in parameters, e.g. the relaxation) share one name here, and so one built solver.
     """
 
     name: str
@@ -132,6 +152,10 @@ class ContactHandling:
     uncertain: frozenset = frozenset()
     default_for_method: bool = True
     structure_name: str = ""
+    formulation: str = "complementarity"
+    # the complementarity handling a penalty handling's plans are polished on, when they
+    # fall short of the strict conditions
+    strict_counterpart: str = ""
 
     def __post_init__(self):
         unknown = set(self.treatments) - set(PAIR_NAMES)
@@ -189,11 +213,16 @@ def handlings_for(method: str) -> list[str]:
     return [name for name, h in CONTACT_HANDLINGS.items() if method in h.methods]
 
 
-def default_handling(method: str, uncertain: set) -> str | None:
+FORMULATIONS = ("complementarity", "penalty")
+
+
+def default_handling(method: str, uncertain: set,
+                     formulation: str = "complementarity") -> str | None:
     """The handling a ``method`` request uses when it names none, given the sigma fields
-    it sets (> 0); None when no registered default matches."""
+    it sets (> 0) and the formulation; None when no registered default matches."""
     for name, h in CONTACT_HANDLINGS.items():
-        if method in h.methods and h.default_for_method and h.uncertain == frozenset(uncertain):
+        if (method in h.methods and h.default_for_method and h.formulation == formulation
+                and h.uncertain == frozenset(uncertain)):
             return name
     return None
 
@@ -205,6 +234,6 @@ _DEFAULT = Enforce()
 for _module in pkgutil.iter_modules(__path__):
     importlib.import_module(f"{__name__}.{_module.name}")
 
-__all__ = ["PAIR_NAMES", "COST_ORDER", "CONTACT_BLOCKS", "PairTerms", "KnotTerms",
+__all__ = ["PAIR_NAMES", "COST_ORDER", "CONTACT_BLOCKS", "PairTerms", "KnotTerms", "Curvature",
            "Treatment", "ContactHandling", "CONTACT_HANDLINGS", "register_handling",
-           "get_contact_handling", "handlings_for", "default_handling"]
+           "get_contact_handling", "handlings_for", "default_handling", "FORMULATIONS"]

@@ -19,7 +19,7 @@ class Enforce(Treatment):
     def constraints(self, pair: PairTerms, knot: KnotTerms) -> None:
         knot.constrain(pair.a, 0.0, np.inf, f"{pair.name}_a")
         knot.constrain(pair.a * pair.b - knot.parameters["relaxation"], -np.inf, 0.0,
-                       f"{pair.name}_product")
+                       f"{pair.name}_product", curvature=False)
 
 
 register_handling(ContactHandling(

@@ -17,7 +17,7 @@ from __future__ import annotations
 import casadi as ca
 
 from ..distributions import GAUSSIAN, Distribution
-from . import ContactHandling, KnotTerms, PairTerms, Treatment, register_handling
+from . import ContactHandling, Curvature, KnotTerms, PairTerms, Treatment, register_handling
 
 
 class ExpectedResidual(Treatment):
@@ -32,6 +32,18 @@ class ExpectedResidual(Treatment):
             raise ValueError(f"the {pair.name} pair has no uncertain quantity for an ERM term")
         mean, sigma = pair.uncertainty()
         return ca.sum1(self.distribution.expected_residual(pair.b, mean, sigma))
+
+    def curvature(self, pair: PairTerms, knot: KnotTerms) -> Curvature | None:
+        """The Gauss-Newton model E[2 grad r grad r^T] of r = min(b, F), from the
+        distribution (positive semidefinite; the exact Hessian of the expected residual
+        is indefinite near the kink of the min-function)."""
+        assert pair.uncertainty is not None
+        mean, sigma = pair.uncertainty()
+        model = self.distribution.gauss_newton(pair.b, mean, sigma)
+        if model is None:
+            return None
+        inputs, weights = model
+        return Curvature(inputs, weights)
 
     def __repr__(self) -> str:
         return f"ExpectedResidual({self.distribution.name})"

@@ -27,7 +27,8 @@ class RobustCounterpart(Treatment):
         for j in range(knot.n_frictions):
             cone_j = frictions[j] * lam_n - V["lambda_tangent_pos"] - V["lambda_tangent_neg"]
             knot.constrain(cone_j, 0.0, np.inf, f"robust_cone_{j}")
-            knot.constrain(gamma * cone_j - eps, -np.inf, 0.0, f"robust_product_{j}")
+            knot.constrain(gamma * cone_j - eps, -np.inf, 0.0, f"robust_product_{j}",
+                           curvature=False)
         return ca.sum1(eps)
 
 

@@ -1,0 +1,143 @@
+"""The penalty formulation, the polish stage and the Gauss-Newton Hessian (solve speed).
+
+Each plan is checked against the strict complementarity conditions recomputed with numpy
+from the returned trajectories, not against numbers of an earlier run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from erm_planner.optimization.distributions import GAUSSIAN
+from erm_planner.optimization.treatments import get_contact_handling
+from erm_planner.optimization.transcription import build_transcription
+from erm_planner.outcome import Outcome
+from erm_planner.planner import Planner, PlanRequest
+from erm_planner.request import resolve_request
+from erm_planner.robots import get_robot
+from erm_planner.scenario import load_scenario
+
+KNOTS = 41
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return Planner()
+
+
+@pytest.fixture(scope="module")
+def reference(planner):
+    ref = planner.plan(PlanRequest(model="block", knots=KNOTS))
+    assert ref.success
+    return ref
+
+
+def sliding_violation(plan) -> float:
+    """max over knots of the sliding pairs' a*b, -a (gamma +- v_x pairs with lambda_T+-),
+    recomputed from the plan: the block's tangential velocity is v_x."""
+    vt = plan.v[1:, 0:1]
+    worst = 0.0
+    for a, b in ((plan.gamma + vt, plan.lambda_tangent_pos),
+                 (plan.gamma - vt, plan.lambda_tangent_neg)):
+        worst = max(worst, float(np.max(a * b)), float(np.max(-a)), float(np.max(-b)))
+    return worst
+
+
+def test_penalty_plans_meet_the_strict_conditions(planner, reference):
+    for sigma in (0.03, 0.3):
+        plan = planner.plan(PlanRequest(model="block", method="erm", knots=KNOTS,
+                                        friction_sigma=sigma), warm_start=reference)
+        assert plan.success, plan.summary()
+        assert plan.request.contact_handling == "erm-friction-penalty"
+        assert sliding_violation(plan) <= plan.request.complementarity_tolerance
+        phi = plan.q[1:, 1] - 0.5
+        assert np.max(np.abs(phi * plan.lambda_normal[:, 0])) <= 1e-6   # normal pair: strict
+        strict = planner.plan(PlanRequest(model="block", method="erm", knots=KNOTS,
+                                          friction_sigma=sigma, formulation="complementarity"),
+                              warm_start=reference)
+        assert strict.success
+        # the same optimum (or a better one) as the paper's form
+        assert plan.cost <= strict.cost * (1 + 1e-4)
+
+
+def _scenario(**changes):
+    return dataclasses.replace(load_scenario("block"), **changes)
+
+
+def test_a_weak_penalty_is_polished_on_the_strict_nlp(planner, reference):
+    """With rho = 1e-3 beta the penalty is not exact at sigma 0.01 (the sliding pairs end
+    violated), so the planner polishes the point on erm-friction."""
+    scenario = _scenario(penalty_ratio=1e-3)
+    plan = planner.plan(PlanRequest(model="block", method="erm", knots=KNOTS,
+                                    friction_sigma=0.01), scenario=scenario,
+                        warm_start=reference)
+    labels = [s.label for s in plan.stages]
+    assert labels[-1].startswith("polish (erm-friction)"), labels
+    assert plan.success and sliding_violation(plan) <= 1e-6
+
+
+def test_a_plan_that_misses_the_tolerance_is_never_reported_converged(planner, reference):
+    req = resolve_request(PlanRequest(model="block", method="erm", knots=KNOTS,
+                                      friction_sigma=0.01))
+    req = dataclasses.replace(req, complementarity_tolerance=1e-14)   # below IPOPT's 1e-8
+    plan = planner.plan(req, warm_start=reference)
+    assert plan.status is Outcome.SOLVER_FAILED and not plan.success
+    assert "complementarity conditions are violated" in plan.message
+    assert plan.stages[-1].label.startswith("polish")
+
+
+def test_gaussian_gauss_newton_weights_match_monte_carlo():
+    """E[2 grad r grad r^T] of r = min(z, m + s xi), against samples of xi."""
+    z, m, s = 0.3, 0.25, 0.1
+    inputs, W = GAUSSIAN.gauss_newton(ca.DM([z]), ca.DM([m]), ca.DM([s]))
+    W = np.asarray(ca.evalf(W))
+    xi = np.random.default_rng(0).standard_normal(2_000_000)
+    f_branch = m + s * xi < z
+    # grad r with respect to (z, m, s): (1, 0, 0) on the z branch, (0, 1, xi) on the F branch
+    g = np.zeros((xi.size, 3))
+    g[~f_branch, 0] = 1.0
+    g[f_branch, 1] = 1.0
+    g[f_branch, 2] = xi[f_branch]
+    mc = 2.0 * g.T @ g / xi.size
+    np.testing.assert_allclose(W, mc, atol=3e-3)
+    assert np.min(np.linalg.eigvalsh(W)) >= -1e-12                  # positive semidefinite
+
+
+def test_gauss_newton_hessian_solves_the_same_nlp(planner, reference):
+    """Gradients are exact with either Hessian: both converge to the same KKT point."""
+    exact = planner.plan(PlanRequest(model="block", method="erm", knots=KNOTS,
+                                     friction_sigma=1e-3), warm_start=reference)
+    gn = planner.plan(PlanRequest(model="block", method="erm", knots=KNOTS,
+                                  friction_sigma=1e-3, hessian="gauss-newton"),
+                      warm_start=reference)
+    assert exact.success and gn.success
+    assert gn.cost == pytest.approx(exact.cost, rel=1e-7)
+    np.testing.assert_allclose(gn.u, exact.u, atol=1e-4 * np.max(np.abs(exact.u)))
+
+
+def test_gauss_newton_hessian_drops_only_product_curvature():
+    """At a point, the Gauss-Newton Hessian equals the exact one for a handling whose only
+    nonlinear terms it keeps (the strict block: products are its only dropped rows), once
+    the product rows' multipliers are zero."""
+    model = get_robot("block").build()
+    handling = get_contact_handling("strict")
+    tr = build_transcription(model, 6, handling, hessian="gauss-newton")
+    w = np.random.default_rng(1).uniform(0.1, 1.0, tr.nlp["x"].shape[0])
+    p = tr.parameters.pack(h=0.2, friction_mean=0.5, friction_sigma=0.0, height_mean=0.0,
+                           height_sigma=0.0, erm_weight=1e4, relaxation=0.0, distance_scale=1.0,
+                           penalty_ratio=0.1, goal_state=[5, 0.5, 0, 0],
+                           state_weights=[1, 1, 1, 1], control_weights=[100.0], frictions=[])
+    lam_g = np.random.default_rng(2).normal(size=tr.nlp["g"].shape[0])
+    for name, rows in tr.constraint_groups.items():
+        if name.endswith("_product"):
+            lam_g[rows] = 0.0
+    x, pp = tr.nlp["x"], tr.nlp["p"]
+    lf, lg = ca.SX.sym("lf"), ca.SX.sym("lg", tr.nlp["g"].shape[0])
+    exact = ca.Function("h", [x, pp, lf, lg],
+                        [ca.triu(ca.hessian(lf * tr.nlp["f"] + ca.dot(lg, tr.nlp["g"]), x)[0])])
+    np.testing.assert_allclose(np.asarray(tr.hess_lag(w, p, 1.0, lam_g)),
+                               np.asarray(exact(w, p, 1.0, lam_g)), atol=1e-9)
