@@ -20,6 +20,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from .diagnostics import contact_diagnostics
 from .optimization.solver import (CachedSolver, IterationInfo, SolveOutcome, SolverCache,
                                   merge_solver_options)
 from .optimization.transcription import Iterate, ProblemShape, build_transcription
@@ -275,7 +276,7 @@ class Planner:
         if status is Outcome.SUCCESS and req.method == "erm" and any(
                 r.outcome is not Outcome.SUCCESS for r in reports[:-1]):
             message = "converged (an earlier warm-start stage did not)"
-        return PlanResult(
+        result = PlanResult(
             status=status, message=message, request=ResolvedRequest.from_dict(req.to_dict()),
             solver_status=outcome.solver_status,
             iterations=sum(r.iterations for r in reports), solve_time=total_time,
@@ -291,6 +292,8 @@ class Planner:
             lambda_tangent_neg=blocks["lambda_tangent_neg"].T.copy(),
             gamma=blocks["gamma"].T.copy(), stages=reports, build_time=solver.build_time,
             multipliers=multipliers)
+        result.contact = contact_diagnostics(model, result)
+        return result
 
 
 def _usable_iterate(warm_start: PlanResult | Iterate | None, knots: int) -> Iterate | None:

@@ -8,6 +8,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from .optimization.transcription import Iterate
+from .diagnostics import ContactDiagnostics
 from .jsonio import read_json, to_jsonable, write_json_atomic
 from .outcome import Outcome
 from .request import ResolvedRequest
@@ -72,6 +73,8 @@ class PlanResult:
     # The last stage's IPOPT multipliers by constraint group and variable block
     # (Transcription.multipliers_by_group), for warm starts that reuse them
     multipliers: dict | None = None
+    # contact physics of the plan at the planner's terrain (erm_planner.diagnostics)
+    contact: ContactDiagnostics = field(default_factory=ContactDiagnostics)
 
     ARRAYS = ("time", "q", "v", "u", "lambda_normal", "lambda_tangent_pos",
               "lambda_tangent_neg", "gamma")
@@ -80,6 +83,8 @@ class PlanResult:
         self.status = Outcome.parse(self.status)
         if isinstance(self.request, dict):
             self.request = ResolvedRequest.from_dict(self.request)
+        if not isinstance(self.contact, ContactDiagnostics):
+            self.contact = ContactDiagnostics.from_dict(self.contact)
 
     @property
     def success(self) -> bool:

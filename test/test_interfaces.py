@@ -80,7 +80,9 @@ def test_field_names_and_types():
         assert planned[name] == 'double'
     assert planned['solver_status'] == 'string'
     assert planned['force_units'] == 'string'
-    assert list(planned)[-1] == 'force_units'
+    assert list(planned)[-5:] == ['force_units', 'min_phi', 'distance_impulse_fraction',
+                                  'max_phi_under_load', 'friction_cone_excess']
+    assert all(planned[f] == 'double' for f in list(planned)[-4:])
 
     assert list(_fields(ReplayReport)) == [
         'header', 'request_id', 'method', 'replay_index', 'friction',

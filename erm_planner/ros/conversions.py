@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import array
 import importlib
+import math
 import re
 from typing import Any
 
@@ -28,6 +29,7 @@ from erm_planner_msgs.msg import PlannedTrajectory
 from erm_planner_msgs.msg import PlanRequest as PlanRequestMsg
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from ..diagnostics import ContactDiagnostics
 from ..outcome import Outcome
 from ..request import InvalidRequestError, PlanRequest, ResolvedRequest, resolve_request
 from ..result import PlanResult
@@ -230,6 +232,8 @@ def error_trajectory(request_msg: PlanRequestMsg, status: Outcome | str, message
     out.error_code = error_code(status)
     out.error_msg = message
     out.request = request_msg
+    out.min_phi = out.distance_impulse_fraction = math.nan
+    out.max_phi_under_load = out.friction_cone_excess = math.nan
     return out
 
 
@@ -264,6 +268,11 @@ def trajectory_from_result(result: PlanResult, request_msg: PlanRequestMsg | Non
     out.cost = float(result.cost)
     out.max_complementarity_violation = float(result.max_complementarity_violation)
     out.max_dynamics_residual = float(result.max_dynamics_residual)
+    contact = result.contact
+    out.min_phi = float(contact.min_phi)
+    out.distance_impulse_fraction = float(contact.distance_impulse_fraction)
+    out.max_phi_under_load = float(contact.max_phi_under_load)
+    out.friction_cone_excess = float(contact.friction_cone_excess)
     out.coordinate_names = list(result.coordinate_names)
     out.control_names = list(result.control_names)
     out.contact_names = list(result.contact_names)
@@ -334,7 +343,13 @@ def result_from_trajectory(msg: PlannedTrajectory) -> PlanResult:
         max_dynamics_residual=float(msg.max_dynamics_residual),
         coordinate_names=list(msg.coordinate_names), control_names=list(msg.control_names),
         contact_names=list(msg.contact_names),
-        force_units=force_units_of(msg, resolved.force_units), **arrays)  # type: ignore[arg-type]
+        force_units=force_units_of(msg, resolved.force_units),
+        contact=ContactDiagnostics(
+            min_phi=float(msg.min_phi),
+            distance_impulse_fraction=float(msg.distance_impulse_fraction),
+            max_phi_under_load=float(msg.max_phi_under_load),
+            friction_cone_excess=float(msg.friction_cone_excess)),
+        **arrays)  # type: ignore[arg-type]
 
 
 def force_units_of(msg: PlannedTrajectory, default: str | None = None) -> str:

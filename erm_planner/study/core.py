@@ -58,7 +58,10 @@ TABLE_COLUMNS = ("label", "method", "sigma", "plan_status", "solve_time", "repla
                  "final_error_mean", "final_error_std", "final_error_min", "final_error_max",
                  "final_error_range", "lcp_failures", "max_lcp_residual",
                  "plan_clearance_mean", "plan_clearance_max",
-                 "replay_clearance_mean", "replay_clearance_max")
+                 "replay_clearance_mean", "replay_clearance_max",
+                 # contact physics of the plan (erm_planner.diagnostics)
+                 "min_phi", "distance_impulse_fraction", "max_phi_under_load",
+                 "friction_cone_excess")
 
 
 @dataclass
@@ -353,6 +356,11 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
         else:
             row.update(plan_clearance_mean=float("nan"), plan_clearance_max=float("nan"),
                        replay_clearance_mean=float("nan"), replay_clearance_max=float("nan"))
+        contact = plan.contact
+        row.update(min_phi=contact.min_phi,
+                   distance_impulse_fraction=contact.distance_impulse_fraction,
+                   max_phi_under_load=contact.max_phi_under_load,
+                   friction_cone_excess=contact.friction_cone_excess)
         table.append(row)
 
     result = StudyResult(config=config, table=table, terrains=terrains, plans=plans,
@@ -460,7 +468,7 @@ def format_table(rows: list) -> str:
             "final_error_min", "final_error_max"]
     if any(math.isfinite(r.get("plan_clearance_mean", float("nan"))) for r in rows):
         cols += ["plan_clearance_mean", "replay_clearance_mean"]
-    cols += ["solve_time"]
+    cols += ["min_phi", "distance_impulse_fraction", "max_phi_under_load", "solve_time"]
 
     signed = {"final_error_mean", "final_error_min", "final_error_max"}
 

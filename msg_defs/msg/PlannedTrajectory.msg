@@ -108,3 +108,14 @@ float64[] gamma
 # FORCE_UNITS_IMPULSE ("impulse": N*s per interval). Set from the plan (the
 # scenario's force_units); empty only in an error answer without arrays.
 string force_units
+
+# Contact physics of the plan at the planner's terrain (erm_planner.diagnostics; NaN in
+# an error answer without arrays): the largest penetration (min phi, m); the fraction of
+# the normal impulse applied while the contact is more than 1 cm above the ground; the
+# largest phi (m) at which lambda_normal exceeds 1 % of the robot's weight (NaN: never);
+# the largest friction-cone excess lambda_T+ + lambda_T- - mu lambda_N at the mean friction
+# (force_units; > 0 means outside the cone).
+float64 min_phi
+float64 distance_impulse_fraction
+float64 max_phi_under_load
+float64 friction_cone_excess
