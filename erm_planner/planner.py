@@ -20,7 +20,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .diagnostics import contact_diagnostics
+from .diagnostics import contact_diagnostics, weight_scale
 from .optimization.solver import (CachedSolver, IterationInfo, SolveOutcome, SolverCache,
                                   merge_solver_options)
 from .optimization.transcription import Iterate, ProblemShape, build_transcription
@@ -250,6 +250,8 @@ class Planner:
             height_sigma=req.height_sigma, erm_weight=req.erm_weight,
             relaxation=stage.relaxation, distance_scale=req.distance_scale,
             penalty_ratio=req.penalty_ratio,
+            standoff=req.standoff_distance * req.standoff_load
+            * weight_scale(tr.model, req.force_units, req.duration / (req.knots - 1)),
             goal_state=req.goal_state, state_weights=req.state_weights,
             control_weights=req.control_weights,
             frictions=req.worst_case_frictions if tr.shape.n_frictions else [])

@@ -135,6 +135,10 @@ class ResolvedRequest:
     # largest complementarity violation (max of a*b, -a, -b over the pairs kept) of a plan
     # reported as converged; a penalty or Gauss-Newton solve above it is polished
     complementarity_tolerance: float = 1e-6
+    # the non-penetrating distance ERM (treatments/nonpenetrating.py): phi * lambda_N <=
+    # standoff_distance (m) * standoff_load * weight
+    standoff_distance: float = 0.01
+    standoff_load: float = 0.01
 
     def to_dict(self) -> dict:
         return asdict(self)

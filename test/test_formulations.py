@@ -129,7 +129,7 @@ def test_gauss_newton_hessian_drops_only_product_curvature():
     w = np.random.default_rng(1).uniform(0.1, 1.0, tr.nlp["x"].shape[0])
     p = tr.parameters.pack(h=0.2, friction_mean=0.5, friction_sigma=0.0, height_mean=0.0,
                            height_sigma=0.0, erm_weight=1e4, relaxation=0.0, distance_scale=1.0,
-                           penalty_ratio=0.1, goal_state=[5, 0.5, 0, 0],
+                           penalty_ratio=0.1, standoff=1e-3, goal_state=[5, 0.5, 0, 0],
                            state_weights=[1, 1, 1, 1], control_weights=[100.0], frictions=[])
     lam_g = np.random.default_rng(2).normal(size=tr.nlp["g"].shape[0])
     for name, rows in tr.constraint_groups.items():
@@ -141,3 +141,19 @@ def test_gauss_newton_hessian_drops_only_product_curvature():
                         [ca.triu(ca.hessian(lf * tr.nlp["f"] + ca.dot(lg, tr.nlp["g"]), x)[0])])
     np.testing.assert_allclose(np.asarray(tr.hess_lag(w, p, 1.0, lam_g)),
                                np.asarray(exact(w, p, 1.0, lam_g)), atol=1e-9)
+
+
+def test_nonpenetrating_distance_erm_keeps_phi_and_bounds_the_standoff(planner):
+    """phi >= 0 and phi * lambda_N <= 0.01 m x 1 % of the weight, recomputed from the plan."""
+    fields = dict(model="block", method="erm", knots=31, height_sigma=0.05)
+    plain = planner.plan(PlanRequest(**fields))
+    safe = planner.plan(PlanRequest(**fields, contact_handling="erm-distance-nonpenetrating"))
+    assert plain.success and safe.success, (plain.summary(), safe.summary())
+    phi = safe.q[1:, 1] - 0.5
+    lam = safe.lambda_normal[:, 0]
+    assert np.min(phi) >= -1e-7
+    bound = 0.01 * 0.01 * 9.81
+    assert np.max(phi * lam) <= bound + 1e-7
+    assert safe.contact.min_phi >= -1e-7
+    # it pays for that with a cost no lower than the paper's form
+    assert safe.cost >= plain.cost * (1 - 1e-6)

@@ -60,7 +60,8 @@ def extreme_points(tr, model, rng, count: int):
 
 @pytest.mark.parametrize("model_name,handling", [
     ("block", "erm-friction"), ("block", "erm-distance"), ("block", "erm-combined"),
-    ("block", "erm-friction-penalty"), ("hopper", "erm-combined"),
+    ("block", "erm-friction-penalty"), ("block", "erm-distance-nonpenetrating"),
+    ("hopper", "erm-combined"),
     ("hopper", "erm-combined-penalty")])
 def test_nlp_value_gradient_and_hessian_are_finite_at_extremes(model_name, handling):
     model, tr, fn = nlp_functions(model_name, handling)
@@ -73,7 +74,7 @@ def test_nlp_value_gradient_and_hessian_are_finite_at_extremes(model_name, handl
     for fs, hs, mu, height, beta, h in combos:
         p = tr.parameters.pack(
             h=h, friction_mean=mu, friction_sigma=fs, height_mean=height, height_sigma=hs,
-            erm_weight=beta, relaxation=0.0, distance_scale=1.0, penalty_ratio=0.1,
+            erm_weight=beta, relaxation=0.0, distance_scale=1.0, penalty_ratio=0.1, standoff=1e-3,
             goal_state=np.zeros(model.nx), state_weights=np.ones(model.nx),
             control_weights=np.ones(model.nu), frictions=[])
         for j in range(points.shape[1]):

@@ -57,7 +57,7 @@ class ParameterLayout:
     """Named slices of the NLP parameter vector p."""
 
     SCALARS = ("h", "friction_mean", "friction_sigma", "height_mean", "height_sigma",
-               "erm_weight", "relaxation", "distance_scale", "penalty_ratio")
+               "erm_weight", "relaxation", "distance_scale", "penalty_ratio", "standoff")
 
     def __init__(self, nx: int, nu: int, n_frictions: int):
         sizes = [(name, 1) for name in self.SCALARS]

@@ -46,7 +46,8 @@ def _study_command(args) -> int:
         integrator=args.integrator, workers=args.workers,
         scheduler=args.scheduler, knots=args.knots, duration=args.duration,
         worst_case=not args.no_worst_case, figures=not args.no_figures,
-        max_solve_time=args.max_solve_time, erm_weight=args.erm_weight)
+        max_solve_time=args.max_solve_time, erm_weight=args.erm_weight,
+        contact_handling=args.contact_handling)
     result = run_study(config, args.output)
     print(format_table(result.table))
     failed = [r["label"] for r in result.table if r["plan_status"] != "success"]
@@ -98,6 +99,10 @@ def register(subparsers) -> None:
     s.add_argument("--erm-weight", type=float, default=None,
                    help="beta of the ERM plans (default: the scenario's erm_weight; the "
                         "block's 1e4 as in the paper, 1e6 for more robust, slower plans)")
+    s.add_argument("--contact-handling", default=None,
+                   help="contact handling of the ERM plans (default: the request default "
+                        "for the sigmas; e.g. erm-distance-nonpenetrating, "
+                        "erm-combined-nonpenetrating: phi >= 0 kept hard)")
     s.add_argument("--no-worst-case", action="store_true", help="skip the worst-case plan")
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     s.add_argument("--output", required=True, help="output directory")

@@ -96,6 +96,7 @@ class StudyConfig:
     figures: bool = True
     max_solve_time: float | None = None
     erm_weight: float | None = None       # beta of the ERM plans; None: the scenario's
+    contact_handling: str | None = None   # of the ERM plans; None: the request default
 
     def resolved(self) -> StudyConfig:
         if self.model not in robot_names():
@@ -224,7 +225,10 @@ def _requests(config: StudyConfig) -> tuple[dict, list[tuple[str, float, dict]]]
     for key in ("knots", "duration", "max_solve_time"):
         if getattr(config, key) is not None:
             base[key] = getattr(config, key)
-    erm_weight = {} if config.erm_weight is None else {"erm_weight": float(config.erm_weight)}
+    erm_weight: dict = {} if config.erm_weight is None else {
+        "erm_weight": float(config.erm_weight)}
+    if config.contact_handling:
+        erm_weight["contact_handling"] = config.contact_handling
     study = get_robot(config.model).study
     field_name = study.sigma_field
     reference = {**base, "method": "reference", "request_id": "reference"}
