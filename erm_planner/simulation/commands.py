@@ -40,12 +40,20 @@ def _replay_command(args) -> int:
                            parse_values(args.height_offsets), args.samples or 0, args.seed,
                            friction_sigma, height_sigma)
     results = replay_many(plan, terrains, dt=args.dt, workers=args.workers,
-                          integrator=args.integrator)
+                          integrator=args.integrator,
+                          controller="tvlqr" if args.closed_loop else None)
     for r in results:
         print(r.summary())
         for t, message in r.lcp_failures:
             print(f"  LCP failure at t={t:.4f} s: {message}")
-    write_replays(args.output, results, {
+    extra: dict = {}
+    if args.closed_loop:
+        open_loop = replay_many(plan, terrains, dt=args.dt, workers=args.workers,
+                                integrator=args.integrator)
+        print(loop_comparison(open_loop, results))
+        extra = {"controller": "tvlqr",
+                 "open_loop_replays": [r.to_dict() for r in open_loop]}
+    write_replays(args.output, results, extra | {
         "plan_file": str(args.plan), "plan": req, "plan_status": plan.status,
         "terrain_source": {"frictions": args.frictions, "height_offsets": args.height_offsets,
                            "samples": args.samples, "seed": args.seed,
@@ -58,6 +66,24 @@ def _replay_command(args) -> int:
               f"[{stats['min']:+.4f}, {stats['max']:+.4f}]")
     print(f"wrote {args.output}")
     return 4 if any(r.status == STATUS_ABORTED for r in results) else 0
+
+
+COMPARISON_KEYS = (("final_position_error", "final err (m)", "+.4f"),
+                   ("tracking_rms", "track RMS", ".4f"), ("tracking_max", "track max", ".4f"),
+                   ("control_effort", "effort", ".1f"), ("mode_mismatch", "mode mism", ".3f"))
+
+
+def loop_comparison(open_loop, closed_loop) -> str:
+    """Open and closed loop side by side, one row per terrain (a printable table)."""
+    head = ["terrain"] + [f"{label} {side}" for _, label, _ in COMPARISON_KEYS
+                          for side in ("open", "closed")]
+    lines = [" | ".join(head)]
+    for o, c in zip(open_loop, closed_loop):
+        cells = [o.terrain.label()]
+        for key, _, fmt in COMPARISON_KEYS:
+            cells += [format(getattr(r, key), fmt) for r in (o, c)]
+        lines.append(" | ".join(cells))
+    return "\n".join(lines)
 
 
 def positive_number(text):
@@ -92,5 +118,9 @@ def register(subparsers) -> None:
                    help="semi-implicit (the paper's replay, default) or implicit (the "
                         "planner's backward Euler)")
     p.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    p.add_argument("--closed-loop", action="store_true",
+                   help="replay under the plan's time-varying LQR (simulation/tracking.py) "
+                        "and print open and closed loop side by side; the JSON's replays "
+                        "are the closed-loop ones, open_loop_replays the others")
     p.add_argument("--output", required=True, help="replay JSON path")
     p.set_defaults(func=_replay_command)

@@ -333,8 +333,11 @@ class Simulator:
 
     # -- a whole run ----------------------------------------------------------------------
     def simulate(self, q0, v0, controls, knot_times, terrain: Terrain, dt: float,
-                 record_lcp: bool = False) -> dict:
+                 record_lcp: bool = False, controller=None) -> dict:
         """Replay ``controls`` (row k held on [knot_times[k], knot_times[k+1])).
+
+        ``controller``: None (open loop) or ``(k, t, q, v) -> u`` called at every step
+        (k the knot interval of the step's start time), which replaces the held control.
 
         Runs from knot_times[0] to knot_times[-1] in steps of ``dt`` (the last one
         shortened if ``dt`` does not divide the horizon). Returns the arrays of a
@@ -371,7 +374,8 @@ class Simulator:
         done = K
         for i in range(K):
             h = times[i + 1] - times[i]
-            u = controls[k_index[i]]
+            u = controls[k_index[i]] if controller is None else \
+                controller(k_index[i], times[i], q[i], v[i])
             u_used[i] = u
             step = self.step(q[i], v[i], u, h, terrain, basis)
             phi[i] = self._semi.out[phi_slice]
@@ -469,6 +473,12 @@ class ReplayResult:
     wall_time: float = 0.0
     force_units: str = "force"
     integrator: str = "semi-implicit"
+    controller: str = "open-loop"
+    tracking_rms: float = float("nan")
+    tracking_max: float = float("nan")
+    position_tracking_max: float = float("nan")
+    control_effort: float = float("nan")
+    mode_mismatch: float = float("nan")
 
     ARRAYS = ("time", "q", "v", "u", "lambda_normal", "lambda_tangent", "gamma",
               "contact_distance", "lcp_residual", "lcp_pivots", "final_state", "goal_state")
@@ -536,8 +546,13 @@ def plan_info(plan) -> dict:
 
 def replay(plan, terrain: Terrain, dt: float | None = None, *,
            simulator: Simulator | None = None, record_lcp: bool = False,
-           integrator: str = "semi-implicit") -> ReplayResult:
-    """Replay ``plan``'s controls open loop on ``terrain``.
+           integrator: str = "semi-implicit", controller=None) -> ReplayResult:
+    """Replay ``plan``'s controls on ``terrain``: open loop, or closed loop around it.
+
+    ``controller``: None or ``"open-loop"`` (the plan's controls held between knots),
+    ``"tvlqr"`` (a time-varying LQR around the plan on its planned contact modes,
+    saturated: :mod:`.tracking`), or a :class:`~.tracking.TrackingGains`.
+    Every result carries the tracking metrics (:func:`.tracking.tracking_metrics`).
 
     Starts at the plan's first state and runs its whole horizon with the controls
     held between knots; ``dt`` defaults to the plan's knot step and may be smaller
@@ -558,8 +573,18 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
         raise ValueError(f"dt: must be a positive number, got {dt}")
     if dt > h * (1 + 1e-9):
         raise ValueError(f"dt: {dt} is longer than the plan's knot step {h}")
+    from . import tracking
+    gains = None
+    if isinstance(controller, tracking.TrackingGains):
+        gains = controller
+    elif controller not in (None, "open-loop"):
+        if controller != "tvlqr":
+            raise ValueError(f"controller: expected one of {tracking.CONTROLLERS}, "
+                             f"got {controller!r}")
+        gains = tracking.tvlqr(plan, sim.model)
     start = _time.perf_counter()
-    arrays = sim.simulate(plan.q[0], plan.v[0], plan.u, knot_times, terrain, dt, record_lcp)
+    arrays = sim.simulate(plan.q[0], plan.v[0], plan.u, knot_times, terrain, dt, record_lcp,
+                          controller=None if gains is None else gains.control)
     wall = _time.perf_counter() - start
     m = sim.model
     goal = np.asarray(plan.request.goal_state,
@@ -578,29 +603,43 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
         model=model_name, terrain=terrain, dt=dt, final_state=final, goal_state=goal,
         final_position_error=error, joint_limit_violation=violation, plan=plan_info(plan),
         coordinate_names=list(m.coordinate_names), contact_names=list(m.contact_names),
-        wall_time=wall, integrator=sim.integrator, **arrays)
+        wall_time=wall, integrator=sim.integrator,
+        controller="open-loop" if gains is None else "tvlqr", **arrays)
+    for key, value in tracking.tracking_metrics(result, plan).items():
+        setattr(result, key, value)
     if record_lcp:
         result.lcp_problems = extra["lcp_problems"]      # type: ignore[attr-defined]
         result.lcp_solutions = extra["lcp_solutions"]    # type: ignore[attr-defined]
     return result
 
 
-def _replay_chunk(plan_dict: dict, terrains: list[dict], dt, integrator="semi-implicit"):
+def _replay_chunk(plan_dict: dict, terrains: list[dict], dt, integrator="semi-implicit",
+                  controller=None):
     from ..result import PlanResult
     plan = PlanResult.from_dict(plan_dict)
-    return [replay(plan, Terrain.from_dict(t), dt, integrator=integrator).to_dict()
+    return [replay(plan, Terrain.from_dict(t), dt, integrator=integrator,
+                   controller=controller).to_dict()
             for t in terrains]
 
 
 def replay_many(plan, terrains: Sequence[Terrain], dt: float | None = None,
-                workers: int = 1, integrator: str = "semi-implicit") -> list[ReplayResult]:
+                workers: int = 1, integrator: str = "semi-implicit",
+                controller: str | None = None) -> list[ReplayResult]:
     """Replay ``plan`` on every terrain; ``workers > 1`` spreads them over processes.
+
+    ``controller`` as :func:`replay` (a name: the gains are computed once per process).
 
     The results are in the order of ``terrains`` and do not depend on ``workers``.
     """
     terrains = list(terrains)
     if workers is None or workers <= 1 or len(terrains) <= 1:
-        return [replay(plan, t, dt, integrator=integrator) for t in terrains]
+        gains = None
+        if controller == "tvlqr":
+            from .tracking import tvlqr
+            gains = tvlqr(plan, get_simulator(plan.request.model, integrator).model)
+        return [replay(plan, t, dt, integrator=integrator,
+                       controller=controller if gains is None else gains)
+                for t in terrains]
     import multiprocessing
 
     workers = min(int(workers), len(terrains))
@@ -609,7 +648,7 @@ def replay_many(plan, terrains: Sequence[Terrain], dt: float | None = None,
     with ProcessPoolExecutor(max_workers=workers,
                              mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = [pool.submit(_replay_chunk, plan_dict, [t.to_dict() for t in c], dt,
-                               integrator) for c in chunks]
+                               integrator, controller) for c in chunks]
         parts = [f.result() for f in futures]
     out: list = [None] * len(terrains)
     for i, part in enumerate(parts):
