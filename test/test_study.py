@@ -159,3 +159,29 @@ def test_cart_and_hopper_studies_raise_clearance(model, sigmas, tmp_path):
         assert all(b > a for a, b in zip(clearances, clearances[1:])), clearances
     fig = "fig5_foot_height.png" if model == "hopper" else "fig4_terrain_distance.png"
     assert (tmp_path / fig).exists()
+
+
+def test_tiny_closed_loop_study(tmp_path):
+    """--closed-loop: every plan also replayed under its TVLQR; the closed-loop columns,
+    files and figure; on the block the feedback shrinks the reference's final error."""
+    from erm_planner.study.core import CLOSED_LOOP_COLUMNS, study_command
+
+    result = run_study(tiny(closed_loop=True, worst_case=False), tmp_path, progress=_quiet([]))
+    with open(tmp_path / "table.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0].keys()) == list(TABLE_COLUMNS) + list(CLOSED_LOOP_COLUMNS)
+    data = json.loads((tmp_path / "table.json").read_text())
+    for row in result.table:
+        closed = result.closed_loop[row["label"]]
+        assert len(closed) == 3 and all(r.controller == "tvlqr" for r in closed)
+        errors = np.array(data["closed_loop_final_errors"][row["label"]])
+        assert row["closed_final_error_mean"] == pytest.approx(errors.mean())
+        assert row["closed_aborted"] == 0
+        for key in ("tracking_rms", "control_effort", "mode_mismatch"):
+            assert math.isfinite(row[f"closed_{key}_mean"])
+    ref = result.row("reference")
+    assert ref["closed_final_error_abs_mean"] < 0.5 * ref["open_final_error_abs_mean"]
+    assert (tmp_path / "replays" / "reference_closed_loop.json").exists()
+    assert (tmp_path / "fig6_closed_loop.png").read_bytes()[:4] == b"\x89PNG"
+    assert "--closed-loop" in study_command(result.config, tmp_path)
+    assert "closed_final_error_mean" in format_table(result.table)

@@ -46,7 +46,8 @@ def _study_command(args) -> int:
         integrator=args.integrator, workers=args.workers,
         scheduler=args.scheduler, knots=args.knots, duration=args.duration,
         worst_case=not args.no_worst_case, figures=not args.no_figures,
-        max_solve_time=args.max_solve_time, erm_weight=args.erm_weight)
+        max_solve_time=args.max_solve_time, erm_weight=args.erm_weight,
+        closed_loop=args.closed_loop)
     result = run_study(config, args.output)
     print(format_table(result.table))
     failed = [r["label"] for r in result.table if r["plan_status"] != "success"]
@@ -98,6 +99,10 @@ def register(subparsers) -> None:
     s.add_argument("--erm-weight", type=float, default=None,
                    help="beta of the ERM plans (default: the scenario's erm_weight; the "
                         "block's 1e4 as in the paper, 1e6 for more robust, slower plans)")
+    s.add_argument("--closed-loop", action="store_true",
+                   help="also replay every plan under its time-varying LQR "
+                        "(simulation/tracking.py): closed-loop columns in the table, "
+                        "replays/*_closed_loop.json, fig6_closed_loop.png")
     s.add_argument("--no-worst-case", action="store_true", help="skip the worst-case plan")
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     s.add_argument("--output", required=True, help="output directory")

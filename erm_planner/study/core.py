@@ -59,6 +59,15 @@ TABLE_COLUMNS = ("label", "method", "sigma", "plan_status", "solve_time", "repla
                  "final_error_range", "lcp_failures", "max_lcp_residual",
                  "plan_clearance_mean", "plan_clearance_max",
                  "replay_clearance_mean", "replay_clearance_max")
+# with --closed-loop: each replay also runs under the plan's TVLQR (simulation/tracking.py);
+# per loop ("open" / "closed") the final error statistics and the mean tracking RMS,
+# control effort and contact-mode mismatch over the replays
+LOOP_METRICS = ("tracking_rms", "control_effort", "mode_mismatch")
+CLOSED_LOOP_COLUMNS = (
+    "closed_final_error_mean", "closed_final_error_std", "closed_final_error_range",
+    "closed_final_error_abs_mean",  "open_final_error_abs_mean",
+    *(f"{loop}_{m}_mean" for m in LOOP_METRICS for loop in ("open", "closed")),
+    "closed_aborted")
 
 
 @dataclass
@@ -93,6 +102,7 @@ class StudyConfig:
     figures: bool = True
     max_solve_time: float | None = None
     erm_weight: float | None = None       # beta of the ERM plans; None: the scenario's
+    closed_loop: bool = False             # also replay under the plans' TVLQR
 
     def resolved(self) -> StudyConfig:
         if self.model not in robot_names():
@@ -126,6 +136,7 @@ class StudyResult:
     replays: dict = field(default_factory=dict)   # label -> [ReplayResult]
     output: str = ""
     wall_time: float = 0.0
+    closed_loop: dict = field(default_factory=dict)   # label -> [ReplayResult] (TVLQR)
 
     def row(self, label: str) -> dict:
         for r in self.table:
@@ -155,14 +166,26 @@ def plan_task(request: dict, warm_start: dict | None = None) -> dict:
 
 
 def replay_task(plan: dict, terrains: list, dt: float | None,
-                integrator: str = "semi-implicit") -> list:
-    """Replay one plan on terrains (dicts); returns ReplayResult dicts."""
+                integrator: str = "semi-implicit", closed_loop: bool = False) -> list:
+    """Replay one plan on terrains (dicts); returns ReplayResult dicts.
+
+    ``closed_loop``: each dict also carries, under ``"closed_loop"``, the replay on the
+    same terrain under the plan's TVLQR."""
     from ..result import PlanResult
     from ..simulation.simulator import replay
+    from ..simulation.tracking import tvlqr
 
     p = PlanResult.from_dict(plan)
-    return [replay(p, Terrain.from_dict(t), dt, integrator=integrator).to_dict()
-            for t in terrains]
+    gains = tvlqr(p) if closed_loop else None
+    out = []
+    for t in terrains:
+        terrain = Terrain.from_dict(t)
+        r = replay(p, terrain, dt, integrator=integrator).to_dict()
+        if gains is not None:
+            r["closed_loop"] = replay(p, terrain, dt, integrator=integrator,
+                                      controller=gains).to_dict()
+        out.append(r)
+    return out
 
 
 # --------------------------------------------------------------------- engines ---
@@ -272,6 +295,7 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
 
     plans: dict[str, PlanResult] = {}
     replays: dict[str, list] = {}
+    closed: dict[str, list] = {}
     try:
         def tick(text):
             nonlocal done_count
@@ -286,7 +310,7 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
             parts = [p for p in parts if p]
             for j, part in enumerate(parts):
                 pending[engine.submit(replay_task, plan_dict, part, config.dt,
-                                      config.integrator)] = \
+                                      config.integrator, config.closed_loop)] = \
                     ("replay", label, j, len(parts))
 
         ref_future = engine.submit(plan_task, reference_req, None)
@@ -317,10 +341,16 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
                     parts_done.setdefault(label, {})[j] = value
                     if len(parts_done[label]) == n_parts:
                         merged: list = [None] * len(terrains)
+                        merged_closed: list = [None] * len(terrains)
                         for jj, part in parts_done[label].items():
                             for k, r in enumerate(part):
+                                c = r.pop("closed_loop", None)
                                 merged[jj + k * n_parts] = ReplayResult.from_dict(r)
+                                if c is not None:
+                                    merged_closed[jj + k * n_parts] = ReplayResult.from_dict(c)
                         replays[label] = merged
+                        if config.closed_loop:
+                            closed[label] = merged_closed
                         errs = error_stats([r.final_position_error for r in merged])
                         tick(f"replayed {label} on {len(merged)} terrains: final error "
                              f"mean {errs['mean']:+.3f} m, range {errs['range']:.3f} m")
@@ -353,11 +383,13 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
         else:
             row.update(plan_clearance_mean=float("nan"), plan_clearance_max=float("nan"),
                        replay_clearance_mean=float("nan"), replay_clearance_max=float("nan"))
+        if config.closed_loop:
+            row.update(_loop_columns(reps, closed.get(label, [])))
         table.append(row)
 
     result = StudyResult(config=config, table=table, terrains=terrains, plans=plans,
                          replays=replays, output=str(output or ""),
-                         wall_time=time.monotonic() - start)
+                         wall_time=time.monotonic() - start, closed_loop=closed)
     if output is not None:
         out = Path(output)
         (out / "plans").mkdir(parents=True, exist_ok=True)
@@ -367,6 +399,11 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
             plans[label].to_json(out / "plans" / f"{name}.json")
             write_replays(out / "replays" / f"{name}.json", replays.get(label, []),
                           {"label": label, "plan": plans[label].request})
+            if config.closed_loop:
+                write_replays(out / "replays" / f"{name}_closed_loop.json",
+                              closed.get(label, []),
+                              {"label": label, "plan": plans[label].request,
+                               "controller": "tvlqr"})
         write_table(result, out)
         if config.figures:
             from . import figures
@@ -376,6 +413,26 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
     result.wall_time = time.monotonic() - start
     say(f"[study] done in {result.wall_time:.1f} s")
     return result
+
+
+def _loop_columns(open_loop: list, closed_loop: list) -> dict:
+    """The CLOSED_LOOP_COLUMNS of one plan's open- and closed-loop replays."""
+    def mean(values):
+        a = np.asarray(values, dtype=float)
+        a = a[np.isfinite(a)]
+        return float(a.mean()) if a.size else float("nan")
+
+    err = error_stats([r.final_position_error for r in closed_loop])
+    row = {"closed_final_error_mean": err["mean"], "closed_final_error_std": err["std"],
+           "closed_final_error_range": err["range"],
+           "closed_final_error_abs_mean": mean([abs(r.final_position_error)
+                                                for r in closed_loop]),
+           "open_final_error_abs_mean": mean([abs(r.final_position_error) for r in open_loop]),
+           "closed_aborted": sum(r.status == "aborted" for r in closed_loop)}
+    for m in LOOP_METRICS:
+        row[f"open_{m}_mean"] = mean([getattr(r, m) for r in open_loop])
+        row[f"closed_{m}_mean"] = mean([getattr(r, m) for r in closed_loop])
+    return row
 
 
 def _file_name(label: str) -> str:
@@ -390,13 +447,15 @@ def _json_number(x):
 
 def write_table(result: StudyResult, out: Path) -> None:
     rows = result.table
+    columns = list(TABLE_COLUMNS) + (list(CLOSED_LOOP_COLUMNS) if result.config.closed_loop
+                                     else [])
     with open(out / "table.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(TABLE_COLUMNS))
+        writer = csv.DictWriter(f, fieldnames=columns)
         writer.writeheader()
         for row in rows:
             writer.writerow({k: ("" if isinstance(row[k], float) and not math.isfinite(row[k])
                                  else (f"{row[k]:.6g}" if isinstance(row[k], float) else row[k]))
-                             for k in TABLE_COLUMNS})
+                             for k in columns})
     config = asdict(result.config)
     data = {
         "model": result.config.model,
@@ -405,6 +464,9 @@ def write_table(result: StudyResult, out: Path) -> None:
         "table": [{k: _json_number(v) for k, v in row.items()} for row in rows],
         "final_errors": {label: [_json_number(r.final_position_error) for r in reps]
                          for label, reps in result.replays.items()},
+        "closed_loop_final_errors": {
+            label: [_json_number(r.final_position_error) for r in reps]
+            for label, reps in result.closed_loop.items()},
         "wall_time": result.wall_time,
         "command": study_command(result.config, out),
     }
@@ -444,6 +506,8 @@ def study_command(config: StudyConfig, output) -> str:
             parts += [flag, f"{value:g}"]
     if config.integrator != "semi-implicit":
         parts += ["--integrator", config.integrator]
+    if config.closed_loop:
+        parts.append("--closed-loop")
     if not config.worst_case:
         parts.append("--no-worst-case")
     if config.scheduler:
@@ -460,9 +524,14 @@ def format_table(rows: list) -> str:
             "final_error_min", "final_error_max"]
     if any(math.isfinite(r.get("plan_clearance_mean", float("nan"))) for r in rows):
         cols += ["plan_clearance_mean", "replay_clearance_mean"]
+    if any("closed_final_error_mean" in r for r in rows):
+        cols += ["closed_final_error_mean", "closed_final_error_range",
+                 "open_control_effort_mean", "closed_control_effort_mean",
+                 "closed_tracking_rms_mean", "closed_mode_mismatch_mean"]
     cols += ["solve_time"]
 
-    signed = {"final_error_mean", "final_error_min", "final_error_max"}
+    signed = {"final_error_mean", "final_error_min", "final_error_max",
+              "closed_final_error_mean"}
 
     def fmt(col, v):
         if isinstance(v, float):

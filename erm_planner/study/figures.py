@@ -171,7 +171,45 @@ def study_figures(result, out: Path) -> list[Path]:
             ax.legend(fontsize=7)
         fig.tight_layout()
         paths.append(_save(fig, out / clearance.file, plt))
+
+    # Fig. 6 (--closed-loop): open vs closed loop per plan
+    if getattr(result, "closed_loop", None):
+        paths.append(_closed_loop_figure(result, out, plt))
     return paths
+
+
+def _closed_loop_figure(result, out: Path, plt) -> Path:
+    """Mean |final error| and mean control effort per plan, open vs closed loop, plus
+    the x trajectories of the reference and the highlighted ERM plan under the TVLQR."""
+    rows = [r for r in result.table if "closed_final_error_abs_mean" in r]
+    labels = [r["label"] for r in rows]
+    x = np.arange(len(labels))
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.2))
+    for ax, key, ylabel in ((axes[0], "final_error_abs_mean", "mean |final error| (m)"),
+                            (axes[1], "control_effort_mean", "mean control effort sum dt u^2")):
+        for j, loop in enumerate(("open", "closed")):
+            ax.bar(x + (j - 0.5) * 0.4, [r[f"{loop}_{key}"] for r in rows], 0.4,
+                   label=f"{loop} loop", color=("C7", "C0")[j])
+        ax.set_xticks(x, labels, rotation=40, ha="right", fontsize=7)
+        ax.set_ylabel(ylabel)
+        ax.set_yscale("log")
+        ax.legend(fontsize=8)
+    shown = [lab for lab in ("reference", highlighted_erm(result)) if lab in result.closed_loop]
+    for label, color in zip(shown, ("C1", "C0")):
+        plan = result.plans[label]
+        xi = _x_index(plan)
+        for i, r in enumerate(result.closed_loop[label]):
+            if r is not None:
+                axes[2].plot(r.time, r.q[:, xi], color=color, lw=0.9, alpha=0.7,
+                             label=f"{label} (TVLQR)" if i == 0 else None)
+        axes[2].plot(plan.time, plan.q[:, xi], "--", color=color, lw=1.2)
+    axes[2].set_xlabel("time (s)")
+    axes[2].set_ylabel("x (m), dashed: planned")
+    axes[2].legend(fontsize=7)
+    fig.suptitle(f"{result.config.model}: closed loop (TVLQR) vs open loop over "
+                 f"{len(result.terrains)} terrains")
+    fig.tight_layout()
+    return _save(fig, out / "fig6_closed_loop.png", plt)
 
 
 def _perturbation_name(result) -> str:
