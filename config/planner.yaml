@@ -11,6 +11,7 @@ erm_planner:
     max_solve_time: 0.0             # s, limit for requests that set none (0 = none)
     feedback_min_period: 0.0        # s between action feedback messages (0 = every iteration)
     publish_joint_trajectory: true  # also publish trajectory_msgs/JointTrajectory
+    publish_feedback_gains: true    # also ~/feedback_gains (erm_planner_msgs/FeedbackGains, TVLQR)
     scenario_dir: ""                # "" = the package's config/<model>.yaml
     # Robustness (docs/reliability.md)
     solver_isolation: process       # solve in a worker process (crash isolation, hard stop) | thread

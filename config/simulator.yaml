@@ -19,6 +19,11 @@ erm_simulator:
     # when it has been open mcap_flush_period s; SIGKILL loses at most that chunk.
     mcap_chunk_size: 262144         # bytes of messages per MCAP chunk
     mcap_flush_period: 1.0          # s
+    # log_time: replays simulated first, then every message in log-time order (rosbag2,
+    # mcap doctor --strict-message-order); replay: each replay written when simulated
+    mcap_message_order: log_time
+    # open-loop | tvlqr (the plan's time-varying LQR) | both (open and closed loop per terrain)
+    controller: open-loop
     marker_period: 0.02             # s of simulated time between MarkerArray frames
     lane_spacing: 1.5               # m between the replays in the 3-D view
     max_marker_lanes: 20

@@ -17,6 +17,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PlanRequest.msg"
   "msg/PlannedTrajectory.msg"
   "msg/ReplayReport.msg"
+  "msg/FeedbackGains.msg"
+  "msg/ContactForceTrajectory.msg"
   "srv/PlanTrajectory.srv"
   "action/PlanTrajectory.action"
   DEPENDENCIES builtin_interfaces std_msgs action_msgs unique_identifier_msgs

@@ -85,8 +85,17 @@ def test_field_names_and_types():
     assert list(_fields(ReplayReport)) == [
         'header', 'request_id', 'method', 'replay_index', 'friction',
         'height_offset', 'final_state', 'final_position_error', 'lcp_failures',
-        'lcp_failure_times', 'mcap_path',
+        'lcp_failure_times', 'mcap_path', 'controller', 'tracking_rms', 'tracking_max',
+        'control_effort', 'mode_mismatch',
     ]
+    from erm_planner_msgs.msg import ContactForceTrajectory, FeedbackGains
+    assert list(_fields(FeedbackGains)) == [
+        'header', 'request_id', 'state_names', 'control_names', 'num_intervals',
+        'state_dim', 'control_dim', 'time_from_start', 'gains', 'num_contacts', 'modes',
+        'u_lower', 'u_upper']
+    assert list(_fields(ContactForceTrajectory)) == [
+        'header', 'request_id', 'contact_names', 'time_from_start', 'normal_force',
+        'friction_force', 'modes']
 
 
 def test_service_and_action_types():

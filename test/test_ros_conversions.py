@@ -165,16 +165,82 @@ def test_outcome_table_is_the_one_mapping():
     assert conv.outcome_of(999) is Outcome.UNKNOWN
 
 
-def test_joint_trajectory_has_q_v_and_generalized_effort():
+def test_joint_trajectory_has_actuated_joints_q_v_a_and_feed_forward_effort():
     result = _fake_result()
     B = np.array([[1.0], [0.0]])
     jt = conv.joint_trajectory_from_result(result, B)
-    assert jt.joint_names == ["x", "z"] and len(jt.points) == 6
+    assert jt.joint_names == ["x"] and len(jt.points) == 6      # z is not actuated
+    h = 0.2
     for k, point in enumerate(jt.points):
-        np.testing.assert_array_equal(point.positions, result.q[k])
-        np.testing.assert_array_equal(point.velocities, result.v[k])
-        np.testing.assert_array_equal(point.effort, B @ result.u[min(k, 4)])
+        np.testing.assert_array_equal(point.positions, result.q[k, :1])
+        np.testing.assert_array_equal(point.velocities, result.v[k, :1])
+        np.testing.assert_allclose(point.accelerations,
+                                   (result.v[min(k, 4) + 1, :1] - result.v[min(k, 4), :1]) / h)
+        np.testing.assert_array_equal(point.effort, (B @ result.u[min(k, 4)])[:1])
     assert jt.points[-1].time_from_start.sec == 1
+    assert conv.joint_trajectory_problems(jt, ["x"]) == []
+
+
+def _duration_s(d):
+    return d.sec + d.nanosec * 1e-9
+
+
+def test_joint_trajectory_checker_catches_what_the_controller_refuses():
+    result = _fake_result()
+    B = np.array([[1.0], [0.0]])
+    good = conv.joint_trajectory_from_result(result, B)
+    assert conv.joint_trajectory_problems(good, ["z"])            # wrong joints
+    bad = conv.joint_trajectory_from_result(result, B)
+    bad.points[3].time_from_start = bad.points[2].time_from_start
+    assert any("increase" in p for p in conv.joint_trajectory_problems(bad))
+    bad = conv.joint_trajectory_from_result(result, B)
+    bad.points[1].velocities = [0.0, 1.0]
+    assert any("velocities" in p for p in conv.joint_trajectory_problems(bad))
+    bad = conv.joint_trajectory_from_result(result, B)
+    bad.points[2].effort = [float("nan")]
+    assert any("not finite" in p for p in conv.joint_trajectory_problems(bad))
+    bad = conv.joint_trajectory_from_result(result, B)
+    bad.joint_names = ["x", "x"]
+    assert conv.joint_trajectory_problems(bad)
+
+
+@pytest.mark.parametrize("model,joints", [("block", ["x"]), ("cart", ["theta1", "theta2"]),
+                                          ("hopper", None)])
+def test_joint_trajectory_of_each_robot_meets_the_controllers_rules(model, joints):
+    """ros2_control's joint_trajectory_controller rules, at the message level: the
+    actuated joints' names (unique), time_from_start from 0 strictly increasing, every
+    point's arrays one value per joint, nothing NaN; plus the contact forces and gains."""
+    from erm_planner.robots import get_robot
+    from erm_planner.simulation import tracking
+
+    m = get_robot(model).model()
+    n = 8
+    rng = np.random.default_rng(1)
+    req = resolve_request(conv.request_from_msg(conv.message_from_yaml(
+        PlanRequest, f"{{request_id: r, model: {model}, knots: {n}}}"))).to_dict()
+    result = PlanResult(
+        status="success", message="", request=req, coordinate_names=list(m.coordinate_names),
+        control_names=list(m.control_names), contact_names=list(m.contact_names),
+        time=np.linspace(0, 1, n), q=rng.normal(size=(n, m.nq)) * 0.1 + 1.0,
+        v=rng.normal(size=(n, m.nq)), u=rng.normal(size=(n - 1, m.nu)),
+        lambda_normal=np.abs(rng.normal(size=(n - 1, m.nc))),
+        lambda_tangent_pos=np.abs(rng.normal(size=(n - 1, m.nc))),
+        lambda_tangent_neg=np.zeros((n - 1, m.nc)), gamma=np.zeros((n - 1, m.nc)))
+    jt = conv.joint_trajectory_from_result(result, m.B)
+    actuated = [m.coordinate_names[i] for i in conv.actuated_joints(m.B, m.coordinate_names)]
+    assert len(actuated) == m.nu
+    if joints is not None:
+        assert actuated == joints
+    assert jt.joint_names == actuated
+    assert conv.joint_trajectory_problems(jt, actuated) == []
+    assert _duration_s(jt.points[0].time_from_start) == 0.0
+    forces = conv.contact_forces_from_result(result)
+    assert len(forces.normal_force) == (n - 1) * m.nc == len(forces.modes)
+    gains = tracking.tvlqr(result, m)
+    msg = conv.feedback_gains_msg(gains, "r")
+    assert (msg.num_intervals, msg.control_dim, msg.state_dim) == (n - 1, m.nu, 2 * m.nq)
+    assert len(msg.time_from_start) == n and list(msg.control_names) == list(m.control_names)
+    np.testing.assert_array_equal(conv.gains_from_msg(msg), gains.K)
 
 
 @pytest.mark.parametrize("type_name", ["erm_planner_msgs/msg/PlannedTrajectory",

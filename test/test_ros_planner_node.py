@@ -86,6 +86,10 @@ def test_readme_request_on_goal_topic_equals_library(harness, shared_planner,
     node = make_planner(harness, shared_planner)
     client = PlanClient(harness.client)
     joints = Inbox(harness.client, JointTrajectory, "/erm_planner/joint_trajectory", LATCHED)
+    from erm_planner_msgs.msg import ContactForceTrajectory, FeedbackGains
+    gains_inbox = Inbox(harness.client, FeedbackGains, "/erm_planner/feedback_gains", LATCHED)
+    forces_inbox = Inbox(harness.client, ContactForceTrajectory, "/erm_planner/contact_forces",
+                         LATCHED)
     request = conv.message_from_yaml(PlanRequest, REFERENCE_YAML)
     answer = client.request(request, via="topic", timeout=TIMEOUT)
     assert_equals_library(answer, library_reference)
@@ -93,11 +97,19 @@ def test_readme_request_on_goal_topic_equals_library(harness, shared_planner,
     assert answer.request.header.stamp == request.header.stamp
 
     jt = joints.wait_for(lambda m: len(m.points) == 101, TIMEOUT)
-    assert jt is not None and jt.joint_names == ["x", "z"]
-    np.testing.assert_allclose([p.positions for p in jt.points], library_reference.q,
+    # the actuated joint only (the block's z is not driven): what ros2_control accepts
+    assert jt is not None and jt.joint_names == ["x"]
+    assert conv.joint_trajectory_problems(jt, ["x"]) == []
+    np.testing.assert_allclose([p.positions for p in jt.points], library_reference.q[:, :1],
                                atol=1e-9)
     np.testing.assert_allclose([p.effort[0] for p in jt.points[:-1]],
                                library_reference.u[:, 0], atol=1e-9)
+    gains = gains_inbox.wait_for(lambda m: m.request_id == "block-reference", TIMEOUT)
+    assert gains is not None and (gains.num_intervals, gains.control_dim,
+                                  gains.state_dim) == (100, 1, 4)
+    assert np.all(np.isfinite(conv.gains_from_msg(gains)))
+    forces = forces_inbox.wait_for(lambda m: m.request_id == "block-reference", TIMEOUT)
+    assert forces is not None and len(forces.normal_force) == 100
 
     # A subscriber that starts after the answer still gets it (transient_local).
     late = Inbox(harness.client, PlannedTrajectory, "/erm_planner/trajectory", LATCHED)

@@ -114,7 +114,10 @@ def start_simulator(tmp_path, out: Path, extra=()):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     return start_node("simulator_node", [
         "-p", f"output_dir:={out}", "-p", f"frictions:={MANY}", "-p", f"dt:={DT}",
-        "-p", f"mcap_chunk_size:={CHUNK}", "-p", "mcap_flush_period:=1.0", *extra],
+        "-p", f"mcap_chunk_size:={CHUNK}", "-p", "mcap_flush_period:=1.0",
+        # each replay streamed as simulated, so a kill lands between complete replays
+        # (the default, log_time, writes them interleaved after simulating all)
+        "-p", "mcap_message_order:=replay", *extra],
         tmp_path / "simulator_node.log", env)
 
 

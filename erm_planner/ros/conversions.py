@@ -8,7 +8,9 @@
   ``erm_planner_msgs/PlannedTrajectory`` with its nav2-style ``error_code``.
 * :func:`result_from_trajectory`: the way back (the simulator node replays
   trajectories it received or read from an MCAP file).
-* :func:`joint_trajectory_from_result`: ``trajectory_msgs/JointTrajectory``.
+* :func:`joint_trajectory_from_result`: ``trajectory_msgs/JointTrajectory`` (actuated
+  joints, for ros2_control), checked by :func:`joint_trajectory_problems`;
+  :func:`contact_forces_from_result` and :func:`feedback_gains_msg` beside it.
 * :func:`message_from_yaml` / :func:`set_message_fields` / :func:`message_to_dict`:
   what ``ros2 topic pub`` does with its YAML argument (ros2cli and
   rosidl_runtime_py are not on PyPI), from the messages' own introspection.
@@ -357,32 +359,145 @@ def _duration(seconds: float) -> Duration:
     return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
+def actuated_joints(B, coordinate_names) -> list[int]:
+    """Indices of the coordinates the controls act on (rows of B with a nonzero entry),
+    in coordinate order: the joints of ~/joint_trajectory."""
+    B = np.atleast_2d(np.asarray(B, dtype=float))
+    return [i for i in range(len(coordinate_names)) if np.any(B[i] != 0.0)]
+
+
 def joint_trajectory_from_result(result: PlanResult, B=None, *, stamp=None,
                                  frame_id: str = DEFAULT_FRAME_ID) -> JointTrajectory:
-    """The plan as a JointTrajectory: one point per knot with positions q and velocities v.
+    """The plan as a JointTrajectory that ros2_control's joint trajectory controller takes.
 
-    ``effort`` is the generalized force of the controls, ``B u`` (nq values, one per
-    joint): point k carries the control held over [t_k, t_k+1) (zero-order hold), the
-    last point repeats the last control. Without ``B`` the effort is ``u`` itself
-    (nu values), which is only per-joint when nu == nq.
+    ``joint_names``: the ACTUATED coordinates only (rows of ``B`` with a nonzero entry;
+    the cart's track, a floating base and the block's z are not joints a controller
+    drives); one point per knot with their positions, velocities, accelerations
+    ``(v[k+1] - v[k]) / h`` (the backward Euler's, the last point repeating the one
+    before) and effort ``(B u)`` on those joints as feed-forward (point k: the control
+    held over [t_k, t_k+1); the last point repeats the last control).
+    ``time_from_start`` is the knot time from the plan's start: 0, then strictly
+    increasing. Without ``B`` every coordinate is taken as actuated and the effort is
+    ``u`` itself (only meaningful when nu == nq).
     """
     out = JointTrajectory()
     out.header.stamp = _stamp(stamp)
     out.header.frame_id = frame_id
-    out.joint_names = list(result.coordinate_names)
+    names = list(result.coordinate_names)
     q = np.asarray(result.q, dtype=float)
     v = np.asarray(result.v, dtype=float)
     u = np.asarray(result.u, dtype=float)
-    effort = u @ np.asarray(B, dtype=float).T if B is not None else u
-    for k, t in enumerate(np.asarray(result.time, dtype=float)):
+    t = np.asarray(result.time, dtype=float)
+    if B is not None:
+        joints = actuated_joints(B, names)
+        effort = (u @ np.asarray(B, dtype=float).T)[:, joints] if u.size else u
+    else:
+        joints = list(range(len(names)))
+        effort = u
+    out.joint_names = [names[j] for j in joints]
+    accel = np.diff(v, axis=0) / np.diff(t)[:, None] if t.size > 1 else np.zeros_like(v)
+    for k, tk in enumerate(t):
         point = JointTrajectoryPoint()
-        point.positions = q[k].tolist()
-        point.velocities = v[k].tolist()
+        point.positions = q[k, joints].tolist()
+        point.velocities = v[k, joints].tolist()
+        if accel.shape[0]:
+            point.accelerations = accel[min(k, accel.shape[0] - 1), joints].tolist()
         if effort.shape[0]:
-            point.effort = effort[min(k, effort.shape[0] - 1)].tolist()
-        point.time_from_start = _duration(float(t))
+            point.effort = [float(x) for x in effort[min(k, effort.shape[0] - 1)]]
+        point.time_from_start = _duration(float(tk - t[0]))
         out.points.append(point)
     return out
+
+
+def joint_trajectory_problems(msg: JointTrajectory, expected_joints=None) -> list[str]:
+    """What ros2_control's joint_trajectory_controller would refuse in ``msg`` (empty
+    when it accepts it): the joint names (unique, non-empty, equal to
+    ``expected_joints`` as a set when given), time_from_start (>= 0 and strictly
+    increasing), every point's positions / velocities / accelerations / effort empty or
+    one value per joint (positions required), and no NaN or inf anywhere."""
+    problems = []
+    names = list(msg.joint_names)
+    if not names:
+        problems.append("no joint names")
+    if len(set(names)) != len(names):
+        problems.append(f"joint names not unique: {names}")
+    if expected_joints is not None and set(names) != set(expected_joints):
+        problems.append(f"joint names {names} are not the actuated joints "
+                        f"{list(expected_joints)}")
+    if not msg.points:
+        problems.append("no points")
+    previous = None
+    n = len(names)
+    for k, point in enumerate(msg.points):
+        t = point.time_from_start.sec + point.time_from_start.nanosec * 1e-9
+        if t < 0 or (previous is not None and t <= previous):
+            problems.append(f"point {k}: time_from_start {t} does not increase strictly "
+                            f"from >= 0 (previous {previous})")
+        previous = t
+        for field in ("positions", "velocities", "accelerations", "effort"):
+            values = list(getattr(point, field))
+            if field == "positions" and len(values) != n:
+                problems.append(f"point {k}: {len(values)} positions for {n} joints")
+            elif values and len(values) != n:
+                problems.append(f"point {k}: {len(values)} {field} for {n} joints")
+            if not all(np.isfinite(values)):
+                problems.append(f"point {k}: {field} not finite")
+    return problems
+
+
+def contact_forces_from_result(result: PlanResult, *, stamp=None,
+                               frame_id: str = DEFAULT_FRAME_ID):
+    """``erm_planner_msgs/ContactForceTrajectory``: the plan's contact forces (N) and
+    planned contact modes per knot interval, beside ~/joint_trajectory."""
+    from erm_planner_msgs.msg import ContactForceTrajectory
+
+    from ..simulation.tracking import planned_modes
+
+    t = np.asarray(result.time, dtype=float)
+    scale = 1.0 / float(np.min(np.diff(t))) if result.force_units == "impulse" else 1.0
+    ln = np.asarray(result.lambda_normal, dtype=float) * scale
+    ft = (np.asarray(result.lambda_tangent_pos, dtype=float)
+          - np.asarray(result.lambda_tangent_neg, dtype=float)) * scale
+    out = ContactForceTrajectory()
+    out.header.stamp = _stamp(stamp)
+    out.header.frame_id = frame_id
+    out.request_id = result.request.request_id
+    out.contact_names = list(result.contact_names)
+    out.time_from_start = (t[:ln.shape[0]] - t[0]).tolist()
+    out.normal_force = ln.ravel().tolist()
+    out.friction_force = ft.ravel().tolist()
+    out.modes = bytes(int(m) for m in planned_modes(result).ravel())
+    return out
+
+
+def feedback_gains_msg(gains, request_id: str, *, stamp=None,
+                       frame_id: str = DEFAULT_FRAME_ID):
+    """``erm_planner_msgs/FeedbackGains`` of a :class:`~erm_planner.simulation.tracking.
+    TrackingGains` (see the message's comments for the layout)."""
+    from erm_planner_msgs.msg import FeedbackGains
+
+    out = FeedbackGains()
+    out.header.stamp = _stamp(stamp)
+    out.header.frame_id = frame_id
+    out.request_id = request_id
+    out.state_names = list(gains.state_names)
+    out.control_names = list(gains.control_names)
+    n, nu, nx = gains.K.shape
+    out.num_intervals, out.control_dim, out.state_dim = int(n), int(nu), int(nx)
+    t = np.asarray(gains.time, dtype=float)
+    out.time_from_start = (t[:n + 1] - t[0]).tolist()
+    out.gains = np.ascontiguousarray(gains.K, dtype=float).ravel().tolist()
+    out.num_contacts = int(gains.modes.shape[1]) if gains.modes.ndim == 2 else 0
+    out.modes = bytes(int(m) for m in np.asarray(gains.modes).ravel())
+    out.u_lower = [float(x) for x in gains.u_lower]
+    out.u_upper = [float(x) for x in gains.u_upper]
+    return out
+
+
+def gains_from_msg(msg) -> np.ndarray:
+    """The K matrices of a FeedbackGains message: (num_intervals, control_dim, state_dim)."""
+    return np.asarray(msg.gains, dtype=float).reshape(
+        int(msg.num_intervals), int(msg.control_dim), int(msg.state_dim))
 
 
 # --------------------------------------------------------------------- YAML <-> msg

@@ -11,7 +11,12 @@ Interfaces (relative names, so ``/erm_planner/...`` by default):
 * ``~/trajectory`` (erm_planner_msgs/PlannedTrajectory): every answer, whatever
   channel its request came on (errors included); reliable + transient_local, so a
   subscriber that starts late still gets the latest ``trajectory_history_depth``.
-* ``~/joint_trajectory`` (trajectory_msgs/JointTrajectory): every successful plan.
+* ``~/joint_trajectory`` (trajectory_msgs/JointTrajectory): every successful plan, for
+  ros2_control's joint trajectory controller (actuated joints only, positions,
+  velocities, accelerations, effort = B u as feed-forward);
+  ``~/contact_forces`` (erm_planner_msgs/ContactForceTrajectory) its planned contact
+  forces and modes, ``~/feedback_gains`` (erm_planner_msgs/FeedbackGains) its
+  time-varying LQR gains (parameter ``publish_feedback_gains``).
 * ``~/status`` (std_srvs/srv/Trigger): a JSON summary of the running and queued work.
 
 This node only wires ROS channels to the ROS-free request broker
@@ -64,6 +69,7 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
+from erm_planner_msgs.msg import ContactForceTrajectory, FeedbackGains
 from trajectory_msgs.msg import JointTrajectory
 
 from ..jsonio import to_jsonable
@@ -105,7 +111,11 @@ PARAMETERS = [
     ParamSpec("feedback_min_period", 0.0, "Least time (s) between two action feedback "
               "messages (0 = one per solver iteration).", 0.0, 60.0),
     ParamSpec("publish_joint_trajectory", True,
-              "Publish successful plans on ~/joint_trajectory too."),
+              "Publish successful plans on ~/joint_trajectory (actuated joints) and their "
+              "contact forces on ~/contact_forces too."),
+    ParamSpec("publish_feedback_gains", True,
+              "Publish the time-varying LQR gains of each successful plan on "
+              "~/feedback_gains (erm_planner_msgs/FeedbackGains)."),
     ParamSpec("scenario_dir", "", "Directory of the <model>.yaml scenarios that fill a "
               "request's defaults ('' = the package's config/)."),
     ParamSpec("solver.max_iter", 0, "IPOPT max_iter for every plan (0 = the "
@@ -167,6 +177,10 @@ class PlannerNode(Node):
         self.trajectory_pub = self.create_publisher(PlannedTrajectory, "~/trajectory", latched)
         self.joint_trajectory_pub = self.create_publisher(JointTrajectory,
                                                           "~/joint_trajectory", latched)
+        self.contact_forces_pub = self.create_publisher(ContactForceTrajectory,
+                                                        "~/contact_forces", latched)
+        self.feedback_gains_pub = self.create_publisher(FeedbackGains, "~/feedback_gains",
+                                                        latched)
         # A burst waits in DDS rather than being dropped: every request gets its answer.
         self.goal_sub = self.create_subscription(PlanRequest, "~/goal", self._on_goal, GOAL_QOS,
                                                  callback_group=self.callback_group)
@@ -304,13 +318,25 @@ class PlannerNode(Node):
         return msg
 
     def _publish_joint_trajectory(self, job: Job, result):
+        stamp, frame_id = self._now(), self._frame_id(job.payload)
         try:
-            B = self.planner.model(result.request.model).B
-            msg = conv.joint_trajectory_from_result(result, B, stamp=self._now(),
-                                                    frame_id=self._frame_id(job.payload))
+            model = self.planner.model(result.request.model)
+            msg = conv.joint_trajectory_from_result(result, model.B, stamp=stamp,
+                                                    frame_id=frame_id)
             self.joint_trajectory_pub.publish(msg)
+            self.contact_forces_pub.publish(conv.contact_forces_from_result(
+                result, stamp=stamp, frame_id=frame_id))
         except Exception as exc:
             self._log("error", f"[{job.request_id}] joint_trajectory not published: {exc}")
+            return
+        if not self._p["publish_feedback_gains"]:
+            return
+        try:
+            from ..simulation.tracking import tvlqr
+            self.feedback_gains_pub.publish(conv.feedback_gains_msg(
+                tvlqr(result, model), job.request_id, stamp=stamp, frame_id=frame_id))
+        except Exception as exc:
+            self._log("error", f"[{job.request_id}] feedback_gains not published: {exc}")
 
     # ------------------------------------------------------------------ channels
     def _on_goal(self, msg: PlanRequest):

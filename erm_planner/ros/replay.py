@@ -72,6 +72,15 @@ TOPIC_MARKERS = "/erm_simulator/markers"
 TOPIC_TF_STATIC = "/tf_static"
 
 
+CONTROLLER_CHOICES = ("open-loop", "tvlqr", "both")
+MESSAGE_ORDERS = ("log_time", "replay")
+
+
+def lane_name(index: int, controller: str = "open-loop") -> str:
+    """The frame / topic namespace of replay ``index``: replay_NN, closed_NN (TVLQR)."""
+    return f"{'closed' if controller == 'tvlqr' else 'replay'}_{index:02d}"
+
+
 class SkipPlan(Exception):
     """A plan that is not replayed (failed plan, no trajectory); the text says why."""
 
@@ -94,6 +103,13 @@ class ReplaySettings:
     replay_failed_plans: bool = False
     mcap_chunk_size: int = DEFAULT_CHUNK_SIZE     # bytes of messages per MCAP chunk
     mcap_flush_period: float = DEFAULT_FLUSH_PERIOD   # s a chunk may stay open
+    # "open-loop", "tvlqr" (closed loop only) or "both" (each terrain open and closed
+    # loop, reports side by side); a plan's request may choose its own (closed_loop_of)
+    controller: str = "open-loop"
+    # "log_time": replays simulated first, then every message written in log-time
+    # order (what mcap doctor --strict-message-order and rosbag2 want); "replay": each
+    # replay written as soon as simulated (log times go back between replays)
+    mcap_message_order: str = "log_time"
 
     def validate(self):
         for name in ("frictions", "height_offsets"):
@@ -103,6 +119,12 @@ class ReplaySettings:
                 raise ValueError(f"{name}: {exc}") from None
         if self.samples < 0:
             raise ValueError(f"samples: must be >= 0, got {self.samples}")
+        if self.controller not in CONTROLLER_CHOICES:
+            raise ValueError(f"controller: expected one of {CONTROLLER_CHOICES}, "
+                             f"got {self.controller!r}")
+        if self.mcap_message_order not in MESSAGE_ORDERS:
+            raise ValueError(f"mcap_message_order: expected one of {MESSAGE_ORDERS}, "
+                             f"got {self.mcap_message_order!r}")
         if (self.samples and parse_values(self.frictions) is not None
                 and parse_values(self.height_offsets) is not None):
             raise ValueError("samples: frictions and height_offsets are both listed, "
@@ -184,26 +206,40 @@ class ReplayEngine:
 
         results, used = [], []
         dt = s.dt if s.dt > 0 else None
+        streamed = s.mcap_message_order == "replay"
+        loops = self.controllers(plan)
+        gains = None
         for index, terrain in enumerate(terrains):
             if stop():
                 batch.interrupted = True
                 break
-            try:
-                result = replay(plan, terrain, dt)
-            except Exception as exc:
-                batch.errors.append(f"replay {index} on {terrain.label()}: {exc}")
-                continue
-            results.append(result)
-            used.append(index)
-            if rec is not None:
-                rec = self._guard(rec, batch, self._record_replay, rec, model, index, result,
-                                  base_ns)
+            for controller in loops:
+                try:
+                    if controller == "tvlqr" and gains is None:
+                        from ..simulation.tracking import tvlqr
+                        gains = tvlqr(plan, model)
+                    result = replay(plan, terrain, dt,
+                                    controller=gains if controller == "tvlqr" else None)
+                except Exception as exc:
+                    batch.errors.append(f"replay {index} ({controller}) on "
+                                        f"{terrain.label()}: {exc}")
+                    continue
+                results.append(result)
+                used.append(index)
+                if rec is not None and streamed:
+                    rec = self._guard(rec, batch, self._record_replay, rec, model, index,
+                                      result, base_ns)
+        if rec is not None and not streamed:
+            rec = self._guard(rec, batch, self._record_ordered, rec, model, plan, results,
+                              used, base_ns, stop)
         finished = self.clock_ns()
         reports = [self._report(msg, plan, r, i, str(path) if rec is not None else "",
                                 finished) for i, r in zip(used, results)]
-        if rec is not None:
+        if rec is not None and streamed:
             rec = self._guard(rec, batch, self._record_end, rec, model, plan, results, used,
                               reports, base_ns, stop)
+        elif rec is not None:
+            rec = self._guard(rec, batch, self._record_reports, rec, plan, reports, base_ns)
         if rec is not None:
             status = "interrupted" if batch.interrupted else "complete"
             rec = self._guard(rec, batch, rec.close, status, replays=len(results),
@@ -229,8 +265,10 @@ class ReplayEngine:
             batch.recording_error = (f"MCAP file {str(path)!r} not written: cannot create it: "
                                      f"{exc}")
             return None
-        lanes = [(f"replay_{i:02d}", (k + 1) * s.lane_spacing)
-                 for k, i in enumerate(range(len(terrains))[:s.max_marker_lanes])]
+        loops = self.controllers(plan)
+        lanes = [(lane_name(i, c), (len(loops) * k + j + 1) * s.lane_spacing)
+                 for k, i in enumerate(range(len(terrains))[:s.max_marker_lanes])
+                 for j, c in enumerate(loops)]
 
         def header():
             stamp0 = _time_msg(base_ns)
@@ -260,16 +298,62 @@ class ReplayEngine:
                 f"messages: {exc}; what it holds up to its last complete chunk is readable")
             return None
 
+    def controllers(self, plan) -> list[str]:
+        """The controllers each terrain is replayed under, for this plan: the request's
+        ``replay_controller`` when its message has one and it is set, else the
+        ``controller`` setting ("both": open loop, then the TVLQR)."""
+        choice = str(getattr(plan.request, "replay_controller", "") or self.settings.controller)
+        if choice not in CONTROLLER_CHOICES:
+            choice = self.settings.controller
+        return ["open-loop", "tvlqr"] if choice == "both" else [choice]
+
     def _record_replay(self, rec: McapRecorder, model, index: int, result: ReplayResult,
                        base_ns: int):
         """One replay's joint states and contact wrenches, then a checkpoint."""
+        for topic, t_ns, msg in self._replay_messages(rec, model, index, result, base_ns):
+            rec.write(topic, msg, t_ns)
+        rec.checkpoint()
+
+    def _record_ordered(self, rec: McapRecorder, model, plan, results, used, base_ns: int,
+                        stop: Callable[[], bool]):
+        """Every replay's messages and the marker frames, merged in log-time order."""
+        import heapq
+
+        streams = [self._replay_messages(rec, model, i, r, base_ns)
+                   for i, r in zip(used, results)]
+        rec.channel(TOPIC_MARKERS, "visualization_msgs/msg/MarkerArray", STREAM_QOS)
+        if results:
+            streams.append((TOPIC_MARKERS, t_ns, frame) for t_ns, frame in
+                           self._marker_frames(model, plan, results, used, base_ns))
+        for topic, t_ns, msg in heapq.merge(*streams, key=lambda item: item[1]):
+            if topic == TOPIC_MARKERS and stop():
+                break
+            rec.write(topic, msg, t_ns)
+        rec.checkpoint()
+
+    def _record_reports(self, rec: McapRecorder, plan, reports, base_ns: int):
+        rec.channel(TOPIC_REPLAY, "erm_planner_msgs/msg/ReplayReport", REPORT_QOS)
+        end_ns = base_ns + int(round(float(plan.time[-1]) * 1e9))
+        times = [max(conv.stamp_to_ns(r.header.stamp), end_ns + 1) for r in reports]
+        for t_ns, report in sorted(zip(times, reports), key=lambda item: item[0]):
+            rec.write(TOPIC_REPLAY, report, t_ns)
+
+    def _replay_messages(self, rec: McapRecorder, model, index: int, result: ReplayResult,
+                         base_ns: int):
+        """(topic, log time, message) of one replay's joint states and wrenches, in time
+        order (a generator; registers the channels first)."""
         B = np.asarray(model.B, dtype=float)
         names = list(model.coordinate_names)
-        prefix = f"/erm_simulator/replay_{index:02d}"
+        lane = lane_name(index, result.controller)
+        prefix = f"/erm_simulator/{lane}"
         rec.channel(f"{prefix}/joint_states", "sensor_msgs/msg/JointState", STREAM_QOS)
         contact_topics = [f"{prefix}/contact/{c}" for c in model.contact_names]
         for topic in contact_topics:
             rec.channel(topic, "geometry_msgs/msg/WrenchStamped", STREAM_QOS)
+        return self._replay_stream(result, names, B, contact_topics, prefix, lane, base_ns)
+
+    @staticmethod
+    def _replay_stream(result, names, B, contact_topics, prefix, lane, base_ns):
         effort = np.asarray(result.u, dtype=float) @ B.T
         for k, t in enumerate(result.time):
             t_ns = base_ns + int(round(float(t) * 1e9))
@@ -277,13 +361,13 @@ class ReplayEngine:
                 break
             js = JointState()
             js.header.stamp = _time_msg(t_ns)
-            js.header.frame_id = f"replay_{index:02d}"
+            js.header.frame_id = lane
             js.name = names
             js.position = result.q[k].tolist()
             js.velocity = result.v[k].tolist()
             if effort.shape[0]:
                 js.effort = effort[min(k, effort.shape[0] - 1)].tolist()
-            rec.write(f"{prefix}/joint_states", js, t_ns)
+            yield f"{prefix}/joint_states", t_ns, js
             if k < result.lambda_normal.shape[0]:
                 for c, topic in enumerate(contact_topics):
                     w = WrenchStamped()
@@ -291,8 +375,7 @@ class ReplayEngine:
                     w.wrench.force.z = _finite(result.lambda_normal[k, c])
                     w.wrench.force.x = _finite(result.lambda_tangent[k, c, 0]
                                                - result.lambda_tangent[k, c, 1])
-                    rec.write(topic, w, t_ns)
-        rec.checkpoint()
+                    yield topic, t_ns, w
 
     def _record_end(self, rec: McapRecorder, model, plan, results, used, reports,
                     base_ns: int, stop: Callable[[], bool]):
@@ -324,6 +407,9 @@ class ReplayEngine:
         report.lcp_failures = len(result.lcp_failures)
         report.lcp_failure_times = [float(t) for t, _ in result.lcp_failures]
         report.mcap_path = path
+        report.controller = str(result.controller)
+        for key in ("tracking_rms", "tracking_max", "control_effort", "mode_mismatch"):
+            setattr(report, key, float(getattr(result, key)))
         return report
 
     def _marker_frames(self, model, plan, results, used, base_ns: int):
@@ -344,7 +430,7 @@ class ReplayEngine:
         builder = FrameBuilder(plan.request.model, model.parameters, (x0, x1), goal_x,
                                (min(frictions), max(frictions)))
         nominal = nominal_terrain(plan.request)
-        lanes = list(zip(used, results))[:s.max_marker_lanes]
+        lanes = list(zip(used, results))[:s.max_marker_lanes * len(self.controllers(plan))]
         for t in times:
             t_ns = base_ns + int(round(float(t) * 1e9))
             stamp = _time_msg(t_ns)
@@ -367,9 +453,10 @@ class ReplayEngine:
                     continue
                 active = r.lambda_normal[min(k, r.lambda_normal.shape[0] - 1)] > 1e-6
                 markers += builder.lane(
-                    f"replay_{index:02d}", stamp, q, _contacts(model, q), active,
+                    lane_name(index, r.controller), stamp, q, _contacts(model, q), active,
                     height=r.terrain.height, friction=r.terrain.friction,
-                    label=f"#{index} mu={r.terrain.friction:.3g} h={r.terrain.height:+.3g}")
+                    label=f"#{index}{' TVLQR' if r.controller == 'tvlqr' else ''} "
+                          f"mu={r.terrain.friction:.3g} h={r.terrain.height:+.3g}")
             yield t_ns, MarkerArray(markers=markers)
 
     # -------------------------------------------------------------- files

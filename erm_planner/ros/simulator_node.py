@@ -47,7 +47,8 @@ from ..simulation.terrain import parse_values
 from .mcap_io import DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_PERIOD
 from .params import ParamSpec, declare, load_yaml_parameters, on_set_validator, package_config
 from .qos import DEFAULT_SERVICE_QOS, PLAN_QOS, REPORT_QOS
-from .replay import PAPER_FRICTIONS, ReplayEngine, ReplaySettings, SkipPlan, spread_summary
+from .replay import (CONTROLLER_CHOICES, MESSAGE_ORDERS, PAPER_FRICTIONS, ReplayEngine,
+                     ReplaySettings, SkipPlan, spread_summary)
 
 NODE_NAME = "erm_simulator"
 
@@ -72,6 +73,12 @@ def _values_check(name):
             return f"{name}: {exc} (expected 'START:STOP:COUNT', 'a,b,c', a number, a " \
                    f"list of numbers, or '')"
         return None
+    return check
+
+
+def _choice_check(name: str, choices):
+    def check(value):
+        return None if value in choices else f"{name}: expected one of {list(choices)}"
     return check
 
 
@@ -107,11 +114,18 @@ PARAMETERS = [
               "replayed at start-up ('' = none).", read_only=True),
     ParamSpec("queue_depth", 16, "Plans that may wait for replay; more are refused "
               "(logged).", 1, 1000, read_only=True),
+    ParamSpec("controller", "open-loop", "'open-loop', 'tvlqr' (the plan's time-varying "
+              "LQR, closed loop) or 'both' (each terrain open and closed loop, reports side "
+              "by side).", check=_choice_check("controller", CONTROLLER_CHOICES)),
+    ParamSpec("mcap_message_order", "log_time", "'log_time' (every message of a file in "
+              "log-time order) or 'replay' (each replay written as soon as simulated).",
+              check=_choice_check("mcap_message_order", MESSAGE_ORDERS)),
 ]
 
 SETTINGS_FIELDS = ("frictions", "height_offsets", "samples", "seed", "dt", "output_dir",
                    "record_mcap", "marker_period", "lane_spacing", "max_marker_lanes",
-                   "frame_id", "replay_failed_plans", "mcap_chunk_size", "mcap_flush_period")
+                   "frame_id", "replay_failed_plans", "mcap_chunk_size", "mcap_flush_period",
+                   "controller", "mcap_message_order")
 
 
 def settings_from(values: dict) -> ReplaySettings:

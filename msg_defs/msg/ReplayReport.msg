@@ -33,3 +33,19 @@ float64[] lcp_failure_times
 
 # Path of the MCAP file the replay was recorded to (empty = not recorded).
 string mcap_path
+
+# Controller of this replay: "open-loop" (the plan's controls held between knots) or
+# "tvlqr" (the plan's time-varying LQR around it, saturated; erm_planner/simulation/tracking.py).
+string controller
+
+# State tracking error |x - x_plan(t)| (Euclidean norm over q in m / rad and v in
+# m/s / rad/s) over the replay's time points: its RMS and its maximum.
+float64 tracking_rms
+float64 tracking_max
+
+# Control effort: sum over steps of dt * |u|^2 (N^2 m^2 s or N^2 s, by robot).
+float64 control_effort
+
+# Fraction (0-1) of steps whose simulated contact mode (none / stick / slide per
+# contact) differs from the planned one.
+float64 mode_mismatch
