@@ -11,6 +11,7 @@
 #     skipped when msg_defs/ and the requirements are unchanged
 # (d) pip install -e . (erm_planner, console scripts on .venv/bin) and links
 #     the package's share/ files (package.xml, config/) into .venv/share
+# (d2) npm ci in test/js (the TypeScript MCAP reader of the tests), when node is there
 # (e) verifies the interfaces import and that an rclpy publisher can be made
 #
 # Environment: PYTHON (interpreter used to create .venv; default python3, then
@@ -155,6 +156,24 @@ mkdir -p "$VENV/share/ament_index/resource_index/packages" "$VENV/share/erm_plan
 ln -sfn "$ROOT/resource/erm_planner" "$VENV/share/ament_index/resource_index/packages/erm_planner"
 ln -sfn "$ROOT/package.xml" "$VENV/share/erm_planner/package.xml"
 ln -sfn "$ROOT/config" "$VENV/share/erm_planner/config"
+
+# ------------------------------------- (d2) the TypeScript MCAP reader (test/js)
+# test/test_logs_readers.py reads the recordings with the stack Foxglove reads files
+# with (@mcap/core, @foxglove/rosmsg, @foxglove/rosmsg2-serialization): `npm ci` from
+# test/js/package-lock.json. Without node/npm this is skipped (that test then skips).
+JS_DIR="$ROOT/test/js"
+JS_HASH="$(hash_files "$JS_DIR/package.json" "$JS_DIR/package-lock.json")"
+JS_STAMP="$VENV/.stamp-test-js"
+if ! command -v node >/dev/null 2>&1 || ! command -v npm >/dev/null 2>&1; then
+    log "test/js: node or npm not found: skipped (the Foxglove-stack MCAP check will be skipped)"
+elif stamp_ok "$JS_STAMP" "$JS_HASH" && [ -d "$JS_DIR/node_modules/@mcap/core" ]; then
+    log "test/js: node_modules up to date"
+else
+    log "test/js: npm ci ($(node --version))"
+    run_logged "$VENV/npm-ci-test-js.log" \
+        npm ci --prefix "$JS_DIR" --no-audit --no-fund --loglevel=error
+    echo "$JS_HASH" >"$JS_STAMP"
+fi
 
 # ------------------------------------------------------------- (e) verify
 "$VPY" - <<'EOF' || die "verification failed (see the traceback above)"

@@ -110,6 +110,9 @@ class ReplaySettings:
     # order (what mcap doctor --strict-message-order and rosbag2 want); "replay": each
     # replay written as soon as simulated (log times go back between replays)
     mcap_message_order: str = "log_time"
+    # record each plan into a rosbag2 bag folder <output_dir>/<name>/<name>.mcap with
+    # metadata.yaml beside it (what ros2 bag info / play open)
+    bag_folder: bool = False
 
     def validate(self):
         for name in ("frictions", "height_offsets"):
@@ -196,8 +199,9 @@ class ReplayEngine:
         terrains = self.terrains(plan)
         path = None
         if s.record_mcap:
+            name = safe_name(msg.request_id)
             path = Path(mcap_path) if mcap_path else \
-                Path(s.output_dir) / f"{safe_name(msg.request_id)}.mcap"
+                Path(s.output_dir) / (f"{name}/{name}.mcap" if s.bag_folder else f"{name}.mcap")
             path = path.parent.resolve() / path.name
         base_ns = self.clock_ns()
         batch = ReplayBatch(msg.request_id, [], [])
@@ -244,6 +248,9 @@ class ReplayEngine:
             status = "interrupted" if batch.interrupted else "complete"
             rec = self._guard(rec, batch, rec.close, status, replays=len(results),
                               replays_planned=len(terrains))
+        if rec is not None and s.bag_folder:
+            from .bag import write_bag_metadata
+            rec = self._guard(rec, batch, write_bag_metadata, rec.path)
         if rec is not None:
             batch.mcap_path = str(path)
         else:

@@ -117,6 +117,8 @@ PARAMETERS = [
     ParamSpec("controller", "open-loop", "'open-loop', 'tvlqr' (the plan's time-varying "
               "LQR, closed loop) or 'both' (each terrain open and closed loop, reports side "
               "by side).", check=_choice_check("controller", CONTROLLER_CHOICES)),
+    ParamSpec("bag_folder", False, "Record each plan into a rosbag2 bag folder "
+              "<output_dir>/<name>/ (the .mcap and its metadata.yaml)."),
     ParamSpec("mcap_message_order", "log_time", "'log_time' (every message of a file in "
               "log-time order) or 'replay' (each replay written as soon as simulated).",
               check=_choice_check("mcap_message_order", MESSAGE_ORDERS)),
@@ -125,7 +127,7 @@ PARAMETERS = [
 SETTINGS_FIELDS = ("frictions", "height_offsets", "samples", "seed", "dt", "output_dir",
                    "record_mcap", "marker_period", "lane_spacing", "max_marker_lanes",
                    "frame_id", "replay_failed_plans", "mcap_chunk_size", "mcap_flush_period",
-                   "controller", "mcap_message_order")
+                   "controller", "mcap_message_order", "bag_folder")
 
 
 def settings_from(values: dict) -> ReplaySettings:
