@@ -25,6 +25,10 @@ erm_simulator:
     bag_folder: false               # true: <output_dir>/<name>/<name>.mcap + metadata.yaml (rosbag2)
     # open-loop | tvlqr (the plan's time-varying LQR) | both (open and closed loop per terrain)
     controller: open-loop
+    # Foxglove live view (foxglove-sdk WebSocket server on 127.0.0.1): off by default
+    live_view: false
+    live_view_port: 8765            # 0 = any free port (logged)
+    live_view_rate: 1.0             # x real time (0 = as fast as computed)
     marker_period: 0.02             # s of simulated time between MarkerArray frames
     lane_spacing: 1.5               # m between the replays in the 3-D view
     max_marker_lanes: 20

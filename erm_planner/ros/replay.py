@@ -104,7 +104,7 @@ class ReplaySettings:
     mcap_chunk_size: int = DEFAULT_CHUNK_SIZE     # bytes of messages per MCAP chunk
     mcap_flush_period: float = DEFAULT_FLUSH_PERIOD   # s a chunk may stay open
     # "open-loop", "tvlqr" (closed loop only) or "both" (each terrain open and closed
-    # loop, reports side by side); a plan's request may choose its own (closed_loop_of)
+    # loop, reports side by side)
     controller: str = "open-loop"
     # "log_time": replays simulated first, then every message written in log-time
     # order (what mcap doctor --strict-message-order and rosbag2 want); "replay": each
@@ -160,11 +160,12 @@ class ReplayEngine:
     """Replays PlannedTrajectory messages (see the module doc)."""
 
     def __init__(self, settings: ReplaySettings, *, clock_ns: Callable[[], int] = now_ns,
-                 log: Callable[[str], None] | None = None):
+                 log: Callable[[str], None] | None = None, live=None):
         settings.validate()
         self.settings = settings
         self.clock_ns = clock_ns
         self.log = log or (lambda text: None)
+        self.live = live        # a .live.LiveView: replays streamed to Foxglove too
 
     # -------------------------------------------------------------- terrains
     def terrains(self, plan) -> list[Terrain]:
@@ -236,6 +237,11 @@ class ReplayEngine:
         if rec is not None and not streamed:
             rec = self._guard(rec, batch, self._record_ordered, rec, model, plan, results,
                               used, base_ns, stop)
+        if self.live is not None and results:
+            try:
+                self._stream_live(model, plan, results, used, base_ns, stop)
+            except Exception as exc:
+                batch.errors.append(f"live view: {exc}")
         finished = self.clock_ns()
         reports = [self._report(msg, plan, r, i, str(path) if rec is not None else "",
                                 finished) for i, r in zip(used, results)]
@@ -306,12 +312,9 @@ class ReplayEngine:
             return None
 
     def controllers(self, plan) -> list[str]:
-        """The controllers each terrain is replayed under, for this plan: the request's
-        ``replay_controller`` when its message has one and it is set, else the
-        ``controller`` setting ("both": open loop, then the TVLQR)."""
-        choice = str(getattr(plan.request, "replay_controller", "") or self.settings.controller)
-        if choice not in CONTROLLER_CHOICES:
-            choice = self.settings.controller
+        """The controllers each terrain is replayed under: the ``controller`` setting
+        ("both": open loop, then the TVLQR)."""
+        choice = self.settings.controller
         return ["open-loop", "tvlqr"] if choice == "both" else [choice]
 
     def _record_replay(self, rec: McapRecorder, model, index: int, result: ReplayResult,
@@ -337,6 +340,34 @@ class ReplayEngine:
                 break
             rec.write(topic, msg, t_ns)
         rec.checkpoint()
+
+    def _stream_live(self, model, plan, results, used, base_ns: int, stop):
+        """The replays' joint states and the marker frames to the live view, in time order."""
+        import heapq
+
+        B = np.asarray(model.B, dtype=float)
+        names = list(model.coordinate_names)
+        streams = []
+        for index, result in zip(used, results):
+            lane = lane_name(index, result.controller)
+            prefix = f"/erm_simulator/{lane}"
+            streams.append(
+                (topic, t_ns, msg) for topic, t_ns, msg in
+                self._replay_stream(result, names, B, [], prefix, lane, base_ns)
+                if topic.endswith("/joint_states"))
+        streams.append((TOPIC_MARKERS, t_ns, frame) for t_ns, frame in
+                       self._marker_frames(model, plan, results, used, base_ns))
+        types = {TOPIC_MARKERS: "visualization_msgs/msg/MarkerArray"}
+        s = self.settings
+        lanes = [("plan", 0.0)] + [(lane_name(i, r.controller), (k + 1) * s.lane_spacing)
+                                   for k, (i, r) in enumerate(list(zip(used, results))
+                                                              [:s.max_marker_lanes])]
+        self.live.log(TOPIC_TF_STATIC, "tf2_msgs/msg/TFMessage",
+                      static_transforms(lanes, s.frame_id, _time_msg(base_ns)), base_ns)
+        self.live.stream(((topic, types.get(topic, "sensor_msgs/msg/JointState"), t_ns, msg)
+                          for topic, t_ns, msg in heapq.merge(*streams,
+                                                              key=lambda item: item[1])),
+                         should_stop=stop)
 
     def _record_reports(self, rec: McapRecorder, plan, reports, base_ns: int):
         rec.channel(TOPIC_REPLAY, "erm_planner_msgs/msg/ReplayReport", REPORT_QOS)

@@ -119,6 +119,13 @@ PARAMETERS = [
               "by side).", check=_choice_check("controller", CONTROLLER_CHOICES)),
     ParamSpec("bag_folder", False, "Record each plan into a rosbag2 bag folder "
               "<output_dir>/<name>/ (the .mcap and its metadata.yaml)."),
+    ParamSpec("live_view", False, "Stream each replay's joint states and markers to "
+              "Foxglove live through a foxglove-sdk WebSocket server on 127.0.0.1.",
+              read_only=True),
+    ParamSpec("live_view_port", 8765, "Port of the live view (0 = any free port, logged).",
+              0, 65535, read_only=True),
+    ParamSpec("live_view_rate", 1.0, "Live-view speed: multiples of real time (0 = as fast "
+              "as the replays are computed).", 0.0, 1000.0),
     ParamSpec("mcap_message_order", "log_time", "'log_time' (every message of a file in "
               "log-time order) or 'replay' (each replay written as soon as simulated).",
               check=_choice_check("mcap_message_order", MESSAGE_ORDERS)),
@@ -268,7 +275,8 @@ class SimulatorNode(Node):
     def _process(self, msg: PlannedTrajectory, source: str):
         logger = self.get_logger()
         engine = ReplayEngine(settings_from(dict(self._p)),
-                              clock_ns=lambda: self.get_clock().now().nanoseconds)
+                              clock_ns=lambda: self.get_clock().now().nanoseconds,
+                              live=self._live_view())
         try:
             batch = engine.process(msg, should_stop=lambda: self._stopping)
         except SkipPlan as exc:
@@ -321,8 +329,23 @@ class SimulatorNode(Node):
         if self._worker.is_alive() and threading.current_thread() is not self._worker:
             self._worker.join(timeout)
 
+    def _live_view(self):
+        """The Foxglove live-view server (parameter live_view), started on first use."""
+        if not self._p.get("live_view"):
+            return None
+        if getattr(self, "live", None) is None:
+            from .live import HOST, LiveView
+            self.live = LiveView(port=int(self._p["live_view_port"]),
+                                 rate=float(self._p["live_view_rate"]))
+            self.get_logger().info(f"live view: Foxglove WebSocket server on "
+                                   f"ws://{HOST}:{self.live.port}")
+        return self.live
+
     def destroy_node(self):
         self.stop()
+        if getattr(self, "live", None) is not None:
+            self.live.close()
+            self.live = None
         return super().destroy_node()
 
 
