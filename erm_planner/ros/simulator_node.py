@@ -28,6 +28,8 @@ publishing (reports with an empty ``mcap_path``) and reports the error on
 
 from __future__ import annotations
 
+from typing import Any
+
 import collections
 import json
 import os
@@ -146,6 +148,7 @@ def settings_from(values: dict) -> ReplaySettings:
 
 
 class SimulatorNode(Node):
+    live: Any = None        # the .live.LiveView when live_view is on (started on first use)
     """Replays planned trajectories and records them."""
 
     def __init__(self, *, defaults_file: str | None = None, **kwargs):
