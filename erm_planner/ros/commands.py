@@ -57,6 +57,10 @@ def register(subparsers) -> None:
     p.add_argument("--replay-failed", action="store_true",
                    help="also replay plans whose error_code is not NONE")
     p.add_argument("--no-record", action="store_true", help="do not write MCAP files")
+    p.add_argument("--controller", choices=("open-loop", "tvlqr", "both"), default=None,
+                   help="replay open loop, under the plan's TVLQR, or both (side by side)")
+    p.add_argument("--bag-folder", action="store_true",
+                   help="record each plan into a rosbag2 bag folder (with metadata.yaml)")
     p.add_argument("--json", default=None, help="write the reports as JSON here")
     p.set_defaults(func=_replay_mcap_command)
 
@@ -122,7 +126,8 @@ def _replay_settings(args):
         if not Path(args.params_file).exists():
             raise ValueError(f"--params-file: no such file {args.params_file!r}")
         values.update(load_yaml_parameters(NODE_NAME, args.params_file))
-    for name in ("frictions", "height_offsets", "samples", "seed", "dt", "output_dir"):
+    for name in ("frictions", "height_offsets", "samples", "seed", "dt", "output_dir",
+                 "controller"):
         value = getattr(args, name)
         if value is not None:
             values[name] = value
@@ -130,6 +135,8 @@ def _replay_settings(args):
         values["replay_failed_plans"] = True
     if args.no_record:
         values["record_mcap"] = False
+    if args.bag_folder:
+        values["bag_folder"] = True
     settings = settings_from(values)
     settings.validate()
     return settings

@@ -190,7 +190,13 @@ def _closed_loop_figure(result, out: Path, plt) -> Path:
         for j, loop in enumerate(("open", "closed")):
             ax.bar(x + (j - 0.5) * 0.4, [r[f"{loop}_{key}"] for r in rows], 0.4,
                    label=f"{loop} loop", color=("C7", "C0")[j])
-        ax.set_xticks(x, labels, rotation=40, ha="right", fontsize=7)
+        ticks = []
+        for label in labels:
+            aborted = [sum(r is None or r.status == "aborted" for r in reps.get(label, []))
+                       for reps in (result.replays, result.closed_loop)]
+            ticks.append(label + (f"\n(aborted: {aborted[0]} open, {aborted[1]} closed)"
+                                  if any(aborted) else ""))
+        ax.set_xticks(x, ticks, rotation=40, ha="right", fontsize=7)
         ax.set_ylabel(ylabel)
         ax.set_yscale("log")
         ax.legend(fontsize=8)
@@ -205,6 +211,7 @@ def _closed_loop_figure(result, out: Path, plt) -> Path:
         axes[2].plot(plan.time, plan.q[:, xi], "--", color=color, lw=1.2)
     axes[2].set_xlabel("time (s)")
     axes[2].set_ylabel("x (m), dashed: planned")
+    axes[0].set_title("over the replays that finished", fontsize=8)
     axes[2].legend(fontsize=7)
     fig.suptitle(f"{result.config.model}: closed loop (TVLQR) vs open loop over "
                  f"{len(result.terrains)} terrains")
