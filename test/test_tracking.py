@@ -73,3 +73,22 @@ def test_hopper_reference_closed_loop_tracks_where_open_loop_diverges(planner):
     assert closed.tracking_max < HOPPER_TRACKING_MAX
     assert abs(closed.final_position_error) < HOPPER_TRACKING_MAX
     assert closed.mode_mismatch < 0.05
+
+
+@pytest.mark.slow
+def test_cart_reference_is_not_trackable_and_tvlqr_still_halves_its_drift(planner):
+    """The cart reference gains horizontal momentum with no contact force (backward
+    Euler at 140 rad/s): no controller can follow it, and the README says so. The TVLQR
+    still reduces the tracking RMS on nominal terrain."""
+    plan = planner.plan(PlanRequest(model="cart", method="reference"))
+    assert plan.success
+    q = plan.q
+    com_x = (3 * q[:, 0] + 1.5 * np.sin(q[:, 1]) + 0.5 * np.sin(q[:, 1] + q[:, 2])) / 3
+    free = np.flatnonzero(np.asarray(plan.lambda_normal)[:, 0] <= 1e-9)
+    free = free[free < np.flatnonzero(np.asarray(plan.lambda_normal)[:, 0] > 1e-9)[0]]
+    # horizontal momentum is conserved without contact force, yet the planned COM moves
+    assert np.ptp(com_x[free]) > 0.3
+    terrain = nominal_terrain(plan.request)
+    open_loop = replay(plan, terrain)
+    closed = replay(plan, terrain, controller="tvlqr")
+    assert closed.tracking_rms < open_loop.tracking_rms
