@@ -10,7 +10,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 # Python modules that are pip-only (no rosdep key; listed in package.xml's comment)
 PIP_ONLY = {"casadi": "casadi", "mcap": "mcap", "mcap_ros2": "mcap-ros2-support",
-            "distributed": "distributed", "dask": "dask"}
+            "distributed": "distributed", "dask": "dask", "foxglove": "foxglove-sdk"}
 ROSDEP_KEYS = {"numpy": "python3-numpy", "yaml": "python3-yaml",
                "matplotlib": "python3-matplotlib"}
 

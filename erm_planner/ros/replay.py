@@ -7,7 +7,8 @@
 1. rebuilds the :class:`~erm_planner.result.PlanResult` from the message,
 2. picks the terrains (:func:`erm_planner.simulation.terrain.terrain_set`: friction
    and height-offset lists, or samples of the plan's own uncertainty with a seed),
-3. replays the controls open loop on each (:func:`erm_planner.simulation.simulator.replay`),
+3. replays the controls on each, open loop and / or under the plan's TVLQR (setting
+   ``controller``; :func:`erm_planner.simulation.simulator.replay`),
 4. writes one MCAP file (``<output_dir>/<request_id>.mcap``) and returns one
    ReplayReport per replay.
 
@@ -27,11 +28,20 @@ topic                                       type
 ``/erm_simulator/markers``                  visualization_msgs/msg/MarkerArray frames
 ==========================================  ==========================================
 
-Recording is streamed (see :class:`~.mcap_io.McapRecorder`): the plan and request
-first, then each replay's states and forces as soon as that replay is simulated,
-then the marker frames and the reports, with a chunk closed after the plan and
-after each replay, so a simulator killed mid-recording leaves a file whose every
-message up to its last closed chunk reads back. A recording that cannot be written
+With ``controller: both`` (or ``tvlqr``) the closed-loop replays (the plan's TVLQR,
+:mod:`erm_planner.simulation.tracking`) are recorded under ``/erm_simulator/closed_NN/``
+in frames ``closed_NN``, and their reports carry ``controller: tvlqr``.
+
+Message order (``mcap_message_order``): ``log_time`` (default) simulates the plan's
+replays first, then writes the plan and request, every replay's states and forces and
+the marker frames merged by log time, then the reports: log times never go back
+within the file (``mcap doctor --strict-message-order``). ``replay`` streams instead:
+each replay's states and forces as soon as that replay is simulated (log times go back
+between replays), then the marker frames and the reports. Either way (see
+:class:`~.mcap_io.McapRecorder`) a chunk is closed after the plan, when it is full or
+old, and (``replay``) after each replay, so a simulator killed mid-recording leaves a
+file whose every message up to its last closed chunk reads back. ``bag_folder``
+records into ``<output_dir>/<name>/`` with a rosbag2 ``metadata.yaml`` (:mod:`.bag`). A recording that cannot be written
 (an unwritable or full ``output_dir``) costs only the file: the replays go on, the
 reports are published with an empty ``mcap_path`` and the batch carries the error.
 

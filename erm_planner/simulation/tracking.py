@@ -209,7 +209,6 @@ def tvlqr(plan, model: RobotModel | None = None, Q=None, R=None,
     R = np.diag(np.asarray(R, dtype=float).ravel()) if np.ndim(R) < 2 \
         else np.asarray(R, dtype=float)
     modes = planned_modes(plan)
-    ln = np.asarray(plan.lambda_normal, dtype=float)
     tp = np.asarray(plan.lambda_tangent_pos, dtype=float)
     tn = np.asarray(plan.lambda_tangent_neg, dtype=float)
     mu, height = float(req.friction_mean), float(req.height_mean)
@@ -224,7 +223,6 @@ def tvlqr(plan, model: RobotModel | None = None, Q=None, R=None,
             if np.all(np.isfinite(A)) and np.all(np.isfinite(B)):
                 break
         As[k], Bs[k] = A, B
-    del ln
     P = terminal_weight * Q
     K = np.zeros((N - 1, nu, nx))
     for k in range(N - 2, -1, -1):
