@@ -41,9 +41,10 @@ between replays), then the marker frames and the reports. Either way (see
 :class:`~.mcap_io.McapRecorder`) a chunk is closed after the plan, when it is full or
 old, and (``replay``) after each replay, so a simulator killed mid-recording leaves a
 file whose every message up to its last closed chunk reads back. ``bag_folder``
-records into ``<output_dir>/<name>/`` with a rosbag2 ``metadata.yaml`` (:mod:`.bag`). A recording that cannot be written
-(an unwritable or full ``output_dir``) costs only the file: the replays go on, the
-reports are published with an empty ``mcap_path`` and the batch carries the error.
+records into ``<output_dir>/<name>/`` with a rosbag2 ``metadata.yaml`` (:mod:`.bag`).
+A recording that cannot be written (an unwritable or full ``output_dir``) costs only
+the file: the replays go on, the reports are published with an empty ``mcap_path``
+and the batch carries the error.
 
 Standard message types were chosen over a custom "replay state" message so that
 Foxglove's plot and 3D panels and ``ros2 topic echo`` read everything without
