@@ -92,3 +92,21 @@ def test_cart_reference_is_not_trackable_and_tvlqr_still_halves_its_drift(planne
     open_loop = replay(plan, terrain)
     closed = replay(plan, terrain, controller="tvlqr")
     assert closed.tracking_rms < open_loop.tracking_rms
+
+
+def test_replay_command_closed_loop_prints_both_loops(block_reference, tmp_path, capsys):
+    from erm_planner.cli import main
+    from erm_planner.simulation.simulator import read_replays
+
+    _, path = block_reference
+    out = tmp_path / "r.json"
+    code = main(["replay", "--plan", str(path), "--frictions", "0.3,0.7", "--closed-loop",
+                 "--output", str(out)])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "final err (m) open | final err (m) closed" in text
+    replays, data = read_replays(out)
+    assert [r.controller for r in replays] == ["tvlqr", "tvlqr"]
+    assert [r["controller"] for r in data["open_loop_replays"]] == ["open-loop"] * 2
+    for closed, opened in zip(replays, data["open_loop_replays"]):
+        assert abs(closed.final_position_error) < abs(opened["final_position_error"])
