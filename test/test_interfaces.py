@@ -64,6 +64,7 @@ def test_field_names_and_types():
         'erm_weight': 'double',
         'worst_case_frictions': 'sequence<double>',
         'max_solve_time': 'double',
+        'replay_controller': 'string',
     }
     planned = _fields(PlannedTrajectory)
     assert list(planned)[:4] == ['header', 'request_id', 'error_code', 'error_msg']

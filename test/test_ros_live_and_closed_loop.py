@@ -110,3 +110,21 @@ def test_node_replays_closed_loop_beside_open_loop(harness, block_plan, tmp_path
         assert abs(c.final_position_error) < 0.5 * abs(o.final_position_error)
         assert c.tracking_rms < o.tracking_rms and np.isfinite(c.control_effort)
         assert 0.0 <= c.mode_mismatch <= 1.0
+
+
+def test_plan_chooses_its_replay_controller(block_plan, tmp_path):
+    """PlanRequest.replay_controller (echoed in the plan) overrides the node's
+    controller parameter for that plan; an unknown value refuses the plan."""
+    result, msg = block_plan
+    request = conv.message_from_yaml(
+        PlanRequest, "{request_id: per-plan, model: block, replay_controller: tvlqr}")
+    own = conv.trajectory_from_result(result, request)
+    assert own.request.replay_controller == "tvlqr"
+    engine = ReplayEngine(ReplaySettings(frictions="0.3,0.7", output_dir=str(tmp_path)))
+    assert engine.settings.controller == "open-loop"
+    batch = engine.process(own)
+    assert [r.controller for r in batch.reports] == ["tvlqr", "tvlqr"]
+    assert [r.controller for r in engine.process(msg).reports] == ["open-loop"] * 2
+    own.request.replay_controller = "pid"
+    with pytest.raises(ValueError, match="replay_controller"):
+        engine.process(own)

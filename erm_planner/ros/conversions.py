@@ -260,6 +260,8 @@ def trajectory_from_result(result: PlanResult, request_msg: PlanRequestMsg | Non
     out.error_code = error_code(result.status)
     out.error_msg = "" if result.success else f"{result.status}: {result.message}"
     out.request = request_to_msg(result.request, header)
+    if request_msg is not None:       # not the planner's: echoed for the simulator
+        out.request.replay_controller = request_msg.replay_controller
     out.solver_status = result.solver_status
     out.iterations = int(result.iterations)
     out.solve_time = float(result.solve_time)

@@ -208,6 +208,7 @@ class ReplayEngine:
             raise SkipPlan(f"plan {msg.request_id!r} has no trajectory to replay "
                            f"({conv.error_code_name(msg.error_code)}: {msg.error_msg})")
         plan = conv.result_from_trajectory(msg)
+        loops = self.controllers(msg)
         terrains = self.terrains(plan)
         path = None
         if s.record_mcap:
@@ -223,7 +224,6 @@ class ReplayEngine:
         results, used = [], []
         dt = s.dt if s.dt > 0 else None
         streamed = s.mcap_message_order == "replay"
-        loops = self.controllers(plan)
         gains = None
         for index, terrain in enumerate(terrains):
             if stop():
@@ -289,7 +289,7 @@ class ReplayEngine:
             batch.recording_error = (f"MCAP file {str(path)!r} not written: cannot create it: "
                                      f"{exc}")
             return None
-        loops = self.controllers(plan)
+        loops = self.controllers(msg)
         lanes = [(lane_name(i, c), (len(loops) * k + j + 1) * s.lane_spacing)
                  for k, i in enumerate(range(len(terrains))[:s.max_marker_lanes])
                  for j, c in enumerate(loops)]
@@ -322,10 +322,16 @@ class ReplayEngine:
                 f"messages: {exc}; what it holds up to its last complete chunk is readable")
             return None
 
-    def controllers(self, plan) -> list[str]:
-        """The controllers each terrain is replayed under: the ``controller`` setting
-        ("both": open loop, then the TVLQR)."""
-        choice = self.settings.controller
+    def controllers(self, msg) -> list[str]:
+        """The controllers each terrain of ``msg`` (a PlannedTrajectory) is replayed
+        under: its request's ``replay_controller`` when set (per plan), else the
+        ``controller`` setting; "both" is open loop, then the TVLQR. An unknown
+        ``replay_controller`` raises ValueError (the plan is refused, logged)."""
+        choice = str(getattr(msg.request, "replay_controller", "") or "") \
+            or self.settings.controller
+        if choice not in CONTROLLER_CHOICES:
+            raise ValueError(f"request.replay_controller: expected one of "
+                             f"{CONTROLLER_CHOICES} or empty, got {choice!r}")
         return ["open-loop", "tvlqr"] if choice == "both" else [choice]
 
     def _record_replay(self, rec: McapRecorder, model, index: int, result: ReplayResult,
@@ -479,7 +485,8 @@ class ReplayEngine:
         builder = FrameBuilder(plan.request.model, model.parameters, (x0, x1), goal_x,
                                (min(frictions), max(frictions)))
         nominal = nominal_terrain(plan.request)
-        lanes = list(zip(used, results))[:s.max_marker_lanes * len(self.controllers(plan))]
+        loops = len({r.controller for r in results}) or 1
+        lanes = list(zip(used, results))[:s.max_marker_lanes * loops]
         for t in times:
             t_ns = base_ns + int(round(float(t) * 1e9))
             stamp = _time_msg(t_ns)

@@ -53,3 +53,9 @@ float64[] worst_case_frictions
 # Wall-clock limit on the solve, in seconds (s). 0 = default (no explicit
 # limit beyond the configured one).
 float64 max_solve_time
+
+# How a simulator node replays the resulting plan: "" = its own `controller`
+# parameter, "open-loop", "tvlqr" (under the plan's time-varying LQR) or "both"
+# (open and closed loop side by side). The planner does not use it; it echoes it in
+# PlannedTrajectory.request.
+string replay_controller
