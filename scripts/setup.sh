@@ -170,9 +170,14 @@ elif stamp_ok "$JS_STAMP" "$JS_HASH" && [ -d "$JS_DIR/node_modules/@mcap/core" ]
     log "test/js: node_modules up to date"
 else
     log "test/js: npm ci ($(node --version))"
-    run_logged "$VENV/npm-ci-test-js.log" \
-        npm ci --prefix "$JS_DIR" --no-audit --no-fund --loglevel=error
-    echo "$JS_HASH" >"$JS_STAMP"
+    # not fatal (e.g. no registry reachable): the JS check is then skipped, saying why
+    if npm ci --prefix "$JS_DIR" --no-audit --no-fund --loglevel=error \
+            >"$VENV/npm-ci-test-js.log" 2>&1; then
+        echo "$JS_HASH" >"$JS_STAMP"
+    else
+        tail -n 20 "$VENV/npm-ci-test-js.log" >&2
+        log "test/js: WARNING: npm ci failed (log: $VENV/npm-ci-test-js.log); the Foxglove-stack MCAP check will be skipped"
+    fi
 fi
 
 # ------------------------------------------------------------- (e) verify
