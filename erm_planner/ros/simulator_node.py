@@ -28,6 +28,8 @@ publishing (reports with an empty ``mcap_path``) and reports the error on
 
 from __future__ import annotations
 
+from typing import Any
+
 import collections
 import json
 import os
@@ -47,7 +49,8 @@ from ..simulation.terrain import parse_values
 from .mcap_io import DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_PERIOD
 from .params import ParamSpec, declare, load_yaml_parameters, on_set_validator, package_config
 from .qos import DEFAULT_SERVICE_QOS, PLAN_QOS, REPORT_QOS
-from .replay import PAPER_FRICTIONS, ReplayEngine, ReplaySettings, SkipPlan, spread_summary
+from .replay import (CONTROLLER_CHOICES, MESSAGE_ORDERS, PAPER_FRICTIONS, ReplayEngine,
+                     ReplaySettings, SkipPlan, spread_summary)
 
 NODE_NAME = "erm_simulator"
 
@@ -72,6 +75,12 @@ def _values_check(name):
             return f"{name}: {exc} (expected 'START:STOP:COUNT', 'a,b,c', a number, a " \
                    f"list of numbers, or '')"
         return None
+    return check
+
+
+def _choice_check(name: str, choices):
+    def check(value):
+        return None if value in choices else f"{name}: expected one of {list(choices)}"
     return check
 
 
@@ -107,11 +116,27 @@ PARAMETERS = [
               "replayed at start-up ('' = none).", read_only=True),
     ParamSpec("queue_depth", 16, "Plans that may wait for replay; more are refused "
               "(logged).", 1, 1000, read_only=True),
+    ParamSpec("controller", "open-loop", "'open-loop', 'tvlqr' (the plan's time-varying "
+              "LQR, closed loop) or 'both' (each terrain open and closed loop, reports side "
+              "by side).", check=_choice_check("controller", CONTROLLER_CHOICES)),
+    ParamSpec("bag_folder", False, "Record each plan into a rosbag2 bag folder "
+              "<output_dir>/<name>/ (the .mcap and its metadata.yaml)."),
+    ParamSpec("live_view", False, "Stream each replay's joint states and markers to "
+              "Foxglove live through a foxglove-sdk WebSocket server on 127.0.0.1.",
+              read_only=True),
+    ParamSpec("live_view_port", 8765, "Port of the live view (0 = any free port, logged).",
+              0, 65535, read_only=True),
+    ParamSpec("live_view_rate", 1.0, "Live-view speed: multiples of real time (0 = as fast "
+              "as the replays are computed).", 0.0, 1000.0),
+    ParamSpec("mcap_message_order", "log_time", "'log_time' (every message of a file in "
+              "log-time order) or 'replay' (each replay written as soon as simulated).",
+              check=_choice_check("mcap_message_order", MESSAGE_ORDERS)),
 ]
 
 SETTINGS_FIELDS = ("frictions", "height_offsets", "samples", "seed", "dt", "output_dir",
                    "record_mcap", "marker_period", "lane_spacing", "max_marker_lanes",
-                   "frame_id", "replay_failed_plans", "mcap_chunk_size", "mcap_flush_period")
+                   "frame_id", "replay_failed_plans", "mcap_chunk_size", "mcap_flush_period",
+                   "controller", "mcap_message_order", "bag_folder")
 
 
 def settings_from(values: dict) -> ReplaySettings:
@@ -123,6 +148,7 @@ def settings_from(values: dict) -> ReplaySettings:
 
 
 class SimulatorNode(Node):
+    live: Any = None        # the .live.LiveView when live_view is on (started on first use)
     """Replays planned trajectories and records them."""
 
     def __init__(self, *, defaults_file: str | None = None, **kwargs):
@@ -252,7 +278,8 @@ class SimulatorNode(Node):
     def _process(self, msg: PlannedTrajectory, source: str):
         logger = self.get_logger()
         engine = ReplayEngine(settings_from(dict(self._p)),
-                              clock_ns=lambda: self.get_clock().now().nanoseconds)
+                              clock_ns=lambda: self.get_clock().now().nanoseconds,
+                              live=self._live_view())
         try:
             batch = engine.process(msg, should_stop=lambda: self._stopping)
         except SkipPlan as exc:
@@ -305,8 +332,23 @@ class SimulatorNode(Node):
         if self._worker.is_alive() and threading.current_thread() is not self._worker:
             self._worker.join(timeout)
 
+    def _live_view(self):
+        """The Foxglove live-view server (parameter live_view), started on first use."""
+        if not self._p.get("live_view"):
+            return None
+        if getattr(self, "live", None) is None:
+            from .live import HOST, LiveView
+            self.live = LiveView(port=int(self._p["live_view_port"]),
+                                 rate=float(self._p["live_view_rate"]))
+            self.get_logger().info(f"live view: Foxglove WebSocket server on "
+                                   f"ws://{HOST}:{self.live.port}")
+        return self.live
+
     def destroy_node(self):
         self.stop()
+        if getattr(self, "live", None) is not None:
+            self.live.close()
+            self.live = None
         return super().destroy_node()
 
 

@@ -47,7 +47,7 @@ def _study_command(args) -> int:
         scheduler=args.scheduler, knots=args.knots, duration=args.duration,
         worst_case=not args.no_worst_case, figures=not args.no_figures,
         max_solve_time=args.max_solve_time, erm_weight=args.erm_weight,
-        contact_handling=args.contact_handling)
+        contact_handling=args.contact_handling, closed_loop=args.closed_loop)
     result = run_study(config, args.output)
     print(format_table(result.table))
     failed = [r["label"] for r in result.table if r["plan_status"] != "success"]
@@ -103,6 +103,10 @@ def register(subparsers) -> None:
                    help="contact handling of the ERM plans (default: the request default "
                         "for the sigmas; e.g. erm-distance-nonpenetrating, "
                         "erm-combined-nonpenetrating: phi >= 0 kept hard)")
+    s.add_argument("--closed-loop", action="store_true",
+                   help="also replay every plan under its time-varying LQR "
+                        "(simulation/tracking.py): closed-loop columns in the table, "
+                        "replays/*_closed_loop.json, fig6_closed_loop.png")
     s.add_argument("--no-worst-case", action="store_true", help="skip the worst-case plan")
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     s.add_argument("--output", required=True, help="output directory")
