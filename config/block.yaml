@@ -7,6 +7,8 @@ initial_state: [0.0, 0.5, 0.0, 0.0]   # (x, z, vx, vz)
 goal_state:    [5.0, 0.5, 0.0, 0.0]
 state_weights: [1.0, 1.0, 1.0, 1.0]   # diagonal of Q, on (x - x_goal)
 control_weights: [100.0]              # diagonal of R
+control_limits: [2000.0]  # N; the paper's plans push with at most ~375 N (ERM sigma 0.316; sigma 1: ~290 N)
+                 # (|u_i| <= limit: a variable bound of u; loose, so no default plan meets it)
 terrain:
   height_mean: 0.0       # m, nominal terrain height
   height_sigma: 0.0      # m, standard deviation of the contact distance phi

@@ -8,6 +8,8 @@ initial_state: [0.0, 0.7227342478, -1.4454684956, 0.0, 0.0, 0.0]   # (x, theta1,
 goal_state:    [5.0, 0.7227342478, -1.4454684956, 0.0, 0.0, 0.0]
 state_weights: [1.0, 100.0, 10.0, 1.0, 100.0, 10.0]
 control_weights: [1.0, 1.0]
+control_limits: [2500.0, 2500.0]  # N m; the reference and ERM plans use at most ~230 / ~485 N m
+                 # (|u_i| <= limit: a variable bound of u; loose, so no default plan meets it)
 terrain:
   height_mean: 0.0
   height_sigma: 0.0      # m; see distance_scale

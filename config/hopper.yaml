@@ -8,6 +8,8 @@ initial_state: [0.0, 1.5, 0.7227342478, -1.4454684956, 2.2935305746, 0.0, 0.0, 0
 goal_state:    [4.0, 1.5, 0.7227342478, -1.4454684956, 2.2935305746, 0.0, 0.0, 0.0, 0.0, 0.0]
 state_weights: [1.0, 10.0, 10.0, 100.0, 100.0, 1.0, 1.0, 1.0, 1.0, 1.0]
 control_weights: [0.01, 0.01, 0.01]
+control_limits: [1000.0, 1000.0, 1000.0]  # hip, knee, ankle; the plans use at most ~130 / ~185 / ~100
+                 # (|u_i| <= limit: a variable bound of u; loose, so no default plan meets it)
 terrain:
   height_mean: 0.0
   height_sigma: 0.0

@@ -21,6 +21,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .optimization.solver import (CachedSolver, IterationInfo, SolveOutcome, SolverCache,
+                                  SolverTooLarge, estimated_solver_bytes,
                                   merge_solver_options)
 from .optimization.transcription import Iterate, ProblemShape, build_transcription
 from .optimization.treatments import ContactHandling, get_contact_handling
@@ -92,11 +93,17 @@ class Planner:
         n_frictions = len(req.worst_case_frictions) if handling.needs_friction_set else 0
         shape = ProblemShape(model.name, req.knots, handling.structure, req.force_units,
                              n_frictions)
-        return self.solvers.get(
-            shape,
-            lambda: build_transcription(model, req.knots, handling, req.force_units,
-                                        n_frictions),
-            options)
+        def build(knots: int):
+            return build_transcription(model, knots, handling, req.force_units, n_frictions)
+
+        try:
+            return self.solvers.get(
+                shape, lambda: build(req.knots), options,
+                estimate=lambda: estimated_solver_bytes(
+                    req.knots, build, (model.name, handling.structure, req.force_units,
+                                       n_frictions)))
+        except SolverTooLarge as exc:
+            raise InvalidRequestError("invalid_request", "knots", str(exc)) from None
 
     @staticmethod
     def initial_guess(model: RobotModel, req: ResolvedRequest) -> dict[str, np.ndarray]:
@@ -136,6 +143,42 @@ class Planner:
              warm_start: PlanResult | Iterate | None = None,
              on_progress: Callable[[Progress], None] | None = None,
              should_stop: Callable[[], bool] | None = None) -> PlanResult:
+        """Solve ``request`` within its actuator limits (``control_limits``).
+
+        The limits are variable bounds of u, but finite bounds change IPOPT's iterates
+        (barrier terms) even where they are never active, and the paper's plans would
+        move. So the plan is solved without them first; only a plan whose controls go
+        beyond a limit is solved again with the bounds (from the same start). If that
+        fails, the request cannot be met within the limits: INFEASIBLE, naming them.
+        """
+        req = request if isinstance(request, ResolvedRequest) else \
+            resolve_request(request, scenario)
+        result = self._plan_once(req, warm_start=warm_start, on_progress=on_progress,
+                                 should_stop=should_stop)
+        names = list(self.model(req.model).control_names)
+        beyond = _controls_beyond(result.u, req.control_limits, names) \
+            if result.success else ""
+        if not beyond:
+            return result
+        bounded = self._plan_once(req, warm_start=warm_start, on_progress=on_progress,
+                                  should_stop=should_stop, control_limits=req.control_limits)
+        if bounded.success:
+            return bounded
+        if bounded.status in (Outcome.CANCELED, Outcome.TIMEOUT):
+            return bounded
+        at = _controls_beyond(bounded.u, req.control_limits, names, margin=1e-3) or beyond
+        bounded.status = Outcome.INFEASIBLE
+        bounded.message = (f"not solvable within the actuator limits (control_limits): "
+                           f"{at}; without them the plan needs {beyond} "
+                           f"({bounded.solver_status})")
+        return bounded
+
+    def _plan_once(self, request: PlanRequest | ResolvedRequest, *,
+                   scenario: Scenario | None = None,
+                   warm_start: PlanResult | Iterate | None = None,
+                   on_progress: Callable[[Progress], None] | None = None,
+                   should_stop: Callable[[], bool] | None = None,
+                   control_limits: list | None = None) -> PlanResult:
         """Solve ``request``. Invalid requests raise :class:`InvalidRequestError`.
 
         A solve that does not converge is returned with its failure status
@@ -177,7 +220,7 @@ class Planner:
             solver = self._solver(model, req, stage.handling, stage_options)
             tr = solver.transcription
             p = self._parameters(tr, req, stage)
-            lbx, ubx = tr.bounds(req.initial_state, req.goal_state)
+            lbx, ubx = tr.bounds(req.initial_state, req.goal_state, control_limits)
             w0 = np.clip(tr.variables.pack(blocks), lbx, ubx)
             lam_g0, lam_x0 = tr.pack_multipliers(reuse) if reuse is not None else (None, None)
             report = None
@@ -250,6 +293,21 @@ class Planner:
             lambda_tangent_neg=blocks["lambda_tangent_neg"].T.copy(),
             gamma=blocks["gamma"].T.copy(), stages=reports, build_time=solver.build_time,
             multipliers=multipliers)
+
+
+def _controls_beyond(u: np.ndarray | None, limits: list, names: list[str],
+                     margin: float = 0.0) -> str:
+    """The actuator limits that controls ``u`` (N-1 x nu) reach, within ``margin``
+    (relative), named (``u[0] (force) reaches +-2000 (max |u| 5e+04)``), or ''."""
+    if not limits or u is None or u.size == 0:
+        return ""
+    hits = []
+    for i, limit in enumerate(limits):
+        peak = float(np.max(np.abs(u[:, i])))
+        if not peak < (1.0 - margin) * limit:
+            name = names[i] if i < len(names) else f"u{i}"
+            hits.append(f"u[{i}] ({name}) limit +-{limit:g} (max |u| {peak:.4g})")
+    return ", ".join(hits)
 
 
 def _usable_iterate(warm_start: PlanResult | Iterate | None, knots: int) -> Iterate | None:

@@ -19,6 +19,7 @@ MAX_SIGMA = 100.0
 MAX_FRICTION = 10.0
 MAX_HEIGHT = 100.0
 MAX_STATE_ABS = 1e4
+MAX_CONTROL_LIMIT = 1e6      # N or N m: the largest actuator limit a request may set
 MAX_FRICTION_SET = 50      # the robust LCP adds 2 constraints per friction, knot and contact
 
 
@@ -57,6 +58,8 @@ class PlanRequest:
         duration (s), knots: the horizon and its number of knots N.
         worst_case_frictions: the friction set of the worst-case method.
         max_solve_time: wall-clock limit (s) for the whole plan; 0/None = none.
+        control_limits: actuator limits, |u_i| <= control_limits[i] (one value: every
+            input); None = the scenario's ``control_limits``.
         solver_options: IPOPT option overrides.
         request_id: echoed back in the result.
     """
@@ -77,6 +80,7 @@ class PlanRequest:
     max_solve_time: float | None = None
     solver_options: dict = field(default_factory=dict)
     request_id: str = ""
+    control_limits: list | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -116,6 +120,9 @@ class ResolvedRequest:
     # multipliers along with its primal point)
     solver_options: dict
     warm_stage_solver_options: dict = field(default_factory=dict)
+    # |u_i| <= control_limits[i] (N or N m), one per control input (empty: unbounded);
+    # variable bounds of u
+    control_limits: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -169,6 +176,29 @@ def _state(values, field_name, nx) -> list:
     if np.any(np.abs(arr) > MAX_STATE_ABS):
         raise InvalidRequestError("invalid_state", field_name,
                                   f"values must be within +-{MAX_STATE_ABS:g}")
+    return arr.tolist()
+
+
+def _control_limits(values, nu: int) -> list[float]:
+    """Actuator limits: ``nu`` positive values (or one, for every input), at most
+    MAX_CONTROL_LIMIT each."""
+    try:
+        arr = np.asarray(values, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise InvalidRequestError("invalid_request", "control_limits",
+                                  f"expected {nu} numbers, got {values!r}") from None
+    if arr.size == 0:
+        return []                        # the scenario sets none: unbounded
+    if arr.size == 1:
+        arr = np.full(nu, arr[0])
+    if arr.size != nu:
+        raise InvalidRequestError("invalid_request", "control_limits",
+                                  f"expected {nu} values (one per control input) or one, "
+                                  f"got {arr.size}")
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0) or np.any(arr > MAX_CONTROL_LIMIT):
+        raise InvalidRequestError("invalid_request", "control_limits",
+                                  f"each must be > 0 and <= {MAX_CONTROL_LIMIT:g}, "
+                                  f"got {arr.tolist()}")
     return arr.tolist()
 
 
@@ -261,6 +291,8 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
     schedule = scenario.erm_schedule if request.method == "erm" else reference_schedule
     if not isinstance(request.solver_options, dict):
         raise InvalidRequestError("invalid_request", "solver_options", "expected a mapping")
+    control_limits = _control_limits(_pick(request.control_limits, scenario.control_limits),
+                                     nu)
     state_weights = [float(w) for w in scenario.state_weights]
     control_weights = [float(w) for w in scenario.control_weights]
     if len(state_weights) != nx or len(control_weights) != nu:
@@ -275,7 +307,7 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
         relaxation_schedule=schedule, reference_schedule=reference_schedule,
         force_units=scenario.force_units, distance_scale=float(scenario.distance_scale),
         state_weights=state_weights, control_weights=control_weights,
-        initial_guess=scenario.initial_guess,
+        initial_guess=scenario.initial_guess, control_limits=control_limits,
         solver_options={**scenario.solver, **request.solver_options},
         warm_stage_solver_options={**scenario.solver,
                                    **scenario.erm.warm_start_solver,

@@ -123,6 +123,9 @@ class Scenario:
     erm: ErmSection = field(default_factory=ErmSection)
     worst_case: WorstCaseSection = field(default_factory=WorstCaseSection)
     solver: dict = field(default_factory=dict)     # IPOPT options (checked by IPOPT)
+    # actuator limits |u_i| <= control_limits[i] (N or N m), one per control input (or
+    # one for all); every config/<robot>.yaml sets them; empty = unbounded
+    control_limits: list = field(default_factory=list)
     source: str = ""
 
     @property
@@ -173,6 +176,8 @@ class Scenario:
         data["worst_case"] = replace(worst, frictions=tuple(_floats(
             worst.frictions, f"{where}: worst_case: frictions")))
         data["solver"] = dict(data.get("solver") or {})
+        data["control_limits"] = _floats(data.get("control_limits") or [],
+                                         f"{where}: control_limits")
         return cls(**data, source=source)
 
 

@@ -63,7 +63,7 @@ def test_field_names_and_types():
         'terrain': 'erm_planner_msgs/TerrainUncertainty',
         'erm_weight': 'double',
         'worst_case_frictions': 'sequence<double>',
-        'max_solve_time': 'double',
+        'max_solve_time': 'double', 'control_limits': 'sequence<double>',
     }
     planned = _fields(PlannedTrajectory)
     assert list(planned)[:4] == ['header', 'request_id', 'error_code', 'error_msg']
@@ -85,7 +85,7 @@ def test_field_names_and_types():
     assert list(_fields(ReplayReport)) == [
         'header', 'request_id', 'method', 'replay_index', 'friction',
         'height_offset', 'final_state', 'final_position_error', 'lcp_failures',
-        'lcp_failure_times', 'mcap_path',
+        'lcp_failure_times', 'mcap_path', 'error_msg',
     ]
 
 

@@ -19,6 +19,7 @@ from erm_planner.ros import conversions as conv
 from erm_planner.ros.client import PlanClient, wait_future, wait_until
 from erm_planner.ros.launch import start_node, stop_node
 from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, LATCHED
+from erm_planner.ros.replay import safe_name
 from support.ros_harness import Inbox, NodeHarness, test_domain_id
 
 pytestmark = pytest.mark.ros
@@ -98,7 +99,8 @@ def test_nodes_as_processes_plan_replay_and_record(nodes):
         errors = [r.final_position_error for r in sorted(got, key=lambda r: r.friction)]
         assert errors == sorted(errors, reverse=True)    # more friction, shorter slide
         path = Path(got[0].mcap_path)
-        assert path.parent == out.resolve() and path.name == "block-reference.mcap"
+        assert path.parent == out.resolve() and \
+            path.name == f"{safe_name('block-reference')}.mcap"
 
         check_mcap(path, plan, got)
 
@@ -126,7 +128,7 @@ def test_nodes_as_processes_plan_replay_and_record(nodes):
              "--output-dir", str(replay_dir)], env=env, capture_output=True, text=True,
             timeout=180)
         assert done.returncode == 0, done.stdout + done.stderr
-        with open(replay_dir / "block-reference.mcap", "rb") as f:
+        with open(replay_dir / f"{safe_name('block-reference')}.mcap", "rb") as f:
             reader = make_reader(f, decoder_factories=[DecoderFactory()])
             frictions = sorted(d.friction for _, _, _, d in reader.iter_decoded_messages(
                 topics=["/erm_simulator/replay"]))
@@ -221,5 +223,6 @@ def test_demo_runs_the_main_job(tmp_path):
          "--request", README_YAML], env=_env(), capture_output=True, text=True, timeout=400)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "reference   block-reference   NONE" in done.stdout
-    assert (out / "block-reference.mcap").exists() and (out / "demo_final_error.png").exists()
+    assert (out / f"{safe_name('block-reference')}.mcap").exists() and \
+        (out / "demo_final_error.png").exists()
     assert "exit codes {'planner_node': 0, 'simulator_node': 0}" in done.stdout

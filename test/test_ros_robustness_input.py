@@ -93,7 +93,8 @@ class Channels:
         if via == "topic":
             self.goal_pub.publish(msg)
             answer = self.answers.wait_stamp(msg.header.stamp, TIMEOUT,
-                                             request_id=msg.request_id or None)
+                                             request_id=conv.answer_id(msg.request_id)
+                                             or None)
             assert answer is not None, f"no answer on ~/trajectory to {msg.request_id[:80]!r}"
             return answer, None
         if via == "service":
@@ -122,7 +123,9 @@ def check(case: dict, msg: PlanRequest, answer: PlannedTrajectory, status, via: 
     if case["field"]:
         assert case["field"] in answer.error_msg, (via, name, answer.error_msg[:300])
     if msg.request_id:
-        assert answer.request_id == msg.request_id, (via, name)
+        # the id in full, or (an oversized id, refused) its bounded form (issue 13)
+        assert answer.request_id == conv.answer_id(msg.request_id), (via, name)
+        assert len(answer.request_id) <= conv.MAX_ID_CHARS
     else:   # an empty id: the node assigned one, and the answer carries it
         assert answer.request_id.startswith("req-"), (via, name, answer.request_id)
         assert answer.request.request_id == answer.request_id

@@ -35,7 +35,7 @@ from erm_planner.ros.client import wait_future, wait_until
 from erm_planner.ros.launch import start_node, stop_node
 from erm_planner.ros.mcap_io import recover_messages
 from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, LATCHED, PLAN_QOS
-from erm_planner.ros.replay import ReplayEngine, ReplaySettings
+from erm_planner.ros.replay import ReplayEngine, ReplaySettings, safe_name
 from erm_planner.ros.simulator_node import SimulatorNode
 from erm_planner.simulation.simulator import replay
 from erm_planner.simulation.terrain import Terrain
@@ -130,7 +130,7 @@ def test_sigkill_mid_recording_leaves_every_chunk_readable(tmp_path, plan):
     out = tmp_path / "out"
     proc = start_simulator(tmp_path, out)
     harness = NodeHarness()
-    path = out / "crash-safe.mcap"
+    path = out / f"{safe_name('crash-safe')}.mcap"
     try:
         publish_plan(harness, msg)
         assert wait_until(lambda: replays_readable(path) >= 3 or proc.poll() is not None,
@@ -181,7 +181,7 @@ def test_sigint_mid_recording_finalizes_the_file(tmp_path, plan):
     out = tmp_path / "out"
     proc = start_simulator(tmp_path, out)
     harness = NodeHarness()
-    path = out / "crash-safe.mcap"
+    path = out / f"{safe_name('crash-safe')}.mcap"
     try:
         publish_plan(harness, msg)
         assert wait_until(lambda: replays_readable(path) >= 3 or proc.poll() is not None,
@@ -244,7 +244,7 @@ def test_unwritable_and_full_output_dir_do_not_stop_the_replays(tmp_path, plan):
         # a full disk: the file's place is /dev/full (every write: ENOSPC)
         full = tmp_path / "full"
         full.mkdir()
-        (full / "disk-full.mcap").symlink_to("/dev/full")
+        (full / f"{safe_name('disk-full')}.mcap").symlink_to("/dev/full")
         node.set_parameters([Parameter("output_dir", value=str(full))])
         second = conv.trajectory_from_result(conv.result_from_trajectory(msg), msg.request)
         second.request_id = "disk-full"
@@ -260,7 +260,7 @@ def test_unwritable_and_full_output_dir_do_not_stop_the_replays(tmp_path, plan):
         third.request_id = "room-again"
         pub.publish(third)
         got = reports.wait_count(lambda r: r.request_id == "room-again", 2, TIMEOUT)
-        assert len(got) == 2 and got[0].mcap_path == str(full / "room-again.mcap")
+        assert len(got) == 2 and got[0].mcap_path == str(full / f"{safe_name('room-again')}.mcap")
         with open(got[0].mcap_path, "rb") as f:
             reader = make_reader(f)
             assert reader.get_summary() is not None
@@ -290,7 +290,7 @@ def test_a_disk_that_fills_mid_recording_leaves_a_readable_file(tmp_path, plan, 
     assert len(batch.reports) == 20 and batch.mcap_path == ""
     assert all(r.mcap_path == "" for r in batch.reports)
     assert "No space left on device" in batch.recording_error
-    path = tmp_path / "crash-safe.mcap"
+    path = tmp_path / f"{safe_name('crash-safe')}.mcap"
     assert 0 < path.stat().st_size <= limit
     messages, footer = stream_read(path)
     assert not footer and messages

@@ -94,7 +94,10 @@ def test_time_limits_per_request_and_per_node_give_timeout(harness):
     assert node_default.error_code == PlannedTrajectory.TIMEOUT, node_default.error_msg
     assert node_default.request.max_solve_time == pytest.approx(0.5)
     for answer in (own, node_default):
-        assert answer.solver_status == "User_Requested_Stop" and "timeout" in answer.error_msg
+        # stopped by the library at an iteration, or (a cold shape: issue 13) by the
+        # worker while the NLP was still being built
+        assert (answer.solver_status == "User_Requested_Stop" and "timeout" in answer.error_msg
+                or "while the solver was being built" in answer.error_msg), answer.error_msg
     state = calls.status()
     assert state["worker"]["kills"] == 0       # the solver stopped itself at its deadline
     # a request with a limit it can meet is solved as usual

@@ -11,7 +11,7 @@ from erm_planner.planner import Planner
 from erm_planner.ros import conversions as conv
 from erm_planner.ros.client import wait_future
 from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, LATCHED, PLAN_QOS
-from erm_planner.ros.replay import ReplayEngine, ReplaySettings
+from erm_planner.ros.replay import ReplayEngine, ReplaySettings, safe_name
 from erm_planner.ros.simulator_node import SimulatorNode, settings_from
 from erm_planner.simulation.simulator import replay
 from erm_planner.simulation.terrain import Terrain
@@ -48,7 +48,8 @@ def test_replay_mcap_parameter_replays_recorded_plans(harness, reference_plan, t
         Parameter("output_dir", value=str(tmp_path / "b"))]))
     got = reports.wait_count(lambda r: r.request_id == "sim-ref", 2, TIMEOUT)
     assert sorted(r.friction for r in got) == [0.35, 0.65]
-    assert all(r.mcap_path == str((tmp_path / "b" / "sim-ref.mcap").resolve()) for r in got)
+    name = f"{safe_name('sim-ref')}.mcap"
+    assert all(r.mcap_path == str((tmp_path / "b" / name).resolve()) for r in got)
     # the node's numbers are the simulator library's
     direct = replay(result, Terrain(friction=0.35))
     low = min(got, key=lambda r: r.friction)
@@ -76,7 +77,11 @@ def test_failed_and_malformed_plans_are_logged_and_skipped(harness, reference_pl
         pub.publish(message)
     got = reports.wait_for(lambda r: r.request_id == "after-bad-ones", TIMEOUT)
     assert got is not None and got.friction == 0.5
-    assert {r.request_id for r in reports.messages} == {"after-bad-ones"}
+    assert {r.request_id for r in reports.messages if not r.error_msg} == {"after-bad-ones"}
+    # a malformed plan is refused with a report that says why (issue 13); a failed plan
+    # (not to be replayed: replay_failed_plans) is only logged
+    refused = [r for r in reports.messages if r.error_msg]
+    assert [r.request_id for r in refused] == ["malformed"] and "time" in refused[0].error_msg
     assert node.processed == 1
 
 

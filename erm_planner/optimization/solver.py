@@ -8,6 +8,7 @@ A scenario's ``solver:`` block and a request's overrides are merged on top.
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 from collections import OrderedDict
@@ -124,6 +125,8 @@ class CachedSolver:
     callback: _IterationCallback
     build_time: float
     lock: threading.Lock = field(default_factory=threading.Lock)
+    size_bytes: int = 0          # memory it holds (SolverCache: measured, see there)
+    estimated_bytes: int = 0
 
     def solve(self, w0, p, lbx, ubx, *,
               on_iteration: Callable[[IterationInfo], None] | None = None,
@@ -190,39 +193,144 @@ class CachedSolver:
                             solve_time=elapsed, objective=objective, message=message)
 
 
+# Size of a built solver, estimated before it is built from the Jacobian's nonzeros:
+# the expression graphs of the NLP, its Jacobian and its Lagrangian Hessian that nlpsol
+# builds grow with them. Calibrated against the RSS growth measured around builds here
+# (casadi 3.8.2, fresh process each; MB): block reference 21/101/301 knots 6.9/11.4/21.7
+# (680/3400/10200 nonzeros), cart reference 21/101 15.6/54.1 (1620/8100), hopper
+# reference 11/31/61 16.2/36.6/67.1 (1930/5790/11580): about 1.5 (block) to 6 (cart,
+# hopper) KB per nonzero above a few MB. The estimate takes the upper figure (it decides
+# whether a shape fits the budget at all, so it errs high); once built, an entry's size
+# is the RSS growth measured around its build (what the process really holds), floored
+# at a quarter of the estimate (after an eviction the allocator reuses freed pages, and
+# the measured growth can be near zero for a solver that does hold memory).
+BYTES_PER_JACOBIAN_NONZERO = 6000
+BYTES_PER_SOLVER_BASE = 2_000_000
+
+
+def jacobian_nonzeros(tr: Transcription) -> int:
+    return int(ca.jacobian_sparsity(tr.nlp["g"], tr.nlp["x"]).nnz())
+
+
+_NONZERO_RATES: dict = {}
+
+
+def estimated_solver_bytes(knots: int, build_small: Callable[[int], Transcription],
+                           key=None) -> int:
+    """The estimated memory of a solver of ``knots`` knots, before it is built (see
+    BYTES_PER_JACOBIAN_NONZERO): the Jacobian's nonzeros grow linearly with the knots,
+    so they are counted on the same problem built with 3 and 4 knots (a few ms) and
+    extrapolated. ``key`` (the shape without its knots) caches the two counts."""
+    rates = _NONZERO_RATES.get(key) if key is not None else None
+    if rates is None:
+        n3, n4 = jacobian_nonzeros(build_small(3)), jacobian_nonzeros(build_small(4))
+        rates = (n3, n4 - n3)
+        if key is not None:
+            _NONZERO_RATES[key] = rates
+    nnz = rates[0] + rates[1] * (knots - 3)
+    return int(BYTES_PER_SOLVER_BASE + BYTES_PER_JACOBIAN_NONZERO * nnz)
+
+
+def _rss_bytes() -> int:
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * _PAGE
+    except OSError:
+        return 0
+
+
+_PAGE = os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 4096
+
+
+class SolverTooLarge(ValueError):
+    """A problem shape whose solver alone would exceed the cache's memory budget."""
+
+    def __init__(self, estimate: int, budget: int):
+        self.estimate, self.budget = estimate, budget
+        super().__init__(f"this problem shape needs about {estimate / 1e6:.0f} MB of solver "
+                         f"memory (estimated from its size), more than the solver cache's "
+                         f"budget of {budget / 1e6:.0f} MB (solver_cache_mb); use fewer knots")
+
+
 class SolverCache:
     """Built solvers keyed by problem shape and options; thread-safe.
 
-    Holds at most ``max_size`` solvers and drops the least recently used beyond
-    that, so a client cycling through many shapes cannot grow memory without bound.
+    Holds at most ``max_size`` solvers and, when ``max_bytes`` is set, at most that
+    many bytes of them (each entry's size: see BYTES_PER_JACOBIAN_NONZERO), dropping
+    the least recently used beyond either, so a client cycling through many shapes
+    cannot grow memory without bound. A shape whose estimate alone exceeds
+    ``max_bytes`` raises :class:`SolverTooLarge` before it is built.
     """
 
-    def __init__(self, max_size: int = 32):
+    def __init__(self, max_size: int = 32, max_bytes: int | None = None):
         self._solvers: OrderedDict = OrderedDict()
+        self._sizes: dict = {}
         self._lock = threading.Lock()
         self.max_size = max_size
+        self.max_bytes = max_bytes
         self.builds = 0
+        self.evictions = 0
+        self.building = 0          # builds in progress (no iteration callback runs then)
+
+    @property
+    def total_bytes(self) -> int:
+        return sum(self._sizes.values())
+
+    def _evict(self, room: int = 0):
+        """Drop least recently used entries until ``room`` more bytes fit (lock held)."""
+        while self._solvers and (
+                len(self._solvers) > self.max_size
+                or (self.max_bytes is not None
+                    and self.total_bytes + room > self.max_bytes)):
+            key, _ = self._solvers.popitem(last=False)
+            self._sizes.pop(key, None)
+            self.evictions += 1
 
     def get(self, key, build_transcription: Callable[[], Transcription],
-            options: dict) -> CachedSolver:
+            options: dict, estimate: Callable[[], int] | None = None) -> CachedSolver:
+        """The solver of ``key`` (and ``options``), built if it is not cached.
+        ``estimate``: its size in bytes before it is built (estimated_solver_bytes);
+        without one the budget is checked once the transcription is built."""
         full_key = (key, tuple(sorted((k, repr(v)) for k, v in options.items())))
         with self._lock:
             cached = self._solvers.get(full_key)
             if cached is not None:
                 self._solvers.move_to_end(full_key)
                 return cached
-            start = time.monotonic()
-            tr = build_transcription()
-            nx, ng, np_ = tr.nlp["x"].shape[0], tr.nlp["g"].shape[0], tr.nlp["p"].shape[0]
-            callback = _IterationCallback(f"iter_cb_{self.builds}", nx, ng, np_)
-            opts = _casadi_options(options)
-            opts["iteration_callback"] = callback
-            solver = ca.nlpsol("erm_nlp", "ipopt", tr.nlp, opts)
-            cached = CachedSolver(tr, solver, callback, time.monotonic() - start)
+            self.building += 1
+            try:
+                start = time.monotonic()
+                expected = estimate() if estimate is not None else None
+                if self.max_bytes is not None and expected is not None:
+                    if expected > self.max_bytes:
+                        raise SolverTooLarge(expected, self.max_bytes)
+                    self._evict(room=expected)
+                before = _rss_bytes()
+                tr = build_transcription()
+                if expected is None:
+                    expected = int(BYTES_PER_SOLVER_BASE
+                                   + BYTES_PER_JACOBIAN_NONZERO * jacobian_nonzeros(tr))
+                    if self.max_bytes is not None:
+                        if expected > self.max_bytes:
+                            raise SolverTooLarge(expected, self.max_bytes)
+                        self._evict(room=expected)
+                nx, ng, np_ = tr.nlp["x"].shape[0], tr.nlp["g"].shape[0], tr.nlp["p"].shape[0]
+                callback = _IterationCallback(f"iter_cb_{self.builds}", nx, ng, np_)
+                opts = _casadi_options(options)
+                opts["iteration_callback"] = callback
+                solver = ca.nlpsol("erm_nlp", "ipopt", tr.nlp, opts)
+                cached = CachedSolver(tr, solver, callback, time.monotonic() - start)
+                cached.size_bytes = max(_rss_bytes() - before, expected // 4)
+                cached.estimated_bytes = expected
+            finally:
+                self.building -= 1
             self._solvers[full_key] = cached
+            self._sizes[full_key] = cached.size_bytes
             self.builds += 1
-            while len(self._solvers) > self.max_size:
-                self._solvers.popitem(last=False)
+            self._evict()
+            if full_key not in self._solvers:        # alone larger than the budget
+                self._solvers[full_key] = cached
+                self._sizes[full_key] = cached.size_bytes
             return cached
 
     def __len__(self) -> int:

@@ -172,13 +172,17 @@ class Transcription:
                 blocks[name] = np.asarray(values, float).reshape(shape, order="F")
         return lam_g, self.variables.pack(blocks)
 
-    def bounds(self, initial_state, goal_state) -> tuple[np.ndarray, np.ndarray]:
-        """Variable bounds: fixed boundary states, joint limits, non-negative forces."""
+    def bounds(self, initial_state, goal_state, control_limits=None
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """Variable bounds: fixed boundary states, joint limits, non-negative forces,
+        actuator limits ``|u_i| <= control_limits[i]`` (None or empty: unbounded)."""
         m, N = self.model, self.shape.knots
+        u_max = (np.asarray(control_limits, dtype=float).reshape(m.nu, 1)
+                 if control_limits is not None and len(control_limits) else np.inf)
         lower = {"x": np.tile(np.concatenate([m.q_lower, np.full(m.nq, -np.inf)])[:, None], N),
-                 "u": np.full((m.nu, N - 1), -np.inf)}
+                 "u": np.broadcast_to(-u_max, (m.nu, N - 1)).copy()}
         upper = {"x": np.tile(np.concatenate([m.q_upper, np.full(m.nq, np.inf)])[:, None], N),
-                 "u": np.full((m.nu, N - 1), np.inf)}
+                 "u": np.broadcast_to(u_max, (m.nu, N - 1)).copy()}
         for name in self.variables.nonnegative:
             lower[name] = np.zeros((m.nc, N - 1))
             upper[name] = np.full((m.nc, N - 1), np.inf)

@@ -28,6 +28,7 @@ from erm_planner_msgs.msg import PlannedTrajectory
 from erm_planner_msgs.msg import PlanRequest as PlanRequestMsg
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from ..ids import shown_id
 from ..outcome import Outcome
 from ..request import InvalidRequestError, PlanRequest, ResolvedRequest, resolve_request
 from ..result import PlanResult
@@ -112,6 +113,7 @@ def request_from_msg(msg: PlanRequestMsg) -> PlanRequest:
         knots=int(msg.knots) or None,
         worst_case_frictions=list(msg.worst_case_frictions) or None,
         max_solve_time=_opt_number(msg.max_solve_time),
+        control_limits=list(msg.control_limits) or None,
         request_id=msg.request_id,
     )
 
@@ -142,6 +144,7 @@ def request_to_msg(request: dict | PlanRequest | ResolvedRequest,
     msg.erm_weight = float(data.get("erm_weight") or 0.0)
     msg.worst_case_frictions = [float(x) for x in data.get("worst_case_frictions") or []]
     msg.max_solve_time = float(data.get("max_solve_time") or 0.0)
+    msg.control_limits = [float(x) for x in data.get("control_limits") or []]
     return msg
 
 
@@ -153,11 +156,19 @@ MAX_ID_CHARS = 256
 MAX_NAME_CHARS = 64
 _ARRAY_LIMIT_CODES = {"initial_state": Outcome.INVALID_STATE,
                       "goal_state": Outcome.INVALID_STATE,
-                      "worst_case_frictions": Outcome.INVALID_TERRAIN}
+                      "worst_case_frictions": Outcome.INVALID_TERRAIN,
+                      "control_limits": Outcome.INVALID_REQUEST}
 _STRING_LIMITS = {"request_id": (MAX_ID_CHARS, Outcome.INVALID_REQUEST),
                   "model": (MAX_NAME_CHARS, Outcome.UNKNOWN_MODEL),
                   "method": (MAX_NAME_CHARS, Outcome.UNKNOWN_METHOD),
                   "contact_handling": (MAX_NAME_CHARS, Outcome.UNKNOWN_METHOD)}
+
+
+def answer_id(request_id: str) -> str:
+    """The ``request_id`` an answer carries: the id in full (it is the key a caller
+    matches on) when it is within MAX_ID_CHARS, else (the request was refused for it)
+    a bounded form, so an oversized id is never published in full."""
+    return shown_id(request_id, MAX_ID_CHARS)
 
 
 def check_request_limits(msg: PlanRequestMsg, max_values: int = MAX_REQUEST_VALUES) -> None:

@@ -228,6 +228,7 @@ class McapRecorder:
         self._chunk_opened: float | None = None
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, tuple[int, str]] = {}
+        self._pending: dict[str, tuple[str, QoSProfile]] = {}   # declared, no message yet
         self._encoders: dict[str, Callable[[dict], bytes]] = {}
         self._sequence = 0
         self._closed = False
@@ -245,9 +246,16 @@ class McapRecorder:
     def messages(self) -> int:
         return self._sequence
 
-    def channel(self, topic: str, type_name: str, qos: QoSProfile) -> int:
-        if topic in self._channels:
-            return self._channels[topic][0]
+    def channel(self, topic: str, type_name: str, qos: QoSProfile) -> None:
+        """Declare ``topic``; its schema and channel records are written with its first
+        message. (mcap 1.6.0's writer puts channel records inside the open chunk and
+        drops a chunk without messages, records and all, while the summary still lists
+        the channel: a channel registered without a message, e.g. the replays' topics
+        when every replay fails, made the summary name channels the file never holds.)"""
+        if topic not in self._channels and topic not in self._pending:
+            self._pending[topic] = (type_name, qos)
+
+    def _register(self, topic: str, type_name: str, qos: QoSProfile) -> int:
         full = _full(type_name)
         if full not in self._schemas:
             self._schemas[full] = self._writer.register_schema(
@@ -261,6 +269,8 @@ class McapRecorder:
 
     def write(self, topic: str, msg, log_time_ns: int, publish_time_ns: int | None = None):
         """Write ``msg`` (an rclpy message, or a dict for a builtin-definition type)."""
+        if topic not in self._channels:
+            self._register(topic, *self._pending.pop(topic))
         channel_id, full = self._channels[topic]
         if isinstance(msg, dict):
             data = self._encode_dynamic(full, msg)

@@ -66,6 +66,7 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from ..ids import shown_id
 from ..jsonio import to_jsonable
 from ..outcome import Outcome
 from ..planner import Planner, Progress
@@ -128,6 +129,10 @@ PARAMETERS = [
     ParamSpec("stop_grace", 2.0, "Seconds a solve may take to stop after a cancel, after "
               "its max_solve_time or at shutdown before its worker process is killed and "
               "replaced (process isolation only; read-only).", 0.05, 3600.0, read_only=True),
+    ParamSpec("solver_cache_mb", 1024.0, "Memory budget (MB) of the built solvers the "
+              "worker keeps (one per problem shape, each measured); the least recently "
+              "used are dropped beyond it, and a shape that alone needs more is refused "
+              "with INVALID_REQUEST (read-only).", 1.0, 1e6, read_only=True),
     ParamSpec("max_request_values", conv.MAX_REQUEST_VALUES, "Most values an array field "
               "of a request may hold; a longer one is refused (read-only).", 1, 10000000,
               read_only=True),
@@ -149,10 +154,13 @@ class PlannerNode(Node):
         self.add_on_set_parameters_callback(on_set_validator(PARAMETERS, self._p.update))
 
         self.planner = planner or Planner()
+        cache_bytes = int(float(self._p["solver_cache_mb"]) * 1e6)
+        self.planner.solvers.max_bytes = cache_bytes
         solver: ProcessSolver | ThreadSolver
         if self._p["solver_isolation"] == "process":
             solver = ProcessSolver(self._p["worker_start_method"],
-                                   float(self._p["stop_grace"]), log=self._log)
+                                   float(self._p["stop_grace"]), log=self._log,
+                                   cache_bytes=cache_bytes)
         else:
             solver = ThreadSolver(self.planner)
         # The ROS-free queue / answers / cancel logic; this node only wires channels to it.
@@ -203,8 +211,15 @@ class PlannerNode(Node):
     def _log(self, level: str, text: str):
         logger = self.get_logger()
         try:
-            {"info": logger.info, "warn": logger.warning,
-             "error": logger.error}.get(level, logger.info)(text)
+            # one call site per severity: rclpy refuses a call site whose severity
+            # changes ("Logger severity cannot be changed between calls"), and such
+            # lines never reached /rosout
+            if level == "error":
+                logger.error(text)
+            elif level == "warn":
+                logger.warning(text)
+            else:
+                logger.info(text)
         except Exception:
             print(f"[{NODE_NAME}] {text}", file=sys.stderr)
 
@@ -269,7 +284,8 @@ class PlannerNode(Node):
         frame_id = self._frame_id(request_msg)
         if answer.result is None:
             return conv.error_trajectory(request_msg, answer.outcome, answer.message,
-                                         request_id=job.request_id, stamp=self._now(),
+                                         request_id=conv.answer_id(job.request_id),
+                                         stamp=self._now(),
                                          frame_id=frame_id)
         msg = conv.trajectory_from_result(answer.result, request_msg, stamp=self._now(),
                                           frame_id=frame_id)
@@ -285,10 +301,10 @@ class PlannerNode(Node):
         try:
             self.trajectory_pub.publish(msg)
         except Exception as exc:
-            print(f"[{NODE_NAME}] [{job.request_id}] answer not published: {exc}",
+            print(f"[{NODE_NAME}] [{shown_id(job.request_id)}] answer not published: {exc}",
                   file=sys.stderr)
         code = conv.error_code_name(msg.error_code)
-        text = (f"[{job.request_id}] {job.source} answer {code}: "
+        text = (f"[{shown_id(job.request_id)}] {job.source} answer {code}: "
                 + (f"{msg.solver_status}, {msg.iterations} iterations, "
                    f"{msg.solve_time:.3f} s, cost {msg.cost:.6g}"
                    if msg.num_knots else msg.error_msg))
@@ -310,7 +326,8 @@ class PlannerNode(Node):
                                                     frame_id=self._frame_id(job.payload))
             self.joint_trajectory_pub.publish(msg)
         except Exception as exc:
-            self._log("error", f"[{job.request_id}] joint_trajectory not published: {exc}")
+            self._log("error", f"[{shown_id(job.request_id)}] joint_trajectory not "
+                               f"published: {exc}")
 
     # ------------------------------------------------------------------ channels
     def _on_goal(self, msg: PlanRequest):

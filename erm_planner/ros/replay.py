@@ -8,7 +8,7 @@
 2. picks the terrains (:func:`erm_planner.simulation.terrain.terrain_set`: friction
    and height-offset lists, or samples of the plan's own uncertainty with a seed),
 3. replays the controls open loop on each (:func:`erm_planner.simulation.simulator.replay`),
-4. writes one MCAP file (``<output_dir>/<request_id>.mcap``) and returns one
+4. writes one MCAP file (``<output_dir>/<safe id>-<id hash>.mcap``) and returns one
    ReplayReport per replay.
 
 What the MCAP holds (ROS 2 conventions, see :mod:`.mcap_io`):
@@ -44,7 +44,6 @@ start of the recording), one topic set per replay.
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from collections.abc import Callable
@@ -55,9 +54,12 @@ from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
+from ..ids import file_stem, shown_id
+from ..robots import get_robot, robot_names
 from ..simulation.simulator import ReplayResult, get_simulator, replay
 from ..simulation.terrain import Terrain, nominal_terrain, parse_values, terrain_set
 from . import conversions as conv
+from .plan_check import PlanRefused, check_plan
 from .mcap_io import (DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_PERIOD, McapRecorder, now_ns,
                       read_messages)
 from .qos import PLAN_QOS, REPORT_QOS, STREAM_QOS, TF_STATIC_QOS
@@ -123,8 +125,18 @@ class ReplayBatch:
 
 
 def safe_name(text: str) -> str:
-    name = re.sub(r"[^A-Za-z0-9_.-]+", "_", text).strip("._")
-    return name or "plan"
+    """The file name stem of request id ``text`` (see :func:`erm_planner.ids.file_stem`:
+    unique per id, bounded in length)."""
+    return file_stem(text)
+
+
+def unused_path(path: Path) -> Path:
+    """``path``, or ``<stem>.<n><suffix>`` (n = 1, 2, ...) if it exists: never an overwrite."""
+    candidate, n = path, 0
+    while candidate.is_file():        # a recording already there (not a device)
+        n += 1
+        candidate = path.with_name(f"{path.stem}.{n}{path.suffix}")
+    return candidate
 
 
 def _time_msg(ns: int):
@@ -164,18 +176,21 @@ class ReplayEngine:
         s = self.settings
         stop = should_stop or (lambda: False)
         if msg.error_code != PlannedTrajectory.NONE and not s.replay_failed_plans:
-            raise SkipPlan(f"plan {msg.request_id!r} has error_code "
+            raise SkipPlan(f"plan {shown_id(msg.request_id)!r} has error_code "
                            f"{conv.error_code_name(msg.error_code)} ({msg.error_msg}); "
                            f"not replayed (replay_failed_plans is false)")
         if msg.num_knots < 2:
-            raise SkipPlan(f"plan {msg.request_id!r} has no trajectory to replay "
+            raise SkipPlan(f"plan {shown_id(msg.request_id)!r} has no trajectory to replay "
                            f"({conv.error_code_name(msg.error_code)}: {msg.error_msg})")
+        if msg.request.model not in robot_names():
+            raise PlanRefused(f"request.model: unknown model {msg.request.model[:64]!r}")
+        check_plan(msg, *get_robot(msg.request.model).dimensions)
         plan = conv.result_from_trajectory(msg)
         terrains = self.terrains(plan)
         path = None
         if s.record_mcap:
             path = Path(mcap_path) if mcap_path else \
-                Path(s.output_dir) / f"{safe_name(msg.request_id)}.mcap"
+                unused_path(Path(s.output_dir) / f"{safe_name(msg.request_id)}.mcap")
             path = path.parent.resolve() / path.name
         base_ns = self.clock_ns()
         batch = ReplayBatch(msg.request_id, [], [])
@@ -220,7 +235,7 @@ class ReplayEngine:
         """Start the recording: the transforms, the request and the plan (one chunk)."""
         s = self.settings
         try:
-            rec = McapRecorder(path, metadata={"request_id": msg.request_id,
+            rec = McapRecorder(path, metadata={"request_id": shown_id(msg.request_id, 256),
                                                "model": plan.request.model,
                                                "method": plan.request.method,
                                                "replays": len(terrains)},
@@ -314,7 +329,7 @@ class ReplayEngine:
         report = ReplayReport()
         report.header.stamp = _time_msg(stamp_ns)
         report.header.frame_id = self.settings.frame_id
-        report.request_id = msg.request_id
+        report.request_id = shown_id(msg.request_id, 256)
         report.method = str(plan.request.method)
         report.replay_index = int(index)
         report.friction = float(result.terrain.friction)

@@ -6,7 +6,7 @@
   (``frictions`` / ``height_offsets`` lists, or ``samples`` draws from the plan's own
   uncertainty with ``seed``; by default the paper's ten frictions 0.3 ... 0.7) and
   publishes one ``erm_planner_msgs/ReplayReport`` per replay on ``~/replay``, after
-  the plan's MCAP file (``output_dir/<request_id>.mcap``) is complete.
+  the plan's MCAP file (``output_dir/<safe id>-<id hash>.mcap``) is complete.
 * ``replay_mcap``: an MCAP file whose PlannedTrajectory messages are replayed at
   start-up (``erm-plan replay-mcap FILE`` does the same without a node).
 
@@ -43,6 +43,7 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
+from ..ids import id_hash, shown_id
 from ..simulation.terrain import parse_values
 from .mcap_io import DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_PERIOD
 from .params import ParamSpec, declare, load_yaml_parameters, on_set_validator, package_config
@@ -139,6 +140,7 @@ class SimulatorNode(Node):
         self._stopping = False
         self._busy = False
         self.processed = 0
+        self.refused = 0            # plans not replayed (plan_check, malformed)
         self.recording_errors = 0
         self.last_recording_error = ""
         self.recorded = 0
@@ -195,6 +197,7 @@ class SimulatorNode(Node):
         with self._lock:
             state = {"state": "replaying" if self._busy else "idle",
                      "queued": len(self._queue), "processed": self.processed,
+                     "refused": self.refused,
                      "recorded": self.recorded, "interrupted": self.interrupted,
                      "recording_errors": self.recording_errors,
                      "last_recording_error": self.last_recording_error,
@@ -218,7 +221,7 @@ class SimulatorNode(Node):
         self._enqueue(msg, source=self.plan_sub.topic_name)
 
     def _enqueue(self, msg: PlannedTrajectory, source: str, dedupe: bool = True):
-        key = (msg.request_id, msg.header.stamp.sec, msg.header.stamp.nanosec)
+        key = (id_hash(msg.request_id, 16), msg.header.stamp.sec, msg.header.stamp.nanosec)
         with self._lock:
             if dedupe and key in self._seen:
                 return      # the same message again (latched history): already replayed
@@ -230,8 +233,8 @@ class SimulatorNode(Node):
                 self._queue.append((msg, source))
                 self._lock.notify_all()
         if full:
-            self.get_logger().error(f"[{msg.request_id}] not replayed: replay queue full "
-                                    f"({self._p['queue_depth']} plans waiting)")
+            self.get_logger().error(f"[{shown_id(msg.request_id)}] not replayed: replay "
+                                    f"queue full ({self._p['queue_depth']} plans waiting)")
 
     # ------------------------------------------------------------------ worker
     def _work(self):
@@ -251,39 +254,41 @@ class SimulatorNode(Node):
 
     def _process(self, msg: PlannedTrajectory, source: str):
         logger = self.get_logger()
+        rid = shown_id(msg.request_id)
         engine = ReplayEngine(settings_from(dict(self._p)),
                               clock_ns=lambda: self.get_clock().now().nanoseconds)
         try:
             batch = engine.process(msg, should_stop=lambda: self._stopping)
         except SkipPlan as exc:
-            logger.warning(f"[{msg.request_id}] {exc}")
+            logger.warning(f"[{rid}] {exc}")
             return
-        except ValueError as exc:            # a malformed message / unknown model
-            logger.error(f"[{msg.request_id}] not replayed: {exc}")
+        except ValueError as exc:            # a malformed or refused plan (plan_check)
+            logger.error(f"[{rid}] not replayed: {exc}")
+            self._publish_refusal(msg, f"not replayed: {exc}")
             return
         except Exception as exc:
-            logger.error(f"[{msg.request_id}] replay failed: {exc}\n{traceback.format_exc()}")
+            logger.error(f"[{rid}] replay failed: {exc}\n{traceback.format_exc()}")
             return
         for error in batch.errors:
-            logger.error(f"[{msg.request_id}] {error}")
+            logger.error(f"[{rid}] {error}")
         if batch.recording_error:
-            self._recording_failed(f"[{msg.request_id}] {batch.recording_error}")
+            self._recording_failed(f"[{rid}] {batch.recording_error}")
         with self._lock:
             self.processed += 1
             self.recorded += bool(batch.mcap_path)
             self.interrupted += batch.interrupted
         if batch.interrupted:
-            logger.warning(f"[{msg.request_id}] stopped after {len(batch.reports)} replays "
+            logger.warning(f"[{rid}] stopped after {len(batch.reports)} replays "
                            f"(shutting down); MCAP {batch.mcap_path or '(not recorded)'} "
                            f"finalized as interrupted")
         s = spread_summary(batch.reports)
         if s.get("finite"):
-            logger.info(f"[{msg.request_id}] {s['count']} replays ({source}): final error "
+            logger.info(f"[{rid}] {s['count']} replays ({source}): final error "
                         f"mean {s['mean']:+.4f} m, range [{s['min']:+.4f}, {s['max']:+.4f}] "
                         f"(spread {s['spread']:.4f} m), {s['lcp_failures']} LCP failures; "
                         f"MCAP {batch.mcap_path or '(not recorded)'}")
         else:
-            logger.warning(f"[{msg.request_id}] {len(batch.reports)} replays, no finite "
+            logger.warning(f"[{rid}] {len(batch.reports)} replays, no finite "
                            f"final error; MCAP {batch.mcap_path or '(not recorded)'}")
         for report in batch.reports:
             try:
@@ -291,6 +296,21 @@ class SimulatorNode(Node):
             except Exception as exc:
                 print(f"[{NODE_NAME}] report not published: {exc}", file=sys.stderr)
                 return
+
+    def _publish_refusal(self, msg: PlannedTrajectory, text: str):
+        """One ReplayReport that says why ``msg`` was not replayed (nothing recorded)."""
+        with self._lock:
+            self.refused += 1
+        report = ReplayReport()
+        report.header.stamp = self.get_clock().now().to_msg()
+        report.header.frame_id = str(self._p["frame_id"])
+        report.request_id = shown_id(msg.request_id, 256)
+        report.method = str(msg.request.method)[:64]
+        report.error_msg = text[:2000]
+        try:
+            self.report_pub.publish(report)
+        except Exception as exc:
+            print(f"[{NODE_NAME}] report not published: {exc}", file=sys.stderr)
 
     # ------------------------------------------------------------------ shutdown
     def stop(self, timeout: float = 30.0):

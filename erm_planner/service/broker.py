@@ -41,6 +41,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ..ids import shown_id
 from ..outcome import Outcome
 from ..planner import Progress
 from ..request import InvalidRequestError, PlanRequest, ResolvedRequest, resolve_request
@@ -204,7 +205,7 @@ class RequestBroker:
         except ValueError as exc:        # e.g. a scenario file that does not load
             return self.refuse(job, Outcome.INVALID_REQUEST, str(exc))
         except Exception as exc:
-            self._log("error", f"[{job.request_id}] cannot check the request: {exc}\n"
+            self._log("error", f"[{shown_id(job.request_id)}] cannot check the request: {exc}\n"
                                f"{traceback.format_exc()}")
             self._finish(job, Answer(Outcome.UNKNOWN, f"internal planner error: {exc}"))
             return job
@@ -213,7 +214,8 @@ class RequestBroker:
                 refusal = (Outcome.CANCELED, SHUTTING_DOWN)
             elif job.request_id in self._active_ids:
                 refusal = (Outcome.DUPLICATE_REQUEST,
-                           f"request_id: {job.request_id!r} is already queued or being solved")
+                           f"request_id: {shown_id(job.request_id)!r} is already queued or "
+                           f"being solved")
             elif len(self._queue) >= self.queue_depth and (
                     self._running is not None or self._queue):
                 refusal = (Outcome.BUSY, f"queue full: {len(self._queue)} requests waiting "
@@ -227,7 +229,7 @@ class RequestBroker:
                 self._lock.notify_all()
         if refusal is not None:
             return self.refuse(job, *refusal)
-        self._log("info", f"[{job.request_id}] {job.source} request queued: "
+        self._log("info", f"[{shown_id(job.request_id)}] {job.source} request queued: "
                           f"{request.model} {request.method} ({ahead} ahead)")
         return job
 
@@ -304,7 +306,7 @@ class RequestBroker:
             try:
                 answer = self._solve(job)
             except Exception as exc:
-                self._log("error", f"[{job.request_id}] planner error: {exc}\n"
+                self._log("error", f"[{shown_id(job.request_id)}] planner error: {exc}\n"
                                    f"{traceback.format_exc()}")
                 answer = Answer(Outcome.UNKNOWN, f"internal planner error: {exc}")
             with self._lock:
@@ -332,7 +334,7 @@ class RequestBroker:
         def should_stop() -> bool:
             return self._stopping or job.canceled()
 
-        self._log("info", f"[{job.request_id}] solving"
+        self._log("info", f"[{shown_id(job.request_id)}] solving"
                           + (f" (injected fault: {job.fault})" if job.fault else ""))
         outcome = self.solver.solve(job.resolved, fault=job.fault, on_progress=on_progress,
                                     should_cancel=should_stop)
@@ -368,14 +370,14 @@ class RequestBroker:
                 self.answered += 1
                 self.outcomes[answer.outcome] += 1
         if second:           # never answer twice (a bug if it happens)
-            self._log("error", f"[{job.request_id}] second answer suppressed "
+            self._log("error", f"[{shown_id(job.request_id)}] second answer suppressed "
                                f"({answer.outcome.value})")
             return
         try:
             if self._on_answer is not None:
                 job.reply = self._on_answer(job, answer)
         except Exception as exc:
-            self._log("error", f"[{job.request_id}] answer handler failed: {exc}\n"
+            self._log("error", f"[{shown_id(job.request_id)}] answer handler failed: {exc}\n"
                                f"{traceback.format_exc()}")
         finally:
             job.done.set()

@@ -149,12 +149,14 @@ def _fire(fault: str):
 
 
 # ---------------------------------------------------------------- worker process
-def worker_main(conn, cancel, parent_pid: int):
-    """The worker process: solve the jobs the node sends, one at a time."""
+def worker_main(conn, cancel, parent_pid: int, cache_bytes: int | None = None):
+    """The worker process: solve the jobs the node sends, one at a time (its solver
+    cache holds at most ``cache_bytes``: SolverCache.max_bytes)."""
     # Ctrl-C in a terminal signals the whole process group: the node decides when
     # the worker stops (it cancels the solve, then sends "stop").
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     planner = Planner()
+    planner.solvers.max_bytes = cache_bytes
 
     # The worker's parent is the node (spawn) or the node's forkserver, which exits
     # with the node: a changed parent means the node is gone.
@@ -171,6 +173,12 @@ def worker_main(conn, cancel, parent_pid: int):
             pass
         return False
 
+    send_lock = threading.Lock()
+
+    def send(reply):
+        with send_lock:
+            conn.send(reply)
+
     while True:
         try:
             message = conn.recv()
@@ -179,24 +187,82 @@ def worker_main(conn, cancel, parent_pid: int):
         if message[0] != "plan":
             return
         _, job, request, fault = message
-
-        def on_progress(p: Progress, _job=job):
-            conn.send(("progress", _job, p))
-
         try:
-            result = run_job(planner, request, fault, on_progress,
-                             lambda: cancel.is_set() or orphaned())
-            reply: tuple = ("result", job, result, planner.solvers.builds)
-        except InvalidRequestError as exc:
-            reply = ("invalid", job, exc.code, exc.field, str(exc))
-        except (BrokenPipeError, EOFError):
-            return
-        except Exception as exc:
-            reply = ("error", job, f"{type(exc).__name__}: {exc}", traceback.format_exc())
-        try:
-            conn.send(reply)
+            answered = _run_in_thread(planner, job, request, fault, send, cancel, orphaned)
         except (BrokenPipeError, EOFError, OSError):
             return
+        if not answered:
+            return
+
+
+WORKER_POLL = 0.02           # s: how often the worker checks a job's deadline and cancel
+
+
+def cache_info(planner: Planner) -> dict:
+    """The solver cache's state, for ~/status: entries, bytes, budget, evictions."""
+    cache = planner.solvers
+    return {"entries": len(cache), "bytes": cache.total_bytes, "max_bytes": cache.max_bytes,
+            "evictions": cache.evictions, "builds": cache.builds}
+
+
+def _run_in_thread(planner: Planner, job: int, request: ResolvedRequest, fault: str | None,
+                   send: Callable[[tuple], None], cancel, orphaned: Callable[[], bool]) -> bool:
+    """Solve one job on a thread of the worker and answer it: with its result, or, when
+    its time limit passes (or it is canceled) while an NLP is being built (no iteration
+    callback runs then, so the library cannot see its deadline), at once with
+    TIMEOUT (CANCELED). The build goes on in the background and its solver stays in the
+    cache (the warm cache is not lost, and no process is killed); that thread's solve
+    then stops at its first iteration and its result is dropped. Returns False when
+    the node is gone."""
+    stop = threading.Event()          # this job is answered: its thread stops
+    done = threading.Event()
+    box: dict[str, Any] = {}
+    started = time.monotonic()
+    limit = float(request.max_solve_time or 0.0)
+    deadline = started + limit if limit > 0 else None
+
+    def on_progress(p: Progress):
+        if not stop.is_set():
+            send(("progress", job, p))
+
+    def work():
+        try:
+            result = run_job(planner, request, fault, on_progress,
+                             lambda: stop.is_set() or cancel.is_set() or orphaned())
+            box["reply"] = ("result", job, result, planner.solvers.builds,
+                            cache_info(planner))
+        except InvalidRequestError as exc:
+            box["reply"] = ("invalid", job, exc.code, exc.field, str(exc))
+        except (BrokenPipeError, EOFError, OSError):
+            box["gone"] = True
+        except Exception as exc:
+            box["reply"] = ("error", job, f"{type(exc).__name__}: {exc}",
+                            traceback.format_exc())
+        finally:
+            done.set()
+
+    thread = threading.Thread(target=work, name=f"erm_planner_job_{job}", daemon=True)
+    thread.start()
+    while not done.wait(WORKER_POLL):
+        now = time.monotonic()
+        if orphaned():
+            return False
+        why = None
+        if cancel.is_set():
+            why = (Outcome.CANCELED.value, "canceled")
+        elif deadline is not None and now > deadline:
+            why = (Outcome.TIMEOUT.value, f"max_solve_time {limit:g} s exceeded")
+        if why is not None and planner.solvers.building:
+            stop.set()
+            send(("stopped", job, why[0], f"{why[1]} while the solver was being built "
+                                          f"(after {now - started:.2f} s); the build goes "
+                                          f"on in the worker and stays cached",
+                  planner.solvers.builds, cache_info(planner)))
+            return True
+    if box.get("gone"):
+        return False
+    send(box["reply"])
+    return True
 
 
 # ---------------------------------------------------------------- node side
@@ -219,7 +285,8 @@ class ProcessSolver:
     isolation = "process"
 
     def __init__(self, start_method: str = "forkserver", stop_grace: float = 2.0,
-                 log: Callable[[str, str], None] | None = None, poll_period: float = 0.02):
+                 log: Callable[[str, str], None] | None = None, poll_period: float = 0.02,
+                 cache_bytes: int | None = None):
         if start_method not in START_METHODS:
             raise ValueError(f"worker_start_method: expected one of {START_METHODS}, "
                              f"got {start_method!r}")
@@ -228,6 +295,7 @@ class ProcessSolver:
             # No effect once this process's forkserver runs (then it already has it).
             self._ctx.set_forkserver_preload([__name__])
         self.start_method = start_method
+        self.cache_bytes = cache_bytes
         self.stop_grace = float(stop_grace)
         self.poll_period = float(poll_period)
         self._log = log or (lambda level, text: None)
@@ -241,6 +309,7 @@ class ProcessSolver:
         self.crashes = 0          # worker died during a solve
         self.kills = 0            # worker killed because it did not stop in time
         self.builds = 0           # solver builds of the current worker
+        self.cache: dict = {}     # its solver cache (solver_worker.cache_info)
         self.last_exit = ""
         self.last_cancel_iterations: int | None = None
         self._progress = 0
@@ -261,7 +330,8 @@ class ProcessSolver:
             self._discard()
             parent, child = self._ctx.Pipe(duplex=True)
             cancel = self._ctx.Event()
-            process = self._ctx.Process(target=worker_main, args=(child, cancel, os.getpid()),
+            process = self._ctx.Process(target=worker_main,
+                                        args=(child, cancel, os.getpid(), self.cache_bytes),
                                         name="erm_planner_solver", daemon=True)
             with _main_module_hidden():
                 process.start()
@@ -269,6 +339,7 @@ class ProcessSolver:
             self._process, self._conn, self._cancel = process, parent, cancel
             self.starts += 1
             self.builds = 0
+            self.cache = {}
         self._log("info", f"solver worker process {process.pid} started "
                           f"({self.start_method}, start #{self.starts})")
 
@@ -416,7 +487,12 @@ class ProcessSolver:
             return None
         if kind == "result":
             self.builds = int(message[3])
+            self.cache = message[4]
             return WorkerAnswer(result=message[2], builds=self.builds)
+        if kind == "stopped":          # time limit / cancel met during an NLP build
+            _, _, code, text, builds, self.cache = message
+            self.builds = int(builds)
+            return WorkerAnswer(error=(Outcome.parse(code), text), builds=self.builds)
         if kind == "invalid":
             _, _, code, _field, text = message
             return WorkerAnswer(error=(Outcome.parse(code), text))
@@ -430,7 +506,7 @@ class ProcessSolver:
         return {"isolation": self.isolation, "start_method": self.start_method,
                 "pid": self.pid, "alive": self.alive(), "starts": self.starts,
                 "crashes": self.crashes, "kills": self.kills, "last_exit": self.last_exit,
-                "last_cancel_iterations": self.last_cancel_iterations}
+                "last_cancel_iterations": self.last_cancel_iterations, "cache": self.cache}
 
 
 class ThreadSolver:
@@ -462,7 +538,8 @@ class ThreadSolver:
         return WorkerAnswer(result=result, builds=self.builds)
 
     def status(self) -> dict:
-        return {"isolation": self.isolation, "pid": os.getpid(), "alive": True}
+        return {"isolation": self.isolation, "pid": os.getpid(), "alive": True,
+                "cache": cache_info(self.planner)}
 
 
 _MAIN_LOCK = threading.Lock()

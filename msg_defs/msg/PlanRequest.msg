@@ -53,3 +53,9 @@ float64[] worst_case_frictions
 # Wall-clock limit on the solve, in seconds (s). 0 = default (no explicit
 # limit beyond the configured one).
 float64 max_solve_time
+
+# Actuator limits: |u_i| <= control_limits[i] for each control input (N, or N m for
+# a joint torque; one value = the same limit for every input). Empty = the
+# scenario's control_limits (config/<model>.yaml). A goal that cannot be reached
+# within them is answered INFEASIBLE naming the bound.
+float64[] control_limits

@@ -33,3 +33,8 @@ float64[] lcp_failure_times
 
 # Path of the MCAP file the replay was recorded to (empty = not recorded).
 string mcap_path
+
+# Why the plan was not replayed (empty = it was): a plan that fails the simulator's
+# checks (time not finite or not increasing, array sizes, horizon or knots beyond the
+# planner's limits) is answered with one report holding only this, request_id and method.
+string error_msg
