@@ -24,7 +24,7 @@ from action_msgs.msg import GoalStatus
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest, ReplayReport
 from erm_planner_msgs.srv import PlanTrajectory as PlanTrajectoryService
 from mcap.reader import make_reader
-from mcap.records import Channel, Message, Schema
+from mcap.records import Channel, DataEnd, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 from rcl_interfaces.msg import Log
@@ -121,13 +121,17 @@ def summary_consistent(path: Path) -> list[str]:
     """What `mcap doctor` would flag about channels and schemas: every channel and schema
     of the summary must also be in the data section, every message's channel must be
     known, and the statistics' counts must match the messages (an independent reader:
-    mcap's StreamReader over the raw records, and make_reader for the summary). Also
-    decodes every message with mcap_ros2. Returns the problems found."""
+    mcap's StreamReader over the raw records up to DataEnd, and make_reader for the
+    summary); stricter than doctor, no channel without a message (this writer declares
+    a channel with its first message). Decodes every message with mcap_ros2. Returns
+    the problems found."""
     problems = []
     data_channels, data_schemas, counts = {}, {}, {}
     decoders = DecoderFactory()
     with open(path, "rb") as f:
         for record in StreamReader(f, record_size_limit=1 << 30).records:
+            if isinstance(record, DataEnd):
+                break                       # the summary section repeats the channels
             if isinstance(record, Schema):
                 data_schemas[record.id] = record
             elif isinstance(record, Channel):
@@ -147,6 +151,8 @@ def summary_consistent(path: Path) -> list[str]:
     for cid, channel in summary.channels.items():
         if cid not in data_channels:
             problems.append(f"summary channel {cid} {channel.topic} not in the data section")
+        elif counts.get(cid, 0) == 0:
+            problems.append(f"channel {cid} {channel.topic} holds no message")
     for sid in summary.schemas:
         if sid not in data_schemas:
             problems.append(f"summary schema {sid} not in the data section")
@@ -346,8 +352,15 @@ def test_the_simulator_refuses_plans_it_cannot_trust_with_a_report(harness, bloc
 # ---------------------------------------------------------------- case 5: all replays fail
 def test_a_plan_whose_every_replay_fails_leaves_a_consistent_file(harness, block_plan,
                                                                   tmp_path, monkeypatch):
+    real_replay = replay_module.replay
+
     def failing_replay(*args, **kwargs):
-        raise RuntimeError("injected: this replay fails")
+        # a replay that diverges at once: its state is not finite from the first step,
+        # so none of its joint states or wrenches is written (the channels were
+        # registered, with no message, before issue 13)
+        result = real_replay(*args, **kwargs)
+        result.q = np.full_like(np.asarray(result.q, dtype=float), np.nan)
+        return result
 
     monkeypatch.setattr(replay_module, "replay", failing_replay)
     out = tmp_path / "out"
@@ -364,8 +377,8 @@ def test_a_plan_whose_every_replay_fails_leaves_a_consistent_file(harness, block
         summary = reader.get_summary()
         topics = sorted(c.topic for c in summary.channels.values())
         status = [m for m in reader.iter_metadata() if m.name == "recording"][0].metadata
-    assert not any("replay_" in t for t in topics), topics
-    assert status["replays"] == "0"
+    assert not any("/joint_states" in t or "/contact/" in t for t in topics), topics
+    assert status["status"] == "complete"
 
 
 # ---------------------------------------------------------------- case 6: file names
@@ -530,6 +543,7 @@ def test_soak_mixed_requests_bounded_memory_every_answer_once_valid_recordings(
     cache = calls.status()["worker"]["cache"]
     record = {"requests": len(requests), "codes": codes, "seconds": round(elapsed, 1),
               "recordings": len(files), "cache": cache,
+              "worker_rss_samples_mb": [round(r / 1e6) for r in worker_rss],
               "worker_rss_mb": {"start": round(worker_rss[0] / 1e6, 1),
                                 "end": round(worker_rss[-1] / 1e6, 1),
                                 "peak": round(max(worker_rss) / 1e6, 1)},
