@@ -186,7 +186,7 @@ def _control_limits(values, nu: int) -> list[float]:
         arr = np.asarray(values, dtype=float).ravel()
     except (TypeError, ValueError):
         raise InvalidRequestError("invalid_request", "control_limits",
-                                  f"expected {nu} numbers, got {values!r}") from None
+                                  f"expected {nu} numbers, got {str(values)[:80]!r}") from None
     if arr.size == 0:
         return []                        # the scenario sets none: unbounded
     if arr.size == 1:
@@ -198,7 +198,7 @@ def _control_limits(values, nu: int) -> list[float]:
     if not np.all(np.isfinite(arr)) or np.any(arr <= 0) or np.any(arr > MAX_CONTROL_LIMIT):
         raise InvalidRequestError("invalid_request", "control_limits",
                                   f"each must be > 0 and <= {MAX_CONTROL_LIMIT:g}, "
-                                  f"got {arr.tolist()}")
+                                  f"got {arr.tolist()[:8]}{' ...' if arr.size > 8 else ''}")
     return arr.tolist()
 
 

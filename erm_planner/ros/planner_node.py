@@ -142,6 +142,9 @@ PARAMETERS = [
 ]
 
 
+MAX_LOG_CHARS = 8000       # a log line (a traceback included) is cut beyond this
+
+
 class PlannerNode(Node):
     """Serves planning requests over a topic, a service and an action."""
 
@@ -210,6 +213,8 @@ class PlannerNode(Node):
 
     def _log(self, level: str, text: str):
         logger = self.get_logger()
+        if len(text) > MAX_LOG_CHARS:     # no input's size reaches the log (or /rosout)
+            text = text[:MAX_LOG_CHARS] + f"... [{len(text)} characters in all]"
         try:
             # one call site per severity: rclpy refuses a call site whose severity
             # changes ("Logger severity cannot be changed between calls"), and such

@@ -263,8 +263,9 @@ class SimulatorNode(Node):
             logger.warning(f"[{rid}] {exc}")
             return
         except ValueError as exc:            # a malformed or refused plan (plan_check)
-            logger.error(f"[{rid}] not replayed: {exc}")
-            self._publish_refusal(msg, f"not replayed: {exc}")
+            why = str(exc)[:2000]
+            logger.error(f"[{rid}] not replayed: {why}")
+            self._publish_refusal(msg, f"not replayed: {why}")
             return
         except Exception as exc:
             logger.error(f"[{rid}] replay failed: {exc}\n{traceback.format_exc()}")

@@ -98,6 +98,16 @@ cases:
   # the block has no vertical actuation: it cannot end 2 m above the ground at rest
   - {name: unreachable-goal, request: {knots: 21, goal_state: [5.0, 2.5, 0.0, 0.0]},
      code: INFEASIBLE}
+  # actuator limits (issue 13): bad limits are refused; a goal beyond them is INFEASIBLE
+  - {name: control-limits-negative, request: {control_limits: [-1.0]},
+     code: INVALID_REQUEST, field: control_limits}
+  - {name: control-limits-wrong-count, request: {control_limits: [10.0, 10.0, 10.0]},
+     code: INVALID_REQUEST, field: control_limits}
+  - {name: oversized-control-limits, request: {control_limits: {repeat: -1.0, count: 1000000}},
+     code: INVALID_REQUEST, field: control_limits}
+  - {name: goal-beyond-control-limits,
+     request: {knots: 21, goal_state: [10000.0, 0.5, 0.0, 0.0]}, code: INFEASIBLE,
+     field: control_limits}
   - {name: zero-means-default,
      request: {duration: 0.0, erm_weight: 0.0, terrain: {friction_mean: 0.0, height_sigma: -0.0}},
      code: NONE}
@@ -117,3 +127,4 @@ non_finite:
     - {path: initial_state, template: [0.0, X, 0.0, 0.0], code: INVALID_STATE}
     - {path: goal_state, template: [X, 0.5, 0.0, 0.0], code: INVALID_STATE}
     - {path: worst_case_frictions, template: [0.3, X], code: INVALID_TERRAIN}
+    - {path: control_limits, template: [X], code: INVALID_REQUEST}
