@@ -14,6 +14,7 @@ Methods and the stages they run:
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 from collections.abc import Callable
@@ -160,8 +161,14 @@ class Planner:
             if result.success else ""
         if not beyond:
             return result
-        bounded = self._plan_once(req, warm_start=warm_start, on_progress=on_progress,
+        limited = req
+        if req.max_solve_time > 0:        # one time limit for both solves
+            left = req.max_solve_time - result.solve_time
+            limited = dataclasses.replace(req, max_solve_time=max(left, 1e-3))
+        bounded = self._plan_once(limited, warm_start=warm_start, on_progress=on_progress,
                                   should_stop=should_stop, control_limits=req.control_limits)
+        bounded.request.max_solve_time = req.max_solve_time
+        bounded.solve_time += result.solve_time
         if bounded.success:
             return bounded
         if bounded.status in (Outcome.CANCELED, Outcome.TIMEOUT):
