@@ -287,6 +287,10 @@ class PlannerNode(Node):
         """The PlannedTrajectory of an answer (a plan, or only an error)."""
         request_msg = job.payload
         frame_id = self._frame_id(request_msg)
+        resolved = getattr(job, "resolved", None)
+        if answer.result is None and resolved is not None and not request_msg.max_solve_time:
+            # the limit it ran under (the node's max_solve_time), as a plan's echo has it
+            request_msg.max_solve_time = float(resolved.max_solve_time)
         if answer.result is None:
             return conv.error_trajectory(request_msg, answer.outcome, answer.message,
                                          request_id=conv.answer_id(job.request_id),
