@@ -449,7 +449,7 @@ def test_soak_mixed_requests_bounded_memory_every_answer_once_valid_recordings(
     stated margin, every request is answered exactly once, every recording is valid."""
     from support.ros_harness import AnswerLog
 
-    budget_mb, margin_mb = 150.0, 250.0     # margin: the worker's own libraries + IPOPT's
+    budget_mb, margin_mb = 60.0, 200.0      # margin: the worker's own libraries + IPOPT's
     node = planner(harness, solver_cache_mb=budget_mb, queue_depth=8)
     out = tmp_path / "soak"
     sim = simulator(harness, out, frictions="0.5", queue_depth=256)
