@@ -350,11 +350,18 @@ def test_the_simulator_refuses_plans_it_cannot_trust_with_a_report(harness, bloc
 
 
 # ---------------------------------------------------------------- case 5: all replays fail
+@pytest.mark.parametrize("how", ["raises", "diverges"])
 def test_a_plan_whose_every_replay_fails_leaves_a_consistent_file(harness, block_plan,
-                                                                  tmp_path, monkeypatch):
+                                                                  tmp_path, monkeypatch, how):
     real_replay = replay_module.replay
 
     def failing_replay(*args, **kwargs):
+        if how == "raises":
+            # no replay result at all: before issue 13 the markers' and reports' channels
+            # were registered in the last chunk with no message, which mcap 1.6.0's
+            # writer drops at finish while its summary lists them (what `mcap doctor`
+            # reports)
+            raise RuntimeError("injected: this replay fails")
         # a replay that diverges at once: its state is not finite from the first step,
         # so none of its joint states or wrenches is written (the channels were
         # registered, with no message, before issue 13)
