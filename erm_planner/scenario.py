@@ -132,6 +132,9 @@ class Scenario:
     hessian: str = "exact"                         # exact | gauss-newton
     penalty_ratio: float = 0.1                     # rho / beta of the penalty treatment
     complementarity_tolerance: float = 1e-6        # of a plan reported as converged
+    # actuator limits |u_i| <= control_limits[i] (N or N m), one per control input (or
+    # one for all); every config/<robot>.yaml sets them; empty = unbounded
+    control_limits: list = field(default_factory=list)
     source: str = ""
 
     @property
@@ -182,6 +185,8 @@ class Scenario:
         data["worst_case"] = replace(worst, frictions=tuple(_floats(
             worst.frictions, f"{where}: worst_case: frictions")))
         data["solver"] = dict(data.get("solver") or {})
+        data["control_limits"] = _floats(data.get("control_limits") or [],
+                                         f"{where}: control_limits")
         return cls(**data, source=source)
 
 

@@ -64,7 +64,7 @@ def test_field_names_and_types():
         'erm_weight': 'double',
         'worst_case_frictions': 'sequence<double>',
         'max_solve_time': 'double',
-        'replay_controller': 'string',
+        'replay_controller': 'string', 'control_limits': 'sequence<double>',
     }
     planned = _fields(PlannedTrajectory)
     assert list(planned)[:4] == ['header', 'request_id', 'error_code', 'error_msg']
@@ -89,7 +89,7 @@ def test_field_names_and_types():
         'header', 'request_id', 'method', 'replay_index', 'friction',
         'height_offset', 'final_state', 'final_position_error', 'lcp_failures',
         'lcp_failure_times', 'mcap_path', 'controller', 'tracking_rms', 'tracking_max',
-        'control_effort', 'mode_mismatch',
+        'control_effort', 'mode_mismatch', 'error_msg',
     ]
     from erm_planner_msgs.msg import ContactForceTrajectory, FeedbackGains
     assert list(_fields(FeedbackGains)) == [

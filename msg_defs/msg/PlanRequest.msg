@@ -59,3 +59,9 @@ float64 max_solve_time
 # (open and closed loop side by side). The planner does not use it; it echoes it in
 # PlannedTrajectory.request.
 string replay_controller
+
+# Actuator limits: |u_i| <= control_limits[i] for each control input (N, or N m for
+# a joint torque; one value = the same limit for every input). Empty = the
+# scenario's control_limits (config/<model>.yaml). A goal that cannot be reached
+# within them is answered INFEASIBLE naming the bound.
+float64[] control_limits

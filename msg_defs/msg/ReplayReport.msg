@@ -49,3 +49,8 @@ float64 control_effort
 # Fraction (0-1) of steps whose simulated contact mode (none / stick / slide per
 # contact) differs from the planned one.
 float64 mode_mismatch
+
+# Why the plan was not replayed (empty = it was): a plan that fails the simulator's
+# checks (time not finite or not increasing, array sizes, horizon or knots beyond the
+# planner's limits) is answered with one report holding only this, request_id and method.
+string error_msg
