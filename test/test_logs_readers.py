@@ -52,7 +52,7 @@ def file_order_log_times(path: Path) -> list[int]:
 
 def test_recording_is_a_bag_folder_with_both_loops(recording):
     path, batch = recording
-    assert path.parent.name == path.stem == "logs-check"
+    assert path.parent.name == path.stem and path.stem.startswith("logs-check-")
     assert (path.parent / "metadata.yaml").exists()
     assert [r.controller for r in batch.reports] == ["open-loop", "tvlqr"] * 3
     closed = [r for r in batch.reports if r.controller == "tvlqr"]

@@ -43,6 +43,7 @@ CHEAP = "{request_id: '%s', model: block, method: reference, knots: 11}"
 LONG = ("{request_id: '%s', model: block, method: erm, contact_handling: erm-friction, "
         "terrain: {friction_mean: 0.5, friction_sigma: 0.1}}")
 ERM = ("{request_id: '%s', model: block, method: erm, knots: %d, "
+       "contact_handling: erm-friction, "
        "terrain: {friction_mean: 0.5, friction_sigma: 0.1}%s}")
 TIMEOUT = 120.0
 
