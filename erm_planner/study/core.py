@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import concurrent.futures
 import csv
-import json
 import math
 import multiprocessing
 import os
@@ -49,6 +48,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ..jsonio import write_json_atomic
 from ..robots import get_robot, robot_names
 from ..scenario import load_scenario
 from ..simulation.simulator import error_stats
@@ -451,12 +451,6 @@ def _file_name(label: str) -> str:
     return label.replace(" sigma=", "_sigma_").replace(" ", "_").replace("/", "_")
 
 
-def _json_number(x):
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
-
-
 def write_table(result: StudyResult, out: Path) -> None:
     rows = result.table
     columns = list(TABLE_COLUMNS) + (list(CLOSED_LOOP_COLUMNS) if result.config.closed_loop
@@ -473,17 +467,16 @@ def write_table(result: StudyResult, out: Path) -> None:
         "model": result.config.model,
         "config": config,
         "terrains": [t.to_dict() for t in result.terrains],
-        "table": [{k: _json_number(v) for k, v in row.items()} for row in rows],
-        "final_errors": {label: [_json_number(r.final_position_error) for r in reps]
+        "table": rows,
+        "final_errors": {label: [r.final_position_error for r in reps]
                          for label, reps in result.replays.items()},
         "closed_loop_final_errors": {
-            label: [_json_number(r.final_position_error) for r in reps]
+            label: [r.final_position_error for r in reps]
             for label, reps in result.closed_loop.items()},
         "wall_time": result.wall_time,
         "command": study_command(result.config, out),
     }
-    with open(out / "table.json", "w") as f:
-        json.dump(data, f, indent=1)
+    write_json_atomic(out / "table.json", data, prefix=".table-")
 
 
 def study_command(config: StudyConfig, output) -> str:
