@@ -23,7 +23,7 @@ import numpy as np
 from .optimization.solver import (CachedSolver, IterationInfo, SolveOutcome, SolverCache,
                                   merge_solver_options)
 from .optimization.transcription import Iterate, ProblemShape, build_transcription
-from .optimization.treatments import ContactHandling, get_contact_handling
+from .optimization.treatments import PAIR_NAMES, ContactHandling, get_contact_handling
 from .outcome import Outcome
 from .robots import RobotModel, get_robot
 from .request import InvalidRequestError, PlanRequest, ResolvedRequest, resolve_request
@@ -48,6 +48,11 @@ class _Stage:
     relaxation: float
     friction: float
     hessian: str | None = None       # None: the request's
+    # a pipeline stage's own settings (scenario.PipelineStage); None: the request's
+    running_cost: bool = True
+    solver_options: dict | None = None
+    friction_sigma: float | None = None
+    height_sigma: float | None = None
 
 
 def complementarity_violation(values: dict, pairs) -> float:
@@ -82,7 +87,20 @@ class Planner:
         handling = get_contact_handling(req.contact_handling)
         ref_handling = get_contact_handling(req.reference_handling)
 
+        def pipeline(stages, friction, prefix=""):
+            # one solve per relaxation of each stage, labelled "<prefix><stage>: <handling> s=.."
+            return [_Stage(f"{prefix}{st['label']}: {st['handling']} s={s:g}",
+                           get_contact_handling(st["handling"]), s, friction,
+                           running_cost=st["running_cost"],
+                           solver_options=st["solver_options"],
+                           friction_sigma=st["friction_sigma"],
+                           height_sigma=st["height_sigma"])
+                    for st in stages for s in st["relaxation_schedule"]]
+
         def reference(friction, prefix="reference"):
+            if req.reference_pipeline:
+                return pipeline(req.reference_pipeline, friction,
+                                "" if prefix == "reference" else f"{prefix} ")
             return [_Stage(f"{prefix} s={s:g}", ref_handling, s, friction)
                     for s in req.reference_schedule]
 
@@ -96,6 +114,8 @@ class Planner:
                     for s in req.relaxation_schedule]
             return reference(lowest, prefix=f"worst-case mu={lowest:g}")
         stages = [] if have_warm_start else reference(req.friction_mean)
+        if req.erm_pipeline:
+            return stages + pipeline(req.erm_pipeline, req.friction_mean)
         return stages + [_Stage(f"{req.contact_handling} s={s:g}", handling, s,
                                 req.friction_mean) for s in req.relaxation_schedule]
 
@@ -126,7 +146,23 @@ class Planner:
             return None
         target = get_contact_handling(strict) if strict else handling
         return _Stage(f"polish ({target.name}) s={stage.relaxation:g}", target,
-                      stage.relaxation, stage.friction, hessian="exact")
+                      stage.relaxation, stage.friction, hessian="exact",
+                      running_cost=stage.running_cost, solver_options=stage.solver_options,
+                      friction_sigma=stage.friction_sigma, height_sigma=stage.height_sigma)
+
+    @staticmethod
+    def _initial_extra_blocks(tr, handling: ContactHandling, blocks: dict, missing: list,
+                              w0: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """``w0`` with the treatments' own blocks that the start point lacks set from
+        the pairs there (Treatment.initial_values; e.g. a slack w = max(a, 0))."""
+        values = dict(zip(tr.diagnostics.name_out(),
+                          (np.asarray(d) for d in tr.diagnostics(w0, p))))
+        extra: dict[str, np.ndarray] = {}
+        for pair in PAIR_NAMES:
+            start = handling.treatment(pair).initial_values(values[f"a_{pair}"],
+                                                            values[f"b_{pair}"])
+            extra.update({k: v for k, v in start.items() if k in missing})
+        return tr.variables.pack({**blocks, **extra}) if extra else w0
 
     @staticmethod
     def initial_guess(model: RobotModel, req: ResolvedRequest) -> dict[str, np.ndarray]:
@@ -201,6 +237,8 @@ class Planner:
             stage = stages[index]
             warm_stage = stage.handling.starts_from_plan
             stage_options = warm_options if warm_stage else options
+            if stage.solver_options is not None:
+                stage_options = merge_solver_options(stage.solver_options)
             # IPOPT's warm_start_init_point starts from given multipliers as well: only
             # for stages that start from a converged plan, and only when there are some
             reuse = (multipliers if warm_stage
@@ -213,6 +251,10 @@ class Planner:
             p = self._parameters(tr, req, stage)
             lbx, ubx = tr.bounds(req.initial_state, req.goal_state)
             w0 = np.clip(tr.variables.pack(blocks), lbx, ubx)
+            missing = [b for b in stage.handling.extra_variables if b not in blocks]
+            if missing:
+                w0 = np.clip(self._initial_extra_blocks(tr, stage.handling, blocks, missing,
+                                                        w0, p), lbx, ubx)
             lam_g0, lam_x0 = tr.pack_multipliers(reuse) if reuse is not None else (None, None)
             report = None
             if on_progress is not None:
@@ -243,14 +285,19 @@ class Planner:
 
     @staticmethod
     def _parameters(tr, req: ResolvedRequest, stage: _Stage) -> np.ndarray:
+        # a feasibility stage (running_cost False) has zero state and control weights
+        weight = 1.0 if stage.running_cost else 0.0
         return tr.parameters.pack(
             h=req.duration / (req.knots - 1), friction_mean=stage.friction,
-            friction_sigma=req.friction_sigma, height_mean=req.height_mean,
-            height_sigma=req.height_sigma, erm_weight=req.erm_weight,
+            friction_sigma=_pick(stage.friction_sigma, req.friction_sigma),
+            height_mean=req.height_mean,
+            height_sigma=_pick(stage.height_sigma, req.height_sigma),
+            erm_weight=req.erm_weight,
             relaxation=stage.relaxation, distance_scale=req.distance_scale,
             penalty_ratio=req.penalty_ratio,
-            goal_state=req.goal_state, state_weights=req.state_weights,
-            control_weights=req.control_weights,
+            goal_state=req.goal_state,
+            state_weights=[weight * w for w in req.state_weights],
+            control_weights=[weight * w for w in req.control_weights],
             frictions=req.worst_case_frictions if tr.shape.n_frictions else [])
 
     def _result(self, req: ResolvedRequest, model: RobotModel, solver: CachedSolver,
@@ -291,6 +338,10 @@ class Planner:
             lambda_tangent_neg=blocks["lambda_tangent_neg"].T.copy(),
             gamma=blocks["gamma"].T.copy(), stages=reports, build_time=solver.build_time,
             multipliers=multipliers)
+
+
+def _pick(value, default):
+    return default if value is None else value
 
 
 def _usable_iterate(warm_start: PlanResult | Iterate | None, knots: int) -> Iterate | None:

@@ -135,6 +135,13 @@ class ResolvedRequest:
     # largest complementarity violation (max of a*b, -a, -b over the pairs kept) of a plan
     # reported as converged; a penalty or Gauss-Newton solve above it is polished
     complementarity_tolerance: float = 1e-6
+    # the scenario's solve pipelines (scenario.PipelineStage), resolved: each stage a
+    # mapping {label, handling, relaxation_schedule, running_cost, solver_options,
+    # friction_sigma, height_sigma} with every default filled in (solver_options layered
+    # as above, with the stage's own between the scenario's and the request's); empty:
+    # the stages of reference_schedule / relaxation_schedule
+    reference_pipeline: list = field(default_factory=list)
+    erm_pipeline: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -309,6 +316,12 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
     if len(state_weights) != nx or len(control_weights) != nu:
         raise InvalidRequestError("invalid_request", "scenario",
                                   "state_weights / control_weights have the wrong length")
+    reference_pipeline = _resolve_pipeline(
+        scenario.reference.pipeline, "reference", reference_handling, reference_schedule,
+        scenario, request.solver_options)
+    erm_pipeline = _resolve_pipeline(
+        scenario.erm.pipeline, "erm", handling, scenario.erm_schedule, scenario,
+        request.solver_options) if request.method == "erm" else []
     hessian = _pick(request.hessian, scenario.hessian)
     if hessian not in HESSIANS:
         raise InvalidRequestError("invalid_request", "hessian",
@@ -331,4 +344,34 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
                                    **request.solver_options},
         hessian=hessian, formulation=formulation, reference_handling=reference_handling,
         penalty_ratio=scenario.penalty_ratio,
-        complementarity_tolerance=scenario.complementarity_tolerance)
+        complementarity_tolerance=scenario.complementarity_tolerance,
+        reference_pipeline=reference_pipeline, erm_pipeline=erm_pipeline)
+
+
+def _resolve_pipeline(stages, method: str, handling: str, schedule: list,
+                      scenario: Scenario, request_options: dict) -> list[dict]:
+    """The scenario's pipeline for ``method`` (reference or erm) with every default filled
+    in: a stage without a handling takes ``handling`` (the method's), one without a
+    schedule ``schedule`` ([0] for strict); its IPOPT options are layered like the
+    request's, the stage's own between the scenario's and the request's."""
+    out = []
+    for stage in stages:
+        name = stage.handling or handling
+        if name not in CONTACT_HANDLINGS or method not in CONTACT_HANDLINGS[name].methods:
+            raise InvalidRequestError("invalid_request", "scenario",
+                                      f"{method} pipeline stage {stage.label!r}: handling "
+                                      f"{name!r} is not one of {handlings_for(method)}")
+        h = CONTACT_HANDLINGS[name]
+        stage_schedule = list(stage.relaxation_schedule) if stage.relaxation_schedule \
+            is not None else ([0.0] if name == "strict" else list(schedule))
+        warm = {**scenario.erm.warm_start_solver,
+                **({"warm_start_init_point": "yes"} if scenario.erm.warm_start_multipliers
+                   else {})} if h.starts_from_plan else {}
+        out.append({"label": stage.label, "handling": name,
+                    "relaxation_schedule": stage_schedule,
+                    "running_cost": bool(stage.running_cost),
+                    "solver_options": {**scenario.solver, **warm, **stage.solver,
+                                       **request_options},
+                    "friction_sigma": stage.friction_sigma,
+                    "height_sigma": stage.height_sigma})
+    return out

@@ -69,12 +69,82 @@ class TerrainSection:
 
 
 @dataclass(frozen=True)
+class PipelineStage:
+    """One stage of a solve pipeline (``reference.pipeline``, ``erm.pipeline``): a solve
+    warm-started from the previous stage's point (the first from the initial guess, or
+    from the reference for the ERM pipeline).
+
+    ``label``: names the stage in the plan's stage reports; ``handling``: its contact
+    handling (None: the method's, i.e. the reference handling, or the request's ERM
+    handling); ``relaxation_schedule``: one solve per s (None: the section's schedule,
+    [0] for a strict handling); ``running_cost``: False for a feasibility stage (zero
+    state and control weights); ``solver``: IPOPT options of this stage (over the
+    scenario's ``solver`` and ``erm.warm_start_solver``; a request's ``solver_options``
+    win over them); ``friction_sigma``, ``height_sigma``: the terrain sigmas of an ERM
+    stage (None: the request's), e.g. the hopper's height ERM at sigma_phi = 0.1 that
+    its combined ERM starts from.
+    """
+
+    label: str
+    handling: str | None = None
+    relaxation_schedule: tuple[float, ...] | None = None
+    running_cost: bool = True
+    solver: dict = field(default_factory=dict)
+    friction_sigma: float | None = None
+    height_sigma: float | None = None
+
+
+def _pipeline(data, where: str) -> tuple[PipelineStage, ...]:
+    """A ``pipeline`` list of stage mappings, each checked like a section."""
+    if data is None:
+        return ()
+    if not isinstance(data, (list, tuple)):
+        raise ValueError(f"scenario: {where}: expected a list of stages, got {data!r}")
+    stages = []
+    for i, item in enumerate(data):
+        at = f"{where}[{i}]"
+        if not isinstance(item, dict) or "label" not in item:
+            raise ValueError(f"scenario: {at}: expected a mapping with a 'label', got {item!r}")
+        stage = _section(PipelineStage, item, at)
+        if not isinstance(stage.label, str) or not stage.label:
+            raise ValueError(f"scenario: {at}: label: expected a non-empty string")
+        if not isinstance(stage.running_cost, bool):
+            raise ValueError(f"scenario: {at}: running_cost: expected true or false")
+        if not isinstance(stage.solver or {}, dict):
+            raise ValueError(f"scenario: {at}: solver: expected a mapping")
+        sigmas = {}
+        for name in ("friction_sigma", "height_sigma"):
+            value = getattr(stage, name)
+            if value is not None:
+                value = _floats([value], f"{at}: {name}")[0]
+                if not value >= 0.0:
+                    raise ValueError(f"scenario: {at}: {name}: must be >= 0, got {value}")
+            sigmas[name] = value
+        schedule = stage.relaxation_schedule
+        if schedule is not None:
+            schedule = tuple(_floats(schedule, f"{at}: relaxation_schedule"))
+            if not schedule or any(s < 0 for s in schedule):
+                raise ValueError(f"scenario: {at}: relaxation_schedule: expected a non-empty "
+                                 f"list of numbers >= 0")
+        stages.append(replace(stage, relaxation_schedule=schedule,
+                              solver=dict(stage.solver or {}), **sigmas))
+    return tuple(stages)
+
+
+@dataclass(frozen=True)
 class ReferenceSection:
     """The reference (non-robust) solve: its relaxation schedule s_1 > ... > 0, and its
-    contact handling (default: strict for a schedule of [0], else relaxed)."""
+    contact handling (default: strict for a schedule of [0], else relaxed).
+
+    ``pipeline``: the chain of stages that leads to the reference (see
+    :class:`PipelineStage`), e.g. a feasibility solve without running cost, then the
+    optimal solve warm-started from it; empty: one stage per ``relaxation_schedule``
+    entry with ``handling``.
+    """
 
     relaxation_schedule: tuple[float, ...] = (0.0,)
     handling: str | None = None
+    pipeline: tuple[PipelineStage, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -100,6 +170,7 @@ class ErmSection:
     friction_sigma: float | None = None
     warm_start_solver: dict = field(default_factory=dict)
     warm_start_multipliers: bool = False
+    pipeline: tuple[PipelineStage, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -169,7 +240,8 @@ class Scenario:
         data["terrain"] = _section(TerrainSection, data.get("terrain"), f"{where}: terrain")
         reference = _section(ReferenceSection, data.get("reference"), f"{where}: reference")
         data["reference"] = replace(reference, relaxation_schedule=tuple(_floats(
-            reference.relaxation_schedule, f"{where}: reference: relaxation_schedule")))
+            reference.relaxation_schedule, f"{where}: reference: relaxation_schedule")),
+            pipeline=_pipeline(reference.pipeline, f"{where}: reference: pipeline"))
         erm = _section(ErmSection, data.get("erm"), f"{where}: erm")
         data["erm"] = replace(
             erm, relaxation_schedule=tuple(_floats(erm.relaxation_schedule,
@@ -177,7 +249,8 @@ class Scenario:
             sigma_sweep=tuple(_floats(erm.sigma_sweep, f"{where}: erm: sigma_sweep")),
             friction_sigma=None if erm.friction_sigma is None else float(erm.friction_sigma),
             warm_start_solver=dict(erm.warm_start_solver or {}),
-            warm_start_multipliers=bool(erm.warm_start_multipliers))
+            warm_start_multipliers=bool(erm.warm_start_multipliers),
+            pipeline=_pipeline(erm.pipeline, f"{where}: erm: pipeline"))
         worst = _section(WorstCaseSection, data.get("worst_case"), f"{where}: worst_case")
         data["worst_case"] = replace(worst, frictions=tuple(_floats(
             worst.frictions, f"{where}: worst_case: frictions")))

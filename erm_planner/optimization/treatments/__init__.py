@@ -121,6 +121,11 @@ class Treatment:
         COST_ORDER after every pair's constraints. It may add constraints too."""
         return None
 
+    def initial_values(self, a: Any, b: Any) -> dict[str, Any]:
+        """Start values of this treatment's own variable blocks (contacts x intervals) for
+        a start point that lacks them, from the pair's ``a`` and ``b`` there; {}: zeros."""
+        return {}
+
     def curvature(self, pair: PairTerms, knot: KnotTerms) -> Curvature | None:
         """The cost term's curvature in a Gauss-Newton Hessian (called right after
         :meth:`cost`); None: its exact second derivatives."""

@@ -1,0 +1,164 @@
+"""Solve pipelines as scenario data (scenario ``reference.pipeline`` / ``erm.pipeline``).
+
+The mechanism on the block (seconds): parsing and rejection by name, a feasibility
+stage (no running cost) then the optimal stage warm-started from it, labels and reports
+per stage, the slack-variable complementarity (the authors' nlcc_mode 2), stage IPOPT
+options and sigmas, and that a scenario without a pipeline plans exactly as before.
+"""
+
+import copy
+
+import numpy as np
+import pytest
+import yaml
+
+from erm_planner.planner import PlanRequest
+from erm_planner.request import InvalidRequestError, resolve_request
+from erm_planner.scenario import PipelineStage, Scenario, config_dir, load_scenario
+
+
+def _block_data():
+    with open(config_dir() / "block.yaml") as f:
+        return yaml.safe_load(f)
+
+
+def _scenario(reference_pipeline=None, erm_pipeline=None):
+    data = copy.deepcopy(_block_data())
+    data.setdefault("reference", {})
+    data.setdefault("erm", {})
+    if reference_pipeline is not None:
+        data["reference"]["pipeline"] = reference_pipeline
+    if erm_pipeline is not None:
+        data["erm"]["pipeline"] = erm_pipeline
+    return Scenario.from_mapping(data, source="test")
+
+
+FEASIBLE_OPTIMAL = [{"label": "feasible", "running_cost": False},
+                    {"label": "optimal"}]
+
+
+def test_pipeline_parses_into_typed_stages():
+    s = _scenario([{"label": "feasible", "handling": "slack", "running_cost": False,
+                    "relaxation_schedule": [1, 0], "solver": {"max_iter": 50}},
+                   {"label": "optimal"}])
+    first, second = s.reference.pipeline
+    assert first == PipelineStage("feasible", "slack", (1.0, 0.0), False, {"max_iter": 50})
+    assert second.handling is None and second.relaxation_schedule is None
+    assert second.running_cost is True
+
+
+@pytest.mark.parametrize("stage, words", [
+    ({"label": "x", "max_iters": 3}, ["max_iters", "running_cost"]),
+    ({"handling": "strict"}, ["label"]),
+    ({"label": "x", "running_cost": "no"}, ["running_cost"]),
+    ({"label": "x", "relaxation_schedule": ["a"]}, ["relaxation_schedule"]),
+    ({"label": "x", "relaxation_schedule": []}, ["relaxation_schedule"]),
+    ({"label": "x", "height_sigma": -1}, ["height_sigma"]),
+])
+def test_pipeline_stage_errors_name_the_key(stage, words):
+    with pytest.raises(ValueError) as err:
+        _scenario([stage])
+    for word in words:
+        assert word in str(err.value)
+    assert "pipeline[0]" in str(err.value)
+
+
+def test_pipeline_must_be_a_list():
+    with pytest.raises(ValueError, match="list of stages"):
+        _scenario({"label": "x"})
+
+
+def test_unknown_pipeline_handling_is_a_request_error():
+    s = _scenario([{"label": "x", "handling": "erm-friction"}])
+    with pytest.raises(InvalidRequestError) as err:
+        resolve_request(PlanRequest(model="block"), s)
+    assert err.value.field == "scenario" and "erm-friction" in str(err.value)
+
+
+def test_resolved_pipeline_fills_defaults_and_layers_options():
+    data = copy.deepcopy(_block_data())
+    data["solver"] = {"tol": 1e-7, "max_iter": 100}
+    data["reference"] = {"pipeline": [{"label": "feasible", "running_cost": False,
+                                       "solver": {"max_iter": 200, "mu_init": 0.1}},
+                                      {"label": "optimal", "relaxation_schedule": [0.1, 0]}]}
+    s = Scenario.from_mapping(data)
+    req = resolve_request(PlanRequest(model="block", solver_options={"mu_init": 0.01}), s)
+    feasible, optimal = req.reference_pipeline
+    assert feasible["handling"] == "strict" and feasible["relaxation_schedule"] == [0.0]
+    # scenario < stage < request
+    assert feasible["solver_options"] == {"tol": 1e-7, "max_iter": 200, "mu_init": 0.01}
+    assert optimal["relaxation_schedule"] == [0.1, 0.0] and optimal["running_cost"]
+    assert req.erm_pipeline == []
+    # the plan's request records the pipeline (JSON round trip)
+    assert type(req).from_dict(req.to_dict()) == req
+
+
+def test_shipped_scenarios_without_pipeline_resolve_empty():
+    req = resolve_request(PlanRequest(model="block"), load_scenario("block"))
+    assert req.reference_pipeline == [] and req.erm_pipeline == []
+
+
+def test_feasible_then_optimal_reference(planner):
+    s = _scenario(FEASIBLE_OPTIMAL)
+    result = planner.plan(PlanRequest(model="block", method="reference"), scenario=s)
+    assert result.success, result.message
+    labels = [r.label for r in result.stages]
+    assert labels == ["feasible: strict s=0", "optimal: strict s=0"]
+    feasible, optimal = result.stages
+    assert feasible.objective == pytest.approx(0.0, abs=1e-9)   # no running cost
+    assert optimal.objective > 0 and optimal.iterations > 0
+    assert result.iterations == feasible.iterations + optimal.iterations
+    # it lands at the plain reference's optimum (the block's problem has one)
+    plain = planner.plan(PlanRequest(model="block", method="reference"))
+    assert result.cost == pytest.approx(plain.cost, rel=1e-5)
+    np.testing.assert_allclose(result.q, plain.q, atol=1e-4)
+
+
+def test_slack_handling_solves_the_same_problem(planner):
+    s = _scenario([{"label": "feasible", "handling": "slack", "running_cost": False},
+                   {"label": "optimal", "handling": "slack"}])
+    result = planner.plan(PlanRequest(model="block", method="reference"), scenario=s)
+    assert result.success, result.message
+    assert [r.handling for r in result.stages] == ["slack", "slack"]
+    assert result.max_complementarity_violation <= 1e-6
+    plain = planner.plan(PlanRequest(model="block", method="reference"))
+    assert result.cost == pytest.approx(plain.cost, rel=1e-4)
+
+
+def test_stage_solver_options_apply_to_that_stage(planner):
+    s = _scenario([{"label": "feasible", "running_cost": False, "solver": {"max_iter": 2}},
+                   {"label": "optimal"}])
+    result = planner.plan(PlanRequest(model="block", method="reference"), scenario=s)
+    first = result.stages[0]
+    assert first.iterations == 2 and first.outcome.value == "max_iterations"
+    # a stage that ran out of iterations still warm-starts the next, as a schedule does
+    assert result.stages[1].iterations > 0
+    assert result.success
+
+
+def test_erm_pipeline_intermediate_sigma_then_request_sigma(planner, block_reference):
+    s = _scenario(erm_pipeline=[{"label": "erm at 0.1", "friction_sigma": 0.1},
+                                {"label": "erm"}])
+    ref, _ = block_reference
+    result = planner.plan(PlanRequest(model="block", method="erm", friction_sigma=0.01),
+                          scenario=s, warm_start=ref)
+    assert result.success, result.message
+    labels = [r.label for r in result.stages]
+    assert labels[0].startswith("erm at 0.1: erm-friction") and labels[1].startswith("erm: ")
+    # the first stage solved the ERM at sigma 0.1 from the reference: the same solve
+    at_01 = planner.plan(PlanRequest(model="block", method="erm", friction_sigma=0.1),
+                         warm_start=ref)
+    assert result.stages[0].objective == pytest.approx(at_01.stages[0].objective, rel=1e-9)
+    assert result.stages[0].iterations == at_01.stages[0].iterations
+    # the plan is the request's problem (sigma 0.01) at the point the chain reached
+    assert result.request.friction_sigma == 0.01
+    assert result.stages[1].objective != pytest.approx(result.stages[0].objective)
+
+
+def test_worst_case_runs_the_reference_pipeline_at_lowest_friction(planner):
+    s = _scenario(FEASIBLE_OPTIMAL)
+    result = planner.plan(PlanRequest(model="block", method="worst-case"), scenario=s)
+    assert result.success, result.message
+    assert [r.label for r in result.stages] == ["worst-case mu=0.3 feasible: strict s=0",
+                                                "worst-case mu=0.3 optimal: strict s=0"]
+    assert all(r.friction == 0.3 for r in result.stages)
