@@ -162,3 +162,25 @@ def test_worst_case_runs_the_reference_pipeline_at_lowest_friction(planner):
     assert [r.label for r in result.stages] == ["worst-case mu=0.3 feasible: strict s=0",
                                                 "worst-case mu=0.3 optimal: strict s=0"]
     assert all(r.friction == 0.3 for r in result.stages)
+
+
+def test_paper_comparison_rows_from_a_study_table():
+    from types import SimpleNamespace
+
+    from erm_planner.study.paper import format_paper_table, paper_comparison
+
+    nan = float("nan")
+    table = [{"label": "reference", "method": "reference", "sigma": nan,
+              "plan_clearance_mean": 0.70, "plan_clearance_max": 1.0},
+             {"label": "erm sigma=0.1", "method": "erm", "sigma": 0.1,
+              "plan_clearance_mean": 0.80, "plan_clearance_max": 1.1}]
+    result = SimpleNamespace(
+        config=SimpleNamespace(model="cart"), table=table, plans={},
+        row=lambda label: next(r for r in table if r["label"] == label))
+    rows = paper_comparison(result)
+    assert [r["paper"] for r in rows] == ["0.79", "0.84 (0.84-0.87)"]
+    assert [r["ours"] for r in rows] == [0.70, 0.80]
+    assert "0.800" in format_paper_table(rows)
+    result.config.model = "hopper"
+    rows = paper_comparison(result)
+    assert len(rows) == 9 and all(not np.isfinite(r["ours"]) for r in rows)   # no such sigmas

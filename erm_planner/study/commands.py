@@ -37,6 +37,7 @@ def _sigmas(text):
 
 def _study_command(args) -> int:
     from .core import StudyConfig, format_table, run_study
+    from .paper import format_paper_table, paper_comparison, write_paper_table
 
     config = StudyConfig(
         model=args.model, sigmas=_sigmas(args.sigmas), frictions=parse_values(args.frictions),
@@ -49,6 +50,11 @@ def _study_command(args) -> int:
         max_solve_time=args.max_solve_time, erm_weight=args.erm_weight)
     result = run_study(config, args.output)
     print(format_table(result.table))
+    comparison = paper_comparison(result)
+    if comparison:
+        print("\nthe paper's text numbers beside ours:")
+        print(format_paper_table(comparison))
+        write_paper_table(comparison, args.output)
     failed = [r["label"] for r in result.table if r["plan_status"] != "success"]
     if failed:
         print(f"erm-plan study: plans that did not converge: {', '.join(failed)}")
