@@ -53,6 +53,7 @@ class _Stage:
     solver_options: dict | None = None
     friction_sigma: float | None = None
     height_sigma: float | None = None
+    proximal: float = 0.0
 
 
 def complementarity_violation(values: dict, pairs) -> float:
@@ -94,7 +95,8 @@ class Planner:
                            running_cost=st["running_cost"],
                            solver_options=st["solver_options"],
                            friction_sigma=st["friction_sigma"],
-                           height_sigma=st["height_sigma"])
+                           height_sigma=st["height_sigma"],
+                           proximal=st.get("proximal", 0.0))
                     for st in stages for s in st["relaxation_schedule"]]
 
         def reference(friction, prefix="reference"):
@@ -248,7 +250,7 @@ class Planner:
                                  if k != "warm_start_init_point"}
             solver = self._solver(model, req, stage.handling, stage_options, stage.hessian)
             tr = solver.transcription
-            p = self._parameters(tr, req, stage)
+            p = self._parameters(tr, req, stage, blocks["x"] if stage.proximal else None)
             lbx, ubx = tr.bounds(req.initial_state, req.goal_state)
             w0 = np.clip(tr.variables.pack(blocks), lbx, ubx)
             missing = [b for b in stage.handling.extra_variables if b not in blocks]
@@ -284,10 +286,16 @@ class Planner:
                             outcome, reports, time.monotonic() - start, multipliers)
 
     @staticmethod
-    def _parameters(tr, req: ResolvedRequest, stage: _Stage) -> np.ndarray:
-        # a feasibility stage (running_cost False) has zero state and control weights
+    def _parameters(tr, req: ResolvedRequest, stage: _Stage,
+                    start_x: np.ndarray | None = None) -> np.ndarray:
+        # a feasibility stage (running_cost False) has zero state and control weights;
+        # one with a proximal weight is pulled towards the states it starts from
         weight = 1.0 if stage.running_cost else 0.0
-        return tr.parameters.pack(
+        proximal = {}
+        if stage.proximal and start_x is not None:
+            proximal = {"proximal_weight": stage.proximal,
+                        "proximal_point": np.asarray(start_x).ravel(order="F")}
+        return tr.parameters.pack(**proximal,
             h=req.duration / (req.knots - 1), friction_mean=stage.friction,
             friction_sigma=_pick(stage.friction_sigma, req.friction_sigma),
             height_mean=req.height_mean,

@@ -137,7 +137,7 @@ class ResolvedRequest:
     complementarity_tolerance: float = 1e-6
     # the scenario's solve pipelines (scenario.PipelineStage), resolved: each stage a
     # mapping {label, handling, relaxation_schedule, running_cost, solver_options,
-    # friction_sigma, height_sigma} with every default filled in (solver_options layered
+    # friction_sigma, height_sigma, proximal} with every default filled in (solver_options layered
     # as above, with the stage's own between the scenario's and the request's); empty:
     # the stages of reference_schedule / relaxation_schedule
     reference_pipeline: list = field(default_factory=list)
@@ -373,5 +373,6 @@ def _resolve_pipeline(stages, method: str, handling: str, schedule: list,
                     "solver_options": {**scenario.solver, **warm, **stage.solver,
                                        **request_options},
                     "friction_sigma": stage.friction_sigma,
-                    "height_sigma": stage.height_sigma})
+                    "height_sigma": stage.height_sigma,
+                    "proximal": float(stage.proximal)})
     return out

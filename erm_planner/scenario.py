@@ -82,7 +82,11 @@ class PipelineStage:
     scenario's ``solver`` and ``erm.warm_start_solver``; a request's ``solver_options``
     win over them); ``friction_sigma``, ``height_sigma``: the terrain sigmas of an ERM
     stage (None: the request's), e.g. the hopper's height ERM at sigma_phi = 0.1 that
-    its combined ERM starts from.
+    its combined ERM starts from. ``proximal``: the weight w of a term
+    0.5 h w sum_k |x_k - x_k^0|^2 that keeps the stage near its start point x^0 (0:
+    none). The authors' SNOPT finds a feasibility stage's point by minimum-norm steps
+    from the guess; IPOPT with no objective at all goes anywhere in the feasible set
+    (docs/replay-and-study.md, "Solve pipelines").
     """
 
     label: str
@@ -92,6 +96,7 @@ class PipelineStage:
     solver: dict = field(default_factory=dict)
     friction_sigma: float | None = None
     height_sigma: float | None = None
+    proximal: float = 0.0
 
 
 def _pipeline(data, where: str) -> tuple[PipelineStage, ...]:
@@ -126,7 +131,10 @@ def _pipeline(data, where: str) -> tuple[PipelineStage, ...]:
             if not schedule or any(s < 0 for s in schedule):
                 raise ValueError(f"scenario: {at}: relaxation_schedule: expected a non-empty "
                                  f"list of numbers >= 0")
-        stages.append(replace(stage, relaxation_schedule=schedule,
+        proximal = _floats([stage.proximal], f"{at}: proximal")[0]
+        if not proximal >= 0.0:
+            raise ValueError(f"scenario: {at}: proximal: must be >= 0, got {proximal}")
+        stages.append(replace(stage, relaxation_schedule=schedule, proximal=proximal,
                               solver=dict(stage.solver or {}), **sigmas))
     return tuple(stages)
 

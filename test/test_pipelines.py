@@ -184,3 +184,39 @@ def test_paper_comparison_rows_from_a_study_table():
     result.config.model = "hopper"
     rows = paper_comparison(result)
     assert len(rows) == 9 and all(not np.isfinite(r["ours"]) for r in rows)   # no such sigmas
+
+
+def test_proximal_feasibility_stays_near_its_start(planner):
+    """A feasibility stage with ``proximal`` is the projection of its start onto the
+    feasible set (as the authors' SNOPT takes minimum-norm steps from the guess)."""
+    from erm_planner.planner import Planner
+
+    def distance(stage):
+        s = _scenario([{"label": "feasible", "running_cost": False, **stage}])
+        req = resolve_request(PlanRequest(model="block", method="reference"), s)
+        guess = Planner.initial_guess(planner.model("block"), req)["x"]
+        result = planner.plan(req)
+        assert result.success, result.message
+        x = np.hstack([result.q, result.v]).T
+        return float(np.sum((x - guess)[:, 1:] ** 2)), result
+
+    free, _ = distance({})
+    near, result = distance({"proximal": 1.0})
+    assert near <= free
+    # the stage's objective is the proximal term itself, the plan's cost excludes it
+    h = 1.0 / 100
+    assert result.stages[0].objective == pytest.approx(0.5 * h * near, rel=1e-6)
+
+
+def test_proximal_parameters_default_to_zero():
+    from erm_planner.optimization.transcription import ParameterLayout
+
+    layout = ParameterLayout(2, 1, 0, knots=3)
+    base = dict(h=0.1, friction_mean=0.5, friction_sigma=0, height_mean=0, height_sigma=0,
+                erm_weight=1, relaxation=0, distance_scale=1, penalty_ratio=0.1,
+                goal_state=[0, 0], state_weights=[1, 1], control_weights=[1], frictions=[])
+    p = layout.pack(**base)
+    assert layout.split(p)["proximal_weight"] == 0 and not np.any(layout.split(p)["proximal_point"])
+    p = layout.pack(**base, proximal_weight=2.0, proximal_point=np.arange(6.0))
+    assert layout.split(p)["proximal_weight"] == 2.0
+    np.testing.assert_array_equal(layout.split(p)["proximal_point"], np.arange(6.0))

@@ -59,10 +59,15 @@ class ParameterLayout:
     SCALARS = ("h", "friction_mean", "friction_sigma", "height_mean", "height_sigma",
                "erm_weight", "relaxation", "distance_scale", "penalty_ratio")
 
-    def __init__(self, nx: int, nu: int, n_frictions: int):
+    # a pipeline's feasibility stage: weight and point of the proximal term
+    # 0.5 h w sum_k |x_k - x_k^0|^2 (zero, and so absent, unless a stage sets it)
+    OPTIONAL = ("proximal_weight", "proximal_point")
+
+    def __init__(self, nx: int, nu: int, n_frictions: int, knots: int = 0):
         sizes = [(name, 1) for name in self.SCALARS]
         sizes += [("goal_state", nx), ("state_weights", nx), ("control_weights", nu),
-                  ("frictions", n_frictions)]
+                  ("frictions", n_frictions), ("proximal_weight", 1),
+                  ("proximal_point", nx * knots)]
         self.slices = {}
         start = 0
         for name, size in sizes:
@@ -73,6 +78,8 @@ class ParameterLayout:
     def pack(self, **values) -> np.ndarray:
         p = np.zeros(self.size)
         for name, sl in self.slices.items():
+            if name in self.OPTIONAL and values.get(name) is None:
+                continue
             value = np.atleast_1d(np.asarray(values[name], dtype=float))
             if value.size != sl.stop - sl.start:
                 raise ValueError(f"parameter {name}: expected {sl.stop - sl.start} values, "
@@ -83,7 +90,7 @@ class ParameterLayout:
     def split(self, p):
         out = {}
         for name, sl in self.slices.items():
-            out[name] = p[sl.start] if name in self.SCALARS else p[sl]
+            out[name] = p[sl.start] if name in self.SCALARS + ("proximal_weight",) else p[sl]
         return out
 
 
@@ -220,7 +227,7 @@ class TranscriptionBuilder:
         self.shape = ProblemShape(model.name, knots, handling.structure, force_units,
                                   n_frictions if handling.needs_friction_set else 0, hessian)
         self.variables = VariableLayout(model, knots, handling.extra_variables)
-        self.parameters = ParameterLayout(model.nx, model.nu, self.shape.n_frictions)
+        self.parameters = ParameterLayout(model.nx, model.nu, self.shape.n_frictions, knots)
         self._g: list = []
         self._lbg: list = []
         self._ubg: list = []
@@ -261,6 +268,7 @@ class TranscriptionBuilder:
         pair_b: dict[str, list] = {n: [] for n in PAIR_NAMES}
         running_cost, treatment_cost = 0, 0
         Qd, Rd, xf = P["state_weights"], P["control_weights"], P["goal_state"]
+        X_prox = ca.reshape(P["proximal_point"], model.nx, N)
         for k in range(N - 1):
             q, v = X[:nq, k], X[nq:, k]
             q_next, v_next = X[:nq, k + 1], X[nq:, k + 1]
@@ -314,6 +322,8 @@ class TranscriptionBuilder:
 
             dx = X[:, k + 1] - xf
             running_cost += 0.5 * h * (ca.dot(Qd * dx, dx) + ca.dot(Rd * u, u))
+            d_prox = X[:, k + 1] - X_prox[:, k + 1]
+            running_cost += 0.5 * h * P["proximal_weight"] * ca.dot(d_prox, d_prox)
 
         f = running_cost + P["erm_weight"] * treatment_cost
         g_all = ca.vertcat(*self._g)
