@@ -22,6 +22,24 @@ distance_scale: 10.0
 initial_guess: linear
 reference:
   relaxation_schedule: [0.0]
+  # The authors' chain (GTLIDAR/RobustContactERM, examples/ContactDrivenCart/Revisions/
+  # Timed): Feasible/ContactCart_DistanceScaled_Feasible.m (no running cost, nlcc_mode 2:
+  # complementarity through slack variables, linear-interpolation guess), then
+  # Optimal/ContactCart_DistanceScaled_Joint1Penalty_Optimal.m (the running cost,
+  # warm-started from it, same options); each ERM starts from the optimal plan.
+  # "proximal": SNOPT reaches the feasible point by minimum-norm steps from the guess
+  # (8 s in their report); IPOPT with no objective at all ends anywhere in the feasible
+  # set (cost 21746 after the optimal stage, mean tip distance 0.32 m), so the
+  # feasibility stage here is the projection of the guess onto the feasible set.
+  # Measured (docs/replay-and-study.md, "Solve pipelines"): cost 9290 at 0.683 m mean tip
+  # distance, against 15982 at 0.626 m for the plain strict solve from the guess.
+  pipeline:
+    - label: feasible
+      handling: slack
+      running_cost: false
+      proximal: 1.0
+    - label: optimal
+      handling: slack
 erm:
   default_handling: erm-distance
   relaxation_schedule: [0.0]
