@@ -178,7 +178,7 @@ def test_paper_comparison_rows_from_a_study_table():
         config=SimpleNamespace(model="cart"), table=table, plans={},
         row=lambda label: next(r for r in table if r["label"] == label))
     rows = paper_comparison(result)
-    assert [r["paper"] for r in rows] == ["0.79", "0.84 (0.84-0.87)"]
+    assert [r["paper"] for r in rows] == ["0.79", "about 0.84 (0.84-0.87)"]
     assert [r["ours"] for r in rows] == [0.70, 0.80]
     assert "0.800" in format_paper_table(rows)
     result.config.model = "hopper"

@@ -104,7 +104,7 @@ def test_warm_start_from_an_iterate_equals_one_from_the_result():
 
 
 def test_handlings_are_compositions_of_treatments():
-    assert handlings_for("reference") == ["strict", "relaxed", "penalty"]
+    assert handlings_for("reference") == ["strict", "relaxed", "penalty", "slack"]
     assert handlings_for("erm")[:3] == ["erm-friction", "erm-distance", "erm-combined"]
     assert "robust-lcp" in handlings_for("worst-case")
     assert default_handling("erm", {"friction_sigma", "height_sigma"}) == "erm-combined"

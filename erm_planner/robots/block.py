@@ -9,7 +9,7 @@ import numpy as np
 
 from . import register
 from .base import Body, RobotModel, build_model
-from .spec import Display, RobotSpec, StudyDefaults
+from .spec import Display, PaperNumber, RobotSpec, StudyDefaults
 
 
 def block(mass: float = 1.0, side: float = 1.0) -> RobotModel:
@@ -44,7 +44,17 @@ SPEC = register(RobotSpec(
     scenario="block.yaml",
     study=StudyDefaults(
         sigma_field="friction_sigma", sigma_label="sigma_mu",
-        frictions=tuple(np.linspace(0.3, 0.7, 10).tolist())),
+        frictions=tuple(np.linspace(0.3, 0.7, 10).tolist()),
+        paper=(PaperNumber("reference final-x range (m)", "about 1.9", "reference",
+                           "final_error_range"),
+               PaperNumber("ERM sigma_mu=0.316 final-x range (m)", "about 0.22", "erm",
+                           "final_error_range", 0.316),
+               PaperNumber("ERM sigma_mu=1 final-x mean (m)", "about -2.4", "erm",
+                           "final_error_mean", 1.0),
+               PaperNumber("worst case final-x mean (m)", "about -0.95", "worst-case",
+                           "final_error_mean"),
+               PaperNumber("worst case final-x range (m)", "about 1.9", "worst-case",
+                           "final_error_range"))),
     display=Display(shape="cube", scale=_block_scale),
     description="sliding block",
 ))

@@ -14,7 +14,7 @@ import numpy as np
 
 from . import register
 from .base import Body, RobotModel, build_model, direction
-from .spec import ClearanceFigure, Display, RobotSpec, StudyDefaults
+from .spec import ClearanceFigure, Display, PaperNumber, RobotSpec, StudyDefaults
 
 
 def cart(cart_mass: float = 1.0, link_mass: float = 1.0, link_length: float = 1.0,
@@ -82,7 +82,12 @@ SPEC = register(RobotSpec(
     study=StudyDefaults(
         sigma_field="height_sigma", sigma_label="sigma_phi (m)",
         height_offsets=tuple(np.linspace(-0.05, 0.05, 5).tolist()),
-        clearance=ClearanceFigure("fig4_terrain_distance.png", "tip distance to terrain (m)")),
+        clearance=ClearanceFigure("fig4_terrain_distance.png", "tip distance to terrain (m)"),
+        # the paper's sigma is in units of 0.1 m: its sigma 1 is our 0.1 m
+        paper=(PaperNumber("reference mean tip-to-terrain distance (m)", "0.79",
+                           "reference", "plan_clearance_mean"),
+               PaperNumber("distance ERM sigma_phi=0.1 m (their 1) mean tip distance (m)",
+                           "about 0.84 (0.84-0.87)", "erm", "plan_clearance_mean", 0.1))),
     display=Display(shape="cube", scale=lambda parameters: (0.3, 0.3, 0.15)),
     description="contact-driven cart with a double pendulum",
 ))

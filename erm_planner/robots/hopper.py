@@ -14,7 +14,7 @@ import numpy as np
 
 from . import register
 from .base import Body, RobotModel, build_model, direction
-from .spec import ClearanceFigure, Display, RobotSpec, StudyDefaults
+from .spec import ClearanceFigure, Display, PaperNumber, RobotSpec, StudyDefaults
 
 
 def hopper(base_mass: float = 10.0, link_mass: float = 1.0, link_length: float = 1.0,
@@ -96,7 +96,15 @@ SPEC = register(RobotSpec(
         height_offsets=tuple(np.linspace(-0.05, 0.05, 5).tolist()),
         erm_scenario_fields=("friction_sigma",),
         clearance=ClearanceFigure("fig5_foot_height.png", "foot height (m)",
-                                  coordinate_panels=((1, "base height (m)"),))),
+                                  coordinate_panels=((1, "base height (m)"),)),
+        paper=tuple(
+            PaperNumber(f"combined ERM sigma_phi={sigma:g}: {what} change (%)", text, "erm",
+                        column, sigma, relative=True)
+            for sigma, foot, base in ((0.05, "+4.7", "+0.8"), (0.28, "+4.32", "+1.7"),
+                                      (0.5, "+74.1", "+3.1"))
+            for what, text, column in (("foot clearance, mean", foot, "plan_clearance_mean"),
+                                       ("foot clearance, peak", foot, "plan_clearance_max"),
+                                       ("mean base height", base, "mean_q1")))),
     display=Display(shape="sphere", scale=lambda parameters: (0.3, 0.3, 0.3)),
     description="footed single-legged hopper",
 ))

@@ -25,6 +25,23 @@ class ClearanceFigure:
 
 
 @dataclass(frozen=True)
+class PaperNumber:
+    """A number the paper's text gives, for the study's table beside ours.
+
+    ``plan``: ``reference``, ``worst-case`` or ``erm`` (then at ``sigma``); ``column``: a
+    study table column, or ``mean_q<i>`` (the mean of coordinate i over the plan);
+    ``relative``: ours as the percent change from the reference's value.
+    """
+
+    quantity: str
+    paper: str
+    plan: str
+    column: str
+    sigma: float | None = None
+    relative: bool = False
+
+
+@dataclass(frozen=True)
 class StudyDefaults:
     """How ``erm-plan study`` treats a robot.
 
@@ -33,7 +50,7 @@ class StudyDefaults:
     ``height_offsets``: the replays' perturbations when none are given;
     ``erm_scenario_fields``: fields of the scenario's ``erm:`` block copied into every
     ERM request of the sweep; ``clearance``: the clearance figure and table columns
-    (None: neither).
+    (None: neither); ``paper``: the paper's text numbers (:class:`PaperNumber`).
     """
 
     sigma_field: str
@@ -42,6 +59,7 @@ class StudyDefaults:
     height_offsets: tuple[float, ...] | None = None
     erm_scenario_fields: tuple[str, ...] = ()
     clearance: ClearanceFigure | None = None
+    paper: tuple[PaperNumber, ...] = ()
 
 
 def _unit_scale(parameters: dict) -> tuple[float, float, float]:

@@ -15,11 +15,15 @@ from pathlib import Path
 
 import numpy as np
 
+from ..robots import get_robot
+
 PAPER_COLUMNS = ("quantity", "paper", "ours")
 
 
-def _erm_label(result, sigma: float) -> str | None:
+def _erm_label(result, sigma: float | None) -> str | None:
     """The label of the study's ERM plan at ``sigma`` (within 2 %), or None."""
+    if sigma is None:
+        return None
     for row in result.table:
         s = row.get("sigma")
         if row["method"] == "erm" and isinstance(s, float) and math.isfinite(s) \
@@ -37,11 +41,11 @@ def _value(result, label: str | None, column: str) -> float:
         return float("nan")
 
 
-def _base_height(result, label: str | None) -> float:
+def _coordinate_mean(result, label: str | None, index: int) -> float:
     plan = result.plans.get(label) if label else None
     if plan is None or plan.q is None or not plan.success:
         return float("nan")
-    return float(np.mean(np.asarray(plan.q)[:, 1]))
+    return float(np.mean(np.asarray(plan.q)[:, index]))
 
 
 def _change(new: float, old: float) -> float:
@@ -50,48 +54,22 @@ def _change(new: float, old: float) -> float:
 
 
 def paper_comparison(result) -> list[dict]:
-    """Rows {quantity, paper, ours} for the study's model; empty for a model the paper's
-    text gives no numbers for."""
-    model = result.config.model
+    """Rows {quantity, paper, ours} from the robot's ``study.paper`` numbers
+    (:class:`erm_planner.robots.spec.PaperNumber`); empty when it has none."""
     rows: list[dict] = []
-
-    def add(quantity, paper, ours):
-        rows.append({"quantity": quantity, "paper": paper, "ours": ours})
-
-    if model == "block":
-        add("reference final-x range (m)", "about 1.9",
-            _value(result, "reference", "final_error_range"))
-        for sigma, text in ((0.316, "about 0.22 (most robust)"),):
-            label = _erm_label(result, sigma)
-            add(f"ERM sigma_mu={sigma:g} final-x range (m)", text,
-                _value(result, label, "final_error_range"))
-        label = _erm_label(result, 1.0)
-        add("ERM sigma_mu=1 final-x mean (m)", "about -2.4",
-            _value(result, label, "final_error_mean"))
-        add("worst case final-x mean (m)", "about -0.95",
-            _value(result, "worst-case", "final_error_mean"))
-        add("worst case final-x range (m)", "about 1.9",
-            _value(result, "worst-case", "final_error_range"))
-    elif model == "cart":
-        add("reference mean tip-to-terrain distance (m)", "0.79",
-            _value(result, "reference", "plan_clearance_mean"))
-        label = _erm_label(result, 0.1)
-        add("distance ERM sigma_phi=0.1 m (their 1) mean tip distance (m)", "0.84 (0.84-0.87)",
-            _value(result, label, "plan_clearance_mean"))
-    elif model == "hopper":
-        ref_mean = _value(result, "reference", "plan_clearance_mean")
-        ref_peak = _value(result, "reference", "plan_clearance_max")
-        ref_base = _base_height(result, "reference")
-        for sigma, foot, base in ((0.05, "+4.7", "+0.8"), (0.28, "+4.32", "+1.7"),
-                                  (0.5, "+74.1", "+3.1")):
-            label = _erm_label(result, sigma)
-            add(f"combined ERM sigma_phi={sigma:g}: foot clearance change, mean (%)", foot,
-                _change(_value(result, label, "plan_clearance_mean"), ref_mean))
-            add(f"combined ERM sigma_phi={sigma:g}: foot clearance change, peak (%)", foot,
-                _change(_value(result, label, "plan_clearance_max"), ref_peak))
-            add(f"combined ERM sigma_phi={sigma:g}: mean base height change (%)", base,
-                _change(_base_height(result, label), ref_base))
+    for number in get_robot(result.config.model).study.paper:
+        label = _erm_label(result, number.sigma) if number.plan == "erm" else number.plan
+        ours = _column(result, label, number.column)
+        if number.relative:
+            ours = _change(ours, _column(result, "reference", number.column))
+        rows.append({"quantity": number.quantity, "paper": number.paper, "ours": ours})
     return rows
+
+
+def _column(result, label: str | None, column: str) -> float:
+    if column.startswith("mean_q"):
+        return _coordinate_mean(result, label, int(column[len("mean_q"):]))
+    return _value(result, label, column)
 
 
 def format_paper_table(rows: list[dict]) -> str:
