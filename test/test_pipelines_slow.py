@@ -59,3 +59,48 @@ def test_cart_distance_erm_from_the_chain_raises_tip_distance(planner, cart_pipe
     assert _mean_tip_distance(planner, erm) == pytest.approx(expected, abs=0.01)
     assert _mean_tip_distance(planner, erm) > _mean_tip_distance(planner,
                                                                  cart_pipeline_reference)
+
+
+def _hopper_stats(planner, plan):
+    model = planner.model("hopper")
+    foot = np.array([float(np.min(np.asarray(model.phi(q, 0.0)))) for q in plan.q])
+    return float(np.mean(foot)), float(np.max(foot)), float(np.mean(plan.q[:, 1]))
+
+
+@pytest.fixture(scope="module")
+def hopper_reference(planner):
+    return planner.plan(PlanRequest(model="hopper", method="reference"))
+
+
+def test_hopper_combined_erm_at_005_is_close_to_the_paper(planner, hopper_reference):
+    """Paper: foot clearance +4.7 %, base +0.8 %; measured: peak foot +5.6 %, base +0.57 %."""
+    ref = hopper_reference
+    assert ref.success, ref.summary()
+    assert ref.cost == pytest.approx(99.87, rel=0.01)
+    erm = planner.plan(PlanRequest(model="hopper", method="erm", height_sigma=0.05,
+                                   friction_sigma=0.01), warm_start=ref)
+    assert erm.success, erm.summary()
+    (m0, p0, b0), (m1, p1, b1) = _hopper_stats(planner, ref), _hopper_stats(planner, erm)
+    assert 100 * (m1 / m0 - 1) == pytest.approx(18.3, abs=3.0)     # the mean over the plan
+    assert 100 * (p1 / p0 - 1) == pytest.approx(5.6, abs=1.0)
+    assert 100 * (b1 / b0 - 1) == pytest.approx(0.57, abs=0.2)
+
+
+def test_hopper_authors_chain_lands_at_a_costlier_optimum(planner, hopper_reference):
+    """The authors' hopper chain (feasibility from zeros through the schedule, no running
+    cost, slack complementarity; then the optimal solve) under IPOPT: cost 230.1 with the
+    base at 2.66 m, against 99.87 for the shipped chain under the same cost function."""
+    from dataclasses import replace
+
+    from erm_planner.scenario import PipelineStage
+
+    data = load_scenario("hopper")
+    chain = replace(data, reference=replace(data.reference, pipeline=(
+        PipelineStage("feasible", "slack", None, running_cost=False),
+        PipelineStage("optimal", "slack", (0.0,)))))
+    result = planner.plan(PlanRequest(model="hopper", method="reference"), scenario=chain)
+    assert result.success, result.summary()
+    assert [s.label for s in result.stages][0] == "feasible: slack s=10"
+    assert result.stages[-1].label == "optimal: slack s=0"
+    assert result.cost == pytest.approx(230.1, rel=0.02)
+    assert result.cost > 2 * hopper_reference.cost
