@@ -26,7 +26,7 @@ from .optimization.solver import (CachedSolver, IterationInfo, SolveOutcome, Sol
                                   SolverTooLarge, estimated_solver_bytes,
                                   merge_solver_options)
 from .optimization.transcription import Iterate, ProblemShape, build_transcription
-from .optimization.treatments import ContactHandling, get_contact_handling
+from .optimization.treatments import PAIR_NAMES, ContactHandling, get_contact_handling
 from .outcome import Outcome
 from .robots import RobotModel, get_robot
 from .request import InvalidRequestError, PlanRequest, ResolvedRequest, resolve_request
@@ -51,6 +51,12 @@ class _Stage:
     relaxation: float
     friction: float
     hessian: str | None = None       # None: the request's
+    # a pipeline stage's own settings (scenario.PipelineStage); None: the request's
+    running_cost: bool = True
+    solver_options: dict | None = None
+    friction_sigma: float | None = None
+    height_sigma: float | None = None
+    proximal: float = 0.0
 
 
 def complementarity_violation(values: dict, pairs) -> float:
@@ -85,7 +91,21 @@ class Planner:
         handling = get_contact_handling(req.contact_handling)
         ref_handling = get_contact_handling(req.reference_handling)
 
+        def pipeline(stages, friction, prefix=""):
+            # one solve per relaxation of each stage, labelled "<prefix><stage>: <handling> s=.."
+            return [_Stage(f"{prefix}{st['label']}: {st['handling']} s={s:g}",
+                           get_contact_handling(st["handling"]), s, friction,
+                           running_cost=st["running_cost"],
+                           solver_options=st["solver_options"],
+                           friction_sigma=st["friction_sigma"],
+                           height_sigma=st["height_sigma"],
+                           proximal=st.get("proximal", 0.0))
+                    for st in stages for s in st["relaxation_schedule"]]
+
         def reference(friction, prefix="reference"):
+            if req.reference_pipeline:
+                return pipeline(req.reference_pipeline, friction,
+                                "" if prefix == "reference" else f"{prefix} ")
             return [_Stage(f"{prefix} s={s:g}", ref_handling, s, friction)
                     for s in req.reference_schedule]
 
@@ -99,6 +119,8 @@ class Planner:
                     for s in req.relaxation_schedule]
             return reference(lowest, prefix=f"worst-case mu={lowest:g}")
         stages = [] if have_warm_start else reference(req.friction_mean)
+        if req.erm_pipeline:
+            return stages + pipeline(req.erm_pipeline, req.friction_mean)
         return stages + [_Stage(f"{req.contact_handling} s={s:g}", handling, s,
                                 req.friction_mean) for s in req.relaxation_schedule]
 
@@ -137,7 +159,23 @@ class Planner:
             return None
         target = get_contact_handling(strict) if strict else handling
         return _Stage(f"polish ({target.name}) s={stage.relaxation:g}", target,
-                      stage.relaxation, stage.friction, hessian="exact")
+                      stage.relaxation, stage.friction, hessian="exact",
+                      running_cost=stage.running_cost, solver_options=stage.solver_options,
+                      friction_sigma=stage.friction_sigma, height_sigma=stage.height_sigma)
+
+    @staticmethod
+    def _initial_extra_blocks(tr, handling: ContactHandling, blocks: dict, missing: list,
+                              w0: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """``w0`` with the treatments' own blocks that the start point lacks set from
+        the pairs there (Treatment.initial_values; e.g. a slack w = max(a, 0))."""
+        values = dict(zip(tr.diagnostics.name_out(),
+                          (np.asarray(d) for d in tr.diagnostics(w0, p))))
+        extra: dict[str, np.ndarray] = {}
+        for pair in PAIR_NAMES:
+            start = handling.treatment(pair).initial_values(values[f"a_{pair}"],
+                                                            values[f"b_{pair}"])
+            extra.update({k: v for k, v in start.items() if k in missing})
+        return tr.variables.pack({**blocks, **extra}) if extra else w0
 
     @staticmethod
     def initial_guess(model: RobotModel, req: ResolvedRequest) -> dict[str, np.ndarray]:
@@ -254,6 +292,8 @@ class Planner:
             stage = stages[index]
             warm_stage = stage.handling.starts_from_plan
             stage_options = warm_options if warm_stage else options
+            if stage.solver_options is not None:
+                stage_options = merge_solver_options(stage.solver_options)
             # IPOPT's warm_start_init_point starts from given multipliers as well: only
             # for stages that start from a converged plan, and only when there are some
             reuse = (multipliers if warm_stage
@@ -263,9 +303,13 @@ class Planner:
                                  if k != "warm_start_init_point"}
             solver = self._solver(model, req, stage.handling, stage_options, stage.hessian)
             tr = solver.transcription
-            p = self._parameters(tr, req, stage)
+            p = self._parameters(tr, req, stage, blocks["x"] if stage.proximal else None)
             lbx, ubx = tr.bounds(req.initial_state, req.goal_state, control_limits)
             w0 = np.clip(tr.variables.pack(blocks), lbx, ubx)
+            missing = [b for b in stage.handling.extra_variables if b not in blocks]
+            if missing:
+                w0 = np.clip(self._initial_extra_blocks(tr, stage.handling, blocks, missing,
+                                                        w0, p), lbx, ubx)
             lam_g0, lam_x0 = tr.pack_multipliers(reuse) if reuse is not None else (None, None)
             report = None
             if on_progress is not None:
@@ -295,17 +339,28 @@ class Planner:
                             outcome, reports, time.monotonic() - start, multipliers)
 
     @staticmethod
-    def _parameters(tr, req: ResolvedRequest, stage: _Stage) -> np.ndarray:
-        return tr.parameters.pack(
+    def _parameters(tr, req: ResolvedRequest, stage: _Stage,
+                    start_x: np.ndarray | None = None) -> np.ndarray:
+        # a feasibility stage (running_cost False) has zero state and control weights;
+        # one with a proximal weight is pulled towards the states it starts from
+        weight = 1.0 if stage.running_cost else 0.0
+        proximal = {}
+        if stage.proximal and start_x is not None:
+            proximal = {"proximal_weight": stage.proximal,
+                        "proximal_point": np.asarray(start_x).ravel(order="F")}
+        return tr.parameters.pack(**proximal,
             h=req.duration / (req.knots - 1), friction_mean=stage.friction,
-            friction_sigma=req.friction_sigma, height_mean=req.height_mean,
-            height_sigma=req.height_sigma, erm_weight=req.erm_weight,
+            friction_sigma=_pick(stage.friction_sigma, req.friction_sigma),
+            height_mean=req.height_mean,
+            height_sigma=_pick(stage.height_sigma, req.height_sigma),
+            erm_weight=req.erm_weight,
             relaxation=stage.relaxation, distance_scale=req.distance_scale,
             penalty_ratio=req.penalty_ratio,
             standoff=req.standoff_distance * req.standoff_load
             * weight_scale(tr.model, req.force_units, req.duration / (req.knots - 1)),
-            goal_state=req.goal_state, state_weights=req.state_weights,
-            control_weights=req.control_weights,
+            goal_state=req.goal_state,
+            state_weights=[weight * w for w in req.state_weights],
+            control_weights=[weight * w for w in req.control_weights],
             frictions=req.worst_case_frictions if tr.shape.n_frictions else [])
 
     def _result(self, req: ResolvedRequest, model: RobotModel, solver: CachedSolver,
@@ -363,6 +418,10 @@ def _controls_beyond(u: np.ndarray | None, limits: list, names: list[str],
             name = names[i] if i < len(names) else f"u{i}"
             hits.append(f"u[{i}] ({name}) limit +-{limit:g} (max |u| {peak:.4g})")
     return ", ".join(hits)
+
+
+def _pick(value, default):
+    return default if value is None else value
 
 
 def _usable_iterate(warm_start: PlanResult | Iterate | None, knots: int) -> Iterate | None:
