@@ -213,7 +213,7 @@ def test_proximal_parameters_default_to_zero():
 
     layout = ParameterLayout(2, 1, 0, knots=3)
     base = dict(h=0.1, friction_mean=0.5, friction_sigma=0, height_mean=0, height_sigma=0,
-                erm_weight=1, relaxation=0, distance_scale=1, penalty_ratio=0.1,
+                erm_weight=1, relaxation=0, distance_scale=1, penalty_ratio=0.1, standoff=0,
                 goal_state=[0, 0], state_weights=[1, 1], control_weights=[1], frictions=[])
     p = layout.pack(**base)
     assert layout.split(p)["proximal_weight"] == 0 and not np.any(layout.split(p)["proximal_point"])
