@@ -21,10 +21,10 @@ step in knot interval k is
 
     u = clip(u_k - K_k (x - x_ref(t)), u_lower, u_upper)
 
-with ``x_ref(t)`` the plan's state interpolated linearly in time. The saturation is
-at the scenario's ``control_bounds`` when the scenario has them, otherwise at
-``saturation_factor`` times the plan's peak control per channel (the robots carry no
-actuator limits of their own yet).
+with ``x_ref(t)`` the plan's state interpolated linearly in time. The saturation is at
+the actuator limits of the plan's request (``control_limits``: every robot's scenario
+sets them), otherwise at ``saturation_factor`` times the plan's peak control per
+channel.
 """
 
 from __future__ import annotations
@@ -114,26 +114,14 @@ _LINEARIZATIONS: dict[str, ca.Function] = {}
 
 
 def control_limits(plan, factor: float = SATURATION_FACTOR) -> tuple[np.ndarray, np.ndarray]:
-    """(lower, upper) control limits for the plan's robot.
-
-    The scenario's ``control_bounds`` when it has them (``{lower: [...], upper: [...]}``
-    or one ``[lo, hi]`` pair per control), else +-``factor`` times the plan's peak
-    |u| per channel.
-    """
+    """(lower, upper) control limits for the plan's robot: the actuator limits the plan
+    was made under (its request's ``control_limits``, from the scenario or the request;
+    one value = every input), else +-``factor`` times the plan's peak |u| per channel."""
     u = np.asarray(plan.u, dtype=float)
-    try:
-        from ..scenario import load_scenario
-        bounds = getattr(load_scenario(plan.request.model), "control_bounds", None)
-    except Exception:       # a plan of a robot without scenario file
-        bounds = None
-    if bounds is not None:
-        if isinstance(bounds, dict):
-            return (np.asarray(bounds["lower"], dtype=float),
-                    np.asarray(bounds["upper"], dtype=float))
-        if hasattr(bounds, "lower"):
-            return np.asarray(bounds.lower, dtype=float), np.asarray(bounds.upper, dtype=float)
-        pairs = np.asarray(bounds, dtype=float).reshape(-1, 2)
-        return pairs[:, 0], pairs[:, 1]
+    limits = list(getattr(plan.request, "control_limits", None) or [])
+    if limits:
+        upper = np.broadcast_to(np.abs(np.asarray(limits, dtype=float)), (u.shape[1],)).copy()
+        return -upper, upper
     peak = factor * np.max(np.abs(u), axis=0, initial=0.0)
     peak = np.where(peak > 0, peak, 1.0)
     return -peak, peak
