@@ -169,7 +169,8 @@ def markdown(fig: dict, gil: list[dict], rc: int, seconds: float, outcome: str) 
     num = g("numerics")
     if num:
         pts = sum(v for key, v in num.items() if key.startswith("nlp_points_"))
-        lines.append(f"| NLP finite at extremes | {pts} (point, parameter) pairs over 4 "
+        combos = sum(1 for key in num if key.startswith("nlp_points_"))
+        lines.append(f"| NLP finite at extremes | {pts} (point, parameter) pairs over {combos} "
                      f"model/ERM-handling combinations: objective, gradient, constraints, "
                      f"Jacobian, Lagrangian Hessian all finite; ERM function grid "
                      f"{num.get('erm_grid_points', 0)} points to second derivatives |")
