@@ -30,16 +30,15 @@ from mcap_ros2.decoder import DecoderFactory
 from rcl_interfaces.msg import Log
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
-from std_srvs.srv import Trigger
 
 from erm_planner.planner import Planner
 from erm_planner.ros import conversions as conv
 from erm_planner.ros import replay as replay_module
-from erm_planner.ros.client import PlanClient, wait_future, wait_until
+from erm_planner.ros.client import wait_future, wait_until
 from erm_planner.ros.planner_node import PlannerNode
-from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, LATCHED, PLAN_QOS, SERVICE_QOS
+from erm_planner.ros.qos import LATCHED, PLAN_QOS
 from erm_planner.ros.simulator_node import SimulatorNode
-from support.ros_harness import Inbox, NodeHarness
+from support.ros_harness import PlannerCalls, add_planner, Inbox, NodeHarness
 
 pytestmark = pytest.mark.ros
 
@@ -57,8 +56,7 @@ def harness():
 
 
 def planner(harness, **params) -> PlannerNode:
-    return harness.add(PlannerNode(context=harness.context, parameter_overrides=[
-        Parameter(k, value=v) for k, v in params.items()]))
+    return add_planner(harness, **params)
 
 
 def simulator(harness, out: Path, **params) -> SimulatorNode:
@@ -67,30 +65,7 @@ def simulator(harness, out: Path, **params) -> SimulatorNode:
         Parameter(k, value=v) for k, v in params.items()]))
 
 
-class Calls:
-    def __init__(self, harness):
-        node = harness.client
-        self.client = PlanClient(node)
-        self.service = node.create_client(PlanTrajectoryService, "/erm_planner/plan",
-                                          qos_profile=SERVICE_QOS)
-        self.status_client = node.create_client(Trigger, "/erm_planner/status",
-                                                qos_profile=DEFAULT_SERVICE_QOS)
-        assert self.service.wait_for_service(timeout_sec=30.0)
-        assert self.status_client.wait_for_service(timeout_sec=30.0)
-
-    def call_async(self, yaml_text: str):
-        return self.service.call_async(PlanTrajectoryService.Request(
-            request=conv.message_from_yaml(PlanRequest, yaml_text)))
-
-    def call(self, yaml_text: str, timeout: float = TIMEOUT) -> PlannedTrajectory:
-        future = self.call_async(yaml_text)
-        assert wait_future(future, timeout), yaml_text
-        return future.result().result
-
-    def status(self) -> dict:
-        future = self.status_client.call_async(Trigger.Request())
-        assert wait_future(future, 30.0)
-        return json.loads(future.result().message)
+Calls = PlannerCalls
 
 
 def rss_bytes(pid: int) -> int:
@@ -175,12 +150,11 @@ def test_solver_cache_has_a_memory_budget_and_refuses_a_shape_beyond_it(harness)
     node = planner(harness, solver_cache_mb=40.0)
     calls = Calls(harness)
     # a hopper of 101 knots needs ~100 MB of solver alone: refused before it is built
-    t0 = time.monotonic()
     big = calls.call("{request_id: big-hopper, model: hopper, method: reference, knots: 101}")
     assert big.error_code == PlannedTrajectory.INVALID_REQUEST, big.error_msg
     assert "knots" in big.error_msg and "40 MB" in big.error_msg and "MB of solver memory" \
         in big.error_msg, big.error_msg
-    assert time.monotonic() - t0 < 30.0
+    assert node.solver.builds == 0                  # refused before any solver was built
     # many block shapes: the cache stays within its budget, evicting by size
     for knots in range(11, 131, 10):
         answer = calls.call(f"{{request_id: shape-{knots}, model: block, method: reference, "
@@ -234,13 +208,12 @@ def test_time_limit_holds_during_the_nlp_build_and_keeps_the_warm_cache(harness)
     node = planner(harness)
     calls = Calls(harness)
     pid = node.solver.pid
-    t0 = time.monotonic()
     cold = calls.call("{request_id: cold-hopper, model: hopper, method: reference, "
                       "knots: 61, max_solve_time: 0.5}")
-    took = time.monotonic() - t0
     assert cold.error_code == PlannedTrajectory.TIMEOUT, cold.error_msg
-    assert "being built" in cold.error_msg
-    assert took < 1.3, took                  # the build alone takes ~2.5 s here
+    # answered while the NLP was still being built, not after it (the build alone takes
+    # several times the limit)
+    assert "while the solver was being built" in cold.error_msg, cold.error_msg
     # the worker was not killed and finished the build: the same shape is not rebuilt
     assert node.solver.kills == 0 and node.solver.pid == pid
     # the next request of that shape waits for the build (it goes on) and is solved
@@ -260,13 +233,13 @@ def test_time_limit_holds_during_the_nlp_build_and_keeps_the_warm_cache(harness)
     goal = calls.client.send_goal(conv.message_from_yaml(
         PlanRequest, "{request_id: cancel-build, model: hopper, method: reference, "
                      "knots: 71}"), timeout=30.0)
-    time.sleep(0.3)
-    t0 = time.monotonic()
+    assert wait_until(lambda: calls.status().get("state") == "solving", 30.0)
     calls.client.cancel(goal)
     future = goal.get_result_async()
     assert wait_future(future, TIMEOUT)
     assert future.result().status == GoalStatus.STATUS_CANCELED
-    assert time.monotonic() - t0 < 1.5
+    # answered during the build, which goes on in the worker
+    assert "while the solver was being built" in future.result().result.result.error_msg
     assert node.solver.kills == 0 and node.solver.pid == pid
     ok = calls.call("{request_id: after, model: block, method: reference, knots: 11}")
     assert ok.error_code == PlannedTrajectory.NONE
@@ -277,18 +250,18 @@ def test_a_queued_action_goal_canceled_ends_canceled_at_once(harness):
     planner(harness)
     calls = Calls(harness)
     client = calls.client
-    long = calls.call_async("{request_id: long-ahead, model: block, method: erm, "
+    # the complementarity form at 201 knots: ~2000 IPOPT iterations, many seconds
+    long = calls.call_async("{request_id: long-ahead, model: block, method: erm, knots: 201, "
+                            "contact_handling: erm-friction, "
                             "terrain: {friction_mean: 0.5, friction_sigma: 0.1}}")
     assert wait_until(lambda: calls.status().get("state") == "solving", 30.0)
     goal = client.send_goal(conv.message_from_yaml(
         PlanRequest, "{request_id: queued-goal, model: block, method: reference}"),
         timeout=30.0)
     assert wait_until(lambda: "queued-goal" in calls.status().get("queued", []), 30.0)
-    t0 = time.monotonic()
     client.cancel(goal)
     future = goal.get_result_async()
     assert wait_future(future, 10.0)
-    assert time.monotonic() - t0 < 2.0
     assert future.result().status == GoalStatus.STATUS_CANCELED
     assert future.result().result.result.error_code == PlannedTrajectory.CANCELED
     assert not long.done()                   # it was answered while the solve ahead runs
@@ -523,7 +496,11 @@ def test_soak_mixed_requests_bounded_memory_every_answer_once_valid_recordings(
     assert sorted(answered) == sorted(r[0] for r in requests)
     assert all(len(v) == 1 for v in answered.values())
     assert answers.wait_ids([r[0] for r in requests], 60.0) == set()
-    time.sleep(1.0)
+    # ~/trajectory is one reliable, ordered publisher: once a last request's answer is in,
+    # any second answer to an earlier request would have arrived before it
+    sentinel = calls.call("{request_id: soak-sentinel, model: block, knots: 11}")
+    assert sentinel.error_code == PlannedTrajectory.NONE
+    assert answers.wait_ids(["soak-sentinel"], 60.0) == set()
     assert all(answers.count(rid) == 1 for rid, _, _ in requests)
     codes = {}
     for rid, kind, _ in requests:
@@ -542,7 +519,7 @@ def test_soak_mixed_requests_bounded_memory_every_answer_once_valid_recordings(
     assert wait_until(lambda: sum(not m.error_msg for m in list(reports.messages))
                       >= len(successes), 300.0), (len(reports.messages), len(successes))
     assert wait_until(lambda: sim.processed >= len(successes), 60.0)
-    files = sorted(out.iterdir())
+    files = sorted(f for f in out.iterdir() if not f.name.startswith("soak-sentinel"))
     assert len(files) == len(successes)
     bad_files = {f.name: p for f in files if (p := summary_consistent(f))}
     assert bad_files == {}

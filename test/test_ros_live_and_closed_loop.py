@@ -73,10 +73,13 @@ def test_live_view_streams_joint_states_and_markers_on_loopback(block_plan, tmp_
         assert js["schemaName"] == "sensor_msgs/msg/JointState"
         client.send_json({"op": "subscribe",
                           "subscriptions": [{"id": 3, "channelId": js["id"]}]})
-        import time
-        time.sleep(0.5)
-        engine.process(msg)
-        got = client.until(lambda op, p: op == 2 and p[0] == 1, timeout=10.0)
+        # the server takes the subscription asynchronously: replay until data arrives
+        got = None
+        for _ in range(10):
+            engine.process(msg)
+            got = client.until(lambda op, p: op == 2 and p[0] == 1, timeout=2.0)
+            if got is not None:
+                break
         assert got is not None, "no message data on the subscribed channel"
         payload = got[1]
         subscription, _log_time = struct.unpack("<IQ", payload[1:13])

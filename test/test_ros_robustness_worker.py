@@ -13,7 +13,6 @@ solves in a worker process (erm_planner/service/solver_worker.py).
 Faults are injected with request ids ending in '#fault=KIND', which only a node with
 allow_fault_injection:=true honours.
 """
-import json
 import os
 import signal
 import sys
@@ -23,17 +22,15 @@ import numpy as np
 import pytest
 from action_msgs.msg import GoalStatus
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest
-from erm_planner_msgs.srv import PlanTrajectory as PlanTrajectoryService
-from rclpy.parameter import Parameter
-from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from erm_planner.ros import conversions as conv
-from erm_planner.ros.client import PlanClient, wait_future, wait_until
+from erm_planner.ros.client import wait_future, wait_until
 from erm_planner.ros.launch import start_node, stop_node
 from erm_planner.ros.planner_node import PlannerNode
-from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, LATCHED, SERVICE_QOS
-from support.ros_harness import Inbox, NodeHarness, record_figures, test_domain_id
+from erm_planner.ros.qos import LATCHED
+from support.ros_harness import (Inbox, NodeHarness, PlannerCalls, add_planner, record_figures,
+                                 test_domain_id)
 
 pytestmark = pytest.mark.ros
 
@@ -56,34 +53,10 @@ def harness():
 
 
 def planner(harness, **params) -> PlannerNode:
-    return harness.add(PlannerNode(context=harness.context, parameter_overrides=[
-        Parameter(k, value=v) for k, v in params.items()]))
+    return add_planner(harness, **params)
 
 
-class Calls:
-    def __init__(self, harness):
-        node = harness.client
-        self.client = PlanClient(node)
-        self.service = node.create_client(PlanTrajectoryService, "/erm_planner/plan",
-                                          qos_profile=SERVICE_QOS)
-        self.status_client = node.create_client(Trigger, "/erm_planner/status",
-                                                qos_profile=DEFAULT_SERVICE_QOS)
-        assert self.service.wait_for_service(timeout_sec=30.0)
-        assert self.status_client.wait_for_service(timeout_sec=30.0)
-
-    def call_async(self, yaml_text: str):
-        return self.service.call_async(PlanTrajectoryService.Request(
-            request=conv.message_from_yaml(PlanRequest, yaml_text)))
-
-    def call(self, yaml_text: str) -> PlannedTrajectory:
-        future = self.call_async(yaml_text)
-        assert wait_future(future, TIMEOUT), yaml_text
-        return future.result().result
-
-    def status(self) -> dict:
-        future = self.status_client.call_async(Trigger.Request())
-        assert wait_future(future, 30.0)
-        return json.loads(future.result().message)
+Calls = PlannerCalls
 
 
 def test_time_limits_per_request_and_per_node_give_timeout(harness):

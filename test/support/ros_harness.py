@@ -159,6 +159,58 @@ class AnswerLog:
                 self._cond.wait(remaining)
 
 
+def add_planner(harness: NodeHarness, **params):
+    """A PlannerNode with these parameter overrides, spun by ``harness``."""
+    from rclpy.parameter import Parameter
+
+    from erm_planner.ros.planner_node import PlannerNode
+    return harness.add(PlannerNode(context=harness.context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in params.items()]))
+
+
+class PlannerCalls:
+    """Service, action and ~/status clients of the planner node ``/erm_planner``."""
+
+    def __init__(self, harness: NodeHarness, timeout: float = 120.0):
+        from erm_planner_msgs.srv import PlanTrajectory as PlanTrajectoryService
+        from std_srvs.srv import Trigger
+
+        from erm_planner.ros.client import PlanClient
+        from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, SERVICE_QOS
+        node = harness.client
+        self.timeout = timeout
+        self.client = PlanClient(node)
+        self._request_type = PlanTrajectoryService.Request
+        self._trigger = Trigger.Request
+        self.service = node.create_client(PlanTrajectoryService, "/erm_planner/plan",
+                                          qos_profile=SERVICE_QOS)
+        self.status_client = node.create_client(Trigger, "/erm_planner/status",
+                                                qos_profile=DEFAULT_SERVICE_QOS)
+        assert self.service.wait_for_service(timeout_sec=30.0)
+        assert self.status_client.wait_for_service(timeout_sec=30.0)
+
+    def call_async(self, yaml_text: str):
+        from erm_planner_msgs.msg import PlanRequest
+
+        from erm_planner.ros import conversions as conv
+        return self.service.call_async(self._request_type(
+            request=conv.message_from_yaml(PlanRequest, yaml_text)))
+
+    def call(self, yaml_text: str, timeout: float | None = None):
+        from erm_planner.ros.client import wait_future
+        future = self.call_async(yaml_text)
+        assert wait_future(future, timeout or self.timeout), yaml_text
+        return future.result().result
+
+    def status(self) -> dict:
+        import json
+
+        from erm_planner.ros.client import wait_future
+        future = self.status_client.call_async(self._trigger())
+        assert wait_future(future, 30.0)
+        return json.loads(future.result().message)
+
+
 def load_request_corpus(path) -> list[dict]:
     """The hostile-request corpus (test/data/hostile_requests.yaml) as a flat list.
 
