@@ -159,12 +159,8 @@ class Case:
         f = float(ca.Function("f", [tr.nlp["x"], tr.nlp["p"]], [tr.nlp["f"]])(w, self.p))
         diag = tr.diagnostics(w, self.p)
         values = {n: np.asarray(d) for n, d in zip(tr.diagnostics.name_out(), diag)}
-        violation = 0.0
-        for pair in tr.handling.enforced_pairs():
-            a, b = values[f"a_{pair}"], values[f"b_{pair}"]
-            violation = max(violation, float(np.max(np.maximum(a * b, 0.0))),
-                            float(np.max(-np.minimum(a, 0.0))),
-                            float(np.max(-np.minimum(b, 0.0))))
+        from erm_planner.planner import complementarity_violation
+        violation = complementarity_violation(values, tr.handling.enforced_pairs())
         bound_violation = float(np.max(np.concatenate([self.lbx - w, w - self.ubx,
                                                        [0.0]])))
         return {"cost": f, "max_complementarity_violation": violation,

@@ -246,12 +246,8 @@ def _pick(value, default):
 
 def _with_formulation(handling: str, formulation: str) -> str:
     """The scenario's default ERM handling in the request's formulation."""
-    for name, h in CONTACT_HANDLINGS.items():
-        base = CONTACT_HANDLINGS[handling]
-        if (h.formulation == formulation and h.uncertain == base.uncertain
-                and set(h.methods) == set(base.methods) and h.default_for_method):
-            return name
-    return handling
+    uncertain = set(CONTACT_HANDLINGS[handling].uncertain)
+    return default_handling("erm", uncertain, formulation) or handling
 
 
 def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> ResolvedRequest:
