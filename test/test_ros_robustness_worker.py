@@ -237,6 +237,10 @@ def test_a_killed_node_leaves_no_worker_behind(tmp_path):
     harness = NodeHarness()
     try:
         calls = Calls(harness)
+        # a service round trip first: the node in the other process is discovered both
+        # ways before the goal is sent (a goal sent on the heels of wait_for_server can
+        # lose its response to discovery still under way)
+        assert "worker" in calls.status()
         feedback = []
         calls.client.send_goal(conv.message_from_yaml(PlanRequest, ERM % ("orphan", 101, "")),
                                on_feedback=feedback.append, timeout=30.0)
