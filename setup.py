@@ -12,6 +12,9 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', sorted(glob('config/*.yaml'))),
+        # robot descriptions (docs/robots.md) with their URDFs beside them
+        ('share/' + package_name + '/config/robots',
+         sorted(glob('config/robots/*.yaml') + glob('config/robots/*.urdf'))),
         ('share/' + package_name + '/launch', sorted(glob('launch/*.launch.py'))),
     ],
     install_requires=['setuptools'],

@@ -128,7 +128,7 @@ class Planner:
                 options: dict, hessian: str | None = None) -> CachedSolver:
         n_frictions = len(req.worst_case_frictions) if handling.needs_friction_set else 0
         hessian = hessian or req.hessian
-        shape = ProblemShape(model.name, req.knots, handling.structure, req.force_units,
+        shape = ProblemShape(model.shape_key, req.knots, handling.structure, req.force_units,
                              n_frictions, hessian)
 
         def build(knots: int):
@@ -139,7 +139,7 @@ class Planner:
             return self.solvers.get(
                 shape, lambda: build(req.knots), options,
                 estimate=lambda: estimated_solver_bytes(
-                    req.knots, build, (model.name, handling.structure, req.force_units,
+                    req.knots, build, (model.shape_key, handling.structure, req.force_units,
                                        n_frictions, hessian)))
         except SolverTooLarge as exc:
             raise InvalidRequestError("invalid_request", "knots", str(exc)) from None

@@ -228,7 +228,7 @@ class TranscriptionBuilder:
             raise ValueError(f"{handling.name} handling needs at least one friction in the set")
         self.model, self.knots, self.handling = model, knots, handling
         self.force_units = force_units
-        self.shape = ProblemShape(model.name, knots, handling.structure, force_units,
+        self.shape = ProblemShape(model.shape_key, knots, handling.structure, force_units,
                                   n_frictions if handling.needs_friction_set else 0, hessian)
         self.variables = VariableLayout(model, knots, handling.extra_variables)
         self.parameters = ParameterLayout(model.nx, model.nu, self.shape.n_frictions, knots)

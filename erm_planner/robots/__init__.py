@@ -38,19 +38,63 @@ def robot_names() -> tuple[str, ...]:
     return tuple(sorted(ROBOTS))
 
 
+_BY_PATH: dict[str, str] = {}     # resolved description path -> registered robot name
+
+
+def is_description_path(name_or_path) -> bool:
+    """Whether a model argument names a robot description file (``*.yaml`` / ``*.yml``)
+    rather than a registered robot."""
+    return isinstance(name_or_path, str) and name_or_path.endswith((".yaml", ".yml"))
+
+
+def load_robot(path: str) -> RobotSpec:
+    """Load the robot description (docs/robots.md) at ``path`` and register its robot.
+
+    The same file again gives the robot registered from it. A description whose robot
+    name is taken by another robot (a built-in one, or one from another description or
+    from a changed file) is an error: one name, one robot, so two descriptions never
+    share a model or a solver. ValueError naming the item for a bad description.
+    """
+    from .urdf import load_description      # noqa: PLC0415 (adam only when needed)
+    from pathlib import Path                 # noqa: PLC0415
+
+    resolved = str(Path(path).expanduser().resolve())
+    spec = load_description(resolved)
+    known = ROBOTS.get(spec.name)
+    if known is not None:
+        if known.source == resolved and known.build().identity == spec.build().identity:
+            return known
+        origin = f"from {known.source!r}" if known.source else "as a built-in robot"
+        raise ValueError(f"model: robot description {resolved!r}: its name {spec.name!r} "
+                         f"is already registered {origin}; give this robot another name")
+    register(spec)
+    _BY_PATH[resolved] = spec.name
+    return spec
+
+
 def get_robot(name: str) -> RobotSpec:
-    """The robot called ``name``; ValueError naming the known robots if there is none."""
+    """The robot called ``name``, or the robot of the description file at path ``name``
+    (loaded and registered on first use, :func:`load_robot`); ValueError naming the
+    known robots if there is none."""
     try:
         return ROBOTS[name]
     except (KeyError, TypeError):
-        raise ValueError(f"model: unknown model {name!r}; expected one of "
-                         f"{list(robot_names())}") from None
+        pass
+    if is_description_path(name):
+        from pathlib import Path             # noqa: PLC0415
+        known = _BY_PATH.get(str(Path(name).expanduser().resolve()))
+        if known is not None and known in ROBOTS:
+            return ROBOTS[known]
+        return load_robot(name)
+    raise ValueError(f"model: unknown model {name!r}; expected one of "
+                     f"{list(robot_names())} or a robot description file (*.yaml)") from None
 
 
-_NOT_ROBOTS = {"base", "spec"}
+_NOT_ROBOTS = {"base", "spec", "urdf"}
 for _info in pkgutil.iter_modules(__path__):
     if _info.name not in _NOT_ROBOTS and not _info.name.startswith("_"):
         importlib.import_module(f"{__name__}.{_info.name}")
 
 __all__ = ["GRAVITY", "Body", "RobotModel", "build_model", "ClearanceFigure", "Display",
-           "RobotSpec", "StudyDefaults", "ROBOTS", "register", "robot_names", "get_robot"]
+           "RobotSpec", "StudyDefaults", "ROBOTS", "register", "robot_names", "get_robot",
+           "load_robot", "is_description_path"]

@@ -69,6 +69,9 @@ class RobotModel:
             the -t direction is its negative).
         energy: ``(q, v) -> (kinetic, potential)``.
         q_lower, q_upper: configuration bounds (joint limits), +-inf if free.
+        identity: tells apart two models of one name (a robot from URDF: its name
+            and a hash of its description and URDF); "" for the built-in robots.
+            The solver cache keys on :attr:`shape_key`.
         keypoints: ``(q) -> 2 x K`` matrix, the points of the robot's drawing
             (row 0 x, row 1 z): the first is where the base body is drawn, all K
             (when K >= 2) the polyline of its links. Built from the same body
@@ -92,6 +95,12 @@ class RobotModel:
     parameters: dict = field(default_factory=dict)
     total_mass: float = 0.0
     keypoints: ca.Function | None = None
+    identity: str = ""
+
+    @property
+    def shape_key(self) -> str:
+        """What :class:`ProblemShape` names the model by: its identity, else its name."""
+        return self.identity or self.name
 
     @property
     def nq(self) -> int:

@@ -82,7 +82,10 @@ class RobotSpec:
 
     ``factory(**parameters)`` returns the :class:`RobotModel` (its keyword arguments
     are the model's ``parameters``); ``scenario``: the file name of its scenario in
-    the config directory (``config/<name>.yaml``).
+    the config directory (``config/<name>.yaml``). A robot from URDF
+    (:mod:`.urdf`) also has ``source``, the absolute path of its description file,
+    and ``scenario_data``, its scenario mapping (``scenario`` then names where it came
+    from).
     """
 
     name: str
@@ -91,6 +94,8 @@ class RobotSpec:
     study: StudyDefaults
     display: Display = field(default_factory=Display)
     description: str = ""
+    source: str = ""
+    scenario_data: dict | None = field(default=None, compare=False)
 
     def build(self, **parameters) -> RobotModel:
         """A fresh model (the planner's and the simulator's)."""

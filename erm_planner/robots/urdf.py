@@ -1,0 +1,605 @@
+"""Robots from URDF: a robot description file (YAML) + its URDF -> a :class:`RobotSpec`.
+
+The description (format: docs/robots.md) names the URDF, the base (``fixed``: the URDF's
+root link is the world; ``planar``: the root link moves in the x-z plane along the named
+free coordinates, a subset of x, z, pitch), the actuated joints, the contact points (a link
+and a point in that link's frame), display hints, the default scenario and the study
+defaults. :func:`load_description` checks it all and builds the model:
+
+* A planar base is made by injecting virtual joints world -> x (prismatic along +x) -> z
+  (prismatic along +z) -> pitch (revolute about -y) -> root link into the URDF before
+  adam-robotics reads it, so adam's fixed-base dynamics (base transform = identity, base
+  velocity = 0) *are* the planar model: ``M(q)`` is the joint block of adam's CRBA mass
+  matrix and ``C(q, v)`` the joint rows of its RNEA bias force (Coriolis, centrifugal and
+  gravity, g = 9.81 as the hand-derived models).
+* Contact positions come from adam's forward kinematics of the contact's link,
+  ``p = H_link(q) [point; 1]``; ``J_N = dz/dq`` and ``J_T = dx/dq`` are CasADi's exact
+  derivatives of them, as in :func:`erm_planner.robots.base.build_model`.
+* Every joint must keep the motion in the plane: revolute axes along +-y, prismatic axes in
+  x-z, joint origins rotated about y only (the checks name the joint).
+* URDF effort limits become the scenario's control limits (when the scenario gives none),
+  position limits the configuration bounds; both can be overridden in the description.
+
+Angles are counterclockwise in the x-z plane seen with x to the right and z up (a rotation
+about -y), as the built-in robots' angles: a URDF joint about ``0 -1 0`` measures them so.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import math
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import yaml
+
+from .base import GRAVITY, RobotModel
+from .spec import ClearanceFigure, Display, RobotSpec, StudyDefaults
+
+BASE_COORDINATES = ("x", "z", "pitch")
+VIRTUAL_PREFIX = "erm_base_"          # names of the injected links and joints
+WORLD_LINK = VIRTUAL_PREFIX + "world"
+_AXIS_TOLERANCE = 1e-9
+_DESCRIPTION_KEYS = ("name", "urdf", "plane", "base", "actuated", "contacts", "joint_bounds",
+                     "display", "scenario", "study", "description")
+
+
+class DescriptionError(ValueError):
+    """A robot description (or its URDF) that cannot be used; the message names the item."""
+
+
+@dataclass(frozen=True)
+class Contact:
+    name: str
+    link: str
+    point: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Actuator:
+    joint: str
+    control: str
+    effort: float           # |u| limit; inf = none
+
+
+@dataclass(frozen=True)
+class _Joint:
+    name: str
+    kind: str               # revolute | continuous | prismatic | fixed
+    parent: str
+    child: str
+    lower: float
+    upper: float
+    effort: float
+
+
+def _fail(where: str, text: str):
+    raise DescriptionError(f"robot description {where}: {text}")
+
+
+def _number_list(value, length: int, where: str, item: str) -> tuple[float, ...]:
+    if not isinstance(value, (list, tuple)) or len(value) != length:
+        _fail(where, f"{item}: expected a list of {length} numbers, got {value!r}")
+    try:
+        out = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        _fail(where, f"{item}: expected a list of {length} numbers, got {value!r}")
+    if not all(math.isfinite(v) for v in out):
+        _fail(where, f"{item}: expected finite numbers, got {value!r}")
+    return out
+
+
+def _bound(value, where: str, item: str, default: float) -> float:
+    if value is None:
+        return default
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        _fail(where, f"{item}: expected a number or null, got {value!r}")
+    if math.isnan(out):
+        _fail(where, f"{item}: expected a number or null, got {value!r}")
+    return out
+
+
+def _triple(text: str | None, where: str, item: str) -> np.ndarray:
+    if text is None:
+        return np.zeros(3)
+    try:
+        values = [float(v) for v in text.split()]
+    except ValueError:
+        values = []
+    if len(values) != 3:
+        _fail(where, f"{item}: expected three numbers, got {text!r}")
+    return np.array(values)
+
+
+def _read_urdf(path: Path, where: str) -> ET.Element:
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        _fail(where, f"urdf: no file {str(path)!r}")
+    except OSError as exc:
+        _fail(where, f"urdf: cannot read {str(path)!r}: {exc.strerror or exc}")
+    except UnicodeDecodeError:
+        _fail(where, f"urdf: {str(path)!r} is not a text file")
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        _fail(where, f"urdf: {str(path)!r} is not well-formed XML: {exc}")
+    if root.tag != "robot":
+        _fail(where, f"urdf: {str(path)!r}: the root element is <{root.tag}>, not <robot>")
+    return root
+
+
+def _parse_joints(root: ET.Element, links: set[str], where: str) -> list[_Joint]:
+    joints = []
+    for element in root.findall("joint"):
+        name = element.get("name")
+        if not name:
+            _fail(where, "urdf: a <joint> without a name")
+        kind = element.get("type", "")
+        at = f"urdf: joint {name!r}"
+        if kind in ("floating", "planar"):
+            _fail(where, f"{at}: type {kind!r} is not supported; give the base as "
+                         f"'base: {{type: planar, ...}}' in the description instead")
+        if kind not in ("revolute", "continuous", "prismatic", "fixed"):
+            _fail(where, f"{at}: unknown joint type {kind!r}")
+        if element.find("mimic") is not None:
+            _fail(where, f"{at}: mimic joints are not supported")
+        parent = element.find("parent")
+        child = element.find("child")
+        if parent is None or child is None or not parent.get("link") or not child.get("link"):
+            _fail(where, f"{at}: needs <parent link=...> and <child link=...>")
+        for end, link in (("parent", parent.get("link")), ("child", child.get("link"))):
+            if link not in links:
+                _fail(where, f"{at}: its {end} link {link!r} is not a link of the URDF")
+        origin = element.find("origin")
+        rpy = _triple(origin.get("rpy") if origin is not None else None, where, f"{at}: rpy")
+        if abs(rpy[0]) > _AXIS_TOLERANCE or abs(rpy[2]) > _AXIS_TOLERANCE:
+            _fail(where, f"{at}: is not in the x-z plane: its origin rotates about x or z "
+                         f"(rpy {rpy.tolist()}); only a pitch about y keeps the plane")
+        if kind != "fixed":
+            axis_el = element.find("axis")
+            axis = _triple(axis_el.get("xyz") if axis_el is not None else "1 0 0", where,
+                           f"{at}: axis")
+            norm = float(np.linalg.norm(axis))
+            if norm == 0.0:
+                _fail(where, f"{at}: axis is zero")
+            axis = axis / norm
+            if kind in ("revolute", "continuous") and (abs(axis[0]) > _AXIS_TOLERANCE
+                                                       or abs(axis[2]) > _AXIS_TOLERANCE):
+                _fail(where, f"{at}: is not in the x-z plane: a revolute axis must be "
+                             f"along +-y, got {axis.tolist()}")
+            if kind == "prismatic" and abs(axis[1]) > _AXIS_TOLERANCE:
+                _fail(where, f"{at}: is not in the x-z plane: a prismatic axis must lie in "
+                             f"x-z, got {axis.tolist()}")
+        limit = element.find("limit")
+        lower, upper, effort = -math.inf, math.inf, math.inf
+        if limit is not None:
+            lo = _bound(limit.get("lower"), where, f"{at}: limit lower", 0.0)
+            hi = _bound(limit.get("upper"), where, f"{at}: limit upper", 0.0)
+            if kind != "continuous" and lo < hi:
+                lower, upper = lo, hi
+            elif kind != "continuous" and lo > hi:
+                _fail(where, f"{at}: limit lower {lo} > upper {hi}")
+            eff = _bound(limit.get("effort"), where, f"{at}: limit effort", math.inf)
+            effort = eff if eff > 0 else math.inf
+        joints.append(_Joint(name, kind, parent.get("link") or "", child.get("link") or "",
+                             lower, upper, effort))
+    return joints
+
+
+def _massless(link: ET.Element):
+    """Give ``link`` a zero <inertial> (adam-robotics 0.5.0 fails on links without one)."""
+    inertial = ET.SubElement(link, "inertial")
+    ET.SubElement(inertial, "origin", {"xyz": "0 0 0", "rpy": "0 0 0"})
+    ET.SubElement(inertial, "mass", {"value": "0"})
+    ET.SubElement(inertial, "inertia", {k: "0" for k in ("ixx", "ixy", "ixz", "iyy", "iyz",
+                                                          "izz")})
+
+
+def _adam_urdf(root: ET.Element, base_link: str, coordinates: Sequence[str]) -> str:
+    """The URDF adam reads: links without inertia get a zero one, and a planar base
+    the virtual joints world -> x -> z -> pitch -> base link (``coordinates`` of them)."""
+    root = copy.deepcopy(root)
+    for link in root.findall("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            _massless(link)
+        elif inertial.find("origin") is None:    # the URDF default, which adam needs
+            inertial.insert(0, ET.Element("origin", {"xyz": "0 0 0", "rpy": "0 0 0"}))
+    if not coordinates:
+        return ET.tostring(root, encoding="unicode")
+    chain = [WORLD_LINK] + [f"{VIRTUAL_PREFIX}{c}_link" for c in coordinates[:-1]] + [base_link]
+    axes = {"x": ("prismatic", "1 0 0"), "z": ("prismatic", "0 0 1"),
+            "pitch": ("continuous", "0 -1 0")}
+    for link in chain[:-1]:
+        element = ET.Element("link", {"name": link})
+        _massless(element)
+        root.insert(0, element)
+    for i, coordinate in enumerate(coordinates):
+        kind, axis = axes[coordinate]
+        joint = ET.SubElement(root, "joint", {"name": VIRTUAL_PREFIX + coordinate,
+                                              "type": kind})
+        ET.SubElement(joint, "parent", {"link": chain[i]})
+        ET.SubElement(joint, "child", {"link": chain[i + 1]})
+        ET.SubElement(joint, "origin", {"xyz": "0 0 0", "rpy": "0 0 0"})
+        ET.SubElement(joint, "axis", {"xyz": axis})
+        ET.SubElement(joint, "limit", {"lower": "0", "upper": "0", "effort": "0",
+                                       "velocity": "0"})
+    return ET.tostring(root, encoding="unicode")
+
+
+def _study(data, where: str) -> StudyDefaults:
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        _fail(where, f"study: expected a mapping, got {data!r}")
+    known = ("sigma_field", "sigma_label", "frictions", "height_offsets",
+             "erm_scenario_fields", "clearance")
+    unknown = sorted(set(data) - set(known))
+    if unknown:
+        _fail(where, f"study: unknown keys {unknown}; expected some of {list(known)}")
+    sigma_field = data.get("sigma_field", "height_sigma")
+    if sigma_field not in ("friction_sigma", "height_sigma"):
+        _fail(where, f"study: sigma_field: expected friction_sigma or height_sigma, "
+                     f"got {sigma_field!r}")
+    frictions = data.get("frictions")
+    offsets = data.get("height_offsets")
+    if frictions is None and offsets is None:
+        if sigma_field == "friction_sigma":
+            frictions = np.linspace(0.3, 0.7, 10).tolist()
+        else:
+            offsets = np.linspace(-0.05, 0.05, 5).tolist()
+    clearance = data.get("clearance")
+    if clearance is not None:
+        if not isinstance(clearance, dict) or set(clearance) - {"file", "ylabel"}:
+            _fail(where, "study: clearance: expected {file: NAME.png, ylabel: TEXT}")
+        clearance = ClearanceFigure(str(clearance.get("file", "clearance.png")),
+                                    str(clearance.get("ylabel", "contact distance (m)")))
+    return StudyDefaults(
+        sigma_field=sigma_field,
+        sigma_label=str(data.get("sigma_label", sigma_field)),
+        frictions=None if frictions is None else
+        _number_list(frictions, len(frictions), where, "study: frictions"),
+        height_offsets=None if offsets is None else
+        _number_list(offsets, len(offsets), where, "study: height_offsets"),
+        erm_scenario_fields=tuple(str(f) for f in data.get("erm_scenario_fields") or ()),
+        clearance=clearance)
+
+
+def _scenario(value, directory: Path, name: str, where: str) -> tuple[str, dict]:
+    """(source, mapping) of the robot's default scenario; its ``model`` key is ``name``."""
+    if isinstance(value, str):
+        path = (directory / value).resolve()
+        try:
+            with open(path) as f:
+                data = yaml.safe_load(f)
+        except FileNotFoundError:
+            _fail(where, f"scenario: no file {str(path)!r}")
+        except (OSError, yaml.YAMLError) as exc:
+            _fail(where, f"scenario: cannot read {str(path)!r}: {exc}")
+        source = str(path)
+    elif isinstance(value, dict):
+        data, source = copy.deepcopy(value), where
+        if data.get("model", name) != name:
+            _fail(where, f"scenario: model: {data['model']!r} is not this robot ({name!r}); "
+                         f"leave it out")
+    else:
+        _fail(where, f"scenario: expected a mapping (inline scenario) or a file path, "
+                     f"got {value!r}")
+    if not isinstance(data, dict):
+        _fail(where, f"scenario: {source} does not hold a mapping")
+    data["model"] = name      # a scenario file shared with another robot serves this one
+    return source, data
+
+
+def load_description(path: str | Path) -> RobotSpec:
+    """Read, check and build the robot description at ``path`` (not registered).
+
+    Raises :class:`DescriptionError` (a ValueError) naming the item that is wrong.
+    """
+    path = Path(path).expanduser().resolve()
+    where = repr(str(path))
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        _fail(where, "no such file")
+    except OSError as exc:
+        _fail(where, f"cannot read it: {exc.strerror or exc}")
+    try:
+        data = yaml.safe_load(raw)
+    except yaml.YAMLError as exc:
+        _fail(where, f"is not valid YAML: {exc}")
+    if not isinstance(data, dict):
+        _fail(where, "does not hold a mapping")
+    unknown = sorted(set(data) - set(_DESCRIPTION_KEYS))
+    if unknown:
+        _fail(where, f"unknown keys {unknown}; expected some of {list(_DESCRIPTION_KEYS)}")
+    missing = [k for k in ("name", "urdf", "base", "contacts", "scenario") if k not in data]
+    if missing:
+        _fail(where, f"missing keys {missing}")
+    name = data["name"]
+    if not isinstance(name, str) or not name or not all(c.isalnum() or c in "_-" for c in name):
+        _fail(where, f"name: expected letters, digits, '_' or '-', got {name!r}")
+    if data.get("plane", "x-z") != "x-z":
+        _fail(where, f"plane: only 'x-z' is supported, got {data.get('plane')!r}")
+    if not isinstance(data["urdf"], str):
+        _fail(where, f"urdf: expected a file path, got {data['urdf']!r}")
+    urdf_path = (path.parent / data["urdf"]).resolve()
+    root = _read_urdf(urdf_path, where)
+
+    link_names = [el.get("name") or "" for el in root.findall("link")]
+    if "" in link_names:
+        _fail(where, "urdf: a <link> without a name")
+    duplicates = sorted({n for n in link_names if link_names.count(n) > 1})
+    if duplicates:
+        _fail(where, f"urdf: links named twice: {duplicates}")
+    links = set(link_names)
+    joints = _parse_joints(root, links, where)
+    children = [j.child for j in joints]
+    roots = [n for n in link_names if n not in children]
+    if len(roots) != 1:
+        _fail(where, f"urdf: expected one root link (a link that is no joint's child), "
+                     f"got {roots}")
+    for name_ in link_names + [j.name for j in joints]:
+        if name_.startswith(VIRTUAL_PREFIX):
+            _fail(where, f"urdf: {name_!r}: names starting with {VIRTUAL_PREFIX!r} are "
+                         f"reserved for the planar base")
+
+    # --- base
+    base = data["base"]
+    if not isinstance(base, dict) or base.get("type") not in ("fixed", "planar"):
+        _fail(where, f"base: expected {{type: fixed}} or {{type: planar, link: ..., "
+                     f"coordinates: [...]}}, got {base!r}")
+    extra = sorted(set(base) - {"type", "link", "coordinates", "names"})
+    if extra:
+        _fail(where, f"base: unknown keys {extra}")
+    base_coordinates: tuple[str, ...] = ()
+    base_link = base.get("link", roots[0])
+    if base_link not in links:
+        _fail(where, f"base: link {base_link!r} is not a link of the URDF "
+                     f"(links: {sorted(links)})")
+    if base_link != roots[0]:
+        _fail(where, f"base: link {base_link!r} is not the URDF's root link {roots[0]!r}")
+    if base["type"] == "planar":
+        coords = base.get("coordinates", list(BASE_COORDINATES))
+        if (not isinstance(coords, list) or not coords
+                or any(c not in BASE_COORDINATES for c in coords) or len(set(coords)) != len(coords)):
+            _fail(where, f"base: coordinates: expected a non-empty subset of "
+                         f"{list(BASE_COORDINATES)}, got {coords!r}")
+        base_coordinates = tuple(c for c in BASE_COORDINATES if c in coords)
+    elif "coordinates" in base or "names" in base:
+        _fail(where, "base: a fixed base has no coordinates")
+    names = base.get("names", list(base_coordinates))
+    if not isinstance(names, list) or len(names) != len(base_coordinates) \
+            or not all(isinstance(n, str) and n for n in names):
+        _fail(where, f"base: names: expected {len(base_coordinates)} names for "
+                     f"{list(base_coordinates)}, got {names!r}")
+    base_names = dict(zip(base_coordinates, names))
+
+    # --- coordinates: the base's, then the URDF's moving joints in document order
+    moving = [j for j in joints if j.kind != "fixed"]
+    joint_of = {j.name: j for j in joints}
+    coordinate_names = tuple(base_names[c] for c in base_coordinates) + tuple(j.name for j in moving)
+    if len(set(coordinate_names)) != len(coordinate_names):
+        _fail(where, f"coordinates named twice: {list(coordinate_names)}")
+    adam_joints = [VIRTUAL_PREFIX + c for c in base_coordinates] + [j.name for j in moving]
+    nq = len(coordinate_names)
+    if nq == 0:
+        _fail(where, "the robot has no coordinates (a fixed base and no moving joints)")
+    # a coordinate by its name, or a base coordinate by x / z / pitch too
+    index = {**{c: coordinate_names.index(base_names[c]) for c in base_coordinates},
+             **{n: i for i, n in enumerate(coordinate_names)}}
+
+    # --- bounds: URDF position limits, overridden by joint_bounds
+    q_lower = np.full(nq, -np.inf)
+    q_upper = np.full(nq, np.inf)
+    for i, j in enumerate(moving, start=len(base_coordinates)):
+        q_lower[i], q_upper[i] = j.lower, j.upper
+    overrides = data.get("joint_bounds") or {}
+    if not isinstance(overrides, dict):
+        _fail(where, f"joint_bounds: expected a mapping coordinate: [lower, upper], "
+                     f"got {overrides!r}")
+    for coordinate, pair in overrides.items():
+        if coordinate not in index:
+            _fail(where, f"joint_bounds: {coordinate!r} is not a coordinate "
+                         f"({list(coordinate_names)})")
+        if not isinstance(pair, (list, tuple)) or len(pair) != 2:
+            _fail(where, f"joint_bounds: {coordinate}: expected [lower, upper] (null: none)")
+        lo = _bound(pair[0], where, f"joint_bounds: {coordinate}: lower", -math.inf)
+        hi = _bound(pair[1], where, f"joint_bounds: {coordinate}: upper", math.inf)
+        if lo > hi:
+            _fail(where, f"joint_bounds: {coordinate}: lower {lo} > upper {hi}")
+        q_lower[index[coordinate]], q_upper[index[coordinate]] = lo, hi
+
+    # --- actuators
+    actuated = data.get("actuated") or []
+    if not isinstance(actuated, list):
+        _fail(where, f"actuated: expected a list of joints, got {actuated!r}")
+    actuators = []
+    for k, item in enumerate(actuated):
+        at = f"actuated[{k}]"
+        if isinstance(item, str):
+            item = {"joint": item}
+        if not isinstance(item, dict) or "joint" not in item \
+                or set(item) - {"joint", "control", "effort"}:
+            _fail(where, f"{at}: expected a joint name or {{joint, control, effort}}, "
+                         f"got {item!r}")
+        joint = item["joint"]
+        if joint in joint_of and joint_of[joint].kind == "fixed":
+            _fail(where, f"{at}: joint {joint!r} is fixed; it cannot be actuated")
+        if joint not in index:
+            _fail(where, f"{at}: joint {joint!r} is not a moving joint of the URDF or a "
+                         f"base coordinate (coordinates: {list(coordinate_names)})")
+        default_effort = joint_of[joint].effort if joint in joint_of else math.inf
+        effort = _bound(item.get("effort"), where, f"{at}: effort", default_effort)
+        if not effort > 0:
+            _fail(where, f"{at}: effort: must be > 0, got {effort}")
+        actuators.append(Actuator(joint, str(item.get("control", f"tau_{joint}")), effort))
+    controls = [a.control for a in actuators]
+    if len(set(controls)) != len(controls):
+        _fail(where, f"actuated: controls named twice: {controls}")
+    if len({a.joint for a in actuators}) != len(actuators):
+        _fail(where, "actuated: a joint is listed twice")
+    B = np.zeros((nq, len(actuators)))
+    for k, a in enumerate(actuators):
+        B[index[a.joint], k] = 1.0
+
+    # --- contacts
+    contacts_data = data["contacts"]
+    if not isinstance(contacts_data, list) or not contacts_data:
+        _fail(where, f"contacts: expected a non-empty list, got {contacts_data!r}")
+    contacts = []
+    for k, item in enumerate(contacts_data):
+        at = f"contacts[{k}]"
+        if not isinstance(item, dict) or set(item) - {"name", "link", "point"} \
+                or "link" not in item:
+            _fail(where, f"{at}: expected {{name, link, point: [x, y, z]}}, got {item!r}")
+        cname = str(item.get("name", f"contact{k}"))
+        at = f"{at} ({cname})"
+        if item["link"] not in links:
+            _fail(where, f"{at}: link {item['link']!r} is not a link of the URDF "
+                         f"(links: {sorted(links)})")
+        contacts.append(Contact(cname, item["link"],
+                                _number_list(item.get("point", [0, 0, 0]), 3, where,
+                                             f"{at}: point")))
+    if len({c.name for c in contacts}) != len(contacts):
+        _fail(where, f"contacts: names used twice: {[c.name for c in contacts]}")
+
+    # --- display
+    display = data.get("display") or {}
+    if not isinstance(display, dict) or set(display) - {"shape", "scale", "keypoints"}:
+        _fail(where, f"display: expected {{shape, scale, keypoints}}, got {display!r}")
+    shape = display.get("shape", "sphere")
+    if shape not in ("sphere", "cube"):
+        _fail(where, f"display: shape: expected sphere or cube, got {shape!r}")
+    scale = _number_list(display.get("scale", [0.3, 0.3, 0.3]), 3, where, "display: scale")
+    contact_of = {c.name: c for c in contacts}
+    drawn_links = [n for n in link_names if n != roots[0] or base["type"] == "planar"]
+    keypoint_names = display.get("keypoints") or (drawn_links + [c.name for c in contacts])
+    if not isinstance(keypoint_names, list):
+        _fail(where, f"display: keypoints: expected a list of link or contact names, "
+                     f"got {keypoint_names!r}")
+    for kp in keypoint_names:
+        if kp not in links and kp not in contact_of:
+            _fail(where, f"display: keypoints: {kp!r} is neither a link nor a contact")
+
+    urdf_text = _adam_urdf(root, base_link, base_coordinates)
+    identity = hashlib.sha256(raw + b"\0" + urdf_text.encode()).hexdigest()[:16]
+    scenario_source, scenario_data = _scenario(data["scenario"], path.parent, name, where)
+
+    def factory(**parameters) -> RobotModel:
+        if parameters:
+            raise ValueError(f"model {name}: a robot from URDF takes no parameters, "
+                             f"got {sorted(parameters)}")
+        return _build_model(name, urdf_text, adam_joints, coordinate_names, controls, B,
+                            contacts, keypoint_names, q_lower, q_upper, identity, where,
+                            str(data.get("description", f"{name} (from {urdf_path.name})")))
+
+    model = factory()       # build once now: adam errors surface at load time
+    efforts = [a.effort for a in actuators]
+    if "control_limits" not in scenario_data and all(math.isfinite(e) for e in efforts):
+        scenario_data["control_limits"] = efforts
+    spec = RobotSpec(
+        name=name, factory=lambda **p: model if not p else factory(**p),
+        scenario=scenario_source, study=_study(data.get("study"), where),
+        display=Display(shape=shape, scale=lambda parameters: scale),
+        description=model.description, source=str(path), scenario_data=scenario_data)
+    return spec
+
+
+def _adam():
+    """adam-robotics' CasADi KinDynComputations, with its prismatic joints fixed.
+
+    adam-robotics 0.5.0 builds a prismatic joint's motion subspace from three 3-vectors
+    of zeros (12 rows instead of 6: ``StdJoint.motion_subspace``), so every model with a
+    prismatic joint, a planar base included, fails in its CRBA with "incompatible
+    dimensions". The patch gives it the 6-row ``[axis; 0 0 0]`` it is documented to be
+    (and that revolute joints get), only when adam's own answer has the wrong size; the
+    tests check the resulting models against the hand-derived ones to 1e-9.
+    """
+    from adam.casadi import KinDynComputations   # noqa: PLC0415 (only robots from URDF)
+    from adam.model.std_factories.std_joint import StdJoint   # noqa: PLC0415
+
+    if not getattr(StdJoint, "_erm_prismatic_patch", False):
+        original = StdJoint.motion_subspace
+
+        def motion_subspace(self):
+            out = original(self)
+            if self.type == "prismatic" and out.shape[0] != 6:
+                z = self.math.zeros(1)
+                out = self.math.vertcat(self.axis[0], self.axis[1], self.axis[2], z, z, z)
+            return out
+
+        StdJoint.motion_subspace = motion_subspace   # type: ignore[method-assign]
+        StdJoint._erm_prismatic_patch = True         # type: ignore[attr-defined]
+    return KinDynComputations
+
+
+def _build_model(name: str, urdf_text: str, adam_joints: list[str],
+                 coordinate_names: tuple[str, ...], controls: Sequence[str], B: np.ndarray,
+                 contacts: Sequence[Contact], keypoint_names: Sequence[str],
+                 q_lower: np.ndarray, q_upper: np.ndarray, identity: str, where: str,
+                 description: str) -> RobotModel:
+    """The RobotModel from adam's fixed-base dynamics of ``urdf_text``."""
+    try:
+        kindyn = _adam()(urdf_text, adam_joints,
+                                    gravity=np.array([0.0, 0.0, -GRAVITY, 0.0, 0.0, 0.0]))
+    except Exception as exc:   # adam / urdf_parser_py raise many types
+        _fail(where, f"urdf: adam-robotics cannot read it: {type(exc).__name__}: {exc}")
+    nq = len(coordinate_names)
+    q = ca.SX.sym("q", nq)
+    v = ca.SX.sym("v", nq)
+    H_base = ca.SX.eye(4)
+    zero6 = ca.SX.zeros(6)
+    M = kindyn.mass_matrix_fun()(H_base, q)[6:, 6:]
+    C = kindyn.bias_force_fun()(H_base, q, zero6, v)[6:]
+
+    frames: dict[str, Any] = {}
+
+    def frame(link: str):
+        if link not in frames:
+            frames[link] = kindyn.forward_kinematics_fun(link)(H_base, q)
+        return frames[link]
+
+    def point(link: str, offset: Sequence[float]):
+        H = frame(link)
+        p = H[:3, :3] @ ca.DM(list(offset)) + H[:3, 3]
+        return ca.vertcat(p[0], p[2])
+
+    contact_of = {c.name: c for c in contacts}
+    P: Any = ca.horzcat(*[point(c.link, c.point) for c in contacts])     # 2 x nc
+    J_N = ca.jacobian(P[1, :].T, q)
+    J_T = ca.jacobian(P[0, :].T, q)
+    K = ca.horzcat(*[point(contact_of[k].link, contact_of[k].point) if k in contact_of
+                     else point(k, (0.0, 0.0, 0.0)) for k in keypoint_names])
+    total_mass = float(kindyn.get_total_mass())
+    T = 0.5 * v.T @ M @ v
+    V = total_mass * GRAVITY * kindyn.CoM_position_fun()(H_base, q)[2]
+    return RobotModel(
+        name=name,
+        coordinate_names=coordinate_names,
+        control_names=tuple(controls),
+        contact_names=tuple(c.name for c in contacts),
+        mass_matrix=ca.Function(f"{name}_M", [q], [M], ["q"], ["M"]),
+        bias_forces=ca.Function(f"{name}_C", [q, v], [C], ["q", "v"], ["C"]),
+        B=B.copy(),
+        contact_positions=ca.Function(f"{name}_contacts", [q], [P], ["q"], ["p"]),
+        normal_jacobian=ca.Function(f"{name}_JN", [q], [J_N], ["q"], ["J_N"]),
+        tangent_jacobian=ca.Function(f"{name}_JT", [q], [J_T], ["q"], ["J_T"]),
+        energy=ca.Function(f"{name}_energy", [q, v], [T, V], ["q", "v"],
+                           ["kinetic", "potential"]),
+        q_lower=q_lower.copy(), q_upper=q_upper.copy(),
+        description=description,
+        parameters={},
+        total_mass=total_mass,
+        keypoints=ca.Function(f"{name}_keypoints", [q], [K], ["q"], ["p"]),
+        identity=f"{name}@{identity}",
+    )
