@@ -12,7 +12,7 @@ import argparse
 import sys
 
 from .request import METHODS, InvalidRequestError, PlanRequest
-from .robots import robot_names
+from .robots import model_argument, robot_names
 from .scenario import load_scenario
 
 
@@ -36,8 +36,10 @@ def _plan_command(args) -> int:
 
 def add_plan_parser(subparsers) -> None:
     p = subparsers.add_parser("plan", help="solve one trajectory optimization and write JSON")
-    p.add_argument("--model", choices=robot_names(), default=None,
-                   help="robot model (default: the scenario's, else block)")
+    p.add_argument("--model", type=model_argument, default=None, metavar="MODEL",
+                   help=f"robot model: one of {', '.join(robot_names())}, or a robot "
+                        f"description file (*.yaml, docs/robots.md) (default: the "
+                        f"scenario's, else block)")
     p.add_argument("--method", choices=METHODS, default="reference")
     p.add_argument("--contact-handling", default=None,
                    help="override: strict, relaxed, erm-friction, erm-distance, erm-combined, "

@@ -28,7 +28,7 @@ from .optimization.solver import (CachedSolver, IterationInfo, SolveOutcome, Sol
 from .optimization.transcription import Iterate, ProblemShape, build_transcription
 from .optimization.treatments import PAIR_NAMES, ContactHandling, get_contact_handling
 from .outcome import Outcome
-from .robots import RobotModel, get_robot
+from .robots import RobotModel, get_robot, robot_names
 from .request import InvalidRequestError, PlanRequest, ResolvedRequest, resolve_request
 from .result import PlanResult, StageReport
 from .scenario import Scenario
@@ -81,8 +81,12 @@ class Planner:
         self.solvers = SolverCache()
         self._models: dict[str, RobotModel] = {}
 
-    def model(self, name: str) -> RobotModel:
+    def model(self, name: str, description: str = "") -> RobotModel:
+        """The model of robot ``name``; ``description``: its description file, loaded
+        when this process has not registered the robot (a robot from URDF)."""
         if name not in self._models:
+            if description and name not in robot_names():
+                get_robot(description)
             self._models[name] = get_robot(name).build()
         return self._models[name]
 
@@ -227,7 +231,7 @@ class Planner:
             resolve_request(request, scenario)
         result = self._plan_once(req, warm_start=warm_start, on_progress=on_progress,
                                  should_stop=should_stop)
-        names = list(self.model(req.model).control_names)
+        names = list(self.model(req.model, req.robot_description).control_names)
         beyond = _controls_beyond(result.u, req.control_limits, names) \
             if result.success else ""
         if not beyond:
@@ -266,7 +270,7 @@ class Planner:
         """
         req = request if isinstance(request, ResolvedRequest) else \
             resolve_request(request, scenario)
-        model = self.model(req.model)
+        model = self.model(req.model, req.robot_description)
         options = merge_solver_options(req.solver_options)
         # stages that start from a converged plan (ERM, robust LCP) may use options of
         # their own (the scenario's erm.warm_start_solver); the request's overrides win

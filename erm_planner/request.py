@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
 
@@ -11,7 +11,7 @@ from .optimization.transcription import HESSIANS
 from .optimization.treatments import (CONTACT_HANDLINGS, FORMULATIONS, default_handling,
                                       handlings_for)
 from .outcome import REQUEST_ERRORS, Outcome
-from .robots import get_robot, robot_names
+from .robots import get_robot, is_description_path, robot_names
 from .scenario import Scenario, load_scenario
 
 METHODS = ("reference", "erm", "worst-case")
@@ -47,7 +47,9 @@ class PlanRequest:
     """A planning request. ``None`` fields take the scenario's defaults.
 
     Attributes:
-        model: block, cart or hopper.
+        model: a registered robot (block, cart, hopper, or one loaded from a
+            description), or the path of a robot description file (*.yaml,
+            docs/robots.md), loaded and registered under its name.
         method: reference (non-robust), erm, or worst-case.
         contact_handling: override of the method's contact handling
             (strict, relaxed, erm-friction, erm-distance, erm-combined, robust-lcp).
@@ -153,6 +155,10 @@ class ResolvedRequest:
     # the stages of reference_schedule / relaxation_schedule
     reference_pipeline: list = field(default_factory=list)
     erm_pipeline: list = field(default_factory=list)
+    # a robot from URDF: the absolute path of its description file (docs/robots.md), so a
+    # process that has not registered the robot (the node's solver worker, a study
+    # worker, a replay) can load it; "" for the built-in robots
+    robot_description: str = ""
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -252,10 +258,17 @@ def _with_formulation(handling: str, formulation: str) -> str:
 
 def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> ResolvedRequest:
     """Validate ``request`` and fill its defaults from ``scenario`` (or config/<model>.yaml)."""
+    if isinstance(request.model, str) and is_description_path(request.model):
+        try:   # a robot description file: loaded and registered under its name
+            robot = get_robot(request.model)
+        except ValueError as exc:
+            raise InvalidRequestError("invalid_request", "model", str(exc)) from None
+        request = replace(request, model=robot.name)
     if not isinstance(request.model, str) or request.model not in robot_names():
         raise InvalidRequestError("unknown_model", "model",
                                   f"unknown model {request.model!r}; expected one of "
-                                  f"{list(robot_names())}")
+                                  f"{list(robot_names())} or a robot description file "
+                                  f"(*.yaml)")
     if not isinstance(request.method, str) or request.method not in METHODS:
         raise InvalidRequestError("unknown_method", "method",
                                   f"unknown method {request.method!r}; expected one of "
@@ -360,6 +373,7 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
                                   f"expected one of {list(HESSIANS)}, got {hessian!r}")
     return ResolvedRequest(
         request_id=str(request.request_id or ""), model=request.model, method=request.method,
+        robot_description=get_robot(request.model).source,
         contact_handling=handling, friction_mean=friction_mean, friction_sigma=friction_sigma,
         height_mean=height_mean, height_sigma=height_sigma, erm_weight=erm_weight,
         initial_state=initial_state, goal_state=goal_state, duration=duration, knots=knots,

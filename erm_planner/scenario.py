@@ -285,10 +285,18 @@ def _parsed_yaml(path: Path):
 
 
 def load_scenario(name_or_path: str) -> Scenario:
-    """Load ``config/<name>.yaml`` for a model name, or a YAML file by path."""
+    """Load ``config/<name>.yaml`` for a model name, or a YAML file by path.
+
+    A robot from URDF (docs/robots.md) has its scenario in its description (inline or
+    a file the description names): its name gives that one.
+    """
     path = Path(name_or_path)
     if name_or_path in robot_names():
-        path = config_dir() / get_robot(name_or_path).scenario
+        robot = get_robot(name_or_path)
+        if robot.scenario_data is not None:
+            return Scenario.from_mapping(copy.deepcopy(robot.scenario_data),
+                                         source=robot.scenario)
+        path = config_dir() / robot.scenario
     if not path.exists():
         raise ValueError(f"scenario: no scenario file {str(path)!r}")
     return Scenario.from_mapping(copy.deepcopy(_parsed_yaml(path)), source=str(path))

@@ -16,6 +16,7 @@ found and imported here (all but ``base``, ``spec`` and names starting with ``_`
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import pkgutil
 
@@ -72,6 +73,16 @@ def load_robot(path: str) -> RobotSpec:
     return spec
 
 
+def model_argument(value: str) -> str:
+    """A command line's ``--model`` value (argparse ``type=``): a registered robot's name
+    or a robot description path (the description itself is checked when it is loaded)."""
+    if value in ROBOTS or is_description_path(value):
+        return value
+    raise argparse.ArgumentTypeError(f"unknown model {value!r}; expected one of "
+                                     f"{list(robot_names())} or a robot description "
+                                     f"file (*.yaml)")
+
+
 def get_robot(name: str) -> RobotSpec:
     """The robot called ``name``, or the robot of the description file at path ``name``
     (loaded and registered on first use, :func:`load_robot`); ValueError naming the
@@ -97,4 +108,4 @@ for _info in pkgutil.iter_modules(__path__):
 
 __all__ = ["GRAVITY", "Body", "RobotModel", "build_model", "ClearanceFigure", "Display",
            "RobotSpec", "StudyDefaults", "ROBOTS", "register", "robot_names", "get_robot",
-           "load_robot", "is_description_path"]
+           "load_robot", "is_description_path", "model_argument"]

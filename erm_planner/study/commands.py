@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..robots import robot_names
+from ..robots import model_argument, robot_names
 from ..simulation.commands import positive_number
 from ..simulation.simulator import INTEGRATORS
 from ..simulation.terrain import parse_values
@@ -72,7 +72,9 @@ def register(subparsers) -> None:
     s = subparsers.add_parser(
         "study", help="the paper's robustness study: plan, replay on perturbed terrain, "
                       "tables and figures")
-    s.add_argument("--model", choices=robot_names(), default="block")
+    s.add_argument("--model", type=model_argument, default="block", metavar="MODEL",
+                   help=f"one of {', '.join(robot_names())}, or a robot description file "
+                        f"(*.yaml, docs/robots.md)")
     s.add_argument("--sigmas", default=None,
                    help="ERM sigmas: a,b,c or START:STOP:COUNT (log-spaced); default the "
                         "scenario's erm.sigma_sweep (friction sigma for the block, height "

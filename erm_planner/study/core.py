@@ -49,7 +49,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..jsonio import write_json_atomic
-from ..robots import get_robot, robot_names
+from ..robots import get_robot, is_description_path, robot_names
 from ..scenario import load_scenario
 from ..simulation.simulator import error_stats
 from ..simulation.terrain import Terrain, terrain_set
@@ -109,9 +109,11 @@ class StudyConfig:
     closed_loop: bool = False             # also replay under the plans' TVLQR
 
     def resolved(self) -> StudyConfig:
-        if self.model not in robot_names():
-            raise ValueError(f"model: expected one of {list(robot_names())}, got {self.model!r}")
-        scenario = load_scenario(self.model)
+        if self.model not in robot_names() and not is_description_path(self.model):
+            raise ValueError(f"model: expected one of {list(robot_names())} or a robot "
+                             f"description file (*.yaml), got {self.model!r}")
+        # a description path stays the model (worker processes load it from there)
+        scenario = load_scenario(get_robot(self.model).name)
         defaults = get_robot(self.model).study
         out = StudyConfig(**asdict(self))
         if out.sigmas is None:
@@ -243,7 +245,7 @@ def _executor(config: StudyConfig):
 # ----------------------------------------------------------------------- study ---
 
 def _requests(config: StudyConfig) -> tuple[dict, list[tuple[str, float, dict]]]:
-    scenario = load_scenario(config.model)
+    scenario = load_scenario(get_robot(config.model).name)
     base = {"model": config.model}
     for key in ("knots", "duration", "max_solve_time"):
         if getattr(config, key) is not None:
@@ -285,7 +287,7 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
     config = config.resolved()
     start = time.monotonic()
     reference_req, others = _requests(config)
-    scenario = load_scenario(config.model)
+    scenario = load_scenario(get_robot(config.model).name)
     nominal = Terrain(friction=scenario.terrain.friction_mean,
                       height=scenario.terrain.height_mean)
     terrains = terrain_set(nominal, config.frictions, config.height_offsets, config.samples,
