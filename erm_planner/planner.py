@@ -79,16 +79,18 @@ class Planner:
 
     def __init__(self):
         self.solvers = SolverCache()
-        self._models: dict[str, RobotModel] = {}
+        self._models: dict[tuple[str, str], RobotModel] = {}
 
     def model(self, name: str, description: str = "") -> RobotModel:
         """The model of robot ``name``; ``description``: its description file, loaded
         when this process has not registered the robot (a robot from URDF)."""
-        if name not in self._models:
-            if description and name not in robot_names():
-                get_robot(description)
-            self._models[name] = get_robot(name).build()
-        return self._models[name]
+        key = (name, description)
+        if key not in self._models:
+            if description and (name not in robot_names()
+                                or get_robot(name).source != description):
+                get_robot(description)    # registers it, or names the clash
+            self._models[key] = get_robot(name).build()
+        return self._models[key]
 
     # -- stages ---------------------------------------------------------------------
     def _stages(self, req: ResolvedRequest, have_warm_start: bool) -> list[_Stage]:

@@ -63,7 +63,7 @@ def load_robot(path: str) -> RobotSpec:
     spec = load_description(resolved)
     known = ROBOTS.get(spec.name)
     if known is not None:
-        if known.source == resolved and known.build().identity == spec.build().identity:
+        if known.source == resolved and known.identity == spec.identity:
             return known
         origin = f"from {known.source!r}" if known.source else "as a built-in robot"
         raise ValueError(f"model: robot description {resolved!r}: its name {spec.name!r} "

@@ -96,6 +96,7 @@ class RobotSpec:
     description: str = ""
     source: str = ""
     scenario_data: dict | None = field(default=None, compare=False)
+    identity: str = ""          # the model's (RobotModel.identity); "" for built-ins
 
     def build(self, **parameters) -> RobotModel:
         """A fresh model (the planner's and the simulator's)."""
@@ -124,6 +125,7 @@ _MODELS: dict = {}
 
 
 def _cached_model(spec: RobotSpec, key: tuple) -> RobotModel:
-    if (spec.name, key) not in _MODELS:
-        _MODELS[(spec.name, key)] = spec.build(**dict(key))
-    return _MODELS[(spec.name, key)]
+    full_key = (spec.name, spec.identity, key)
+    if full_key not in _MODELS:
+        _MODELS[full_key] = spec.build(**dict(key))
+    return _MODELS[full_key]

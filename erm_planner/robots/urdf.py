@@ -511,7 +511,8 @@ def load_description(path: str | Path) -> RobotSpec:
         name=name, factory=lambda **p: model if not p else factory(**p),
         scenario=scenario_source, study=_study(data.get("study"), where),
         display=Display(shape=shape, scale=lambda parameters: scale),
-        description=model.description, source=str(path), scenario_data=scenario_data)
+        description=model.description, source=str(path), scenario_data=scenario_data,
+        identity=model.identity)
     return spec
 
 

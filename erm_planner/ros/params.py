@@ -18,9 +18,11 @@ from typing import Any
 from collections.abc import Callable
 
 import yaml
+from rclpy.parameter import Parameter
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
 
+from ..robots import get_robot, is_description_path
 from ..scenario import config_dir
 
 _TYPES = {
@@ -79,6 +81,41 @@ class ParamSpec:
         if self.check is not None:
             return self.check(value)
         return None
+
+
+def _descriptions_check(value) -> str | None:
+    for i, path in enumerate(value):
+        if not is_description_path(path):
+            return (f"robot_descriptions[{i}]: expected a robot description file "
+                    f"(*.yaml), got {path!r}")
+    return None
+
+
+def robot_descriptions_spec() -> ParamSpec:
+    """The ``robot_descriptions`` parameter both nodes declare (docs/robots.md)."""
+    return ParamSpec("robot_descriptions", [], "Robot description files (*.yaml, "
+                     "docs/robots.md) loaded at start-up; requests and plans may name "
+                     "their robots. A relative path is taken from the working directory, "
+                     "else from the package's config/ (e.g. robots/leg.yaml) (read-only).",
+                     array="string_array", read_only=True,
+                     check=_descriptions_check)
+
+
+def register_robot_descriptions(paths) -> list[str]:
+    """Load and register the robots of ``paths`` (the ``robot_descriptions`` parameter);
+    their names. ValueError naming the entry and the item for a bad description (the
+    node then refuses to start, as for any bad parameter)."""
+    names = []
+    for i, path in enumerate(paths):
+        candidate = Path(path).expanduser()
+        if not candidate.is_absolute() and not candidate.exists() \
+                and (config_dir() / candidate).exists():
+            candidate = config_dir() / candidate
+        try:
+            names.append(get_robot(str(candidate)).name)
+        except ValueError as exc:
+            raise ValueError(f"robot_descriptions[{i}]: {exc}") from None
+    return names
 
 
 def load_yaml_parameters(node_name: str, path: str | Path | None = None) -> dict:
@@ -148,6 +185,10 @@ def declare(node, specs: list[ParamSpec], yaml_defaults: dict) -> dict:
         default = spec.default
         if spec.name in yaml_defaults:
             default = _coerce(spec, yaml_defaults[spec.name])
+        if spec.array == "string_array" and not default:
+            # an empty list would be declared as a byte array; a typed declaration
+            # without a value keeps overrides (-p name:="[a, b]") of the right type
+            default = Parameter.Type.STRING_ARRAY
         param = node.declare_parameter(spec.name, default, spec.descriptor())
         value = param.value
         if spec.array and value is None:

@@ -77,10 +77,12 @@ from ..jsonio import to_jsonable
 from ..outcome import Outcome
 from ..planner import Planner, Progress
 from ..request import InvalidRequestError
+from ..robots import is_description_path, robot_names
 from ..service.broker import Answer, Job, RequestBroker
 from ..service.solver_worker import FAULTS, START_METHODS, ProcessSolver, ThreadSolver
 from . import conversions as conv
-from .params import ParamSpec, declare, load_yaml_parameters, on_set_validator, package_config
+from .params import (ParamSpec, declare, load_yaml_parameters, on_set_validator,
+                     package_config, register_robot_descriptions, robot_descriptions_spec)
 from .qos import (ACTION_FEEDBACK_QOS, ACTION_STATUS_QOS, DEFAULT_SERVICE_QOS,
                   DEFAULT_TRAJECTORY_HISTORY_DEPTH, GOAL_QOS, SERVICE_QOS, latched_qos)
 
@@ -146,6 +148,12 @@ PARAMETERS = [
     ParamSpec("max_request_values", conv.MAX_REQUEST_VALUES, "Most values an array field "
               "of a request may hold; a longer one is refused (read-only).", 1, 10000000,
               read_only=True),
+    robot_descriptions_spec(),
+    ParamSpec("load_descriptions_from_requests", False, "Accept a request whose model is "
+              "a robot description path and load it (a bad description is answered "
+              "INVALID_REQUEST). Off: requests name robots registered at start-up "
+              "(built-in or robot_descriptions), and a path is refused, so no request "
+              "makes the node read files (read-only).", read_only=True),
     ParamSpec("allow_fault_injection", False, "TESTING ONLY: a request_id ending in "
               "'#fault=KIND' or '#fault=KIND@ITERATION' (" + ", ".join(FAULTS) + ") makes "
               "its solve fail that way (read-only).", read_only=True),
@@ -165,6 +173,9 @@ class PlannerNode(Node):
             package_config("planner.yaml")
         self._p = declare(self, PARAMETERS, load_yaml_parameters(NODE_NAME, yaml_file))
         self.add_on_set_parameters_callback(on_set_validator(PARAMETERS, self._p.update))
+        # robots from URDF that goals may name (ValueError naming the item: no start)
+        self.robot_description_names = register_robot_descriptions(
+            self._p["robot_descriptions"])
 
         self.planner = planner or Planner()
         cache_bytes = int(float(self._p["solver_cache_mb"]) * 1e6)
@@ -274,6 +285,13 @@ class PlannerNode(Node):
         except InvalidRequestError as exc:
             job.payload = conv.trimmed_request(msg, max_values)
             return self.broker.refuse(job, Outcome.parse(exc.code), str(exc))
+        if is_description_path(msg.model) and not self._p["load_descriptions_from_requests"]:
+            return self.broker.refuse(
+                job, Outcome.INVALID_REQUEST,
+                f"model: {msg.model!r} is a robot description path; this node plans for "
+                f"the robots registered at start-up {list(robot_names())} (parameter "
+                f"robot_descriptions) and loads no files named in requests "
+                f"(load_descriptions_from_requests is false)")
         try:
             library_request = conv.request_from_msg(msg)
         except Exception as exc:

@@ -48,7 +48,8 @@ from std_srvs.srv import Trigger
 from ..ids import id_hash, shown_id
 from ..simulation.terrain import parse_values
 from .mcap_io import DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_PERIOD
-from .params import ParamSpec, declare, load_yaml_parameters, on_set_validator, package_config
+from .params import (ParamSpec, declare, load_yaml_parameters, on_set_validator,
+                     package_config, register_robot_descriptions, robot_descriptions_spec)
 from .qos import DEFAULT_SERVICE_QOS, PLAN_QOS, REPORT_QOS
 from .replay import (CONTROLLER_CHOICES, MESSAGE_ORDERS, PAPER_FRICTIONS, ReplayEngine,
                      ReplaySettings, SkipPlan, spread_summary)
@@ -86,6 +87,7 @@ def _choice_check(name: str, choices):
 
 
 PARAMETERS = [
+    robot_descriptions_spec(),
     ParamSpec("plan_topic", "/erm_planner/trajectory",
               "PlannedTrajectory topic to replay (read-only).", read_only=True),
     ParamSpec("frictions", PAPER_FRICTIONS, "Friction coefficients to replay on: "
@@ -159,6 +161,9 @@ class SimulatorNode(Node):
         self._p = declare(self, PARAMETERS, load_yaml_parameters(NODE_NAME, yaml_file))
         settings_from(self._p).validate()
         self.add_on_set_parameters_callback(on_set_validator(PARAMETERS, self._apply))
+        # robots from URDF whose plans this node replays (ValueError naming the item)
+        self.robot_description_names = register_robot_descriptions(
+            self._p["robot_descriptions"])
 
         self._lock = threading.Condition()
         self._queue: collections.deque = collections.deque()
