@@ -56,8 +56,8 @@ def load_robot(path: str) -> RobotSpec:
     from a changed file) is an error: one name, one robot, so two descriptions never
     share a model or a solver. ValueError naming the item for a bad description.
     """
-    from .urdf import load_description      # noqa: PLC0415 (adam only when needed)
-    from pathlib import Path                 # noqa: PLC0415
+    from .urdf import load_description
+    from pathlib import Path
 
     resolved = str(Path(path).expanduser().resolve())
     spec = load_description(resolved)
@@ -92,7 +92,7 @@ def get_robot(name: str) -> RobotSpec:
     except (KeyError, TypeError):
         pass
     if is_description_path(name):
-        from pathlib import Path             # noqa: PLC0415
+        from pathlib import Path
         known = _BY_PATH.get(str(Path(name).expanduser().resolve()))
         if known is not None and known in ROBOTS:
             return ROBOTS[known]

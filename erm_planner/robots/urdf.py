@@ -33,7 +33,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import casadi as ca
 import numpy as np
@@ -79,7 +79,7 @@ class _Joint:
     effort: float
 
 
-def _fail(where: str, text: str):
+def _fail(where: str, text: str) -> NoReturn:
     raise DescriptionError(f"robot description {where}: {text}")
 
 
@@ -219,8 +219,8 @@ def _adam_urdf(root: ET.Element, base_link: str, coordinates: Sequence[str]) -> 
     chain = [WORLD_LINK] + [f"{VIRTUAL_PREFIX}{c}_link" for c in coordinates[:-1]] + [base_link]
     axes = {"x": ("prismatic", "1 0 0"), "z": ("prismatic", "0 0 1"),
             "pitch": ("continuous", "0 -1 0")}
-    for link in chain[:-1]:
-        element = ET.Element("link", {"name": link})
+    for virtual in chain[:-1]:
+        element = ET.Element("link", {"name": virtual})
         _massless(element)
         root.insert(0, element)
     for i, coordinate in enumerate(coordinates):
@@ -371,7 +371,8 @@ def load_description(path: str | Path) -> RobotSpec:
     if base["type"] == "planar":
         coords = base.get("coordinates", list(BASE_COORDINATES))
         if (not isinstance(coords, list) or not coords
-                or any(c not in BASE_COORDINATES for c in coords) or len(set(coords)) != len(coords)):
+                or any(c not in BASE_COORDINATES for c in coords)
+                or len(set(coords)) != len(coords)):
             _fail(where, f"base: coordinates: expected a non-empty subset of "
                          f"{list(BASE_COORDINATES)}, got {coords!r}")
         base_coordinates = tuple(c for c in BASE_COORDINATES if c in coords)
@@ -387,7 +388,8 @@ def load_description(path: str | Path) -> RobotSpec:
     # --- coordinates: the base's, then the URDF's moving joints in document order
     moving = [j for j in joints if j.kind != "fixed"]
     joint_of = {j.name: j for j in joints}
-    coordinate_names = tuple(base_names[c] for c in base_coordinates) + tuple(j.name for j in moving)
+    coordinate_names = (tuple(base_names[c] for c in base_coordinates)
+                        + tuple(j.name for j in moving))
     if len(set(coordinate_names)) != len(coordinate_names):
         _fail(where, f"coordinates named twice: {list(coordinate_names)}")
     adam_joints = [VIRTUAL_PREFIX + c for c in base_coordinates] + [j.name for j in moving]
@@ -467,9 +469,8 @@ def load_description(path: str | Path) -> RobotSpec:
         if item["link"] not in links:
             _fail(where, f"{at}: link {item['link']!r} is not a link of the URDF "
                          f"(links: {sorted(links)})")
-        contacts.append(Contact(cname, item["link"],
-                                _number_list(item.get("point", [0, 0, 0]), 3, where,
-                                             f"{at}: point")))
+        x, y, z = _number_list(item.get("point", [0, 0, 0]), 3, where, f"{at}: point")
+        contacts.append(Contact(cname, item["link"], (x, y, z)))
     if len({c.name for c in contacts}) != len(contacts):
         _fail(where, f"contacts: names used twice: {[c.name for c in contacts]}")
 
@@ -480,7 +481,9 @@ def load_description(path: str | Path) -> RobotSpec:
     shape = display.get("shape", "sphere")
     if shape not in ("sphere", "cube"):
         _fail(where, f"display: shape: expected sphere or cube, got {shape!r}")
-    scale = _number_list(display.get("scale", [0.3, 0.3, 0.3]), 3, where, "display: scale")
+    sx, sy, sz = _number_list(display.get("scale", [0.3, 0.3, 0.3]), 3, where,
+                              "display: scale")
+    scale = (sx, sy, sz)
     contact_of = {c.name: c for c in contacts}
     drawn_links = [n for n in link_names if n != roots[0] or base["type"] == "planar"]
     keypoint_names = display.get("keypoints") or (drawn_links + [c.name for c in contacts])
@@ -526,8 +529,8 @@ def _adam():
     (and that revolute joints get), only when adam's own answer has the wrong size; the
     tests check the resulting models against the hand-derived ones to 1e-9.
     """
-    from adam.casadi import KinDynComputations   # noqa: PLC0415 (only robots from URDF)
-    from adam.model.std_factories.std_joint import StdJoint   # noqa: PLC0415
+    from adam.casadi import KinDynComputations
+    from adam.model.std_factories.std_joint import StdJoint
 
     if not getattr(StdJoint, "_erm_prismatic_patch", False):
         original = StdJoint.motion_subspace
@@ -539,8 +542,8 @@ def _adam():
                 out = self.math.vertcat(self.axis[0], self.axis[1], self.axis[2], z, z, z)
             return out
 
-        StdJoint.motion_subspace = motion_subspace   # type: ignore[method-assign]
-        StdJoint._erm_prismatic_patch = True         # type: ignore[attr-defined]
+        StdJoint.motion_subspace = motion_subspace
+        StdJoint._erm_prismatic_patch = True
     return KinDynComputations
 
 
