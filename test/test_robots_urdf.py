@@ -341,3 +341,18 @@ def test_missing_files_name_the_file(tmp_path):
     (tmp_path / "binary.urdf").write_bytes(b"\xff\xfe\x00garbage")
     with pytest.raises(ValueError, match=r"urdf: .*binary\.urdf"):
         get_robot(str(unreadable))
+
+
+def test_leg_study_in_worker_processes(tmp_path):
+    """`erm-plan study --model leg.yaml` on a pool of 2 spawned processes, which load the
+    description from its path (nothing is registered there). About 5 s."""
+    out = tmp_path / "study"
+    done = subprocess.run([sys.executable, "-m", "erm_planner.cli", "study", "--model",
+                           str(LEG), "--workers", "2", "--no-worst-case", "--no-figures",
+                           "--output", str(out)], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "local pool (2 processes)" in done.stdout
+    table = json.loads((out / "table.json").read_text())
+    rows = table["table"]
+    assert [r["label"] for r in rows] == ["reference", "erm sigma=0.001", "erm sigma=0.01"]
+    assert all(r["plan_status"] == "success" for r in rows)
