@@ -36,6 +36,7 @@
          mcap==1.6.0, mcap-ros2-support==0.6.0   (MCAP replay logs)
          dask, distributed      (erm-plan study on a Dask cluster)
          foxglove-sdk==0.30.3   (the simulator's optional live view, live_view:=true)
+         adam-robotics[casadi]==0.5.0   (robots from URDF, docs/robots.md)
          rosbags==0.11.9        (tests: reads the bag folders without ROS) -->
 
   <test_depend>python3-pytest</test_depend>

@@ -10,7 +10,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 # Python modules that are pip-only (no rosdep key; listed in package.xml's comment)
 PIP_ONLY = {"casadi": "casadi", "mcap": "mcap", "mcap_ros2": "mcap-ros2-support",
-            "distributed": "distributed", "dask": "dask", "foxglove": "foxglove-sdk"}
+            "distributed": "distributed", "dask": "dask", "foxglove": "foxglove-sdk",
+            "adam": "adam-robotics"}
 ROSDEP_KEYS = {"numpy": "python3-numpy", "yaml": "python3-yaml",
                "matplotlib": "python3-matplotlib"}
 
