@@ -207,7 +207,7 @@ def test_leg_description_and_geometry_from_its_urdf():
 
 def test_leg_plans_through_the_command_line(tmp_path):
     """`erm-plan plan --model config/robots/leg.yaml`: the step, its residuals recomputed
-    here. About 2 s."""
+    here; then `erm-plan replay` of it. About 4 s."""
     out = tmp_path / "leg.json"
     done = subprocess.run([sys.executable, "-m", "erm_planner.cli", "plan", "--model",
                            str(LEG), "--output", str(out)], capture_output=True, text=True,
@@ -227,6 +227,14 @@ def test_leg_plans_through_the_command_line(tmp_path):
     np.testing.assert_allclose(result.q[-1], load_scenario("leg").goal_state[:3], atol=1e-6)
     data = json.loads(out.read_text())
     assert data["request"]["model"] == "leg"
+    # `erm-plan replay` of the plan in 2 spawned processes, which load the description
+    replays = tmp_path / "replays"
+    done = subprocess.run([sys.executable, "-m", "erm_planner.cli", "replay", "--plan",
+                           str(out), "--frictions", "0.8,1.0", "--workers", "2",
+                           "--output", str(replays)], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "0 LCP failures (ok)" in done.stdout and "over 2 terrains" in done.stdout
 
 
 def test_cli_refuses_a_bad_description_with_exit_status_2(tmp_path):

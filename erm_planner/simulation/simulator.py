@@ -57,7 +57,7 @@ import casadi as ca
 import numpy as np
 
 from ..jsonio import nan_to_none, none_to_nan, read_json, write_json_atomic
-from ..robots import RobotModel, get_robot
+from ..robots import RobotModel, get_robot, robot_names
 from .lcp import complementarity_residual, lemke
 from .terrain import Terrain
 
@@ -563,6 +563,8 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
     if plan.u is None or plan.q is None or plan.time is None:
         raise ValueError(f"replay: the plan has no trajectory (status {plan.status!r})")
     model_name = plan.request.model
+    if getattr(plan.request, "robot_description", "") and model_name not in robot_names():
+        get_robot(plan.request.robot_description)    # a robot from URDF, loaded here
     sim = simulator or get_simulator(model_name, integrator)
     if sim.model.name != model_name:
         raise ValueError(f"replay: simulator is for {sim.model.name!r}, plan for {model_name!r}")
