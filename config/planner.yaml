@@ -13,6 +13,10 @@ erm_planner:
     publish_joint_trajectory: true  # also publish trajectory_msgs/JointTrajectory
     publish_feedback_gains: true    # also ~/feedback_gains (erm_planner_msgs/FeedbackGains, TVLQR)
     scenario_dir: ""                # "" = the package's config/<model>.yaml
+    # Robots from URDF (docs/robots.md): description files loaded at start-up, e.g.
+    # [robots/leg.yaml] (relative: the working directory, else the package's config/)
+    robot_descriptions: []
+    load_descriptions_from_requests: false   # true: a request may name a description path
     # Robustness (docs/reliability.md)
     solver_isolation: process       # solve in a worker process (crash isolation, hard stop) | thread
     worker_start_method: forkserver # forkserver (fast restarts) | spawn; never a fork of the node

@@ -4,6 +4,7 @@
 erm_simulator:
   ros__parameters:
     plan_topic: /erm_planner/trajectory
+    robot_descriptions: []          # robots from URDF whose plans are replayed (docs/robots.md)
     # Terrains each plan is replayed on: every combination of the friction list and
     # the height-offset list. A list is "START:STOP:COUNT" (linspace), "a,b,c", or
     # "" (keep the plan's mean). Default: the paper's block study, ten frictions
