@@ -12,6 +12,7 @@ import argparse
 import sys
 
 from .request import METHODS, InvalidRequestError, PlanRequest
+from .optimization.distributions import DISTRIBUTIONS
 from .robots import robot_names
 from .scenario import load_scenario
 
@@ -26,7 +27,9 @@ def _plan_command(args) -> int:
                           friction_mean=args.friction_mean, friction_sigma=args.friction_sigma,
                           height_mean=args.height_mean, height_sigma=args.height_sigma,
                           erm_weight=args.erm_weight, knots=args.knots, duration=args.duration,
-                          max_solve_time=args.max_solve_time, request_id=args.request_id or "")
+                          max_solve_time=args.max_solve_time, request_id=args.request_id or "",
+                          height_distribution=args.height_distribution,
+                          friction_distribution=args.friction_distribution)
     result = Planner().plan(request, scenario=scenario)
     result.to_json(args.output)
     print(result.summary())
@@ -48,6 +51,10 @@ def add_plan_parser(subparsers) -> None:
     p.add_argument("--height-mean", type=float, default=None, help="terrain height (m)")
     p.add_argument("--height-sigma", type=float, default=None,
                    help="standard deviation of the contact distance (sigma_phi, m)")
+    p.add_argument("--height-distribution", choices=sorted(DISTRIBUTIONS), default=None,
+                   help="law of the uncertain height (default: the scenario's, gaussian)")
+    p.add_argument("--friction-distribution", choices=sorted(DISTRIBUTIONS), default=None,
+                   help="law of the uncertain friction (default: the scenario's, gaussian)")
     p.add_argument("--erm-weight", type=float, default=None, help="ERM weight beta")
     p.add_argument("--knots", type=int, default=None)
     p.add_argument("--duration", type=float, default=None, help="horizon (s)")

@@ -25,7 +25,8 @@ from .diagnostics import contact_diagnostics, weight_scale
 from .optimization.solver import (CachedSolver, IterationInfo, SolveOutcome, SolverCache,
                                   SolverTooLarge, estimated_solver_bytes,
                                   merge_solver_options)
-from .optimization.transcription import Iterate, ProblemShape, build_transcription
+from .optimization.transcription import (Iterate, ProblemShape, build_transcription,
+                                         shape_distributions)
 from .optimization.treatments import PAIR_NAMES, ContactHandling, get_contact_handling
 from .outcome import Outcome
 from .robots import RobotModel, get_robot
@@ -128,19 +129,21 @@ class Planner:
                 options: dict, hessian: str | None = None) -> CachedSolver:
         n_frictions = len(req.worst_case_frictions) if handling.needs_friction_set else 0
         hessian = hessian or req.hessian
+        laws = shape_distributions(handling, req.height_distribution,
+                                   req.friction_distribution)
         shape = ProblemShape(model.name, req.knots, handling.structure, req.force_units,
-                             n_frictions, hessian)
+                             n_frictions, hessian, **laws)
 
         def build(knots: int):
             return build_transcription(model, knots, handling, req.force_units, n_frictions,
-                                       hessian)
+                                       hessian, **laws)
 
         try:
             return self.solvers.get(
                 shape, lambda: build(req.knots), options,
                 estimate=lambda: estimated_solver_bytes(
                     req.knots, build, (model.name, handling.structure, req.force_units,
-                                       n_frictions, hessian)))
+                                       n_frictions, hessian, *laws.values())))
         except SolverTooLarge as exc:
             raise InvalidRequestError("invalid_request", "knots", str(exc)) from None
 

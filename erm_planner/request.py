@@ -7,6 +7,7 @@ from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
+from .optimization.distributions import DISTRIBUTIONS
 from .optimization.transcription import HESSIANS
 from .optimization.treatments import (CONTACT_HANDLINGS, FORMULATIONS, default_handling,
                                       handlings_for)
@@ -68,6 +69,10 @@ class PlanRequest:
         formulation: complementarity (the paper's) or penalty (the sliding
             complementarity as an exact penalty): the form of the ERM method's default
             contact handling (default: the scenario's ``erm.formulation``).
+        height_distribution, friction_distribution: the law of the uncertain height and
+            friction (a registered distribution: gaussian, logistic), with the mean and
+            standard deviation above; the ERM terms and the simulator's sampled
+            terrains use it (default: the scenario's ``terrain`` section, else gaussian).
     """
 
     model: str = "block"
@@ -89,6 +94,8 @@ class PlanRequest:
     hessian: str | None = None
     formulation: str | None = None
     control_limits: list | None = None
+    height_distribution: str | None = None
+    friction_distribution: str | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -153,6 +160,9 @@ class ResolvedRequest:
     # the stages of reference_schedule / relaxation_schedule
     reference_pipeline: list = field(default_factory=list)
     erm_pipeline: list = field(default_factory=list)
+    # the laws of the uncertain height and friction (optimization/distributions)
+    height_distribution: str = "gaussian"
+    friction_distribution: str = "gaussian"
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -232,6 +242,15 @@ def _control_limits(values, nu: int) -> list[float]:
     return arr.tolist()
 
 
+def _distribution(value, field_name: str) -> str:
+    """A registered distribution's name, else an error naming the field and the names."""
+    if not isinstance(value, str) or value not in DISTRIBUTIONS:
+        raise InvalidRequestError("invalid_terrain", field_name,
+                                  f"unknown distribution {value!r}; expected one of "
+                                  f"{sorted(DISTRIBUTIONS)}")
+    return value
+
+
 def _is_integer(value) -> bool:
     if isinstance(value, bool):
         return False
@@ -277,6 +296,11 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
                           "height_mean", "invalid_terrain", -MAX_HEIGHT, MAX_HEIGHT)
     height_sigma = _finite(_pick(request.height_sigma, terrain.height_sigma),
                            "height_sigma", "invalid_terrain", 0.0, MAX_SIGMA)
+    height_distribution = _distribution(
+        request.height_distribution or terrain.height_distribution, "height_distribution")
+    friction_distribution = _distribution(
+        request.friction_distribution or terrain.friction_distribution,
+        "friction_distribution")
     erm_weight = _finite(_pick(request.erm_weight, scenario.erm_weight), "erm_weight",
                          "invalid_request", 0.0, 1e12)
     duration = _finite(_pick(request.duration, scenario.duration), "duration",
@@ -377,7 +401,8 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
         hessian=hessian, formulation=formulation, reference_handling=reference_handling,
         penalty_ratio=scenario.penalty_ratio,
         complementarity_tolerance=scenario.complementarity_tolerance,
-        reference_pipeline=reference_pipeline, erm_pipeline=erm_pipeline)
+        reference_pipeline=reference_pipeline, erm_pipeline=erm_pipeline,
+        height_distribution=height_distribution, friction_distribution=friction_distribution)
 
 
 def _resolve_pipeline(stages, method: str, handling: str, schedule: list,

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import yaml
 
+from .optimization.distributions import DISTRIBUTIONS
 from .robots import get_robot, robot_names
 
 
@@ -60,12 +61,22 @@ def _floats(values, where: str) -> list[float]:
 @dataclass(frozen=True)
 class TerrainSection:
     """The planner's terrain model: flat ground, mean and standard deviation of the
-    height (m; sigma_phi) and of the friction coefficient (sigma_mu)."""
+    height (m; sigma_phi) and of the friction coefficient (sigma_mu), and the law of
+    each (a registered distribution's name: gaussian, logistic)."""
 
     height_mean: float = 0.0
     height_sigma: float = 0.0
     friction_mean: float = 0.5
     friction_sigma: float = 0.0
+    height_distribution: str = "gaussian"
+    friction_distribution: str = "gaussian"
+
+    def __post_init__(self):
+        for key in ("height_distribution", "friction_distribution"):
+            value = getattr(self, key)
+            if value not in DISTRIBUTIONS:
+                raise ValueError(f"scenario: terrain: {key}: unknown distribution {value!r}; "
+                                 f"expected one of {sorted(DISTRIBUTIONS)}")
 
 
 @dataclass(frozen=True)

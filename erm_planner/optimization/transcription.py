@@ -29,6 +29,7 @@ import casadi as ca
 import numpy as np
 
 from ..robots import RobotModel
+from .distributions import get_distribution
 from .treatments import (CONTACT_BLOCKS, COST_ORDER, PAIR_NAMES, ContactHandling, Curvature,
                          KnotTerms, PairTerms)
 
@@ -39,6 +40,10 @@ FORCE_UNITS = ("force", "impulse")
 # products: see TranscriptionBuilder). Gradients are exact either way, so a converged
 # point is a KKT point of the same NLP.
 HESSIANS = ("exact", "gauss-newton")
+# the uncertain quantity of each pair that has one: its distribution is the request's
+# <quantity>_distribution
+UNCERTAIN_QUANTITY = {"normal": "height", "friction": "friction"}
+DEFAULT_DISTRIBUTION = "gaussian"
 
 
 @dataclass(frozen=True)
@@ -51,6 +56,11 @@ class ProblemShape:
     force_units: str
     n_frictions: int       # size of the robust-LCP friction set (0 otherwise)
     hessian: str = "exact"
+    # the laws of the uncertain height and friction (distributions' names); each is
+    # "gaussian" unless the handling's treatment of its pair reads it (see
+    # TranscriptionBuilder), so that NLPs that do not depend on it share a solver
+    height_distribution: str = "gaussian"
+    friction_distribution: str = "gaussian"
 
 
 class ParameterLayout:
@@ -218,7 +228,9 @@ class TranscriptionBuilder:
     """
 
     def __init__(self, model: RobotModel, knots: int, handling: ContactHandling,
-                 force_units: str = "force", n_frictions: int = 0, hessian: str = "exact"):
+                 force_units: str = "force", n_frictions: int = 0, hessian: str = "exact",
+                 height_distribution: str = DEFAULT_DISTRIBUTION,
+                 friction_distribution: str = DEFAULT_DISTRIBUTION):
         if force_units not in FORCE_UNITS:
             raise ValueError(f"force_units: expected one of {FORCE_UNITS}, got {force_units!r}")
         if hessian not in HESSIANS:
@@ -228,8 +240,13 @@ class TranscriptionBuilder:
             raise ValueError(f"{handling.name} handling needs at least one friction in the set")
         self.model, self.knots, self.handling = model, knots, handling
         self.force_units = force_units
+        names = shape_distributions(handling, height_distribution, friction_distribution)
+        # the law of each uncertain pair function (unknown names fail here, naming them)
+        self.distributions = {pair: get_distribution(names[f"{quantity}_distribution"])
+                              for pair, quantity in UNCERTAIN_QUANTITY.items()}
         self.shape = ProblemShape(model.name, knots, handling.structure, force_units,
-                                  n_frictions if handling.needs_friction_set else 0, hessian)
+                                  n_frictions if handling.needs_friction_set else 0, hessian,
+                                  **names)
         self.variables = VariableLayout(model, knots, handling.extra_variables)
         self.parameters = ParameterLayout(model.nx, model.nu, self.shape.n_frictions, knots)
         self._g: list = []
@@ -303,10 +320,12 @@ class TranscriptionBuilder:
                 return cone, P["friction_sigma"] * lam_n
 
             pairs = {
-                "normal": PairTerms("normal", phi, lam_n, distance_uncertainty),
+                "normal": PairTerms("normal", phi, lam_n, distance_uncertainty,
+                                    self.distributions["normal"]),
                 "sliding_pos": PairTerms("sliding_pos", gamma + tangential_velocity, lam_tp),
                 "sliding_neg": PairTerms("sliding_neg", gamma - tangential_velocity, lam_tm),
-                "friction": PairTerms("friction", friction_cone, gamma, friction_uncertainty),
+                "friction": PairTerms("friction", friction_cone, gamma, friction_uncertainty,
+                                      self.distributions["friction"]),
             }
             knot = KnotTerms(k, P, at_k, self.constrain, self.shape.n_frictions)
             for name in PAIR_NAMES:
@@ -377,9 +396,23 @@ class TranscriptionBuilder:
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
 
 
+def shape_distributions(handling: ContactHandling, height_distribution: str,
+                        friction_distribution: str) -> dict[str, str]:
+    """The distribution names that fix an NLP of ``handling``: a pair's quantity keeps its
+    name where the pair's treatment reads the distribution, else the default (an NLP
+    that does not depend on a law does not name it, and so shares its solver)."""
+    given = {"height": height_distribution, "friction": friction_distribution}
+    return {f"{quantity}_distribution": (given[quantity] if handling.uses_distribution(pair)
+                                         else DEFAULT_DISTRIBUTION)
+            for pair, quantity in UNCERTAIN_QUANTITY.items()}
+
+
 def build_transcription(model: RobotModel, knots: int, handling: ContactHandling,
                         force_units: str = "force", n_frictions: int = 0,
-                        hessian: str = "exact") -> Transcription:
-    """The NLP of ``model`` over ``knots`` knots with ``handling``'s treatments."""
+                        hessian: str = "exact",
+                        height_distribution: str = DEFAULT_DISTRIBUTION,
+                        friction_distribution: str = DEFAULT_DISTRIBUTION) -> Transcription:
+    """The NLP of ``model`` over ``knots`` knots with ``handling``'s treatments, the
+    uncertain height and friction following the named distributions."""
     return TranscriptionBuilder(model, knots, handling, force_units, n_frictions,
-                                hessian).build()
+                                hessian, height_distribution, friction_distribution).build()

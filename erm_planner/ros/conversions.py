@@ -110,6 +110,8 @@ def request_from_msg(msg: PlanRequestMsg) -> PlanRequest:
         friction_sigma=_opt_number(terrain.friction_sigma),
         height_mean=_opt_number(terrain.height_mean),
         height_sigma=_opt_number(terrain.height_sigma),
+        height_distribution=terrain.height_distribution or None,
+        friction_distribution=terrain.friction_distribution or None,
         erm_weight=_opt_number(msg.erm_weight),
         initial_state=list(msg.initial_state) or None,
         goal_state=list(msg.goal_state) or None,
@@ -145,6 +147,8 @@ def request_to_msg(request: dict | PlanRequest | ResolvedRequest,
     msg.terrain.height_sigma = float(data.get("height_sigma") or 0.0)
     msg.terrain.friction_mean = float(data.get("friction_mean") or 0.0)
     msg.terrain.friction_sigma = float(data.get("friction_sigma") or 0.0)
+    msg.terrain.height_distribution = str(data.get("height_distribution") or "")
+    msg.terrain.friction_distribution = str(data.get("friction_distribution") or "")
     msg.erm_weight = float(data.get("erm_weight") or 0.0)
     msg.worst_case_frictions = [float(x) for x in data.get("worst_case_frictions") or []]
     msg.max_solve_time = float(data.get("max_solve_time") or 0.0)
@@ -166,6 +170,9 @@ _STRING_LIMITS = {"request_id": (MAX_ID_CHARS, Outcome.INVALID_REQUEST),
                   "model": (MAX_NAME_CHARS, Outcome.UNKNOWN_MODEL),
                   "method": (MAX_NAME_CHARS, Outcome.UNKNOWN_METHOD),
                   "contact_handling": (MAX_NAME_CHARS, Outcome.UNKNOWN_METHOD)}
+# strings of the nested TerrainUncertainty (terrain.<name>)
+_TERRAIN_STRING_LIMITS = {"height_distribution": (MAX_NAME_CHARS, Outcome.INVALID_TERRAIN),
+                          "friction_distribution": (MAX_NAME_CHARS, Outcome.INVALID_TERRAIN)}
 
 
 def answer_id(request_id: str) -> str:
@@ -187,6 +194,11 @@ def check_request_limits(msg: PlanRequestMsg, max_values: int = MAX_REQUEST_VALU
         n = len(getattr(msg, name))
         if n > limit:
             raise InvalidRequestError(code.value, name, f"{n} characters, more than {limit}")
+    for name, (limit, code) in _TERRAIN_STRING_LIMITS.items():
+        n = len(getattr(msg.terrain, name))
+        if n > limit:
+            raise InvalidRequestError(code.value, f"terrain.{name}",
+                                      f"{n} characters, more than {limit}")
     if len(msg.header.frame_id) > MAX_ID_CHARS:
         raise InvalidRequestError(Outcome.INVALID_REQUEST.value, "header.frame_id",
                                   f"{len(msg.header.frame_id)} characters, more than "
@@ -200,7 +212,9 @@ def trimmed_request(msg: PlanRequestMsg, max_values: int = MAX_REQUEST_VALUES
     over = [n for n in _ARRAY_LIMIT_CODES if len(getattr(msg, n)) > max_values]
     long = [n for n, (limit, _) in _STRING_LIMITS.items() if len(getattr(msg, n)) > limit]
     long_frame = len(msg.header.frame_id) > MAX_ID_CHARS
-    if not over and not long and not long_frame:
+    long_terrain = [n for n, (limit, _) in _TERRAIN_STRING_LIMITS.items()
+                    if len(getattr(msg.terrain, n)) > limit]
+    if not over and not long and not long_frame and not long_terrain:
         return msg
     out = PlanRequestMsg()
     for name in PlanRequestMsg.get_fields_and_field_types():
@@ -212,6 +226,13 @@ def trimmed_request(msg: PlanRequestMsg, max_values: int = MAX_REQUEST_VALUES
     if long_frame:
         out.header = type(msg.header)(stamp=msg.header.stamp,
                                       frame_id=msg.header.frame_id[:MAX_ID_CHARS])
+    if long_terrain:
+        terrain = type(msg.terrain)()
+        for name in type(msg.terrain).get_fields_and_field_types():
+            setattr(terrain, name, getattr(msg.terrain, name))
+        for name in long_terrain:
+            setattr(terrain, name, getattr(terrain, name)[:_TERRAIN_STRING_LIMITS[name][0]])
+        out.terrain = terrain
     return out
 
 

@@ -199,7 +199,9 @@ class ReplayEngine:
         return terrain_set(nominal_terrain(req), parse_values(s.frictions),
                            parse_values(s.height_offsets), samples=int(s.samples),
                            seed=int(s.seed), friction_sigma=req.friction_sigma,
-                           height_sigma=req.height_sigma)
+                           height_sigma=req.height_sigma,
+                           friction_distribution=req.friction_distribution,
+                           height_distribution=req.height_distribution)
 
     # -------------------------------------------------------------- one plan
     def process(self, msg: PlannedTrajectory, mcap_path: str | Path | None = None,

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 
+from ..optimization.distributions import DISTRIBUTIONS
 from .simulator import INTEGRATORS, error_stats
 from .terrain import nominal_terrain, parse_values, terrain_set
 
@@ -36,9 +37,12 @@ def _replay_command(args) -> int:
         req.friction_sigma
     height_sigma = args.height_sigma if args.height_sigma is not None else \
         req.height_sigma
+    friction_law = args.distribution or req.friction_distribution
+    height_law = args.distribution or req.height_distribution
     terrains = terrain_set(nominal, parse_values(args.frictions),
                            parse_values(args.height_offsets), args.samples or 0, args.seed,
-                           friction_sigma, height_sigma)
+                           friction_sigma, height_sigma, friction_distribution=friction_law,
+                           height_distribution=height_law)
     results = replay_many(plan, terrains, dt=args.dt, workers=args.workers,
                           integrator=args.integrator,
                           controller="tvlqr" if args.closed_loop else None)
@@ -57,7 +61,9 @@ def _replay_command(args) -> int:
         "plan_file": str(args.plan), "plan": req, "plan_status": plan.status,
         "terrain_source": {"frictions": args.frictions, "height_offsets": args.height_offsets,
                            "samples": args.samples, "seed": args.seed,
-                           "friction_sigma": friction_sigma, "height_sigma": height_sigma},
+                           "friction_sigma": friction_sigma, "height_sigma": height_sigma,
+                           "friction_distribution": friction_law,
+                           "height_distribution": height_law},
         "dt": args.dt, "integrator": args.integrator})
     stats = error_stats([r.final_position_error for r in results])
     if stats["count"]:
@@ -112,6 +118,9 @@ def register(subparsers) -> None:
                    help="sampling sigma of the friction (default: the plan's friction_sigma)")
     p.add_argument("--height-sigma", type=float, default=None,
                    help="sampling sigma of the height (default: the plan's height_sigma)")
+    p.add_argument("--distribution", choices=sorted(DISTRIBUTIONS), default=None,
+                   help="law of the sampled friction and height (default: the plan's "
+                        "friction_distribution / height_distribution)")
     p.add_argument("--dt", type=positive_number, default=None,
                    help="simulation step (s); default the plan's knot step, at most that")
     p.add_argument("--integrator", choices=INTEGRATORS, default="semi-implicit",

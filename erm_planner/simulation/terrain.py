@@ -16,7 +16,14 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-from ..optimization.distributions import GAUSSIAN, Distribution
+from ..optimization.distributions import GAUSSIAN, Distribution, get_distribution
+
+
+def _law(distribution: Distribution | str | None, default: Distribution) -> Distribution:
+    """A Distribution from an object or a registered name (None: ``default``)."""
+    if distribution is None:
+        return default
+    return get_distribution(distribution) if isinstance(distribution, str) else distribution
 
 
 @dataclass(frozen=True)
@@ -77,9 +84,13 @@ def parse_values(text: str | Sequence[float] | None) -> list[float] | None:
 
 def sample_terrains(count: int, seed: int, friction_mean: float, friction_sigma: float = 0.0,
                     height_mean: float = 0.0, height_sigma: float = 0.0,
-                    distribution: Distribution = GAUSSIAN) -> list[Terrain]:
+                    distribution: Distribution | str = GAUSSIAN,
+                    friction_distribution: Distribution | str | None = None,
+                    height_distribution: Distribution | str | None = None) -> list[Terrain]:
     """``count`` terrains with friction and height drawn from ``distribution`` (the law the
-    planner's ERM assumed; Gaussian by default) with these means and standard deviations.
+    planner's ERM assumed; Gaussian by default) with these means and standard deviations;
+    ``friction_distribution`` / ``height_distribution`` (objects or registered names, as
+    a request's fields of those names) choose the law of one quantity.
 
     Frictions are drawn first, then heights, from ``numpy.random.default_rng(seed)``,
     so a seed fixes the whole set. A negative friction draw (possible for a large
@@ -88,22 +99,26 @@ def sample_terrains(count: int, seed: int, friction_mean: float, friction_sigma:
     if count < 0:
         raise ValueError(f"samples: must be >= 0, got {count}")
     rng = np.random.default_rng(seed)
-    mus = distribution.sample(rng, friction_mean, friction_sigma, count)
-    heights = distribution.sample(rng, height_mean, height_sigma, count)
+    law = _law(distribution, GAUSSIAN)
+    mus = _law(friction_distribution, law).sample(rng, friction_mean, friction_sigma, count)
+    heights = _law(height_distribution, law).sample(rng, height_mean, height_sigma, count)
     return [Terrain(max(0.0, float(m)), float(h)) for m, h in zip(mus, heights)]
 
 
 def terrain_set(nominal: Terrain, frictions: Iterable[float] | None = None,
                 height_offsets: Iterable[float] | None = None, samples: int = 0,
                 seed: int = 0, friction_sigma: float = 0.0,
-                height_sigma: float = 0.0) -> list[Terrain]:
+                height_sigma: float = 0.0,
+                friction_distribution: Distribution | str | None = None,
+                height_distribution: Distribution | str | None = None) -> list[Terrain]:
     """The terrains of a replay set, from lists, samples, or both.
 
     * Lists: every combination of ``frictions`` and ``height_offsets`` (offsets are
       added to the nominal height); a quantity without a list keeps its nominal value.
-    * ``samples = N``: each quantity *without* a list is drawn N times from
-      N(nominal, sigma^2) (seeded), for every combination of the listed ones. With
-      neither list, that is N samples of both.
+    * ``samples = N``: each quantity *without* a list is drawn N times from its
+      distribution (``friction_distribution``, ``height_distribution``: Gaussian unless
+      given) with the nominal mean and that sigma (seeded), for every combination of
+      the listed ones. With neither list, that is N samples of both.
     """
     frictions = None if frictions is None else [float(m) for m in frictions]
     heights = None if height_offsets is None else [nominal.height + float(o)
@@ -117,7 +132,9 @@ def terrain_set(nominal: Terrain, frictions: Iterable[float] | None = None,
             heights if heights is not None else [nominal.height])]
     draws = sample_terrains(samples, seed, nominal.friction,
                             friction_sigma if frictions is None else 0.0,
-                            nominal.height, height_sigma if heights is None else 0.0)
+                            nominal.height, height_sigma if heights is None else 0.0,
+                            friction_distribution=friction_distribution,
+                            height_distribution=height_distribution)
     out = []
     for m, h in itertools.product(frictions if frictions is not None else [None],
                                   heights if heights is not None else [None]):

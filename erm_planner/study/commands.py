@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..optimization.distributions import DISTRIBUTIONS
 from ..robots import robot_names
 from ..simulation.commands import positive_number
 from ..simulation.simulator import INTEGRATORS
@@ -48,7 +49,8 @@ def _study_command(args) -> int:
         scheduler=args.scheduler, knots=args.knots, duration=args.duration,
         worst_case=not args.no_worst_case, figures=not args.no_figures,
         max_solve_time=args.max_solve_time, erm_weight=args.erm_weight,
-        contact_handling=args.contact_handling, closed_loop=args.closed_loop)
+        contact_handling=args.contact_handling, closed_loop=args.closed_loop,
+        distribution=args.distribution, sample_distribution=args.sample_distribution)
     result = run_study(config, args.output)
     print(format_table(result.table))
     comparison = paper_comparison(result)
@@ -113,6 +115,13 @@ def register(subparsers) -> None:
                    help="also replay every plan under its time-varying LQR "
                         "(simulation/tracking.py): closed-loop columns in the table, "
                         "replays/*_closed_loop.json, fig6_closed_loop.png")
+    s.add_argument("--distribution", choices=sorted(DISTRIBUTIONS), default=None,
+                   help="law of the uncertain height and friction: of every plan's ERM "
+                        "terms and of the --samples terrains (default: the scenario's, "
+                        "gaussian)")
+    s.add_argument("--sample-distribution", choices=sorted(DISTRIBUTIONS), default=None,
+                   help="law of the --samples terrains only (default: --distribution), "
+                        "to replay plans on terrains of another law")
     s.add_argument("--no-worst-case", action="store_true", help="skip the worst-case plan")
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     s.add_argument("--output", required=True, help="output directory")

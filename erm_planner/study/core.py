@@ -49,6 +49,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..jsonio import write_json_atomic
+from ..optimization.distributions import DISTRIBUTIONS
 from ..robots import get_robot, robot_names
 from ..scenario import load_scenario
 from ..simulation.simulator import error_stats
@@ -107,6 +108,11 @@ class StudyConfig:
     erm_weight: float | None = None       # beta of the ERM plans; None: the scenario's
     contact_handling: str | None = None   # of the ERM plans; None: the request default
     closed_loop: bool = False             # also replay under the plans' TVLQR
+    # law of the uncertain height and friction of every plan (its ERM terms) and of the
+    # sampled terrains; sample_distribution: of the sampled terrains only (None: the
+    # plans'), to measure a plan against terrains of another law. None: the scenario's
+    distribution: str | None = None
+    sample_distribution: str | None = None
 
     def resolved(self) -> StudyConfig:
         if self.model not in robot_names():
@@ -124,6 +130,11 @@ class StudyConfig:
             out.height_offsets = _list(defaults.height_offsets)
         if out.workers is None:
             out.workers = os.cpu_count() or 1
+        for key in ("distribution", "sample_distribution"):
+            value = getattr(out, key)
+            if value is not None and value not in DISTRIBUTIONS:
+                raise ValueError(f"{key}: unknown distribution {value!r}; expected one of "
+                                 f"{sorted(DISTRIBUTIONS)}")
         return out
 
 
@@ -252,6 +263,8 @@ def _requests(config: StudyConfig) -> tuple[dict, list[tuple[str, float, dict]]]
         "erm_weight": float(config.erm_weight)}
     if config.contact_handling:
         erm_weight["contact_handling"] = config.contact_handling
+    if config.distribution:
+        base["height_distribution"] = base["friction_distribution"] = config.distribution
     study = get_robot(config.model).study
     field_name = study.sigma_field
     reference = {**base, "method": "reference", "request_id": "reference"}
@@ -288,8 +301,11 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
     scenario = load_scenario(config.model)
     nominal = Terrain(friction=scenario.terrain.friction_mean,
                       height=scenario.terrain.height_mean)
+    sample_law = config.sample_distribution or config.distribution
     terrains = terrain_set(nominal, config.frictions, config.height_offsets, config.samples,
-                           config.seed, config.sample_friction_sigma, config.sample_height_sigma)
+                           config.seed, config.sample_friction_sigma, config.sample_height_sigma,
+                           sample_law or scenario.terrain.friction_distribution,
+                           sample_law or scenario.terrain.height_distribution)
     terrain_dicts = [t.to_dict() for t in terrains]
     labels = ["reference"] + [label for label, _, _ in others]
     sigma_of = {"reference": float("nan"), **{label: s for label, s, _ in others}}

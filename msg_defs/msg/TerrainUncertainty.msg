@@ -16,3 +16,9 @@ float64 friction_mean
 
 # Standard deviation of the friction coefficient (dimensionless, >= 0).
 float64 friction_sigma
+
+# The law of each uncertain quantity, by name: "gaussian" (the paper's normal law) or
+# "logistic" (the authors' alternative, heavier tails), with the mean and standard
+# deviation above. Empty = the scenario's terrain section (default gaussian).
+string height_distribution
+string friction_distribution

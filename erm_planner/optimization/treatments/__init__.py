@@ -60,6 +60,9 @@ class PairTerms:
     a: Any
     b: Any
     uncertainty: Callable[[], tuple[Any, Any]] | None = None
+    # the law of ``a`` under the terrain model (a Distribution; None: the pair has none
+    # or the problem names none, and a treatment that needs one takes the Gaussian)
+    distribution: Any = None
 
 
 @dataclass
@@ -104,10 +107,13 @@ class Treatment:
       converged plan (the planner gives it the warm-stage solver options);
     * ``needs_friction_set``: it reads the request's friction set (the NLP's
       ``frictions`` parameter, sized by the set);
-    * ``variables``: names of extra variable blocks it adds (contacts x intervals, >= 0).
+    * ``variables``: names of extra variable blocks it adds (contacts x intervals, >= 0);
+    * ``uses_distribution``: it reads the pair's distribution (``PairTerms.distribution``),
+      so the distribution's name is part of the problem's shape.
     """
 
     name = "none"
+    uses_distribution = False
     enforces = False
     starts_from_plan = False
     needs_friction_set = False
@@ -184,6 +190,10 @@ class ContactHandling:
     @property
     def starts_from_plan(self) -> bool:
         return any(self.treatment(p).starts_from_plan for p in PAIR_NAMES)
+
+    def uses_distribution(self, pair: str) -> bool:
+        """Whether the NLP depends on the distribution of ``pair``'s uncertain function."""
+        return self.treatment(pair).uses_distribution
 
     @property
     def needs_friction_set(self) -> bool:

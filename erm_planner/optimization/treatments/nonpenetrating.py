@@ -32,7 +32,8 @@ class NonPenetratingExpectedResidual(ExpectedResidual):
                        "normal_standoff", curvature=False)
 
     def __repr__(self) -> str:
-        return f"NonPenetratingExpectedResidual({self.distribution.name})"
+        return ("NonPenetratingExpectedResidual("
+                f"{self.distribution.name if self.distribution else 'pair'})")
 
 
 _DISTANCE = NonPenetratingExpectedResidual()
