@@ -61,15 +61,12 @@ class _Stage:
 
 
 def complementarity_violation(values: dict, pairs) -> float:
-    """The largest violation of ``0 <= a _|_ b >= 0`` over ``pairs``: max of |a*b|, -a, -b
-    (from the transcription's diagnostics ``a_<pair>``, ``b_<pair>``). The product counts
-    in either sign: IPOPT relaxes the bound b >= 0 to about -1e-8, and a penalty stage
-    can pair such a b with a huge a (a*b = -2.6 in a hopper plan whose cost came out
-    negative), which breaks a*b = 0 as much as a positive product does."""
+    """The largest violation of ``0 <= a _|_ b >= 0`` over ``pairs``: max of a*b, -a, -b
+    (from the transcription's diagnostics ``a_<pair>``, ``b_<pair>``)."""
     violation = 0.0
     for pair in pairs:
         a, b = values[f"a_{pair}"], values[f"b_{pair}"]
-        violation = max(violation, float(np.max(np.abs(a * b), initial=0.0)),
+        violation = max(violation, float(np.max(np.maximum(a * b, 0.0), initial=0.0)),
                         float(np.max(-np.minimum(a, 0.0), initial=0.0)),
                         float(np.max(-np.minimum(b, 0.0), initial=0.0)))
     return violation

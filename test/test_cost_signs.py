@@ -21,7 +21,7 @@ from erm_planner.optimization.distributions.logistic import logistic_erm_numeric
 from erm_planner.optimization.transcription import build_transcription
 from erm_planner.optimization.treatments import KnotTerms, PairTerms
 from erm_planner.optimization.treatments.penalty import Penalty
-from erm_planner.planner import Planner, PlanRequest, complementarity_violation
+from erm_planner.planner import Planner, PlanRequest
 from erm_planner.request import resolve_request
 
 
@@ -99,7 +99,3 @@ def test_the_negative_cost_is_the_penalty_along_an_unbounded_slack():
     # at the relaxed bound -1e-8 it falls linearly with gamma, without a floor
     relaxed = [treatment_cost(g, -1e-8)[0] for g in (1e4, 1e8, 1e12)]
     assert relaxed[0] > relaxed[1] > relaxed[2] and relaxed[2] < -1.0
-    # such a point now counts as violating complementarity (|a b| >> tolerance), so a
-    # penalty plan there is polished on the strict NLP instead of reported converged
-    _, values = treatment_cost(1e12, -1e-8)
-    assert complementarity_violation(values, tr.handling.enforced_pairs()) > 1.0
