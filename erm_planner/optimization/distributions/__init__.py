@@ -38,6 +38,12 @@ class Distribution(ABC):
     def sample(self, rng: np.random.Generator, mean, sigma, size: int) -> np.ndarray:
         """``size`` draws of F with ``mean`` and standard deviation ``sigma`` from ``rng``."""
 
+    def quantile(self, probability: float) -> float:
+        """The standardized quantile ``q``: P(F <= mean + q sigma) = ``probability`` (in
+        (0, 1)), the same for every mean and sigma (a location-scale law); the
+        chance-constrained treatment's deterministic form of P(F >= 0) >= 1 - epsilon."""
+        raise NotImplementedError(f"{self.name}: no quantile function")
+
     def gauss_newton(self, z, mean, sigma):
         """A Gauss-Newton model of the expected residual's curvature, ``(inputs, W)``:
         ``E[2 grad r grad r^T] = J^T W J`` with ``J`` the Jacobian of the column

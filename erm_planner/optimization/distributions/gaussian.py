@@ -21,6 +21,7 @@ friction ERM whenever lambda_N = 0 (sigma_F = sigma_mu * lambda_N).
 from __future__ import annotations
 
 import math
+from statistics import NormalDist
 
 import casadi as ca
 import numpy as np
@@ -44,6 +45,13 @@ def gaussian_erm(z, mu_F, sigma_F):
     cdf = 0.5 * (1.0 + ca.erf(x / _SQRT2))
     pdf = _INV_SQRT_2PI * ca.exp(-0.5 * x ** 2)
     return z ** 2 * (1.0 - cdf) + (mu_F ** 2 + s ** 2) * cdf - s * (z + mu_F) * pdf
+
+
+def _probability(p: float) -> float:
+    p = float(p)
+    if not 0.0 < p < 1.0:
+        raise ValueError(f"quantile: probability must be in (0, 1), got {p}")
+    return p
 
 
 def _numeric_function():
@@ -79,6 +87,9 @@ class Gaussian(Distribution):
 
     def sample(self, rng, mean, sigma, size):
         return mean + sigma * rng.standard_normal(size)
+
+    def quantile(self, probability):
+        return NormalDist().inv_cdf(_probability(probability))
 
     def gauss_newton(self, z, mean, sigma):
         """r = min(z, F), F = m + s xi with xi ~ N(0, 1) and s the smoothed sigma:

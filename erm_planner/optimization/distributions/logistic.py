@@ -43,7 +43,7 @@ import casadi as ca
 import numpy as np
 
 from . import Distribution, register
-from .gaussian import SIGMA_FLOOR
+from .gaussian import SIGMA_FLOOR, _probability
 
 # standard deviation -> logistic scale: Var = s^2 pi^2 / 3
 SCALE_PER_SIGMA = math.sqrt(3.0) / math.pi
@@ -148,6 +148,10 @@ class Logistic(Distribution):
 
     def sample(self, rng, mean, sigma, size):
         return rng.logistic(mean, SCALE_PER_SIGMA * np.asarray(sigma, float), size)
+
+    def quantile(self, probability):
+        p = _probability(probability)
+        return SCALE_PER_SIGMA * math.log(p / (1.0 - p))
 
     def gauss_newton(self, z, mean, sigma):
         """r = min(z, F), F = m + c sigma X (c = sqrt(3)/pi, X standard logistic): r = z

@@ -1,0 +1,52 @@
+"""The chance-constrained treatment and the distributions' quantile functions."""
+
+import math
+from statistics import NormalDist
+
+import numpy as np
+import pytest
+
+from erm_planner.optimization.distributions import get_distribution
+from erm_planner.optimization.treatments.chance_constrained import CHANCE_EPSILON
+from erm_planner.planner import Planner, PlanRequest
+
+
+@pytest.mark.parametrize("law", ["gaussian", "logistic"])
+def test_quantile_is_the_inverse_of_the_cdf_and_matches_samples(law):
+    dist = get_distribution(law)
+    for p in (1e-6, 0.01, 0.1, 0.5, 0.9, 0.999):
+        q = dist.quantile(p)
+        # the law's cdf at q, computed independently of the quantile code
+        cdf = (NormalDist().cdf(q) if law == "gaussian"
+               else 1.0 / (1.0 + math.exp(-q * math.pi / math.sqrt(3.0))))
+        assert cdf == pytest.approx(p, rel=1e-9)
+    draws = dist.sample(np.random.default_rng(0), 0.5, 0.1, 400_000)
+    below = np.mean(draws <= 0.5 + dist.quantile(0.1) * 0.1)
+    assert abs(below - 0.1) <= 4 * math.sqrt(0.1 * 0.9 / draws.size)
+    with pytest.raises(ValueError, match="probability must be in"):
+        dist.quantile(1.0)
+
+
+@pytest.mark.parametrize("law", ["gaussian", "logistic"])
+def test_chance_friction_plan_is_the_reference_at_the_quantile_friction(law):
+    # P(mu lambda_N - e^T lambda_T >= 0) >= 1 - eps with mu ~ D(mu_bar, sigma_mu): the cone
+    # at mu_bar + q_eps sigma_mu, so the plan is the strict reference at that friction
+    planner = Planner()
+    sigma = 0.1
+    reference = planner.plan(PlanRequest(model="block", method="reference"))
+    chance = planner.plan(PlanRequest(model="block", method="erm", friction_sigma=sigma,
+                                      contact_handling="chance-friction",
+                                      friction_distribution=law), warm_start=reference)
+    mu_eps = 0.5 + get_distribution(law).quantile(CHANCE_EPSILON) * sigma
+    at_quantile = planner.plan(PlanRequest(model="block", method="reference",
+                                           friction_mean=mu_eps))
+    assert chance.success and at_quantile.success
+    for name in ("q", "v", "u", "lambda_tangent_pos", "lambda_tangent_neg"):
+        np.testing.assert_allclose(getattr(chance, name), getattr(at_quantile, name),
+                                   atol=1e-6 * max(1.0, np.max(np.abs(getattr(at_quantile,
+                                                                              name)))))
+    # the 10 % quantiles: -1.2816 sigma (Gaussian), sqrt(3)/pi log(1/9) = -1.2114 sigma
+    # (logistic: heavier tails, yet a 10 % quantile closer to the mean)
+    assert mu_eps == pytest.approx(0.5 + sigma * (NormalDist().inv_cdf(0.1) if law ==
+                                                  "gaussian" else
+                                                  math.sqrt(3) / math.pi * math.log(1 / 9)))
