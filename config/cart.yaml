@@ -8,6 +8,9 @@ initial_state: [0.0, 0.7227342478, -1.4454684956, 0.0, 0.0, 0.0]   # (x, theta1,
 goal_state:    [5.0, 0.7227342478, -1.4454684956, 0.0, 0.0, 0.0]
 state_weights: [1.0, 100.0, 10.0, 1.0, 100.0, 10.0]
 control_weights: [1.0, 1.0]
+# the closed-loop TVLQR's Q: the cart's x (unactuated, corrected only through the tip's
+# contact) weighted like theta1; with the planner's weight 1 the controller lets x drift
+tracking_state_weights: [100.0, 100.0, 10.0, 10.0, 100.0, 10.0]
 control_limits: [2500.0, 2500.0]  # N m; the reference and ERM plans use at most ~230 / ~485 N m
                  # (|u_i| <= limit: a variable bound of u; loose, so no default plan meets it)
 terrain:
@@ -17,6 +20,16 @@ terrain:
   friction_sigma: 0.0
 erm_weight: 1.0e5
 force_units: force
+# The dynamics defect in momentum form (optimization/transcription.py): the cart's x is
+# cyclic, so its momentum changes only by the contact impulse. In the paper's velocity
+# form a plan at ~100 rad/s gains horizontal momentum with no contact at all (21 kg m/s
+# in one knot), which no simulator at a finer step and no controller reproduces
+# (docs/replay-and-study.md, "Closed loop").
+dynamics: momentum
+# m/s, rad/s: a joint may turn at most 0.2 rad per knot, so the plan's motion is resolved
+# by its time grid (unbounded, the optimizer swings the links at 500 rad/s and moves the
+# cart through the discretization's position error instead)
+velocity_limits: [100.0, 10.0, 10.0]
 # The authors' code scaled phi by 10 inside the ERM term, so their sigma was in units
 # of 0.1 m. We keep sigma_phi in metres at every interface and apply the same scaling
 # internally: their sigma = 0.1 is our height_sigma = 0.01 m.

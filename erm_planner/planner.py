@@ -129,18 +129,18 @@ class Planner:
         n_frictions = len(req.worst_case_frictions) if handling.needs_friction_set else 0
         hessian = hessian or req.hessian
         shape = ProblemShape(model.name, req.knots, handling.structure, req.force_units,
-                             n_frictions, hessian)
+                             n_frictions, hessian, req.dynamics)
 
         def build(knots: int):
             return build_transcription(model, knots, handling, req.force_units, n_frictions,
-                                       hessian)
+                                       hessian, req.dynamics)
 
         try:
             return self.solvers.get(
                 shape, lambda: build(req.knots), options,
                 estimate=lambda: estimated_solver_bytes(
                     req.knots, build, (model.name, handling.structure, req.force_units,
-                                       n_frictions, hessian)))
+                                       n_frictions, hessian, req.dynamics)))
         except SolverTooLarge as exc:
             raise InvalidRequestError("invalid_request", "knots", str(exc)) from None
 
@@ -304,7 +304,8 @@ class Planner:
             solver = self._solver(model, req, stage.handling, stage_options, stage.hessian)
             tr = solver.transcription
             p = self._parameters(tr, req, stage, blocks["x"] if stage.proximal else None)
-            lbx, ubx = tr.bounds(req.initial_state, req.goal_state, control_limits)
+            lbx, ubx = tr.bounds(req.initial_state, req.goal_state, control_limits,
+                                 req.velocity_limits)
             w0 = np.clip(tr.variables.pack(blocks), lbx, ubx)
             missing = [b for b in stage.handling.extra_variables if b not in blocks]
             if missing:

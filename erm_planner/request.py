@@ -146,6 +146,15 @@ class ResolvedRequest:
     # |u_i| <= control_limits[i] (N or N m), one per control input (empty: unbounded);
     # variable bounds of u
     control_limits: list = field(default_factory=list)
+    # how the transcription writes the dynamics defect (transcription.DYNAMICS_FORMS): the
+    # scenario's
+    dynamics: str = "velocity"
+    # |v_i| <= velocity_limits[i] (m/s or rad/s), one per coordinate (empty: unbounded);
+    # variable bounds of v, the scenario's
+    velocity_limits: list = field(default_factory=list)
+    # Q of the closed-loop TVLQR (simulation/tracking.py), the scenario's; empty: the
+    # state weights
+    tracking_state_weights: list = field(default_factory=list)
     # the scenario's solve pipelines (scenario.PipelineStage), resolved: each stage a
     # mapping {label, handling, relaxation_schedule, running_cost, solver_options,
     # friction_sigma, height_sigma, proximal} with every default filled in (solver_options
@@ -377,7 +386,9 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
         hessian=hessian, formulation=formulation, reference_handling=reference_handling,
         penalty_ratio=scenario.penalty_ratio,
         complementarity_tolerance=scenario.complementarity_tolerance,
-        reference_pipeline=reference_pipeline, erm_pipeline=erm_pipeline)
+        reference_pipeline=reference_pipeline, erm_pipeline=erm_pipeline,
+        dynamics=scenario.dynamics, velocity_limits=list(scenario.velocity_limits),
+        tracking_state_weights=list(scenario.tracking_state_weights))
 
 
 def _resolve_pipeline(stages, method: str, handling: str, schedule: list,

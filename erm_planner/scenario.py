@@ -214,6 +214,17 @@ class Scenario:
     # actuator limits |u_i| <= control_limits[i] (N or N m), one per control input (or
     # one for all); every config/<robot>.yaml sets them; empty = unbounded
     control_limits: list = field(default_factory=list)
+    # the dynamics defect's form (optimization.transcription.DYNAMICS_FORMS): "velocity"
+    # (the paper's backward Euler) or "momentum" (exact momentum balance of coordinates the
+    # Lagrangian does not depend on; the cart's)
+    dynamics: str = "velocity"
+    # speed limits |v_i| <= velocity_limits[i] (m/s or rad/s), one per coordinate; empty =
+    # unbounded (a plan whose joints turn a large angle per knot is not resolved by its
+    # time grid: the cart's)
+    velocity_limits: list = field(default_factory=list)
+    # the state weights Q of the closed-loop TVLQR (simulation/tracking.py); empty: the
+    # planner's state_weights
+    tracking_state_weights: list = field(default_factory=list)
     source: str = ""
 
     @property
@@ -268,6 +279,24 @@ class Scenario:
         data["solver"] = dict(data.get("solver") or {})
         data["control_limits"] = _floats(data.get("control_limits") or [],
                                          f"{where}: control_limits")
+        data["velocity_limits"] = _floats(data.get("velocity_limits") or [],
+                                          f"{where}: velocity_limits")
+        nq = len(data["initial_state"]) // 2
+        if data["velocity_limits"] and (len(data["velocity_limits"]) != nq
+                                        or min(data["velocity_limits"]) <= 0):
+            raise ValueError(f"scenario: {where}: velocity_limits: expected {nq} positive "
+                             f"numbers, got {data['velocity_limits']}")
+        data["tracking_state_weights"] = _floats(data.get("tracking_state_weights") or [],
+                                                 f"{where}: tracking_state_weights")
+        if data["tracking_state_weights"] and (
+                len(data["tracking_state_weights"]) != 2 * nq
+                or min(data["tracking_state_weights"]) < 0):
+            raise ValueError(f"scenario: {where}: tracking_state_weights: expected {2 * nq} "
+                             f"non-negative numbers, got {data['tracking_state_weights']}")
+        from .optimization.transcription import DYNAMICS_FORMS
+        if data.get("dynamics", "velocity") not in DYNAMICS_FORMS:
+            raise ValueError(f"scenario: {where}: dynamics: expected one of "
+                             f"{list(DYNAMICS_FORMS)}, got {data['dynamics']!r}")
         return cls(**data, source=source)
 
 

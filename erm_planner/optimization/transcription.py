@@ -8,7 +8,17 @@ the sliding slack gamma; they pair with x_{k+1}:
     M(q_{k+1}) (v_{k+1} - v_k) + h (C(q_{k+1}, v_{k+1}) - B u_k) - c J(q_{k+1})^T lambda_k = 0
 
 with ``c = h`` when lambda is a force (``force_units: force``) and ``c = 1`` when it
-is an impulse (``force_units: impulse``). The contact conditions (see
+is an impulse (``force_units: impulse``). ``dynamics: momentum`` writes the second row
+in momentum form instead (Lagrange's equations as d/dt (M v) = dL/dq + B u + J^T lambda):
+
+    M(q_{k+1}) v_{k+1} - M(q_k) v_k - h (dL/dq(q_{k+1}, v_{k+1}) + B u_k)
+        - c J(q_{k+1})^T lambda_k = 0
+
+with L = T - V. It is the same backward Euler to first order, but the momentum of a
+coordinate the Lagrangian does not depend on (the cart's x) changes exactly by its
+contact impulse, so a plan cannot gain momentum from the discretization: at joint speeds
+of ~100 rad/s the velocity form creates horizontal momentum with no contact force
+(docs/replay-and-study.md, "Closed loop"). The contact conditions (see
 :mod:`.contact`) hold at every knot k+1. The cost is
 
     h * sum_k 1/2 [(x_{k+1} - x_f)^T Q (x_{k+1} - x_f) + u_k^T R u_k]
@@ -33,6 +43,8 @@ from .treatments import (CONTACT_BLOCKS, COST_ORDER, PAIR_NAMES, ContactHandling
                          KnotTerms, PairTerms)
 
 FORCE_UNITS = ("force", "impulse")
+# how the dynamics defect is written (see the module docstring); "velocity" is the paper's
+DYNAMICS_FORMS = ("velocity", "momentum")
 # How IPOPT gets second derivatives: "exact" (CasADi's exact Hessian of the Lagrangian) or
 # "gauss-newton" (exact for the running cost and the constraints' own curvature, the
 # treatments' Gauss-Newton models for their cost terms, none from complementarity
@@ -51,6 +63,7 @@ class ProblemShape:
     force_units: str
     n_frictions: int       # size of the robust-LCP friction set (0 otherwise)
     hessian: str = "exact"
+    dynamics: str = "velocity"   # DYNAMICS_FORMS
 
 
 class ParameterLayout:
@@ -189,16 +202,20 @@ class Transcription:
                 blocks[name] = np.asarray(values, float).reshape(shape, order="F")
         return lam_g, self.variables.pack(blocks)
 
-    def bounds(self, initial_state, goal_state, control_limits=None
+    def bounds(self, initial_state, goal_state, control_limits=None, velocity_limits=None
                ) -> tuple[np.ndarray, np.ndarray]:
         """Variable bounds: fixed boundary states, joint limits, non-negative forces,
-        actuator limits ``|u_i| <= control_limits[i]`` (None or empty: unbounded)."""
+        actuator limits ``|u_i| <= control_limits[i]`` and speed limits
+        ``|v_i| <= velocity_limits[i]`` (None or empty: unbounded)."""
         m, N = self.model, self.shape.knots
         u_max = (np.asarray(control_limits, dtype=float).reshape(m.nu, 1)
                  if control_limits is not None and len(control_limits) else np.inf)
-        lower = {"x": np.tile(np.concatenate([m.q_lower, np.full(m.nq, -np.inf)])[:, None], N),
+        v_max = (np.asarray(velocity_limits, dtype=float).reshape(m.nq)
+                 if velocity_limits is not None and len(velocity_limits)
+                 else np.full(m.nq, np.inf))
+        lower = {"x": np.tile(np.concatenate([m.q_lower, -v_max])[:, None], N),
                  "u": np.broadcast_to(-u_max, (m.nu, N - 1)).copy()}
-        upper = {"x": np.tile(np.concatenate([m.q_upper, np.full(m.nq, np.inf)])[:, None], N),
+        upper = {"x": np.tile(np.concatenate([m.q_upper, v_max])[:, None], N),
                  "u": np.broadcast_to(u_max, (m.nu, N - 1)).copy()}
         for name in self.variables.nonnegative:
             lower[name] = np.zeros((m.nc, N - 1))
@@ -218,18 +235,23 @@ class TranscriptionBuilder:
     """
 
     def __init__(self, model: RobotModel, knots: int, handling: ContactHandling,
-                 force_units: str = "force", n_frictions: int = 0, hessian: str = "exact"):
+                 force_units: str = "force", n_frictions: int = 0, hessian: str = "exact",
+                 dynamics: str = "velocity"):
         if force_units not in FORCE_UNITS:
             raise ValueError(f"force_units: expected one of {FORCE_UNITS}, got {force_units!r}")
         if hessian not in HESSIANS:
             raise ValueError(f"hessian: expected one of {HESSIANS}, got {hessian!r}")
         self.hessian = hessian
+        if dynamics not in DYNAMICS_FORMS:
+            raise ValueError(f"dynamics: expected one of {DYNAMICS_FORMS}, got {dynamics!r}")
+        self.dynamics = dynamics
         if handling.needs_friction_set and n_frictions < 1:
             raise ValueError(f"{handling.name} handling needs at least one friction in the set")
         self.model, self.knots, self.handling = model, knots, handling
         self.force_units = force_units
         self.shape = ProblemShape(model.name, knots, handling.structure, force_units,
-                                  n_frictions if handling.needs_friction_set else 0, hessian)
+                                  n_frictions if handling.needs_friction_set else 0, hessian,
+                                  dynamics)
         self.variables = VariableLayout(model, knots, handling.extra_variables)
         self.parameters = ParameterLayout(model.nx, model.nu, self.shape.n_frictions, knots)
         self._g: list = []
@@ -273,6 +295,7 @@ class TranscriptionBuilder:
         running_cost, treatment_cost = 0, 0
         Qd, Rd, xf = P["state_weights"], P["control_weights"], P["goal_state"]
         X_prox = ca.reshape(P["proximal_point"], model.nx, N)
+        lagrangian_dq = _lagrangian_gradient(model) if self.dynamics == "momentum" else None
         for k in range(N - 1):
             q, v = X[:nq, k], X[nq:, k]
             q_next, v_next = X[:nq, k + 1], X[nq:, k + 1]
@@ -284,9 +307,14 @@ class TranscriptionBuilder:
 
             kinematics = q_next - q - h * v_next
             contact_force = model.contact_generalized_force(q_next, lam_n, lam_tp, lam_tm)
-            dynamics = (model.mass_matrix(q_next) @ (v_next - v)
-                        + h * (model.bias_forces(q_next, v_next) - model.B @ u)
-                        - force_scale * contact_force)
+            if lagrangian_dq is None:
+                dynamics = (model.mass_matrix(q_next) @ (v_next - v)
+                            + h * (model.bias_forces(q_next, v_next) - model.B @ u)
+                            - force_scale * contact_force)
+            else:
+                dynamics = (model.mass_matrix(q_next) @ v_next - model.mass_matrix(q) @ v
+                            - h * (lagrangian_dq(q_next, v_next) + model.B @ u)
+                            - force_scale * contact_force)
             defect = ca.vertcat(kinematics, dynamics)
             defects.append(defect)
             self.constrain(defect, 0.0, 0.0, "defect")
@@ -377,9 +405,16 @@ class TranscriptionBuilder:
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
 
 
+def _lagrangian_gradient(model: RobotModel) -> ca.Function:
+    """(q, v) -> dL/dq = dT/dq - dV/dq of the model's energy (the momentum form's force)."""
+    q, v = ca.SX.sym("q", model.nq), ca.SX.sym("v", model.nq)
+    kinetic, potential = model.energy(q, v)
+    return ca.Function(f"{model.name}_dL_dq", [q, v], [ca.gradient(kinetic - potential, q)])
+
+
 def build_transcription(model: RobotModel, knots: int, handling: ContactHandling,
                         force_units: str = "force", n_frictions: int = 0,
-                        hessian: str = "exact") -> Transcription:
+                        hessian: str = "exact", dynamics: str = "velocity") -> Transcription:
     """The NLP of ``model`` over ``knots`` knots with ``handling``'s treatments."""
     return TranscriptionBuilder(model, knots, handling, force_units, n_frictions,
-                                hessian).build()
+                                hessian, dynamics).build()

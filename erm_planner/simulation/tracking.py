@@ -175,7 +175,8 @@ def tvlqr(plan, model: RobotModel | None = None, Q=None, R=None,
           limits: tuple | None = None) -> TrackingGains:
     """The time-varying LQR of ``plan`` on its planned contact mode sequence.
 
-    ``Q`` / ``R`` default to the plan's state weights and its control weights scaled to
+    ``Q`` / ``R`` default to the plan's ``tracking_state_weights`` (the scenario's; else
+    its state weights) and its control weights scaled to
     a largest entry of at most MAX_CONTROL_WEIGHT; the terminal cost is
     ``terminal_weight * Q``; ``limits`` default :func:`control_limits`.
     """
@@ -189,7 +190,9 @@ def tvlqr(plan, model: RobotModel | None = None, Q=None, R=None,
     t = np.asarray(plan.time, dtype=float)
     N = t.size
     q, v, u = (np.asarray(a, dtype=float) for a in (plan.q, plan.v, plan.u))
-    Q = np.diag(np.asarray(req.state_weights if Q is None else Q, dtype=float).ravel()) \
+    if Q is None:
+        Q = getattr(req, "tracking_state_weights", None) or req.state_weights
+    Q = np.diag(np.asarray(Q, dtype=float).ravel()) \
         if np.ndim(Q) < 2 else np.asarray(Q, dtype=float)
     if R is None:
         r = np.asarray(req.control_weights, dtype=float).ravel()
