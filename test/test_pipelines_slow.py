@@ -31,26 +31,27 @@ def test_cart_reference_runs_the_authors_chain(planner, cart_pipeline_reference)
     assert [s.label for s in ref.stages] == ["feasible: slack s=0", "optimal: slack s=0"]
     assert all(s.outcome.value == "success" for s in ref.stages)
     assert ref.max_complementarity_violation <= 1e-6 and ref.max_dynamics_residual <= 1e-8
-    # measured 9290.5 and 0.683 m (the paper: 0.79 m)
-    assert ref.cost == pytest.approx(9290.5, rel=0.02)
-    assert _mean_tip_distance(planner, ref) == pytest.approx(0.683, abs=0.01)
+    # measured 11056.3 and 0.751 m (the paper: 0.79 m), in momentum form with the speed
+    # limits (config/cart.yaml; in the velocity form it was 9290.5 at 0.683 m)
+    assert ref.cost == pytest.approx(11056.3, rel=0.02)
+    assert _mean_tip_distance(planner, ref) == pytest.approx(0.751, abs=0.01)
 
 
 def test_cart_chain_optimum_is_lower_than_the_plain_solve(planner, cart_pipeline_reference):
     """Under the same cost function, the chain's optimum costs less than the strict solve
-    straight from the guess (measured 15982.3 at 0.626 m mean tip distance)."""
+    straight from the guess (measured 21088.0 at 0.185 m mean tip distance)."""
     from dataclasses import replace
 
     plain_scenario = replace(load_scenario("cart"), reference=ReferenceSection((0.0,)))
     plain = planner.plan(PlanRequest(model="cart", method="reference"), scenario=plain_scenario)
     assert plain.success, plain.summary()
     assert [s.label for s in plain.stages] == ["reference s=0"]
-    assert plain.cost == pytest.approx(15982.3, rel=0.02)
-    assert _mean_tip_distance(planner, plain) == pytest.approx(0.626, abs=0.01)
+    assert plain.cost == pytest.approx(21088.0, rel=0.02)
+    assert _mean_tip_distance(planner, plain) == pytest.approx(0.185, abs=0.01)
     assert cart_pipeline_reference.cost < 0.7 * plain.cost
 
 
-@pytest.mark.parametrize("sigma_phi, expected", [(0.01, 0.710), (0.031623, 0.833)])
+@pytest.mark.parametrize("sigma_phi, expected", [(0.01, 0.765), (0.031623, 0.829)])
 def test_cart_distance_erm_from_the_chain_raises_tip_distance(planner, cart_pipeline_reference,
                                                               sigma_phi, expected):
     erm = planner.plan(PlanRequest(model="cart", method="erm", height_sigma=sigma_phi),

@@ -12,6 +12,9 @@ from erm_planner.simulation.terrain import Terrain, nominal_terrain
 
 # the stated tracking bound of the hopper reference on nominal terrain (README)
 HOPPER_TRACKING_MAX = 1e-3
+# ... and of the cart reference (max |q - q_plan(t)|, m and rad; README: measured 0.099 at
+# the knot step, 0.077 at a tenth of it; open loop 0.63 and 0.49)
+CART_TRACKING_MAX = 0.15
 
 
 def test_contact_modes_and_basis():
@@ -76,22 +79,33 @@ def test_hopper_reference_closed_loop_tracks_where_open_loop_diverges(planner):
 
 
 @pytest.mark.slow
-def test_cart_reference_is_not_trackable_and_tvlqr_still_halves_its_drift(planner):
-    """The cart reference gains horizontal momentum with no contact force (backward
-    Euler at 140 rad/s): no controller can follow it, and the README says so. The TVLQR
-    still reduces the tracking RMS on nominal terrain."""
+def test_cart_reference_closed_loop_tracks_where_open_loop_does_not(planner):
+    """Nominal terrain, the simulator's default (semi-implicit) step at the plan's knot
+    step and at a tenth of it: the TVLQR keeps |q - q_plan(t)| within CART_TRACKING_MAX
+    over the whole 1 s and the final x within it too; open loop leaves that bound.
+
+    The plan is made in momentum form (config/cart.yaml): recomputed from the returned
+    trajectory, the horizontal momentum of cart + links changes only by the contact
+    impulse (the velocity form's plan gained 21 kg m/s in one knot without contact)."""
     plan = planner.plan(PlanRequest(model="cart", method="reference"))
     assert plan.success
-    q = plan.q
-    com_x = (3 * q[:, 0] + 1.5 * np.sin(q[:, 1]) + 0.5 * np.sin(q[:, 1] + q[:, 2])) / 3
-    free = np.flatnonzero(np.asarray(plan.lambda_normal)[:, 0] <= 1e-9)
-    free = free[free < np.flatnonzero(np.asarray(plan.lambda_normal)[:, 0] > 1e-9)[0]]
-    # horizontal momentum is conserved without contact force, yet the planned COM moves
-    assert np.ptp(com_x[free]) > 0.3
+    model = planner.model("cart")
+    q, v, h = plan.q, plan.v, float(plan.time[1] - plan.time[0])
+    p_x = np.array([np.asarray(model.mass_matrix(q[k]), dtype=float)[0] @ v[k]
+                    for k in range(len(q))])
+    impulse_x = np.array([h * float(np.asarray(model.contact_generalized_force(
+        q[k + 1], plan.lambda_normal[k], plan.lambda_tangent_pos[k],
+        plan.lambda_tangent_neg[k]), dtype=float)[0, 0]) for k in range(len(q) - 1)])
+    np.testing.assert_allclose(np.diff(p_x), impulse_x, atol=1e-6)
+    assert np.max(np.abs(v[:, 1:])) <= 10.0 + 1e-6        # the scenario's speed limits
     terrain = nominal_terrain(plan.request)
-    open_loop = replay(plan, terrain)
-    closed = replay(plan, terrain, controller="tvlqr")
-    assert closed.tracking_rms < open_loop.tracking_rms
+    for dt in (None, h / 10):
+        open_loop = replay(plan, terrain, dt=dt)
+        closed = replay(plan, terrain, dt=dt, controller="tvlqr")
+        assert closed.status == "ok" and not closed.lcp_failures
+        assert closed.position_tracking_max < CART_TRACKING_MAX < open_loop.position_tracking_max
+        assert abs(closed.final_position_error) < CART_TRACKING_MAX
+        assert closed.mode_mismatch < 0.1
 
 
 def test_replay_command_closed_loop_prints_both_loops(block_reference, tmp_path, capsys):
