@@ -124,3 +124,48 @@ def test_replay_command_closed_loop_prints_both_loops(block_reference, tmp_path,
     assert [r["controller"] for r in data["open_loop_replays"]] == ["open-loop"] * 2
     for closed, opened in zip(replays, data["open_loop_replays"]):
         assert abs(closed.final_position_error) < abs(opened["final_position_error"])
+
+
+def test_block_mpc_reaches_the_goal_where_tvlqr_falls_short(planner, block_reference):
+    """Receding horizon (simulation/mpc.py): the plan's problem re-solved every 10 knots
+    from the simulated state, with the plan's own terrain model (mu 0.5) on terrain of
+    mu 0.3 and 0.7. Measured: final error +0.011 / -0.009 m against the TVLQR's
+    +0.167 / -0.166 m and open loop's +0.99 / -0.95 m. On nominal terrain it is the plan."""
+    from erm_planner.simulation.mpc import RecedingHorizon
+
+    plan = block_reference[0]
+    nominal = replay(plan, nominal_terrain(plan.request),
+                     controller=RecedingHorizon(plan, planner=planner))
+    assert nominal.controller == "mpc" and nominal.tracking_max < 1e-4
+    upper = tracking.control_limits(plan)[1]
+    for mu in (0.3, 0.7):
+        terrain = Terrain(friction=mu, height=0.0)
+        horizon = RecedingHorizon(plan, planner=planner)
+        closed = replay(plan, terrain, controller=horizon)
+        tvlqr = replay(plan, terrain, controller="tvlqr")
+        assert closed.mpc == horizon.summary()
+        assert horizon.summary()["solves"] == 10 and horizon.failures == 0
+        # every re-solve started from the state the simulation reached at its knot
+        assert [s.knot for s in horizon.solves] == list(range(0, 100, 10))
+        assert abs(closed.final_position_error) < 0.05
+        assert abs(closed.final_position_error) < 0.25 * abs(tvlqr.final_position_error)
+        assert np.all(np.abs(closed.u) <= upper + 1e-9)
+
+
+def test_replay_command_mpc(block_reference, tmp_path, capsys):
+    from erm_planner.cli import main
+    from erm_planner.simulation.simulator import read_replays
+
+    _, path = block_reference
+    out = tmp_path / "r.json"
+    assert main(["replay", "--plan", str(path), "--frictions", "0.3", "--closed-loop", "mpc",
+                 "--replan-every", "25", "--output", str(out)]) == 0
+    assert "final err (m) open | final err (m) closed" in capsys.readouterr().out
+    replays, data = read_replays(out)
+    assert data["controller"] == "mpc" and replays[0].controller == "mpc"
+    assert replays[0].mpc["solves"] == 4 and replays[0].mpc["replan_every"] == 25
+    assert abs(replays[0].final_position_error) < abs(
+        data["open_loop_replays"][0]["final_position_error"])
+    with pytest.raises(SystemExit):
+        main(["replay", "--plan", str(path), "--closed-loop", "mpc", "--replan-every", "0",
+              "--output", str(out)])

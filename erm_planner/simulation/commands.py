@@ -40,8 +40,8 @@ def _replay_command(args) -> int:
                            parse_values(args.height_offsets), args.samples or 0, args.seed,
                            friction_sigma, height_sigma)
     results = replay_many(plan, terrains, dt=args.dt, workers=args.workers,
-                          integrator=args.integrator,
-                          controller="tvlqr" if args.closed_loop else None)
+                          integrator=args.integrator, controller=args.closed_loop,
+                          replan_every=args.replan_every)
     for r in results:
         print(r.summary())
         for t, message in r.lcp_failures:
@@ -51,7 +51,7 @@ def _replay_command(args) -> int:
         open_loop = replay_many(plan, terrains, dt=args.dt, workers=args.workers,
                                 integrator=args.integrator)
         print(loop_comparison(open_loop, results))
-        extra = {"controller": "tvlqr",
+        extra = {"controller": args.closed_loop,
                  "open_loop_replays": [r.to_dict() for r in open_loop]}
     write_replays(args.output, results, extra | {
         "plan_file": str(args.plan), "plan": req, "plan_status": plan.status,
@@ -93,6 +93,13 @@ def positive_number(text):
     return value
 
 
+def positive_integer(text):
+    value = int(text)
+    if value < 1:
+        raise ValueError(f"expected a positive integer, got {text!r}")
+    return value
+
+
 def register(subparsers) -> None:
     """Add this package's sub-command to the erm-plan parser."""
     p = subparsers.add_parser(
@@ -118,9 +125,15 @@ def register(subparsers) -> None:
                    help="semi-implicit (the paper's replay, default) or implicit (the "
                         "planner's backward Euler)")
     p.add_argument("--workers", type=int, default=1, help="processes (default 1)")
-    p.add_argument("--closed-loop", action="store_true",
-                   help="replay under the plan's time-varying LQR (simulation/tracking.py) "
-                        "and print open and closed loop side by side; the JSON's replays "
-                        "are the closed-loop ones, open_loop_replays the others")
+    p.add_argument("--closed-loop", nargs="?", const="tvlqr", default=None,
+                   choices=("tvlqr", "mpc"),
+                   help="replay under a controller and print open and closed loop side by "
+                        "side: tvlqr (the default; the plan's time-varying LQR, "
+                        "simulation/tracking.py) or mpc (re-solving the plan's problem from "
+                        "the simulated state every --replan-every knots, "
+                        "simulation/mpc.py); the JSON's replays are the closed-loop ones, "
+                        "open_loop_replays the others")
+    p.add_argument("--replan-every", type=positive_integer, default=None,
+                   help="with --closed-loop mpc: knots between re-solves (default 10)")
     p.add_argument("--output", required=True, help="replay JSON path")
     p.set_defaults(func=_replay_command)

@@ -479,6 +479,8 @@ class ReplayResult:
     position_tracking_max: float = float("nan")
     control_effort: float = float("nan")
     mode_mismatch: float = float("nan")
+    # controller "mpc": its re-solves (simulation/mpc.py RecedingHorizon.summary)
+    mpc: dict = field(default_factory=dict)
 
     ARRAYS = ("time", "q", "v", "u", "lambda_normal", "lambda_tangent", "gamma",
               "contact_distance", "lcp_residual", "lcp_pivots", "final_state", "goal_state")
@@ -546,12 +548,15 @@ def plan_info(plan) -> dict:
 
 def replay(plan, terrain: Terrain, dt: float | None = None, *,
            simulator: Simulator | None = None, record_lcp: bool = False,
-           integrator: str = "semi-implicit", controller=None) -> ReplayResult:
+           integrator: str = "semi-implicit", controller=None,
+           replan_every: int | None = None) -> ReplayResult:
     """Replay ``plan``'s controls on ``terrain``: open loop, or closed loop around it.
 
     ``controller``: None or ``"open-loop"`` (the plan's controls held between knots),
     ``"tvlqr"`` (a time-varying LQR around the plan on its planned contact modes,
-    saturated: :mod:`.tracking`), or a :class:`~.tracking.TrackingGains`.
+    saturated: :mod:`.tracking`), or a :class:`~.tracking.TrackingGains`, or ``"mpc"``
+    (re-solving the plan's problem from the simulated state: :mod:`.mpc`) or a
+    :class:`~.mpc.RecedingHorizon` (``replan_every``: its re-solve interval in knots).
     Every result carries the tracking metrics (:func:`.tracking.tracking_metrics`).
 
     Starts at the plan's first state and runs its whole horizon with the controls
@@ -573,18 +578,25 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
         raise ValueError(f"dt: must be a positive number, got {dt}")
     if dt > h * (1 + 1e-9):
         raise ValueError(f"dt: {dt} is longer than the plan's knot step {h}")
-    from . import tracking
+    from . import mpc, tracking
     gains = None
+    horizon = None
     if isinstance(controller, tracking.TrackingGains):
         gains = controller
+    elif isinstance(controller, mpc.RecedingHorizon):
+        horizon = controller
+    elif controller == "mpc":
+        horizon = mpc.RecedingHorizon(plan, replan_every=replan_every or mpc.REPLAN_EVERY)
     elif controller not in (None, "open-loop"):
         if controller != "tvlqr":
             raise ValueError(f"controller: expected one of {tracking.CONTROLLERS}, "
                              f"got {controller!r}")
         gains = tracking.tvlqr(plan, sim.model)
+    control = gains.control if gains is not None else \
+        horizon.control if horizon is not None else None
     start = _time.perf_counter()
     arrays = sim.simulate(plan.q[0], plan.v[0], plan.u, knot_times, terrain, dt, record_lcp,
-                          controller=None if gains is None else gains.control)
+                          controller=control)
     wall = _time.perf_counter() - start
     m = sim.model
     goal = np.asarray(plan.request.goal_state,
@@ -604,7 +616,10 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
         final_position_error=error, joint_limit_violation=violation, plan=plan_info(plan),
         coordinate_names=list(m.coordinate_names), contact_names=list(m.contact_names),
         wall_time=wall, integrator=sim.integrator,
-        controller="open-loop" if gains is None else "tvlqr", **arrays)
+        controller="tvlqr" if gains is not None else "mpc" if horizon is not None
+        else "open-loop", **arrays)
+    if horizon is not None:
+        result.mpc = horizon.summary()
     for key, value in tracking.tracking_metrics(result, plan).items():
         setattr(result, key, value)
     if record_lcp:
@@ -614,17 +629,18 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
 
 
 def _replay_chunk(plan_dict: dict, terrains: list[dict], dt, integrator="semi-implicit",
-                  controller=None):
+                  controller=None, replan_every=None):
     from ..result import PlanResult
     plan = PlanResult.from_dict(plan_dict)
     return [replay(plan, Terrain.from_dict(t), dt, integrator=integrator,
-                   controller=controller).to_dict()
+                   controller=controller, replan_every=replan_every).to_dict()
             for t in terrains]
 
 
 def replay_many(plan, terrains: Sequence[Terrain], dt: float | None = None,
                 workers: int = 1, integrator: str = "semi-implicit",
-                controller: str | None = None) -> list[ReplayResult]:
+                controller: str | None = None,
+                replan_every: int | None = None) -> list[ReplayResult]:
     """Replay ``plan`` on every terrain; ``workers > 1`` spreads them over processes.
 
     ``controller`` as :func:`replay` (a name: the gains are computed once per process).
@@ -638,7 +654,8 @@ def replay_many(plan, terrains: Sequence[Terrain], dt: float | None = None,
             from .tracking import tvlqr
             gains = tvlqr(plan, get_simulator(plan.request.model, integrator).model)
         return [replay(plan, t, dt, integrator=integrator,
-                       controller=controller if gains is None else gains)
+                       controller=controller if gains is None else gains,
+                       replan_every=replan_every)
                 for t in terrains]
     import multiprocessing
 
@@ -648,7 +665,7 @@ def replay_many(plan, terrains: Sequence[Terrain], dt: float | None = None,
     with ProcessPoolExecutor(max_workers=workers,
                              mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = [pool.submit(_replay_chunk, plan_dict, [t.to_dict() for t in c], dt,
-                               integrator, controller) for c in chunks]
+                               integrator, controller, replan_every) for c in chunks]
         parts = [f.result() for f in futures]
     out: list = [None] * len(terrains)
     for i, part in enumerate(parts):

@@ -36,7 +36,7 @@ import numpy as np
 
 from ..robots import RobotModel, get_robot
 
-CONTROLLERS = ("open-loop", "tvlqr")
+CONTROLLERS = ("open-loop", "tvlqr", "mpc")   # mpc: simulation/mpc.py
 MODE_NONE, MODE_STICK, MODE_SLIDE = 0, 1, 2
 MODE_NAMES = ("none", "stick", "slide")
 # relative force threshold (of the plan's peak normal force) for "in contact"

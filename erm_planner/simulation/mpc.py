@@ -1,0 +1,143 @@
+"""Receding-horizon closed loop (MPC): re-solve the plan's problem from the simulated state.
+
+At knots k = 0, K, 2K, ... (K = ``replan_every``) the planner solves the plan's own
+contact-implicit problem (its request: model, method, contact handling, terrain model,
+sigmas, beta, weights, actuator limits) over the remaining horizon, from the simulated
+state (q, v) at knot k to the plan's goal at the plan's final time (N - k knots, the
+plan's step), warm-started from the previous solution's tail (at k = 0: from the plan
+itself). The solution's controls are applied, held per knot, until the next re-solve.
+The controller models the terrain as the plan does (it does not know the true one): it
+only sees the state the true terrain produced, as a robot would.
+
+Each distinct number of knots is a new NLP (one build per re-solve, cached by the
+planner), so a re-solve every knot of a 101-knot plan builds 100 solvers; the default
+``replan_every`` = 10 builds 10. A re-solve that does not converge keeps the previous
+solution's controls and is counted in ``failures``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..optimization.transcription import Iterate
+
+REPLAN_EVERY = 10
+# the last re-solve is at a knot with at least this many knots left (the planner's
+# minimum is 2)
+MIN_KNOTS = 3
+CONTACT_BLOCKS = ("lambda_normal", "lambda_tangent_pos", "lambda_tangent_neg", "gamma")
+
+
+@dataclass
+class SolveRecord:
+    """One re-solve: the knot it started from, its outcome, iterations and time."""
+
+    knot: int
+    status: str
+    iterations: int
+    solve_time: float
+
+
+@dataclass
+class RecedingHorizon:
+    """The MPC of one plan, for one replay (it keeps the latest solution as its state).
+
+    ``control(k, t, q, v)`` is the simulator's controller callback (see
+    :meth:`.simulator.Simulator.simulate`).
+    """
+
+    plan: Any                 # a PlanResult
+    planner: Any = None       # a Planner (default: this process's)
+    replan_every: int = REPLAN_EVERY
+    solves: list = field(default_factory=list)
+
+    def __post_init__(self):
+        if int(self.replan_every) < 1:
+            raise ValueError(f"replan_every: must be at least 1, got {self.replan_every}")
+        if self.planner is None:
+            self.planner = _process_planner()
+        plan = self.plan
+        self._time = np.asarray(plan.time, dtype=float)
+        self._h = float(self._time[1] - self._time[0])
+        self._blocks = _plan_blocks(plan)     # the solution whose controls are applied
+        self._start = 0                       # its first knot
+        self._next = 0                        # the knot of the next re-solve
+        from .tracking import control_limits
+        self._lower, self._upper = control_limits(plan)
+
+    @property
+    def failures(self) -> int:
+        return sum(1 for s in self.solves if s.status != "success")
+
+    def control(self, k: int, t: float, q, v) -> np.ndarray:
+        N = self._time.size
+        k = int(k)
+        if k >= self._next and N - k >= MIN_KNOTS:
+            self._resolve(k, np.concatenate([np.asarray(q, float), np.asarray(v, float)]))
+            self._next = k + int(self.replan_every)
+        u = self._blocks["u"]
+        j = min(max(k - self._start, 0), u.shape[1] - 1)
+        return np.clip(u[:, j], self._lower, self._upper)
+
+    def _resolve(self, k: int, state: np.ndarray) -> None:
+        from ..planner import PlanRequest
+
+        req = self.plan.request
+        N = self._time.size
+        offset = k - self._start
+        guess = {name: np.array(block[:, offset:], dtype=float)
+                 for name, block in self._blocks.items()}
+        guess["x"][:, 0] = state
+        request = PlanRequest(
+            model=req.model, method=req.method, contact_handling=req.contact_handling,
+            friction_mean=req.friction_mean, friction_sigma=req.friction_sigma,
+            height_mean=req.height_mean, height_sigma=req.height_sigma,
+            erm_weight=req.erm_weight, initial_state=[float(x) for x in state],
+            goal_state=list(req.goal_state), duration=(N - 1 - k) * self._h, knots=N - k,
+            worst_case_frictions=list(req.worst_case_frictions),
+            control_limits=list(req.control_limits) or None, formulation=req.formulation,
+            hessian=req.hessian, request_id=f"{req.request_id}-mpc{k}")
+        result = self.planner.plan(request, warm_start=Iterate(guess))
+        self.solves.append(SolveRecord(k, str(getattr(result.status, "value", result.status)),
+                                       int(sum(s.iterations for s in result.stages)),
+                                       float(result.solve_time)))
+        if result.success:
+            self._blocks = _plan_blocks(result)
+            self._start = k
+        else:
+            # keep the previous solution's controls from here on
+            self._blocks = guess
+            self._start = k
+
+    def summary(self) -> dict:
+        """What a replay records of its MPC: re-solves, failures, iterations, time."""
+        return {"replan_every": int(self.replan_every), "solves": len(self.solves),
+                "failures": self.failures,
+                "iterations": int(sum(s.iterations for s in self.solves)),
+                "solve_time": float(sum(s.solve_time for s in self.solves))}
+
+
+_PLANNER: list = []
+
+
+def _process_planner():
+    """This process's planner for the MPC's re-solves (its solver cache is reused across
+    replays)."""
+    if not _PLANNER:
+        from ..planner import Planner
+        _PLANNER.append(Planner())
+    return _PLANNER[0]
+
+
+def _plan_blocks(plan) -> dict[str, np.ndarray]:
+    """A plan's trajectories as the planner's variable blocks (x as (2 nq, N), the
+    per-interval blocks as (rows, N - 1))."""
+    n_int = len(plan.time) - 1
+    blocks = {"x": np.hstack([np.asarray(plan.q, float), np.asarray(plan.v, float)]).T,
+              "u": np.asarray(plan.u, float)[:n_int].T}
+    for name in CONTACT_BLOCKS:
+        blocks[name] = np.asarray(getattr(plan, name), float)[:n_int].T
+    return blocks
