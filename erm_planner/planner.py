@@ -138,18 +138,18 @@ class Planner:
         laws = shape_distributions(handling, req.height_distribution,
                                    req.friction_distribution)
         shape = ProblemShape(model.shape_key, req.knots, handling.structure, req.force_units,
-                             n_frictions, hessian, **laws)
+                             n_frictions, hessian, **laws, dynamics=req.dynamics)
 
         def build(knots: int):
             return build_transcription(model, knots, handling, req.force_units, n_frictions,
-                                       hessian, **laws)
+                                       hessian, **laws, dynamics=req.dynamics)
 
         try:
             return self.solvers.get(
                 shape, lambda: build(req.knots), options,
                 estimate=lambda: estimated_solver_bytes(
                     req.knots, build, (model.shape_key, handling.structure, req.force_units,
-                                       n_frictions, hessian, *laws.values())))
+                                       n_frictions, hessian, *laws.values(), req.dynamics)))
         except SolverTooLarge as exc:
             raise InvalidRequestError("invalid_request", "knots", str(exc)) from None
 
@@ -313,7 +313,8 @@ class Planner:
             solver = self._solver(model, req, stage.handling, stage_options, stage.hessian)
             tr = solver.transcription
             p = self._parameters(tr, req, stage, blocks["x"] if stage.proximal else None)
-            lbx, ubx = tr.bounds(req.initial_state, req.goal_state, control_limits)
+            lbx, ubx = tr.bounds(req.initial_state, req.goal_state, control_limits,
+                                 req.velocity_limits)
             w0 = np.clip(tr.variables.pack(blocks), lbx, ubx)
             missing = [b for b in stage.handling.extra_variables if b not in blocks]
             if missing:
