@@ -49,6 +49,7 @@ def test_field_names_and_types():
     assert _fields(TerrainUncertainty) == {
         'height_mean': 'double', 'height_sigma': 'double',
         'friction_mean': 'double', 'friction_sigma': 'double',
+        'height_distribution': 'string', 'friction_distribution': 'string',
     }
     assert _fields(PlanRequest) == {
         'header': 'std_msgs/Header',

@@ -1,6 +1,7 @@
-# Gaussian model of the uncertain terrain under the robot's contacts.
+# Model of the uncertain terrain under the robot's contacts.
 # The planner treats the ground height and the Coulomb friction coefficient
-# as independent normal random variables: N(mean, sigma^2).
+# as independent random variables with these means and standard deviations,
+# each of the law named below (normal, N(mean, sigma^2), by default).
 # A sigma of 0 means "known exactly". All-zero fields in a PlanRequest mean
 # "use the scenario default from config/".
 

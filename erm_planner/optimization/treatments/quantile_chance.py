@@ -12,7 +12,9 @@ the enforced pairs): a contact force acts only where even the pessimistic quanti
 of ``F`` is zero. For the friction pair, ``F_eps = (mu_bar + q_eps sigma_mu) lambda_N -
 e^T lambda_T``: the friction cone at the epsilon-quantile friction coefficient; for the
 normal pair, the contact distance to the surface at the (1 - epsilon)-quantile height.
-``epsilon`` is CHANCE_EPSILON (0.1) for the registered handlings.
+``epsilon`` is CHANCE_EPSILON (0.1) for the registered handlings. (The module's name
+sorts after the ERM modules', so these handlings follow the ERM ones in registration
+order: handlings_for("erm") lists its defaults first.)
 """
 
 from __future__ import annotations

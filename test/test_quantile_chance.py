@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from erm_planner.optimization.distributions import get_distribution
-from erm_planner.optimization.treatments.chance_constrained import CHANCE_EPSILON
+from erm_planner.optimization.treatments.quantile_chance import CHANCE_EPSILON
 from erm_planner.planner import Planner, PlanRequest
 
 
