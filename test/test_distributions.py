@@ -178,3 +178,20 @@ def test_logistic_and_gaussian_erm_plans_are_close_but_different():
     # same mean and variance: close plans (under 5 % apart), yet different ones
     assert 1e-5 < relative < 0.05
     assert plans["logistic"].cost == pytest.approx(plans["gaussian"].cost, rel=0.01)
+
+
+def test_the_simulator_node_samples_from_the_law_its_plan_message_names():
+    # a plan as the simulator node receives it (PlannedTrajectory, request echoed) -> the
+    # replay engine's terrain set: drawn from the echoed request's friction law
+    from erm_planner.ros.replay import ReplayEngine, ReplaySettings
+    from erm_planner.result import PlanResult
+
+    resolved = resolve_request(PlanRequest(model="block", method="erm", friction_sigma=0.1,
+                                           friction_distribution="logistic"))
+    plan = PlanResult(status="success", message="", request=resolved)
+    received = conv.result_from_trajectory(conv.trajectory_from_result(plan))
+    assert received.request.friction_distribution == "logistic"
+    engine = ReplayEngine(ReplaySettings(frictions="", samples=200, seed=3))
+    frictions = [t.friction for t in engine.terrains(received)]
+    expected = get_distribution("logistic").sample(np.random.default_rng(3), 0.5, 0.1, 200)
+    np.testing.assert_array_equal(frictions, np.maximum(expected, 0.0))
