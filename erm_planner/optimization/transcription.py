@@ -241,7 +241,8 @@ class TranscriptionBuilder:
         self.model, self.knots, self.handling = model, knots, handling
         self.force_units = force_units
         names = shape_distributions(handling, height_distribution, friction_distribution)
-        # the law of each uncertain pair function (unknown names fail here, naming them)
+        # the law of each uncertain pair function (a name the NLP reads fails here if unknown;
+        # requests are checked earlier, naming the field)
         self.distributions = {pair: get_distribution(names[f"{quantity}_distribution"])
                               for pair, quantity in UNCERTAIN_QUANTITY.items()}
         self.shape = ProblemShape(model.name, knots, handling.structure, force_units,
