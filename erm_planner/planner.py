@@ -128,19 +128,26 @@ class Planner:
                 options: dict, hessian: str | None = None) -> CachedSolver:
         n_frictions = len(req.worst_case_frictions) if handling.needs_friction_set else 0
         hessian = hessian or req.hessian
+        profile = req.profile
+        samples = profile.samples if profile is not None else 0
+        interpolation = profile.interpolation if profile is not None else ""
         shape = ProblemShape(model.name, req.knots, handling.structure, req.force_units,
-                             n_frictions, hessian)
+                             n_frictions, hessian, samples, interpolation)
 
         def build(knots: int):
+            if samples:
+                return build_transcription(model, knots, handling, req.force_units,
+                                           n_frictions, hessian, samples, interpolation)
             return build_transcription(model, knots, handling, req.force_units, n_frictions,
                                        hessian)
 
+        key: tuple = (model.name, handling.structure, req.force_units, n_frictions, hessian)
+        if samples:
+            key += (samples, interpolation)
         try:
             return self.solvers.get(
                 shape, lambda: build(req.knots), options,
-                estimate=lambda: estimated_solver_bytes(
-                    req.knots, build, (model.name, handling.structure, req.force_units,
-                                       n_frictions, hessian)))
+                estimate=lambda: estimated_solver_bytes(req.knots, build, key))
         except SolverTooLarge as exc:
             raise InvalidRequestError("invalid_request", "knots", str(exc)) from None
 
@@ -194,8 +201,12 @@ class Planner:
         q, v = x[:model.nq, 1:], x[model.nq:, 1:]
         n_int = N - 1
         # one mapped call per function for all knots (two casadi calls per knot cost ~20 ms)
-        z = np.asarray(model.contact_positions.map(n_int)(q))[1].reshape(n_int, model.nc).T
+        positions = np.asarray(model.contact_positions.map(n_int)(q))
+        z = positions[1].reshape(n_int, model.nc).T
         phi = z - req.height_mean
+        if req.profile is not None:       # touching the profile's mean height under it
+            px = positions[0].reshape(n_int, model.nc).T
+            phi = z - req.profile.evaluate("height_mean", px)
         touching = np.abs(phi) < 1e-3
         weight = model.total_mass * 9.81 / model.nc
         if req.force_units == "impulse":
@@ -204,6 +215,8 @@ class Planner:
         jt = np.asarray(model.tangent_jacobian.map(n_int)(q)).reshape(model.nc, n_int, model.nq)
         vt = np.einsum("ckq,qk->ck", jt, v)
         friction = req.friction_mean * lam_n
+        if req.profile is not None:
+            friction = req.profile.evaluate("friction_mean", px) * lam_n
         return {"x": x, "lambda_normal": lam_n,
                 "lambda_tangent_pos": np.where(vt < 0, friction, 0.0),
                 "lambda_tangent_neg": np.where(vt > 0, friction, 0.0),
@@ -348,7 +361,9 @@ class Planner:
         if stage.proximal and start_x is not None:
             proximal = {"proximal_weight": stage.proximal,
                         "proximal_point": np.asarray(start_x).ravel(order="F")}
-        return tr.parameters.pack(**proximal,
+        terrain = req.profile if tr.shape.profile_samples else None
+        profile = terrain.parameter_values() if terrain is not None else {}
+        return tr.parameters.pack(**proximal, **profile,
             h=req.duration / (req.knots - 1), friction_mean=stage.friction,
             friction_sigma=_pick(stage.friction_sigma, req.friction_sigma),
             height_mean=req.height_mean,

@@ -13,6 +13,7 @@ from .optimization.treatments import (CONTACT_HANDLINGS, FORMULATIONS, default_h
 from .outcome import REQUEST_ERRORS, Outcome
 from .robots import get_robot, robot_names
 from .scenario import Scenario, load_scenario
+from .terrain_profile import TerrainProfile, TerrainProfileError
 
 METHODS = ("reference", "erm", "worst-case")
 MAX_KNOTS = 1001
@@ -68,6 +69,11 @@ class PlanRequest:
         formulation: complementarity (the paper's) or penalty (the sliding
             complementarity as an exact penalty): the form of the ERM method's default
             contact handling (default: the scenario's ``erm.formulation``).
+        terrain_profile: a terrain profile along x (a
+            :class:`~erm_planner.terrain_profile.TerrainProfile` or its dict: x,
+            height_mean, height_sigma, friction_mean, friction_sigma per sample); it
+            replaces the scalar height and friction fields for the contacts. None: the
+            scenario's ``terrain.profile``; an empty one (``{}`` or an empty x): flat.
     """
 
     model: str = "block"
@@ -89,9 +95,13 @@ class PlanRequest:
     hessian: str | None = None
     formulation: str | None = None
     control_limits: list | None = None
+    terrain_profile: dict | TerrainProfile | None = None
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        out = asdict(self)
+        if isinstance(self.terrain_profile, TerrainProfile):
+            out["terrain_profile"] = self.terrain_profile.to_dict()
+        return out
 
 
 @dataclass
@@ -153,9 +163,17 @@ class ResolvedRequest:
     # the stages of reference_schedule / relaxation_schedule
     reference_pipeline: list = field(default_factory=list)
     erm_pipeline: list = field(default_factory=list)
+    # the terrain profile (TerrainProfile.to_dict(), validated), or None: flat terrain at
+    # height_mean with friction_mean
+    terrain_profile: dict | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @property
+    def profile(self) -> TerrainProfile | None:
+        """The terrain profile as a TerrainProfile (None: flat terrain)."""
+        return TerrainProfile.from_dict(self.terrain_profile)
 
     @classmethod
     def from_dict(cls, data: dict) -> ResolvedRequest:
@@ -304,6 +322,12 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
     max_solve_time = _finite(_pick(request.max_solve_time, 0.0), "max_solve_time",
                              "invalid_request", 0.0, 86400.0)
 
+    profile = _terrain_profile(request.terrain_profile, scenario)
+    if profile is not None and request.method == "worst-case":
+        raise InvalidRequestError("invalid_terrain", "terrain_profile",
+                                  "the worst-case method plans over a friction set on flat "
+                                  "terrain; a terrain profile needs method reference or erm")
+
     handling = request.contact_handling or None
     if handling is not None and handling not in CONTACT_HANDLINGS:
         raise InvalidRequestError("unknown_method", "contact_handling",
@@ -325,6 +349,10 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
         if request.method == "erm":
             uncertain = {name for name, sigma in (("friction_sigma", friction_sigma),
                                                   ("height_sigma", height_sigma)) if sigma > 0}
+            if profile is not None:       # the profile's sigmas, not the scalar ones
+                uncertain = ({"friction_sigma"} if profile.has_friction_uncertainty
+                             else set()) | ({"height_sigma"} if profile.has_height_uncertainty
+                                            else set())
             handling = (default_handling("erm", uncertain, formulation)
                         or _with_formulation(scenario.default_erm_handling, formulation))
         else:
@@ -377,7 +405,20 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
         hessian=hessian, formulation=formulation, reference_handling=reference_handling,
         penalty_ratio=scenario.penalty_ratio,
         complementarity_tolerance=scenario.complementarity_tolerance,
-        reference_pipeline=reference_pipeline, erm_pipeline=erm_pipeline)
+        reference_pipeline=reference_pipeline, erm_pipeline=erm_pipeline,
+        terrain_profile=None if profile is None else profile.to_dict())
+
+
+def _terrain_profile(value, scenario: Scenario) -> TerrainProfile | None:
+    """The request's terrain profile (None: the scenario's; empty: flat), validated; a
+    bad one is INVALID_TERRAIN naming the field (``terrain_profile.height_sigma``)."""
+    if value is None:
+        value = scenario.terrain.profile
+    try:
+        return TerrainProfile.from_dict(value)
+    except TerrainProfileError as exc:
+        raise InvalidRequestError("invalid_terrain", exc.field,
+                                  str(exc).split(": ", 1)[1]) from None
 
 
 def _resolve_pipeline(stages, method: str, handling: str, schedule: list,

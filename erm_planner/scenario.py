@@ -66,6 +66,10 @@ class TerrainSection:
     height_sigma: float = 0.0
     friction_mean: float = 0.5
     friction_sigma: float = 0.0
+    # a terrain profile along x (terrain_profile.TerrainProfile's fields: x, height_mean,
+    # height_sigma, friction_mean, friction_sigma as lists or scalars, interpolation,
+    # smoothing, correlation_length); None: flat terrain with the values above
+    profile: dict | None = None
 
 
 @dataclass(frozen=True)
@@ -249,6 +253,12 @@ class Scenario:
             raise ValueError(f"scenario: {where}: missing keys {missing}")
         data = dict(data)
         data["terrain"] = _section(TerrainSection, data.get("terrain"), f"{where}: terrain")
+        if data["terrain"].profile is not None:
+            from .terrain_profile import TerrainProfile
+            try:      # validated here, so a bad file fails at load, naming the field
+                TerrainProfile.from_dict(data["terrain"].profile, "terrain.profile")
+            except ValueError as exc:
+                raise ValueError(f"scenario: {where}: {exc}") from None
         reference = _section(ReferenceSection, data.get("reference"), f"{where}: reference")
         data["reference"] = replace(reference, relaxation_schedule=tuple(_floats(
             reference.relaxation_schedule, f"{where}: reference: relaxation_schedule")),

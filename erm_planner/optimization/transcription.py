@@ -29,6 +29,7 @@ import casadi as ca
 import numpy as np
 
 from ..robots import RobotModel
+from ..terrain_profile import DEFAULT_INTERPOLATION, INTERPOLATIONS, contact_frames
 from .treatments import (CONTACT_BLOCKS, COST_ORDER, PAIR_NAMES, ContactHandling, Curvature,
                          KnotTerms, PairTerms)
 
@@ -51,6 +52,10 @@ class ProblemShape:
     force_units: str
     n_frictions: int       # size of the robust-LCP friction set (0 otherwise)
     hessian: str = "exact"
+    # samples of the terrain profile (0: flat terrain, the scalar height and friction)
+    # and its interpolation (terrain_profile.INTERPOLATIONS; "" when flat)
+    profile_samples: int = 0
+    interpolation: str = ""
 
 
 class ParameterLayout:
@@ -62,12 +67,20 @@ class ParameterLayout:
     # a pipeline's feasibility stage: weight and point of the proximal term
     # 0.5 h w sum_k |x_k - x_k^0|^2 (zero, and so absent, unless a stage sets it)
     OPTIONAL = ("proximal_weight", "proximal_point")
+    # a terrain profile of n samples (terrain_profile.TerrainProfile.parameter_values):
+    # present only when n > 0, after everything else, so a flat NLP's p is today's
+    PROFILE = ("profile_x", "profile_height_mean", "profile_height_sigma",
+               "profile_friction_mean", "profile_friction_sigma")
 
-    def __init__(self, nx: int, nu: int, n_frictions: int, knots: int = 0):
+    def __init__(self, nx: int, nu: int, n_frictions: int, knots: int = 0,
+                 profile_samples: int = 0):
         sizes = [(name, 1) for name in self.SCALARS]
         sizes += [("goal_state", nx), ("state_weights", nx), ("control_weights", nu),
                   ("frictions", n_frictions), ("proximal_weight", 1),
                   ("proximal_point", nx * knots)]
+        if profile_samples:
+            sizes += [(name, profile_samples) for name in self.PROFILE]
+            sizes += [("profile_smoothing", 1)]
         self.slices = {}
         start = 0
         for name, size in sizes:
@@ -90,7 +103,8 @@ class ParameterLayout:
     def split(self, p):
         out = {}
         for name, sl in self.slices.items():
-            out[name] = p[sl.start] if name in self.SCALARS + ("proximal_weight",) else p[sl]
+            scalar = name in self.SCALARS + ("proximal_weight", "profile_smoothing")
+            out[name] = p[sl.start] if scalar else p[sl]
         return out
 
 
@@ -218,7 +232,11 @@ class TranscriptionBuilder:
     """
 
     def __init__(self, model: RobotModel, knots: int, handling: ContactHandling,
-                 force_units: str = "force", n_frictions: int = 0, hessian: str = "exact"):
+                 force_units: str = "force", n_frictions: int = 0, hessian: str = "exact",
+                 profile_samples: int = 0, interpolation: str = DEFAULT_INTERPOLATION):
+        if profile_samples and interpolation not in INTERPOLATIONS:
+            raise ValueError(f"interpolation: expected one of {INTERPOLATIONS}, "
+                             f"got {interpolation!r}")
         if force_units not in FORCE_UNITS:
             raise ValueError(f"force_units: expected one of {FORCE_UNITS}, got {force_units!r}")
         if hessian not in HESSIANS:
@@ -229,9 +247,11 @@ class TranscriptionBuilder:
         self.model, self.knots, self.handling = model, knots, handling
         self.force_units = force_units
         self.shape = ProblemShape(model.name, knots, handling.structure, force_units,
-                                  n_frictions if handling.needs_friction_set else 0, hessian)
+                                  n_frictions if handling.needs_friction_set else 0, hessian,
+                                  profile_samples, interpolation if profile_samples else "")
         self.variables = VariableLayout(model, knots, handling.extra_variables)
-        self.parameters = ParameterLayout(model.nx, model.nu, self.shape.n_frictions, knots)
+        self.parameters = ParameterLayout(model.nx, model.nu, self.shape.n_frictions, knots,
+                                          profile_samples)
         self._g: list = []
         self._lbg: list = []
         self._ubg: list = []
@@ -283,7 +303,18 @@ class TranscriptionBuilder:
             gamma = at_k["gamma"]
 
             kinematics = q_next - q - h * v_next
-            contact_force = model.contact_generalized_force(q_next, lam_n, lam_tp, lam_tm)
+            if self.shape.profile_samples:
+                # a terrain profile: phi to the local surface, J_N / J_T on its normal and
+                # tangent, mu, sigma_mu and sigma_phi at the contact's x (terrain_profile)
+                frames = contact_frames(model, q_next, P, self.shape.interpolation)
+                contact_force = (frames.normal_jacobian.T @ lam_n
+                                 + frames.tangent_jacobian.T @ (lam_tp - lam_tm))
+                phi = frames.phi
+                tangent_jacobian = frames.tangent_jacobian
+                friction_mean, friction_sigma = frames.friction_mean, frames.friction_sigma
+                height_sigma = frames.height_sigma
+            else:
+                contact_force = model.contact_generalized_force(q_next, lam_n, lam_tp, lam_tm)
             dynamics = (model.mass_matrix(q_next) @ (v_next - v)
                         + h * (model.bias_forces(q_next, v_next) - model.B @ u)
                         - force_scale * contact_force)
@@ -291,16 +322,21 @@ class TranscriptionBuilder:
             defects.append(defect)
             self.constrain(defect, 0.0, 0.0, "defect")
 
-            phi = model.phi(q_next, P["height_mean"])
-            tangential_velocity = model.tangent_jacobian(q_next) @ v_next
-            friction_cone = P["friction_mean"] * lam_n - lam_tp - lam_tm
+            if not self.shape.profile_samples:
+                phi = model.phi(q_next, P["height_mean"])
+                tangent_jacobian = model.tangent_jacobian(q_next)
+                friction_mean, friction_sigma = P["friction_mean"], P["friction_sigma"]
+                height_sigma = P["height_sigma"]
+            tangential_velocity = tangent_jacobian @ v_next
+            friction_cone = friction_mean * lam_n - lam_tp - lam_tm
 
             # mean and standard deviation of each uncertain pair function (built on demand)
-            def distance_uncertainty(phi=phi) -> tuple:
-                return scale * phi, scale * P["height_sigma"]
+            def distance_uncertainty(phi=phi, height_sigma=height_sigma) -> tuple:
+                return scale * phi, scale * height_sigma
 
-            def friction_uncertainty(cone=friction_cone, lam_n=lam_n) -> tuple:
-                return cone, P["friction_sigma"] * lam_n
+            def friction_uncertainty(cone=friction_cone, lam_n=lam_n,
+                                     friction_sigma=friction_sigma) -> tuple:
+                return cone, friction_sigma * lam_n
 
             pairs = {
                 "normal": PairTerms("normal", phi, lam_n, distance_uncertainty),
@@ -379,7 +415,9 @@ class TranscriptionBuilder:
 
 def build_transcription(model: RobotModel, knots: int, handling: ContactHandling,
                         force_units: str = "force", n_frictions: int = 0,
-                        hessian: str = "exact") -> Transcription:
-    """The NLP of ``model`` over ``knots`` knots with ``handling``'s treatments."""
+                        hessian: str = "exact", profile_samples: int = 0,
+                        interpolation: str = DEFAULT_INTERPOLATION) -> Transcription:
+    """The NLP of ``model`` over ``knots`` knots with ``handling``'s treatments
+    (``profile_samples`` > 0: on a terrain profile of that many samples)."""
     return TranscriptionBuilder(model, knots, handling, force_units, n_frictions,
-                                hessian).build()
+                                hessian, profile_samples, interpolation).build()
