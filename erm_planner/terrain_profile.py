@@ -48,8 +48,11 @@ import numpy as np
 
 INTERPOLATIONS = ("smooth", "linear")
 DEFAULT_INTERPOLATION = "smooth"
-# default smoothing width, as a fraction of the smallest sample spacing
+# default smoothing width: this fraction of the smallest sample spacing, at most
+# DEFAULT_SMOOTHING_MAX (m), so a sparse profile keeps its slopes (the softplus is within
+# exp(-d / w) of the ramp at a distance d from a sample)
 DEFAULT_SMOOTHING_FRACTION = 0.1
+DEFAULT_SMOOTHING_MAX = 0.05
 MAX_SAMPLES = 500
 FIELDS = ("x", "height_mean", "height_sigma", "friction_mean", "friction_sigma")
 MAX_ABS = 1e4          # |x| and |height| (m)
@@ -93,7 +96,7 @@ class TerrainProfile:
     """Height and friction along x with a mean and a standard deviation per sample.
 
     ``smoothing`` (m): the smooth interpolation's width (0: the default, a tenth of the
-    smallest sample spacing); ``correlation_length`` (m): of the sampled profiles (0:
+    smallest sample spacing, at most 5 cm); ``correlation_length`` (m): of the sampled profiles (0:
     samples independent, see :meth:`sample`). Fields are tuples; build one with
     :meth:`from_dict` (lists or scalars broadcast per sample), which validates.
     """
@@ -158,7 +161,8 @@ class TerrainProfile:
             object.__setattr__(self, name, value)
         if self.smoothing == 0.0:
             spacing = float(np.min(np.diff(x))) if n > 1 else 1.0
-            object.__setattr__(self, "smoothing", DEFAULT_SMOOTHING_FRACTION * spacing)
+            object.__setattr__(self, "smoothing", min(DEFAULT_SMOOTHING_FRACTION * spacing,
+                                                      DEFAULT_SMOOTHING_MAX))
         for name, arr in values.items():
             object.__setattr__(self, name, tuple(float(v) for v in arr))
 

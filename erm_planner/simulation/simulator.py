@@ -59,6 +59,7 @@ import numpy as np
 from ..jsonio import nan_to_none, none_to_nan, read_json, write_json_atomic
 from ..robots import RobotModel, get_robot
 from .lcp import complementarity_residual, lemke
+from ..terrain_profile import contact_frames
 from .terrain import Terrain
 
 # Residual (absolute) under which a warm-started LCP solution is accepted. Lemke's
@@ -100,26 +101,52 @@ class _Kernel:
     and complementarity residual.
     """
 
-    def __init__(self, model: RobotModel, implicit: bool):
+    def __init__(self, model: RobotModel, implicit: bool, profile_samples: int = 0,
+                 interpolation: str = ""):
         m = model
         nq, nu, nc = m.nq, m.nu, m.nc
         n = 4 * nc
-        x = ca.SX.sym("x", 2 * nq + nu + 3 + n + nq + 3 * nc + 1)
+        n_profile = 3 * profile_samples + 1 if profile_samples else 0
+        x = ca.SX.sym("x", 2 * nq + nu + 3 + n + nq + 3 * nc + 1 + n_profile)
         o = 0
         sl = {}
-        for name, size in (("q", nq), ("v", nq), ("u", nu), ("dt", 1), ("mu", 1),
-                           ("height", 1), ("s", n), ("v_hat", nq), ("p_hat", 3 * nc),
-                           ("newton", 1)):
+        layout = [("q", nq), ("v", nq), ("u", nu), ("dt", 1), ("mu", 1), ("height", 1),
+                  ("s", n), ("v_hat", nq), ("p_hat", 3 * nc), ("newton", 1)]
+        if profile_samples:
+            # a concrete terrain profile (terrain.Terrain.profile): the contacts see its
+            # height, slope and friction at their x; the scalar mu and height are unused
+            layout += [("profile_x", profile_samples), ("profile_height", profile_samples),
+                       ("profile_friction", profile_samples), ("profile_smoothing", 1)]
+        for name, size in layout:
             sl[name] = slice(o, o + size)
             o += size
         q, v, u = x[sl["q"]], x[sl["v"]], x[sl["u"]]
         dt, mu, height = x[sl["dt"]], x[sl["mu"]], x[sl["height"]]
         s, v_hat, p_hat, newton = x[sl["s"]], x[sl["v_hat"]], x[sl["p_hat"]], x[sl["newton"]]
         Bu = ca.DM(m.B) @ u
+        self.profile_samples = profile_samples
+        profile = None
+        if profile_samples:
+            zeros = ca.SX.zeros(profile_samples)
+            profile = {"profile_x": x[sl["profile_x"]],
+                       "profile_height_mean": x[sl["profile_height"]],
+                       "profile_height_sigma": zeros,
+                       "profile_friction_mean": x[sl["profile_friction"]],
+                       "profile_friction_sigma": zeros,
+                       "profile_smoothing": x[sl["profile_smoothing"]]}
 
         def contact_matrix(qc):
-            JN, JT = m.normal_jacobian(qc), m.tangent_jacobian(qc)
+            if profile is not None:
+                frames = contact_frames(m, qc, profile, interpolation)
+                JN, JT = frames.normal_jacobian, frames.tangent_jacobian
+            else:
+                JN, JT = m.normal_jacobian(qc), m.tangent_jacobian(qc)
             return JN, JT, ca.vertcat(JN, JT, -JT)
+
+        def distance(qc):
+            if profile is not None:
+                return contact_frames(m, qc, profile, interpolation).phi
+            return m.phi(qc, height)
 
         if not implicit:
             # M, C, J, phi at q_k (and C at v_k): v_{k+1} = v_free + M^-1 G^T p
@@ -127,7 +154,7 @@ class _Kernel:
             M = m.mass_matrix(q)
             W = ca.solve(M, G.T)
             v_free = v + dt * ca.solve(M, Bu - m.bias_forces(q, v))
-            phi = m.phi(q, height)
+            phi = distance(q)
             b_normal = phi / dt + JN @ v_free
         else:
             # The planner's backward Euler, solved by Newton on the smooth part about the
@@ -152,11 +179,18 @@ class _Kernel:
             JN, JT, G = contact_matrix(q_hat)
             W = ca.solve(H, G.T)
             v_free = v_hat - ca.solve(H, R_hat + G.T @ p_hat)
-            phi = m.phi(q_hat, height)
+            phi = distance(q_hat)
             b_normal = phi / dt + JN @ (v_free - v_hat)
         I, Z = ca.SX.eye(nc), ca.SX.zeros(nc, nc)
+        if profile is not None:
+            # friction at each contact's x (at q_k, or q_hat when implicit)
+            q_friction = q_hat if implicit else q
+            mu_rows = ca.diag(contact_frames(m, q_friction, profile, interpolation)
+                              .friction_mean)
+        else:
+            mu_rows = mu * I
         A = ca.blockcat([[G @ W, ca.vertcat(Z, I, I)],
-                         [ca.horzcat(mu * I, -I, -I, Z)]])
+                         [ca.horzcat(mu_rows, -I, -I, Z)]])
         b = ca.vertcat(b_normal, JT @ v_free, -JT @ v_free, ca.SX.zeros(nc))
         # Guessed basis s (1: z_i basic, w_i = 0; 0: z_i = 0, w_i basic):
         # w - A z = b with z = s y, w = (1 - s) y  =>  (diag(1 - s) - A diag(s)) y = b.
@@ -182,6 +216,9 @@ class _Kernel:
         self.input_slices = sl
         self.in_order = tuple(sl[k] for k in ("q", "v", "u", "dt", "mu", "height", "s",
                                               "v_hat", "p_hat", "newton"))
+        self.profile_slices = tuple(sl[k] for k in ("profile_x", "profile_height",
+                                                    "profile_friction", "profile_smoothing")
+                                    ) if profile_samples else ()
         self.x = np.zeros(x.shape[0])
         self.out = np.zeros(out.shape[0])
         self._buffer, self.evaluate = self.function.buffer()
@@ -218,12 +255,30 @@ class Simulator:
         self.step_function = self._semi.function
         q, height = ca.SX.sym("q", m.nq), ca.SX.sym("h")
         self._phi_function = ca.Function(f"{m.name}_sim_phi", [q, height], [m.phi(q, height)])
+        # kernels for terrain profiles, built on first use: (samples, interpolation) ->
+        # (semi-implicit, implicit or None)
+        self._profile_kernels: dict[tuple, tuple] = {}
+
+    def _kernels(self, terrain: Terrain) -> tuple:
+        """(semi-implicit kernel, implicit kernel or None) for ``terrain``: today's for flat
+        terrain, kernels with the profile's geometry for a terrain profile."""
+        profile = terrain.profile
+        if profile is None:
+            return self._semi, self._implicit
+        key = (profile.samples, profile.interpolation)
+        if key not in self._profile_kernels:
+            m = self.model
+            self._profile_kernels[key] = (
+                _Kernel(m, False, *key),
+                _Kernel(m, True, *key) if self.integrator == "implicit" else None)
+        return self._profile_kernels[key]
 
     # -- one step -----------------------------------------------------------------------
     def lcp(self, q, v, u, dt: float, terrain: Terrain) -> tuple[np.ndarray, np.ndarray]:
         """The semi-implicit step's LCP (A, b) at (q, v, u) (for inspection and tests)."""
-        self._load(self._semi, q, v, u, dt, terrain, np.zeros(self.n_lcp))
-        return self.last_lcp(self._semi)
+        semi = self._kernels(terrain)[0]
+        self._load(semi, q, v, u, dt, terrain, np.zeros(self.n_lcp))
+        return self.last_lcp(semi)
 
     def last_lcp(self, kernel=None) -> tuple[np.ndarray, np.ndarray]:
         """(A, b) of the LCP the last step solved (its last iteration, if implicit)."""
@@ -246,6 +301,13 @@ class Simulator:
             buf[svh] = v_hat
             buf[sph] = p_hat
             buf[sn] = newton
+        if kernel.profile_slices:
+            profile = terrain.profile
+            sx, sh_, sf, sw = kernel.profile_slices
+            buf[sx] = profile.x
+            buf[sh_] = profile.height_mean
+            buf[sf] = profile.friction_mean
+            buf[sw] = profile.smoothing
         kernel.evaluate()
 
     def step(self, q, v, u, dt: float, terrain: Terrain, basis=None) -> StepResult:
@@ -257,11 +319,12 @@ class Simulator:
         if basis is None:
             basis = np.zeros(self.n_lcp)
         q = np.asarray(q, dtype=float)
-        self._kernel = self._semi
-        result = self._solve(self._semi, q, v, u, dt, terrain, basis)
-        if self._implicit is None or result.failure:
+        semi_kernel, implicit_kernel = self._kernels(terrain)
+        self._kernel = semi_kernel
+        result = self._solve(semi_kernel, q, v, u, dt, terrain, basis)
+        if implicit_kernel is None or result.failure:
             return result
-        kernel = self._implicit
+        kernel = implicit_kernel
         self._kernel = kernel
         semi = result
         newton = 1.0
@@ -282,7 +345,7 @@ class Simulator:
         if not math.isfinite(change):
             semi.failure = ("implicit step: no iteration solved its LCP; "
                             "kept the semi-implicit step")
-            self._kernel = self._semi
+            self._kernel = semi_kernel
             return semi
         result.failure = (f"implicit step: no convergence in {self.max_newton} iterations "
                           f"(last change of v {change:.1e}); kept the last iterate")
@@ -327,8 +390,15 @@ class Simulator:
         basis = np.asarray(status.basis, dtype=float) if status.basis else (z > 0).astype(float)
         return StepResult(q_next, v_next, z, residual, max(status.pivots, 1), basis, failure)
 
-    def contact_distance(self, q, height: float) -> np.ndarray:
-        """phi(q) against terrain at ``height``, one value per contact."""
+    def contact_distance(self, q, height: float, terrain: Terrain | None = None
+                         ) -> np.ndarray:
+        """phi(q) against terrain at ``height`` (or against ``terrain``'s profile, when it
+        has one), one value per contact."""
+        if terrain is not None and terrain.profile is not None:
+            semi = self._kernels(terrain)[0]
+            self._load(semi, q, np.zeros(self.model.nq), np.zeros(self.model.nu), 1.0,
+                       terrain, np.zeros(self.n_lcp))
+            return semi.out[semi.out_slices["phi"]].copy()
         return np.asarray(self._phi_function(q, height)).ravel()
 
     # -- a whole run ----------------------------------------------------------------------
@@ -369,7 +439,8 @@ class Simulator:
                           0, controls.shape[0] - 1)
         lcps: list | None = [] if record_lcp else None
         phi = np.full((K + 1, nc), np.nan)
-        phi_slice = self._semi.out_slices["phi"]
+        semi_kernel = self._kernels(terrain)[0]
+        phi_slice = semi_kernel.out_slices["phi"]
         status = STATUS_OK
         done = K
         for i in range(K):
@@ -378,7 +449,7 @@ class Simulator:
                 controller(k_index[i], times[i], q[i], v[i])
             u_used[i] = u
             step = self.step(q[i], v[i], u, h, terrain, basis)
-            phi[i] = self._semi.out[phi_slice]
+            phi[i] = semi_kernel.out[phi_slice]
             if lcps is not None:
                 lcps.append(self.last_lcp())
             if step.failure:
@@ -404,7 +475,7 @@ class Simulator:
             q[done + 1:] = np.nan
             v[done + 1:] = np.nan
         if status != STATUS_ABORTED:
-            phi[K] = self.contact_distance(q[K], terrain.height)
+            phi[K] = self.contact_distance(q[K], terrain.height, terrain)
         h_steps = np.diff(times)[:, None]
         p = z_all[:, :3 * nc]
         out = {

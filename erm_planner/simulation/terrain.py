@@ -17,11 +17,15 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 
 from ..optimization.distributions import GAUSSIAN, Distribution
+from ..terrain_profile import TerrainProfile
 
 
 @dataclass(frozen=True)
 class Terrain:
-    """Flat terrain: Coulomb friction coefficient and surface height (m).
+    """Flat terrain: Coulomb friction coefficient and surface height (m); or, with a
+    ``profile``, the concrete profile (its ``height_mean`` and ``friction_mean`` per
+    sample; sigmas unused) that the contacts see at their x, and then ``friction`` and
+    ``height`` only label the terrain (its mean friction and height over the samples).
 
     ``height`` is the absolute height of the surface in the world frame; the
     paper's nominal terrain is at 0, so it is also the offset from nominal.
@@ -29,6 +33,7 @@ class Terrain:
 
     friction: float = 0.5
     height: float = 0.0
+    profile: TerrainProfile | None = None
 
     def __post_init__(self):
         if not np.isfinite(self.friction) or self.friction < 0.0:
@@ -39,19 +44,44 @@ class Terrain:
         object.__setattr__(self, "height", float(self.height))
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        out = asdict(self)
+        if self.profile is None:
+            del out["profile"]          # flat terrain: today's form
+        else:
+            out["profile"] = self.profile.to_dict()
+        return out
 
     @classmethod
     def from_dict(cls, data: dict) -> Terrain:
-        return cls(friction=float(data["friction"]), height=float(data.get("height", 0.0)))
+        return cls(friction=float(data["friction"]), height=float(data.get("height", 0.0)),
+                   profile=TerrainProfile.from_dict(data.get("profile")))
+
+    @classmethod
+    def from_profile(cls, profile: TerrainProfile) -> Terrain:
+        """The terrain of a concrete profile, labelled by its mean friction and height."""
+        return cls(friction=float(np.mean(profile.friction_mean)),
+                   height=float(np.mean(profile.height_mean)), profile=profile)
 
     def label(self) -> str:
+        if self.profile is not None:
+            return f"profile({self.profile.samples}) mu~{self.friction:.4g} h~{self.height:+.4g}"
         return f"mu={self.friction:.4g} h={self.height:+.4g}"
 
 
 def nominal_terrain(request) -> Terrain:
-    """The terrain a plan was made for: the mean friction and mean height of its request."""
+    """The terrain a plan was made for: the mean friction and mean height of its request
+    (its terrain profile's means, when it has one)."""
+    profile = TerrainProfile.from_dict(getattr(request, "terrain_profile", None))
+    if profile is not None:
+        return Terrain.from_profile(profile.concrete())
     return Terrain(friction=float(request.friction_mean), height=float(request.height_mean))
+
+
+def profile_terrains(profile: TerrainProfile, count: int, seed: int = 0,
+                     distribution: Distribution = GAUSSIAN) -> list[Terrain]:
+    """``count`` terrains sampled from ``profile`` (:meth:`TerrainProfile.sample`:
+    height and friction per sample from ``distribution``, correlated along x)."""
+    return [Terrain.from_profile(p) for p in profile.sample(count, seed, distribution)]
 
 
 def parse_values(text: str | Sequence[float] | None) -> list[float] | None:
@@ -105,6 +135,9 @@ def terrain_set(nominal: Terrain, frictions: Iterable[float] | None = None,
       N(nominal, sigma^2) (seeded), for every combination of the listed ones. With
       neither list, that is N samples of both.
     """
+    if nominal.profile is not None:
+        raise ValueError("terrain_set: the nominal terrain is a profile; use "
+                         "profile_terrain_set")
     frictions = None if frictions is None else [float(m) for m in frictions]
     heights = None if height_offsets is None else [nominal.height + float(o)
                                                    for o in height_offsets]
@@ -123,4 +156,27 @@ def terrain_set(nominal: Terrain, frictions: Iterable[float] | None = None,
                                   heights if heights is not None else [None]):
         for d in draws:
             out.append(Terrain(d.friction if m is None else m, d.height if h is None else h))
+    return out
+
+
+def profile_terrain_set(profile: TerrainProfile, frictions: Iterable[float] | None = None,
+                        height_offsets: Iterable[float] | None = None, samples: int = 0,
+                        seed: int = 0, distribution: Distribution = GAUSSIAN) -> list[Terrain]:
+    """The replay set of a plan made on a terrain ``profile``: ``samples`` whole profiles
+    drawn from it (:func:`profile_terrains`), or, from lists, its mean profile shifted by
+    each height offset and with each listed friction in place of its friction profile
+    (every combination); neither: the mean profile alone."""
+    if samples:
+        if frictions is not None or height_offsets is not None:
+            raise ValueError("samples: with a terrain profile, sample whole profiles or "
+                             "list frictions / height offsets, not both")
+        return profile_terrains(profile, samples, seed, distribution)
+    mean = profile.concrete()
+    out = []
+    for m, h in itertools.product([None] if frictions is None else list(frictions),
+                                  [0.0] if height_offsets is None else list(height_offsets)):
+        p = mean.shifted(float(h))
+        if m is not None:
+            p = p.concrete(friction=float(m))
+        out.append(Terrain.from_profile(p))
     return out
