@@ -2,7 +2,7 @@
 
 Computed from the returned trajectories and the robot's own contact geometry (numpy, not
 the solver's internals), at the terrain the planner assumed (flat, at the request's mean
-height, with its mean friction). The distance ERM replaces the normal-distance
+height, with its mean friction; or its terrain profile's mean surface and friction). The distance ERM replaces the normal-distance
 complementarity by a cost, so a plan may push from a distance or penetrate a little; these
 numbers say how much (issue 10 item 4):
 
@@ -68,8 +68,15 @@ def contact_diagnostics(model, plan) -> ContactDiagnostics:
     req = plan.request
     q_next = np.asarray(plan.q[1:], dtype=float)          # lambda_k pairs with q_{k+1}
     n = q_next.shape[0]
-    z = np.asarray(model.contact_positions.map(n)(q_next.T))[1].reshape(n, model.nc)
+    positions = np.asarray(model.contact_positions.map(n)(q_next.T))
+    z = positions[1].reshape(n, model.nc)
     phi = z - req.height_mean
+    mu = req.friction_mean
+    profile = getattr(req, "profile", None)
+    if profile is not None:     # a terrain profile: phi to its mean surface, mu at the x
+        px = positions[0].reshape(n, model.nc)
+        phi = profile.distance(px, z)
+        mu = profile.evaluate("friction_mean", px)
     lam_n = np.asarray(plan.lambda_normal, dtype=float)
     lam_t = (np.asarray(plan.lambda_tangent_pos, dtype=float)
              + np.asarray(plan.lambda_tangent_neg, dtype=float))
@@ -77,7 +84,7 @@ def contact_diagnostics(model, plan) -> ContactDiagnostics:
     far = phi > DISTANCE_THRESHOLD
     scale = weight_scale(model, plan.force_units, req.duration / (req.knots - 1))
     loaded = lam_n > LOAD_FRACTION * scale
-    excess = float(np.max(lam_t - req.friction_mean * lam_n))
+    excess = float(np.max(lam_t - mu * lam_n))
     return ContactDiagnostics(
         min_phi=float(np.min(phi)),
         distance_impulse_fraction=float(np.sum(lam_n[far]) / total) if total > 0 else 0.0,

@@ -239,6 +239,14 @@ class TerrainProfile:
                                self.smoothing)
         return np.asarray(slope)
 
+    def distance(self, px, pz) -> np.ndarray:
+        """phi of points (px, pz) to the mean surface's tangent line at px (numpy; the
+        formula of :func:`contact_frames`)."""
+        px = np.asarray(px, dtype=float)
+        height, slope = interpolate(px, np.asarray(self.x), np.asarray(self.height_mean),
+                                    self.interpolation, self.smoothing)
+        return (np.asarray(pz, dtype=float) - height) / np.sqrt(1.0 + slope ** 2)
+
     # -- sampling -----------------------------------------------------------------------
     def correlation(self) -> np.ndarray:
         """The samples' correlation matrix ``exp(-(x_i - x_j)^2 / (2 l^2))`` (identity
