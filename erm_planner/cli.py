@@ -21,12 +21,20 @@ def _plan_command(args) -> int:
 
     scenario = load_scenario(args.scenario) if args.scenario else None
     model = args.model or (scenario.model if scenario else "block")
+    profile = None
+    if args.terrain_profile:
+        import yaml
+        with open(args.terrain_profile) as f:
+            profile = yaml.safe_load(f)
+        if isinstance(profile, dict) and "profile" in profile:   # a `terrain:` section
+            profile = profile["profile"]
     request = PlanRequest(model=model, method=args.method,
                           contact_handling=args.contact_handling,
                           friction_mean=args.friction_mean, friction_sigma=args.friction_sigma,
                           height_mean=args.height_mean, height_sigma=args.height_sigma,
                           erm_weight=args.erm_weight, knots=args.knots, duration=args.duration,
-                          max_solve_time=args.max_solve_time, request_id=args.request_id or "")
+                          max_solve_time=args.max_solve_time, request_id=args.request_id or "",
+                          terrain_profile=profile)
     result = Planner().plan(request, scenario=scenario)
     result.to_json(args.output)
     print(result.summary())
@@ -53,6 +61,9 @@ def add_plan_parser(subparsers) -> None:
     p.add_argument("--duration", type=float, default=None, help="horizon (s)")
     p.add_argument("--max-solve-time", type=float, default=None, help="wall-clock limit (s)")
     p.add_argument("--scenario", default=None, help="scenario YAML (default config/<model>.yaml)")
+    p.add_argument("--terrain-profile", default=None,
+                   help="YAML/JSON file of a terrain profile (x, height_mean, height_sigma, "
+                        "friction_mean, friction_sigma, ...; or a mapping with 'profile:')")
     p.add_argument("--request-id", default=None)
     p.add_argument("--output", required=True, help="result JSON path")
     p.set_defaults(func=_plan_command)

@@ -1,4 +1,4 @@
-"""erm-plan sub-command of the study: ``study``.
+"""erm-plan sub-commands of the study: ``study``, ``terrain-demo``.
 
 ``erm-plan study --model {block,cart,hopper} [--sigmas ...] [--frictions ...]
 [--workers N] [--scheduler ADDRESS] --output DIR`` runs the paper's robustness study
@@ -67,8 +67,42 @@ def _study_command(args) -> int:
     return 3 if failed else 0
 
 
+def _terrain_demo_command(args) -> int:
+    from ..jsonio import write_json_atomic
+    from .terrain import format_report, friction_patch_study, hopper_step_study
+
+    if args.case == "block-patch":
+        result = friction_patch_study(samples=args.samples, seed=args.seed)
+    else:
+        result = hopper_step_study(sigmas=_sigmas(args.sigmas) or (0.01, 0.05),
+                                   knots=args.knots or 31,
+                                   contact_handling=args.contact_handling)
+    print(format_report(result))
+    print(f"solves: {result['solve_time']:.1f} s")
+    if args.output:
+        write_json_atomic(args.output, result)
+        print(f"wrote {args.output}")
+    rows = result["plans"].values() if isinstance(result["plans"], dict) else result["plans"]
+    return 0 if all(r["status"] == "success" for r in rows) else 3
+
+
 def register(subparsers) -> None:
-    """Add ``erm-plan study`` to the erm-plan parser."""
+    """Add ``erm-plan study`` and ``erm-plan terrain-demo`` to the erm-plan parser."""
+    t = subparsers.add_parser(
+        "terrain-demo", help="terrain profiles: the block across a friction patch, the "
+                             "hopper over a step of uncertain height (study/terrain.py)")
+    t.add_argument("--case", choices=("block-patch", "hopper-step"), required=True)
+    t.add_argument("--samples", type=int, default=30,
+                   help="block-patch: terrains sampled from the patch profile")
+    t.add_argument("--seed", type=int, default=1)
+    t.add_argument("--sigmas", default=None,
+                   help="hopper-step: step height sigmas (m), a,b,c (default 0.01,0.05)")
+    t.add_argument("--knots", type=int, default=None, help="hopper-step: knots (default 31)")
+    t.add_argument("--contact-handling", default=None,
+                   help="hopper-step: the ERM plans' handling (default erm-distance)")
+    t.add_argument("--output", default=None, help="result JSON path")
+    t.set_defaults(func=_terrain_demo_command)
+
     s = subparsers.add_parser(
         "study", help="the paper's robustness study: plan, replay on perturbed terrain, "
                       "tables and figures")
