@@ -14,6 +14,7 @@ find_package(unique_identifier_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TerrainUncertainty.msg"
+  "msg/TerrainProfile.msg"
   "msg/PlanRequest.msg"
   "msg/PlannedTrajectory.msg"
   "msg/ReplayReport.msg"

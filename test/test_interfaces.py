@@ -6,6 +6,7 @@ from erm_planner_msgs.msg import (
     PlannedTrajectory,
     PlanRequest,
     ReplayReport,
+    TerrainProfile,
     TerrainUncertainty,
 )
 from erm_planner_msgs.srv import PlanTrajectory as PlanTrajectorySrv
@@ -50,6 +51,12 @@ def test_field_names_and_types():
         'height_mean': 'double', 'height_sigma': 'double',
         'friction_mean': 'double', 'friction_sigma': 'double',
     }
+    assert _fields(TerrainProfile) == {
+        'x': 'sequence<double>', 'height_mean': 'sequence<double>',
+        'height_sigma': 'sequence<double>', 'friction_mean': 'sequence<double>',
+        'friction_sigma': 'sequence<double>', 'interpolation': 'string',
+        'smoothing': 'double', 'correlation_length': 'double',
+    }
     assert _fields(PlanRequest) == {
         'header': 'std_msgs/Header',
         'request_id': 'string',
@@ -61,6 +68,7 @@ def test_field_names_and_types():
         'duration': 'double',
         'knots': 'uint32',
         'terrain': 'erm_planner_msgs/TerrainUncertainty',
+        'terrain_profile': 'erm_planner_msgs/TerrainProfile',
         'erm_weight': 'double',
         'worst_case_frictions': 'sequence<double>',
         'max_solve_time': 'double',

@@ -119,7 +119,34 @@ def request_from_msg(msg: PlanRequestMsg) -> PlanRequest:
         max_solve_time=_opt_number(msg.max_solve_time),
         control_limits=list(msg.control_limits) or None,
         request_id=msg.request_id,
+        terrain_profile=profile_from_msg(msg.terrain_profile),
     )
+
+
+def profile_from_msg(msg) -> dict | None:
+    """A TerrainProfile message as the request's ``terrain_profile`` mapping (None for an
+    empty x: the scenario's profile or flat terrain). Validation is the request's
+    (errors name ``terrain_profile.<field>``)."""
+    if len(msg.x) == 0:
+        return None
+    return {"x": list(msg.x), "height_mean": list(msg.height_mean),
+            "height_sigma": list(msg.height_sigma), "friction_mean": list(msg.friction_mean),
+            "friction_sigma": list(msg.friction_sigma),
+            "interpolation": msg.interpolation or None, "smoothing": float(msg.smoothing),
+            "correlation_length": float(msg.correlation_length)}
+
+
+def profile_to_msg(profile, msg) -> None:
+    """Fill the TerrainProfile message ``msg`` from a profile (or its dict; None: empty)."""
+    from ..terrain_profile import as_profile
+    value = as_profile(profile)
+    if value is None:
+        return
+    for name in ("x", "height_mean", "height_sigma", "friction_mean", "friction_sigma"):
+        setattr(msg, name, [float(v) for v in getattr(value, name)])
+    msg.interpolation = value.interpolation
+    msg.smoothing = float(value.smoothing)
+    msg.correlation_length = float(value.correlation_length)
 
 
 def request_to_msg(request: dict | PlanRequest | ResolvedRequest,
@@ -149,6 +176,7 @@ def request_to_msg(request: dict | PlanRequest | ResolvedRequest,
     msg.worst_case_frictions = [float(x) for x in data.get("worst_case_frictions") or []]
     msg.max_solve_time = float(data.get("max_solve_time") or 0.0)
     msg.control_limits = [float(x) for x in data.get("control_limits") or []]
+    profile_to_msg(data.get("terrain_profile"), msg.terrain_profile)
     return msg
 
 
@@ -162,6 +190,7 @@ _ARRAY_LIMIT_CODES = {"initial_state": Outcome.INVALID_STATE,
                       "goal_state": Outcome.INVALID_STATE,
                       "worst_case_frictions": Outcome.INVALID_TERRAIN,
                       "control_limits": Outcome.INVALID_REQUEST}
+_PROFILE_ARRAYS = ("x", "height_mean", "height_sigma", "friction_mean", "friction_sigma")
 _STRING_LIMITS = {"request_id": (MAX_ID_CHARS, Outcome.INVALID_REQUEST),
                   "model": (MAX_NAME_CHARS, Outcome.UNKNOWN_MODEL),
                   "method": (MAX_NAME_CHARS, Outcome.UNKNOWN_METHOD),
@@ -183,10 +212,20 @@ def check_request_limits(msg: PlanRequestMsg, max_values: int = MAX_REQUEST_VALU
             raise InvalidRequestError(code.value, name,
                                       f"{n} values, more than the {max_values} a "
                                       f"request may carry (max_request_values)")
+    for name in _PROFILE_ARRAYS:
+        n = len(getattr(msg.terrain_profile, name))
+        if n > max_values:
+            raise InvalidRequestError(Outcome.INVALID_TERRAIN.value, f"terrain_profile.{name}",
+                                      f"{n} values, more than the {max_values} a "
+                                      f"request may carry (max_request_values)")
     for name, (limit, code) in _STRING_LIMITS.items():
         n = len(getattr(msg, name))
         if n > limit:
             raise InvalidRequestError(code.value, name, f"{n} characters, more than {limit}")
+    if len(msg.terrain_profile.interpolation) > MAX_NAME_CHARS:
+        raise InvalidRequestError(Outcome.INVALID_TERRAIN.value, "terrain_profile.interpolation",
+                                  f"{len(msg.terrain_profile.interpolation)} characters, "
+                                  f"more than {MAX_NAME_CHARS}")
     if len(msg.header.frame_id) > MAX_ID_CHARS:
         raise InvalidRequestError(Outcome.INVALID_REQUEST.value, "header.frame_id",
                                   f"{len(msg.header.frame_id)} characters, more than "
@@ -200,7 +239,10 @@ def trimmed_request(msg: PlanRequestMsg, max_values: int = MAX_REQUEST_VALUES
     over = [n for n in _ARRAY_LIMIT_CODES if len(getattr(msg, n)) > max_values]
     long = [n for n, (limit, _) in _STRING_LIMITS.items() if len(getattr(msg, n)) > limit]
     long_frame = len(msg.header.frame_id) > MAX_ID_CHARS
-    if not over and not long and not long_frame:
+    profile = msg.terrain_profile
+    big_profile = (any(len(getattr(profile, n)) > max_values for n in _PROFILE_ARRAYS)
+                   or len(profile.interpolation) > MAX_NAME_CHARS)
+    if not over and not long and not long_frame and not big_profile:
         return msg
     out = PlanRequestMsg()
     for name in PlanRequestMsg.get_fields_and_field_types():
@@ -212,6 +254,8 @@ def trimmed_request(msg: PlanRequestMsg, max_values: int = MAX_REQUEST_VALUES
     if long_frame:
         out.header = type(msg.header)(stamp=msg.header.stamp,
                                       frame_id=msg.header.frame_id[:MAX_ID_CHARS])
+    if big_profile:                 # an oversized profile is echoed empty
+        out.terrain_profile = type(profile)()
     return out
 
 

@@ -69,7 +69,8 @@ from visualization_msgs.msg import MarkerArray
 from ..ids import file_stem, shown_id
 from ..robots import get_robot, robot_names
 from ..simulation.simulator import ReplayResult, get_simulator, replay
-from ..simulation.terrain import Terrain, nominal_terrain, parse_values, terrain_set
+from ..simulation.terrain import (Terrain, nominal_terrain, parse_values,
+                                  profile_terrain_set, terrain_set)
 from . import conversions as conv
 from .plan_check import PlanRefused, check_plan
 from .mcap_io import (DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_PERIOD, McapRecorder, now_ns,
@@ -196,6 +197,11 @@ class ReplayEngine:
     def terrains(self, plan) -> list[Terrain]:
         s = self.settings
         req = plan.request
+        profile = req.profile
+        if profile is not None:     # whole profiles sampled from the plan's, or lists
+            return profile_terrain_set(profile, parse_values(s.frictions),
+                                       parse_values(s.height_offsets), samples=int(s.samples),
+                                       seed=int(s.seed))
         return terrain_set(nominal_terrain(req), parse_values(s.frictions),
                            parse_values(s.height_offsets), samples=int(s.samples),
                            seed=int(s.seed), friction_sigma=req.friction_sigma,
@@ -504,6 +510,9 @@ class ReplayEngine:
         x0, x1 = float(np.nanmin(xs)) - 1.0, float(np.nanmax(xs)) + 1.0
         goal_x = float(plan.request.goal_state[0])
         frictions = [r.terrain.friction for r in results] or [plan.request.friction_mean]
+        for profile in [plan.request.profile] + [r.terrain.profile for r in results]:
+            if profile is not None:     # colour the patches over the profiles' range
+                frictions += [min(profile.friction_mean), max(profile.friction_mean)]
         builder = FrameBuilder(plan.request.model, model.parameters, (x0, x1), goal_x,
                                (min(frictions), max(frictions)))
         nominal = nominal_terrain(plan.request)
@@ -520,7 +529,7 @@ class ReplayEngine:
             markers += builder.lane(
                 "plan", stamp, q_plan, _contacts(model, q_plan),
                 plan.lambda_normal[max(k_plan, 0)] > 1e-6, height=nominal.height,
-                friction=nominal.friction,
+                friction=nominal.friction, profile=plan.request.profile,
                 label=f"plan ({plan.request.method}) mu={nominal.friction:.3g}",
                 ghost=True)
             for index, r in lanes:
@@ -533,6 +542,7 @@ class ReplayEngine:
                 markers += builder.lane(
                     lane_name(index, r.controller), stamp, q, _contacts(model, q), active,
                     height=r.terrain.height, friction=r.terrain.friction,
+                    profile=r.terrain.profile,
                     label=f"#{index}{' TVLQR' if r.controller == 'tvlqr' else ''} "
                           f"mu={r.terrain.friction:.3g} h={r.terrain.height:+.3g}")
             yield t_ns, MarkerArray(markers=markers)

@@ -5,7 +5,9 @@ The planar models move in their x-z plane; in 3-D that is the world's x-z plane
 static transform ``world -> replay_NN`` at y = (NN + 1) * spacing, so the replays of
 one plan stand side by side and their spread is visible; the plan itself (what the
 optimizer predicted) is drawn the same way, translucent, in frame ``plan`` at y = 0.
-Each frame holds the terrain (coloured by friction: blue slippery ... red grippy),
+Each frame holds the terrain (coloured by friction: blue slippery ... red grippy; a
+terrain profile as its surface with the friction patches in colour and the band
+mean +- 2 sigma of its height, see :meth:`FrameBuilder.profile_markers`),
 the robot, its contact points (red while a contact carries force), the goal line
 and a label. What the robot looks like is its display in the robot registry
 (:mod:`erm_planner.robots`): the keypoints of its symbolic model (the base body at the
@@ -14,6 +16,7 @@ first, the links as a line through all of them) and the base body's shape and si
 
 from __future__ import annotations
 
+import numpy as np
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA
@@ -62,18 +65,71 @@ class FrameBuilder:
         m.frame_locked = True
         return m
 
+    def profile_markers(self, frame: str, stamp, profile, alpha: float = 1.0,
+                        points: int = 200) -> list[Marker]:
+        """A terrain profile drawn in the lane's x-z plane: its mean surface as line
+        segments coloured by the friction there (the friction patches; blue slippery ...
+        red grippy), the band mean +- 2 sigma of the height (translucent grey triangles,
+        where sigma > 0) and the band of the friction's +- 2 sigma drawn as the same
+        colours just below the surface (ns ``friction_band``, where sigma_mu > 0)."""
+        x0, x1 = self.x_range
+        xs = np.linspace(x0, x1, points)
+        height = profile.evaluate("height_mean", xs)
+        sigma = profile.evaluate("height_sigma", xs)
+        mu = profile.evaluate("friction_mean", xs)
+        sigma_mu = profile.evaluate("friction_sigma", xs)
+        out = []
+        surface = self._marker(frame, stamp, "terrain", 0, Marker.LINE_LIST)
+        surface.scale.x = 0.04
+        for i in range(points - 1):
+            colour = friction_color(0.5 * (mu[i] + mu[i + 1]), *self.friction_range)
+            colour.a = alpha
+            surface.points += [_point((xs[i], height[i])), _point((xs[i + 1], height[i + 1]))]
+            surface.colors += [colour, colour]
+        out.append(surface)
+        if np.any(sigma > 0):
+            band = self._marker(frame, stamp, "terrain_band", 0, Marker.TRIANGLE_LIST)
+            band.scale.x = band.scale.y = band.scale.z = 1.0
+            band.color = _color(0.7, 0.7, 0.7, 0.35 * alpha)
+            low, high = height - 2 * sigma, height + 2 * sigma
+            for i in range(points - 1):
+                a, b = (xs[i], low[i]), (xs[i + 1], low[i + 1])
+                c, d = (xs[i + 1], high[i + 1]), (xs[i], high[i])
+                band.points += [_point(a), _point(b), _point(c), _point(a), _point(c),
+                                _point(d)]
+            out.append(band)
+        if np.any(sigma_mu > 0):
+            band = self._marker(frame, stamp, "friction_band", 0, Marker.LINE_LIST)
+            band.scale.x = 0.02
+            for offset, value in ((0.05, mu - 2 * sigma_mu), (0.08, mu + 2 * sigma_mu)):
+                for i in range(points - 1):
+                    colour = friction_color(0.5 * (value[i] + value[i + 1]),
+                                            *self.friction_range)
+                    colour.a = 0.7 * alpha
+                    band.points += [_point((xs[i], height[i] - offset)),
+                                    _point((xs[i + 1], height[i + 1] - offset))]
+                    band.colors += [colour, colour]
+            out.append(band)
+        return out
+
     def lane(self, frame: str, stamp, q, contact_points, contact_active, *, height: float,
-             friction: float, label: str, ghost: bool = False) -> list[Marker]:
+             friction: float, label: str, ghost: bool = False, profile=None) -> list[Marker]:
+        """One lane's markers; ``profile``: a terrain profile
+        (:class:`~erm_planner.terrain_profile.TerrainProfile`) drawn instead of the flat
+        terrain at ``height``."""
         out = []
         alpha = 0.45 if ghost else 1.0
         x0, x1 = self.x_range
         # terrain
-        t = self._marker(frame, stamp, "terrain", 0, Marker.CUBE)
-        t.pose.position.x, t.pose.position.z = (x0 + x1) / 2, height - 0.025
-        t.scale.x, t.scale.y, t.scale.z = x1 - x0, 1.2, 0.05
-        t.color = friction_color(friction, *self.friction_range)
-        t.color.a = 0.8 * alpha
-        out.append(t)
+        if profile is not None:
+            out += self.profile_markers(frame, stamp, profile, alpha)
+        else:
+            t = self._marker(frame, stamp, "terrain", 0, Marker.CUBE)
+            t.pose.position.x, t.pose.position.z = (x0 + x1) / 2, height - 0.025
+            t.scale.x, t.scale.y, t.scale.z = x1 - x0, 1.2, 0.05
+            t.color = friction_color(friction, *self.friction_range)
+            t.color.a = 0.8 * alpha
+            out.append(t)
         # goal line
         g = self._marker(frame, stamp, "goal", 0, Marker.LINE_STRIP)
         g.scale.x = 0.03

@@ -42,6 +42,11 @@ uint32 knots
 # TerrainUncertainty.msg). All zeros = default.
 TerrainUncertainty terrain
 
+# A terrain profile along x (height and friction mean and sigma per sample, see
+# TerrainProfile.msg); when given it replaces `terrain` for the contacts. Empty x =
+# the scenario's profile if it has one, else flat terrain as `terrain` describes.
+TerrainProfile terrain_profile
+
 # Weight of the ERM (expected residual) term in the cost (dimensionless,
 # >= 0). 0 = default.
 float64 erm_weight
