@@ -238,6 +238,9 @@ def test_flat_profile_plan_equals_the_flat_plan(planner, block_reference):
     assert np.max(np.abs(on_profile.q - plan.q)) < 1e-6
     assert np.max(np.abs(on_profile.u - plan.u)) < 1e-4
     assert on_profile.cost == pytest.approx(plan.cost, rel=1e-8)
+    # closed-loop tracking is built for flat terrain only: refused, not silently wrong
+    with pytest.raises(ValueError, match="terrain profile"):
+        replay(on_profile, nominal_terrain(on_profile.request), controller="tvlqr")
 
 
 def test_worst_case_with_a_profile_is_refused():

@@ -199,6 +199,12 @@ def tvlqr(plan, model: RobotModel | None = None, Q=None, R=None,
     modes = planned_modes(plan)
     tp = np.asarray(plan.lambda_tangent_pos, dtype=float)
     tn = np.asarray(plan.lambda_tangent_neg, dtype=float)
+    if getattr(req, "terrain_profile", None):
+        # the linearization below is of the flat-terrain step; gains for a profile would
+        # need its geometry too (not built): refuse rather than track on the wrong ground
+        raise ValueError("controller tvlqr: closed-loop tracking of a plan on a terrain "
+                         "profile is not supported (the TVLQR linearizes on flat terrain); "
+                         "replay it open loop")
     mu, height = float(req.friction_mean), float(req.height_mean)
     As, Bs = np.zeros((N - 1, nx, nx)), np.zeros((N - 1, nx, nu))
     for k in range(N - 1):
