@@ -122,3 +122,39 @@ def test_profile_plan_replayed_on_sampled_profiles_and_drawn(tmp_path):
     # the replays' lanes draw their own (sampled) surfaces
     lanes = [m for m in frames[0].markers if m.ns == "terrain" and m.header.frame_id != "plan"]
     assert len(lanes) == 3
+
+
+@pytest.fixture
+def harness():
+    from support.ros_harness import NodeHarness
+    h = NodeHarness()
+    yield h
+    h.close()
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_planner_node_plans_on_a_profile_and_names_a_bad_one(harness):
+    """~15 s (two solves of the patch profile's reference). A profile request over the
+    node's service: planned (the reply echoes the profile, and the plan read back from
+    the reply sits on it); a bad profile answered INVALID_TERRAIN naming the field."""
+    from support.ros_harness import PlannerCalls, add_planner
+    add_planner(harness)
+    calls = PlannerCalls(harness)
+    profile = ("{x: [-1.0, 1.75, 2.0, 3.0, 3.25, 6.0], height_mean: [0, 0, 0, 0, 0, 0], "
+               "height_sigma: [0, 0, 0, 0, 0, 0], friction_mean: [0.5, 0.5, 0.3, 0.3, 0.5, 0.5], "
+               "friction_sigma: [0, 0, 0, 0, 0, 0]}")
+    answer = calls.call(f"{{request_id: prof, model: block, method: reference, "
+                        f"terrain_profile: {profile}}}")
+    assert answer.error_code == conv.error_code("success"), answer.error_msg
+    assert list(answer.request.terrain_profile.friction_mean) == [0.5, 0.5, 0.3, 0.3, 0.5, 0.5]
+    plan = conv.result_from_trajectory(answer)
+    assert plan.request.profile is not None and plan.request.profile.samples == 6
+    # the plan the node made is the library's plan of the same request
+    direct = Planner().plan(conv.request_from_msg(answer.request))
+    assert np.max(np.abs(direct.q - plan.q)) < 1e-9
+    bad = calls.call("{request_id: bad, model: block, terrain_profile: "
+                     "{x: [0.0, 1.0], height_mean: [0, 0], height_sigma: [0, -1], "
+                     "friction_mean: [0.5, 0.5], friction_sigma: [0, 0]}}")
+    assert bad.error_code == conv.error_code("invalid_terrain")
+    assert "terrain_profile.height_sigma" in bad.error_msg
