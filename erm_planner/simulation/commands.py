@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 
 from .simulator import INTEGRATORS, error_stats
-from .terrain import nominal_terrain, parse_values, terrain_set
+from .terrain import nominal_terrain, parse_values, profile_terrain_set, terrain_set
 
 
 def _replay_command(args) -> int:
@@ -36,9 +36,14 @@ def _replay_command(args) -> int:
         req.friction_sigma
     height_sigma = args.height_sigma if args.height_sigma is not None else \
         req.height_sigma
-    terrains = terrain_set(nominal, parse_values(args.frictions),
-                           parse_values(args.height_offsets), args.samples or 0, args.seed,
-                           friction_sigma, height_sigma)
+    if req.profile is not None:     # whole profiles sampled from the plan's, or lists
+        terrains = profile_terrain_set(req.profile, parse_values(args.frictions),
+                                       parse_values(args.height_offsets), args.samples or 0,
+                                       args.seed)
+    else:
+        terrains = terrain_set(nominal, parse_values(args.frictions),
+                               parse_values(args.height_offsets), args.samples or 0,
+                               args.seed, friction_sigma, height_sigma)
     results = replay_many(plan, terrains, dt=args.dt, workers=args.workers,
                           integrator=args.integrator,
                           controller="tvlqr" if args.closed_loop else None)
