@@ -195,6 +195,15 @@ class _WriteThroughFile:
             os.close(self._fd)
 
 
+# rclpy's serialize_message (rmw_serialize) sizes its buffer by the type support's
+# estimate, which counts the alignment padding of empty float64[] fields that is never
+# written: up to 4 trailing bytes per empty array (20 for an empty TerrainProfile), which
+# strict CDR readers (rosbags) refuse. This package's own messages (one per plan or
+# replay, not per time step) are therefore encoded exactly, by mcap_ros2's encoder from
+# the same definition; the high-rate standard messages keep rclpy's encoder.
+EXACT_ENCODING_PREFIX = "erm_planner_msgs/"
+
+
 class McapRecorder:
     """Writes one MCAP file as it goes, so that a crash loses little of it.
 
@@ -272,7 +281,7 @@ class McapRecorder:
         if topic not in self._channels:
             self._register(topic, *self._pending.pop(topic))
         channel_id, full = self._channels[topic]
-        if isinstance(msg, dict):
+        if isinstance(msg, dict) or full.startswith(EXACT_ENCODING_PREFIX):
             data = self._encode_dynamic(full, msg)
         else:
             data = serialize_message(msg)
