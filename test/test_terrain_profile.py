@@ -258,3 +258,17 @@ def test_erm_handling_follows_the_profile_sigmas():
     height_only = resolve_request(PlanRequest(model="hopper", method="erm",
                                               terrain_profile=_profile()))
     assert height_only.contact_handling == "erm-distance"
+
+
+def test_profile_replay_sets_sample_what_is_not_listed():
+    profile = TerrainProfile.from_dict(_profile(friction_sigma=0.1, correlation_length=0.5))
+    sampled = profile_terrain_set(profile, samples=4, seed=3)
+    assert len(sampled) == 4 and len({t.profile.height_mean for t in sampled}) == 4
+    # listed frictions replace the sampled friction profiles; the heights stay sampled
+    mixed = profile_terrain_set(profile, frictions=[0.3, 0.6], samples=4, seed=3)
+    assert len(mixed) == 8
+    assert [t.profile.height_mean for t in mixed[:4]] == [t.profile.height_mean
+                                                          for t in sampled]
+    assert {t.profile.friction_mean for t in mixed} == {(0.3,) * 3, (0.6,) * 3}
+    with pytest.raises(ValueError, match="nothing is left to sample"):
+        profile_terrain_set(profile, frictions=[0.3], height_offsets=[0.0], samples=2)

@@ -162,21 +162,24 @@ def terrain_set(nominal: Terrain, frictions: Iterable[float] | None = None,
 def profile_terrain_set(profile: TerrainProfile, frictions: Iterable[float] | None = None,
                         height_offsets: Iterable[float] | None = None, samples: int = 0,
                         seed: int = 0, distribution: Distribution = GAUSSIAN) -> list[Terrain]:
-    """The replay set of a plan made on a terrain ``profile``: ``samples`` whole profiles
-    drawn from it (:func:`profile_terrains`), or, from lists, its mean profile shifted by
-    each height offset and with each listed friction in place of its friction profile
-    (every combination); neither: the mean profile alone."""
-    if samples:
-        if frictions is not None or height_offsets is not None:
-            raise ValueError("samples: with a terrain profile, sample whole profiles or "
-                             "list frictions / height offsets, not both")
-        return profile_terrains(profile, samples, seed, distribution)
-    mean = profile.concrete()
+    """The replay set of a plan made on a terrain ``profile``, as :func:`terrain_set` for
+    flat terrain: every combination of the listed ``frictions`` (each replaces the
+    friction profile by that constant) and ``height_offsets`` (each shifts the heights),
+    applied to the mean profile, or, with ``samples = N``, to each of N whole profiles
+    drawn from ``profile`` (:func:`profile_terrains`; a listed quantity replaces its
+    draws). Both lists and samples: nothing is left to sample, an error."""
+    if samples and frictions is not None and height_offsets is not None:
+        raise ValueError("samples: both frictions and height offsets are listed, "
+                         "nothing is left to sample")
+    bases = [t.profile for t in profile_terrains(profile, samples, seed, distribution)] \
+        if samples else [profile.concrete()]
     out = []
     for m, h in itertools.product([None] if frictions is None else list(frictions),
-                                  [0.0] if height_offsets is None else list(height_offsets)):
-        p = mean.shifted(float(h))
-        if m is not None:
-            p = p.concrete(friction=float(m))
-        out.append(Terrain.from_profile(p))
+                                  [None] if height_offsets is None else list(height_offsets)):
+        for base in bases:
+            assert base is not None
+            p = base if h is None else base.shifted(float(h))
+            if m is not None:
+                p = p.concrete(friction=float(m))
+            out.append(Terrain.from_profile(p))
     return out
