@@ -14,6 +14,7 @@ from .optimization.treatments import (CONTACT_HANDLINGS, FORMULATIONS, default_h
 from .outcome import REQUEST_ERRORS, Outcome
 from .robots import get_robot, is_description_path, robot_names
 from .scenario import Scenario, load_scenario
+from .terrain_profile import TerrainProfile, TerrainProfileError
 
 METHODS = ("reference", "erm", "worst-case")
 MAX_KNOTS = 1001
@@ -75,6 +76,11 @@ class PlanRequest:
             friction (a registered distribution: gaussian, logistic), with the mean and
             standard deviation above; the ERM terms and the simulator's sampled
             terrains use it (default: the scenario's ``terrain`` section, else gaussian).
+        terrain_profile: a terrain profile along x (a
+            :class:`~erm_planner.terrain_profile.TerrainProfile` or its dict: x,
+            height_mean, height_sigma, friction_mean, friction_sigma per sample); it
+            replaces the scalar height and friction fields for the contacts. None: the
+            scenario's ``terrain.profile``; an empty one (``{}`` or an empty x): flat.
     """
 
     model: str = "block"
@@ -98,9 +104,13 @@ class PlanRequest:
     control_limits: list | None = None
     height_distribution: str | None = None
     friction_distribution: str | None = None
+    terrain_profile: dict | TerrainProfile | None = None
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        out = asdict(self)
+        if isinstance(self.terrain_profile, TerrainProfile):
+            out["terrain_profile"] = self.terrain_profile.to_dict()
+        return out
 
 
 @dataclass
@@ -178,9 +188,17 @@ class ResolvedRequest:
     # the laws of the uncertain height and friction (optimization/distributions)
     height_distribution: str = "gaussian"
     friction_distribution: str = "gaussian"
+    # the terrain profile (TerrainProfile.to_dict(), validated), or None: flat terrain at
+    # height_mean with friction_mean
+    terrain_profile: dict | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @property
+    def profile(self) -> TerrainProfile | None:
+        """The terrain profile as a TerrainProfile (None: flat terrain)."""
+        return TerrainProfile.from_dict(self.terrain_profile)
 
     @classmethod
     def from_dict(cls, data: dict) -> ResolvedRequest:
@@ -350,6 +368,12 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
     max_solve_time = _finite(_pick(request.max_solve_time, 0.0), "max_solve_time",
                              "invalid_request", 0.0, 86400.0)
 
+    profile = _terrain_profile(request.terrain_profile, scenario)
+    if profile is not None and request.method == "worst-case":
+        raise InvalidRequestError("invalid_terrain", "terrain_profile",
+                                  "the worst-case method plans over a friction set on flat "
+                                  "terrain; a terrain profile needs method reference or erm")
+
     handling = request.contact_handling or None
     if handling is not None and handling not in CONTACT_HANDLINGS:
         raise InvalidRequestError("unknown_method", "contact_handling",
@@ -371,6 +395,10 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
         if request.method == "erm":
             uncertain = {name for name, sigma in (("friction_sigma", friction_sigma),
                                                   ("height_sigma", height_sigma)) if sigma > 0}
+            if profile is not None:       # the profile's sigmas, not the scalar ones
+                uncertain = ({"friction_sigma"} if profile.has_friction_uncertainty
+                             else set()) | ({"height_sigma"} if profile.has_height_uncertainty
+                                            else set())
             handling = (default_handling("erm", uncertain, formulation)
                         or _with_formulation(scenario.default_erm_handling, formulation))
         else:
@@ -427,7 +455,20 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
         reference_pipeline=reference_pipeline, erm_pipeline=erm_pipeline,
         height_distribution=height_distribution, friction_distribution=friction_distribution,
         dynamics=scenario.dynamics, velocity_limits=list(scenario.velocity_limits),
-        tracking_state_weights=list(scenario.tracking_state_weights))
+        tracking_state_weights=list(scenario.tracking_state_weights),
+        terrain_profile=None if profile is None else profile.to_dict())
+
+
+def _terrain_profile(value, scenario: Scenario) -> TerrainProfile | None:
+    """The request's terrain profile (None: the scenario's; empty: flat), validated; a
+    bad one is INVALID_TERRAIN naming the field (``terrain_profile.height_sigma``)."""
+    if value is None:
+        value = scenario.terrain.profile
+    try:
+        return TerrainProfile.from_dict(value)
+    except TerrainProfileError as exc:
+        raise InvalidRequestError("invalid_terrain", exc.field,
+                                  str(exc).split(": ", 1)[1]) from None
 
 
 def _resolve_pipeline(stages, method: str, handling: str, schedule: list,

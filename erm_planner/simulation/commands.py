@@ -17,7 +17,7 @@ import math
 
 from ..optimization.distributions import DISTRIBUTIONS
 from .simulator import INTEGRATORS, error_stats
-from .terrain import nominal_terrain, parse_values, terrain_set
+from .terrain import nominal_terrain, parse_values, profile_terrain_set, terrain_set
 
 
 def _replay_command(args) -> int:
@@ -39,10 +39,16 @@ def _replay_command(args) -> int:
         req.height_sigma
     friction_law = args.distribution or req.friction_distribution
     height_law = args.distribution or req.height_distribution
-    terrains = terrain_set(nominal, parse_values(args.frictions),
-                           parse_values(args.height_offsets), args.samples or 0, args.seed,
-                           friction_sigma, height_sigma, friction_distribution=friction_law,
-                           height_distribution=height_law)
+    if req.profile is not None:     # whole profiles sampled from the plan's, or lists
+        terrains = profile_terrain_set(req.profile, parse_values(args.frictions),
+                                       parse_values(args.height_offsets), args.samples or 0,
+                                       args.seed, height_distribution=height_law,
+                                       friction_distribution=friction_law)
+    else:
+        terrains = terrain_set(nominal, parse_values(args.frictions),
+                               parse_values(args.height_offsets), args.samples or 0, args.seed,
+                               friction_sigma, height_sigma, friction_distribution=friction_law,
+                               height_distribution=height_law)
     results = replay_many(plan, terrains, dt=args.dt, workers=args.workers,
                           integrator=args.integrator, controller=args.closed_loop,
                           replan_every=args.replan_every)
