@@ -51,3 +51,34 @@ def test_hopper_clearance_over_an_uncertain_step_grows_with_its_sigma(planner):
     # no real penetration anywhere (phi to the mean surface, knot by knot)
     clearance = np.asarray(rows[2]["clearance"])
     assert clearance.shape == (30,) and np.all(clearance > -2e-3)
+
+
+def test_the_sigma_study_refuses_a_scenario_on_a_terrain_profile(tmp_path):
+    """`erm-plan study` sweeps one scalar sigma and replays flat terrain: a robot whose
+    scenario plans on a terrain profile is refused, naming the profile, not measured wrong."""
+    from pathlib import Path
+
+    import yaml
+
+    from erm_planner.study import StudyConfig
+
+    config = Path(__file__).resolve().parents[1] / "config"
+    scenario = yaml.safe_load((config / "block.yaml").read_text())
+    scenario["terrain"]["profile"] = {"x": [0.0, 6.0], "height_mean": 0.0,
+                                      "height_sigma": 0.0, "friction_mean": 0.5,
+                                      "friction_sigma": 0.1}
+    (tmp_path / "scenario.yaml").write_text(yaml.safe_dump(scenario))
+    description = yaml.safe_load((config / "robots" / "block.yaml").read_text())
+    description.update(name="block_on_profile", urdf=str(config / "robots" / "block.urdf"),
+                       scenario="scenario.yaml")
+    (tmp_path / "robot.yaml").write_text(yaml.safe_dump(description))
+    with pytest.raises(ValueError, match="terrain profile"):
+        StudyConfig(model=str(tmp_path / "robot.yaml")).resolved()
+    # the same robot on flat terrain is accepted
+    scenario["terrain"].pop("profile")
+    flat = tmp_path / "flat"
+    flat.mkdir()
+    (flat / "scenario.yaml").write_text(yaml.safe_dump(scenario))
+    description.update(name="block_on_flat")
+    (flat / "robot.yaml").write_text(yaml.safe_dump(description))
+    assert StudyConfig(model=str(flat / "robot.yaml")).resolved().sigmas

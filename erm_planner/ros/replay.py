@@ -508,11 +508,10 @@ class ReplayEngine:
         times = np.minimum(np.arange(frames) * period, horizon)
         if times[-1] < horizon - 1e-9:
             times = np.append(times, horizon)
-        xs = [np.nanmin(plan.q[:, 0]), np.nanmax(plan.q[:, 0])]
-        for r in results:
-            xs += [np.nanmin(r.q[:, 0]), np.nanmax(r.q[:, 0])]
+        xs = _horizontal_positions(model, [plan.q] + [r.q for r in results])
         x0, x1 = float(np.nanmin(xs)) - 1.0, float(np.nanmax(xs)) + 1.0
-        goal_x = float(plan.request.goal_state[0])
+        goal_x = float(_horizontal_positions(
+            model, [np.asarray(plan.request.goal_state, float)[None, :model.nq]])[0])
         frictions = [r.terrain.friction for r in results] or [plan.request.friction_mean]
         for profile in [plan.request.profile] + [r.terrain.profile for r in results]:
             if profile is not None:     # colour the patches over the profiles' range
@@ -582,3 +581,20 @@ def spread_summary(reports: list[ReplayReport]) -> dict:
             "min": float(finite.min()), "max": float(finite.max()),
             "spread": float(finite.max() - finite.min()),
             "lcp_failures": int(sum(r.lcp_failures for r in reports))}
+
+
+def _horizontal_positions(model, trajectories) -> np.ndarray:
+    """The world x of the robot over configurations (rows of each q array): its ``x``
+    coordinate where it has one (every built-in robot), else its drawing's base point
+    (the first display keypoint: a robot on a vertical slider, such as the leg, has no x)."""
+    names = list(model.coordinate_names)
+    if "x" in names:
+        i = names.index("x")
+        return np.concatenate([np.asarray(q, float)[:, i] for q in trajectories])
+    out = []
+    for q in trajectories:
+        q = np.asarray(q, float)
+        step = max(1, len(q) // 100)            # a drawing's extent needs no every-step FK
+        rows = [r for r in q[::step] if np.all(np.isfinite(r))]
+        out += [float(np.asarray(model.keypoints(r)).reshape(2, -1)[0, 0]) for r in rows]
+    return np.asarray(out if out else [0.0])

@@ -54,6 +54,7 @@ from ..robots import get_robot, is_description_path, robot_names
 from ..scenario import load_scenario
 from ..simulation.simulator import error_stats
 from ..simulation.terrain import Terrain, terrain_set
+from ..terrain_profile import TerrainProfile
 
 TABLE_COLUMNS = ("label", "method", "sigma", "plan_status", "solve_time", "replays",
                  "final_error_mean", "final_error_std", "final_error_min", "final_error_max",
@@ -120,6 +121,13 @@ class StudyConfig:
                              f"description file (*.yaml), got {self.model!r}")
         # a description path stays the model (worker processes load it from there)
         scenario = load_scenario(get_robot(self.model).name)
+        if TerrainProfile.from_dict(scenario.terrain.profile, "terrain.profile") is not None:
+            # its ERM plans would follow the profile's sigmas, not the swept one, and the
+            # replays here are of flat terrain: refused rather than measured wrongly
+            raise ValueError(f"model: the {get_robot(self.model).name} scenario plans on a "
+                             "terrain profile (terrain.profile), and the study sweeps one "
+                             "scalar sigma over flat-terrain replays; study a profile with "
+                             "`erm-plan terrain-demo` or erm_planner.study.terrain")
         defaults = get_robot(self.model).study
         out = StudyConfig(**asdict(self))
         if out.sigmas is None:
