@@ -60,15 +60,20 @@ class _Stage:
     proximal: float = 0.0
 
 
-def complementarity_violation(values: dict, pairs) -> float:
+def complementarity_violation(values: dict, pairs, penalized=()) -> float:
     """The largest violation of ``0 <= a _|_ b >= 0`` over ``pairs``: max of a*b, -a, -b
-    (from the transcription's diagnostics ``a_<pair>``, ``b_<pair>``)."""
+    (from the transcription's diagnostics ``a_<pair>``, ``b_<pair>``), and for the
+    ``penalized`` pairs (their product is a cost term) also -a*b: a negative product
+    there is not a rounding matter, it is how a penalty plan lowers its cost below
+    what the conditions allow (docs/distributions.md, "a negative total cost")."""
     violation = 0.0
     for pair in pairs:
         a, b = values[f"a_{pair}"], values[f"b_{pair}"]
         violation = max(violation, float(np.max(np.maximum(a * b, 0.0), initial=0.0)),
                         float(np.max(-np.minimum(a, 0.0), initial=0.0)),
                         float(np.max(-np.minimum(b, 0.0), initial=0.0)))
+        if pair in penalized:
+            violation = max(violation, float(np.max(-np.minimum(a * b, 0.0), initial=0.0)))
     return violation
 
 
@@ -170,7 +175,8 @@ class Planner:
             return None
         values = dict(zip(tr.diagnostics.name_out(),
                           (np.asarray(d) for d in tr.diagnostics(w, p))))
-        if complementarity_violation(values, handling.enforced_pairs()) \
+        if complementarity_violation(values, handling.enforced_pairs(),
+                                     handling.penalized_pairs()) \
                 <= req.complementarity_tolerance:
             return None
         target = get_contact_handling(strict) if strict else handling
@@ -397,7 +403,8 @@ class Planner:
         defects = np.asarray(diag[0])
         names = tr.diagnostics.name_out()
         values = {name: np.asarray(d) for name, d in zip(names, diag)}
-        violation = complementarity_violation(values, tr.handling.enforced_pairs())
+        violation = complementarity_violation(values, tr.handling.enforced_pairs(),
+                                              tr.handling.penalized_pairs())
         x = blocks["x"]
         status = outcome.outcome
         message = outcome.message or ("converged" if status is Outcome.SUCCESS else

@@ -99,3 +99,30 @@ def test_the_negative_cost_is_the_penalty_along_an_unbounded_slack():
     # at the relaxed bound -1e-8 it falls linearly with gamma, without a floor
     relaxed = [treatment_cost(g, -1e-8)[0] for g in (1e4, 1e8, 1e12)]
     assert relaxed[0] > relaxed[1] > relaxed[2] and relaxed[2] < -1.0
+
+
+def test_a_negative_penalized_product_counts_as_a_violation():
+    """The planner's guard: at the relaxed-bound point above, the strict measure sees only
+    |lambda_T| = 1e-8 (within tolerance), but the penalized sliding pairs' products are
+    about -1e4, so the plan is not accepted (it is polished on the strict counterpart,
+    and reported failed if that does not meet the conditions either)."""
+    from erm_planner.planner import complementarity_violation
+
+    tr, p = hopper_penalty_problem()
+    nc, shape = tr.model.nc, (tr.model.nc, tr.shape.knots - 1)
+    x = np.zeros((tr.model.nx, tr.shape.knots))
+    x[1, :] = 3.0
+    w = tr.variables.pack({"x": x, "gamma": np.full(shape, 1e12),
+                           "lambda_normal": np.zeros(shape),
+                           "lambda_tangent_pos": np.full(shape, -1e-8),
+                           "lambda_tangent_neg": np.full(shape, -1e-8)})
+    values = dict(zip(tr.diagnostics.name_out(), (np.asarray(d) for d in tr.diagnostics(w, p))))
+    handling = tr.handling
+    assert set(handling.penalized_pairs()) == {"sliding_pos", "sliding_neg"}
+    assert nc == 2
+    tolerance = resolve_request(PlanRequest(model="hopper")).complementarity_tolerance
+    products = values["a_sliding_pos"] * values["b_sliding_pos"]
+    assert products.min() < -1e3                     # recomputed: 1e12 * -1e-8
+    assert complementarity_violation(values, handling.enforced_pairs()) <= tolerance
+    assert complementarity_violation(values, handling.enforced_pairs(),
+                                     handling.penalized_pairs()) == -products.min()

@@ -109,12 +109,16 @@ class Treatment:
       ``frictions`` parameter, sized by the set);
     * ``variables``: names of extra variable blocks it adds (contacts x intervals, >= 0);
     * ``uses_distribution``: it reads the pair's distribution (``PairTerms.distribution``),
-      so the distribution's name is part of the problem's shape.
+      so the distribution's name is part of the problem's shape;
+    * ``penalizes_product``: the pair's product ``a * b`` is a cost term, so a negative
+      product (both factors are >= 0 only up to IPOPT's bound relaxation) lowers the cost
+      and is counted as a violation of the pair.
     """
 
     name = "none"
     uses_distribution = False
     enforces = False
+    penalizes_product = False
     starts_from_plan = False
     needs_friction_set = False
     variables: tuple[str, ...] = ()
@@ -183,6 +187,10 @@ class ContactHandling:
     def enforced_pairs(self) -> tuple[str, ...]:
         """Pairs kept as (relaxed) complementarity constraints."""
         return tuple(p for p in PAIR_NAMES if self.treatment(p).enforces)
+
+    def penalized_pairs(self) -> tuple[str, ...]:
+        """Pairs whose product ``a * b`` is in the cost (an exact penalty)."""
+        return tuple(p for p in PAIR_NAMES if self.treatment(p).penalizes_product)
 
     def pairs_with(self, kind: type) -> tuple[str, ...]:
         return tuple(p for p in PAIR_NAMES if isinstance(self.treatment(p), kind))

@@ -26,6 +26,10 @@ _NO_CURVATURE = Curvature(ca.SX(0, 1), ca.SX(0, 0))
 class Penalty(Treatment):
     name = "penalty"
     enforces = True          # the condition still holds at a solution: it is checked
+    # a * b >= 0 only up to IPOPT's relaxation of the bounds a >= 0, b >= 0: with a free
+    # factor (the sliding slack gamma under a friction ERM) a product of -1e-8 times 1e8
+    # lowers the cost without limit, so a negative product counts as a violation
+    penalizes_product = True
 
     def constraints(self, pair: PairTerms, knot: KnotTerms) -> None:
         knot.constrain(pair.a, 0.0, np.inf, f"{pair.name}_a")
