@@ -28,3 +28,17 @@ def block_reference(planner, tmp_path_factory):
     path = tmp_path_factory.mktemp("plans") / "block_reference.json"
     result.to_json(path)
     return result, path
+
+
+@pytest.fixture
+def robot_registry_restored():
+    """Robots a test registers (robot descriptions) are gone after it, so other tests see
+    only the built-in robots."""
+    from erm_planner import robots
+
+    saved, by_path = dict(robots.ROBOTS), dict(robots._BY_PATH)
+    yield
+    robots.ROBOTS.clear()
+    robots.ROBOTS.update(saved)
+    robots._BY_PATH.clear()
+    robots._BY_PATH.update(by_path)

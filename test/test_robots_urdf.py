@@ -44,15 +44,9 @@ LEG = ROBOT_DIR / "leg.yaml"
 ARRAYS = ("q", "v", "u", "lambda_normal", "lambda_tangent_pos", "lambda_tangent_neg")
 
 
-@pytest.fixture(autouse=True)
-def registry_restored():
-    """Robots a test registers are gone after it (other modules see the three built-ins)."""
-    saved, by_path = dict(robots.ROBOTS), dict(robots._BY_PATH)
-    yield
-    robots.ROBOTS.clear()
-    robots.ROBOTS.update(saved)
-    robots._BY_PATH.clear()
-    robots._BY_PATH.update(by_path)
+# robots a test registers (descriptions loaded by it or by the nodes it runs in this
+# process) are gone after it: conftest.robot_registry_restored
+pytestmark = pytest.mark.usefixtures("robot_registry_restored")
 
 
 def test_adam_robotics_is_the_pinned_version():

@@ -34,21 +34,14 @@ from erm_planner.ros.simulator_node import SimulatorNode
 from erm_planner.scenario import config_dir
 from support.ros_harness import Inbox, NodeHarness, PlannerCalls
 
-pytestmark = pytest.mark.ros
+# robots a test registers (descriptions loaded by the nodes it runs in this process) are
+# gone after it: conftest.robot_registry_restored
+pytestmark = [pytest.mark.ros, pytest.mark.usefixtures("robot_registry_restored")]
 
 LEG = str(config_dir() / "robots" / "leg.yaml")
 TIMEOUT = 120.0
 
 
-@pytest.fixture(autouse=True)
-def registry_restored():
-    """The nodes run in this process: the robots they register are gone after the test."""
-    saved, by_path = dict(robots.ROBOTS), dict(robots._BY_PATH)
-    yield
-    robots.ROBOTS.clear()
-    robots.ROBOTS.update(saved)
-    robots._BY_PATH.clear()
-    robots._BY_PATH.update(by_path)
 
 
 @pytest.fixture

@@ -21,6 +21,7 @@ import importlib
 import pkgutil
 from abc import ABC, abstractmethod
 
+import casadi as ca
 import numpy as np
 
 
@@ -43,6 +44,23 @@ class Distribution(ABC):
         (0, 1)), the same for every mean and sigma (a location-scale law); the
         chance-constrained treatment's deterministic form of P(F >= 0) >= 1 - epsilon."""
         raise NotImplementedError(f"{self.name}: no quantile function")
+
+    def expected_residual_numeric(self, z, mean, sigma):
+        """:meth:`expected_residual` and its gradient (d/dz, d/dmean, d/dsigma), vectorized
+        over numpy arrays (broadcast together): ``(value, grad)`` with ``grad`` of shape
+        ``value.shape + (3,)``. The CasADi function is built once per distribution."""
+        function = self.__dict__.get("_numeric")
+        if function is None:
+            z_, m_, s_ = ca.SX.sym("z"), ca.SX.sym("mean"), ca.SX.sym("sigma")
+            value = self.expected_residual(z_, m_, s_)
+            function = ca.Function(f"{self.name}_erm", [z_, m_, s_],
+                                   [value, ca.gradient(value, ca.vertcat(z_, m_, s_))])
+            self._numeric = function
+        z, mean, sigma = np.broadcast_arrays(np.asarray(z, float), np.asarray(mean, float),
+                                             np.asarray(sigma, float))
+        value, grad = function.map(z.size)(z.ravel(), mean.ravel(), sigma.ravel())
+        return (np.asarray(value).reshape(z.shape),
+                np.asarray(grad).T.reshape(z.shape + (3,)))
 
     def gauss_newton(self, z, mean, sigma):
         """A Gauss-Newton model of the expected residual's curvature, ``(inputs, W)``:

@@ -24,9 +24,8 @@ import math
 from statistics import NormalDist
 
 import casadi as ca
-import numpy as np
 
-from . import Distribution, register
+from . import Distribution, get_distribution, register
 
 SIGMA_FLOOR = 1e-12
 _SQRT2 = math.sqrt(2.0)
@@ -54,27 +53,10 @@ def _probability(p: float) -> float:
     return p
 
 
-def _numeric_function():
-    z, m, s = ca.SX.sym("z"), ca.SX.sym("mu_F"), ca.SX.sym("sigma_F")
-    value = gaussian_erm(z, m, s)
-    grad = ca.gradient(value, ca.vertcat(z, m, s))
-    return ca.Function("gaussian_erm", [z, m, s], [value, grad])
-
-
-_ERM_FUNCTION = None
-
-
 def gaussian_erm_numeric(z, mu_F, sigma_F):
-    """Vectorized numeric value and gradient (d/dz, d/dmu_F, d/dsigma_F) as numpy arrays."""
-    global _ERM_FUNCTION
-    if _ERM_FUNCTION is None:
-        _ERM_FUNCTION = _numeric_function()
-    z, mu_F, sigma_F = np.broadcast_arrays(np.asarray(z, float), np.asarray(mu_F, float),
-                                           np.asarray(sigma_F, float))
-    fmap = _ERM_FUNCTION.map(z.size)
-    value, grad = fmap(z.ravel(), mu_F.ravel(), sigma_F.ravel())
-    return (np.asarray(value).reshape(z.shape),
-            np.asarray(grad).T.reshape(z.shape + (3,)))
+    """Vectorized numeric value and gradient (d/dz, d/dmu_F, d/dsigma_F) as numpy arrays
+    (:meth:`Distribution.expected_residual_numeric`)."""
+    return get_distribution("gaussian").expected_residual_numeric(z, mu_F, sigma_F)
 
 
 class Gaussian(Distribution):

@@ -42,7 +42,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from . import Distribution, register
+from . import Distribution, get_distribution, register
 from .gaussian import SIGMA_FLOOR, _probability
 
 # standard deviation -> logistic scale: Var = s^2 pi^2 / 3
@@ -114,27 +114,10 @@ def _truncated_moments(t_neg, t_pos, below):
             ca.if_else(below, m2_neg, m2_pos))
 
 
-def _numeric_function():
-    z, m, s = ca.SX.sym("z"), ca.SX.sym("mean"), ca.SX.sym("sigma")
-    value = logistic_erm(z, m, s)
-    grad = ca.gradient(value, ca.vertcat(z, m, s))
-    return ca.Function("logistic_erm", [z, m, s], [value, grad])
-
-
-_ERM_FUNCTION = None
-
-
 def logistic_erm_numeric(z, mean, sigma):
-    """Vectorized numeric value and gradient (d/dz, d/dmean, d/dsigma) as numpy arrays."""
-    global _ERM_FUNCTION
-    if _ERM_FUNCTION is None:
-        _ERM_FUNCTION = _numeric_function()
-    z, mean, sigma = np.broadcast_arrays(np.asarray(z, float), np.asarray(mean, float),
-                                         np.asarray(sigma, float))
-    fmap = _ERM_FUNCTION.map(z.size)
-    value, grad = fmap(z.ravel(), mean.ravel(), sigma.ravel())
-    return (np.asarray(value).reshape(z.shape),
-            np.asarray(grad).T.reshape(z.shape + (3,)))
+    """Vectorized numeric value and gradient (d/dz, d/dmean, d/dsigma) as numpy arrays
+    (:meth:`Distribution.expected_residual_numeric`)."""
+    return get_distribution("logistic").expected_residual_numeric(z, mean, sigma)
 
 
 class Logistic(Distribution):
