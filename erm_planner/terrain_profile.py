@@ -325,6 +325,9 @@ def _ramp(s, interpolation: str, width, lib):
 
 
 class _Numpy:
+    """numpy under casadi's names (fmax, sign, exp, fabs, log1p, if_else), so _ramp serves
+    both: the casadi module itself is the symbolic one."""
+
     fmax = staticmethod(np.maximum)
     sign = staticmethod(np.sign)
     exp = staticmethod(np.exp)
@@ -336,18 +339,6 @@ class _Numpy:
         return np.where(c, a, b)
 
 
-class _Casadi:
-    fmax = staticmethod(ca.fmax)
-    sign = staticmethod(ca.sign)
-    exp = staticmethod(ca.exp)
-    fabs = staticmethod(ca.fabs)
-    log1p = staticmethod(ca.log1p)
-
-    @staticmethod
-    def if_else(c, a, b):
-        return ca.if_else(c, a, b)
-
-
 def interpolate(xq, xs, values, interpolation: str = DEFAULT_INTERPOLATION, smoothing=0.1):
     """(value, d value / dx) of the profile ``values`` at samples ``xs``, at ``xq``.
 
@@ -356,7 +347,7 @@ def interpolate(xq, xs, values, interpolation: str = DEFAULT_INTERPOLATION, smoo
     samples may be NLP parameters). Constant beyond the ends.
     """
     symbolic = any(isinstance(a, (ca.SX, ca.MX, ca.DM)) for a in (xq, xs, values))
-    lib: Any = _Casadi if symbolic else _Numpy
+    lib: Any = ca if symbolic else _Numpy
     n = int(xs.shape[0]) if hasattr(xs, "shape") else len(xs)
     value = values[0] + 0.0 * xq
     slope = 0.0 * xq

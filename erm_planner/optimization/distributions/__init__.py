@@ -73,6 +73,29 @@ class Distribution(ABC):
         return f"{type(self).__name__}()"
 
 
+def gauss_newton_weights(z, mean, s, below, first, second):
+    """The Gauss-Newton model ``(inputs, W)`` of :meth:`Distribution.gauss_newton` for
+    F = m + s xi (xi standardized), built from the law's truncated moments at
+    x = (z - m) / s: ``below`` = P(xi < x), ``first`` = E[xi; xi < x], ``second`` =
+    E[xi^2; xi < x] (columns over the contacts, like ``z``, ``mean`` and ``s``, the
+    law's smoothed sigma). With r = min(z, F): r = z where xi > x, else grad r = grad m +
+    xi grad s, so
+
+        E[grad r grad r^T] = (1 - below) gz gz^T + below gm gm^T
+                             + first (gm gs^T + gs gm^T) + second gs gs^T,
+
+    a Gram matrix (positive semidefinite); W is twice it, block-diagonal per contact."""
+    n = z.shape[0]
+    W = ca.SX.zeros(3 * n, 3 * n)
+    for i in range(n):
+        iz, im, i_s = i, n + i, 2 * n + i
+        W[iz, iz] = 2.0 * (1.0 - below[i])
+        W[im, im] = 2.0 * below[i]
+        W[im, i_s] = W[i_s, im] = 2.0 * first[i]
+        W[i_s, i_s] = 2.0 * second[i]
+    return ca.vertcat(z, mean, s), W
+
+
 DISTRIBUTIONS: dict[str, Distribution] = {}
 
 
@@ -96,4 +119,5 @@ for _module in pkgutil.iter_modules(__path__):
 
 GAUSSIAN = get_distribution("gaussian")
 
-__all__ = ["Distribution", "DISTRIBUTIONS", "GAUSSIAN", "get_distribution", "register"]
+__all__ = ["Distribution", "DISTRIBUTIONS", "GAUSSIAN", "get_distribution",
+           "gauss_newton_weights", "register"]

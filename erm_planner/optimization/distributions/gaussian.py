@@ -25,7 +25,7 @@ from statistics import NormalDist
 
 import casadi as ca
 
-from . import Distribution, get_distribution, register
+from . import Distribution, gauss_newton_weights, get_distribution, register
 
 SIGMA_FLOOR = 1e-12
 _SQRT2 = math.sqrt(2.0)
@@ -90,15 +90,7 @@ class Gaussian(Distribution):
         x = (z - mean) / s
         cdf = 0.5 * (1.0 + ca.erf(x / _SQRT2))
         pdf = _INV_SQRT_2PI * ca.exp(-0.5 * x ** 2)
-        inputs = ca.vertcat(z, mean, s)
-        W = ca.SX.zeros(3 * n, 3 * n)
-        for i in range(n):
-            iz, im, i_s = i, n + i, 2 * n + i
-            W[iz, iz] = 2.0 * (1.0 - cdf[i])
-            W[im, im] = 2.0 * cdf[i]
-            W[im, i_s] = W[i_s, im] = -2.0 * pdf[i]
-            W[i_s, i_s] = 2.0 * (cdf[i] - x[i] * pdf[i])
-        return inputs, W
+        return gauss_newton_weights(z, mean, s, cdf, -pdf, cdf - x * pdf)
 
 
 register(Gaussian())

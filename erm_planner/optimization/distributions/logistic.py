@@ -42,7 +42,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from . import Distribution, get_distribution, register
+from . import Distribution, gauss_newton_weights, get_distribution, register
 from .gaussian import SIGMA_FLOOR, _probability
 
 # standard deviation -> logistic scale: Var = s^2 pi^2 / 3
@@ -151,16 +151,8 @@ class Logistic(Distribution):
             sig = ca.repmat(sig, n, 1)
         _, _, below, t_neg, t_pos = _branches(z, mean, sig)
         cdf, m1, m2 = _truncated_moments(t_neg, t_pos, below)
-        c = SCALE_PER_SIGMA
-        inputs = ca.vertcat(z, mean, sig)
-        W = ca.SX.zeros(3 * n, 3 * n)
-        for i in range(n):
-            iz, im, i_s = i, n + i, 2 * n + i
-            W[iz, iz] = 2.0 * (1.0 - cdf[i])
-            W[im, im] = 2.0 * cdf[i]
-            W[im, i_s] = W[i_s, im] = 2.0 * c * m1[i]
-            W[i_s, i_s] = 2.0 * c * c * m2[i]
-        return inputs, W
+        c = SCALE_PER_SIGMA              # xi = c Y, Y the standard (scale 1) logistic
+        return gauss_newton_weights(z, mean, sig, cdf, c * m1, c * c * m2)
 
 
 register(Logistic())
