@@ -42,3 +42,14 @@ def robot_registry_restored():
     robots.ROBOTS.update(saved)
     robots._BY_PATH.clear()
     robots._BY_PATH.update(by_path)
+
+
+@pytest.fixture
+def harness():
+    """A NodeHarness (test/support/ros_harness.py: its own rclpy Context and executor) for
+    one test, closed after it; a module needing another (more threads) defines its own."""
+    from support.ros_harness import NodeHarness
+
+    h = NodeHarness()
+    yield h
+    h.close()

@@ -1,25 +1,41 @@
-"""The Gaussian ERM function against independent computations."""
+"""The ERM closed forms (Gaussian; the logistic's Monte Carlo check too, the rest of it in
+test_logistic.py) against independent computations."""
 
 import numpy as np
 import pytest
 
+from erm_planner.optimization.distributions import get_distribution
 from erm_planner.optimization.distributions.gaussian import gaussian_erm_numeric
+from erm_planner.optimization.distributions.logistic import SCALE_PER_SIGMA
 
 
-def test_matches_monte_carlo():
+# each law's own numpy sampler (independent of the package's) and how many sigmas below
+# the mean its lower tail still matters for the rare-event allowance (the logistic's is
+# heavier)
+MONTE_CARLO_LAWS = {
+    "gaussian": (lambda rng, mean, sigma, n: rng.normal(mean, sigma, n), 6),
+    "logistic": (lambda rng, mean, sigma, n: rng.logistic(mean, SCALE_PER_SIGMA * sigma, n),
+                 10),
+}
+
+
+@pytest.mark.parametrize("law", MONTE_CARLO_LAWS)
+def test_matches_monte_carlo(law):
+    draw, tail_sigmas = MONTE_CARLO_LAWS[law]
+    distribution = get_distribution(law)
     rng = np.random.default_rng(0)
     n = 400_000
     for z in (-0.5, 0.0, 0.3, 1.2):
         for mean in (-0.4, 0.0, 0.5, 2.0):
             for sigma in (0.05, 0.3, 1.0):
-                samples = rng.normal(mean, sigma, n)
+                samples = draw(rng, mean, sigma, n)
                 residual = np.minimum(z, samples) ** 2
                 estimate = residual.mean()
                 stderr = residual.std() / np.sqrt(n)
                 # events rarer than ~1/n may show up in no sample: allow their share
-                rare = 20.0 / n * max(z ** 2, (abs(mean) + 6 * sigma) ** 2)
-                value, _ = gaussian_erm_numeric(z, mean, sigma)
-                assert abs(float(value) - estimate) <= 5 * stderr + rare, (z, mean, sigma)
+                rare = 20.0 / n * max(z ** 2, (abs(mean) + tail_sigmas * sigma) ** 2)
+                value, _ = distribution.expected_residual_numeric(z, mean, sigma)
+                assert abs(float(value) - estimate) <= 5 * stderr + rare, (law, z, mean, sigma)
 
 
 @pytest.mark.parametrize("z,mean", [(0.3, 0.5), (0.5, 0.3), (-1.0, 0.2), (2.0, -1.0), (0.0, 0.0)])

@@ -67,19 +67,7 @@ def test_matches_quadrature_on_a_grid():
     assert worst < 1e-8
 
 
-def test_matches_monte_carlo():
-    rng = np.random.default_rng(0)
-    n = 400_000
-    for z in (-0.5, 0.0, 0.3, 1.2):
-        for mean in (-0.4, 0.0, 0.5, 2.0):
-            for sigma in (0.05, 0.3, 1.0):
-                samples = rng.logistic(mean, SCALE_PER_SIGMA * sigma, n)
-                residual = np.minimum(z, samples) ** 2
-                stderr = residual.std() / np.sqrt(n)
-                # the heavy lower tail: events rarer than ~1/n may show up in no sample
-                rare = 20.0 / n * max(z ** 2, (abs(mean) + 10 * sigma) ** 2)
-                value = float(logistic_erm_numeric(z, mean, sigma)[0])
-                assert abs(value - residual.mean()) <= 5 * stderr + rare, (z, mean, sigma)
+# against Monte Carlo: test_erm.py::test_matches_monte_carlo[logistic]
 
 
 @pytest.mark.parametrize("z,mean", [(0.3, 0.5), (0.5, 0.3), (-1.0, 0.2), (2.0, -1.0),

@@ -35,10 +35,9 @@ from erm_planner.planner import Planner
 from erm_planner.ros import conversions as conv
 from erm_planner.ros import replay as replay_module
 from erm_planner.ros.client import wait_future, wait_until
-from erm_planner.ros.planner_node import PlannerNode
 from erm_planner.ros.qos import LATCHED, PLAN_QOS
 from erm_planner.ros.simulator_node import SimulatorNode
-from support.ros_harness import PlannerCalls, add_planner, Inbox, NodeHarness
+from support.ros_harness import PlannerCalls, add_planner, Inbox
 
 pytestmark = pytest.mark.ros
 
@@ -46,17 +45,6 @@ TIMEOUT = 120.0
 ROSOUT_QOS = QoSProfile(depth=1000, history=QoSHistoryPolicy.KEEP_LAST,
                         reliability=QoSReliabilityPolicy.RELIABLE,
                         durability=QoSDurabilityPolicy.VOLATILE)
-
-
-@pytest.fixture
-def harness():
-    h = NodeHarness()
-    yield h
-    h.close()
-
-
-def planner(harness, **params) -> PlannerNode:
-    return add_planner(harness, **params)
 
 
 def simulator(harness, out: Path, **params) -> SimulatorNode:
@@ -147,7 +135,7 @@ def summary_consistent(path: Path) -> list[str]:
 
 # ---------------------------------------------------------------- case 1: memory
 def test_solver_cache_has_a_memory_budget_and_refuses_a_shape_beyond_it(harness):
-    node = planner(harness, solver_cache_mb=40.0)
+    node = add_planner(harness, solver_cache_mb=40.0)
     calls = Calls(harness)
     # a hopper of 101 knots needs ~100 MB of solver alone: refused before it is built
     big = calls.call("{request_id: big-hopper, model: hopper, method: reference, knots: 101}")
@@ -170,7 +158,7 @@ def test_solver_cache_has_a_memory_budget_and_refuses_a_shape_beyond_it(harness)
 def test_ids_reach_logs_and_answers_bounded(harness):
     """200 requests with a 1 MB request_id (refused): no log line on /rosout and no
     answer carries more than a bounded form of the id, and the node does not keep them."""
-    planner(harness)
+    add_planner(harness)
     logs = Inbox(harness.client, Log, "/rosout", ROSOUT_QOS)
     answers = Inbox(harness.client, PlannedTrajectory, "/erm_planner/trajectory", LATCHED)
     calls = Calls(harness)
@@ -205,7 +193,7 @@ def test_ids_reach_logs_and_answers_bounded(harness):
 
 # ---------------------------------------------------------------- case 2: time limits
 def test_time_limit_holds_during_the_nlp_build_and_keeps_the_warm_cache(harness):
-    node = planner(harness)
+    node = add_planner(harness)
     calls = Calls(harness)
     pid = node.solver.pid
     cold = calls.call("{request_id: cold-hopper, model: hopper, method: reference, "
@@ -247,7 +235,7 @@ def test_time_limit_holds_during_the_nlp_build_and_keeps_the_warm_cache(harness)
 
 # ---------------------------------------------------------------- case 3: queued cancel
 def test_a_queued_action_goal_canceled_ends_canceled_at_once(harness):
-    planner(harness)
+    add_planner(harness)
     calls = Calls(harness)
     client = calls.client
     # the complementarity form at 201 knots: ~2000 IPOPT iterations, many seconds
@@ -392,7 +380,7 @@ def test_recordings_are_named_uniquely_per_request_and_bounded(harness, block_pl
 
 # ---------------------------------------------------------------- case 7: control limits
 def test_a_goal_beyond_the_actuator_limits_is_infeasible_naming_the_bound(harness):
-    planner(harness)
+    add_planner(harness)
     calls = Calls(harness)
     far = calls.call("{request_id: ten-km, model: block, method: reference, knots: 21, "
                      "duration: 1.0, goal_state: [10000.0, 0.5, 0.0, 0.0]}")
@@ -430,7 +418,7 @@ def test_soak_mixed_requests_bounded_memory_every_answer_once_valid_recordings(
     from support.ros_harness import AnswerLog
 
     budget_mb, margin_mb = 60.0, 200.0      # margin: the worker's own libraries + IPOPT's
-    node = planner(harness, solver_cache_mb=budget_mb, queue_depth=8)
+    node = add_planner(harness, solver_cache_mb=budget_mb, queue_depth=8)
     out = tmp_path / "soak"
     sim = simulator(harness, out, frictions="0.5", queue_depth=256)
     answers = AnswerLog(harness.client)

@@ -19,7 +19,7 @@ from erm_planner.ros.live import LiveView
 from erm_planner.ros.qos import LATCHED, PLAN_QOS
 from erm_planner.ros.replay import ReplayEngine, ReplaySettings
 from erm_planner.ros.simulator_node import SimulatorNode
-from support.ros_harness import Inbox, NodeHarness
+from support.ros_harness import Inbox
 from support.ws_client import WsClient
 
 pytestmark = pytest.mark.ros
@@ -33,13 +33,6 @@ def block_plan(planner):
         PlanRequest, "{request_id: live, model: block, method: reference}")
     result = planner.plan(conv.request_from_msg(request))
     return result, conv.trajectory_from_result(result, request)
-
-
-@pytest.fixture
-def harness():
-    h = NodeHarness()
-    yield h
-    h.close()
 
 
 def _advertised(client) -> dict:

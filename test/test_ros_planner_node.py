@@ -23,7 +23,7 @@ from erm_planner.ros import conversions as conv
 from erm_planner.ros.client import PlanClient, wait_future, wait_until
 from erm_planner.ros.planner_node import PlannerNode
 from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, LATCHED
-from support.ros_harness import Inbox, NodeHarness
+from support.ros_harness import Inbox
 
 pytestmark = pytest.mark.ros
 
@@ -47,13 +47,6 @@ def library_reference() -> PlanResult:
     """The library's own answer to REFERENCE_YAML (a Planner of its own)."""
     msg = conv.message_from_yaml(PlanRequest, REFERENCE_YAML)
     return Planner().plan(conv.request_from_msg(msg))
-
-
-@pytest.fixture
-def harness():
-    h = NodeHarness()
-    yield h
-    h.close()
 
 
 def make_planner(harness, planner, **overrides) -> PlannerNode:

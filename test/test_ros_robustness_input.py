@@ -25,7 +25,7 @@ from erm_planner.ros import conversions as conv
 from erm_planner.ros.client import PlanClient, wait_future, wait_until
 from erm_planner.ros.planner_node import PlannerNode
 from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, KEEP_ALL_VOLATILE, SERVICE_QOS
-from support.ros_harness import AnswerLog, NodeHarness, load_request_corpus, record_figures
+from support.ros_harness import AnswerLog, load_request_corpus, record_figures
 
 pytestmark = pytest.mark.ros
 
@@ -146,13 +146,6 @@ def check(case: dict, msg: PlanRequest, answer: PlannedTrajectory, status, via: 
         wanted = (GoalStatus.STATUS_SUCCEEDED if expected == PlannedTrajectory.NONE
                   else GoalStatus.STATUS_ABORTED)
         assert status == wanted, (via, name, status)
-
-
-@pytest.fixture
-def harness():
-    h = NodeHarness()
-    yield h
-    h.close()
 
 
 @pytest.mark.parametrize("via", ["topic", "service", "action"])

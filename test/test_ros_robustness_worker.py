@@ -27,7 +27,6 @@ from trajectory_msgs.msg import JointTrajectory
 from erm_planner.ros import conversions as conv
 from erm_planner.ros.client import wait_future, wait_until
 from erm_planner.ros.launch import start_node, stop_node
-from erm_planner.ros.planner_node import PlannerNode
 from erm_planner.ros.qos import LATCHED
 from support.ros_harness import (Inbox, NodeHarness, PlannerCalls, add_planner, record_figures,
                                  test_domain_id)
@@ -45,22 +44,11 @@ ERM = ("{request_id: '%s', model: block, method: erm, knots: %d, "
 TIMEOUT = 120.0
 
 
-@pytest.fixture
-def harness():
-    h = NodeHarness()
-    yield h
-    h.close()
-
-
-def planner(harness, **params) -> PlannerNode:
-    return add_planner(harness, **params)
-
-
 Calls = PlannerCalls
 
 
 def test_time_limits_per_request_and_per_node_give_timeout(harness):
-    planner(harness, max_solve_time=0.5)
+    add_planner(harness, max_solve_time=0.5)
     calls = Calls(harness)
     own = calls.call(ERM % ("own-limit", 101, ", max_solve_time: 0.4"))
     assert own.error_code == PlannedTrajectory.TIMEOUT, own.error_msg
@@ -80,7 +68,7 @@ def test_time_limits_per_request_and_per_node_give_timeout(harness):
 
 
 def test_action_cancel_stops_the_solve_within_a_few_iterations(harness):
-    planner(harness)
+    add_planner(harness)
     calls = Calls(harness)
     client = calls.client
     feedback = []
@@ -112,7 +100,7 @@ def test_action_cancel_stops_the_solve_within_a_few_iterations(harness):
 
 
 def test_worker_crashes_cost_only_their_request(harness):
-    node = planner(harness, allow_fault_injection=True)
+    node = add_planner(harness, allow_fault_injection=True)
     calls = Calls(harness)
     assert calls.call(CHEAP % "warm-up").error_code == PlannedTrajectory.NONE
     pids = [calls.status()["worker"]["pid"]]
@@ -152,7 +140,7 @@ def test_worker_crashes_cost_only_their_request(harness):
 
 @pytest.mark.slow
 def test_a_stuck_solver_is_killed_on_cancel_and_on_its_time_limit(harness):
-    planner(harness, allow_fault_injection=True, stop_grace=0.5)
+    add_planner(harness, allow_fault_injection=True, stop_grace=0.5)
     calls = Calls(harness)
     feedback = []
     goal = calls.client.send_goal(conv.message_from_yaml(PlanRequest, CHEAP % "stuck#fault=hang"),
@@ -175,7 +163,7 @@ def test_a_stuck_solver_is_killed_on_cancel_and_on_its_time_limit(harness):
 
 
 def test_nan_is_numerical_error_and_never_a_plan(harness):
-    planner(harness, allow_fault_injection=True)
+    add_planner(harness, allow_fault_injection=True)
     calls = Calls(harness)
     joints = Inbox(harness.client, JointTrajectory, "/erm_planner/joint_trajectory", LATCHED)
     meets_nan = calls.call(CHEAP % "nan-in#fault=nan")
@@ -195,7 +183,7 @@ def test_nan_is_numerical_error_and_never_a_plan(harness):
 
 
 def test_thread_isolation_still_solves(harness):
-    node = planner(harness, solver_isolation="thread")
+    node = add_planner(harness, solver_isolation="thread")
     calls = Calls(harness)
     assert calls.call(CHEAP % "in-thread").error_code == PlannedTrajectory.NONE
     assert calls.status()["worker"]["isolation"] == "thread"
@@ -203,7 +191,7 @@ def test_thread_isolation_still_solves(harness):
 
 
 def test_shutdown_cancels_the_solve_and_stops_the_worker(harness):
-    node = planner(harness)
+    node = add_planner(harness)
     calls = Calls(harness)
     feedback = []
     goal = calls.client.send_goal(conv.message_from_yaml(PlanRequest, ERM % ("at-exit", 101, "")),

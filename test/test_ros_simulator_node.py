@@ -15,7 +15,7 @@ from erm_planner.ros.replay import ReplayEngine, ReplaySettings, safe_name
 from erm_planner.ros.simulator_node import SimulatorNode, settings_from
 from erm_planner.simulation.simulator import replay
 from erm_planner.simulation.terrain import Terrain
-from support.ros_harness import Inbox, NodeHarness
+from support.ros_harness import Inbox
 
 pytestmark = pytest.mark.ros
 
@@ -28,13 +28,6 @@ def reference_plan():
         PlanRequest, "{request_id: sim-ref, model: block, method: reference}")
     result = Planner().plan(conv.request_from_msg(request))
     return result, conv.trajectory_from_result(result, request)
-
-
-@pytest.fixture
-def harness():
-    h = NodeHarness()
-    yield h
-    h.close()
 
 
 def test_replay_mcap_parameter_replays_recorded_plans(harness, reference_plan, tmp_path):

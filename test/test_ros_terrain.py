@@ -124,14 +124,6 @@ def test_profile_plan_replayed_on_sampled_profiles_and_drawn(tmp_path):
     assert len(lanes) == 3
 
 
-@pytest.fixture
-def harness():
-    from support.ros_harness import NodeHarness
-    h = NodeHarness()
-    yield h
-    h.close()
-
-
 @pytest.mark.ros
 @pytest.mark.slow
 def test_planner_node_plans_on_a_profile_and_names_a_bad_one(harness):

@@ -32,7 +32,7 @@ from erm_planner.ros.planner_node import PlannerNode
 from erm_planner.ros.qos import LATCHED
 from erm_planner.ros.simulator_node import SimulatorNode
 from erm_planner.scenario import config_dir
-from support.ros_harness import Inbox, NodeHarness, PlannerCalls
+from support.ros_harness import Inbox, PlannerCalls
 
 # robots a test registers (descriptions loaded by the nodes it runs in this process) are
 # gone after it: conftest.robot_registry_restored
@@ -42,13 +42,6 @@ LEG = str(config_dir() / "robots" / "leg.yaml")
 TIMEOUT = 120.0
 
 
-
-
-@pytest.fixture
-def harness():
-    h = NodeHarness()
-    yield h
-    h.close()
 
 
 def _library_plan(yaml_text: str) -> PlanResult:
