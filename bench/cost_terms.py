@@ -32,7 +32,7 @@ blocks = {"x": np.vstack([np.asarray(r.q).T, np.asarray(r.v).T]),
           "lambda_tangent_neg": np.asarray(r.lambda_tangent_neg).T,
           "gamma": np.asarray(r.gamma).T}
 w = tr.variables.pack(blocks)
-vals = dict(zip(tr.diagnostics.name_out(), (np.asarray(d) for d in tr.diagnostics(w, p))))
+vals = tr.diagnostic_values(w, p)
 print("stage", stage.label, "diag erm_cost", vals["erm_cost"], "running", vals["running_cost"],
       "reported erm_cost", r.erm_cost)
 lam, phi = vals["b_normal"], vals["a_normal"]

@@ -157,10 +157,10 @@ class Case:
         import casadi as ca
         tr = self.tr
         f = float(ca.Function("f", [tr.nlp["x"], tr.nlp["p"]], [tr.nlp["f"]])(w, self.p))
-        diag = tr.diagnostics(w, self.p)
-        values = {n: np.asarray(d) for n, d in zip(tr.diagnostics.name_out(), diag)}
+        values = tr.diagnostic_values(w, self.p)
         from erm_planner.planner import complementarity_violation
-        violation = complementarity_violation(values, tr.handling.enforced_pairs())
+        violation = complementarity_violation(values, tr.handling.enforced_pairs(),
+                                              tr.handling.penalized_pairs())
         bound_violation = float(np.max(np.concatenate([self.lbx - w, w - self.ubx,
                                                        [0.0]])))
         return {"cost": f, "max_complementarity_violation": violation,

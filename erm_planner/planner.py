@@ -173,8 +173,7 @@ class Planner:
         strict = handling.strict_counterpart
         if not strict and (stage.hessian or req.hessian) == "exact":
             return None
-        values = dict(zip(tr.diagnostics.name_out(),
-                          (np.asarray(d) for d in tr.diagnostics(w, p))))
+        values = tr.diagnostic_values(w, p)
         if complementarity_violation(values, handling.enforced_pairs(),
                                      handling.penalized_pairs()) \
                 <= req.complementarity_tolerance:
@@ -190,8 +189,7 @@ class Planner:
                               w0: np.ndarray, p: np.ndarray) -> np.ndarray:
         """``w0`` with the treatments' own blocks that the start point lacks set from
         the pairs there (Treatment.initial_values; e.g. a slack w = max(a, 0))."""
-        values = dict(zip(tr.diagnostics.name_out(),
-                          (np.asarray(d) for d in tr.diagnostics(w0, p))))
+        values = tr.diagnostic_values(w0, p)
         extra: dict[str, np.ndarray] = {}
         for pair in PAIR_NAMES:
             start = handling.treatment(pair).initial_values(values[f"a_{pair}"],
@@ -399,10 +397,8 @@ class Planner:
                 multipliers: dict | None) -> PlanResult:
         tr = solver.transcription
         blocks = tr.variables.unpack(outcome.w)
-        diag = tr.diagnostics(outcome.w, p)
-        defects = np.asarray(diag[0])
-        names = tr.diagnostics.name_out()
-        values = {name: np.asarray(d) for name, d in zip(names, diag)}
+        values = tr.diagnostic_values(outcome.w, p)
+        defects = values["defects"]
         violation = complementarity_violation(values, tr.handling.enforced_pairs(),
                                               tr.handling.penalized_pairs())
         x = blocks["x"]
@@ -471,12 +467,19 @@ def _usable_iterate(warm_start: PlanResult | Iterate | None, knots: int) -> Iter
 _DEFAULT_PLANNER: Planner | None = None
 
 
-def plan(request: PlanRequest, **kwargs) -> PlanResult:
-    """Plan with a process-wide :class:`Planner` (its solver cache is shared)."""
+def default_planner() -> Planner:
+    """This process's :class:`Planner`, made on first use: one solver cache for
+    :func:`plan` and the receding-horizon re-solves (simulation/mpc.py)."""
     global _DEFAULT_PLANNER
     if _DEFAULT_PLANNER is None:
         _DEFAULT_PLANNER = Planner()
-    return _DEFAULT_PLANNER.plan(request, **kwargs)
+    return _DEFAULT_PLANNER
 
 
-__all__ = ["Planner", "Progress", "plan", "PlanRequest", "PlanResult", "InvalidRequestError"]
+def plan(request: PlanRequest, **kwargs) -> PlanResult:
+    """Plan with the process-wide :func:`default_planner` (its solver cache is shared)."""
+    return default_planner().plan(request, **kwargs)
+
+
+__all__ = ["Planner", "Progress", "default_planner", "plan", "PlanRequest", "PlanResult",
+           "InvalidRequestError"]

@@ -87,8 +87,7 @@ def test_the_negative_cost_is_the_penalty_along_an_unbounded_slack():
                                "lambda_normal": np.full(shape, 1.0),
                                "lambda_tangent_pos": np.full(shape, lam_t),
                                "lambda_tangent_neg": np.full(shape, lam_t)})
-        values = dict(zip(tr.diagnostics.name_out(),
-                          (np.asarray(d) for d in tr.diagnostics(w, p))))
+        values = tr.diagnostic_values(w, p)
         return values["erm_cost"].item(), values
 
     # with b = lambda_T = 0 (its true bound) the cost stays >= 0 however large gamma is
@@ -116,7 +115,7 @@ def test_a_negative_penalized_product_counts_as_a_violation():
                            "lambda_normal": np.zeros(shape),
                            "lambda_tangent_pos": np.full(shape, -1e-8),
                            "lambda_tangent_neg": np.full(shape, -1e-8)})
-    values = dict(zip(tr.diagnostics.name_out(), (np.asarray(d) for d in tr.diagnostics(w, p))))
+    values = tr.diagnostic_values(w, p)
     handling = tr.handling
     assert set(handling.penalized_pairs()) == {"sliding_pos", "sliding_neg"}
     assert nc == 2

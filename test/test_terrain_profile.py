@@ -149,8 +149,7 @@ def test_transcription_phi_normal_tangent_match_point_to_line_geometry(interpola
         blocks = {"x": x, "u": np.zeros((1, 2)), "lambda_normal": np.ones((1, 2)),
                   "lambda_tangent_pos": np.zeros((1, 2)), "lambda_tangent_neg": np.zeros((1, 2)),
                   "gamma": np.zeros((1, 2))}
-        values = dict(zip(tr.diagnostics.name_out(),
-                          (np.asarray(v) for v in tr.diagnostics(tr.variables.pack(blocks), p))))
+        values = tr.diagnostic_values(tr.variables.pack(blocks), p)
         contact = x[:2, 2] - np.array([0.0, 0.5])    # the block's bottom centre at knot 2
         assert values["a_normal"][0, 1] == pytest.approx(n @ (contact - a), abs=1e-9)
         # dynamics defect with v_{k+1} = v_k, u = 0, lambda_N = 1: h (C - J_N^T) = defect

@@ -286,6 +286,15 @@ class SolverCache:
             self._sizes.pop(key, None)
             self.evictions += 1
 
+    def _reserve(self, expected: int) -> None:
+        """Room for a solver of ``expected`` bytes under the budget (lock held): evict
+        least recently used entries, or SolverTooLarge if it alone exceeds the budget."""
+        if self.max_bytes is None:
+            return
+        if expected > self.max_bytes:
+            raise SolverTooLarge(expected, self.max_bytes)
+        self._evict(room=expected)
+
     def get(self, key, build_transcription: Callable[[], Transcription],
             options: dict, estimate: Callable[[], int] | None = None) -> CachedSolver:
         """The solver of ``key`` (and ``options``), built if it is not cached.
@@ -301,19 +310,14 @@ class SolverCache:
             try:
                 start = time.monotonic()
                 expected = estimate() if estimate is not None else None
-                if self.max_bytes is not None and expected is not None:
-                    if expected > self.max_bytes:
-                        raise SolverTooLarge(expected, self.max_bytes)
-                    self._evict(room=expected)
+                if expected is not None:
+                    self._reserve(expected)
                 before = _rss_bytes()
                 tr = build_transcription()
                 if expected is None:
                     expected = int(BYTES_PER_SOLVER_BASE
                                    + BYTES_PER_JACOBIAN_NONZERO * jacobian_nonzeros(tr))
-                    if self.max_bytes is not None:
-                        if expected > self.max_bytes:
-                            raise SolverTooLarge(expected, self.max_bytes)
-                        self._evict(room=expected)
+                    self._reserve(expected)
                 nx, ng, np_ = tr.nlp["x"].shape[0], tr.nlp["g"].shape[0], tr.nlp["p"].shape[0]
                 callback = _IterationCallback(f"iter_cb_{self.builds}", nx, ng, np_)
                 opts = _casadi_options(options)

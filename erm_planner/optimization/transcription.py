@@ -200,6 +200,12 @@ class Transcription:
     # uses (None: CasADi's exact one)
     hess_lag: ca.Function | None = None
 
+    def diagnostic_values(self, w, p) -> dict[str, np.ndarray]:
+        """:attr:`diagnostics` at (w, p) by output name (``defects``, ``a_<pair>``,
+        ``b_<pair>``, ``erm_cost``, ``running_cost``), as numpy arrays."""
+        return dict(zip(self.diagnostics.name_out(),
+                        (np.asarray(d) for d in self.diagnostics(w, p))))
+
     def multipliers_by_group(self, lam_g: np.ndarray, lam_x: np.ndarray) -> dict[str, np.ndarray]:
         """A solution's multipliers, named so that another handling's NLP can reuse them:
         one array per constraint group (rows of g, knot-major) and per variable block

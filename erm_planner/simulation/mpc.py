@@ -28,7 +28,6 @@ REPLAN_EVERY = 10
 # the last re-solve is at a knot with at least this many knots left (the planner's
 # minimum is 2)
 MIN_KNOTS = 3
-CONTACT_BLOCKS = ("lambda_normal", "lambda_tangent_pos", "lambda_tangent_neg", "gamma")
 
 
 @dataclass
@@ -58,7 +57,8 @@ class RecedingHorizon:
         if int(self.replan_every) < 1:
             raise ValueError(f"replan_every: must be at least 1, got {self.replan_every}")
         if self.planner is None:
-            self.planner = _process_planner()
+            from ..planner import default_planner
+            self.planner = default_planner()
         plan = self.plan
         self._time = np.asarray(plan.time, dtype=float)
         self._h = float(self._time[1] - self._time[0])
@@ -120,24 +120,9 @@ class RecedingHorizon:
                 "solve_time": float(sum(s.solve_time for s in self.solves))}
 
 
-_PLANNER: list = []
-
-
-def _process_planner():
-    """This process's planner for the MPC's re-solves (its solver cache is reused across
-    replays)."""
-    if not _PLANNER:
-        from ..planner import Planner
-        _PLANNER.append(Planner())
-    return _PLANNER[0]
-
-
 def _plan_blocks(plan) -> dict[str, np.ndarray]:
-    """A plan's trajectories as the planner's variable blocks (x as (2 nq, N), the
-    per-interval blocks as (rows, N - 1))."""
+    """A plan's trajectories as the planner's variable blocks (PlanResult.iterate: x as
+    (2 nq, N), the per-interval blocks as (rows, N - 1))."""
     n_int = len(plan.time) - 1
-    blocks = {"x": np.hstack([np.asarray(plan.q, float), np.asarray(plan.v, float)]).T,
-              "u": np.asarray(plan.u, float)[:n_int].T}
-    for name in CONTACT_BLOCKS:
-        blocks[name] = np.asarray(getattr(plan, name), float)[:n_int].T
-    return blocks
+    return {name: np.asarray(block if name == "x" else block[:, :n_int], dtype=float)
+            for name, block in plan.iterate().blocks.items()}

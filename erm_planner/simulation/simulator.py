@@ -135,9 +135,19 @@ class _Kernel:
                        "profile_friction_sigma": zeros,
                        "profile_smoothing": x[sl["profile_smoothing"]]}
 
+        # the profile's contact geometry, built once per configuration expression (the
+        # kernel reads phi, J_N, J_T and mu at the same q, or q_hat, every step)
+        frames_at: dict[int, tuple] = {}
+
+        def frames_of(qc):
+            assert profile is not None
+            if id(qc) not in frames_at:
+                frames_at[id(qc)] = (qc, contact_frames(m, qc, profile, interpolation))
+            return frames_at[id(qc)][1]
+
         def contact_matrix(qc):
             if profile is not None:
-                frames = contact_frames(m, qc, profile, interpolation)
+                frames = frames_of(qc)
                 JN, JT = frames.normal_jacobian, frames.tangent_jacobian
             else:
                 JN, JT = m.normal_jacobian(qc), m.tangent_jacobian(qc)
@@ -145,7 +155,7 @@ class _Kernel:
 
         def distance(qc):
             if profile is not None:
-                return contact_frames(m, qc, profile, interpolation).phi
+                return frames_of(qc).phi
             return m.phi(qc, height)
 
         if not implicit:
@@ -185,8 +195,7 @@ class _Kernel:
         if profile is not None:
             # friction at each contact's x (at q_k, or q_hat when implicit)
             q_friction = q_hat if implicit else q
-            mu_rows = ca.diag(contact_frames(m, q_friction, profile, interpolation)
-                              .friction_mean)
+            mu_rows = ca.diag(frames_of(q_friction).friction_mean)
         else:
             mu_rows = mu * I
         A = ca.blockcat([[G @ W, ca.vertcat(Z, I, I)],
@@ -701,13 +710,23 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
     return result
 
 
+def _replay_serial(plan, terrains, dt, integrator, controller, replan_every
+                   ) -> list[ReplayResult]:
+    """``plan`` on each terrain in this process; a ``"tvlqr"`` controller's gains are
+    computed once for all of them."""
+    if controller == "tvlqr":
+        from .tracking import tvlqr
+        controller = tvlqr(plan, get_simulator(plan.request.model, integrator).model)
+    return [replay(plan, t, dt, integrator=integrator, controller=controller,
+                   replan_every=replan_every) for t in terrains]
+
+
 def _replay_chunk(plan_dict: dict, terrains: list[dict], dt, integrator="semi-implicit",
                   controller=None, replan_every=None):
     from ..result import PlanResult
     plan = PlanResult.from_dict(plan_dict)
-    return [replay(plan, Terrain.from_dict(t), dt, integrator=integrator,
-                   controller=controller, replan_every=replan_every).to_dict()
-            for t in terrains]
+    return [r.to_dict() for r in _replay_serial(plan, [Terrain.from_dict(t) for t in terrains],
+                                                dt, integrator, controller, replan_every)]
 
 
 def replay_many(plan, terrains: Sequence[Terrain], dt: float | None = None,
@@ -722,14 +741,7 @@ def replay_many(plan, terrains: Sequence[Terrain], dt: float | None = None,
     """
     terrains = list(terrains)
     if workers is None or workers <= 1 or len(terrains) <= 1:
-        gains = None
-        if controller == "tvlqr":
-            from .tracking import tvlqr
-            gains = tvlqr(plan, get_simulator(plan.request.model, integrator).model)
-        return [replay(plan, t, dt, integrator=integrator,
-                       controller=controller if gains is None else gains,
-                       replan_every=replan_every)
-                for t in terrains]
+        return _replay_serial(plan, terrains, dt, integrator, controller, replan_every)
     import multiprocessing
 
     workers = min(int(workers), len(terrains))

@@ -43,7 +43,7 @@ import casadi as ca
 import numpy as np
 
 from . import Distribution, gauss_newton_weights, get_distribution, register
-from .gaussian import SIGMA_FLOOR, _probability
+from .gaussian import _probability, _smooth_sigma
 
 # standard deviation -> logistic scale: Var = s^2 pi^2 / 3
 SCALE_PER_SIGMA = math.sqrt(3.0) / math.pi
@@ -65,10 +65,6 @@ def dilog_neg(u):
     for c in reversed(_ODD_COEFFICIENTS):
         acc = acc * w2 + c
     return w - 0.25 * w2 + acc * w2 * w
-
-
-def _smooth_sigma(sigma):
-    return ca.sqrt(sigma ** 2 + SIGMA_FLOOR ** 2)
 
 
 def _branches(z, mean, sigma):
