@@ -99,7 +99,9 @@ class RecedingHorizon:
             goal_state=list(req.goal_state), duration=(N - 1 - k) * self._h, knots=N - k,
             worst_case_frictions=list(req.worst_case_frictions),
             control_limits=list(req.control_limits) or None, formulation=req.formulation,
-            hessian=req.hessian, request_id=f"{req.request_id}-mpc{k}")
+            hessian=req.hessian, height_distribution=req.height_distribution,
+            friction_distribution=req.friction_distribution,
+            terrain_profile=req.terrain_profile, request_id=f"{req.request_id}-mpc{k}")
         result = self.planner.plan(request, warm_start=Iterate(guess))
         self.solves.append(SolveRecord(k, str(getattr(result.status, "value", result.status)),
                                        int(sum(s.iterations for s in result.stages)),
