@@ -51,6 +51,9 @@ class FrameBuilder:
         self.x_range = x_range
         self.goal_x = goal_x
         self.friction_range = friction_range
+        # profile_markers' geometry per (profile, alpha, points): a replay draws the same
+        # profile in every frame of every lane
+        self._profile_geometry: dict = {}
 
     def _marker(self, frame: str, stamp, ns: str, marker_id: int, kind: int) -> Marker:
         m = Marker()
@@ -72,6 +75,25 @@ class FrameBuilder:
         red grippy), the band mean +- 2 sigma of the height (translucent grey triangles,
         where sigma > 0) and the band of the friction's +- 2 sigma drawn as the same
         colours just below the surface (ns ``friction_band``, where sigma_mu > 0)."""
+        key = (id(profile), alpha, points)
+        if key not in self._profile_geometry:
+            self._profile_geometry[key] = (profile, self._profile_geometry_of(profile, alpha,
+                                                                              points))
+        out = []
+        for ns, kind, scale, color, pts, colors in self._profile_geometry[key][1]:
+            m = self._marker(frame, stamp, ns, 0, kind)
+            m.scale.x = scale
+            if kind == Marker.TRIANGLE_LIST:
+                m.scale.y = m.scale.z = scale
+            if color is not None:
+                m.color = color
+            m.points, m.colors = list(pts), list(colors)
+            out.append(m)
+        return out
+
+    def _profile_geometry_of(self, profile, alpha: float, points: int) -> list[tuple]:
+        """(ns, marker type, scale, colour, points, colours) of each marker of
+        :meth:`profile_markers`, computed once per profile."""
         x0, x1 = self.x_range
         xs = np.linspace(x0, x1, points)
         height = profile.evaluate("height_mean", xs)
@@ -79,37 +101,35 @@ class FrameBuilder:
         mu = profile.evaluate("friction_mean", xs)
         sigma_mu = profile.evaluate("friction_sigma", xs)
         out = []
-        surface = self._marker(frame, stamp, "terrain", 0, Marker.LINE_LIST)
-        surface.scale.x = 0.04
+        surface_points, surface_colors = [], []
         for i in range(points - 1):
             colour = friction_color(0.5 * (mu[i] + mu[i + 1]), *self.friction_range)
             colour.a = alpha
-            surface.points += [_point((xs[i], height[i])), _point((xs[i + 1], height[i + 1]))]
-            surface.colors += [colour, colour]
-        out.append(surface)
+            surface_points += [_point((xs[i], height[i])), _point((xs[i + 1], height[i + 1]))]
+            surface_colors += [colour, colour]
+        out.append(("terrain", Marker.LINE_LIST, 0.04, None, surface_points, surface_colors))
         if np.any(sigma > 0):
-            band = self._marker(frame, stamp, "terrain_band", 0, Marker.TRIANGLE_LIST)
-            band.scale.x = band.scale.y = band.scale.z = 1.0
-            band.color = _color(0.7, 0.7, 0.7, 0.35 * alpha)
             low, high = height - 2 * sigma, height + 2 * sigma
+            band_points = []
             for i in range(points - 1):
                 a, b = (xs[i], low[i]), (xs[i + 1], low[i + 1])
                 c, d = (xs[i + 1], high[i + 1]), (xs[i], high[i])
-                band.points += [_point(a), _point(b), _point(c), _point(a), _point(c),
+                band_points += [_point(a), _point(b), _point(c), _point(a), _point(c),
                                 _point(d)]
-            out.append(band)
+            out.append(("terrain_band", Marker.TRIANGLE_LIST, 1.0,
+                        _color(0.7, 0.7, 0.7, 0.35 * alpha), band_points, []))
         if np.any(sigma_mu > 0):
-            band = self._marker(frame, stamp, "friction_band", 0, Marker.LINE_LIST)
-            band.scale.x = 0.02
+            band_points, band_colors = [], []
             for offset, value in ((0.05, mu - 2 * sigma_mu), (0.08, mu + 2 * sigma_mu)):
                 for i in range(points - 1):
                     colour = friction_color(0.5 * (value[i] + value[i + 1]),
                                             *self.friction_range)
                     colour.a = 0.7 * alpha
-                    band.points += [_point((xs[i], height[i] - offset)),
+                    band_points += [_point((xs[i], height[i] - offset)),
                                     _point((xs[i + 1], height[i + 1] - offset))]
-                    band.colors += [colour, colour]
-            out.append(band)
+                    band_colors += [colour, colour]
+            out.append(("friction_band", Marker.LINE_LIST, 0.02, None, band_points,
+                        band_colors))
         return out
 
     def lane(self, frame: str, stamp, q, contact_points, contact_active, *, height: float,

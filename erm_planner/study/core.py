@@ -455,10 +455,8 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
 
 def _loop_columns(open_loop: list, closed_loop: list) -> dict:
     """The CLOSED_LOOP_COLUMNS of one plan's open- and closed-loop replays."""
-    def mean(values):
-        a = np.asarray(values, dtype=float)
-        a = a[np.isfinite(a)]
-        return float(a.mean()) if a.size else float("nan")
+    def mean(values):                 # over the finite values, as the final-error stats
+        return error_stats(values)["mean"]
 
     err = error_stats([r.final_position_error for r in closed_loop])
     row = {"closed_final_error_mean": err["mean"], "closed_final_error_std": err["std"],

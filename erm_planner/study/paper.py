@@ -9,12 +9,12 @@ the plan) and the mean base height.
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 
+from ..jsonio import write_json_atomic
 from ..robots import get_robot
 
 PAPER_COLUMNS = ("quantity", "paper", "ours")
@@ -86,7 +86,5 @@ def format_paper_table(rows: list[dict]) -> str:
 def write_paper_table(rows: list[dict], output) -> Path:
     """``paper.json`` in the study's output directory (NaN as null)."""
     path = Path(output) / "paper.json"
-    with open(path, "w") as f:
-        json.dump([{**r, "ours": r["ours"] if math.isfinite(r["ours"]) else None}
-                   for r in rows], f, indent=1)
+    write_json_atomic(path, rows)
     return path
