@@ -375,6 +375,11 @@ class PlannerNode(Node):
             return
         if not self._p["publish_feedback_gains"]:
             return
+        if result.request.terrain_profile:   # tvlqr refuses it: not an error of this plan
+            self._log("info", f"[{shown_id(job.request_id)}] feedback_gains not published: "
+                              "the TVLQR linearizes flat terrain, and this plan is on a "
+                              "terrain profile")
+            return
         try:
             from ..simulation.tracking import tvlqr
             self.feedback_gains_pub.publish(conv.feedback_gains_msg(

@@ -282,7 +282,8 @@ class ReplayEngine:
                               used, base_ns, stop)
         if self.live is not None and results:
             try:
-                self._stream_live(model, plan, results, used, base_ns, stop)
+                self._stream_live(model, plan, results, used, base_ns, stop,
+                                  self._lanes(len(terrains), loops))
             except Exception as exc:
                 batch.errors.append(f"live view: {exc}")
         finished = self.clock_ns()
@@ -308,11 +309,20 @@ class ReplayEngine:
         batch.reports, batch.results = reports, results
         return batch
 
+    def _lanes(self, n_terrains: int, loops: list[str]) -> list[tuple[str, float]]:
+        """(frame name, y offset) of each drawn replay: terrain by terrain (the first
+        ``max_marker_lanes``), each under every controller of ``loops``; the recording's
+        and the live view's transforms."""
+        s = self.settings
+        return [(lane_name(i, c), (len(loops) * i + j + 1) * s.lane_spacing)
+                for i in range(min(n_terrains, s.max_marker_lanes))
+                for j, c in enumerate(loops)]
+
     def _open(self, path: Path, msg, plan, terrains, base_ns: int, batch: ReplayBatch):
         """Start the recording: the transforms, the request and the plan (one chunk)."""
         s = self.settings
         try:
-            rec = McapRecorder(path, metadata={"request_id": shown_id(msg.request_id, 256),
+            rec = McapRecorder(path, metadata={"request_id": conv.answer_id(msg.request_id),
                                                "model": plan.request.model,
                                                "method": plan.request.method,
                                                "replays": len(terrains)},
@@ -321,10 +331,7 @@ class ReplayEngine:
             batch.recording_error = (f"MCAP file {str(path)!r} not written: cannot create it: "
                                      f"{exc}")
             return None
-        loops = self.controllers(msg)
-        lanes = [(lane_name(i, c), (len(loops) * k + j + 1) * s.lane_spacing)
-                 for k, i in enumerate(range(len(terrains))[:s.max_marker_lanes])
-                 for j, c in enumerate(loops)]
+        lanes = self._lanes(len(terrains), self.controllers(msg))
 
         def header():
             stamp0 = _time_msg(base_ns)
@@ -390,8 +397,9 @@ class ReplayEngine:
             rec.write(topic, msg, t_ns)
         rec.checkpoint()
 
-    def _stream_live(self, model, plan, results, used, base_ns: int, stop):
-        """The replays' joint states and the marker frames to the live view, in time order."""
+    def _stream_live(self, model, plan, results, used, base_ns: int, stop, lanes):
+        """The replays' joint states and the marker frames to the live view, in time order
+        (``lanes``: as the recording's transforms, :meth:`_lanes`)."""
         import heapq
 
         B = np.asarray(model.B, dtype=float)
@@ -407,12 +415,9 @@ class ReplayEngine:
         streams.append((TOPIC_MARKERS, t_ns, frame) for t_ns, frame in
                        self._marker_frames(model, plan, results, used, base_ns))
         types = {TOPIC_MARKERS: "visualization_msgs/msg/MarkerArray"}
-        s = self.settings
-        lanes = [("plan", 0.0)] + [(lane_name(i, r.controller), (k + 1) * s.lane_spacing)
-                                   for k, (i, r) in enumerate(list(zip(used, results))
-                                                              [:s.max_marker_lanes])]
         self.live.log(TOPIC_TF_STATIC, "tf2_msgs/msg/TFMessage",
-                      static_transforms(lanes, s.frame_id, _time_msg(base_ns)), base_ns)
+                      static_transforms([("plan", 0.0)] + lanes, self.settings.frame_id,
+                                        _time_msg(base_ns)), base_ns)
         self.live.stream(((topic, types.get(topic, "sensor_msgs/msg/JointState"), t_ns, msg)
                           for topic, t_ns, msg in heapq.merge(*streams,
                                                               key=lambda item: item[1])),
@@ -484,7 +489,7 @@ class ReplayEngine:
         report = ReplayReport()
         report.header.stamp = _time_msg(stamp_ns)
         report.header.frame_id = self.settings.frame_id
-        report.request_id = shown_id(msg.request_id, 256)
+        report.request_id = conv.answer_id(msg.request_id)
         report.method = str(plan.request.method)
         report.replay_index = int(index)
         report.friction = float(result.terrain.friction)

@@ -47,6 +47,7 @@ from std_srvs.srv import Trigger
 
 from ..ids import id_hash, shown_id
 from ..simulation.terrain import parse_values
+from . import conversions as conv
 from .mcap_io import DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_PERIOD
 from .params import (ParamSpec, declare, load_yaml_parameters, on_set_validator,
                      package_config, register_robot_descriptions, robot_descriptions_spec)
@@ -151,8 +152,9 @@ def settings_from(values: dict) -> ReplaySettings:
 
 
 class SimulatorNode(Node):
-    live: Any = None        # the .live.LiveView when live_view is on (started on first use)
     """Replays planned trajectories and records them."""
+
+    live: Any = None        # the .live.LiveView when live_view is on (started on first use)
 
     def __init__(self, *, defaults_file: str | None = None, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
@@ -337,7 +339,7 @@ class SimulatorNode(Node):
         report = ReplayReport()
         report.header.stamp = self.get_clock().now().to_msg()
         report.header.frame_id = str(self._p["frame_id"])
-        report.request_id = shown_id(msg.request_id, 256)
+        report.request_id = conv.answer_id(msg.request_id)
         report.method = str(msg.request.method)[:64]
         report.error_msg = text[:2000]
         try:
@@ -362,17 +364,18 @@ class SimulatorNode(Node):
         """The Foxglove live-view server (parameter live_view), started on first use."""
         if not self._p.get("live_view"):
             return None
-        if getattr(self, "live", None) is None:
+        if self.live is None:
             from .live import HOST, LiveView
             self.live = LiveView(port=int(self._p["live_view_port"]),
                                  rate=float(self._p["live_view_rate"]))
             self.get_logger().info(f"live view: Foxglove WebSocket server on "
                                    f"ws://{HOST}:{self.live.port}")
+        self.live.rate = float(self._p["live_view_rate"])    # settable between plans
         return self.live
 
     def destroy_node(self):
         self.stop()
-        if getattr(self, "live", None) is not None:
+        if self.live is not None:
             self.live.close()
             self.live = None
         return super().destroy_node()
