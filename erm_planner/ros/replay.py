@@ -478,11 +478,7 @@ class ReplayEngine:
                 if stop():
                     break
                 rec.write(TOPIC_MARKERS, frame, t_ns)
-        rec.channel(TOPIC_REPLAY, "erm_planner_msgs/msg/ReplayReport", REPORT_QOS)
-        end_ns = base_ns + int(round(float(plan.time[-1]) * 1e9))
-        for report in reports:
-            rec.write(TOPIC_REPLAY, report,
-                      max(conv.stamp_to_ns(report.header.stamp), end_ns + 1))
+        self._record_reports(rec, plan, reports, base_ns)
 
     def _report(self, msg, plan, result: ReplayResult, index: int, path: str,
                 stamp_ns: int) -> ReplayReport:
