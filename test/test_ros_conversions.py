@@ -261,3 +261,85 @@ def test_offered_qos_profiles_metadata():
     assert profiles[0]["durability"] == "transient_local"
     assert profiles[0]["reliability"] == "reliable" and profiles[0]["depth"] == 1
     assert not math.isnan(profiles[0]["deadline"]["sec"])
+
+
+# ------------------------------------------------------------------ request limits
+def _at_path(msg, path):
+    for name in path.split("."):
+        msg = getattr(msg, name)
+    return msg
+
+
+def _set_path(msg, path, value):
+    *parents, name = path.split(".")
+    for parent in parents:
+        msg = getattr(msg, parent)
+    setattr(msg, name, value)
+
+
+def _limited_request() -> PlanRequest:
+    """A request with something in every field the limits guard, each within its limit."""
+    msg = conv.message_from_yaml(PlanRequest, (
+        "{request_id: r1, model: block, method: erm, contact_handling: erm-friction, "
+        "header: {frame_id: map, stamp: {sec: 3}}, initial_state: [0, 0.5, 0, 0], "
+        "goal_state: [5, 0.5, 0, 0], worst_case_frictions: [0.3], control_limits: [100], "
+        "terrain: {height_distribution: gaussian, friction_distribution: logistic, "
+        "friction_sigma: 0.1}, terrain_profile: {x: [0, 1], height_mean: [0, 0], "
+        "height_sigma: [0, 0], friction_mean: [0.5, 0.5], friction_sigma: [0, 0], "
+        "interpolation: linear}}"))
+    return msg
+
+
+@pytest.mark.parametrize("path", sorted(conv.REQUEST_LIMITS))
+def test_each_request_limit_is_named_refused_and_trimmed_from_its_table_row(path):
+    limit = conv.REQUEST_LIMITS[path]
+    max_values = 10
+    most = max_values if limit.max_chars is None else limit.max_chars
+    msg = _limited_request()
+    at_limit = [0.5] * most if limit.max_chars is None else "a" * most
+    _set_path(msg, path, at_limit)
+    conv.check_request_limits(msg, max_values)              # at the limit: accepted
+    assert conv.trimmed_request(msg, max_values) is msg     # and echoed as it is
+    over = [0.5] * (most + 1) if limit.max_chars is None else "a" * (most + 1)
+    _set_path(msg, path, over)
+    before = conv.message_to_dict(msg)
+    with pytest.raises(InvalidRequestError) as info:
+        conv.check_request_limits(msg, max_values)
+    assert info.value.field == path and info.value.code == limit.code
+    if limit.max_chars is None:
+        assert str(info.value).endswith(f"{most + 1} values, more than the {most} a request "
+                                        f"may carry (max_request_values)"), str(info.value)
+    else:
+        assert str(info.value).endswith(f"{most + 1} characters, more than {most}")
+    echo = conv.trimmed_request(msg, max_values)
+    conv.check_request_limits(echo, max_values)             # the echo is within every limit
+    assert conv.message_to_dict(msg) == before              # the request is left as it was
+    if limit.echo_clears is not None:
+        assert _at_path(echo, limit.echo_clears) == type(_at_path(msg, limit.echo_clears))()
+    elif limit.max_chars is None:
+        assert len(_at_path(echo, path)) == 0
+    else:
+        assert _at_path(echo, path) == "a" * most
+    # every other field is echoed as sent
+    sent, echoed = conv.message_to_dict(msg), conv.message_to_dict(echo)
+    cleared = (limit.echo_clears or path).split(".")
+    parent_sent, parent_echoed = sent, echoed
+    for name in cleared[:-1]:
+        parent_sent, parent_echoed = parent_sent[name], parent_echoed[name]
+    parent_sent.pop(cleared[-1])
+    parent_echoed.pop(cleared[-1])
+    assert echoed == sent
+
+
+def test_the_first_field_over_its_limit_in_table_order_is_the_one_named():
+    msg = _limited_request()
+    msg.model = "m" * 100
+    msg.goal_state = [0.0] * 11
+    msg.header.frame_id = "f" * 1000
+    with pytest.raises(InvalidRequestError) as info:
+        conv.check_request_limits(msg, 10)
+    assert info.value.field == "goal_state"
+    echo = conv.trimmed_request(msg, 10)
+    assert len(echo.goal_state) == 0 and echo.model == "m" * conv.MAX_NAME_CHARS
+    assert echo.header.frame_id == "f" * conv.MAX_ID_CHARS and echo.header.stamp.sec == 3
+    assert msg.header.frame_id == "f" * 1000        # the request's own header untouched

@@ -22,7 +22,7 @@ import array
 import importlib
 import math
 import re
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import yaml
@@ -190,18 +190,45 @@ def request_to_msg(request: dict | PlanRequest | ResolvedRequest,
 MAX_REQUEST_VALUES = 10000          # default of the node's max_request_values
 MAX_ID_CHARS = 256
 MAX_NAME_CHARS = 64
-_ARRAY_LIMIT_CODES = {"initial_state": Outcome.INVALID_STATE,
-                      "goal_state": Outcome.INVALID_STATE,
-                      "worst_case_frictions": Outcome.INVALID_TERRAIN,
-                      "control_limits": Outcome.INVALID_REQUEST}
-_PROFILE_ARRAYS = ("x", "height_mean", "height_sigma", "friction_mean", "friction_sigma")
-_STRING_LIMITS = {"request_id": (MAX_ID_CHARS, Outcome.INVALID_REQUEST),
-                  "model": (MAX_NAME_CHARS, Outcome.UNKNOWN_MODEL),
-                  "method": (MAX_NAME_CHARS, Outcome.UNKNOWN_METHOD),
-                  "contact_handling": (MAX_NAME_CHARS, Outcome.UNKNOWN_METHOD)}
-# strings of the nested TerrainUncertainty (terrain.<name>)
-_TERRAIN_STRING_LIMITS = {"height_distribution": (MAX_NAME_CHARS, Outcome.INVALID_TERRAIN),
-                          "friction_distribution": (MAX_NAME_CHARS, Outcome.INVALID_TERRAIN)}
+
+
+class FieldLimit(NamedTuple):
+    """The size limit of one string or array field of a PlanRequest message.
+
+    ``max_chars``: a string's most characters; None: an array of at most
+    ``max_request_values`` values. ``echo_clears``: what the answer's echo of an
+    oversized request resets to its default when this field is over (a dotted path);
+    None: the field itself (an array emptied, a string cut to ``max_chars``).
+    """
+
+    code: Outcome
+    max_chars: int | None = None
+    echo_clears: str | None = None
+
+
+# The one table of the request's limits, keyed by dotted field path, in the order they
+# are checked (check_request_limits names the first field over its limit;
+# trimmed_request cuts every one). Every string and array of the message is here
+# (test_ros_conversions checks that). A terrain profile over a limit is echoed empty
+# as a whole: a part of it would not be a profile.
+REQUEST_LIMITS: dict[str, FieldLimit] = {
+    "initial_state": FieldLimit(Outcome.INVALID_STATE),
+    "goal_state": FieldLimit(Outcome.INVALID_STATE),
+    "worst_case_frictions": FieldLimit(Outcome.INVALID_TERRAIN),
+    "control_limits": FieldLimit(Outcome.INVALID_REQUEST),
+    **{f"terrain_profile.{name}": FieldLimit(Outcome.INVALID_TERRAIN,
+                                             echo_clears="terrain_profile")
+       for name in ("x", "height_mean", "height_sigma", "friction_mean", "friction_sigma")},
+    "request_id": FieldLimit(Outcome.INVALID_REQUEST, MAX_ID_CHARS),
+    "model": FieldLimit(Outcome.UNKNOWN_MODEL, MAX_NAME_CHARS),
+    "method": FieldLimit(Outcome.UNKNOWN_METHOD, MAX_NAME_CHARS),
+    "contact_handling": FieldLimit(Outcome.UNKNOWN_METHOD, MAX_NAME_CHARS),
+    "terrain.height_distribution": FieldLimit(Outcome.INVALID_TERRAIN, MAX_NAME_CHARS),
+    "terrain.friction_distribution": FieldLimit(Outcome.INVALID_TERRAIN, MAX_NAME_CHARS),
+    "terrain_profile.interpolation": FieldLimit(Outcome.INVALID_TERRAIN, MAX_NAME_CHARS,
+                                                echo_clears="terrain_profile"),
+    "header.frame_id": FieldLimit(Outcome.INVALID_REQUEST, MAX_ID_CHARS),
+}
 
 
 def answer_id(request_id: str) -> str:
@@ -211,73 +238,60 @@ def answer_id(request_id: str) -> str:
     return shown_id(request_id, MAX_ID_CHARS)
 
 
+def _field(msg, path: str):
+    """The value of the field at dotted ``path`` of ``msg`` (``terrain.height_mean``)."""
+    for name in path.split("."):
+        msg = getattr(msg, name)
+    return msg
+
+
+def _replaced(msg, path: str, value):
+    """A copy of ``msg`` with the field at dotted ``path`` set to ``value``; ``msg`` and
+    the messages it holds are left as they are (the ones along the path are copied, the
+    others shared)."""
+    out = type(msg)()
+    for name in msg.get_fields_and_field_types():
+        setattr(out, name, getattr(msg, name))
+    head, _, rest = path.partition(".")
+    setattr(out, head, _replaced(getattr(msg, head), rest, value) if rest else value)
+    return out
+
+
+def _over_limits(msg: PlanRequestMsg, max_values: int):
+    """(path, limit, size, most) of each field of ``msg`` over its limit, in table order."""
+    for path, limit in REQUEST_LIMITS.items():
+        size = len(_field(msg, path))
+        most = max_values if limit.max_chars is None else limit.max_chars
+        if size > most:
+            yield path, limit, size, most
+
+
 def check_request_limits(msg: PlanRequestMsg, max_values: int = MAX_REQUEST_VALUES) -> None:
-    """Raise InvalidRequestError (naming the field) for an oversized request."""
-    for name, code in _ARRAY_LIMIT_CODES.items():
-        n = len(getattr(msg, name))
-        if n > max_values:
-            raise InvalidRequestError(code.value, name,
-                                      f"{n} values, more than the {max_values} a "
+    """Raise InvalidRequestError (naming the field) for an oversized request: the first
+    field of :data:`REQUEST_LIMITS` over its limit."""
+    for path, limit, size, most in _over_limits(msg, max_values):
+        if limit.max_chars is None:
+            raise InvalidRequestError(limit.code.value, path,
+                                      f"{size} values, more than the {most} a "
                                       f"request may carry (max_request_values)")
-    for name in _PROFILE_ARRAYS:
-        n = len(getattr(msg.terrain_profile, name))
-        if n > max_values:
-            raise InvalidRequestError(Outcome.INVALID_TERRAIN.value, f"terrain_profile.{name}",
-                                      f"{n} values, more than the {max_values} a "
-                                      f"request may carry (max_request_values)")
-    for name, (limit, code) in _STRING_LIMITS.items():
-        n = len(getattr(msg, name))
-        if n > limit:
-            raise InvalidRequestError(code.value, name, f"{n} characters, more than {limit}")
-    for name, (limit, code) in _TERRAIN_STRING_LIMITS.items():
-        n = len(getattr(msg.terrain, name))
-        if n > limit:
-            raise InvalidRequestError(code.value, f"terrain.{name}",
-                                      f"{n} characters, more than {limit}")
-    if len(msg.terrain_profile.interpolation) > MAX_NAME_CHARS:
-        raise InvalidRequestError(Outcome.INVALID_TERRAIN.value, "terrain_profile.interpolation",
-                                  f"{len(msg.terrain_profile.interpolation)} characters, "
-                                  f"more than {MAX_NAME_CHARS}")
-    if len(msg.header.frame_id) > MAX_ID_CHARS:
-        raise InvalidRequestError(Outcome.INVALID_REQUEST.value, "header.frame_id",
-                                  f"{len(msg.header.frame_id)} characters, more than "
-                                  f"{MAX_ID_CHARS}")
+        raise InvalidRequestError(limit.code.value, path,
+                                  f"{size} characters, more than {most}")
 
 
 def trimmed_request(msg: PlanRequestMsg, max_values: int = MAX_REQUEST_VALUES
                     ) -> PlanRequestMsg:
-    """``msg`` for echoing in an answer: oversized arrays emptied, oversized strings cut
-    (the answer's own request_id field keeps the id in full, so it can be matched)."""
-    over = [n for n in _ARRAY_LIMIT_CODES if len(getattr(msg, n)) > max_values]
-    long = [n for n, (limit, _) in _STRING_LIMITS.items() if len(getattr(msg, n)) > limit]
-    long_frame = len(msg.header.frame_id) > MAX_ID_CHARS
-    long_terrain = [n for n, (limit, _) in _TERRAIN_STRING_LIMITS.items()
-                    if len(getattr(msg.terrain, n)) > limit]
-    profile = msg.terrain_profile
-    big_profile = (any(len(getattr(profile, n)) > max_values for n in _PROFILE_ARRAYS)
-                   or len(profile.interpolation) > MAX_NAME_CHARS)
-    if not over and not long and not long_frame and not big_profile \
-            and not long_terrain:
-        return msg
-    out = PlanRequestMsg()
-    for name in PlanRequestMsg.get_fields_and_field_types():
-        setattr(out, name, getattr(msg, name))
-    for name in over:
-        setattr(out, name, [])
-    for name in long:
-        setattr(out, name, getattr(msg, name)[:_STRING_LIMITS[name][0]])
-    if long_frame:
-        out.header = type(msg.header)(stamp=msg.header.stamp,
-                                      frame_id=msg.header.frame_id[:MAX_ID_CHARS])
-    if long_terrain:
-        terrain = type(msg.terrain)()
-        for name in type(msg.terrain).get_fields_and_field_types():
-            setattr(terrain, name, getattr(msg.terrain, name))
-        for name in long_terrain:
-            setattr(terrain, name, getattr(terrain, name)[:_TERRAIN_STRING_LIMITS[name][0]])
-        out.terrain = terrain
-    if big_profile:                 # an oversized profile is echoed empty
-        out.terrain_profile = type(profile)()
+    """``msg`` for echoing in an answer: oversized arrays emptied, oversized strings cut,
+    an oversized terrain profile emptied (:data:`REQUEST_LIMITS`); ``msg`` itself when
+    nothing is over (the answer's own request_id field keeps the id in full, so it can
+    be matched). ``msg`` is not changed."""
+    out = msg
+    for path, limit, _, most in list(_over_limits(msg, max_values)):
+        if limit.echo_clears is not None:
+            out = _replaced(out, limit.echo_clears, type(_field(out, limit.echo_clears))())
+        elif limit.max_chars is None:
+            out = _replaced(out, path, [])
+        else:
+            out = _replaced(out, path, _field(out, path)[:most])
     return out
 
 
