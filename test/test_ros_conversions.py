@@ -343,3 +343,23 @@ def test_the_first_field_over_its_limit_in_table_order_is_the_one_named():
     assert len(echo.goal_state) == 0 and echo.model == "m" * conv.MAX_NAME_CHARS
     assert echo.header.frame_id == "f" * conv.MAX_ID_CHARS and echo.header.stamp.sec == 3
     assert msg.header.frame_id == "f" * 1000        # the request's own header untouched
+
+
+def _unbounded_fields(msg_type, prefix=""):
+    """Dotted paths of every string and array field of a message type, nested ones too."""
+    out = []
+    for name, type_name in msg_type.get_fields_and_field_types().items():
+        path = f"{prefix}{name}"
+        if type_name.startswith(("string", "sequence<")) or type_name.endswith("]"):
+            out.append(path)
+        elif "/" in type_name:
+            out += _unbounded_fields(conv.message_class(type_name), f"{path}.")
+    return out
+
+
+def test_every_string_and_array_of_a_request_has_a_limit():
+    """A field added to PlanRequest.msg (or a message it holds) without a row in
+    REQUEST_LIMITS would let a hostile request echo megabytes back."""
+    fields = _unbounded_fields(PlanRequest)
+    assert "replay_controller" in fields and "terrain_profile.x" in fields
+    assert sorted(fields) == sorted(conv.REQUEST_LIMITS)

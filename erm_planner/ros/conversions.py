@@ -228,6 +228,7 @@ REQUEST_LIMITS: dict[str, FieldLimit] = {
     "terrain_profile.interpolation": FieldLimit(Outcome.INVALID_TERRAIN, MAX_NAME_CHARS,
                                                 echo_clears="terrain_profile"),
     "header.frame_id": FieldLimit(Outcome.INVALID_REQUEST, MAX_ID_CHARS),
+    "replay_controller": FieldLimit(Outcome.INVALID_REQUEST, MAX_NAME_CHARS),
 }
 
 
