@@ -13,6 +13,7 @@ from erm_planner.request import InvalidRequestError, resolve_request
 from erm_planner.result import OUTCOMES, PlanResult
 from erm_planner.ros import conversions as conv
 from erm_planner.ros.mcap_io import SEPARATOR, message_definition, qos_metadata
+from erm_planner.ros.plan_check import PlanRefused, check_plan
 from erm_planner.ros.qos import TF_STATIC_QOS
 
 
@@ -363,3 +364,35 @@ def test_every_string_and_array_of_a_request_has_a_limit():
     fields = _unbounded_fields(PlanRequest)
     assert "replay_controller" in fields and "terrain_profile.x" in fields
     assert sorted(fields) == sorted(conv.REQUEST_LIMITS)
+
+
+# ------------------------------------------------------------------ plan checks
+def _plan_message() -> PlannedTrajectory:
+    """A plan message the simulator accepts: 6 knots over the request's 1 s, 2 / 1 / 1."""
+    msg = conv.trajectory_from_result(_fake_result())
+    check_plan(msg, 2, 1, 1)
+    return msg
+
+
+@pytest.mark.parametrize("name", list(conv.trajectory_layout(PlannedTrajectory())))
+def test_plan_check_and_the_replay_refuse_a_misshapen_array_with_one_text(name):
+    msg = _plan_message()
+    setattr(msg, name, list(getattr(msg, name))[:-1])
+    with pytest.raises(PlanRefused) as refused:
+        check_plan(msg, 2, 1, 1)
+    with pytest.raises(ValueError) as unreadable:
+        conv.result_from_trajectory(msg)
+    assert str(refused.value) == str(unreadable.value)        # one check, one text
+    rows, cols = conv.trajectory_layout(msg)[name]
+    assert str(refused.value) == (f"{name}: expected {rows} x {cols} = {rows * cols} "
+                                  f"values, got {rows * cols - 1}")
+
+
+@pytest.mark.parametrize("name", list(conv.trajectory_layout(PlannedTrajectory())))
+def test_plan_check_refuses_a_value_that_is_not_finite_naming_it(name):
+    msg = _plan_message()
+    values = list(getattr(msg, name))
+    values[-1] = float("inf") if name == "time" else float("nan")
+    setattr(msg, name, values)
+    with pytest.raises(PlanRefused, match=rf"^{name}\[{len(values) - 1}\] is .*finite"):
+        check_plan(msg, 2, 1, 1)

@@ -392,30 +392,34 @@ def trajectory_from_result(result: PlanResult, request_msg: PlanRequestMsg | Non
     return out
 
 
-def trajectory_arrays(msg: PlannedTrajectory) -> dict[str, np.ndarray]:
-    """The arrays of a PlannedTrajectory, reshaped (see :func:`trajectory_from_result`)."""
+def trajectory_layout(msg: PlannedTrajectory) -> dict[str, tuple[int, int]]:
+    """(rows, columns) of each array of a PlannedTrajectory, from its num_knots, nq, nu
+    and nc (see :func:`trajectory_from_result`): the one statement of the layout that
+    :func:`trajectory_arrays` reads and the simulator's plan check
+    (:mod:`.plan_check`) holds a plan to."""
     n, nq, nu, nc = int(msg.num_knots), int(msg.nq), int(msg.nu), int(msg.nc)
-    if n == 0:
-        return {}
     m = max(n - 1, 0)
+    return {"time": (n, 1), "q": (n, nq), "v": (n, nq), "u": (m, nu),
+            "lambda_normal": (m, nc), "lambda_tangent": (m, 2 * nc), "gamma": (m, nc)}
 
-    def shaped(values, rows, cols, name):
-        arr = np.asarray(values, dtype=float)
+
+def trajectory_arrays(msg: PlannedTrajectory) -> dict[str, np.ndarray]:
+    """The arrays of a PlannedTrajectory, reshaped (see :func:`trajectory_from_result`);
+    ValueError naming the first array (in :func:`trajectory_layout` order) whose size
+    does not fit. Empty for a message without knots."""
+    if int(msg.num_knots) == 0:
+        return {}
+    shaped = {}
+    for name, (rows, cols) in trajectory_layout(msg).items():
+        arr = np.asarray(getattr(msg, name), dtype=float)
         if arr.size != rows * cols:
             raise ValueError(f"{name}: expected {rows} x {cols} = {rows * cols} values, "
                              f"got {arr.size}")
-        return arr.reshape(rows, cols)
-
-    tangent = shaped(msg.lambda_tangent, m, 2 * nc, "lambda_tangent")
-    return {
-        "time": shaped(msg.time, n, 1, "time").ravel(),
-        "q": shaped(msg.q, n, nq, "q"), "v": shaped(msg.v, n, nq, "v"),
-        "u": shaped(msg.u, m, nu, "u"),
-        "lambda_normal": shaped(msg.lambda_normal, m, nc, "lambda_normal"),
-        "lambda_tangent_pos": tangent[:, 0::2].copy(),
-        "lambda_tangent_neg": tangent[:, 1::2].copy(),
-        "gamma": shaped(msg.gamma, m, nc, "gamma"),
-    }
+        shaped[name] = arr.reshape(rows, cols)
+    tangent = shaped.pop("lambda_tangent")
+    return {**shaped, "time": shaped["time"].ravel(),
+            "lambda_tangent_pos": tangent[:, 0::2].copy(),
+            "lambda_tangent_neg": tangent[:, 1::2].copy()}
 
 
 def result_from_trajectory(msg: PlannedTrajectory) -> PlanResult:

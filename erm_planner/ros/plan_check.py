@@ -14,9 +14,8 @@ import math
 
 import numpy as np
 
-from ..ids import shown_id
 from ..request import MAX_DURATION, MAX_KNOTS
-from .conversions import MAX_ID_CHARS
+from .conversions import MAX_ID_CHARS, trajectory_arrays, trajectory_layout
 
 STEP_TOLERANCE = 1e-6       # relative: the planner's knots are equally spaced
 
@@ -28,9 +27,11 @@ class PlanRefused(ValueError):
 def check_plan(msg, nq: int, nu: int, nc: int) -> None:
     """Raise :class:`PlanRefused` unless ``msg`` is a plan the planner could have made
     for a robot with ``nq`` coordinates, ``nu`` inputs and ``nc`` contacts: at most
-    MAX_ID_CHARS of request_id; 2..MAX_KNOTS knots; dimensions and array sizes that
-    agree; finite values; time finite, strictly increasing, equally spaced (the planner's
-    h = duration / (knots - 1)), starting at 0 and at most MAX_DURATION long."""
+    MAX_ID_CHARS of request_id; 2..MAX_KNOTS knots; the model's dimensions; array sizes
+    that fit them (:func:`~.conversions.trajectory_arrays`' check, so the replay reads
+    what is checked here); finite values; time finite, strictly increasing, equally
+    spaced (the planner's h = duration / (knots - 1)), starting at 0 and at most
+    MAX_DURATION long."""
     if len(msg.request_id) > MAX_ID_CHARS:
         raise PlanRefused(f"request_id: {len(msg.request_id)} characters, more than "
                           f"{MAX_ID_CHARS}")
@@ -41,19 +42,16 @@ def check_plan(msg, nq: int, nu: int, nc: int) -> None:
         if int(got) != want:
             raise PlanRefused(f"{name}: the model {msg.request.model!r} has {want}, "
                               f"the plan says {int(got)}")
-    m = n - 1
-    sizes = {"time": n, "q": n * nq, "v": n * nq, "u": m * nu, "lambda_normal": m * nc,
-             "lambda_tangent": 2 * m * nc, "gamma": m * nc}
-    for name, size in sizes.items():
-        values = getattr(msg, name)
-        if len(values) != size:
-            raise PlanRefused(f"{name}: expected {size} values for {n} knots, got "
-                              f"{len(values)}")
-        arr = np.asarray(values, dtype=float)
+    try:            # the sizes of conversions.trajectory_layout, as the replay reads them
+        arrays = trajectory_arrays(msg)
+    except ValueError as exc:
+        raise PlanRefused(str(exc)) from None
+    for name in trajectory_layout(msg):
+        arr = np.asarray(getattr(msg, name), dtype=float)
         if not np.all(np.isfinite(arr)):
             bad = int(np.flatnonzero(~np.isfinite(arr))[0])
             raise PlanRefused(f"{name}[{bad}] is {arr[bad]!r}: a plan must be finite")
-    time = np.asarray(msg.time, dtype=float)
+    time = arrays["time"]
     steps = np.diff(time)
     if abs(time[0]) > 1e-9:
         raise PlanRefused(f"time[0]: must be 0, got {time[0]!r}")
@@ -65,7 +63,7 @@ def check_plan(msg, nq: int, nu: int, nc: int) -> None:
     if horizon > MAX_DURATION:
         raise PlanRefused(f"time: the horizon {horizon:g} s is longer than the planner's "
                           f"limit of {MAX_DURATION:g} s")
-    h = horizon / m
+    h = horizon / (n - 1)
     worst = float(np.max(np.abs(steps - h)))
     if worst > STEP_TOLERANCE * h:
         k = int(np.argmax(np.abs(steps - h)))
@@ -75,7 +73,3 @@ def check_plan(msg, nq: int, nu: int, nc: int) -> None:
     if duration > 0 and not math.isclose(horizon, duration, rel_tol=1e-6, abs_tol=1e-9):
         raise PlanRefused(f"time: the horizon {horizon:g} s is not the request's duration "
                           f"{duration:g} s")
-
-
-def refusal_text(msg, reason: str) -> str:
-    return f"plan {shown_id(msg.request_id)!r} not replayed: {reason}"
