@@ -6,6 +6,7 @@ The block reference problem (about 1 s) is the workhorse; the block ERM problem
 with sigma 0.1 (tens of seconds) is the slow solve that gets canceled.
 """
 import json
+import threading
 
 import numpy as np
 import pytest
@@ -109,6 +110,50 @@ def test_readme_request_on_goal_topic_equals_library(harness, shared_planner,
     late = Inbox(harness.client, PlannedTrajectory, "/erm_planner/trajectory", LATCHED)
     assert late.wait_for(lambda m: m.request_id == "block-reference", 30.0) is not None
     assert node.solver_builds >= 1
+
+
+def test_the_answer_does_not_wait_for_the_feedback_gains(harness, shared_planner,
+                                                        library_reference, monkeypatch):
+    """With the node's TVLQR held (the real one, run once the test lets it), the plan is
+    answered by the service and on ~/trajectory all the same; let go, ~/feedback_gains
+    carries that plan's gains, stamped with the answer's stamp. (Before, the gains were
+    computed in the answer's path: this test then got no answer while they were held.)"""
+    from erm_planner.simulation import tracking
+
+    held, release = threading.Event(), threading.Event()
+    real_tvlqr = tracking.tvlqr
+
+    def held_tvlqr(*args, **kwargs):
+        held.set()
+        release.wait(TIMEOUT)
+        return real_tvlqr(*args, **kwargs)
+
+    monkeypatch.setattr(tracking, "tvlqr", held_tvlqr)
+    make_planner(harness, shared_planner)
+    from erm_planner_msgs.msg import FeedbackGains
+    gains_inbox = Inbox(harness.client, FeedbackGains, "/erm_planner/feedback_gains", LATCHED)
+    answers = Inbox(harness.client, PlannedTrajectory, "/erm_planner/trajectory", LATCHED)
+    joints = Inbox(harness.client, JointTrajectory, "/erm_planner/joint_trajectory", LATCHED)
+    service = harness.client.create_client(PlanTrajectoryService, "/erm_planner/plan",
+                                           qos_profile=DEFAULT_SERVICE_QOS)
+    assert service.wait_for_service(timeout_sec=30.0)
+    request = conv.message_from_yaml(PlanRequest, REFERENCE_YAML)
+    try:
+        future = service.call_async(PlanTrajectoryService.Request(request=request))
+        assert wait_future(future, TIMEOUT / 2), "the answer waited for the feedback gains"
+        answer = future.result().result
+        assert_equals_library(answer, library_reference)
+        assert answers.wait_for(lambda m: m.request_id == "block-reference", TIMEOUT)
+        jt = joints.wait_for(lambda m: len(m.points) == 101, TIMEOUT)
+        assert jt is not None and jt.header.stamp == answer.header.stamp
+        assert wait_until(held.is_set, TIMEOUT)     # the gains are being computed, held
+        assert gains_inbox.messages == []
+    finally:
+        release.set()
+    gains = gains_inbox.wait_for(lambda m: m.request_id == "block-reference", TIMEOUT)
+    assert gains is not None and gains.header.stamp == answer.header.stamp
+    expected = real_tvlqr(conv.result_from_trajectory(answer), shared_planner.model("block"))
+    np.testing.assert_allclose(conv.gains_from_msg(gains), expected.K, rtol=1e-9, atol=1e-12)
 
 
 def test_service_answers_bad_input_then_a_valid_request(harness, shared_planner,

@@ -16,7 +16,10 @@ Interfaces (relative names, so ``/erm_planner/...`` by default):
   velocities, accelerations, effort = B u as feed-forward);
   ``~/contact_forces`` (erm_planner_msgs/ContactForceTrajectory) its planned contact
   forces and modes, ``~/feedback_gains`` (erm_planner_msgs/FeedbackGains) its
-  time-varying LQR gains (parameter ``publish_feedback_gains``).
+  time-varying LQR gains (parameter ``publish_feedback_gains``). All three carry the
+  answer's stamp. The joint trajectory and the contact forces go out just before
+  ``~/trajectory``; the gains (a Riccati sweep along the plan) are computed after the
+  plan is answered, on a thread of their own, so no answer waits for them.
 * ``~/status`` (std_srvs/srv/Trigger): a JSON summary of the running and queued work.
 
 This node only wires ROS channels to the ROS-free request broker
@@ -54,6 +57,7 @@ DUPLICATE_REQUEST (ids may be reused once answered).
 from __future__ import annotations
 
 import json
+import queue
 import sys
 import threading
 import time
@@ -77,7 +81,7 @@ from ..jsonio import to_jsonable
 from ..outcome import Outcome
 from ..planner import Planner, Progress
 from ..request import InvalidRequestError
-from ..robots import is_description_path, robot_names
+from ..robots import RobotModel, is_description_path, robot_names
 from ..service.broker import Answer, Job, RequestBroker
 from ..service.solver_worker import FAULTS, START_METHODS, ProcessSolver, ThreadSolver
 from . import conversions as conv
@@ -161,6 +165,7 @@ PARAMETERS = [
 
 
 MAX_LOG_CHARS = 8000       # a log line (a traceback included) is cut beyond this
+GAINS_DRAIN_TIMEOUT = 30.0  # s destroy_node waits for the gains of answered plans
 
 
 class PlannerNode(Node):
@@ -203,6 +208,12 @@ class PlannerNode(Node):
                                                         "~/contact_forces", latched)
         self.feedback_gains_pub = self.create_publisher(FeedbackGains, "~/feedback_gains",
                                                         latched)
+        # The TVLQR gains of answered plans, computed and published in answer order
+        # after the answer (see _on_answer); None ends the thread (destroy_node).
+        self._gains_queue: queue.Queue = queue.Queue()
+        self._gains_thread = threading.Thread(target=self._publish_feedback_gains_loop,
+                                              name="erm_planner_feedback_gains", daemon=True)
+        self._gains_thread.start()
         # A burst waits in DDS rather than being dropped: every request gets its answer.
         self.goal_sub = self.create_subscription(PlanRequest, "~/goal", self._on_goal, GOAL_QOS,
                                                  callback_group=self.callback_group)
@@ -335,10 +346,17 @@ class PlannerNode(Node):
         return msg
 
     def _on_answer(self, job: Job, answer: Answer) -> PlannedTrajectory:
-        """The broker's answer sink (called once per job): publish and log the answer."""
+        """The broker's answer sink (called once per job): publish and log the answer.
+
+        A successful plan's ~/joint_trajectory and ~/contact_forces go out first (a
+        client that has the answer has those too), then ~/trajectory; the broker answers
+        the service / action caller when this returns. The plan's feedback gains are
+        only queued here (:meth:`_publish_feedback_gains_loop`): the answer's latency
+        does not include them."""
         msg = self._answer_msg(job, answer)
+        gains_model = None
         if answer.success and self._p["publish_joint_trajectory"]:
-            self._publish_joint_trajectory(job, answer.result)
+            gains_model = self._publish_joint_trajectory(job, answer.result, msg.header.stamp)
         try:
             self.trajectory_pub.publish(msg)
         except Exception as exc:
@@ -358,10 +376,16 @@ class PlannerNode(Node):
         else:
             level = "error"
         self._log(level, text)
+        if gains_model is not None:
+            self._gains_queue.put((job.request_id, answer.result, gains_model,
+                                   msg.header.stamp, self._frame_id(job.payload)))
         return msg
 
-    def _publish_joint_trajectory(self, job: Job, result):
-        stamp, frame_id = self._now(), self._frame_id(job.payload)
+    def _publish_joint_trajectory(self, job: Job, result, stamp) -> RobotModel | None:
+        """Publish ~/joint_trajectory and ~/contact_forces of a successful plan; the
+        robot's model when its ~/feedback_gains are to follow (publish_feedback_gains,
+        and a plan the TVLQR takes), else None."""
+        frame_id = self._frame_id(job.payload)
         try:
             model = self.planner.model(result.request.model)
             msg = conv.joint_trajectory_from_result(result, model.B, stamp=stamp,
@@ -372,21 +396,32 @@ class PlannerNode(Node):
         except Exception as exc:
             self._log("error", f"[{shown_id(job.request_id)}] joint_trajectory not "
                                f"published: {exc}")
-            return
+            return None
         if not self._p["publish_feedback_gains"]:
-            return
+            return None
         if result.request.terrain_profile:   # tvlqr refuses it: not an error of this plan
             self._log("info", f"[{shown_id(job.request_id)}] feedback_gains not published: "
                               "the TVLQR linearizes flat terrain, and this plan is on a "
                               "terrain profile")
-            return
-        try:
-            from ..simulation.tracking import tvlqr
-            self.feedback_gains_pub.publish(conv.feedback_gains_msg(
-                tvlqr(result, model), job.request_id, stamp=stamp, frame_id=frame_id))
-        except Exception as exc:
-            self._log("error", f"[{shown_id(job.request_id)}] feedback_gains not published: "
-                               f"{exc}")
+            return None
+        return model
+
+    def _publish_feedback_gains_loop(self):
+        """The gains thread: the TVLQR gains of each answered plan (queued by
+        :meth:`_on_answer`, in answer order) on ~/feedback_gains, until a None."""
+        while True:
+            item = self._gains_queue.get()
+            if item is None:
+                return
+            request_id, result, model, stamp, frame_id = item
+            try:
+                from ..simulation.tracking import tvlqr
+                gains = tvlqr(result, model)
+                self.feedback_gains_pub.publish(conv.feedback_gains_msg(
+                    gains, request_id, stamp=stamp, frame_id=frame_id))
+            except Exception as exc:
+                self._log("error", f"[{shown_id(request_id)}] feedback_gains not published: "
+                                   f"{exc}")
 
     # ------------------------------------------------------------------ channels
     def _on_goal(self, msg: PlanRequest):
@@ -480,6 +515,9 @@ class PlannerNode(Node):
 
     def destroy_node(self):
         self.stop()
+        # the gains of plans answered before the stop are still published
+        self._gains_queue.put(None)
+        self._gains_thread.join(GAINS_DRAIN_TIMEOUT)
         self.action_server.destroy()
         return super().destroy_node()
 
