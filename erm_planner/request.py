@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import asdict, dataclass, field, fields, replace
 
@@ -197,8 +198,29 @@ class ResolvedRequest:
 
     @property
     def profile(self) -> TerrainProfile | None:
-        """The terrain profile as a TerrainProfile (None: flat terrain)."""
-        return TerrainProfile.from_dict(self.terrain_profile)
+        """The terrain profile as a TerrainProfile (None: flat terrain).
+
+        Built and validated once, not on every access (the planner, the simulator and
+        the replay read it several times per plan): kept beside a copy of the
+        ``terrain_profile`` it was built from, and built again only when that field no
+        longer equals the copy (assigned anew or edited in place). The cache is no
+        dataclass field, so ``to_dict`` / JSON, ``==`` and ``repr`` never see it; it is
+        set with ``object.__setattr__`` (as a frozen dataclass would need) and left out
+        of pickles and copies (:meth:`__getstate__`).
+        """
+        source = self.terrain_profile
+        cached = self.__dict__.get(_PROFILE_CACHE)
+        if cached is not None and _equal(cached[0], source):
+            return cached[1]
+        profile = TerrainProfile.from_dict(source)
+        object.__setattr__(self, _PROFILE_CACHE, (copy.deepcopy(source), profile))
+        return profile
+
+    def __getstate__(self) -> dict:
+        """Pickles and copies (the solver worker's requests) without the profile cache."""
+        state = dict(self.__dict__)
+        state.pop(_PROFILE_CACHE, None)
+        return state
 
     @classmethod
     def from_dict(cls, data: dict) -> ResolvedRequest:
@@ -217,6 +239,17 @@ class ResolvedRequest:
     def step(self) -> float:
         """The knot step h = duration / (knots - 1)."""
         return self.duration / (self.knots - 1)
+
+
+_PROFILE_CACHE = "_profile_cache"     # ResolvedRequest.profile's (source copy, profile)
+
+
+def _equal(a, b) -> bool:
+    """``a == b`` for the profile cache: False where it cannot say (numpy arrays)."""
+    try:
+        return bool(a == b)
+    except (TypeError, ValueError):
+        return False
 
 
 def _finite(value, field_name, code="invalid_request", lower=None, upper=None,

@@ -4,7 +4,10 @@ simulator on slopes against the closed-form motion of a block on an incline."""
 
 from __future__ import annotations
 
+import copy
+import json
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -90,6 +93,33 @@ def test_profile_round_trips_through_request_and_plan_json(tmp_path):
     assert Terrain.from_dict(terrain.to_dict()) == terrain
     assert "profile" not in Terrain(0.5, 0.0).to_dict()        # flat: today's form
     assert PlanResult.from_dict({**_plan_dict(req)}).request.profile == req.profile
+
+
+def test_resolved_profile_is_validated_once_and_follows_its_field():
+    """ResolvedRequest.profile is built once (the same object on every access) and
+    built again, validated, only when terrain_profile changes; the cache never shows in
+    the request's dict, JSON, equality or pickles."""
+    req = resolve_request(PlanRequest(model="block", terrain_profile=_profile()))
+    first = req.profile
+    assert first is not None and req.profile is first
+    assert req.to_dict() == resolve_request(PlanRequest(model="block",
+                                                        terrain_profile=_profile())).to_dict()
+    again = ResolvedRequest.from_dict(json.loads(json.dumps(req.to_dict())))
+    assert again == req and again.profile == first
+    clone = pickle.loads(pickle.dumps(req))
+    assert clone == req and "_profile_cache" not in vars(clone) and clone.profile == first
+    assert copy.copy(req).profile == first
+    # edited in place: read again, and validated again
+    req.terrain_profile["friction_mean"] = [0.9, 0.9, 0.9]
+    assert req.profile is not first and req.profile.friction_mean == (0.9, 0.9, 0.9)
+    req.terrain_profile["height_sigma"] = [0.0, -1.0, 0.0]
+    with pytest.raises(TerrainProfileError, match="height_sigma"):
+        _ = req.profile
+    # assigned anew (None: flat terrain)
+    req.terrain_profile = _profile(friction_mean=0.4)
+    assert req.profile.friction_mean == (0.4, 0.4, 0.4)
+    req.terrain_profile = None
+    assert req.profile is None
 
 
 def _plan_dict(req) -> dict:
