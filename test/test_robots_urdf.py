@@ -358,3 +358,59 @@ def test_leg_study_in_worker_processes(tmp_path):
     rows = table["table"]
     assert [r["label"] for r in rows] == ["reference", "erm sigma=0.001", "erm sigma=0.01"]
     assert all(r["plan_status"] == "success" for r in rows)
+
+
+FUNCTIONS = ("mass_matrix", "bias_forces", "contact_positions", "normal_jacobian",
+             "tangent_jacobian", "energy", "keypoints")
+
+
+@pytest.mark.parametrize("name", sorted(TWINS))
+def test_a_twin_and_its_hand_derived_model_have_one_interface(name):
+    """Both ways to a model end in base.model_from_expressions: the same Functions by
+    name, inputs and outputs."""
+    twin = get_robot(str(ROBOT_DIR / TWINS[name])).model()
+    hand = get_robot(name).model()
+    for field in FUNCTIONS:
+        a, b = getattr(twin, field), getattr(hand, field)
+        assert a.name().removeprefix(twin.name) == b.name().removeprefix(hand.name), field
+        assert (a.name_in(), a.name_out()) == (b.name_in(), b.name_out()), field
+    assert twin.identity.startswith(f"{twin.name}@") and hand.identity == ""
+
+
+def test_model_from_expressions_derives_the_contact_jacobians_and_copies_its_arrays():
+    import casadi as ca
+
+    from erm_planner.robots.base import model_from_expressions
+
+    q, v = ca.SX.sym("q", 2), ca.SX.sym("v", 2)
+    M = ca.diag(ca.vertcat(2.0, 2.0 + ca.sin(q[0]) ** 2))
+    P = ca.horzcat(ca.vertcat(q[0] + 0.3 * ca.cos(q[1]), q[1] - 0.3 * ca.sin(q[0])),
+                   ca.vertcat(q[0] * q[1], q[1]))
+    B = np.array([[1.0], [0.0]])
+    lower = np.array([-1.0, -np.inf])
+    model = model_from_expressions(
+        "toy", q, v, M=M, C=ca.SX.zeros(2), P=P, K=P[:, :1], T=0.5 * v.T @ M @ v,
+        V=2.0 * 9.81 * q[1], coordinate_names=["x", "z"], control_names=["f"],
+        contact_names=["a", "b"], B=B, q_lower=lower, total_mass=2.0)
+    B[0, 0], lower[0] = 5.0, 7.0                 # the model keeps its own copies
+    np.testing.assert_array_equal(model.B, [[1.0], [0.0]])
+    np.testing.assert_array_equal(model.q_lower, [-1.0, -np.inf])
+    assert np.all(model.q_upper == np.inf) and model.coordinate_names == ("x", "z")
+    assert model.mass_matrix.name() == "toy_M" and model.energy.name_out() == [
+        "kinetic", "potential"]
+    rng = np.random.default_rng(5)
+    step = 1e-6
+    for q0 in rng.uniform(-2.0, 2.0, (5, 2)):
+        points = np.asarray(model.contact_positions(q0))
+        assert np.allclose(np.asarray(model.phi(q0, 0.1)).ravel(), points[1] - 0.1)
+        for row, jacobian in ((1, model.normal_jacobian), (0, model.tangent_jacobian)):
+            numeric = np.column_stack([
+                (np.asarray(model.contact_positions(q0 + step * e))[row]
+                 - np.asarray(model.contact_positions(q0 - step * e))[row]) / (2 * step)
+                for e in np.eye(2)])
+            np.testing.assert_allclose(np.asarray(jacobian(q0)), numeric, atol=1e-8)
+        v0 = rng.uniform(-1.0, 1.0, 2)
+        kinetic, potential = model.energy(q0, v0)
+        assert float(kinetic) == pytest.approx(0.5 * v0 @ np.asarray(model.mass_matrix(q0))
+                                               @ v0, rel=1e-12)
+        assert float(potential) == pytest.approx(2.0 * 9.81 * q0[1], rel=1e-12)

@@ -166,13 +166,37 @@ def build_model(name: str,
 
     points = [ca.vertcat(*pt) for pt in contact_points(q)]
     P: Any = ca.horzcat(*points)  # 2 x nc
-    J_N = ca.jacobian(P[1, :].T, q)
-    J_T = ca.jacobian(P[0, :].T, q)
 
     if keypoints is None:
         keypoints = lambda q: [tuple(ca.vertsplit(bodies[0].com(q)))]  # noqa: E731
     K = ca.horzcat(*[ca.vertcat(*pt) for pt in keypoints(q)])  # 2 x K
 
+    return model_from_expressions(
+        name, q, v, M=M, C=C, P=P, K=K, T=T, V=V, coordinate_names=coordinate_names,
+        control_names=control_names, contact_names=contact_names, B=B,
+        q_lower=q_lower, q_upper=q_upper, description=description, parameters=parameters,
+        total_mass=float(sum(body.mass for body in bodies)))
+
+
+def model_from_expressions(name: str, q: ca.SX, v: ca.SX, *, M, C, P, K, T, V,
+                           coordinate_names: Sequence[str], control_names: Sequence[str],
+                           contact_names: Sequence[str], B,
+                           q_lower: Sequence[float] | np.ndarray | None = None,
+                           q_upper: Sequence[float] | np.ndarray | None = None,
+                           description: str = "", parameters: dict | None = None,
+                           total_mass: float = 0.0, identity: str = "") -> RobotModel:
+    """The RobotModel of symbolic expressions in the configuration ``q`` and velocity
+    ``v`` (SX symbols of length nq): ``M(q)``, ``C(q, v)``, the contact points ``P(q)``
+    (2 x nc: rows x, z), the drawing's points ``K(q)`` (2 x K), the kinetic and
+    potential energies ``T(q, v)``, ``V(q)``. The contact Jacobians J_N = dP_z/dq and
+    J_T = dP_x/dq are derived here, and each expression becomes its named CasADi
+    Function (``<name>_M``, ``<name>_C``, ...). Where both ways to a model end: the
+    bodies of :func:`build_model` and a URDF's dynamics (:mod:`.urdf`, adam-robotics).
+    Bounds default to +-inf; ``B`` (nq x nu) and the bounds are copied.
+    """
+    nq, nu = len(coordinate_names), len(control_names)
+    J_N = ca.jacobian(P[1, :].T, q)
+    J_T = ca.jacobian(P[0, :].T, q)
     inf = np.full(nq, np.inf)
     return RobotModel(
         name=name,
@@ -181,15 +205,16 @@ def build_model(name: str,
         contact_names=tuple(contact_names),
         mass_matrix=ca.Function(f"{name}_M", [q], [M], ["q"], ["M"]),
         bias_forces=ca.Function(f"{name}_C", [q, v], [C], ["q", "v"], ["C"]),
-        B=np.asarray(B, dtype=float).reshape(nq, len(control_names)),
+        B=np.array(B, dtype=float).reshape(nq, nu),
         contact_positions=ca.Function(f"{name}_contacts", [q], [P], ["q"], ["p"]),
         normal_jacobian=ca.Function(f"{name}_JN", [q], [J_N], ["q"], ["J_N"]),
         tangent_jacobian=ca.Function(f"{name}_JT", [q], [J_T], ["q"], ["J_T"]),
         energy=ca.Function(f"{name}_energy", [q, v], [T, V], ["q", "v"], ["kinetic", "potential"]),
-        q_lower=-inf.copy() if q_lower is None else np.asarray(q_lower, dtype=float),
-        q_upper=inf.copy() if q_upper is None else np.asarray(q_upper, dtype=float),
+        q_lower=-inf.copy() if q_lower is None else np.array(q_lower, dtype=float),
+        q_upper=inf.copy() if q_upper is None else np.array(q_upper, dtype=float),
         description=description,
         parameters=dict(parameters or {}),
-        total_mass=float(sum(body.mass for body in bodies)),
+        total_mass=float(total_mass),
         keypoints=ca.Function(f"{name}_keypoints", [q], [K], ["q"], ["p"]),
+        identity=identity,
     )

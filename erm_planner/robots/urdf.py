@@ -39,7 +39,7 @@ import casadi as ca
 import numpy as np
 import yaml
 
-from .base import GRAVITY, RobotModel
+from .base import GRAVITY, RobotModel, model_from_expressions
 from .spec import ClearanceFigure, Display, RobotSpec, StudyDefaults
 
 BASE_COORDINATES = ("x", "z", "pitch")
@@ -552,7 +552,9 @@ def _build_model(name: str, urdf_text: str, adam_joints: list[str],
                  contacts: Sequence[Contact], keypoint_names: Sequence[str],
                  q_lower: np.ndarray, q_upper: np.ndarray, identity: str, where: str,
                  description: str) -> RobotModel:
-    """The RobotModel from adam's fixed-base dynamics of ``urdf_text``."""
+    """The RobotModel from adam's fixed-base dynamics of ``urdf_text``: M, C, the
+    contact and drawing points and the energies from adam, the rest (Jacobians, the
+    named Functions) from :func:`~.base.model_from_expressions`, as the built-in robots'."""
     try:
         kindyn = _adam()(urdf_text, adam_joints,
                                     gravity=np.array([0.0, 0.0, -GRAVITY, 0.0, 0.0, 0.0]))
@@ -580,30 +582,13 @@ def _build_model(name: str, urdf_text: str, adam_joints: list[str],
 
     contact_of = {c.name: c for c in contacts}
     P: Any = ca.horzcat(*[point(c.link, c.point) for c in contacts])     # 2 x nc
-    J_N = ca.jacobian(P[1, :].T, q)
-    J_T = ca.jacobian(P[0, :].T, q)
     K = ca.horzcat(*[point(contact_of[k].link, contact_of[k].point) if k in contact_of
                      else point(k, (0.0, 0.0, 0.0)) for k in keypoint_names])
     total_mass = float(kindyn.get_total_mass())
     T = 0.5 * v.T @ M @ v
     V = total_mass * GRAVITY * kindyn.CoM_position_fun()(H_base, q)[2]
-    return RobotModel(
-        name=name,
-        coordinate_names=coordinate_names,
-        control_names=tuple(controls),
-        contact_names=tuple(c.name for c in contacts),
-        mass_matrix=ca.Function(f"{name}_M", [q], [M], ["q"], ["M"]),
-        bias_forces=ca.Function(f"{name}_C", [q, v], [C], ["q", "v"], ["C"]),
-        B=B.copy(),
-        contact_positions=ca.Function(f"{name}_contacts", [q], [P], ["q"], ["p"]),
-        normal_jacobian=ca.Function(f"{name}_JN", [q], [J_N], ["q"], ["J_N"]),
-        tangent_jacobian=ca.Function(f"{name}_JT", [q], [J_T], ["q"], ["J_T"]),
-        energy=ca.Function(f"{name}_energy", [q, v], [T, V], ["q", "v"],
-                           ["kinetic", "potential"]),
-        q_lower=q_lower.copy(), q_upper=q_upper.copy(),
-        description=description,
-        parameters={},
-        total_mass=total_mass,
-        keypoints=ca.Function(f"{name}_keypoints", [q], [K], ["q"], ["p"]),
-        identity=f"{name}@{identity}",
-    )
+    return model_from_expressions(
+        name, q, v, M=M, C=C, P=P, K=K, T=T, V=V, coordinate_names=coordinate_names,
+        control_names=controls, contact_names=[c.name for c in contacts], B=B,
+        q_lower=q_lower, q_upper=q_upper, description=description, total_mass=total_mass,
+        identity=f"{name}@{identity}")
