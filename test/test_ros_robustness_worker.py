@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 from action_msgs.msg import GoalStatus
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest
+from rclpy.parameter import Parameter
 from trajectory_msgs.msg import JointTrajectory
 
 from erm_planner.ros import conversions as conv
@@ -34,6 +35,8 @@ from support.ros_harness import (Inbox, NodeHarness, PlannerCalls, add_planner, 
 pytestmark = pytest.mark.ros
 
 CHEAP = "{request_id: '%s', model: block, method: reference, knots: 11}"
+CHEAP_WITHIN = "{request_id: '%s', model: block, method: reference, knots: 11, max_solve_time: %g}"
+IN_TIME_LIMIT = 60.0        # s: a limit the cheap solve meets under any load
 # a long solve (the block reference, ~20 iterations, then ~2700 ERM iterations)
 # the complementarity form of the block ERM: ~700 IPOPT iterations, a few seconds
 LONG = ("{request_id: '%s', model: block, method: erm, contact_handling: erm-friction, "
@@ -48,7 +51,7 @@ Calls = PlannerCalls
 
 
 def test_time_limits_per_request_and_per_node_give_timeout(harness):
-    add_planner(harness, max_solve_time=0.5)
+    node = add_planner(harness, max_solve_time=0.5)
     calls = Calls(harness)
     own = calls.call(ERM % ("own-limit", 101, ", max_solve_time: 0.4"))
     assert own.error_code == PlannedTrajectory.TIMEOUT, own.error_msg
@@ -63,8 +66,18 @@ def test_time_limits_per_request_and_per_node_give_timeout(harness):
                 or "while the solver was being built" in answer.error_msg), answer.error_msg
     state = calls.status()
     assert state["worker"]["kills"] == 0       # the solver stopped itself at its deadline
-    # a request with a limit it can meet is solved as usual
-    assert calls.call(CHEAP % "in-time").error_code == PlannedTrajectory.NONE
+    # A request with a limit it can meet is solved as usual, the limit its own or the
+    # node's. 0.5 s is not such a limit on a loaded machine (4-7 jobs on 2 cores: a cold
+    # 11-knot build and solve, beside the ERM builds the timeouts above left running in
+    # the worker, took longer), so the in-time requests run under 60 s: met under any
+    # load, and still a limit in force (echoed), its own above the node's 0.5 s.
+    own_in_time = calls.call(CHEAP_WITHIN % ("in-time-own", IN_TIME_LIMIT))
+    assert own_in_time.error_code == PlannedTrajectory.NONE, own_in_time.error_msg
+    assert own_in_time.request.max_solve_time == pytest.approx(IN_TIME_LIMIT)
+    node.set_parameters([Parameter("max_solve_time", value=IN_TIME_LIMIT)])
+    node_in_time = calls.call(CHEAP % "in-time-node")
+    assert node_in_time.error_code == PlannedTrajectory.NONE, node_in_time.error_msg
+    assert node_in_time.request.max_solve_time == pytest.approx(IN_TIME_LIMIT)
 
 
 def test_action_cancel_stops_the_solve_within_a_few_iterations(harness):
