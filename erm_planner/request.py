@@ -71,7 +71,12 @@ class PlanRequest:
         hessian: exact or gauss-newton second derivatives (default: the scenario's).
         formulation: complementarity (the paper's) or penalty (the sliding
             complementarity as an exact penalty): the form of the ERM method's default
-            contact handling (default: the scenario's ``erm.formulation``).
+            contact handling (default: the scenario's ``erm.formulation``); or
+            warm-barrier (the complementarity NLP, solved along the IPOPT path the
+            scenario gives that name: the cart's default). A scenario may give a
+            formulation warm-start options of its own
+            (``erm.formulation_warm_start_solver``; the cart's ``complementarity``:
+            IPOPT's default path, as before).
         height_distribution, friction_distribution: the law of the uncertain height and
             friction (a registered distribution: gaussian, logistic), with the mean and
             standard deviation above; the ERM terms and the simulator's sampled
@@ -422,12 +427,15 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
     if len(state_weights) != nx or len(control_weights) != nu:
         raise InvalidRequestError("invalid_request", "scenario",
                                   "state_weights / control_weights have the wrong length")
+    # a formulation may name warm-start options of its own in the scenario (the cart's)
+    warm_start_solver = scenario.erm.formulation_warm_start_solver.get(
+        formulation, scenario.erm.warm_start_solver)
     reference_pipeline = _resolve_pipeline(
         scenario.reference.pipeline, "reference", reference_handling, reference_schedule,
-        scenario, request.solver_options)
+        scenario, request.solver_options, warm_start_solver)
     erm_pipeline = _resolve_pipeline(
         scenario.erm.pipeline, "erm", handling, scenario.erm_schedule, scenario,
-        request.solver_options) if request.method == "erm" else []
+        request.solver_options, warm_start_solver) if request.method == "erm" else []
     hessian = _pick(request.hessian, scenario.hessian)
     if hessian not in HESSIANS:
         raise InvalidRequestError("invalid_request", "hessian",
@@ -445,7 +453,7 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
         initial_guess=scenario.initial_guess, control_limits=control_limits,
         solver_options={**scenario.solver, **request.solver_options},
         warm_stage_solver_options={**scenario.solver,
-                                   **scenario.erm.warm_start_solver,
+                                   **warm_start_solver,
                                    **({"warm_start_init_point": "yes"}
                                       if scenario.erm.warm_start_multipliers else {}),
                                    **request.solver_options},
@@ -472,7 +480,8 @@ def _terrain_profile(value, scenario: Scenario) -> TerrainProfile | None:
 
 
 def _resolve_pipeline(stages, method: str, handling: str, schedule: list,
-                      scenario: Scenario, request_options: dict) -> list[dict]:
+                      scenario: Scenario, request_options: dict,
+                      warm_start_solver: dict) -> list[dict]:
     """The scenario's pipeline for ``method`` (reference or erm) with every default filled
     in: a stage without a handling takes ``handling`` (the method's), one without a
     schedule ``schedule`` ([0] for strict); its IPOPT options are layered like the
@@ -487,7 +496,7 @@ def _resolve_pipeline(stages, method: str, handling: str, schedule: list,
         h = CONTACT_HANDLINGS[name]
         stage_schedule = list(stage.relaxation_schedule) if stage.relaxation_schedule \
             is not None else ([0.0] if name == "strict" else list(schedule))
-        warm = {**scenario.erm.warm_start_solver,
+        warm = {**warm_start_solver,
                 **({"warm_start_init_point": "yes"} if scenario.erm.warm_start_multipliers
                    else {})} if h.starts_from_plan else {}
         out.append({"label": stage.label, "handling": name,

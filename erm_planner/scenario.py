@@ -11,6 +11,7 @@ from pathlib import Path
 import yaml
 
 from .optimization.distributions import DISTRIBUTIONS
+from .optimization.treatments import FORMULATIONS
 from .robots import get_robot, robot_names
 
 
@@ -154,6 +155,24 @@ def _pipeline(data, where: str) -> tuple[PipelineStage, ...]:
     return tuple(stages)
 
 
+def _by_formulation(data, where: str) -> dict[str, dict]:
+    """A mapping of formulation names (FORMULATIONS) to option mappings; an unknown name or
+    a value that is not a mapping is an error naming it."""
+    if not data:
+        return {}
+    if not isinstance(data, dict):
+        raise ValueError(f"scenario: {where}: expected a mapping of formulation names")
+    unknown = sorted(set(data) - set(FORMULATIONS))
+    if unknown:
+        raise ValueError(f"scenario: {where}: unknown formulations {unknown}; expected "
+                         f"some of {list(FORMULATIONS)}")
+    for name, options in data.items():
+        if not isinstance(options or {}, dict):
+            raise ValueError(f"scenario: {where}: {name}: expected a mapping of IPOPT "
+                             f"options, got {options!r}")
+    return {name: dict(options or {}) for name, options in data.items()}
+
+
 @dataclass(frozen=True)
 class ReferenceSection:
     """The reference (non-robust) solve: its relaxation schedule s_1 > ... > 0, and its
@@ -194,6 +213,9 @@ class ErmSection:
     warm_start_solver: dict = field(default_factory=dict)
     warm_start_multipliers: bool = False
     pipeline: tuple[PipelineStage, ...] = ()
+    # formulation name -> the ``warm_start_solver`` of a request with that formulation
+    # (replacing the one above; the cart: ``complementarity`` -> {})
+    formulation_warm_start_solver: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -293,7 +315,10 @@ class Scenario:
             friction_sigma=None if erm.friction_sigma is None else float(erm.friction_sigma),
             warm_start_solver=dict(erm.warm_start_solver or {}),
             warm_start_multipliers=bool(erm.warm_start_multipliers),
-            pipeline=_pipeline(erm.pipeline, f"{where}: erm: pipeline"))
+            pipeline=_pipeline(erm.pipeline, f"{where}: erm: pipeline"),
+            formulation_warm_start_solver=_by_formulation(
+                erm.formulation_warm_start_solver,
+                f"{where}: erm: formulation_warm_start_solver"))
         worst = _section(WorstCaseSection, data.get("worst_case"), f"{where}: worst_case")
         data["worst_case"] = replace(worst, frictions=tuple(_floats(
             worst.frictions, f"{where}: worst_case: frictions")))

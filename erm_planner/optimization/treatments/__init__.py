@@ -236,13 +236,19 @@ def handlings_for(method: str) -> list[str]:
     return [name for name, h in CONTACT_HANDLINGS.items() if method in h.methods]
 
 
-FORMULATIONS = ("complementarity", "penalty")
+FORMULATIONS = ("complementarity", "penalty", "warm-barrier")
+# Formulations that keep another's NLP and change only the IPOPT path through a scenario's
+# stages (the scenario's per-formulation options, erm.formulation_warm_start_solver: the
+# cart's default, config/cart.yaml), mapped to the formulation whose contact handlings
+# they use.
+SAME_NLP_AS = {"warm-barrier": "complementarity"}
 
 
 def default_handling(method: str, uncertain: set,
                      formulation: str = "complementarity") -> str | None:
     """The handling a ``method`` request uses when it names none, given the sigma fields
     it sets (> 0) and the formulation; None when no registered default matches."""
+    formulation = SAME_NLP_AS.get(formulation, formulation)
     for name, h in CONTACT_HANDLINGS.items():
         if (method in h.methods and h.default_for_method and h.formulation == formulation
                 and h.uncertain == frozenset(uncertain)):
@@ -259,4 +265,5 @@ for _module in pkgutil.iter_modules(__path__):
 
 __all__ = ["PAIR_NAMES", "COST_ORDER", "CONTACT_BLOCKS", "PairTerms", "KnotTerms", "Curvature",
            "Treatment", "ContactHandling", "CONTACT_HANDLINGS", "register_handling",
-           "get_contact_handling", "handlings_for", "default_handling", "FORMULATIONS"]
+           "get_contact_handling", "handlings_for", "default_handling", "FORMULATIONS",
+           "SAME_NLP_AS"]
