@@ -11,6 +11,7 @@ import dataclasses
 import casadi as ca
 import numpy as np
 import pytest
+import yaml
 
 from erm_planner.optimization.distributions import GAUSSIAN
 from erm_planner.optimization.treatments import get_contact_handling
@@ -19,7 +20,7 @@ from erm_planner.outcome import Outcome
 from erm_planner.planner import Planner, PlanRequest
 from erm_planner.request import resolve_request
 from erm_planner.robots import get_robot
-from erm_planner.scenario import load_scenario
+from erm_planner.scenario import Scenario, config_dir, load_scenario
 
 KNOTS = 41
 
@@ -157,3 +158,36 @@ def test_nonpenetrating_distance_erm_keeps_phi_and_bounds_the_standoff(planner):
     assert safe.contact.min_phi >= -1e-7
     # it pays for that with a cost no lower than the paper's form
     assert safe.cost >= plain.cost * (1 - 1e-6)
+
+
+def test_cart_formulations_resolve_to_their_warm_start_paths():
+    """The cart's default formulation (warm-barrier) keeps the complementarity handlings
+    and starts its ERM stage with a small monotone barrier; ``formulation:
+    complementarity`` gives IPOPT's default path, as before; the reference is the same."""
+    default = resolve_request(PlanRequest(model="cart", method="erm", height_sigma=0.01))
+    paper = resolve_request(PlanRequest(model="cart", method="erm", height_sigma=0.01,
+                                        formulation="complementarity"))
+    assert (default.formulation, paper.formulation) == ("warm-barrier", "complementarity")
+    assert default.contact_handling == paper.contact_handling == "erm-distance"
+    assert default.warm_stage_solver_options["mu_strategy"] == "monotone"
+    assert default.warm_stage_solver_options["mu_init"] == pytest.approx(1e-6)
+    assert "mu_strategy" not in paper.warm_stage_solver_options
+    assert default.reference_pipeline == paper.reference_pipeline
+    # a friction sigma under warm-barrier still picks the complementarity handling
+    friction = resolve_request(PlanRequest(model="cart", method="erm", friction_sigma=0.1))
+    assert friction.contact_handling == "erm-friction"
+    # the block (no per-formulation options) plans warm-barrier like complementarity
+    block = resolve_request(PlanRequest(model="block", method="erm", friction_sigma=0.1,
+                                        formulation="warm-barrier"))
+    assert block.contact_handling == "erm-friction"
+
+
+@pytest.mark.parametrize("options, words", [({"fast": {}}, r"unknown formulations \['fast'\]"),
+                                            ({"complementarity": [1]},
+                                             r"complementarity: expected a mapping")])
+def test_bad_formulation_options_in_a_scenario_are_named(options, words):
+    with open(config_dir() / "cart.yaml") as f:
+        data = yaml.safe_load(f)
+    data["erm"]["formulation_warm_start_solver"] = options
+    with pytest.raises(ValueError, match=rf"erm: formulation_warm_start_solver.*{words}"):
+        Scenario.from_mapping(data, source="test")

@@ -82,3 +82,42 @@ def test_hopper_combined_erm_raises_foot_clearance(planner, hopper_reference):
     # the base rises much less than the foot does
     for clearance, rise in zip(clearances, base_rise):
         assert rise < 0.5 * (clearance - ref_feet)
+
+
+def cart_enforced_violation(plan, mu=0.5, enforce_normal=True) -> float:
+    """The largest violation of the cart's complementarity pairs recomputed from the plan
+    with the kinematics written out here: the tip's tangential velocity
+    xdot + cos(theta1) theta1dot + cos(theta1 + theta2)(theta1dot + theta2dot) and, when
+    the normal pair is enforced (not replaced by the distance ERM), the tip height."""
+    q, v = plan.q[1:], plan.v[1:]
+    theta1, theta12 = q[:, 1], q[:, 1] + q[:, 2]
+    vt = (v[:, 0] + np.cos(theta1) * v[:, 1] + np.cos(theta12) * (v[:, 1] + v[:, 2]))[:, None]
+    lam_n, lam_p, lam_m, gamma = (plan.lambda_normal, plan.lambda_tangent_pos,
+                                  plan.lambda_tangent_neg, plan.gamma)
+    pairs = [(gamma + vt, lam_p), (gamma - vt, lam_m), (mu * lam_n - lam_p - lam_m, gamma)]
+    if enforce_normal:
+        pairs.append((cart_tip_height(q)[:, None], lam_n))
+    worst = float(np.max(-np.minimum(lam_n, 0.0)))
+    for a, b in pairs:
+        worst = max(worst, float(np.max(a * b)), float(np.max(-a)), float(np.max(-b)))
+    return worst
+
+
+@pytest.mark.parametrize("sigma_phi", [0.01, 0.1])
+def test_cart_default_erm_meets_the_conditions_at_no_higher_cost(planner, cart_reference,
+                                                                sigma_phi):
+    """The cart's default (formulation warm-barrier: a small monotone barrier from the
+    reference) against formulation: complementarity (IPOPT's default path), both from the
+    same reference: both meet the strict conditions that stay enforced, recomputed from
+    the trajectories, and the default costs no more (measured: the same optimum at
+    0.01 m, 7.7 % lower at 0.1 m, in 344 instead of 1007 iterations)."""
+    assert cart_enforced_violation(cart_reference) <= 1e-6
+    plans = {form: planner.plan(PlanRequest(model="cart", method="erm", height_sigma=sigma_phi,
+                                            formulation=form), warm_start=cart_reference)
+             for form in ("warm-barrier", "complementarity")}
+    for form, plan in plans.items():
+        assert plan.success, (form, plan.summary())
+        assert plan.request.contact_handling == "erm-distance"
+        assert cart_enforced_violation(plan, enforce_normal=False) <= 1e-6, form
+        assert plan.max_dynamics_residual <= 1e-8
+    assert plans["warm-barrier"].cost <= plans["complementarity"].cost * (1 + 1e-6)
