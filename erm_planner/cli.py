@@ -13,6 +13,7 @@ import sys
 
 from .request import METHODS, InvalidRequestError, PlanRequest
 from .optimization.distributions import DISTRIBUTIONS
+from .optimization.treatments import FORMULATIONS
 from .robots import model_argument, robot_names
 from .scenario import load_scenario
 
@@ -37,7 +38,7 @@ def _plan_command(args) -> int:
                           max_solve_time=args.max_solve_time, request_id=args.request_id or "",
                           height_distribution=args.height_distribution,
                           friction_distribution=args.friction_distribution,
-                          terrain_profile=profile)
+                          terrain_profile=profile, formulation=args.formulation)
     result = Planner().plan(request, scenario=scenario)
     result.to_json(args.output)
     print(result.summary())
@@ -66,6 +67,9 @@ def add_plan_parser(subparsers) -> None:
     p.add_argument("--friction-distribution", choices=sorted(DISTRIBUTIONS), default=None,
                    help="law of the uncertain friction (default: the scenario's, gaussian)")
     p.add_argument("--erm-weight", type=float, default=None, help="ERM weight beta")
+    p.add_argument("--formulation", choices=FORMULATIONS, default=None,
+                   help="how the deterministic pairs are kept and solved (default: the "
+                        "scenario's erm.formulation; complementarity: the paper's)")
     p.add_argument("--knots", type=int, default=None)
     p.add_argument("--duration", type=float, default=None, help="horizon (s)")
     p.add_argument("--max-solve-time", type=float, default=None, help="wall-clock limit (s)")

@@ -191,3 +191,17 @@ def test_bad_formulation_options_in_a_scenario_are_named(options, words):
     data["erm"]["formulation_warm_start_solver"] = options
     with pytest.raises(ValueError, match=rf"erm: formulation_warm_start_solver.*{words}"):
         Scenario.from_mapping(data, source="test")
+
+
+def test_plan_command_selects_the_formulation(tmp_path):
+    from erm_planner.cli import main
+    from erm_planner.result import PlanResult
+
+    out = tmp_path / "erm.json"
+    assert main(["plan", "--model", "block", "--method", "erm", "--friction-sigma", "0.1",
+                 "--knots", "31", "--formulation", "complementarity",
+                 "--output", str(out)]) == 0
+    plan = PlanResult.from_json(out)
+    assert plan.request.formulation == "complementarity"
+    assert plan.request.contact_handling == "erm-friction"
+    assert sliding_violation(plan) <= 1e-6
