@@ -63,11 +63,10 @@ erm:
   # the start point first). Measured from the shipped reference (docs/performance.md,
   # "Cart"): the same cost at six of the seven sweep sigmas, 7.7 % lower at 0.1 m, and
   # 885 instead of 1492 IPOPT iterations over the sweep (0.1 m: 344 instead of 1007).
-  # formulation: complementarity keeps IPOPT's default path, for comparison.
+  # formulation: complementarity (or penalty) keeps IPOPT's default path, for comparison.
   formulation: warm-barrier
-  warm_start_solver: {mu_strategy: monotone, mu_init: 1.0e-6}
   formulation_warm_start_solver:
-    complementarity: {}
+    warm-barrier: {mu_strategy: monotone, mu_init: 1.0e-6}
   relaxation_schedule: [0.0]
   sigma_sweep: [1.0e-4, 3.1623e-4, 1.0e-3, 3.1623e-3, 1.0e-2, 3.1623e-2, 1.0e-1]   # m (= paper's logspace(-3, 0, 7) / 10)
 worst_case:

@@ -75,8 +75,7 @@ class PlanRequest:
             warm-barrier (the complementarity NLP, solved along the IPOPT path the
             scenario gives that name: the cart's default). A scenario may give a
             formulation warm-start options of its own
-            (``erm.formulation_warm_start_solver``; the cart's ``complementarity``:
-            IPOPT's default path, as before).
+            (``erm.formulation_warm_start_solver``: the cart's ``warm-barrier``).
         height_distribution, friction_distribution: the law of the uncertain height and
             friction (a registered distribution: gaussian, logistic), with the mean and
             standard deviation above; the ERM terms and the simulator's sampled

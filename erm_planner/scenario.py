@@ -202,7 +202,11 @@ class ErmSection:
     multipliers too (IPOPT ``warm_start_init_point``). ``formulation``: how the ERM
     handlings keep the deterministic sliding pairs when a request names no handling:
     ``complementarity`` (the paper's constraints) or ``penalty`` (an exact penalty,
-    optimization/treatments/penalty.py).
+    optimization/treatments/penalty.py), or ``warm-barrier`` (the complementarity NLP
+    along the IPOPT path this section gives it: the cart's).
+    ``formulation_warm_start_solver``: per formulation name, the options that replace
+    ``warm_start_solver`` for a request with that formulation (the cart's
+    ``warm-barrier``: a small monotone barrier).
     """
 
     default_handling: str = "erm-friction"
@@ -213,8 +217,6 @@ class ErmSection:
     warm_start_solver: dict = field(default_factory=dict)
     warm_start_multipliers: bool = False
     pipeline: tuple[PipelineStage, ...] = ()
-    # formulation name -> the ``warm_start_solver`` of a request with that formulation
-    # (replacing the one above; the cart: ``complementarity`` -> {})
     formulation_warm_start_solver: dict = field(default_factory=dict)
 
 

@@ -172,6 +172,10 @@ def test_cart_formulations_resolve_to_their_warm_start_paths():
     assert default.warm_stage_solver_options["mu_strategy"] == "monotone"
     assert default.warm_stage_solver_options["mu_init"] == pytest.approx(1e-6)
     assert "mu_strategy" not in paper.warm_stage_solver_options
+    penalty = resolve_request(PlanRequest(model="cart", method="erm", height_sigma=0.01,
+                                          formulation="penalty"))
+    assert penalty.contact_handling == "erm-distance-penalty"
+    assert "mu_strategy" not in penalty.warm_stage_solver_options
     assert default.reference_pipeline == paper.reference_pipeline
     # a friction sigma under warm-barrier still picks the complementarity handling
     friction = resolve_request(PlanRequest(model="cart", method="erm", friction_sigma=0.1))
