@@ -11,6 +11,7 @@ from pathlib import Path
 import yaml
 
 from .optimization.distributions import DISTRIBUTIONS
+from .optimization.treatments import FORMULATIONS
 from .robots import get_robot, robot_names
 
 
@@ -154,6 +155,24 @@ def _pipeline(data, where: str) -> tuple[PipelineStage, ...]:
     return tuple(stages)
 
 
+def _by_formulation(data, where: str) -> dict[str, dict]:
+    """A mapping of formulation names (FORMULATIONS) to option mappings; an unknown name or
+    a value that is not a mapping is an error naming it."""
+    if not data:
+        return {}
+    if not isinstance(data, dict):
+        raise ValueError(f"scenario: {where}: expected a mapping of formulation names")
+    unknown = sorted(set(data) - set(FORMULATIONS))
+    if unknown:
+        raise ValueError(f"scenario: {where}: unknown formulations {unknown}; expected "
+                         f"some of {list(FORMULATIONS)}")
+    for name, options in data.items():
+        if not isinstance(options or {}, dict):
+            raise ValueError(f"scenario: {where}: {name}: expected a mapping of IPOPT "
+                             f"options, got {options!r}")
+    return {name: dict(options or {}) for name, options in data.items()}
+
+
 @dataclass(frozen=True)
 class ReferenceSection:
     """The reference (non-robust) solve: its relaxation schedule s_1 > ... > 0, and its
@@ -183,7 +202,11 @@ class ErmSection:
     multipliers too (IPOPT ``warm_start_init_point``). ``formulation``: how the ERM
     handlings keep the deterministic sliding pairs when a request names no handling:
     ``complementarity`` (the paper's constraints) or ``penalty`` (an exact penalty,
-    optimization/treatments/penalty.py).
+    optimization/treatments/penalty.py), or ``warm-barrier`` (the complementarity NLP
+    along the IPOPT path this section gives it: the cart's).
+    ``formulation_warm_start_solver``: per formulation name, the options that replace
+    ``warm_start_solver`` for a request with that formulation (the cart's
+    ``warm-barrier``: a small monotone barrier).
     """
 
     default_handling: str = "erm-friction"
@@ -194,6 +217,7 @@ class ErmSection:
     warm_start_solver: dict = field(default_factory=dict)
     warm_start_multipliers: bool = False
     pipeline: tuple[PipelineStage, ...] = ()
+    formulation_warm_start_solver: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -293,7 +317,10 @@ class Scenario:
             friction_sigma=None if erm.friction_sigma is None else float(erm.friction_sigma),
             warm_start_solver=dict(erm.warm_start_solver or {}),
             warm_start_multipliers=bool(erm.warm_start_multipliers),
-            pipeline=_pipeline(erm.pipeline, f"{where}: erm: pipeline"))
+            pipeline=_pipeline(erm.pipeline, f"{where}: erm: pipeline"),
+            formulation_warm_start_solver=_by_formulation(
+                erm.formulation_warm_start_solver,
+                f"{where}: erm: formulation_warm_start_solver"))
         worst = _section(WorstCaseSection, data.get("worst_case"), f"{where}: worst_case")
         data["worst_case"] = replace(worst, frictions=tuple(_floats(
             worst.frictions, f"{where}: worst_case: frictions")))
