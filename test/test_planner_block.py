@@ -117,6 +117,32 @@ def test_worst_case_uses_lowest_friction(planner):
     np.testing.assert_allclose(np.abs(friction[moving]), 0.3 * G, atol=1e-4)
 
 
+def test_worst_case_starts_on_the_sliding_branch_of_its_lowest_friction(planner):
+    """The worst case's start point is a complementarity point of the stage it starts
+    (the reference at the lowest friction), and the worst case is that reference: the
+    same plan as the reference requested at that friction (an independent solve)."""
+    from erm_planner.request import resolve_request
+
+    request = PlanRequest(model="block", method="worst-case", goal_state=[8.0, 0.5, 0.0, 0.0],
+                          worst_case_frictions=[0.7, 0.3, 0.5])
+    guess = planner.initial_guess(planner.model("block"), resolve_request(request), 0.3)
+    sliding = guess["lambda_tangent_pos"] + guess["lambda_tangent_neg"]
+    moving = (guess["lambda_normal"] > 0) & (guess["gamma"] > 0)
+    assert np.count_nonzero(moving) >= 90
+    np.testing.assert_allclose(sliding[moving], 0.3 * G)
+    worst = planner.plan(request)
+    same = planner.plan(PlanRequest(model="block", goal_state=[8.0, 0.5, 0.0, 0.0],
+                                    friction_mean=0.3))
+    assert worst.success and same.success
+    assert worst.cost == pytest.approx(same.cost, rel=1e-9)
+    np.testing.assert_allclose(worst.u, same.u, atol=1e-5)
+    defects, pairs = block_residuals(json.loads(json.dumps(worst.to_dict())))
+    assert np.max(np.abs(defects)) <= 1e-8
+    for name in ("normal", "sliding_pos", "sliding_neg"):
+        a, b = pairs[name]
+        assert np.min(a) >= -1e-6 and np.min(b) >= -1e-6 and np.max(a * b) <= 1e-6, name
+
+
 def test_robust_lcp_counterpart_solves(planner, block_reference):
     result = planner.plan(PlanRequest(model="block", method="worst-case",
                                       contact_handling="robust-lcp",
