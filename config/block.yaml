@@ -38,7 +38,10 @@ erm:
   # reference's point close to its bounds (with the library's bound_push 1e-2, sigma 0.1
   # took >3000 iterations). mu_init is not set: under mu_strategy adaptive IPOPT ignores it
   # (the same iterations to the last digit with 1e-4, 1e-3, 1e-2 or none)
-  warm_start_solver: {bound_push: 1.0e-6, bound_frac: 1.0e-6}
+  # mu_strategy adaptive: the reference's monotone barrier (solver: below) is for cold
+  # starts; warm-started from a plan, the adaptive barrier takes 377 ERM iterations over
+  # the sweep, the monotone one 847-1512 (docs/performance.md, "Fourth round")
+  warm_start_solver: {bound_push: 1.0e-6, bound_frac: 1.0e-6, mu_strategy: adaptive}
   # start the ERM stage from the reference's multipliers too (IPOPT warm_start_init_point;
   # the rows both NLPs share, by constraint group): sigma 1 71 -> 34 iterations, 1e-3
   # 16 -> 11; at 0.01-0.3 the counts move either way by up to 2x, same optima
@@ -50,5 +53,10 @@ worst_case:
 # default scaling ~3x slower per factorization here, and the initial guess, built on the
 # sliding branch, satisfies the complementarity conditions, so it is kept close to its
 # bounds (bound_push/frac 1e-8 instead of 1e-2): block reference 45 -> 19 iterations,
-# 0.55 -> 0.075 s (docs/performance.md)
-solver: {mumps_scaling: 8, bound_push: 1.0e-8, bound_frac: 1.0e-8}
+# 0.55 -> 0.075 s (docs/performance.md). A monotone barrier from mu = 1e-2 (IPOPT's
+# mu_init, which it reads only under mu_strategy monotone): the cold-started reference
+# 19 -> 15 iterations, each without the adaptive barrier's extra solves (x0.65 in time),
+# the same optima over 12 varied requests (one lower: 201 knots, -1.3 %); the ERM stage
+# sets adaptive again (erm.warm_start_solver above)
+solver: {mumps_scaling: 8, bound_push: 1.0e-8, bound_frac: 1.0e-8, mu_strategy: monotone,
+         mu_init: 1.0e-2}
