@@ -21,7 +21,7 @@ export AMENT_PREFIX_PATH := $(VENV)$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PAT
 # bootstrapper from putting .venv/lib on LD_LIBRARY_PATH.
 unexport _ROS_WHEELS_BOOTSTRAP_COMPLETE
 
-.PHONY: setup test test-fast lint demo bench bench-drake reliability clean distclean
+.PHONY: setup test test-fast lint demo bench bench-drake bench-formulations reliability clean distclean
 
 setup:
 	bash scripts/setup.sh
@@ -51,6 +51,12 @@ bench: setup
 bench-drake: setup
 	bash bench/setup-drake.sh
 	$(PY) bench/drake_baseline.py $(BENCH_ARGS)
+
+# Every robot's default formulation against the paper's complementarity form (and Drake +
+# SNOPT on the block's NLP when bench/.venv-drake exists), interleaved; docs/performance.md.
+# BENCH_ARGS: e.g. --models block --runs 5, or --max-sigmas 2 --skip-replay for the slow robots
+bench-formulations: setup
+	$(PY) bench/formulations.py $(BENCH_ARGS)
 
 # Re-measure the figures of docs/reliability.md (runs the robustness tests).
 reliability: setup

@@ -24,7 +24,10 @@ writes it into a Drake MathematicalProgram:
   quadratic constraint: g_i(w) = c_i + b_i'w + 1/2 w'H_i w, with c_i, b_i, H_i read from
   CasADi (value, gradient and Hessian at w = 0). The product complementarity stays a product
   ``a*b <= s`` with a >= 0 and b >= 0 as bounds, exactly as erm_planner has it;
-* the same cost: the quadratic running cost exactly (AddQuadraticCost), plus, for the ERM,
+* the same cost: the quadratic running cost exactly (AddQuadraticCost), for a penalty
+  handling (the block ERM's default, erm-friction-penalty) the penalty
+  beta * penalty_ratio * sum a*b of its sliding pairs exactly (a, b affine: a quadratic,
+  indefinite cost), plus, for the ERM,
   beta * sum_k E[min(gamma, F)^2] with F ~ N(mu lambda_N - lambda_T+ - lambda_T-,
   (sigma_mu lambda_N)^2), the same closed form and the same sigma floor as
   erm_planner.optimization.distributions.gaussian, in numpy with math.erf (pydrake has no
@@ -214,6 +217,25 @@ def _running_cost_quadratic(tr, p_running):
     return float(f0), np.asarray(b0).ravel(), np.asarray(ca.DM(Q).full())
 
 
+def _penalty_cost_quadratic(tr, p):
+    """beta * penalty_ratio * sum a*b over the handling's penalized pairs (the exact
+    penalty of treatments/penalty.py, the block ERM default's sliding pairs) as
+    1/2 w'Qw + b'w + c, exactly: a and b are affine in w for the block. None when the
+    handling penalizes no pair."""
+    import casadi as ca
+    pairs = tr.handling.penalized_pairs()
+    if not pairs:
+        return None
+    w = tr.nlp["x"]
+    values = dict(zip(tr.diagnostics.name_out(), tr.diagnostics(w, ca.DM(p))))
+    P = tr.parameters.split(p)
+    rho = float(P["erm_weight"]) * float(P["penalty_ratio"])
+    f = rho * sum(ca.sum1(ca.sum2(values[f"a_{n}"] * values[f"b_{n}"])) for n in pairs)
+    H, grad = ca.hessian(f, w)
+    f0, b0, Q = ca.Function("pq", [w], [f, grad, H])(np.zeros(w.shape[0]))
+    return float(f0), np.asarray(b0).ravel(), np.asarray(ca.DM(Q).full())
+
+
 _SQRT2 = math.sqrt(2.0)
 _INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
 _erf = np.vectorize(math.erf, otypes=[float])
@@ -307,6 +329,12 @@ class DrakeProgram:
         support = np.flatnonzero((b0 != 0) | (Q != 0).any(axis=0))
         prog.AddQuadraticCost(Q[np.ix_(support, support)], b0[support], f0, w[support],
                               is_convex=True)
+        penalty = self.penalty = _penalty_cost_quadratic(tr, p)
+        if penalty is not None:          # indefinite: a*b of two non-negative factors
+            f0, b0, Q = penalty
+            support = np.flatnonzero((b0 != 0) | (Q != 0).any(axis=0))
+            prog.AddQuadraticCost(Q[np.ix_(support, support)], b0[support], f0, w[support],
+                                  is_convex=False)
         self.erm = None
         if _erm_pairs(tr):
             if "normal" in _erm_pairs(tr) or float(P["erm_weight"]) == 0.0:
@@ -352,6 +380,8 @@ def check_identical(case: Case, dp: DrakeProgram, rng) -> dict:
                                        [ca.gradient(tr.nlp["f"], tr.nlp["x"])])(x, p0)).ravel()
         mine = np.zeros_like(grad)
         mine[dp.erm.index] = dp.erm.value_grad(x[dp.erm.index])[1]
+        if dp.penalty is not None:       # the penalty's gradient Q x + b (beta in it too)
+            mine += dp.penalty[2] @ x + dp.penalty[1]
         worst_f = max(worst_f, float(np.max(np.abs(grad0 + mine - grad)
                                             / (1.0 + np.abs(grad)))))
     if worst_g > 1e-9 or worst_f > 1e-9:

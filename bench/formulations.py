@@ -1,21 +1,42 @@
-"""Formulation benchmark: the shipped default against the paper's complementarity form.
+"""Formulation benchmark: every robot's shipped default against the paper's complementarity form.
 
-    .venv/bin/python bench/formulations.py                        # block, cart, hopper
-    .venv/bin/python bench/formulations.py --models block --runs 5 --output bench/formulations.json
+    make bench-formulations                                       # block, cart, hopper
+    .venv/bin/python bench/formulations.py --models block --runs 3 \
+        --output bench/formulations-block.json
+    .venv/bin/python bench/formulations.py --models cart hopper --max-sigmas 2 --skip-replay
 
-For each robot and method (the reference; ERM at the paper's sigmas, warm-started from the
-reference; worst case) it solves the request with the scenario's default formulation and
-with ``formulation: complementarity`` (the paper's: every deterministic pair a
-constraint), interleaved run by run so that load from other processes hits both alike,
-and prints per row: IPOPT iterations, the median time over ``--runs`` solves on a built
-solver, the cost, the largest complementarity violation recomputed by the planner's
-diagnostics, and for the block the final-error spread (range) of the plan's open-loop
-replays over the paper's frictions linspace(0.3, 0.7, 10). Then a family of varied block
-requests (goals, frictions, knots, sigmas) counts how often the default lands at a lower,
-the same or a higher cost than the paper's form (relative difference 1e-6).
+One run reports, per robot and method, the scenario's default (whatever config/<robot>.yaml
+ships now: its ERM formulation, handlings, solver options, pipelines) against the paper's
+form, interleaved run by run so that load from other processes hits both alike:
 
-Ratios are default time / complementarity time measured in the same run. No timing here
-is asserted by a test.
+* methods, read from the scenario and the robot's study defaults (nothing here names a
+  robot's configuration): the reference; the ERM at every sigma of the scenario's
+  ``erm.sigma_sweep`` on the robot's study sigma field (friction for the block, distance
+  for the cart, combined for the hopper: the study's ``erm_scenario_fields`` add the
+  scenario's fixed friction sigma), warm-started from that form's reference; the worst
+  case; the robust LCP (``--robust-lcp-models``, default the block);
+* the paper's form: ``formulation: complementarity`` for the ERM (every deterministic pair a
+  constraint); for the other methods the strict counterpart of the default's handling
+  when that is a penalty handling, else the same request (the row says "same"; solved
+  once);
+* per form: IPOPT iterations (all stages), the median time of ``Planner.plan`` over
+  ``--runs`` solves after an untimed one that builds the solvers (so: on built solvers,
+  the planner's own overhead included), the cost,
+  the largest complementarity violation the planner recomputes, and the replay spread
+  (range of the final position error of open-loop replays on the robot's study
+  perturbations: the block's ten frictions 0.3-0.7, the cart's and hopper's five height
+  offsets +-5 cm; ``--skip-replay`` leaves it out); the time ratio default / paper;
+* Drake + SNOPT on the identical block NLP (bench/drake_baseline.py, run as a subprocess
+  in the same run: it interleaves erm_planner and SNOPT run by run and scores both with
+  erm_planner's diagnostics) for the block reference and one block ERM (``--drake-sigma``),
+  when bench/.venv-drake exists (``bash bench/setup-drake.sh``); otherwise it says SKIP;
+* a family of varied block ERM requests (goals 2/5/8 m, frictions 0.3/0.7, sigmas
+  0.03/0.3, 51 and 201 knots), each warm-started from its own reference, counting how often
+  the default lands at a lower, the same or a higher cost than the paper's form (relative
+  difference 1e-6), or fails.
+
+The cart and hopper rows take minutes (``--models``, ``--max-sigmas``, ``--runs``,
+``--skip-replay``, ``--skip-family``, ``--skip-drake``). No timing here is asserted by a test.
 """
 
 from __future__ import annotations
@@ -24,79 +45,144 @@ import argparse
 import json
 import os
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
+from erm_planner.optimization.treatments import get_contact_handling
 from erm_planner.planner import Planner, PlanRequest
+from erm_planner.request import resolve_request
+from erm_planner.robots import get_robot
+from erm_planner.scenario import load_scenario
 from erm_planner.simulation.simulator import replay_many
-from erm_planner.simulation.terrain import Terrain
+from erm_planner.simulation.terrain import Terrain, terrain_set
 
-BLOCK_SIGMAS = [1e-4, 3.1623e-4, 1e-3, 3.1623e-3, 1e-2, 3.1623e-2, 1e-1, 3.1623e-1, 1.0]
-CASES = {
-    "block": [("reference", {})] + [("erm", {"friction_sigma": s}) for s in BLOCK_SIGMAS]
-    + [("worst-case", {})],
-    "cart": [("reference", {}), ("erm", {"height_sigma": 0.001}),
-             ("erm", {"height_sigma": 0.01})],
-    "hopper": [("reference", {}), ("erm", {"friction_sigma": 0.01, "height_sigma": 0.05})],
-}
+ROOT = Path(__file__).resolve().parent.parent
+MODELS = ("block", "cart", "hopper")
+FORMS = ("default", "complementarity")
 FAMILY = ([{"goal_state": [gx, 0.5, 0.0, 0.0], "friction_mean": mu, "friction_sigma": s}
            for gx in (2.0, 5.0, 8.0) for mu in (0.3, 0.7) for s in (0.03, 0.3)]
           + [{"knots": n, "friction_sigma": s} for n in (51, 201) for s in (0.03, 0.1)])
-FORMS = ("default", "complementarity")
-PAPER_FRICTIONS = np.linspace(0.3, 0.7, 10)
+# issue 12's block targets (seconds; a benchmark shows them, no test asserts them)
+BLOCK_TARGETS = {"reference_s": 0.03, "erm_s": 0.2, "sweep_s": 1.5, "drake_speedup": 20.0,
+                 "erm_stage_iterations": 200, "sweep_iterations": 1000}
 
 
-def _request(model, method, fields, form):
-    extra = {} if form == "default" else {"formulation": form}
-    if method == "reference" or method == "worst-case":
-        # the reference stages' handling is the scenario's either way
-        extra = {}
-    return PlanRequest(model=model, method=method, **fields, **extra)
+def _subsample(values: list, count: int) -> list:
+    """``count`` of ``values`` evenly spread, ends included (all when count is 0)."""
+    if not count or count >= len(values):
+        return list(values)
+    index = np.unique(np.round(np.linspace(0, len(values) - 1, count)).astype(int))
+    return [values[i] for i in index]
 
 
-def _spread(plan) -> float:
-    terrains = [Terrain(float(mu), plan.request.height_mean) for mu in PAPER_FRICTIONS]
-    errors = [r.final_position_error for r in replay_many(plan, terrains)]
+def cases_for(model: str, max_sigmas: int, robust_lcp: bool) -> list[tuple[str, str, dict]]:
+    """(label, method, request fields) of every row of ``model``, from its scenario."""
+    scenario = load_scenario(model)
+    study = get_robot(model).study
+    extra = {name: getattr(scenario.erm, name) for name in study.erm_scenario_fields
+             if getattr(scenario.erm, name, None) is not None}
+    cases = [("reference", "reference", {})]
+    for sigma in _subsample(list(scenario.erm.sigma_sweep), max_sigmas):
+        fields = {study.sigma_field: float(sigma), **extra}
+        cases.append((f"erm {study.sigma_field}={sigma:g}", "erm", fields))
+    cases.append(("worst case", "worst-case", {}))
+    if robust_lcp:
+        cases.append(("robust LCP", "worst-case", {"contact_handling": "robust-lcp"}))
+    return cases
+
+
+def paper_request(model: str, method: str, fields: dict) -> PlanRequest | None:
+    """The paper's (complementarity) form of a request, or None when the default is it."""
+    if method == "erm":
+        return PlanRequest(model=model, method=method, formulation="complementarity", **fields)
+    resolved = resolve_request(PlanRequest(model=model, method=method, **fields))
+    strict = get_contact_handling(resolved.contact_handling).strict_counterpart
+    if fields.get("contact_handling") or not strict:
+        return None
+    return PlanRequest(model=model, method=method, **{**fields, "contact_handling": strict})
+
+
+def perturbed_terrains(model: str, plan) -> list[Terrain]:
+    """The robot's study perturbations around the plan's nominal terrain."""
+    study = get_robot(model).study
+    nominal = Terrain(plan.request.friction_mean, plan.request.height_mean)
+    return terrain_set(nominal, study.frictions, study.height_offsets)
+
+
+def replay_spread(model: str, plan) -> float | None:
+    if not plan.success:
+        return None
+    errors = [r.final_position_error for r in replay_many(plan, perturbed_terrains(model, plan))]
     return float(np.ptp(errors))
 
 
-def bench_model(model: str, runs: int) -> list[dict]:
+def _entry(result, times: list[float], spread) -> dict:
+    return {"handling": result.request.contact_handling, "status": str(result.status),
+            "stages": [s.label for s in result.stages],
+            "iterations": result.iterations,
+            "stage_iterations": [s.iterations for s in result.stages],
+            "median_s": statistics.median(times),
+            "times_s": times, "cost": result.cost,
+            "max_complementarity_violation": result.max_complementarity_violation,
+            "replay_range_m": spread}
+
+
+def bench_model(model: str, runs: int, max_sigmas: int, robust_lcp: bool,
+                skip_replay: bool) -> list[dict]:
     planners = {form: Planner() for form in FORMS}
-    refs = {form: planners[form].plan(PlanRequest(model=model)) for form in FORMS}
+    cases = cases_for(model, max_sigmas, robust_lcp)
+    ref_paper = paper_request(model, "reference", {}) or PlanRequest(model=model)
+    references = {"default": planners["default"].plan(PlanRequest(model=model)),
+                  "complementarity": planners["complementarity"].plan(ref_paper)}
     rows = []
-    for method, fields in CASES[model]:
-        times = {form: [] for form in FORMS}
-        results = {}
+    for label, method, fields in cases:
+        requests = {"default": PlanRequest(model=model, method=method, **fields),
+                    "complementarity": paper_request(model, method, fields)}
+        forms = [f for f in FORMS if requests[f] is not None]
+        times: dict = {form: [] for form in forms}
+        results: dict = {}
+        for form in forms:       # untimed: builds (or reuses) each form's solvers
+            planners[form].plan(requests[form],
+                                warm_start=references[form] if method == "erm" else None)
         for _ in range(runs):
-            for form in FORMS:
-                warm = refs[form] if method == "erm" else None
-                req = _request(model, method, fields, form)
+            for form in forms:
+                warm = references[form] if method == "erm" else None
                 start = time.perf_counter()
-                results[form] = planners[form].plan(req, warm_start=warm)
+                results[form] = planners[form].plan(requests[form], warm_start=warm)
                 times[form].append(time.perf_counter() - start)
-        row = {"model": model, "method": method, "fields": fields}
-        for form in FORMS:
-            r = results[form]
-            row[form] = {"handling": r.request.contact_handling, "status": str(r.status),
-                         "iterations": r.iterations,
-                         "stage_iterations": [s.iterations for s in r.stages],
-                         "median_s": statistics.median(times[form][1:] or times[form]),
-                         "first_s": times[form][0], "cost": r.cost,
-                         "max_complementarity_violation": r.max_complementarity_violation,
-                         "replay_range_m": _spread(r) if model == "block" else None}
-        row["time_ratio"] = row["default"]["median_s"] / row["complementarity"]["median_s"]
+        row = {"model": model, "case": label, "method": method, "fields": fields,
+               "same_formulation": len(forms) == 1}
+        for form in forms:
+            spread = None if skip_replay else replay_spread(model, results[form])
+            row[form] = _entry(results[form], times[form], spread)
+        if len(forms) == 2:
+            d, c = row["default"], row["complementarity"]
+            row["time_ratio"] = d["median_s"] / c["median_s"]
+            row["cost_rel_diff"] = d["cost"] / c["cost"] - 1 if c["cost"] else None
         rows.append(row)
-        d, c = row["default"], row["complementarity"]
-        spread = (f" range {d['replay_range_m']:.3f} / {c['replay_range_m']:.3f} m"
-                  if d["replay_range_m"] is not None else "")
-        print(f"{model:6s} {method:10s} {json.dumps(fields):28s} "
-              f"{d['handling']:>20s} it {d['iterations']:5d} {d['median_s']:7.3f} s | "
-              f"{c['handling']:>13s} it {c['iterations']:5d} {c['median_s']:7.3f} s | "
-              f"x{row['time_ratio']:.2f} cost {d['cost'] / c['cost'] - 1:+.1e} "
-              f"compl {d['max_complementarity_violation']:.0e}{spread}", flush=True)
+        print_row(row)
     return rows
+
+
+def print_row(row: dict) -> None:
+    d = row["default"]
+    spread = "" if d["replay_range_m"] is None else f" range {d['replay_range_m']:.3f} m"
+    text = (f"{row['model']:6s} {row['case']:24s} default {d['handling']:>22s} "
+            f"it {d['iterations']:5d} {d['median_s']:7.3f} s cost {d['cost']:.8g} "
+            f"compl {d['max_complementarity_violation']:.0e}{spread} {d['status']}")
+    if row["same_formulation"]:
+        print(text + " | paper's form: the same request", flush=True)
+        return
+    c = row["complementarity"]
+    spread = "" if c["replay_range_m"] is None else f" range {c['replay_range_m']:.3f} m"
+    print(text + f" | paper {c['handling']:>13s} it {c['iterations']:5d} "
+          f"{c['median_s']:7.3f} s{spread} {c['status']} | time x{row['time_ratio']:.2f} "
+          f"cost {row['cost_rel_diff']:+.1e}", flush=True)
 
 
 def bench_family() -> dict:
@@ -121,7 +207,7 @@ def bench_family() -> dict:
             rel = d.cost / c.cost - 1
             kind = "lower" if rel < -1e-6 else "higher" if rel > 1e-6 else "same"
             counts[kind] += 1
-        rows.append({"fields": fields, "kind": kind,
+        rows.append({"fields": fields, "kind": kind, "reference_iterations": ref.iterations,
                      **{form: {"status": str(out[form].status), "cost": out[form].cost,
                                "iterations": out[form].iterations} for form in FORMS}})
         print(f"family {json.dumps(fields):70s} default it {d.iterations:5d} "
@@ -132,33 +218,120 @@ def bench_family() -> dict:
     return {"counts": counts, "iterations": iterations, "rows": rows}
 
 
+def run_drake(runs: int, sigma: float) -> dict:
+    """bench/drake_baseline.py as a subprocess (it re-executes itself in bench/.venv-drake,
+    or prints SKIP): the block reference (``runs`` interleaved runs) and the block ERM at
+    ``sigma`` (one run: SNOPT takes minutes there)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "drake.json")
+        cmd = [sys.executable, str(ROOT / "bench" / "drake_baseline.py"), "--runs", str(runs),
+               "--erm-runs", "1", "--sigma", repr(sigma), "--output", out]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        print(proc.stdout.rstrip(), flush=True)
+        if proc.returncode != 0:
+            print(proc.stderr.rstrip()[-2000:], flush=True)
+            return {"status": f"failed (exit {proc.returncode})"}
+        if not os.path.exists(out):
+            return {"status": "skipped", "message": proc.stdout.strip()}
+        with open(out) as f:
+            data = json.load(f)
+    summary = []
+    for case in data["cases"]:
+        snopt = case["solvers"]["snopt"]
+        summary.append({"case": case["case"],
+                        "erm_planner_median_s": case["solvers"]["erm_planner"]["median_s"],
+                        "snopt_median_s": snopt["median_s"],
+                        "speedup_vs_snopt": snopt["erm_planner_over_this"]["speedup_median"],
+                        "snopt_objective_rel_diff": snopt["objective_rel_diff_vs_erm_planner"],
+                        "snopt_status": snopt["status"]})
+    return {"status": "ran", "summary": summary, "baseline": data}
+
+
+def block_targets(rows: list[dict], drake: dict | None) -> list[str]:
+    lines = []
+    blk = [r for r in rows if r["model"] == "block"]
+    ref = next((r for r in blk if r["method"] == "reference"), None)
+    erm = [r for r in blk if r["method"] == "erm"]
+    t = BLOCK_TARGETS
+
+    def verdict(value, target, smaller=True):
+        ok = value <= target if smaller else value >= target
+        return "met" if ok else (f"MISSED x{value / target:.2f}" if smaller
+                                 else f"MISSED ({value:.1f} < {target:g})")
+
+    if ref:
+        s = ref["default"]["median_s"]
+        lines.append(f"block reference {s:.4f} s (target {t['reference_s']} s): "
+                     f"{verdict(s, t['reference_s'])}")
+    if erm:
+        worst = max(erm, key=lambda r: r["default"]["median_s"])
+        slowest = worst["default"]["median_s"]
+        lines.append(f"block ERM slowest {worst['case']} {slowest:.3f} s "
+                     f"(target {t['erm_s']} s each): {verdict(slowest, t['erm_s'])}; "
+                     f"over {t['erm_s']} s: "
+                     + (", ".join(f"{r['case']} {r['default']['median_s']:.3f}"
+                                  for r in erm if r["default"]["median_s"] > t["erm_s"])
+                        or "none"))
+        secs = sum(r["default"]["median_s"] for r in erm)
+        its = sum(r["default"]["iterations"] for r in erm)
+        stage = max(max(r["default"]["stage_iterations"]) for r in erm)
+        lines.append(f"block sweep {secs:.3f} s (target {t['sweep_s']} s): "
+                     f"{verdict(secs, t['sweep_s'])}; {its} iterations (target "
+                     f"{t['sweep_iterations']}): {verdict(its, t['sweep_iterations'])}; largest "
+                     f"stage {stage} (target {t['erm_stage_iterations']}): "
+                     f"{verdict(stage, t['erm_stage_iterations'])}")
+    if drake and drake.get("status") == "ran":
+        for entry in drake["summary"]:
+            lines.append(f"Drake + SNOPT, {entry['case']}: x{entry['speedup_vs_snopt']:.1f} "
+                         f"(target x{t['drake_speedup']:g}): "
+                         f"{verdict(entry['speedup_vs_snopt'], t['drake_speedup'], False)}")
+    return lines
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--models", nargs="+", default=list(CASES), choices=list(CASES))
-    parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--models", nargs="+", default=list(MODELS), choices=list(MODELS))
+    parser.add_argument("--runs", type=int, default=3, help="timed runs per row (block)")
+    parser.add_argument("--slow-runs", type=int, default=1,
+                        help="timed runs per row (cart, hopper)")
+    parser.add_argument("--max-sigmas", type=int, default=0,
+                        help="at most this many sigmas of each sweep, evenly spread (0: all)")
+    parser.add_argument("--robust-lcp-models", nargs="*", default=["block"])
+    parser.add_argument("--skip-replay", action="store_true")
     parser.add_argument("--skip-family", action="store_true")
+    parser.add_argument("--skip-drake", action="store_true")
+    parser.add_argument("--drake-runs", type=int, default=3)
+    parser.add_argument("--drake-sigma", type=float, default=0.1)
     parser.add_argument("--output", default="bench/formulations.json")
     args = parser.parse_args(argv)
-    try:
-        print(f"load average {os.getloadavg()}", flush=True)
-    except OSError:
-        pass
-    out: dict = {"rows": []}
+    load = os.getloadavg()
+    print(f"load average {load}", flush=True)
+    out: dict = {"load_average_start": load, "args": vars(args), "rows": []}
+    drake = None
     for model in args.models:
-        runs = args.runs if model == "block" else 1
-        out["rows"] += bench_model(model, runs)
-    block_rows = [r for r in out["rows"] if r["model"] == "block" and r["method"] == "erm"]
-    if block_rows:
+        runs = args.runs if model == "block" else args.slow_runs
+        out["rows"] += bench_model(model, runs, args.max_sigmas,
+                                   model in args.robust_lcp_models, args.skip_replay)
+        if model == "block" and not args.skip_drake:
+            drake = out["drake"] = run_drake(args.drake_runs, args.drake_sigma)
+    for model in args.models:
+        erm = [r for r in out["rows"] if r["model"] == model and r["method"] == "erm"]
         for form in FORMS:
-            its = sum(r[form]["iterations"] for r in block_rows)
-            secs = sum(r[form]["median_s"] for r in block_rows)
-            print(f"block nine-sigma ERM sweep, {form}: {its} iterations, {secs:.2f} s "
-                  f"(largest stage {max(max(r[form]['stage_iterations']) for r in block_rows)})")
-    if not args.skip_family and "block" in args.models:
-        out["family"] = bench_family()
+            done = [r for r in erm if form in r]
+            if done:
+                print(f"{model} ERM sweep ({len(done)} sigmas), {form}: "
+                      f"{sum(r[form]['iterations'] for r in done)} iterations, "
+                      f"{sum(r[form]['median_s'] for r in done):.2f} s (largest stage "
+                      f"{max(max(r[form]['stage_iterations']) for r in done)})")
+    if "block" in args.models:
+        out["block_targets"] = block_targets(out["rows"], drake)
+        print("\n".join(out["block_targets"]))
+        if not args.skip_family:
+            out["family"] = bench_family()
+    out["load_average_end"] = os.getloadavg()
     with open(args.output, "w") as f:
         json.dump(out, f, indent=1)
-    print(f"wrote {args.output}")
+    print(f"load average {out['load_average_end']}; wrote {args.output}")
     return 0
 
 
