@@ -468,7 +468,7 @@ def machine_info() -> dict:
     return info
 
 
-def run_case(case: Case, runs: int, rng) -> dict:
+def run_case(case: Case, runs: int, rng, kinds=("snopt", "ipopt")) -> dict:
     dp = DrakeProgram(case)
     check = check_identical(case, dp, rng)
     planner = case.planner
@@ -477,14 +477,14 @@ def run_case(case: Case, runs: int, rng) -> dict:
         return planner.plan(case.request, warm_start=case.warm_start)
 
     first = plan()           # builds (or reuses) the cached solver; not timed
-    times = {"erm_planner": [], "snopt": [], "ipopt": []}
+    times: dict = {"erm_planner": [], **{kind: [] for kind in kinds}}
     last = {}
     for _ in range(runs):    # interleaved: erm_planner, SNOPT, IPOPT, erm_planner, ...
         start = time.perf_counter()
         res = plan()
         times["erm_planner"].append(time.perf_counter() - start)
         last["erm_planner"] = res
-        for kind in ("snopt", "ipopt"):
+        for kind in kinds:
             elapsed, result, status, iterations = solve_drake(kind, case, dp)
             times[kind].append(elapsed)
             last[kind] = (result, status, iterations)
@@ -494,7 +494,9 @@ def run_case(case: Case, runs: int, rng) -> dict:
         "iterations": res.iterations, "objective_reported": res.cost,
         **case.score(case.tr.variables.pack(_result_blocks(res))),
     }}
-    for kind, name in (("snopt", "Drake + SNOPT"), ("ipopt", "Drake + IPOPT (L-BFGS, SPRAL)")):
+    names = {"snopt": "Drake + SNOPT", "ipopt": "Drake + IPOPT (L-BFGS, SPRAL)"}
+    for kind in kinds:
+        name = names[kind]
         result, status, iterations = last[kind]
         x = result.GetSolution(dp.w)
         rows[kind] = {"solver": name,
@@ -505,7 +507,7 @@ def run_case(case: Case, runs: int, rng) -> dict:
         row["times_s"] = times[key]
         row["median_s"] = statistics.median(times[key])
         row["min_s"], row["max_s"] = min(times[key]), max(times[key])
-    for kind in ("snopt", "ipopt"):
+    for kind in kinds:
         ratios = [a / b for a, b in zip(times["erm_planner"], times[kind])]
         rows[kind]["erm_planner_over_this"] = {
             "median": statistics.median(ratios), "min": min(ratios), "max": max(ratios),
@@ -530,7 +532,7 @@ def print_case(entry: dict):
           f"erm_planner NLP to {max(check['max_rel_error_g'], check['max_rel_error_f']):.1e})")
     print(f"{'solver':42s} {'status':28s} {'iter':>5s} {'median s':>9s} {'[min, max]':>17s} "
           f"{'objective':>14s} {'compl.viol':>10s} {'dyn.res':>8s}  erm_planner time / this")
-    for key in ("erm_planner", "snopt", "ipopt"):
+    for key in entry["solvers"]:
         r = entry["solvers"][key]
         ratio = ""
         if "erm_planner_over_this" in r:
@@ -560,6 +562,9 @@ def main(argv=None) -> int:
     parser.add_argument("--cases", nargs="+", default=["reference", "erm"],
                         choices=["reference", "erm"])
     parser.add_argument("--sigma", type=float, default=0.1, help="block ERM friction sigma")
+    parser.add_argument("--solvers", nargs="+", default=["snopt", "ipopt"],
+                        choices=["snopt", "ipopt"],
+                        help="the Drake solvers to run (Drake's IPOPT takes ~6 min on the ERM)")
     parser.add_argument("--output", default=str(ROOT / "bench" / "results-drake.json"))
     args = parser.parse_args(argv)
     if not HAVE_DRAKE:
@@ -591,13 +596,13 @@ def main(argv=None) -> int:
                          f"{reference.message}")
     entries = []
     if "reference" in args.cases:
-        entries.append(run_case(Case(planner, ref_request), args.runs, rng))
+        entries.append(run_case(Case(planner, ref_request), args.runs, rng, args.solvers))
         print_case(entries[-1])
     if "erm" in args.cases:
         erm_request = PlanRequest(model="block", method="erm", friction_sigma=args.sigma,
                                   solver_options=options)
         entries.append(run_case(Case(planner, erm_request, warm_start=reference),
-                                args.erm_runs, rng))
+                                args.erm_runs, rng, args.solvers))
         print_case(entries[-1])
     try:
         machine["loadavg_end"] = os.getloadavg()

@@ -225,7 +225,8 @@ def run_drake(runs: int, sigma: float) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "drake.json")
         cmd = [sys.executable, str(ROOT / "bench" / "drake_baseline.py"), "--runs", str(runs),
-               "--erm-runs", "1", "--sigma", repr(sigma), "--output", out]
+               "--erm-runs", "1", "--sigma", repr(sigma), "--solvers", "snopt",
+               "--output", out]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         print(proc.stdout.rstrip(), flush=True)
         if proc.returncode != 0:
