@@ -136,9 +136,12 @@ def bench_model(model: str, runs: int, max_sigmas: int, robust_lcp: bool,
                 skip_replay: bool) -> list[dict]:
     planners = {form: Planner() for form in FORMS}
     cases = cases_for(model, max_sigmas, robust_lcp)
-    ref_paper = paper_request(model, "reference", {}) or PlanRequest(model=model)
-    references = {"default": planners["default"].plan(PlanRequest(model=model)),
-                  "complementarity": planners["complementarity"].plan(ref_paper)}
+    ref_paper = paper_request(model, "reference", {})
+    references = {"default": planners["default"].plan(PlanRequest(model=model))}
+    # the paper's form of the reference: the same request (and plan) unless the default's
+    # reference handling is a penalty one
+    references["complementarity"] = (planners["complementarity"].plan(ref_paper)
+                                     if ref_paper is not None else references["default"])
     rows = []
     for label, method, fields in cases:
         requests = {"default": PlanRequest(model=model, method=method, **fields),
@@ -146,9 +149,10 @@ def bench_model(model: str, runs: int, max_sigmas: int, robust_lcp: bool,
         forms = [f for f in FORMS if requests[f] is not None]
         times: dict = {form: [] for form in forms}
         results: dict = {}
-        for form in forms:       # untimed: builds (or reuses) each form's solvers
-            planners[form].plan(requests[form],
-                                warm_start=references[form] if method == "erm" else None)
+        for form in forms:       # untimed: builds each form's solvers (the references did)
+            if method != "reference":
+                planners[form].plan(requests[form],
+                                    warm_start=references[form] if method == "erm" else None)
         for _ in range(runs):
             for form in forms:
                 warm = references[form] if method == "erm" else None

@@ -234,12 +234,12 @@ class Planner:
         lam_n = np.where(touching, weight, 0.0)
         jt = np.asarray(model.tangent_jacobian.map(n_int)(q)).reshape(model.nc, n_int, model.nq)
         vt = np.einsum("ckq,qk->ck", jt, v)
-        friction = mu * lam_n
+        sliding_force = mu * lam_n
         if req.profile is not None:
-            friction = req.profile.evaluate("friction_mean", px) * lam_n
+            sliding_force = req.profile.evaluate("friction_mean", px) * lam_n
         return {"x": x, "lambda_normal": lam_n,
-                "lambda_tangent_pos": np.where(vt < 0, friction, 0.0),
-                "lambda_tangent_neg": np.where(vt > 0, friction, 0.0),
+                "lambda_tangent_pos": np.where(vt < 0, sliding_force, 0.0),
+                "lambda_tangent_neg": np.where(vt > 0, sliding_force, 0.0),
                 "gamma": np.where(touching, np.abs(vt), 0.0)}
 
     # -- planning -------------------------------------------------------------------
