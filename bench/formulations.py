@@ -17,8 +17,8 @@ form, interleaved run by run so that load from other processes hits both alike:
   case; the robust LCP (``--robust-lcp-models``, default the block);
 * the paper's form: ``formulation: complementarity`` for the ERM (every deterministic pair a
   constraint); for the other methods the strict counterpart of the default's handling
-  when that is a penalty handling, else the same request (the row says "same"; solved
-  once);
+  when that is a penalty handling. A default that is the paper's form already (the same
+  resolved request but for its ``formulation`` field) is solved once (the row says "same");
 * per form: IPOPT iterations (all stages), the median time of ``Planner.plan`` over
   ``--runs`` solves after an untimed one that builds the solvers (so: on built solvers,
   the planner's own overhead included), the cost,
@@ -99,7 +99,13 @@ def cases_for(model: str, max_sigmas: int, robust_lcp: bool) -> list[tuple[str, 
 def paper_request(model: str, method: str, fields: dict) -> PlanRequest | None:
     """The paper's (complementarity) form of a request, or None when the default is it."""
     if method == "erm":
-        return PlanRequest(model=model, method=method, formulation="complementarity", **fields)
+        paper = PlanRequest(model=model, method=method, formulation="complementarity", **fields)
+        # the scenario's default may be the paper's form already (its handlings and
+        # stages the same): then it is solved once
+        mine = resolve_request(PlanRequest(model=model, method=method, **fields)).to_dict()
+        theirs = resolve_request(paper).to_dict()
+        mine.pop("formulation"), theirs.pop("formulation")
+        return None if mine == theirs else paper
     resolved = resolve_request(PlanRequest(model=model, method=method, **fields))
     strict = get_contact_handling(resolved.contact_handling).strict_counterpart
     if fields.get("contact_handling") or not strict:

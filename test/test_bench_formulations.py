@@ -50,6 +50,10 @@ def test_paper_form_is_the_complementarity_handling():
     assert formulations.paper_request("block", "reference", {}) is None
     assert formulations.paper_request("block", "worst-case",
                                       {"contact_handling": "robust-lcp"}) is None
+    # a default that is the paper's form already is solved once
+    cart = resolve_request(PlanRequest(model="cart", method="erm", height_sigma=0.01))
+    same = formulations.paper_request("cart", "erm", {"height_sigma": 0.01})
+    assert (same is None) == (cart.formulation == "complementarity")
     penalized = formulations.paper_request("block", "reference", {"contact_handling": "penalty"})
     assert penalized is None     # a request naming its handling is compared as it is
 

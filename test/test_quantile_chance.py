@@ -41,10 +41,19 @@ def test_chance_friction_plan_is_the_reference_at_the_quantile_friction(law):
     at_quantile = planner.plan(PlanRequest(model="block", method="reference",
                                            friction_mean=mu_eps))
     assert chance.success and at_quantile.success
-    for name in ("q", "v", "u", "lambda_tangent_pos", "lambda_tangent_neg"):
-        np.testing.assert_allclose(getattr(chance, name), getattr(at_quantile, name),
-                                   atol=1e-6 * max(1.0, np.max(np.abs(getattr(at_quantile,
-                                                                              name)))))
+    # q, v, u, and the net friction force lambda_T+ - lambda_T- (where the block is at rest
+    # any split of it satisfies both sliding pairs). The force to 2e-5 relative: it is the
+    # velocity change over h = 0.01 s, so a solve to IPOPT's tol 1e-8 fixes it to ~1e-5
+    # relative (each of the two plans is that close to a solve at tol 1e-12: 1.9e-5 and
+    # 3.7e-5 of 3.65 N, at the first and last knots), not to 1e-6
+    def net(plan):
+        return plan.lambda_tangent_pos - plan.lambda_tangent_neg
+
+    for name, value, rel in (("q", lambda r: r.q, 1e-6), ("v", lambda r: r.v, 1e-6),
+                             ("u", lambda r: r.u, 1e-6), ("net friction", net, 2e-5)):
+        expected = value(at_quantile)
+        np.testing.assert_allclose(value(chance), expected, err_msg=name,
+                                   atol=rel * max(1.0, np.max(np.abs(expected))))
     # the 10 % quantiles: -1.2816 sigma (Gaussian), sqrt(3)/pi log(1/9) = -1.2114 sigma
     # (logistic: heavier tails, yet a 10 % quantile closer to the mean)
     assert mu_eps == pytest.approx(0.5 + sigma * (NormalDist().inv_cdf(0.1) if law ==
