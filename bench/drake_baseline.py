@@ -24,7 +24,10 @@ writes it into a Drake MathematicalProgram:
   quadratic constraint: g_i(w) = c_i + b_i'w + 1/2 w'H_i w, with c_i, b_i, H_i read from
   CasADi (value, gradient and Hessian at w = 0). The product complementarity stays a product
   ``a*b <= s`` with a >= 0 and b >= 0 as bounds, exactly as erm_planner has it;
-* the same cost: the quadratic running cost exactly (AddQuadraticCost), plus, for the ERM,
+* the same cost: the quadratic running cost exactly (AddQuadraticCost), for a penalty
+  handling (the block ERM's default, erm-friction-penalty) the penalty
+  beta * penalty_ratio * sum a*b of its sliding pairs exactly (a, b affine: a quadratic,
+  indefinite cost), plus, for the ERM,
   beta * sum_k E[min(gamma, F)^2] with F ~ N(mu lambda_N - lambda_T+ - lambda_T-,
   (sigma_mu lambda_N)^2), the same closed form and the same sigma floor as
   erm_planner.optimization.distributions.gaussian, in numpy with math.erf (pydrake has no
@@ -214,6 +217,25 @@ def _running_cost_quadratic(tr, p_running):
     return float(f0), np.asarray(b0).ravel(), np.asarray(ca.DM(Q).full())
 
 
+def _penalty_cost_quadratic(tr, p):
+    """beta * penalty_ratio * sum a*b over the handling's penalized pairs (the exact
+    penalty of treatments/penalty.py, the block ERM default's sliding pairs) as
+    1/2 w'Qw + b'w + c, exactly: a and b are affine in w for the block. None when the
+    handling penalizes no pair."""
+    import casadi as ca
+    pairs = tr.handling.penalized_pairs()
+    if not pairs:
+        return None
+    w = tr.nlp["x"]
+    values = dict(zip(tr.diagnostics.name_out(), tr.diagnostics(w, ca.DM(p))))
+    P = tr.parameters.split(p)
+    rho = float(P["erm_weight"]) * float(P["penalty_ratio"])
+    f = rho * sum(ca.sum1(ca.sum2(values[f"a_{n}"] * values[f"b_{n}"])) for n in pairs)
+    H, grad = ca.hessian(f, w)
+    f0, b0, Q = ca.Function("pq", [w], [f, grad, H])(np.zeros(w.shape[0]))
+    return float(f0), np.asarray(b0).ravel(), np.asarray(ca.DM(Q).full())
+
+
 _SQRT2 = math.sqrt(2.0)
 _INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
 _erf = np.vectorize(math.erf, otypes=[float])
@@ -307,6 +329,12 @@ class DrakeProgram:
         support = np.flatnonzero((b0 != 0) | (Q != 0).any(axis=0))
         prog.AddQuadraticCost(Q[np.ix_(support, support)], b0[support], f0, w[support],
                               is_convex=True)
+        penalty = self.penalty = _penalty_cost_quadratic(tr, p)
+        if penalty is not None:          # indefinite: a*b of two non-negative factors
+            f0, b0, Q = penalty
+            support = np.flatnonzero((b0 != 0) | (Q != 0).any(axis=0))
+            prog.AddQuadraticCost(Q[np.ix_(support, support)], b0[support], f0, w[support],
+                                  is_convex=False)
         self.erm = None
         if _erm_pairs(tr):
             if "normal" in _erm_pairs(tr) or float(P["erm_weight"]) == 0.0:
@@ -352,6 +380,8 @@ def check_identical(case: Case, dp: DrakeProgram, rng) -> dict:
                                        [ca.gradient(tr.nlp["f"], tr.nlp["x"])])(x, p0)).ravel()
         mine = np.zeros_like(grad)
         mine[dp.erm.index] = dp.erm.value_grad(x[dp.erm.index])[1]
+        if dp.penalty is not None:       # the penalty's gradient Q x + b (beta in it too)
+            mine += dp.penalty[2] @ x + dp.penalty[1]
         worst_f = max(worst_f, float(np.max(np.abs(grad0 + mine - grad)
                                             / (1.0 + np.abs(grad)))))
     if worst_g > 1e-9 or worst_f > 1e-9:
@@ -438,7 +468,7 @@ def machine_info() -> dict:
     return info
 
 
-def run_case(case: Case, runs: int, rng) -> dict:
+def run_case(case: Case, runs: int, rng, kinds=("snopt", "ipopt")) -> dict:
     dp = DrakeProgram(case)
     check = check_identical(case, dp, rng)
     planner = case.planner
@@ -447,14 +477,14 @@ def run_case(case: Case, runs: int, rng) -> dict:
         return planner.plan(case.request, warm_start=case.warm_start)
 
     first = plan()           # builds (or reuses) the cached solver; not timed
-    times = {"erm_planner": [], "snopt": [], "ipopt": []}
+    times: dict = {"erm_planner": [], **{kind: [] for kind in kinds}}
     last = {}
     for _ in range(runs):    # interleaved: erm_planner, SNOPT, IPOPT, erm_planner, ...
         start = time.perf_counter()
         res = plan()
         times["erm_planner"].append(time.perf_counter() - start)
         last["erm_planner"] = res
-        for kind in ("snopt", "ipopt"):
+        for kind in kinds:
             elapsed, result, status, iterations = solve_drake(kind, case, dp)
             times[kind].append(elapsed)
             last[kind] = (result, status, iterations)
@@ -464,7 +494,9 @@ def run_case(case: Case, runs: int, rng) -> dict:
         "iterations": res.iterations, "objective_reported": res.cost,
         **case.score(case.tr.variables.pack(_result_blocks(res))),
     }}
-    for kind, name in (("snopt", "Drake + SNOPT"), ("ipopt", "Drake + IPOPT (L-BFGS, SPRAL)")):
+    names = {"snopt": "Drake + SNOPT", "ipopt": "Drake + IPOPT (L-BFGS, SPRAL)"}
+    for kind in kinds:
+        name = names[kind]
         result, status, iterations = last[kind]
         x = result.GetSolution(dp.w)
         rows[kind] = {"solver": name,
@@ -475,7 +507,7 @@ def run_case(case: Case, runs: int, rng) -> dict:
         row["times_s"] = times[key]
         row["median_s"] = statistics.median(times[key])
         row["min_s"], row["max_s"] = min(times[key]), max(times[key])
-    for kind in ("snopt", "ipopt"):
+    for kind in kinds:
         ratios = [a / b for a, b in zip(times["erm_planner"], times[kind])]
         rows[kind]["erm_planner_over_this"] = {
             "median": statistics.median(ratios), "min": min(ratios), "max": max(ratios),
@@ -500,7 +532,7 @@ def print_case(entry: dict):
           f"erm_planner NLP to {max(check['max_rel_error_g'], check['max_rel_error_f']):.1e})")
     print(f"{'solver':42s} {'status':28s} {'iter':>5s} {'median s':>9s} {'[min, max]':>17s} "
           f"{'objective':>14s} {'compl.viol':>10s} {'dyn.res':>8s}  erm_planner time / this")
-    for key in ("erm_planner", "snopt", "ipopt"):
+    for key in entry["solvers"]:
         r = entry["solvers"][key]
         ratio = ""
         if "erm_planner_over_this" in r:
@@ -530,6 +562,9 @@ def main(argv=None) -> int:
     parser.add_argument("--cases", nargs="+", default=["reference", "erm"],
                         choices=["reference", "erm"])
     parser.add_argument("--sigma", type=float, default=0.1, help="block ERM friction sigma")
+    parser.add_argument("--solvers", nargs="+", default=["snopt", "ipopt"],
+                        choices=["snopt", "ipopt"],
+                        help="the Drake solvers to run (Drake's IPOPT takes ~6 min on the ERM)")
     parser.add_argument("--output", default=str(ROOT / "bench" / "results-drake.json"))
     args = parser.parse_args(argv)
     if not HAVE_DRAKE:
@@ -561,13 +596,13 @@ def main(argv=None) -> int:
                          f"{reference.message}")
     entries = []
     if "reference" in args.cases:
-        entries.append(run_case(Case(planner, ref_request), args.runs, rng))
+        entries.append(run_case(Case(planner, ref_request), args.runs, rng, args.solvers))
         print_case(entries[-1])
     if "erm" in args.cases:
         erm_request = PlanRequest(model="block", method="erm", friction_sigma=args.sigma,
                                   solver_options=options)
         entries.append(run_case(Case(planner, erm_request, warm_start=reference),
-                                args.erm_runs, rng))
+                                args.erm_runs, rng, args.solvers))
         print_case(entries[-1])
     try:
         machine["loadavg_end"] = os.getloadavg()
