@@ -1,0 +1,214 @@
+"""Hopper speed candidates (issue 12): the reference's relaxation schedule and the combined
+ERM's warm start, each against the shipped scenario, interleaved in one process.
+
+    .venv/bin/python bench/hopper_candidates.py reference            # 7 schedules, ~3 min
+    .venv/bin/python bench/hopper_candidates.py reference --knots 31 --only paper,tail-monotone
+    .venv/bin/python bench/hopper_candidates.py erm                  # 2 x 3 sigmas, ~6 min
+    .venv/bin/python bench/hopper_candidates.py reference --ipopt-log /tmp/hopper.log
+
+``reference``: the hopper's reference solved from the scenario's zero guess with each
+candidate (a replacement of config/hopper.yaml's ``reference`` section or of top-level
+keys), printing per stage the IPOPT iterations, time and objective, and for the plan its
+cost and the largest complementarity violation recomputed by the planner's diagnostics.
+``erm``: the scenario's reference once, then each combined ERM (friction sigma 0.01,
+sigma_phi 0.05 / 0.28 / 0.5) warm-started from it with the scenario's ERM section and with
+the candidate, printing iterations, cost, the plan's foot clearance (mean and peak of the
+lowest contact height) and base height relative to the reference, and the contact
+diagnostics (largest penetration, the fraction of the normal impulse applied while phi >
+1 cm, the largest phi under load). ``--ipopt-log FILE``: IPOPT's iteration log and timing
+statistics (print_level 5, print_timing_statistics) of every stage into FILE, and a per
+stage summary (iterations, those with a regularized Hessian, restoration iterations, the
+time split) after each plan. Only the public API is used; no timing here is asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import os
+import re
+import sys
+import time
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from erm_planner.planner import Planner, PlanRequest
+from erm_planner.scenario import Scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+PAPER_SCHEDULE = [10.0, 1.0, 0.1, 0.01, 1e-3, 1e-4, 0.0]
+WARM = {"bound_push": 1e-6, "bound_frac": 1e-6}
+MONOTONE = {**WARM, "mu_strategy": "monotone", "mu_init": 1e-4}
+
+
+def _two_part(first: list, tail: list, options: dict) -> dict:
+    """A reference pipeline: the first relaxation with the scenario's options, the rest
+    (warm-started from it) with ``options``."""
+    return {"reference": {"pipeline": [
+        {"label": "first", "handling": "relaxed", "relaxation_schedule": first},
+        {"label": "tail", "handling": "relaxed", "relaxation_schedule": tail,
+         "solver": options}]}}
+
+
+REFERENCE_CANDIDATES = {
+    "paper": {},                                            # config/hopper.yaml as shipped
+    "from-s1": {"reference": {"relaxation_schedule": PAPER_SCHEDULE[1:]}},
+    "from-s1-short": {"reference": {"relaxation_schedule": [1.0, 0.01, 1e-4, 0.0]}},
+    "from-s1-fine": {"reference": {"relaxation_schedule":
+                                   [1.0, 0.3, 0.1, 0.03, 0.01, 1e-3, 1e-4, 0.0]}},
+    "tail-monotone": _two_part([10.0], PAPER_SCHEDULE[1:], MONOTONE),
+    "from-s1-tail-monotone": _two_part([1.0], PAPER_SCHEDULE[2:], MONOTONE),
+    "from-s1-tail-push": _two_part([1.0], PAPER_SCHEDULE[2:], WARM),
+    "linear-guess-from-s1": {"initial_guess": "linear",
+                             "reference": {"relaxation_schedule": PAPER_SCHEDULE[1:]}},
+}
+ERM_CANDIDATES = {
+    "paper": {},
+    "multipliers": {"erm": {"warm_start_multipliers": True, "warm_start_solver": WARM}},
+}
+SIGMAS = (0.05, 0.28, 0.5)
+
+
+def _scenario(changes: dict) -> Scenario:
+    data = yaml.safe_load((ROOT / "config" / "hopper.yaml").read_text())
+    data = copy.deepcopy(data)
+    for key, value in changes.items():
+        if key == "erm":
+            data["erm"] = {**data["erm"], **value}
+        else:
+            data[key] = value
+    return Scenario.from_mapping(data, source="hopper candidate")
+
+
+_TIMING = {"iterations": r"Number of Iterations[.]*: (\d+)",
+           "ipopt": r"w/o function evaluations.\s*=\s*([0-9.]+)",
+           "barrier": r"UpdateBarrierParameter[.]*:\s*([0-9.]+)",
+           "pd": r"PDSystemSolverTotal[.]*:\s*([0-9.]+)",
+           "evaluations": r"NLP function evaluations\s*=\s*([0-9.]+)"}
+_ITERATION_ROW = r"^\s*\d+(r?)\s+\S+\s+\S+\s+\S+\s+\S+\s+\S+\s+(\S+)\s+\S+\s+\S+\s+\d+"
+
+
+def _ipopt_summary(text: str) -> list[str]:
+    """Per IPOPT run in ``text``: iterations, regularized and restoration iterations,
+    IPOPT's time split (s)."""
+    rows = []
+    for run in text.split("This is Ipopt version")[1:]:
+        its = re.findall(_ITERATION_ROW, run, re.M)
+        t = {}
+        for key, pattern in _TIMING.items():
+            m = re.search(pattern, run)
+            t[key] = m.group(1) if m else "?"
+        regularized = sum(1 for _, rg in its if rg != "-")
+        restoration = sum(1 for r, _ in its if r)
+        rows.append(f"iterations {t['iterations']}, regularized {regularized}, restoration "
+                    f"{restoration}; IPOPT {t['ipopt']} s (barrier update {t['barrier']}, PD "
+                    f"system {t['pd']}), function evaluations {t['evaluations']} s")
+    return rows
+
+
+class _IpoptLog:
+    """IPOPT writes to the process's stdout (fd 1): redirect it into a file per plan."""
+
+    def __init__(self, path: str | None):
+        self.path = path
+
+    def options(self) -> dict:
+        return {"print_level": 5, "print_timing_statistics": "yes"} if self.path else {}
+
+    def run(self, solve):
+        if not self.path:
+            return solve(), []
+        sys.stdout.flush()
+        saved = os.dup(1)
+        with open(self.path, "a+") as log:
+            start = log.seek(0, 2)
+            os.dup2(log.fileno(), 1)
+            try:
+                result = solve()
+            finally:
+                sys.stdout.flush()
+                os.dup2(saved, 1)
+                os.close(saved)
+            log.seek(start)
+            return result, _ipopt_summary(log.read())
+
+
+def _stages(plan, summaries: list[str]) -> None:
+    for i, s in enumerate(plan.stages):
+        extra = f"  [{summaries[i]}]" if i < len(summaries) else ""
+        print(f"    {s.label:34s} {s.outcome} it={s.iterations:5d} t={s.solve_time:6.2f} s "
+              f"obj={s.objective:.6f}{extra}", flush=True)
+
+
+def reference(args, log: _IpoptLog) -> None:
+    planner = Planner()
+    names = args.only.split(",") if args.only else list(REFERENCE_CANDIDATES)
+    for name in names:
+        scenario = _scenario(REFERENCE_CANDIDATES[name])
+        request = PlanRequest(model="hopper", method="reference", knots=args.knots,
+                              solver_options=log.options())
+        start = time.perf_counter()
+        plan, summaries = log.run(partial(planner.plan, request, scenario=scenario))
+        wall = time.perf_counter() - start
+        print(f"{name}: {plan.status} cost={plan.cost:.6f} complementarity="
+              f"{plan.max_complementarity_violation:.1e} iterations="
+              f"{sum(s.iterations for s in plan.stages)} wall={wall:.2f} s", flush=True)
+        _stages(plan, summaries)
+
+
+def erm(args, log: _IpoptLog) -> None:
+    planner = Planner()
+    model = planner.model("hopper")
+
+    def clearance(plan) -> np.ndarray:      # the lowest contact's height, per knot
+        h = float(plan.request.height_mean)
+        return np.array([float(np.min(np.asarray(model.phi(q, h)))) for q in plan.q])
+
+    start = time.perf_counter()
+    ref = planner.plan(PlanRequest(model="hopper", method="reference", knots=args.knots))
+    print(f"reference: {ref.status} cost={ref.cost:.6f} "
+          f"wall={time.perf_counter() - start:.2f} s", flush=True)
+    c0, base0 = clearance(ref), ref.q[:, 1].mean()
+    names = args.only.split(",") if args.only else list(ERM_CANDIDATES)
+    for sigma in SIGMAS:
+        for name in names:
+            scenario = _scenario(ERM_CANDIDATES[name])
+            request = PlanRequest(model="hopper", method="erm", knots=args.knots,
+                                  friction_sigma=0.01, height_sigma=sigma,
+                                  contact_handling=args.contact_handling,
+                                  solver_options=log.options())
+            start = time.perf_counter()
+            plan, summaries = log.run(partial(planner.plan, request, scenario=scenario,
+                                              warm_start=ref))
+            wall = time.perf_counter() - start
+            c, cd = clearance(plan), plan.contact
+            print(f"sigma_phi {sigma} {name} ({plan.request.contact_handling}): {plan.status} "
+                  f"cost={plan.cost:.4f} complementarity={plan.max_complementarity_violation:.1e}"
+                  f" iterations={sum(s.iterations for s in plan.stages)} wall={wall:.2f} s; "
+                  f"foot clearance mean {100 * (c.mean() / c0.mean() - 1):+.1f} % peak "
+                  f"{100 * (c.max() / c0.max() - 1):+.1f} %, base "
+                  f"{100 * (plan.q[:, 1].mean() / base0 - 1):+.2f} %; min phi "
+                  f"{cd.min_phi:.4f} m, impulse above 1 cm {100 * cd.distance_impulse_fraction:.0f}"
+                  f" %, largest phi under load {cd.max_phi_under_load:.3f} m", flush=True)
+            _stages(plan, summaries)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("what", choices=("reference", "erm"))
+    parser.add_argument("--knots", type=int, default=None, help="default: the scenario's")
+    parser.add_argument("--only", default="", help="comma-separated candidate names")
+    parser.add_argument("--contact-handling", default=None,
+                        help="erm: e.g. erm-combined-nonpenetrating (default: the scenario's)")
+    parser.add_argument("--ipopt-log", default=None, help="file for IPOPT's logs")
+    args = parser.parse_args(argv)
+    log = _IpoptLog(args.ipopt_log)
+    (reference if args.what == "reference" else erm)(args, log)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
