@@ -35,6 +35,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from erm_planner.optimization.treatments import (PAIR_NAMES, CONTACT_HANDLINGS,
+                                                 ContactHandling, register_handling)
+from erm_planner.optimization.treatments.enforce import Enforce
 from erm_planner.planner import Planner, PlanRequest
 from erm_planner.scenario import Scenario
 
@@ -53,6 +56,31 @@ def _two_part(first: list, tail: list, options: dict) -> dict:
          "solver": options}]}}
 
 
+class _WarmEnforce(Enforce):
+    """Enforce, in a stage the planner starts from the previous stage's plan and (with
+    ``warm_start_init_point: yes``) its multipliers: only for this benchmark."""
+
+    starts_from_plan = True
+
+
+if "relaxed-multipliers" not in CONTACT_HANDLINGS:
+    # the relaxed handling's NLP (same structure, so the same built solver) in stages that
+    # reuse the previous relaxation's IPOPT multipliers (a primal-dual homotopy step)
+    register_handling(ContactHandling(
+        "relaxed-multipliers", dict.fromkeys(PAIR_NAMES, _WarmEnforce()),
+        methods=("reference",), structure_name="complementarity", default_for_method=False,
+        description="bench/hopper_candidates.py: relaxed, warm-started with multipliers"))
+
+
+def _warm_tail(first: list, tail: list) -> dict:
+    """The first relaxation as shipped, the rest started from the previous stage's
+    primal point and multipliers (IPOPT warm_start_init_point, its default pushes)."""
+    return {"reference": {"pipeline": [
+        {"label": "first", "handling": "relaxed", "relaxation_schedule": first},
+        {"label": "tail", "handling": "relaxed-multipliers", "relaxation_schedule": tail,
+         "solver": {"warm_start_init_point": "yes"}}]}}
+
+
 REFERENCE_CANDIDATES = {
     "paper": {},                                            # config/hopper.yaml as shipped
     "from-s1": {"reference": {"relaxation_schedule": PAPER_SCHEDULE[1:]}},
@@ -62,6 +90,8 @@ REFERENCE_CANDIDATES = {
     "tail-monotone": _two_part([10.0], PAPER_SCHEDULE[1:], MONOTONE),
     "from-s1-tail-monotone": _two_part([1.0], PAPER_SCHEDULE[2:], MONOTONE),
     "from-s1-tail-push": _two_part([1.0], PAPER_SCHEDULE[2:], WARM),
+    "multipliers": _warm_tail([10.0], PAPER_SCHEDULE[1:]),
+    "from-s1-multipliers": _warm_tail([1.0], PAPER_SCHEDULE[2:]),
     "linear-guess-from-s1": {"initial_guess": "linear",
                              "reference": {"relaxation_schedule": PAPER_SCHEDULE[1:]}},
 }
