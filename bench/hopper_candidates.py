@@ -1,9 +1,11 @@
 """Hopper speed candidates (issue 12): the reference's relaxation schedule and the combined
 ERM's warm start, each against the shipped scenario, interleaved in one process.
 
-    .venv/bin/python bench/hopper_candidates.py reference            # 7 schedules, ~3 min
+    .venv/bin/python bench/hopper_candidates.py reference            # 10 candidates, ~5 min
     .venv/bin/python bench/hopper_candidates.py reference --knots 31 --only paper,tail-monotone
     .venv/bin/python bench/hopper_candidates.py erm                  # 2 x 3 sigmas, ~6 min
+    .venv/bin/python bench/hopper_candidates.py erm --only paper \
+        --contact-handling erm-combined-nonpenetrating
     .venv/bin/python bench/hopper_candidates.py reference --ipopt-log /tmp/hopper.log
 
 ``reference``: the hopper's reference solved from the scenario's zero guess with each
@@ -199,8 +201,12 @@ def erm(args, log: _IpoptLog) -> None:
 
     start = time.perf_counter()
     ref = planner.plan(PlanRequest(model="hopper", method="reference", knots=args.knots))
+    rd = ref.contact
     print(f"reference: {ref.status} cost={ref.cost:.6f} "
-          f"wall={time.perf_counter() - start:.2f} s", flush=True)
+          f"wall={time.perf_counter() - start:.2f} s; min phi {rd.min_phi:.4f} m, impulse "
+          f"above 1 cm {100 * rd.distance_impulse_fraction:.0f} %, largest phi under load "
+          f"{rd.max_phi_under_load:.3f} m, friction-cone excess "
+          f"{rd.friction_cone_excess:.1e}", flush=True)
     c0, base0 = clearance(ref), ref.q[:, 1].mean()
     names = args.only.split(",") if args.only else list(ERM_CANDIDATES)
     for sigma in SIGMAS:
@@ -222,7 +228,8 @@ def erm(args, log: _IpoptLog) -> None:
                   f"{100 * (c.max() / c0.max() - 1):+.1f} %, base "
                   f"{100 * (plan.q[:, 1].mean() / base0 - 1):+.2f} %; min phi "
                   f"{cd.min_phi:.4f} m, impulse above 1 cm {100 * cd.distance_impulse_fraction:.0f}"
-                  f" %, largest phi under load {cd.max_phi_under_load:.3f} m", flush=True)
+                  f" %, largest phi under load {cd.max_phi_under_load:.3f} m, friction-cone "
+                  f"excess {cd.friction_cone_excess:.1e}", flush=True)
             _stages(plan, summaries)
 
 
