@@ -37,9 +37,6 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from erm_planner.optimization.treatments import (PAIR_NAMES, CONTACT_HANDLINGS,
-                                                 ContactHandling, register_handling)
-from erm_planner.optimization.treatments.enforce import Enforce
 from erm_planner.planner import Planner, PlanRequest
 from erm_planner.scenario import Scenario
 
@@ -58,29 +55,12 @@ def _two_part(first: list, tail: list, options: dict) -> dict:
          "solver": options}]}}
 
 
-class _WarmEnforce(Enforce):
-    """Enforce, in a stage the planner starts from the previous stage's plan and (with
-    ``warm_start_init_point: yes``) its multipliers: only for this benchmark."""
-
-    starts_from_plan = True
-
-
-if "relaxed-multipliers" not in CONTACT_HANDLINGS:
-    # the relaxed handling's NLP (same structure, so the same built solver) in stages that
-    # reuse the previous relaxation's IPOPT multipliers (a primal-dual homotopy step)
-    register_handling(ContactHandling(
-        "relaxed-multipliers", dict.fromkeys(PAIR_NAMES, _WarmEnforce()),
-        methods=("reference",), structure_name="complementarity", default_for_method=False,
-        description="bench/hopper_candidates.py: relaxed, warm-started with multipliers"))
-
-
 def _warm_tail(first: list, tail: list) -> dict:
-    """The first relaxation as shipped, the rest started from the previous stage's
-    primal point and multipliers (IPOPT warm_start_init_point, its default pushes)."""
-    return {"reference": {"pipeline": [
-        {"label": "first", "handling": "relaxed", "relaxation_schedule": first},
-        {"label": "tail", "handling": "relaxed-multipliers", "relaxation_schedule": tail,
-         "solver": {"warm_start_init_point": "yes"}}]}}
+    """The relaxation schedule ``first + tail``, each stage after the first started from
+    the previous stage's primal point and IPOPT multipliers (the scenario's
+    reference.warm_start_multipliers; IPOPT's default warm-start pushes)."""
+    return {"reference": {"relaxation_schedule": first + tail,
+                          "warm_start_multipliers": True}}
 
 
 REFERENCE_CANDIDATES = {

@@ -21,6 +21,10 @@ distance_scale: 1.0
 initial_guess: zeros
 reference:
   relaxation_schedule: [10.0, 1.0, 0.1, 0.01, 1.0e-3, 1.0e-4, 0.0]   # Scholtes relaxation, ends strict
+  # 1719 IPOPT iterations, 1110 of them at s = 1 from the s = 10 point. Faster paths
+  # (from s = 1; warm_start_multipliers: true, each stage from the previous multipliers:
+  # 504) end at other strict optima, +0.05 % cost at 101 knots, -2 % at 31, +3 % at 51
+  # (docs/performance.md, "Third round, hopper"), so this schedule stays
 erm:
   default_handling: erm-combined
   # the sliding complementarity that stays enforced is relaxed again and re-tightened

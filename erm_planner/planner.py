@@ -58,6 +58,9 @@ class _Stage:
     friction_sigma: float | None = None
     height_sigma: float | None = None
     proximal: float = 0.0
+    # a relaxation stage that starts from the previous stage's multipliers as well
+    # (reference.warm_start_multipliers)
+    reuse_multipliers: bool = False
 
 
 def complementarity_violation(values: dict, pairs, penalized=()) -> float:
@@ -118,8 +121,9 @@ class Planner:
             if req.reference_pipeline:
                 return pipeline(req.reference_pipeline, friction,
                                 "" if prefix == "reference" else f"{prefix} ")
-            return [_Stage(f"{prefix} s={s:g}", ref_handling, s, friction)
-                    for s in req.reference_schedule]
+            return [_Stage(f"{prefix} s={s:g}", ref_handling, s, friction,
+                           reuse_multipliers=req.reference_warm_start_multipliers and i > 0)
+                    for i, s in enumerate(req.reference_schedule)]
 
         if req.method == "reference":
             return reference(req.friction_mean)
@@ -320,9 +324,13 @@ class Planner:
             stage_options = warm_options if warm_stage else options
             if stage.solver_options is not None:
                 stage_options = merge_solver_options(stage.solver_options)
+            if stage.reuse_multipliers:
+                # (a request or scenario that sets warm_start_init_point wins)
+                stage_options = {"warm_start_init_point": "yes", **stage_options}
             # IPOPT's warm_start_init_point starts from given multipliers as well: only
-            # for stages that start from a converged plan, and only when there are some
-            reuse = (multipliers if warm_stage
+            # for stages that start from a converged plan (or the previous relaxation),
+            # and only when there are some
+            reuse = (multipliers if (warm_stage or stage.reuse_multipliers)
                      and stage_options.get("warm_start_init_point") == "yes" else None)
             if reuse is None:
                 stage_options = {k: v for k, v in stage_options.items()

@@ -155,6 +155,9 @@ class ResolvedRequest:
     # the handling of the reference stages (the reference method's own, or the reference
     # an ERM / worst-case plan starts from)
     reference_handling: str = "strict"
+    # the scenario's reference.warm_start_multipliers: each reference relaxation stage
+    # after the first starts from the previous stage's IPOPT multipliers too
+    reference_warm_start_multipliers: bool = False
     # largest complementarity violation (max of a*b, -a, -b over the pairs kept) of a plan
     # reported as converged; a penalty or Gauss-Newton solve above it is polished
     complementarity_tolerance: float = 1e-6
@@ -450,6 +453,7 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
                                       if scenario.erm.warm_start_multipliers else {}),
                                    **request.solver_options},
         hessian=hessian, formulation=formulation, reference_handling=reference_handling,
+        reference_warm_start_multipliers=scenario.reference.warm_start_multipliers,
         penalty_ratio=scenario.penalty_ratio,
         complementarity_tolerance=scenario.complementarity_tolerance,
         reference_pipeline=reference_pipeline, erm_pipeline=erm_pipeline,

@@ -163,11 +163,19 @@ class ReferenceSection:
     :class:`PipelineStage`), e.g. a feasibility solve without running cost, then the
     optimal solve warm-started from it; empty: one stage per ``relaxation_schedule``
     entry with ``handling``.
+
+    ``warm_start_multipliers``: each relaxation stage after the first starts from the
+    previous stage's IPOPT multipliers as well as its primal point (IPOPT
+    ``warm_start_init_point``; the stages share one NLP, so every multiplier maps), a
+    primal-dual continuation of the relaxation schedule. Off by default: it changes
+    which strict optimum the hopper's schedule reaches (docs/performance.md, "Third
+    round, hopper").
     """
 
     relaxation_schedule: tuple[float, ...] = (0.0,)
     handling: str | None = None
     pipeline: tuple[PipelineStage, ...] = ()
+    warm_start_multipliers: bool = False
 
 
 @dataclass(frozen=True)
@@ -282,6 +290,9 @@ class Scenario:
             except ValueError as exc:
                 raise ValueError(f"scenario: {where}: {exc}") from None
         reference = _section(ReferenceSection, data.get("reference"), f"{where}: reference")
+        if not isinstance(reference.warm_start_multipliers, bool):
+            raise ValueError(f"scenario: {where}: reference: warm_start_multipliers: "
+                             f"expected true or false, got {reference.warm_start_multipliers!r}")
         data["reference"] = replace(reference, relaxation_schedule=tuple(_floats(
             reference.relaxation_schedule, f"{where}: reference: relaxation_schedule")),
             pipeline=_pipeline(reference.pipeline, f"{where}: reference: pipeline"))

@@ -4,10 +4,13 @@ Clearances are recomputed from the returned joint trajectories with the model's
 forward kinematics written out here (not the model's own contact function).
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from erm_planner.planner import PlanRequest
+from erm_planner.scenario import ReferenceSection, load_scenario
 
 pytestmark = pytest.mark.slow
 
@@ -82,3 +85,65 @@ def test_hopper_combined_erm_raises_foot_clearance(planner, hopper_reference):
     # the base rises much less than the foot does
     for clearance, rise in zip(clearances, base_rise):
         assert rise < 0.5 * (clearance - ref_feet)
+
+
+def _hopper_scenario(schedule, warm_start_multipliers):
+    """config/hopper.yaml with another reference section."""
+    return dataclasses.replace(load_scenario("hopper"), reference=ReferenceSection(
+        relaxation_schedule=tuple(schedule), warm_start_multipliers=warm_start_multipliers))
+
+
+def strict_violation(planner, plan) -> float:
+    """max over knots and contacts of a*b, -a, -b for the normal, friction-cone and sliding
+    pairs, recomputed from the plan: phi from the forward kinematics above, the tangential
+    velocity J_T(q_k+1) v_k+1 (lambda_k pairs with knot k+1)."""
+    model = planner.model("hopper")
+    q, v = plan.q[1:], plan.v[1:]
+    phi = hopper_foot_heights(q) - plan.request.height_mean
+    vt = np.stack([np.asarray(model.tangent_jacobian(qk)) @ vk for qk, vk in zip(q, v)])
+    lam_t = plan.lambda_tangent_pos + plan.lambda_tangent_neg
+    pairs = ((phi, plan.lambda_normal),
+             (plan.request.friction_mean * plan.lambda_normal - lam_t, plan.gamma),
+             (plan.gamma + vt, plan.lambda_tangent_pos),
+             (plan.gamma - vt, plan.lambda_tangent_neg))
+    return max(max(float(np.max(a * b)), float(np.max(-a)), float(np.max(-b)))
+               for a, b in pairs)
+
+
+def test_hopper_reference_stages_reuse_multipliers_when_the_scenario_says(planner):
+    """reference.warm_start_multipliers: a relaxation stage after the first starts from
+    the previous stage's multipliers, so repeating a solved stage is nearly free (without
+    them IPOPT starts its duals afresh); the plans meet the strict conditions. 31 knots
+    (the full 101 take 10-40 s a chain); about 15 s on 2 loaded cores."""
+    plans = {}
+    for reuse in (True, False):
+        scenario = _hopper_scenario([1.0, 1.0, 0.0, 0.0],
+                                    warm_start_multipliers=reuse)
+        plans[reuse] = planner.plan(PlanRequest(model="hopper", method="reference", knots=31),
+                                    scenario=scenario)
+    for plan in plans.values():
+        assert plan.success, plan.summary()
+        assert strict_violation(planner, plan) <= plan.request.complementarity_tolerance
+    with_multipliers, without = ([s.iterations for s in plans[r].stages] for r in (True, False))
+    assert with_multipliers[0] == without[0]           # the first stage is the same solve
+    assert with_multipliers[1] < without[1] / 2, (with_multipliers, without)
+    assert with_multipliers[3] < without[3] / 2, (with_multipliers, without)
+
+
+def test_hopper_reference_continuation_candidates_meet_strict_complementarity(planner):
+    """The shipped schedule (10 .. 0) and the fastest candidate measured in
+    docs/performance.md (from s = 1, each later stage from the previous multipliers) both
+    end at strict local optima of the same NLP: the conditions recomputed from the plans
+    hold and their costs are within a few percent (which is lower depends on the knots:
+    the reason the candidate is not the default). 31 knots, about 10 s."""
+    shipped = planner.plan(PlanRequest(model="hopper", method="reference", knots=31))
+    candidate = planner.plan(
+        PlanRequest(model="hopper", method="reference", knots=31),
+        scenario=_hopper_scenario([1.0, 0.1, 0.01, 1e-3, 1e-4, 0.0],
+                                  warm_start_multipliers=True))
+    for plan in (shipped, candidate):
+        assert plan.success, plan.summary()
+        assert plan.stages[-1].relaxation == 0.0
+        assert strict_violation(planner, plan) <= plan.request.complementarity_tolerance
+        assert hopper_foot_heights(plan.q).min() >= -1e-6
+    assert abs(candidate.cost / shipped.cost - 1) < 0.05, (candidate.cost, shipped.cost)
