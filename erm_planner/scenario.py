@@ -167,7 +167,8 @@ class ReferenceSection:
     ``warm_start_multipliers``: each relaxation stage after the first starts from the
     previous stage's IPOPT multipliers as well as its primal point (IPOPT
     ``warm_start_init_point``; the stages share one NLP, so every multiplier maps), a
-    primal-dual continuation of the relaxation schedule. Off by default: it changes
+    primal-dual continuation of the relaxation schedule (not with a ``pipeline``: an
+    error). Off by default: it changes
     which strict optimum the hopper's schedule reaches (docs/performance.md, "Third
     round, hopper").
     """
@@ -293,6 +294,10 @@ class Scenario:
         if not isinstance(reference.warm_start_multipliers, bool):
             raise ValueError(f"scenario: {where}: reference: warm_start_multipliers: "
                              f"expected true or false, got {reference.warm_start_multipliers!r}")
+        if reference.warm_start_multipliers and reference.pipeline:
+            raise ValueError(f"scenario: {where}: reference: warm_start_multipliers applies to "
+                             f"the relaxation_schedule, not to a pipeline (set the stages' "
+                             f"solver options instead)")
         data["reference"] = replace(reference, relaxation_schedule=tuple(_floats(
             reference.relaxation_schedule, f"{where}: reference: relaxation_schedule")),
             pipeline=_pipeline(reference.pipeline, f"{where}: reference: pipeline"))

@@ -63,6 +63,19 @@ def test_pipeline_stage_errors_name_the_key(stage, words):
     assert "pipeline[0]" in str(err.value)
 
 
+@pytest.mark.parametrize("value, words", [
+    ("yes", ["warm_start_multipliers", "true or false"]),
+    (True, ["warm_start_multipliers", "pipeline"]),      # with the pipeline below
+])
+def test_reference_warm_start_multipliers_errors_name_the_key(value, words):
+    data = copy.deepcopy(_block_data())
+    data["reference"] = {"warm_start_multipliers": value, "pipeline": [{"label": "x"}]}
+    with pytest.raises(ValueError) as err:
+        Scenario.from_mapping(data, source="test")
+    for word in words:
+        assert word in str(err.value)
+
+
 def test_pipeline_must_be_a_list():
     with pytest.raises(ValueError, match="list of stages"):
         _scenario({"label": "x"})
