@@ -187,9 +187,8 @@ class ReferenceSection:
     previous stage's IPOPT multipliers as well as its primal point (IPOPT
     ``warm_start_init_point``; the stages share one NLP, so every multiplier maps), a
     primal-dual continuation of the relaxation schedule (not with a ``pipeline``: an
-    error). Off by default: it changes
-    which strict optimum the hopper's schedule reaches (docs/performance.md, "Third
-    round, hopper").
+    error). Off by default: it changes which strict optimum the hopper's schedule
+    reaches (docs/performance.md, "Hopper").
     """
 
     relaxation_schedule: tuple[float, ...] = (0.0,)
