@@ -103,6 +103,29 @@ def test_study_command(tmp_path):
     assert not list(out.glob("*.png"))
 
 
+
+def test_study_command_plans_its_erm_in_the_formulation_it_is_given(tmp_path):
+    """--formulation reaches the ERM plans (the block's default is the penalty form;
+    complementarity is the paper's), not the reference; the plan meets the strict
+    conditions either way (the planner's own check, recomputed in the result)."""
+    from erm_planner.cli import main
+    from erm_planner.result import PlanResult
+
+    handlings = {}
+    for form in ("penalty", "complementarity"):
+        out = tmp_path / form
+        assert main(["study", "--model", "block", "--knots", "21", "--sigmas", "0.3",
+                     "--frictions", "0.3,0.7", "--workers", "1", "--no-figures",
+                     "--no-worst-case", "--formulation", form, "--output", str(out)]) == 0
+        erm = PlanResult.from_json(out / "plans" / "erm_sigma_0.3.json")
+        reference = PlanResult.from_json(out / "plans" / "reference.json")
+        assert erm.success and erm.request.formulation == form
+        assert erm.max_complementarity_violation <= erm.request.complementarity_tolerance
+        handlings[form] = (reference.request.contact_handling, erm.request.contact_handling)
+    assert handlings == {"penalty": ("strict", "erm-friction-penalty"),
+                         "complementarity": ("strict", "erm-friction")}
+
+
 # ------------------------------------------------------------------ the paper ---
 
 @pytest.fixture(scope="module")

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..optimization.distributions import DISTRIBUTIONS
+from ..optimization.treatments import FORMULATIONS
 from ..robots import model_argument, robot_names
 from ..simulation.commands import positive_number
 from ..simulation.simulator import INTEGRATORS
@@ -49,8 +50,9 @@ def _study_command(args) -> int:
         scheduler=args.scheduler, knots=args.knots, duration=args.duration,
         worst_case=not args.no_worst_case, figures=not args.no_figures,
         max_solve_time=args.max_solve_time, erm_weight=args.erm_weight,
-        contact_handling=args.contact_handling, closed_loop=args.closed_loop,
-        distribution=args.distribution, sample_distribution=args.sample_distribution)
+        contact_handling=args.contact_handling, formulation=args.formulation,
+        closed_loop=args.closed_loop, distribution=args.distribution,
+        sample_distribution=args.sample_distribution)
     result = run_study(config, args.output)
     print(format_table(result.table))
     comparison = paper_comparison(result)
@@ -147,6 +149,9 @@ def register(subparsers) -> None:
                    help="contact handling of the ERM plans (default: the request default "
                         "for the sigmas; e.g. erm-distance-nonpenetrating, "
                         "erm-combined-nonpenetrating: phi >= 0 kept hard)")
+    s.add_argument("--formulation", choices=FORMULATIONS, default=None,
+                   help="formulation of the ERM plans (default: the scenario's "
+                        "erm.formulation; complementarity: the paper's)")
     s.add_argument("--closed-loop", action="store_true",
                    help="also replay every plan under its time-varying LQR "
                         "(simulation/tracking.py): closed-loop columns in the table, "

@@ -108,6 +108,8 @@ class StudyConfig:
     max_solve_time: float | None = None
     erm_weight: float | None = None       # beta of the ERM plans; None: the scenario's
     contact_handling: str | None = None   # of the ERM plans; None: the request default
+    # of the ERM plans (complementarity: the paper's; FORMULATIONS); None: the scenario's
+    formulation: str | None = None
     closed_loop: bool = False             # also replay under the plans' TVLQR
     # law of the uncertain height and friction of every plan (its ERM terms) and of the
     # sampled terrains; sample_distribution: of the sampled terrains only (None: the
@@ -273,6 +275,8 @@ def _requests(config: StudyConfig) -> tuple[dict, list[tuple[str, float, dict]]]
         "erm_weight": float(config.erm_weight)}
     if config.contact_handling:
         erm_weight["contact_handling"] = config.contact_handling
+    if config.formulation:
+        erm_weight["formulation"] = config.formulation
     if config.distribution:
         base["height_distribution"] = base["friction_distribution"] = config.distribution
     study = get_robot(config.model).study
