@@ -3,6 +3,7 @@ test_logistic.py) against independent computations."""
 
 import numpy as np
 import pytest
+from support.numerics import assert_gradient_matches_central_differences
 
 from erm_planner.optimization.distributions import get_distribution
 from erm_planner.optimization.distributions.gaussian import gaussian_erm_numeric
@@ -52,14 +53,8 @@ def test_gradient_matches_finite_differences():
     for _ in range(50):
         z, mean = rng.normal(0, 1, 2)
         sigma = rng.uniform(0.05, 2.0)
-        point = np.array([z, mean, sigma])
-        _, grad = gaussian_erm_numeric(*point)
-        for i in range(3):
-            step = np.zeros(3)
-            step[i] = eps
-            fd = (float(gaussian_erm_numeric(*(point + step))[0])
-                  - float(gaussian_erm_numeric(*(point - step))[0])) / (2 * eps)
-            assert abs(grad[i] - fd) <= 1e-5 * max(1.0, abs(fd))
+        assert_gradient_matches_central_differences(
+            gaussian_erm_numeric, [z, mean, sigma], eps=eps, rel=1e-5)
 
 
 def test_finite_for_extreme_arguments():

@@ -6,6 +6,7 @@ from fractions import Fraction
 import casadi as ca
 import numpy as np
 import pytest
+from support.numerics import assert_gradient_matches_central_differences
 
 from erm_planner.optimization.distributions import DISTRIBUTIONS, get_distribution
 from erm_planner.optimization.distributions.logistic import (SCALE_PER_SIGMA, dilog_neg,
@@ -88,13 +89,8 @@ def test_gradient_matches_finite_differences():
               zip(rng.normal(0, 1, 60), rng.normal(0, 1, 60), rng.uniform(0.05, 2.0, 60))]
     points += [np.array([0.4, 0.4, 0.3]), np.array([0.0, 0.0, 1.0])]     # t = 0 exactly
     for point in points:
-        _, grad = logistic_erm_numeric(*point)
-        for i in range(3):
-            step = np.zeros(3)
-            step[i] = eps
-            fd = (float(logistic_erm_numeric(*(point + step))[0])
-                  - float(logistic_erm_numeric(*(point - step))[0])) / (2 * eps)
-            assert abs(grad[i] - fd) <= 1e-6 * max(1.0, abs(fd)), (point, i)
+        assert_gradient_matches_central_differences(logistic_erm_numeric, point, eps=eps,
+                                                    rel=1e-6)
 
 
 def test_branches_join_smoothly_at_t_zero():
