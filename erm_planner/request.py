@@ -462,12 +462,15 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
     if len(state_weights) != nx or len(control_weights) != nu:
         raise InvalidRequestError("invalid_request", "scenario",
                                   "state_weights / control_weights have the wrong length")
-    # a formulation may name warm-start options of its own in the scenario (the cart's)
-    warm_start_solver = scenario.erm.formulation_warm_start_solver.get(
-        formulation, scenario.erm.warm_start_solver)
+    # an ERM request's formulation may name warm-start options of its own in the
+    # scenario (the cart's); the formulation is the ERM method's setting, so the other
+    # methods' warm stages (robust LCP, chance constraints) keep erm.warm_start_solver
+    warm_start_solver = (scenario.erm.formulation_warm_start_solver.get(
+        formulation, scenario.erm.warm_start_solver) if request.method == "erm"
+        else scenario.erm.warm_start_solver)
     reference_pipeline = _resolve_pipeline(
         scenario.reference.pipeline, "reference", reference_handling, reference_schedule,
-        scenario, request.solver_options, warm_start_solver)
+        scenario, request.solver_options, scenario.erm.warm_start_solver)
     erm_pipeline = _resolve_pipeline(
         scenario.erm.pipeline, "erm", handling, scenario.erm_schedule, scenario,
         request.solver_options, warm_start_solver) if request.method == "erm" else []

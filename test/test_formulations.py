@@ -186,6 +186,17 @@ def test_cart_formulations_resolve_to_their_warm_start_paths():
     assert block.contact_handling == "erm-friction"
 
 
+def test_the_cart_formulation_options_stay_with_its_erm_requests():
+    """erm.formulation_warm_start_solver is the ERM method's: a cart robust-LCP worst case
+    (a stage warm-started from the reference) keeps erm.warm_start_solver, IPOPT's
+    default barrier."""
+    worst = resolve_request(PlanRequest(model="cart", method="worst-case",
+                                        contact_handling="robust-lcp"))
+    assert "mu_strategy" not in worst.warm_stage_solver_options
+    erm = resolve_request(PlanRequest(model="cart", method="erm", height_sigma=0.01))
+    assert erm.warm_stage_solver_options["mu_strategy"] == "monotone"
+
+
 @pytest.mark.parametrize("options, words", [({"fast": {}}, r"unknown formulations \['fast'\]"),
                                             ({"complementarity": [1]},
                                              r"complementarity: expected a mapping")])
