@@ -209,11 +209,12 @@ class PlannerNode(Node):
         self.feedback_gains_pub = self.create_publisher(FeedbackGains, "~/feedback_gains",
                                                         latched)
         # The TVLQR gains of answered plans, computed and published in answer order
-        # after the answer (see _on_answer); None ends the thread (destroy_node).
+        # after the answer (see _on_answer); None ends the thread (destroy_node), and
+        # once _gains_closing is set (the drain timed out) what is left is dropped.
         self._gains_queue: queue.Queue = queue.Queue()
+        self._gains_closing = threading.Event()
         self._gains_thread = threading.Thread(target=self._publish_feedback_gains_loop,
                                               name="erm_planner_feedback_gains", daemon=True)
-        self._gains_thread.start()
         # A burst waits in DDS rather than being dropped: every request gets its answer.
         self.goal_sub = self.create_subscription(PlanRequest, "~/goal", self._on_goal, GOAL_QOS,
                                                  callback_group=self.callback_group)
@@ -234,6 +235,7 @@ class PlannerNode(Node):
         if self._p["allow_fault_injection"]:
             self.get_logger().warning("allow_fault_injection is on: request ids ending in "
                                       "'#fault=KIND' make their solves fail (testing only)")
+        self._gains_thread.start()
         self.broker.start()
         self.get_logger().info(
             f"ready: goal {self.goal_sub.topic_name}, "
@@ -378,7 +380,7 @@ class PlannerNode(Node):
         self._log(level, text)
         if gains_model is not None:
             self._gains_queue.put((job.request_id, answer.result, gains_model,
-                                   msg.header.stamp, self._frame_id(job.payload)))
+                                   msg.header.stamp, msg.header.frame_id))
         return msg
 
     def _publish_joint_trajectory(self, job: Job, result, stamp) -> RobotModel | None:
@@ -404,6 +406,15 @@ class PlannerNode(Node):
                               "the TVLQR linearizes flat terrain, and this plan is on a "
                               "terrain profile")
             return None
+        try:
+            # built here, on the thread that builds the solvers, so the gains thread only
+            # evaluates CasADi functions (building expressions beside a build is unsafe)
+            from ..simulation.tracking import linearization
+            linearization(model)
+        except Exception as exc:
+            self._log("error", f"[{shown_id(job.request_id)}] feedback_gains not published: "
+                               f"{exc}")
+            return None
         return model
 
     def _publish_feedback_gains_loop(self):
@@ -414,6 +425,8 @@ class PlannerNode(Node):
             if item is None:
                 return
             request_id, result, model, stamp, frame_id = item
+            if self._gains_closing.is_set():
+                continue             # the node is being destroyed: nothing to publish on
             try:
                 from ..simulation.tracking import tvlqr
                 gains = tvlqr(result, model)
@@ -515,9 +528,16 @@ class PlannerNode(Node):
 
     def destroy_node(self):
         self.stop()
-        # the gains of plans answered before the stop are still published
+        # the gains of plans answered before the stop are still published, within
+        # GAINS_DRAIN_TIMEOUT; past it the rest are dropped, not published on a
+        # destroyed node
         self._gains_queue.put(None)
-        self._gains_thread.join(GAINS_DRAIN_TIMEOUT)
+        if self._gains_thread.is_alive():
+            self._gains_thread.join(GAINS_DRAIN_TIMEOUT)
+        if self._gains_thread.is_alive():
+            self._gains_closing.set()
+            self._log("warn", "feedback gains of answered plans dropped: they were not "
+                              f"computed within {GAINS_DRAIN_TIMEOUT:g} s of shutdown")
         self.action_server.destroy()
         return super().destroy_node()
 

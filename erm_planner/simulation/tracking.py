@@ -113,6 +113,16 @@ def _linearization(model: RobotModel) -> ca.Function:
 _LINEARIZATIONS: dict[str, ca.Function] = {}
 
 
+def linearization(model: RobotModel) -> ca.Function:
+    """The model's step linearization (:func:`_linearization`), built once per model
+    name. Building it creates CasADi expressions (not thread-safe beside another build);
+    once built, evaluating it is: a caller that runs :func:`tvlqr` on another thread
+    builds it first on its own (the planner node's gains thread)."""
+    if model.name not in _LINEARIZATIONS:
+        _LINEARIZATIONS[model.name] = _linearization(model)
+    return _LINEARIZATIONS[model.name]
+
+
 def control_limits(plan, factor: float = SATURATION_FACTOR) -> tuple[np.ndarray, np.ndarray]:
     """(lower, upper) control limits for the plan's robot: the actuator limits the plan
     was made under (its request's ``control_limits``, from the scenario or the request;
@@ -182,9 +192,7 @@ def tvlqr(plan, model: RobotModel | None = None, Q=None, R=None,
     """
     req = plan.request
     m = model or get_robot(req.model).model()
-    if m.name not in _LINEARIZATIONS:
-        _LINEARIZATIONS[m.name] = _linearization(m)
-    lin = _LINEARIZATIONS[m.name]
+    lin = linearization(m)
     nq, nu, nc = m.nq, m.nu, m.nc
     nx = 2 * nq
     t = np.asarray(plan.time, dtype=float)
