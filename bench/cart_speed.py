@@ -6,7 +6,8 @@
 For each form (the scenario's default, ``formulation: warm-barrier``, and ``formulation:
 complementarity``, the authors' chain with IPOPT's default path) it solves the cart
 reference and each distance ERM of ``--sigmas`` warm-started from that form's reference,
-the two forms run by run in turn so that load from other processes hits both alike. Each
+the two forms in turn row by row (a row's ``--runs`` repeats back to back) so that load
+from other processes hits both alike. Each
 stage is solved with IPOPT's ``print_timing_statistics``; IPOPT's output is read back per
 stage: iterations, how many of them regularized the KKT matrix (an ``lg(rg)`` entry, i.e.
 an inertia correction), restoration iterations, IPOPT's CPU seconds in all, in the linear
@@ -56,6 +57,7 @@ def _captured(solve):
     try:
         value = solve()
     finally:
+        sys.stdout.flush()               # what reached Python's buffer, then C's
         ctypes.CDLL(None).fflush(None)
         os.dup2(saved, 1)
         os.close(saved)

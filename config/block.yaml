@@ -36,8 +36,9 @@ erm:
   sigma_sweep: [1.0e-4, 3.1623e-4, 1.0e-3, 3.1623e-3, 1.0e-2, 3.1623e-2, 1.0e-1, 3.1623e-1, 1.0]
   # IPOPT options for the warm-started ERM stage (on top of solver: below): keep the
   # reference's point close to its bounds (with the library's bound_push 1e-2, sigma 0.1
-  # took >3000 iterations). mu_init is not set: under mu_strategy adaptive IPOPT ignores it
-  # (the same iterations to the last digit with 1e-4, 1e-3, 1e-2 or none)
+  # took >3000 iterations). mu_init (1e-2 from solver: below) does not matter here: under
+  # mu_strategy adaptive IPOPT ignores it (the same iterations to the last digit with 1e-4,
+  # 1e-3, 1e-2 or none)
   # mu_strategy adaptive: the reference's monotone barrier (solver: below) is for cold
   # starts; warm-started from a plan, the adaptive barrier takes 377 ERM iterations over
   # the sweep, the monotone one 847-1512 (docs/performance.md, "Fourth round")

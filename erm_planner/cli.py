@@ -68,8 +68,11 @@ def add_plan_parser(subparsers) -> None:
                    help="law of the uncertain friction (default: the scenario's, gaussian)")
     p.add_argument("--erm-weight", type=float, default=None, help="ERM weight beta")
     p.add_argument("--formulation", choices=FORMULATIONS, default=None,
-                   help="how the deterministic pairs are kept and solved (default: the "
-                        "scenario's erm.formulation; complementarity: the paper's)")
+                   help="ERM plans: penalty (the sliding pairs as an exact penalty), "
+                        "complementarity (the paper's constraints) or warm-barrier (the "
+                        "complementarity NLP along the IPOPT path the scenario gives that "
+                        "name, the cart's; else as complementarity); default: the "
+                        "scenario's erm.formulation")
     p.add_argument("--knots", type=int, default=None)
     p.add_argument("--duration", type=float, default=None, help="horizon (s)")
     p.add_argument("--max-solve-time", type=float, default=None, help="wall-clock limit (s)")

@@ -74,7 +74,8 @@ class PlanRequest:
             complementarity as an exact penalty): the form of the ERM method's default
             contact handling (default: the scenario's ``erm.formulation``); or
             warm-barrier (the complementarity NLP, solved along the IPOPT path the
-            scenario gives that name: the cart's default). A scenario may give a
+            scenario gives that name: the cart's default; in a scenario that gives it
+            no options, the same as complementarity). A scenario may give a
             formulation warm-start options of its own
             (``erm.formulation_warm_start_solver``: the cart's ``warm-barrier``).
         height_distribution, friction_distribution: the law of the uncertain height and
@@ -212,7 +213,7 @@ class ResolvedRequest:
         ``terrain_profile`` it was built from, and built again only when that field no
         longer equals the copy (assigned anew or edited in place). The cache is no
         dataclass field, so ``to_dict`` / JSON, ``==`` and ``repr`` never see it; it is
-        set with ``object.__setattr__`` (as a frozen dataclass would need) and left out
+        set with ``object.__setattr__`` (so it keeps working if the class is frozen) and left out
         of pickles and copies (:meth:`__getstate__`).
         """
         source = self.terrain_profile

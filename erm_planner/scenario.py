@@ -319,8 +319,7 @@ class Scenario:
                              f"expected true or false, got {reference.warm_start_multipliers!r}")
         if reference.warm_start_multipliers and reference.pipeline:
             raise ValueError(f"scenario: {where}: reference: warm_start_multipliers applies to "
-                             f"the relaxation_schedule, not to a pipeline (set the stages' "
-                             f"solver options instead)")
+                             f"the relaxation_schedule; it is not supported with a pipeline")
         data["reference"] = replace(reference, relaxation_schedule=tuple(_floats(
             reference.relaxation_schedule, f"{where}: reference: relaxation_schedule")),
             pipeline=_pipeline(reference.pipeline, f"{where}: reference: pipeline"))

@@ -103,7 +103,6 @@ def test_study_command(tmp_path):
     assert not list(out.glob("*.png"))
 
 
-
 def test_study_command_plans_its_erm_in_the_formulation_it_is_given(tmp_path):
     """--formulation reaches the ERM plans (the block's default is the penalty form;
     complementarity is the paper's), not the reference; the plan meets the strict

@@ -150,8 +150,8 @@ def register(subparsers) -> None:
                         "for the sigmas; e.g. erm-distance-nonpenetrating, "
                         "erm-combined-nonpenetrating: phi >= 0 kept hard)")
     s.add_argument("--formulation", choices=FORMULATIONS, default=None,
-                   help="formulation of the ERM plans (default: the scenario's "
-                        "erm.formulation; complementarity: the paper's)")
+                   help="formulation of the ERM plans, as for erm-plan plan (default: the "
+                        "scenario's erm.formulation; complementarity: the paper's)")
     s.add_argument("--closed-loop", action="store_true",
                    help="also replay every plan under its time-varying LQR "
                         "(simulation/tracking.py): closed-loop columns in the table, "
