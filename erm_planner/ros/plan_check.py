@@ -46,11 +46,13 @@ def check_plan(msg, nq: int, nu: int, nc: int) -> None:
         arrays = trajectory_arrays(msg)
     except ValueError as exc:
         raise PlanRefused(str(exc)) from None
-    for name in trajectory_layout(msg):
-        arr = np.asarray(getattr(msg, name), dtype=float)
-        if not np.all(np.isfinite(arr)):
-            bad = int(np.flatnonzero(~np.isfinite(arr))[0])
-            raise PlanRefused(f"{name}[{bad}] is {arr[bad]!r}: a plan must be finite")
+    if not all(np.all(np.isfinite(a)) for a in arrays.values()):
+        # name the first value as the message holds it (lambda_tangent interleaved)
+        for name in trajectory_layout(msg):
+            arr = np.asarray(getattr(msg, name), dtype=float)
+            if not np.all(np.isfinite(arr)):
+                bad = int(np.flatnonzero(~np.isfinite(arr))[0])
+                raise PlanRefused(f"{name}[{bad}] is {arr[bad]!r}: a plan must be finite")
     time = arrays["time"]
     steps = np.diff(time)
     if abs(time[0]) > 1e-9:
