@@ -42,7 +42,14 @@ erm:
   # mu_strategy adaptive: the reference's monotone barrier (solver: below) is for cold
   # starts; warm-started from a plan, the adaptive barrier takes 377 ERM iterations over
   # the sweep, the monotone one 847-1512 (docs/performance.md, "Fourth round")
-  warm_start_solver: {bound_push: 1.0e-6, bound_frac: 1.0e-6, mu_strategy: adaptive}
+  # tol 1e-7 (IPOPT's scaled overall error; the library's 1e-8): at 1e-8 the sigma
+  # 0.0316 stage is converged to 2e-7 by iteration ~104, then lowers its Hessian
+  # regularization, takes a step the line search cuts to 1e-6 of it and spends ~35
+  # iterations returning to the same point; 1e-7 stops there. The sweep 395 -> 354
+  # iterations (0.0316: 141 -> 105), the 16-request family 1955 -> 1912, every cost the
+  # same to 2e-10 relative; constr_viol_tol stays 1e-8 (docs/performance.md, "Fifth round")
+  warm_start_solver: {bound_push: 1.0e-6, bound_frac: 1.0e-6, mu_strategy: adaptive,
+                      tol: 1.0e-7}
   # start the ERM stage from the reference's multipliers too (IPOPT warm_start_init_point;
   # the rows both NLPs share, by constraint group): sigma 1 71 -> 34 iterations, 1e-3
   # 16 -> 11; at 0.01-0.3 the counts move either way by up to 2x, same optima

@@ -220,3 +220,20 @@ def test_plan_command_selects_the_formulation(tmp_path):
     assert plan.request.formulation == "complementarity"
     assert plan.request.contact_handling == "erm-friction"
     assert sliding_violation(plan) <= 1e-6
+
+
+def test_the_block_erm_stage_stops_at_its_optimum_before_the_regularization_detour(planner):
+    """config/block.yaml's ERM stage tolerance (tol 1e-7): at sigma 0.0316 the stage reaches
+    its optimum, then at IPOPT's 1e-8 spends tens of iterations on a cut step that returns
+    to the same point. Same optimum, fewer iterations; both meet the strict conditions."""
+    reference = planner.plan(PlanRequest(model="block"))
+    fields = dict(model="block", method="erm", friction_sigma=0.031623)
+    shipped = planner.plan(PlanRequest(**fields), warm_start=reference)
+    tight = planner.plan(PlanRequest(**fields, solver_options={"tol": 1e-8}),
+                         warm_start=reference)
+    assert shipped.success and tight.success
+    assert shipped.cost == pytest.approx(tight.cost, rel=1e-8)
+    for plan in (shipped, tight):
+        assert sliding_violation(plan) <= plan.request.complementarity_tolerance
+    assert shipped.iterations <= 200                             # issue 12: <= 200 a stage
+    assert shipped.iterations < tight.iterations - 20
