@@ -87,16 +87,18 @@ def test_hopper_combined_erm_raises_foot_clearance(planner, hopper_reference):
         assert rise < 0.5 * (clearance - ref_feet)
 
 
-def cart_enforced_violation(plan, mu=0.5, enforce_normal=True) -> float:
+def cart_enforced_violation(plan, enforce_normal=True) -> float:
     """The largest violation of the cart's complementarity pairs recomputed from the plan
-    with the kinematics written out here: the tip's tangential velocity
-    xdot + cos(theta1) theta1dot + cos(theta1 + theta2)(theta1dot + theta2dot) and, when
-    the normal pair is enforced (not replaced by the distance ERM), the tip height."""
+    (at the friction coefficient it was planned for) with the kinematics written out here:
+    the tip's tangential velocity xdot + cos(theta1) theta1dot + cos(theta1 + theta2)
+    (theta1dot + theta2dot) and, when the normal pair is enforced (not replaced by the
+    distance ERM), the tip height."""
     q, v = plan.q[1:], plan.v[1:]
     theta1, theta12 = q[:, 1], q[:, 1] + q[:, 2]
     vt = (v[:, 0] + np.cos(theta1) * v[:, 1] + np.cos(theta12) * (v[:, 1] + v[:, 2]))[:, None]
     lam_n, lam_p, lam_m, gamma = (plan.lambda_normal, plan.lambda_tangent_pos,
                                   plan.lambda_tangent_neg, plan.gamma)
+    mu = plan.request.friction_mean
     pairs = [(gamma + vt, lam_p), (gamma - vt, lam_m), (mu * lam_n - lam_p - lam_m, gamma)]
     if enforce_normal:
         pairs.append((cart_tip_height(q)[:, None], lam_n))
