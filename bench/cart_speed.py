@@ -16,13 +16,19 @@ complementarity violation recomputed by the planner's diagnostics and the mean
 tip-to-terrain distance over the plan (issue 10). ``--runs`` > 1 repeats each solve on the
 built solver and reports the median wall time. No timing here is asserted by a test.
 
-``--reference-family`` instead compares the shipped reference chain with a faster chain
-that was measured and not shipped (the feasibility stage stopped at its first feasible
-point, the optimal stage with a monotone barrier from ``--candidate-mu-init``) on the
-nominal request and four varied ones (goal 4 / 6 m, 51 knots, friction 0.3):
+``--reference-family`` instead compares the shipped reference chain with reference chains
+that were measured and not shipped (``CANDIDATES``, ``--candidates``; default the
+feasibility stage stopped at its first feasible point, the optimal stage with a monotone
+barrier from mu = 1e-2) on the nominal request and four varied ones (goal 4 / 6 m,
+51 knots, friction 0.3), request by request with the chains in turn in one process;
+``--erm-sigmas`` adds the distance ERMs warm-started from each chain's own reference.
+At the end, per candidate and request: iterations and the cost's relative difference to
+the shipped chain's (lower / same / higher), for the reference and each ERM:
 
     .venv/bin/python bench/cart_speed.py --reference-family \
         --output bench/cart-reference-family.json
+    .venv/bin/python bench/cart_speed.py --reference-family --candidates \
+        first-feasible-mu3e-3 first-feasible-mu1e-3 --erm-sigmas 0.01 0.0316 0.1
 """
 
 from __future__ import annotations
@@ -132,35 +138,131 @@ REFERENCE_FAMILY = [{}, {"goal_state": [4.0, *_ANGLES, 0.0, 0.0, 0.0]},
                     {"friction_mean": 0.3}]
 
 
-def candidate_scenario(mu_init: float):
-    """The cart scenario with the measured, not shipped, faster reference chain."""
+def _chain(feasible_solver=None, optimal_solver=None, proximal=1.0, handling="slack"):
+    """The authors' two-stage chain with the given changes (feasibility stage ``handling``,
+    ``proximal`` weight and IPOPT options; optimal stage IPOPT options)."""
+    return (PipelineStage("feasible", handling, running_cost=False, proximal=proximal,
+                          solver=dict(feasible_solver or {})),
+            PipelineStage("optimal", "slack", solver=dict(optimal_solver or {})))
+
+
+_FIRST_FEASIBLE = {"tol": 1e10, "dual_inf_tol": 1e10}
+# Reference chains measured against the shipped one (docs/performance.md, "Cart"); none is
+# shipped. "first-feasible-*": the feasibility stage stopped at its first feasible point,
+# the optimal stage with a monotone barrier from mu_init (or IPOPT's adaptive default);
+# "truncated-N": the full projection cut at max_iter N (the planner goes on from a stage
+# that ends at max_iter; only the last stage must converge); the others change one setting
+# of the feasibility stage.
+CANDIDATES = {
+    "first-feasible": _chain(_FIRST_FEASIBLE, {"mu_strategy": "monotone", "mu_init": 1e-2}),
+    "first-feasible-mu3e-3": _chain(_FIRST_FEASIBLE,
+                                    {"mu_strategy": "monotone", "mu_init": 3e-3}),
+    "first-feasible-mu1e-3": _chain(_FIRST_FEASIBLE,
+                                    {"mu_strategy": "monotone", "mu_init": 1e-3}),
+    "first-feasible-adaptive": _chain(_FIRST_FEASIBLE),
+    "truncated-1640": _chain({"max_iter": 1640}),
+    "truncated-1590": _chain({"max_iter": 1590}),
+    "truncated-1700": _chain({"max_iter": 1700}),
+    "proximal-0.1": _chain(proximal=0.1),
+    "proximal-10": _chain(proximal=10.0),
+    "feasible-strict": _chain(handling="strict"),
+    "feasible-obj-scaling-100": _chain({"obj_scaling_factor": 100.0}),
+    "feasible-no-nlp-scaling": _chain({"nlp_scaling_method": "none"}),
+    "feasible-mu-oracle-probing": _chain({"mu_oracle": "probing"}),
+    "feasible-mu-oracle-loqo": _chain({"mu_oracle": "loqo"}),
+    "optimal-mu-oracle-probing": _chain(optimal_solver={"mu_oracle": "probing"}),
+    # the proximal weight decreased over two feasibility stages: 10 for at most 300
+    # iterations, then 1 to convergence from there (the proximal point is each stage's start)
+    "proximal-10-then-1": (PipelineStage("feasible-10", "slack", running_cost=False,
+                                         proximal=10.0, solver={"max_iter": 300}),
+                           *_chain()),
+    "proximal-10-then-0.1": (PipelineStage("feasible-10", "slack", running_cost=False,
+                                           proximal=10.0, solver={"max_iter": 300}),
+                             *_chain(proximal=0.1)),
+}
+
+
+def candidate_scenario(name: str | float):
+    """The cart scenario with reference chain ``name`` of CANDIDATES (a number: the
+    first-feasible chain with that mu_init, as before)."""
     scenario = load_scenario("cart")
-    chain = (PipelineStage("feasible", "slack", running_cost=False, proximal=1.0,
-                           solver={"tol": 1e10, "dual_inf_tol": 1e10}),
-             PipelineStage("optimal", "slack",
-                           solver={"mu_strategy": "monotone", "mu_init": mu_init}))
+    if not isinstance(name, str):
+        chain = _chain(_FIRST_FEASIBLE, {"mu_strategy": "monotone", "mu_init": float(name)})
+    else:
+        chain = CANDIDATES[name]
     return replace(scenario, reference=replace(scenario.reference, pipeline=chain))
 
 
-def reference_family(mu_init: float) -> list[dict]:
-    planner, candidate = Planner(), candidate_scenario(mu_init)
+def _plan_row(planner, request, scenario=None, warm_start=None):
+    start = time.perf_counter()
+    plan = planner.plan(request, scenario=scenario, warm_start=warm_start)
+    return plan, {"status": plan.status.value, "time_s": time.perf_counter() - start,
+                  "stage_iterations": [s.iterations for s in plan.stages],
+                  "stage_status": [s.outcome.value for s in plan.stages],
+                  "iterations": plan.iterations,
+                  "cost": plan.cost, "mean_tip_distance_m": mean_tip_distance(planner, plan),
+                  "max_complementarity_violation": plan.max_complementarity_violation}
+
+
+def reference_family(candidates, erm_sigmas=(), requests=None) -> list[dict]:
+    """Per request of the family (``requests``: indices into REFERENCE_FAMILY, default
+    all), the shipped chain and each candidate in turn (interleaved, one process), each
+    followed by the distance ERMs at ``erm_sigmas`` warm-started from its own reference."""
+    planner = Planner()
+    scenarios = {"shipped": None, **{str(c): candidate_scenario(c) for c in candidates}}
     rows = []
-    for fields in REFERENCE_FAMILY:
+    for index in (range(len(REFERENCE_FAMILY)) if requests is None else requests):
+        fields = REFERENCE_FAMILY[index]
         row: dict = {"fields": fields}
-        for name, scenario in (("shipped", None), ("candidate", candidate)):
-            start = time.perf_counter()
-            plan = planner.plan(PlanRequest(model="cart", method="reference", **fields),
-                                scenario=scenario)
-            row[name] = {"status": plan.status.value, "time_s": time.perf_counter() - start,
-                         "stage_iterations": [s.iterations for s in plan.stages],
-                         "cost": plan.cost, "mean_tip_distance_m": mean_tip_distance(planner, plan),
-                         "max_complementarity_violation": plan.max_complementarity_violation}
-            r = row[name]
-            print(f"{json.dumps(fields):58s} {name:9s} {r['status']:10s} it "
+        for name, scenario in scenarios.items():
+            plan, r = _plan_row(planner, PlanRequest(model="cart", method="reference",
+                                                     **fields), scenario)
+            print(f"{json.dumps(fields):58s} {name:26s} {r['status']:10s} it "
                   f"{r['stage_iterations']} {r['time_s']:6.1f} s cost {r['cost']:10.6g} tip "
                   f"{r['mean_tip_distance_m']:.3f} m", flush=True)
+            r["erm"] = {}
+            for sigma in erm_sigmas if plan.success else ():
+                _, e = _plan_row(planner, PlanRequest(model="cart", method="erm",
+                                                      height_sigma=sigma, **fields),
+                                 scenario, warm_start=plan)
+                r["erm"][str(sigma)] = e
+                print(f"{'':58s}   ERM sigma_phi {sigma:<8g} {e['status']:10s} it "
+                      f"{e['iterations']:5d} {e['time_s']:6.1f} s cost {e['cost']:10.6g} "
+                      f"tip {e['mean_tip_distance_m']:.3f} m", flush=True)
+            row[name] = r
         rows.append(row)
+    _family_summary(rows, list(scenarios)[1:], erm_sigmas)
     return rows
+
+
+def _verdict(cost: float, base: float) -> str:
+    rel = (cost - base) / abs(base)
+    if abs(rel) < 1e-6:
+        return f"{rel:+.0e} same"
+    return f"{rel:+.1%} " + ("lower" if rel < 0 else "higher")
+
+
+def _family_summary(rows, candidates, erm_sigmas) -> None:
+    """Per candidate and request: iterations and cost against the shipped chain's."""
+    for name in candidates:
+        its = base_its = 0
+        print(f"-- {name} against shipped")
+        for row in rows:
+            s, c = row["shipped"], row[name]
+            its, base_its = its + c["iterations"], base_its + s["iterations"]
+            line = (f"   {json.dumps(row['fields']):58s} it {c['iterations']:5d} / "
+                    f"{s['iterations']:5d}  reference {_verdict(c['cost'], s['cost'])}"
+                    f" ({c['status']})")
+            for sigma in erm_sigmas:
+                key = str(sigma)
+                if key in c["erm"] and key in s["erm"]:
+                    e, b = c["erm"][key], s["erm"][key]
+                    line += f"  ERM {sigma:g}: {_verdict(e['cost'], b['cost'])}"
+                    if e["status"] != "success" or b["status"] != "success":
+                        line += f" ({e['status']} / {b['status']})"
+            print(line)
+        print(f"   reference iterations over the family: {its} / {base_its} "
+              f"(x{its / max(base_its, 1):.2f})", flush=True)
 
 
 def main(argv=None) -> int:
@@ -171,11 +273,19 @@ def main(argv=None) -> int:
     parser.add_argument("--output", default="bench/cart-speed.json")
     parser.add_argument("--reference-family", action="store_true",
                         help="the shipped reference chain against the faster candidate")
-    parser.add_argument("--candidate-mu-init", type=float, default=1e-2)
+    parser.add_argument("--candidates", nargs="*", default=["first-feasible"],
+                        choices=sorted(CANDIDATES),
+                        help="reference chains compared with the shipped one on the family")
+    parser.add_argument("--erm-sigmas", type=float, nargs="*", default=[],
+                        help="with --reference-family: the distance ERMs (sigma_phi, m) "
+                             "warm-started from each chain's reference")
+    parser.add_argument("--requests", type=int, nargs="*", default=None,
+                        help="with --reference-family: indices into the family (0: nominal, "
+                             "1: goal 4 m, 2: goal 6 m, 3: 51 knots, 4: friction 0.3)")
     args = parser.parse_args(argv)
     print(f"load average {os.getloadavg()}", flush=True)
     if args.reference_family:
-        family = reference_family(args.candidate_mu_init)
+        family = reference_family(args.candidates, args.erm_sigmas, args.requests)
         print(f"load average {os.getloadavg()}", flush=True)
         with open(args.output, "w") as f:
             json.dump({"reference_family": family}, f, indent=1)
