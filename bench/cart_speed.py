@@ -45,6 +45,7 @@ import time
 
 import numpy as np
 
+from erm_planner.optimization.transcription import Iterate
 from erm_planner.planner import Planner, PlanRequest
 from dataclasses import replace
 
@@ -182,11 +183,36 @@ CANDIDATES = {
 }
 
 
+# Not a chain of one request: the shipped chain solved at (N + 1) / 2 knots, its plan
+# interpolated to N knots (refined_iterate), then the optimal stage alone at N knots from it.
+COARSE_TO_FINE = "coarse-to-fine"
+
+
+def refined_iterate(iterate: Iterate, knots: int) -> Iterate:
+    """``iterate``'s primal blocks linearly interpolated in time to ``knots`` knots (the
+    per-knot blocks at the knots, the per-interval blocks at the intervals' midpoints)."""
+    coarse = iterate.knots
+    blocks = {}
+    for name, value in iterate.blocks.items():
+        value = np.asarray(value, dtype=float)
+        if value.shape[1] == coarse:
+            at, to = np.linspace(0.0, 1.0, coarse), np.linspace(0.0, 1.0, knots)
+        else:
+            n = value.shape[1]
+            at, to = (np.arange(n) + 0.5) / n, (np.arange(knots - 1) + 0.5) / (knots - 1)
+        blocks[name] = np.array([np.interp(to, at, row) for row in value]).reshape(
+            value.shape[0], len(to))
+    return Iterate(blocks)
+
+
 def candidate_scenario(name: str | float):
     """The cart scenario with reference chain ``name`` of CANDIDATES (a number: the
-    first-feasible chain with that mu_init, as before)."""
+    first-feasible chain with that mu_init, as before; COARSE_TO_FINE: the optimal stage
+    alone, for the fine solve)."""
     scenario = load_scenario("cart")
-    if not isinstance(name, str):
+    if name == COARSE_TO_FINE:
+        chain: tuple = (PipelineStage("optimal", "slack"),)
+    elif not isinstance(name, str):
         chain = _chain(_FIRST_FEASIBLE, {"mu_strategy": "monotone", "mu_init": float(name)})
     else:
         chain = CANDIDATES[name]
@@ -215,8 +241,19 @@ def reference_family(candidates, erm_sigmas=(), requests=None) -> list[dict]:
         fields = REFERENCE_FAMILY[index]
         row: dict = {"fields": fields}
         for name, scenario in scenarios.items():
-            plan, r = _plan_row(planner, PlanRequest(model="cart", method="reference",
-                                                     **fields), scenario)
+            request = PlanRequest(model="cart", method="reference", **fields)
+            if name == COARSE_TO_FINE:
+                knots = fields.get("knots", load_scenario("cart").knots)
+                coarse, c = _plan_row(planner, replace(request, knots=(knots + 1) // 2))
+                plan, r = _plan_row(planner, request, scenario,
+                                    refined_iterate(coarse.iterate(), knots)
+                                    if coarse.success else None)
+                r.update(time_s=c["time_s"] + r["time_s"],
+                         iterations=c["iterations"] + r["iterations"],
+                         stage_iterations=c["stage_iterations"] + r["stage_iterations"],
+                         coarse=c)
+            else:
+                plan, r = _plan_row(planner, request, scenario)
             print(f"{json.dumps(fields):58s} {name:26s} {r['status']:10s} it "
                   f"{r['stage_iterations']} {r['time_s']:6.1f} s cost {r['cost']:10.6g} tip "
                   f"{r['mean_tip_distance_m']:.3f} m", flush=True)
@@ -274,7 +311,7 @@ def main(argv=None) -> int:
     parser.add_argument("--reference-family", action="store_true",
                         help="the shipped reference chain against the faster candidate")
     parser.add_argument("--candidates", nargs="*", default=["first-feasible"],
-                        choices=sorted(CANDIDATES),
+                        choices=sorted([*CANDIDATES, COARSE_TO_FINE]),
                         help="reference chains compared with the shipped one on the family")
     parser.add_argument("--erm-sigmas", type=float, nargs="*", default=[],
                         help="with --reference-family: the distance ERMs (sigma_phi, m) "

@@ -5,6 +5,8 @@ import importlib.util
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from erm_planner.planner import PlanRequest
 from erm_planner.request import resolve_request
 
@@ -44,3 +46,13 @@ def test_the_family_summary_says_lower_same_higher_and_failures(capsys):
     assert "reference +0e+00 same" in out[2]
     assert "ERM 0.1: +10.0% higher (max_iterations / success)" in out[2]
     assert "20 / 20 (x1.00)" in out[3]
+
+
+def test_the_refined_iterate_keeps_the_coarse_values_and_interpolates_between():
+    x = np.array([[0.0, 1.0, 4.0], [2.0, 2.0, 2.0]])           # 3 knots
+    u = np.array([[1.0, 3.0]])                                  # 2 intervals
+    fine = cart_speed.refined_iterate(cart_speed.Iterate({"x": x, "u": u}), 5)
+    assert fine.knots == 5
+    np.testing.assert_allclose(fine.blocks["x"], [[0.0, 0.5, 1.0, 2.5, 4.0], [2.0] * 5])
+    # interval midpoints 1/8 .. 7/8 against the coarse ones at 1/4, 3/4 (held outside)
+    np.testing.assert_allclose(fine.blocks["u"], [[1.0, 1.5, 2.5, 3.0]])
