@@ -48,6 +48,12 @@ reference:
   # feasibility stage here is the projection of the guess onto the feasible set.
   # Measured (docs/replay-and-study.md, "Solve pipelines"): cost 9290 at 0.683 m mean tip
   # distance, against 15982 at 0.626 m for the plain strict solve from the guess.
+  # Faster chains (the feasibility stage stopped early or at max_iter, other proximal
+  # weights, mu oracles, strict handling, coarse to fine from 51 knots: x0.2-0.5 of the
+  # iterations): each lands at other optima, on the varied requests some far costlier
+  # ones (+57-190 %), ERMs included (docs/performance.md, "Cart"; bench/cart_speed.py
+  # --reference-family --candidates ...). Even cut 37 iterations before its end, at the
+  # same objective to 8 digits, the projection leads to +4.5 %.
   pipeline:
     - label: feasible
       handling: slack
