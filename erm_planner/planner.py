@@ -34,6 +34,10 @@ from .request import InvalidRequestError, PlanRequest, ResolvedRequest, resolve_
 from .result import PlanResult, StageReport
 from .scenario import Scenario
 
+# the label prefix of a plan's stages solved without the actuator bounds, before the plan
+# went beyond a limit and was solved again with them (Planner.plan)
+UNBOUNDED_STAGE_PREFIX = "without control limits: "
+
 
 @dataclass
 class Progress:
@@ -257,8 +261,10 @@ class Planner:
         The limits are variable bounds of u, but finite bounds change IPOPT's iterates
         (barrier terms) even where they are never active, and the paper's plans would
         move. So the plan is solved without them first; only a plan whose controls go
-        beyond a limit is solved again with the bounds (from the same start). If that
-        fails, the request cannot be met within the limits: INFEASIBLE, naming them.
+        beyond a limit is solved again with the bounds (from the same start); its result
+        counts both solves (iterations, solve time; the first solve's stages come first,
+        labelled ``UNBOUNDED_STAGE_PREFIX``). If that fails, the request cannot be met
+        within the limits: INFEASIBLE, naming them.
         """
         req = request if isinstance(request, ResolvedRequest) else \
             resolve_request(request, scenario)
@@ -276,7 +282,11 @@ class Planner:
         bounded = self._plan_once(limited, warm_start=warm_start, on_progress=on_progress,
                                   should_stop=should_stop, control_limits=req.control_limits)
         bounded.request.max_solve_time = req.max_solve_time
+        # the result accounts for both solves: the first one's stages (marked) come first
         bounded.solve_time += result.solve_time
+        bounded.iterations += result.iterations
+        bounded.stages = [dataclasses.replace(s, label=f"{UNBOUNDED_STAGE_PREFIX}{s.label}")
+                          for s in result.stages] + bounded.stages
         if bounded.success:
             return bounded
         if bounded.status in (Outcome.CANCELED, Outcome.TIMEOUT):

@@ -284,3 +284,21 @@ def test_erm_warm_start_reuses_multipliers_to_the_same_optimum(planner, block_re
     assert in_memory.cost == pytest.approx(primal_only.cost, rel=1e-6)
     assert "friction_a" not in in_memory.multipliers      # the ERM NLP has no friction rows
     assert "friction_a" in result.multipliers
+
+
+def test_a_plan_solved_again_within_the_actuator_limits_counts_both_solves(planner):
+    """A plan whose unbounded controls exceed control_limits is solved again with the
+    bounds; its result counts both solves: the first one's stages (marked) come first,
+    and the iterations add up over every stage reported."""
+    from erm_planner.planner import UNBOUNDED_STAGE_PREFIX
+    free = planner.plan(PlanRequest(model="block", knots=41))
+    limit = 0.8 * float(np.max(np.abs(free.u)))
+    bounded = planner.plan(PlanRequest(model="block", knots=41, control_limits=[limit]))
+    assert bounded.success, bounded.summary()
+    assert float(np.max(np.abs(bounded.u))) <= limit * (1 + 1e-6)
+    labels = [s.label for s in bounded.stages]
+    assert labels[0] == UNBOUNDED_STAGE_PREFIX + free.stages[0].label, labels
+    assert bounded.stages[0].iterations == free.iterations
+    assert not labels[-1].startswith(UNBOUNDED_STAGE_PREFIX)
+    assert bounded.iterations == sum(s.iterations for s in bounded.stages) > free.iterations
+    assert bounded.solve_time >= sum(s.solve_time for s in bounded.stages) * 0.99
