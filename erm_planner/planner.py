@@ -121,7 +121,9 @@ class Planner:
             if req.reference_pipeline:
                 return pipeline(req.reference_pipeline, friction,
                                 "" if prefix == "reference" else f"{prefix} ")
+            later = req.reference_warm_stage_solver_options or None
             return [_Stage(f"{prefix} s={s:g}", ref_handling, s, friction,
+                           solver_options=later if i > 0 else None,
                            reuse_multipliers=req.reference_warm_start_multipliers and i > 0)
                     for i, s in enumerate(req.reference_schedule)]
 

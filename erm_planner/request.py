@@ -164,6 +164,10 @@ class ResolvedRequest:
     # the scenario's reference.warm_start_multipliers: each reference relaxation stage
     # after the first starts from the previous stage's IPOPT multipliers too
     reference_warm_start_multipliers: bool = False
+    # the IPOPT options of the reference relaxation stages after the first (layered as
+    # solver_options, with the scenario's reference.warm_start_solver between the
+    # scenario's and the request's); empty: those stages take solver_options
+    reference_warm_stage_solver_options: dict = field(default_factory=dict)
     # largest complementarity violation (max of a*b, -a, -b over the pairs kept) of a plan
     # reported as converged; a penalty or Gauss-Newton solve above it is polished
     complementarity_tolerance: float = 1e-6
@@ -498,6 +502,9 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
                                    **request.solver_options},
         hessian=hessian, formulation=formulation, reference_handling=reference_handling,
         reference_warm_start_multipliers=scenario.reference.warm_start_multipliers,
+        reference_warm_stage_solver_options=(
+            {**scenario.solver, **scenario.reference.warm_start_solver,
+             **request.solver_options} if scenario.reference.warm_start_solver else {}),
         penalty_ratio=scenario.penalty_ratio,
         complementarity_tolerance=scenario.complementarity_tolerance,
         reference_pipeline=reference_pipeline, erm_pipeline=erm_pipeline,

@@ -189,12 +189,18 @@ class ReferenceSection:
     primal-dual continuation of the relaxation schedule (not with a ``pipeline``: an
     error). Off by default: it changes which strict optimum the hopper's schedule
     reaches (docs/performance.md, "Hopper").
+
+    ``warm_start_solver``: IPOPT options of the relaxation stages after the first (over
+    the scenario's ``solver``; a request's ``solver_options`` win), e.g. a small
+    barrier for stages that start from the previous stage's point (not with a
+    ``pipeline``, whose stages take options of their own: an error).
     """
 
     relaxation_schedule: tuple[float, ...] = (0.0,)
     handling: str | None = None
     pipeline: tuple[PipelineStage, ...] = ()
     warm_start_multipliers: bool = False
+    warm_start_solver: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -320,6 +326,14 @@ class Scenario:
         if reference.warm_start_multipliers and reference.pipeline:
             raise ValueError(f"scenario: {where}: reference: warm_start_multipliers applies to "
                              f"the relaxation_schedule; it is not supported with a pipeline")
+        if not isinstance(reference.warm_start_solver or {}, dict):
+            raise ValueError(f"scenario: {where}: reference: warm_start_solver: expected a "
+                             f"mapping of IPOPT options, got {reference.warm_start_solver!r}")
+        if reference.warm_start_solver and reference.pipeline:
+            raise ValueError(f"scenario: {where}: reference: warm_start_solver applies to "
+                             f"the relaxation_schedule; a pipeline's stages take a 'solver'")
+        reference = replace(reference,
+                            warm_start_solver=dict(reference.warm_start_solver or {}))
         data["reference"] = replace(reference, relaxation_schedule=tuple(_floats(
             reference.relaxation_schedule, f"{where}: reference: relaxation_schedule")),
             pipeline=_pipeline(reference.pipeline, f"{where}: reference: pipeline"))

@@ -76,6 +76,33 @@ def test_reference_warm_start_multipliers_errors_name_the_key(value, words):
         assert word in str(err.value)
 
 
+def test_reference_warm_start_solver_applies_to_the_stages_after_the_first(planner):
+    """reference.warm_start_solver: IPOPT options of the relaxation stages after the
+    first only (the hopper's warm-started stages); max_iter 1 makes that visible."""
+    data = copy.deepcopy(_block_data())
+    data["reference"] = {"relaxation_schedule": [0.1, 0.01, 0.0],
+                         "warm_start_solver": {"max_iter": 1}}
+    s = Scenario.from_mapping(data, source="test")
+    result = planner.plan(PlanRequest(model="block", method="reference"), scenario=s)
+    first, *later = result.stages
+    assert first.iterations > 1 and first.outcome.value == "success"
+    assert later and all(st.iterations == 1 for st in later), result.stages
+    assert later[0].outcome.value == "max_iterations"
+
+
+@pytest.mark.parametrize("value, words", [
+    ("fast", ["warm_start_solver", "mapping"]),
+    ({"mu_init": 1e-4}, ["warm_start_solver", "pipeline"]),   # with the pipeline below
+])
+def test_reference_warm_start_solver_errors_name_the_key(value, words):
+    data = copy.deepcopy(_block_data())
+    data["reference"] = {"warm_start_solver": value, "pipeline": [{"label": "x"}]}
+    with pytest.raises(ValueError) as err:
+        Scenario.from_mapping(data, source="test")
+    for word in words:
+        assert word in str(err.value)
+
+
 def test_pipeline_must_be_a_list():
     with pytest.raises(ValueError, match="list of stages"):
         _scenario({"label": "x"})
