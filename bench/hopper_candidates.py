@@ -7,6 +7,10 @@ ERM's warm start, each against the shipped scenario, interleaved in one process.
     .venv/bin/python bench/hopper_candidates.py erm --only paper \
         --contact-handling erm-combined-nonpenetrating
     .venv/bin/python bench/hopper_candidates.py reference --ipopt-log /tmp/hopper.log
+    .venv/bin/python bench/hopper_candidates.py reference --family \
+        --only paper,from-s1-multipliers,multipliers                # 10 requests, ~15 min
+    .venv/bin/python bench/hopper_candidates.py erm --family --family-knots 31,51 \
+        --reference primal-only --only paper,multipliers-warm-barrier --max-solve-time 300
 
 ``reference``: the hopper's reference solved from the scenario's zero guess with each
 candidate (a replacement of config/hopper.yaml's ``reference`` section or of top-level
@@ -20,13 +24,19 @@ diagnostics (largest penetration, the fraction of the normal impulse applied whi
 1 cm, the largest phi under load). ``--ipopt-log FILE``: IPOPT's iteration log and timing
 statistics (print_level 5, print_timing_statistics) of every stage into FILE, and a per
 stage summary (iterations, those with a regularized Hessian, restoration iterations, the
-time split) after each plan. Only the public API is used; no timing here is asserted.
+time split) after each plan. ``--family``: every candidate on each request of FAMILY
+(reference) or of ERM_FAMILY x SIGMAS (erm, from the reference of the ``--reference``
+candidate), request by request in turn, then the table per request (iterations, cost,
+ratio to the first candidate: lower / same / higher) and per candidate the decision rule
+of docs/performance.md ("Hopper on a family of requests"). Only the public API is used;
+no timing here is asserted.
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
+import json
 import os
 import re
 import sys
@@ -44,6 +54,10 @@ ROOT = Path(__file__).resolve().parent.parent
 PAPER_SCHEDULE = [10.0, 1.0, 0.1, 0.01, 1e-3, 1e-4, 0.0]
 WARM = {"bound_push": 1e-6, "bound_frac": 1e-6}
 MONOTONE = {**WARM, "mu_strategy": "monotone", "mu_init": 1e-4}
+# IPOPT's pushes of a warm-started point and its multipliers (default 1e-3)
+WARM_PUSH = {"warm_start_bound_push": 1e-6, "warm_start_bound_frac": 1e-6,
+             "warm_start_slack_bound_push": 1e-6, "warm_start_slack_bound_frac": 1e-6,
+             "warm_start_mult_bound_push": 1e-6}
 
 
 def _two_part(first: list, tail: list, options: dict) -> dict:
@@ -55,16 +69,21 @@ def _two_part(first: list, tail: list, options: dict) -> dict:
          "solver": options}]}}
 
 
-def _warm_tail(first: list, tail: list) -> dict:
+def _warm_tail(first: list, tail: list, options: dict | None = None) -> dict:
     """The relaxation schedule ``first + tail``, each stage after the first started from
     the previous stage's primal point and IPOPT multipliers (the scenario's
-    reference.warm_start_multipliers; IPOPT's default warm-start pushes)."""
+    reference.warm_start_multipliers; IPOPT's default warm-start pushes), with
+    ``options`` for those stages (reference.warm_start_solver)."""
     return {"reference": {"relaxation_schedule": first + tail,
-                          "warm_start_multipliers": True}}
+                          "warm_start_multipliers": True,
+                          **({"warm_start_solver": options} if options else {})}}
 
 
 REFERENCE_CANDIDATES = {
     "paper": {},                                            # config/hopper.yaml as shipped
+    # the schedule 10 .. 0, each stage from the previous primal point only (the default
+    # before warm_start_multipliers)
+    "primal-only": {"reference": {"relaxation_schedule": PAPER_SCHEDULE}},
     "from-s1": {"reference": {"relaxation_schedule": PAPER_SCHEDULE[1:]}},
     "from-s1-short": {"reference": {"relaxation_schedule": [1.0, 0.01, 1e-4, 0.0]}},
     "from-s1-fine": {"reference": {"relaxation_schedule":
@@ -76,10 +95,27 @@ REFERENCE_CANDIDATES = {
     "from-s1-multipliers": _warm_tail([1.0], PAPER_SCHEDULE[2:]),
     "linear-guess-from-s1": {"initial_guess": "linear",
                              "reference": {"relaxation_schedule": PAPER_SCHEDULE[1:]}},
+    # reference.warm_start_solver: options of the stages after the first
+    "from-s1-multipliers-short": _warm_tail([1.0], [0.01, 1e-4, 0.0]),
+    "from-s1-multipliers-push": _warm_tail([1.0], PAPER_SCHEDULE[2:], WARM_PUSH),
+    "from-s1-multipliers-mu": _warm_tail([1.0], PAPER_SCHEDULE[2:], {"mu_init": 1e-4}),
+    "from-s1-multipliers-monotone": _warm_tail([1.0], PAPER_SCHEDULE[2:], MONOTONE),
+    "from-s1-multipliers-monotone-push": _warm_tail([1.0], PAPER_SCHEDULE[2:],
+                                                    {**MONOTONE, **WARM_PUSH}),
 }
+SMALL_BARRIER = {"mu_strategy": "monotone", "mu_init": 1e-6}    # the cart's warm-barrier
 ERM_CANDIDATES = {
     "paper": {},
     "multipliers": {"erm": {"warm_start_multipliers": True, "warm_start_solver": WARM}},
+    "warm-barrier": {"erm": {"warm_start_solver": SMALL_BARRIER}},
+    "warm-barrier-4": {"erm": {"warm_start_solver": {**SMALL_BARRIER, "mu_init": 1e-4}}},
+    "multipliers-warm-barrier": {"erm": {"warm_start_multipliers": True,
+                                         "warm_start_solver": {**SMALL_BARRIER,
+                                                               **WARM_PUSH}}},
+    "short": {"erm": {"relaxation_schedule": [1e-2, 0.0]}},
+    "long": {"erm": {"relaxation_schedule": [1e-1, 1e-2, 1e-3, 1e-4, 0.0]}},
+    "multipliers-short": {"erm": {"warm_start_multipliers": True, "warm_start_solver": WARM,
+                                  "relaxation_schedule": [1e-2, 0.0]}},
 }
 SIGMAS = (0.05, 0.28, 0.5)
 
@@ -213,6 +249,163 @@ def erm(args, log: _IpoptLog) -> None:
             _stages(plan, summaries)
 
 
+# --family: varied requests (goal x, friction, duration, knots); the scenario's start and
+# goal pose, the goal moved along x. Chosen so the shipped reference takes a few minutes
+# over the family on the 2-core machine (31 / 51 knots most, two at 101).
+FAMILY = (
+    (4.0, 0.5, 3.0, 101),   # the scenario's request
+    (3.0, 0.3, 3.0, 101),
+    (4.0, 0.5, 3.0, 51),
+    (3.0, 0.3, 3.0, 51),
+    (5.0, 0.7, 3.0, 51),
+    (4.0, 0.7, 2.5, 51),
+    (4.0, 0.5, 3.0, 31),
+    (3.0, 0.7, 2.5, 31),
+    (5.0, 0.3, 2.5, 31),
+    (5.0, 0.5, 3.0, 31),
+)
+# ERM family: these references (a subset of FAMILY) x SIGMAS; the 101 knots last (the
+# slowest: the rows so far are written to --json after each reference)
+ERM_FAMILY = ((4.0, 0.5, 3.0, 31), (3.0, 0.7, 2.5, 31), (4.0, 0.5, 3.0, 51),
+              (5.0, 0.7, 3.0, 51), (4.0, 0.5, 3.0, 101))
+SAME = 1e-6          # |cost ratio - 1| below this: the same optimum
+GEOMEAN_TOLERANCE = 1.005
+WORST_TOLERANCE = 1.05
+
+
+def _family_request(entry, **fields) -> PlanRequest:
+    goal_x, friction, duration, knots = entry
+    goal = list(_scenario({}).goal_state)
+    goal[0] = goal_x
+    return PlanRequest(model="hopper", knots=knots, friction_mean=friction,
+                       duration=duration, goal_state=goal, **fields)
+
+
+def _label(entry) -> str:
+    goal_x, friction, duration, knots = entry
+    return f"x_f {goal_x:g} mu {friction:g} T {duration:g} N {knots}"
+
+
+def _judge(rows: dict, names: list[str], keys: list) -> None:
+    """The family table and the decision rule: per request each candidate's iterations,
+    cost, cost ratio to the shipped (first) candidate and lower / same / higher; then per
+    candidate: all its plans strict, total iterations and wall, and over the requests where
+    both it and the shipped candidate are strict, the geometric mean and largest ratio."""
+    base = names[0]
+    print("\n| request | " + " | ".join(names) + " |")
+    print("|---|" + "---|" * len(names))
+    for key in keys:
+        cells = []
+        b = rows[key][base]
+        for name in names:
+            r = rows[key][name]
+            if not r["strict"]:
+                cells.append(f"{r['iterations']} / **{r['status']}**")
+                continue
+            if name == base or not b["strict"]:
+                cells.append(f"{r['iterations']} / {r['cost']:.4f}")
+                continue
+            ratio = r["cost"] / b["cost"]
+            word = ("same" if abs(ratio - 1) < SAME else "lower" if ratio < 1 else "higher")
+            cells.append(f"{r['iterations']} / {r['cost']:.4f} ({100 * (ratio - 1):+.2f} %, "
+                         f"{word})")
+        print(f"| {key} | " + " | ".join(cells) + " |")
+    print("\n| candidate | all strict | iterations | wall s | compared | geomean cost ratio | "
+          "largest ratio | lower / same / higher | meets the rule |")
+    print("|---|---|---:|---:|---:|---:|---:|---|---|")
+    base_its = sum(rows[k][base]["iterations"] for k in keys)
+    for name in names:
+        rs = [rows[k][name] for k in keys]
+        strict = all(r["strict"] for r in rs)
+        its = sum(r["iterations"] for r in rs)
+        wall = sum(r["wall"] for r in rs)
+        both = [k for k in keys if rows[k][name]["strict"] and rows[k][base]["strict"]]
+        ratios = np.array([rows[k][name]["cost"] / rows[k][base]["cost"] for k in both])
+        geo = float(np.exp(np.mean(np.log(ratios)))) if both else float("nan")
+        worst = float(ratios.max()) if both else float("nan")
+        counts = (int(np.sum(ratios < 1 - SAME)), int(np.sum(abs(ratios - 1) < SAME)),
+                  int(np.sum(ratios > 1 + SAME)))
+        ok = (strict and geo <= GEOMEAN_TOLERANCE and worst <= WORST_TOLERANCE
+              and its < base_its)
+        failed = sum(not r["strict"] for r in rs)
+        print(f"| {name} | {'yes' if strict else f'NO ({failed} not strict)'} | {its} "
+              f"({its / base_its:.2f}) | {wall:.1f} | {len(both)} | {geo:.4f} | {worst:.4f} | "
+              f"{counts[0]} / {counts[1]} / {counts[2]} | "
+              f"{'yes' if ok else '-' if name == base else 'no'} |", flush=True)
+
+
+def _row(plan, wall: float) -> dict:
+    return {"status": str(plan.status.value if hasattr(plan.status, "value") else plan.status),
+            "strict": bool(plan.success) and plan.max_complementarity_violation <= 1e-6,
+            "iterations": sum(s.iterations for s in plan.stages), "cost": float(plan.cost),
+            "complementarity": float(plan.max_complementarity_violation), "wall": wall}
+
+
+def reference_family(args, log: _IpoptLog) -> None:
+    """Every candidate on every FAMILY request, request by request in turn."""
+    planner = Planner()
+    names = args.only.split(",") if args.only else ["paper", "from-s1-multipliers"]
+    scenarios = {name: _scenario(REFERENCE_CANDIDATES[name]) for name in names}
+    rows: dict = {}
+    knots = [int(k) for k in args.family_knots.split(",")] if args.family_knots else None
+    for entry in FAMILY:
+        if knots is not None and entry[3] not in knots:
+            continue
+        key = _label(entry)
+        rows[key] = {}
+        for name in names:
+            request = _family_request(entry, method="reference",
+                                      solver_options=log.options())
+            start = time.perf_counter()
+            plan, _ = log.run(partial(planner.plan, request, scenario=scenarios[name]))
+            rows[key][name] = r = _row(plan, time.perf_counter() - start)
+            print(f"{key} {name}: {r['status']} cost={r['cost']:.6f} complementarity="
+                  f"{r['complementarity']:.1e} iterations={r['iterations']} "
+                  f"wall={r['wall']:.2f} s", flush=True)
+    _judge(rows, names, list(rows))
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1))
+
+
+def erm_family(args, log: _IpoptLog) -> None:
+    """Every ERM candidate on ERM_FAMILY x SIGMAS, each from the reference that the
+    reference candidate ``--reference`` gives (default: the shipped one)."""
+    planner = Planner()
+    names = args.only.split(",") if args.only else list(ERM_CANDIDATES)
+    ref_scenario = _scenario(REFERENCE_CANDIDATES[args.reference])
+    scenarios = {name: _scenario({**REFERENCE_CANDIDATES[args.reference],
+                                  **ERM_CANDIDATES[name]}) for name in names}
+    rows: dict = {}
+    knots = [int(k) for k in args.family_knots.split(",")] if args.family_knots else None
+    for entry in ERM_FAMILY:
+        if knots is not None and entry[3] not in knots:
+            continue
+        start = time.perf_counter()
+        ref = planner.plan(_family_request(entry, method="reference"), scenario=ref_scenario)
+        r = _row(ref, time.perf_counter() - start)
+        print(f"reference {_label(entry)} ({args.reference}): {r['status']} cost="
+              f"{r['cost']:.6f} iterations={r['iterations']} wall={r['wall']:.2f} s",
+              flush=True)
+        for sigma in SIGMAS:
+            key = f"{_label(entry)} sigma_phi {sigma:g}"
+            rows[key] = {}
+            for name in names:
+                request = _family_request(entry, method="erm", friction_sigma=0.01,
+                                          height_sigma=sigma, solver_options=log.options(),
+                                          max_solve_time=args.max_solve_time)
+                start = time.perf_counter()
+                plan, _ = log.run(partial(planner.plan, request, scenario=scenarios[name],
+                                          warm_start=ref))
+                rows[key][name] = r = _row(plan, time.perf_counter() - start)
+                print(f"{key} {name}: {r['status']} cost={r['cost']:.4f} complementarity="
+                      f"{r['complementarity']:.1e} iterations={r['iterations']} "
+                      f"({', '.join(str(s.iterations) for s in plan.stages)}) "
+                      f"wall={r['wall']:.2f} s", flush=True)
+        if args.json:
+            Path(args.json).write_text(json.dumps(rows, indent=1))
+    _judge(rows, names, list(rows))
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("what", choices=("reference", "erm"))
@@ -221,9 +414,23 @@ def main(argv=None) -> int:
     parser.add_argument("--contact-handling", default=None,
                         help="erm: e.g. erm-combined-nonpenetrating (default: the scenario's)")
     parser.add_argument("--ipopt-log", default=None, help="file for IPOPT's logs")
+    parser.add_argument("--family", action="store_true",
+                        help="the candidates on the family of varied requests (FAMILY, "
+                             "ERM_FAMILY x sigmas), with the decision rule's table")
+    parser.add_argument("--family-knots", default="",
+                        help="--family: only the requests with these knots, e.g. 31,51")
+    parser.add_argument("--reference", default="paper",
+                        help="erm --family: the reference candidate the ERMs start from")
+    parser.add_argument("--json", default=None, help="--family: the rows into this file")
+    parser.add_argument("--max-solve-time", type=float, default=0.0,
+                        help="erm --family: wall limit (s) of each ERM plan (0: none); a "
+                             "plan stopped by it counts as not strict")
     args = parser.parse_args(argv)
     log = _IpoptLog(args.ipopt_log)
-    (reference if args.what == "reference" else erm)(args, log)
+    if args.family:
+        (reference_family if args.what == "reference" else erm_family)(args, log)
+    else:
+        (reference if args.what == "reference" else erm)(args, log)
     return 0
 
 

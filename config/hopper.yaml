@@ -24,7 +24,10 @@ reference:
   # 1719 IPOPT iterations, 1110 of them at s = 1 from the s = 10 point. Faster paths
   # (from s = 1; warm_start_multipliers: true, each stage from the previous multipliers:
   # 504) end at other strict optima, +0.05 % cost at 101 knots, -2 % at 31, +3 % at 51
-  # (docs/performance.md, "Hopper"), so this schedule stays
+  # (docs/performance.md, "Hopper"), so this schedule stays. On 10 varied requests
+  # ("Hopper on a family of requests") warm_start_multipliers: true with this schedule
+  # passes the reference's rule (x0.72 iterations, cost ratio 0.991, at most +2.5 %), but
+  # the shipped combined ERM then fails on 6 of 12 requests at 31 / 51 knots: not adopted
 erm:
   default_handling: erm-combined
   # the sliding complementarity that stays enforced is relaxed again and re-tightened
