@@ -9,7 +9,7 @@ The numbers are in docs/replay-and-study.md ("Solve pipelines") and the README.
 import numpy as np
 import pytest
 
-from erm_planner.planner import PlanRequest
+from erm_planner.planner import UNBOUNDED_STAGE_PREFIX, PlanRequest
 from erm_planner.scenario import ReferenceSection, load_scenario
 
 pytestmark = pytest.mark.slow
@@ -45,7 +45,10 @@ def test_cart_chain_optimum_is_lower_than_the_plain_solve(planner, cart_pipeline
     plain_scenario = replace(load_scenario("cart"), reference=ReferenceSection((0.0,)))
     plain = planner.plan(PlanRequest(model="cart", method="reference"), scenario=plain_scenario)
     assert plain.success, plain.summary()
-    assert [s.label for s in plain.stages] == ["reference s=0"]
+    # its unbounded controls go beyond the limits, so it is solved again within them: the
+    # plan reports the first solve's stages (marked) before the one it returns
+    assert [s.label for s in plain.stages
+            if not s.label.startswith(UNBOUNDED_STAGE_PREFIX)] == ["reference s=0"]
     assert plain.cost == pytest.approx(21088.0, rel=0.02)
     assert _mean_tip_distance(planner, plain) == pytest.approx(0.185, abs=0.01)
     assert cart_pipeline_reference.cost < 0.7 * plain.cost
