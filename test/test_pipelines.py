@@ -63,13 +63,15 @@ def test_pipeline_stage_errors_name_the_key(stage, words):
     assert "pipeline[0]" in str(err.value)
 
 
-@pytest.mark.parametrize("value, words", [
-    ("yes", ["warm_start_multipliers", "true or false"]),
-    (True, ["warm_start_multipliers", "pipeline"]),      # with the pipeline below
-])
-def test_reference_warm_start_multipliers_errors_name_the_key(value, words):
+@pytest.mark.parametrize("key, value, words", [
+    ("warm_start_multipliers", "yes", ["warm_start_multipliers", "true or false"]),
+    ("warm_start_multipliers", True, ["warm_start_multipliers", "pipeline"]),
+    ("warm_start_solver", "fast", ["warm_start_solver", "mapping"]),
+    ("warm_start_solver", {"mu_init": 1e-4}, ["warm_start_solver", "pipeline"]),
+])   # the True and mu_init cases conflict with the pipeline below
+def test_reference_warm_start_key_errors_name_the_key(key, value, words):
     data = copy.deepcopy(_block_data())
-    data["reference"] = {"warm_start_multipliers": value, "pipeline": [{"label": "x"}]}
+    data["reference"] = {key: value, "pipeline": [{"label": "x"}]}
     with pytest.raises(ValueError) as err:
         Scenario.from_mapping(data, source="test")
     for word in words:
@@ -88,19 +90,6 @@ def test_reference_warm_start_solver_applies_to_the_stages_after_the_first(plann
     assert first.iterations > 1 and first.outcome.value == "success"
     assert later and all(st.iterations == 1 for st in later), result.stages
     assert later[0].outcome.value == "max_iterations"
-
-
-@pytest.mark.parametrize("value, words", [
-    ("fast", ["warm_start_solver", "mapping"]),
-    ({"mu_init": 1e-4}, ["warm_start_solver", "pipeline"]),   # with the pipeline below
-])
-def test_reference_warm_start_solver_errors_name_the_key(value, words):
-    data = copy.deepcopy(_block_data())
-    data["reference"] = {"warm_start_solver": value, "pipeline": [{"label": "x"}]}
-    with pytest.raises(ValueError) as err:
-        Scenario.from_mapping(data, source="test")
-    for word in words:
-        assert word in str(err.value)
 
 
 def test_pipeline_must_be_a_list():
