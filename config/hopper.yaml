@@ -35,6 +35,15 @@ erm:
   relaxation_schedule: [1.0e-2, 1.0e-4, 0.0]
   sigma_sweep: [0.05, 0.28, 0.5]
   friction_sigma: 0.01
+  # when the chain above ends without converging (IPOPT's restoration phase fails or
+  # max_iter in its strict stage on some requests), it runs once more from the reference
+  # with its multipliers, a small monotone barrier and small warm-start pushes: a path
+  # that converges where the default one does not, at a higher cost where both converge,
+  # hence a second try rather than the default
+  fallback_solver: {mu_strategy: monotone, mu_init: 1.0e-6,
+                    warm_start_bound_push: 1.0e-6, warm_start_bound_frac: 1.0e-6,
+                    warm_start_slack_bound_push: 1.0e-6, warm_start_slack_bound_frac: 1.0e-6,
+                    warm_start_mult_bound_push: 1.0e-6}
 worst_case:
   frictions: [0.3, 0.7]
 solver: {}

@@ -12,6 +12,7 @@ import argparse
 import sys
 
 from .request import METHODS, InvalidRequestError, PlanRequest
+from .library import DEFAULT_MAX_BYTES, START_MODES, LibrarySettings, PlanLibrary
 from .optimization.distributions import DISTRIBUTIONS
 from .optimization.treatments import FORMULATIONS
 from .robots import model_argument, robot_names
@@ -38,8 +39,9 @@ def _plan_command(args) -> int:
                           max_solve_time=args.max_solve_time, request_id=args.request_id or "",
                           height_distribution=args.height_distribution,
                           friction_distribution=args.friction_distribution,
-                          terrain_profile=profile, formulation=args.formulation)
-    result = Planner().plan(request, scenario=scenario)
+                          terrain_profile=profile, formulation=args.formulation,
+                          start=args.start)
+    result = Planner(library=library_argument(args)).plan(request, scenario=scenario)
     result.to_json(args.output)
     print(result.summary())
     print(f"wrote {args.output}")
@@ -81,8 +83,36 @@ def add_plan_parser(subparsers) -> None:
                    help="YAML/JSON file of a terrain profile (x, height_mean, height_sigma, "
                         "friction_mean, friction_sigma, ...; or a mapping with 'profile:')")
     p.add_argument("--request-id", default=None)
+    add_library_arguments(p)
+    p.add_argument("--start", choices=START_MODES, default=None,
+                   help="where the solve starts: library (the nearest plan of --library, "
+                        "the default), cold (the scenario's initial guess) or best (both, "
+                        "the cheaper plan answered)")
     p.add_argument("--output", required=True, help="result JSON path")
     p.set_defaults(func=_plan_command)
+
+
+def add_library_arguments(p) -> None:
+    """``--library DIR`` and ``--library-mb`` (erm_planner.library)."""
+    p.add_argument("--library", default=None, metavar="DIR",
+                   help="plan library directory: requests start from its nearest plan of "
+                        "the same robot and scenario, and converged plans are added to it "
+                        "(default: none, every request starts cold)")
+    p.add_argument("--library-mb", type=float, default=DEFAULT_MAX_BYTES / 1e6,
+                   help="budget (MB) of the library's stored plans; the least recently "
+                        "used are evicted beyond it")
+
+
+def library_settings(args) -> LibrarySettings | None:
+    """The plan library a command's ``--library`` names (None: no library)."""
+    if not getattr(args, "library", None):
+        return None
+    return LibrarySettings(args.library, int(args.library_mb * 1e6))
+
+
+def library_argument(args) -> PlanLibrary | None:
+    settings = library_settings(args)
+    return settings.open() if settings is not None else None
 
 
 def build_parser() -> argparse.ArgumentParser:

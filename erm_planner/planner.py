@@ -22,6 +22,8 @@ from collections.abc import Callable
 import numpy as np
 
 from .diagnostics import contact_diagnostics, weight_scale
+from .library import (SOURCE_COLD, SOURCE_LIBRARY, SOURCE_PLAN, PlanLibrary, StartReport,
+                      mapped_iterate)
 from .optimization.solver import (CachedSolver, IterationInfo, SolveOutcome, SolverCache,
                                   SolverTooLarge, estimated_solver_bytes,
                                   merge_solver_options)
@@ -37,6 +39,9 @@ from .scenario import Scenario
 # the label prefix of a plan's stages solved without the actuator bounds, before the plan
 # went beyond a limit and was solved again with them (Planner.plan)
 UNBOUNDED_STAGE_PREFIX = "without control limits: "
+# the label prefix of the stages of an ERM chain's second try (the scenario's
+# erm.fallback_solver), after its first try did not converge
+FALLBACK_STAGE_PREFIX = "fallback: "
 
 
 @dataclass
@@ -88,11 +93,15 @@ class Planner:
     """Plans requests; keeps built models and solvers across requests.
 
     Thread-safe: concurrent ``plan`` calls on the same problem shape run one at a time.
+
+    ``library``: the plan library (erm_planner.library) requests start from and every
+    converged plan is added to; None: every request starts cold.
     """
 
-    def __init__(self):
+    def __init__(self, library: PlanLibrary | None = None):
         self.solvers = SolverCache()
         self._models: dict[tuple[str, str], RobotModel] = {}
+        self.library = library
 
     def model(self, name: str, description: str = "") -> RobotModel:
         """The model of robot ``name``; ``description``: its description file, loaded
@@ -106,7 +115,22 @@ class Planner:
         return self._models[key]
 
     # -- stages ---------------------------------------------------------------------
+    def _stages_from(self, req: ResolvedRequest, start: _Start) -> list[_Stage]:
+        """The stages ``req`` runs from ``start``: from the initial guess the method's
+        whole chain; from a given plan (warm_start) an ERM or robust-LCP plan skips
+        the reference; from a stored plan (the library, a receding-horizon re-solve)
+        also, and with the scenario's ``library.stages: final`` only the last stage of
+        the chain runs (of an ERM chain only when the stored plan is of the same
+        contact handling)."""
+        stages = self._stages(req, start.kind != SOURCE_COLD)
+        final_only = (start.kind in (SOURCE_LIBRARY, SOURCE_PLAN) and start.mapped
+                      and req.library_stages == "final"
+                      and (req.method != "erm" or start.same_handling))
+        return stages[-1:] if final_only else stages
+
     def _stages(self, req: ResolvedRequest, have_warm_start: bool) -> list[_Stage]:
+        """The method's chain: the reference's stages (none for an ERM request with a
+        warm start), then the method's own."""
         handling = get_contact_handling(req.contact_handling)
         ref_handling = get_contact_handling(req.reference_handling)
 
@@ -256,9 +280,83 @@ class Planner:
     def plan(self, request: PlanRequest | ResolvedRequest, *,
              scenario: Scenario | None = None,
              warm_start: PlanResult | Iterate | None = None,
+             start_plan: PlanResult | None = None,
              on_progress: Callable[[Progress], None] | None = None,
              should_stop: Callable[[], bool] | None = None) -> PlanResult:
-        """Solve ``request`` within its actuator limits (``control_limits``).
+        """Solve ``request`` within its actuator limits, from the start it asks for.
+
+        Where the solve starts (``result.start`` says which, :class:`StartReport`):
+
+        * ``warm_start`` (a converged plan of the same knots, or an :class:`Iterate`):
+          from that point, as given (an ERM plan then skips its reference);
+        * ``start_plan`` (a plan of the same robot, e.g. a receding-horizon solve's
+          shifted previous plan): mapped onto the request (library.mapped_iterate) and
+          solved through the stages a stored plan needs (``library.stages``);
+        * else by the request's ``start``: ``library`` from the nearest plan of the
+          planner's library, falling back to the cold chain (and saying so) when there
+          is none or its solve does not converge; ``cold`` from the initial guess;
+          ``best`` both, the cheaper converged plan answered and the other reported.
+
+        Every converged plan is added to the library (when the planner has one).
+        """
+        req = request if isinstance(request, ResolvedRequest) else \
+            resolve_request(request, scenario)
+        run = _Runner(self, req, on_progress, should_stop)
+        if warm_start is not None:
+            iterate = _usable_iterate(warm_start, req.knots)
+            result = run(_Start(SOURCE_PLAN, iterate) if iterate is not None
+                         else _Start(SOURCE_COLD))
+            result.start.note = "" if iterate is not None else \
+                "the given warm start is not usable (failed, or other knots): solved cold"
+        elif start_plan is not None:
+            result = run(_Start(SOURCE_PLAN, mapped_iterate(start_plan, req), mapped=True,
+                                same_handling=_same_handling(start_plan.request, req)))
+        else:
+            result = self._plan_from_library(req, run)
+        result.start.mode = req.start
+        if self.library is not None and result.success:
+            self.library.add(req, result)
+        return result
+
+    def _plan_from_library(self, req: ResolvedRequest, run: _Runner) -> PlanResult:
+        """The ``library`` / ``cold`` / ``best`` starts of :meth:`plan`."""
+        match = self.library.nearest(req) \
+            if self.library is not None and req.start != "cold" else None
+        if match is None:
+            result = run(_Start(SOURCE_COLD))
+            if req.start != "cold":
+                result.start.note = ("the planner has no plan library" if self.library is None
+                                     else "no library plan of this robot and scenario")
+            return result
+        entry, distance = match
+        from_library = run(_Start(SOURCE_LIBRARY, mapped_iterate(entry.plan, req),
+                                  mapped=True, entry=entry.id, distance=distance,
+                                  same_handling=_same_handling(entry.plan.request, req)))
+        if req.start == "library" and from_library.success:
+            return from_library
+        if not run.time_left():
+            return from_library
+        cold = run(_Start(SOURCE_COLD))
+        if not from_library.success:
+            cold.start.note = (f"the start from library entry {entry.id} (distance "
+                               f"{distance:.3g}) ended {from_library.status.value} "
+                               f"({from_library.solver_status}): solved cold")
+            cold.start.alternative = _alternative(from_library)
+            return cold
+        # start: best -- the cheaper converged plan
+        if cold.success and cold.cost < from_library.cost:
+            cold.start.alternative = _alternative(from_library)
+            cold.start.note = "start best: the cold plan is the cheaper"
+            return cold
+        from_library.start.alternative = _alternative(cold)
+        from_library.start.note = "start best: the library start's plan is the cheaper" \
+            if cold.success else f"start best: the cold solve ended {cold.status.value}"
+        return from_library
+
+    def _plan_within_limits(self, req: ResolvedRequest, start: _Start, *,
+                            on_progress: Callable[[Progress], None] | None = None,
+                            should_stop: Callable[[], bool] | None = None) -> PlanResult:
+        """Solve ``req`` from ``start`` within its actuator limits (``control_limits``).
 
         The limits are variable bounds of u, but finite bounds change IPOPT's iterates
         (barrier terms) even where they are never active, and the paper's plans would
@@ -268,9 +366,7 @@ class Planner:
         labelled ``UNBOUNDED_STAGE_PREFIX``). If that fails, the request cannot be met
         within the limits: INFEASIBLE, naming them.
         """
-        req = request if isinstance(request, ResolvedRequest) else \
-            resolve_request(request, scenario)
-        result = self._plan_once(req, warm_start=warm_start, on_progress=on_progress,
+        result = self._plan_once(req, start, on_progress=on_progress,
                                  should_stop=should_stop)
         names = list(self.model(req.model, req.robot_description).control_names)
         beyond = _controls_beyond(result.u, req.control_limits, names) \
@@ -281,7 +377,7 @@ class Planner:
         if req.max_solve_time > 0:        # one time limit for both solves
             left = req.max_solve_time - result.solve_time
             limited = dataclasses.replace(req, max_solve_time=max(left, 1e-3))
-        bounded = self._plan_once(limited, warm_start=warm_start, on_progress=on_progress,
+        bounded = self._plan_once(limited, start, on_progress=on_progress,
                                   should_stop=should_stop, control_limits=req.control_limits)
         bounded.request.max_solve_time = req.max_solve_time
         # the result accounts for both solves: the first one's stages (marked) come first
@@ -300,31 +396,25 @@ class Planner:
                            f"({bounded.solver_status})")
         return bounded
 
-    def _plan_once(self, request: PlanRequest | ResolvedRequest, *,
-                   scenario: Scenario | None = None,
-                   warm_start: PlanResult | Iterate | None = None,
+    def _plan_once(self, req: ResolvedRequest, start: _Start, *,
                    on_progress: Callable[[Progress], None] | None = None,
                    should_stop: Callable[[], bool] | None = None,
                    control_limits: list | None = None) -> PlanResult:
-        """Solve ``request``. Invalid requests raise :class:`InvalidRequestError`.
+        """Solve ``req`` from ``start`` through the stages that start needs.
 
         A solve that does not converge is returned with its failure status
-        (``result.success`` is False), never as a success. ``warm_start``: a converged
-        earlier plan (or an :class:`Iterate`) of the same knots; the ERM and robust-LCP
-        methods then start from it instead of solving the reference first.
+        (``result.success`` is False), never as a success.
         """
-        req = request if isinstance(request, ResolvedRequest) else \
-            resolve_request(request, scenario)
         model = self.model(req.model, req.robot_description)
         options = merge_solver_options(req.solver_options)
         # stages that start from a converged plan (ERM, robust LCP) may use options of
         # their own (the scenario's erm.warm_start_solver); the request's overrides win
         warm_options = merge_solver_options(req.warm_stage_solver_options)
-        start = time.monotonic()
-        deadline = start + req.max_solve_time if req.max_solve_time > 0 else None
+        started = time.monotonic()
+        deadline = started + req.max_solve_time if req.max_solve_time > 0 else None
 
-        iterate = _usable_iterate(warm_start, req.knots)
-        stages = self._stages(req, iterate is not None)
+        iterate = start.iterate
+        stages = self._stages_from(req, start)
         if iterate is None:
             iterate = Iterate(self.initial_guess(model, req, stages[0].friction))
         blocks = iterate.blocks
@@ -335,6 +425,9 @@ class Planner:
         outcome: SolveOutcome | None = None
         solver: CachedSolver | None = None
         polished = False
+        # the ERM chain's first stage and the point it started from (for its second try)
+        chain_start: tuple | None = None
+        fell_back = False
         index = -1
         while index + 1 < len(stages):
             index += 1
@@ -378,8 +471,22 @@ class Planner:
                                        stage.friction, outcome.outcome, outcome.solver_status,
                                        outcome.iterations, outcome.solve_time,
                                        outcome.objective))
+            if warm_stage and chain_start is None:
+                chain_start = (index, blocks, multipliers)
             blocks = tr.variables.unpack(outcome.w)
             multipliers = tr.multipliers_by_group(outcome.lam_g, outcome.lam_x)
+            if (index == len(stages) - 1 and warm_stage and chain_start is not None
+                    and not fell_back and req.erm_fallback_solver_options is not None
+                    and not outcome.outcome.is_success
+                    and outcome.outcome not in (Outcome.CANCELED, Outcome.TIMEOUT)):
+                # the ERM chain's second try (erm.fallback_solver), from its start point
+                fell_back = True
+                first, blocks, multipliers = chain_start
+                stages.extend([dataclasses.replace(
+                    st, label=f"{FALLBACK_STAGE_PREFIX}{st.label}",
+                    solver_options=req.erm_fallback_solver_options)
+                    for st in stages[first:index + 1]])
+                continue
             if outcome.outcome.stops_the_plan:
                 break
             if index == len(stages) - 1 and not polished and outcome.outcome.is_success:
@@ -389,8 +496,12 @@ class Planner:
                     polished = True
         assert solver is not None and outcome is not None, "a plan has at least one stage"
         last = stages[len(reports) - 1]
-        return self._result(req, model, solver, self._parameters(solver.transcription, req, last),
-                            outcome, reports, time.monotonic() - start, multipliers)
+        result = self._result(req, model, solver,
+                              self._parameters(solver.transcription, req, last), outcome,
+                              reports, time.monotonic() - started, multipliers)
+        result.start = StartReport(source=start.kind, entry=start.entry,
+                                   distance=start.distance)
+        return result
 
     @staticmethod
     def _parameters(tr, req: ResolvedRequest, stage: _Stage,
@@ -477,6 +588,60 @@ def _controls_beyond(u: np.ndarray | None, limits: list, names: list[str],
 
 def _pick(value, default):
     return default if value is None else value
+
+
+@dataclass
+class _Start:
+    """Where one solve starts: ``kind`` (library.SOURCE_*), its point (None: the initial
+    guess), whether that point was mapped from a stored plan (so the stages a stored
+    plan needs apply), whether that plan is of the request's method and contact
+    handling, and the library entry with its distance."""
+
+    kind: str
+    iterate: Iterate | None = None
+    mapped: bool = False
+    same_handling: bool = False
+    entry: str = ""
+    distance: float = float("nan")
+
+
+class _Runner:
+    """One request's solves from one start or another, sharing its time limit."""
+
+    def __init__(self, planner: Planner, req: ResolvedRequest, on_progress, should_stop):
+        self.planner, self.req = planner, req
+        self.on_progress, self.should_stop = on_progress, should_stop
+        self.used = 0.0
+
+    def time_left(self) -> bool:
+        stopped = self.should_stop is not None and self.should_stop()
+        return not stopped and (self.req.max_solve_time <= 0
+                                or self.used < self.req.max_solve_time)
+
+    def __call__(self, start: _Start) -> PlanResult:
+        req = self.req
+        if req.max_solve_time > 0 and self.used > 0:
+            req = dataclasses.replace(req, max_solve_time=max(
+                req.max_solve_time - self.used, 1e-3))
+        result = self.planner._plan_within_limits(req, start, on_progress=self.on_progress,
+                                                  should_stop=self.should_stop)
+        self.used += result.solve_time
+        result.request.max_solve_time = self.req.max_solve_time
+        return result
+
+
+def _same_handling(a, b) -> bool:
+    """Whether requests ``a`` and ``b`` (ResolvedRequest) plan with the same method and
+    contact handling."""
+    return (a.method, a.contact_handling) == (b.method, b.contact_handling)
+
+
+def _alternative(result: PlanResult) -> dict:
+    """What an answer reports of the start it did not answer with."""
+    return {"source": result.start.source, "entry": result.start.entry,
+            "status": result.status.value, "solver_status": result.solver_status,
+            "cost": result.cost, "iterations": result.iterations,
+            "solve_time": result.solve_time}
 
 
 def _usable_iterate(warm_start: PlanResult | Iterate | None, knots: int) -> Iterate | None:

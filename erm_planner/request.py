@@ -12,6 +12,7 @@ from .optimization.distributions import DISTRIBUTIONS
 from .optimization.transcription import HESSIANS
 from .optimization.treatments import (CONTACT_HANDLINGS, FORMULATIONS, default_handling,
                                       handlings_for)
+from .library import DEFAULT_START, START_MODES
 from .outcome import REQUEST_ERRORS, Outcome
 from .robots import get_robot, is_description_path, robot_names
 from .scenario import Scenario, load_scenario
@@ -87,6 +88,11 @@ class PlanRequest:
             height_mean, height_sigma, friction_mean, friction_sigma per sample); it
             replaces the scalar height and friction fields for the contacts. None: the
             scenario's ``terrain.profile``; an empty one (``{}`` or an empty x): flat.
+        start: where the solve starts (erm_planner.library.START_MODES): ``library``
+            (the default: the nearest plan of the planner's plan library, mapped onto
+            this request, else the initial guess), ``cold`` (the scenario's initial
+            guess; reproduces the answer of a planner without a library) or ``best``
+            (both; the cheaper converged plan is answered, both are reported).
     """
 
     model: str = "block"
@@ -111,6 +117,7 @@ class PlanRequest:
     height_distribution: str | None = None
     friction_distribution: str | None = None
     terrain_profile: dict | TerrainProfile | None = None
+    start: str | None = None
 
     def to_dict(self) -> dict:
         out = asdict(self)
@@ -204,6 +211,16 @@ class ResolvedRequest:
     # the terrain profile (TerrainProfile.to_dict(), validated), or None: flat terrain at
     # height_mean with friction_mean
     terrain_profile: dict | None = None
+    # the IPOPT options of the ERM chain's second try (the scenario's erm.fallback_solver,
+    # layered as warm_stage_solver_options, with warm_start_init_point yes); None: none
+    erm_fallback_solver_options: dict | None = None
+    # where the solve starts (PlanRequest.start)
+    start: str = "library"
+    # the scenario's library.stages: the stages a start from a stored plan runs
+    library_stages: str = "final"
+    # Scenario.fingerprint of the scenario resolved against: a stored plan is a start
+    # only for requests of the same fingerprint (erm_planner.library)
+    scenario_fingerprint: str = ""
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -479,6 +496,11 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
     erm_pipeline = _resolve_pipeline(
         scenario.erm.pipeline, "erm", handling, scenario.erm_schedule, scenario,
         request.solver_options, warm_start_solver) if request.method == "erm" else []
+    start = _pick(request.start or None, DEFAULT_START)
+    if start not in START_MODES:
+        raise InvalidRequestError("invalid_request", "start",
+                                  f"expected one of {list(START_MODES)} (empty: "
+                                  f"{DEFAULT_START}), got {start!r}")
     hessian = _pick(request.hessian, scenario.hessian)
     if hessian not in HESSIANS:
         raise InvalidRequestError("invalid_request", "hessian",
@@ -511,7 +533,14 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
         height_distribution=height_distribution, friction_distribution=friction_distribution,
         dynamics=scenario.dynamics, velocity_limits=list(scenario.velocity_limits),
         tracking_state_weights=list(scenario.tracking_state_weights),
-        terrain_profile=None if profile is None else profile.to_dict())
+        terrain_profile=None if profile is None else profile.to_dict(),
+        erm_fallback_solver_options=(
+            {**scenario.solver, "warm_start_init_point": "yes",
+             **scenario.erm.fallback_solver, **request.solver_options}
+            if scenario.erm.fallback_solver is not None and request.method == "erm"
+            else None),
+        start=start, library_stages=scenario.library.stages,
+        scenario_fingerprint=scenario.fingerprint)
 
 
 def _terrain_profile(value, scenario: Scenario) -> TerrainProfile | None:

@@ -10,6 +10,7 @@ import numpy as np
 from .optimization.transcription import Iterate
 from .diagnostics import ContactDiagnostics
 from .jsonio import read_json, to_jsonable, write_json_atomic
+from .library import StartReport
 from .outcome import Outcome
 from .request import ResolvedRequest
 
@@ -75,6 +76,8 @@ class PlanResult:
     multipliers: dict | None = None
     # contact physics of the plan at the planner's terrain (erm_planner.diagnostics)
     contact: ContactDiagnostics = field(default_factory=ContactDiagnostics)
+    # where the solve started: cold, or the plan library entry (and its distance)
+    start: StartReport = field(default_factory=StartReport)
 
     ARRAYS = ("time", "q", "v", "u", "lambda_normal", "lambda_tangent_pos",
               "lambda_tangent_neg", "gamma")
@@ -85,6 +88,8 @@ class PlanResult:
             self.request = ResolvedRequest.from_dict(self.request)
         if not isinstance(self.contact, ContactDiagnostics):
             self.contact = ContactDiagnostics.from_dict(self.contact)
+        if not isinstance(self.start, StartReport):
+            self.start = StartReport.from_dict(self.start)
 
     @property
     def success(self) -> bool:
@@ -148,5 +153,6 @@ class PlanResult:
             return (f"{head} [{self.solver_status}] cost={self.cost:.6g} "
                     f"iterations={self.iterations} time={self.solve_time:.3f}s "
                     f"max_compl={self.max_complementarity_violation:.2e} "
-                    f"max_dyn={self.max_dynamics_residual:.2e}")
+                    f"max_dyn={self.max_dynamics_residual:.2e} "
+                    f"start={self.start.describe()}")
         return f"{head}: {self.message}"

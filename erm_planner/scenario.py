@@ -51,6 +51,16 @@ def _section(cls, data, where: str):
     return cls(**data)
 
 
+def _options(value, where: str) -> dict | None:
+    """A mapping of IPOPT options, or None."""
+    if value is None:
+        return None
+    if not isinstance(value, dict):
+        raise ValueError(f"scenario: {where}: expected a mapping of IPOPT options, "
+                         f"got {value!r}")
+    return dict(value)
+
+
 def _floats(values, where: str) -> list[float]:
     try:
         return [float(v) for v in values]
@@ -221,6 +231,10 @@ class ErmSection:
     ``formulation_warm_start_solver``: per formulation name, the options that replace
     ``warm_start_solver`` for a request with that formulation (the cart's
     ``warm-barrier``: a small monotone barrier).
+    ``fallback_solver``: when the ERM chain's last stage does not converge, the chain
+    runs once more from the point it started from (the reference, with its
+    multipliers) with these IPOPT options over ``solver`` (None: no second try); the
+    plan's stages then list both tries, the second labelled ``fallback: ``.
     """
 
     default_handling: str = "erm-friction"
@@ -232,6 +246,25 @@ class ErmSection:
     warm_start_multipliers: bool = False
     pipeline: tuple[PipelineStage, ...] = ()
     formulation_warm_start_solver: dict = field(default_factory=dict)
+    fallback_solver: dict | None = None
+
+
+@dataclass(frozen=True)
+class LibrarySection:
+    """How a request that starts from a stored plan (erm_planner.library) is solved.
+
+    ``stages``: which stages of the method's chain run from such a start: ``final``
+    (the default: only the chain's last stage, the last relaxation of the schedule or
+    the last stage of a pipeline; the chains before it exist to bring a cold guess
+    near the strict problem, which a converged neighbouring plan already is), or
+    ``all`` (the whole chain, as from the initial guess but from the plan's point). An
+    ERM request always skips the reference it would solve first.
+    """
+
+    stages: str = "final"
+
+
+LIBRARY_STAGES = ("all", "final")
 
 
 @dataclass(frozen=True)
@@ -260,6 +293,7 @@ class Scenario:
     reference: ReferenceSection = field(default_factory=ReferenceSection)
     erm: ErmSection = field(default_factory=ErmSection)
     worst_case: WorstCaseSection = field(default_factory=WorstCaseSection)
+    library: LibrarySection = field(default_factory=LibrarySection)
     solver: dict = field(default_factory=dict)     # IPOPT options (checked by IPOPT)
     hessian: str = "exact"                         # exact | gauss-newton
     penalty_ratio: float = 0.1                     # rho / beta of the penalty treatment
@@ -279,6 +313,17 @@ class Scenario:
     # planner's state_weights
     tracking_state_weights: list = field(default_factory=list)
     source: str = ""
+
+    @property
+    def fingerprint(self) -> str:
+        """A hash of every setting of this scenario (not its ``source``): plans solved
+        under another fingerprint are not started from (erm_planner.library)."""
+        import hashlib
+        import json
+        from dataclasses import asdict
+        settings = {k: v for k, v in asdict(self).items() if k != "source"}
+        text = json.dumps(settings, sort_keys=True, default=repr)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     @property
     def reference_schedule(self) -> list[float]:
@@ -348,10 +393,16 @@ class Scenario:
             pipeline=_pipeline(erm.pipeline, f"{where}: erm: pipeline"),
             formulation_warm_start_solver=_by_formulation(
                 erm.formulation_warm_start_solver,
-                f"{where}: erm: formulation_warm_start_solver"))
+                f"{where}: erm: formulation_warm_start_solver"),
+            fallback_solver=_options(erm.fallback_solver, f"{where}: erm: fallback_solver"))
         worst = _section(WorstCaseSection, data.get("worst_case"), f"{where}: worst_case")
         data["worst_case"] = replace(worst, frictions=tuple(_floats(
             worst.frictions, f"{where}: worst_case: frictions")))
+        library = _section(LibrarySection, data.get("library"), f"{where}: library")
+        if library.stages not in LIBRARY_STAGES:
+            raise ValueError(f"scenario: {where}: library: stages: expected one of "
+                             f"{list(LIBRARY_STAGES)}, got {library.stages!r}")
+        data["library"] = library
         data["solver"] = dict(data.get("solver") or {})
         data["control_limits"] = _floats(data.get("control_limits") or [],
                                          f"{where}: control_limits")

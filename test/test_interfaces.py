@@ -74,6 +74,7 @@ def test_field_names_and_types():
         'worst_case_frictions': 'sequence<double>',
         'max_solve_time': 'double',
         'replay_controller': 'string', 'control_limits': 'sequence<double>',
+        'start': 'string',
     }
     planned = _fields(PlannedTrajectory)
     assert list(planned)[:4] == ['header', 'request_id', 'error_code', 'error_msg']
@@ -90,9 +91,13 @@ def test_field_names_and_types():
         assert planned[name] == 'double'
     assert planned['solver_status'] == 'string'
     assert planned['force_units'] == 'string'
-    assert list(planned)[-5:] == ['force_units', 'min_phi', 'distance_impulse_fraction',
-                                  'max_phi_under_load', 'friction_cone_excess']
-    assert all(planned[f] == 'double' for f in list(planned)[-4:])
+    assert list(planned)[-9:] == ['force_units', 'min_phi', 'distance_impulse_fraction',
+                                  'max_phi_under_load', 'friction_cone_excess',
+                                  'start_source', 'start_entry', 'start_distance',
+                                  'start_note']
+    assert all(planned[f] == 'double' for f in list(planned)[-8:-4])
+    assert [planned[f] for f in list(planned)[-4:]] == ['string', 'string', 'double',
+                                                        'string']
 
     assert list(_fields(ReplayReport)) == [
         'header', 'request_id', 'method', 'replay_index', 'friction',

@@ -114,7 +114,10 @@ def test_nodes_as_processes_plan_replay_and_record(nodes):
         assert done.returncode == 0, done.stdout + done.stderr
         assert "cli-service: NONE" in done.stdout
         data = json.loads(answer_json.read_text())
-        np.testing.assert_allclose(data["q"], list(plan.q), atol=1e-9)
+        # the same request again: the worker's plan library starts it from the first
+        # answer (distance 0), and it lands on the same plan to the solver's tolerance
+        assert data["start_source"] == "library" and data["start_distance"] == 0.0
+        np.testing.assert_allclose(data["q"], list(plan.q), atol=1e-6)
 
         # ... and the CLI's YAML errors are clear and happen before any DDS traffic
         bad = subprocess.run([str(BIN / "erm-plan"), "request", "--yaml", "{knots: -3}"],

@@ -187,6 +187,7 @@ def test_every_hostile_request_gets_its_error_code(harness, via):
 
     # ... and the node still serves a valid request, with the library's own plan
     msg = conv.message_from_yaml(PlanRequest, VALID_YAML % f"{via}-valid-after-corpus")
+    msg.start = "cold"        # as a planner without a plan library answers it
     answer, _ = ch.send(via, msg)
     expected = Planner().plan(conv.request_from_msg(msg))
     assert answer.error_code == PlannedTrajectory.NONE, answer.error_msg

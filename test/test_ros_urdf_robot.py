@@ -86,8 +86,9 @@ def _read_bag(folder: Path) -> dict[str, list]:
 
 def test_the_leg_plans_on_topic_service_action_and_is_replayed_and_recorded(harness,
                                                                              tmp_path):
+    # no plan library: each channel's answer is the cold plan a Planner of its own gives
     planner = harness.add(PlannerNode(context=harness.context, parameter_overrides=[
-        Parameter("robot_descriptions", value=[LEG])]))
+        Parameter("robot_descriptions", value=[LEG]), Parameter("plan_library", value=False)]))
     assert planner.robot_description_names == ["leg"]
     reports = Inbox(harness.client, ReplayReport, "/erm_simulator/replay", LATCHED)
     harness.add(SimulatorNode(context=harness.context, parameter_overrides=[

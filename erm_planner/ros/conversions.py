@@ -33,6 +33,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ..diagnostics import ContactDiagnostics
 from ..ids import shown_id
+from ..library import StartReport
 from ..outcome import Outcome
 from ..request import InvalidRequestError, PlanRequest, ResolvedRequest, resolve_request
 from ..result import PlanResult
@@ -122,6 +123,7 @@ def request_from_msg(msg: PlanRequestMsg) -> PlanRequest:
         control_limits=list(msg.control_limits) or None,
         request_id=msg.request_id,
         terrain_profile=profile_from_msg(msg.terrain_profile),
+        start=msg.start or None,
     )
 
 
@@ -181,6 +183,7 @@ def request_to_msg(request: dict | PlanRequest | ResolvedRequest,
     msg.max_solve_time = float(data.get("max_solve_time") or 0.0)
     msg.control_limits = [float(x) for x in data.get("control_limits") or []]
     profile_to_msg(data.get("terrain_profile"), msg.terrain_profile)
+    msg.start = str(data.get("start") or "")
     return msg
 
 
@@ -229,6 +232,7 @@ REQUEST_LIMITS: dict[str, FieldLimit] = {
                                                 echo_clears="terrain_profile"),
     "header.frame_id": FieldLimit(Outcome.INVALID_REQUEST, MAX_ID_CHARS),
     "replay_controller": FieldLimit(Outcome.INVALID_REQUEST, MAX_NAME_CHARS),
+    "start": FieldLimit(Outcome.INVALID_REQUEST, MAX_NAME_CHARS),
 }
 
 
@@ -328,6 +332,7 @@ def error_trajectory(request_msg: PlanRequestMsg, status: Outcome | str, message
     out.request = request_msg
     out.min_phi = out.distance_impulse_fraction = math.nan
     out.max_phi_under_load = out.friction_cone_excess = math.nan
+    out.start_distance = math.nan
     return out
 
 
@@ -369,6 +374,7 @@ def trajectory_from_result(result: PlanResult, request_msg: PlanRequestMsg | Non
     out.distance_impulse_fraction = float(contact.distance_impulse_fraction)
     out.max_phi_under_load = float(contact.max_phi_under_load)
     out.friction_cone_excess = float(contact.friction_cone_excess)
+    start_to_msg(result.start, out)
     out.coordinate_names = list(result.coordinate_names)
     out.control_names = list(result.control_names)
     out.contact_names = list(result.contact_names)
@@ -390,6 +396,21 @@ def trajectory_from_result(result: PlanResult, request_msg: PlanRequestMsg | Non
         out.gamma = _flat(result.gamma)
         out.force_units = str(result.force_units)
     return out
+
+
+def start_to_msg(start, out: PlannedTrajectory) -> None:
+    """The plan's :class:`~erm_planner.library.StartReport` into ``out``'s start_* fields
+    (the note carries the other start's outcome of a ``best`` request)."""
+    out.start_source = str(start.source)
+    out.start_entry = str(start.entry)
+    out.start_distance = float(start.distance)
+    note = start.note
+    other = start.alternative
+    if other:
+        note += (f" (other start: {other.get('source')} {other.get('status')}, cost "
+                 f"{float(other.get('cost') or math.nan):.6g}, {other.get('iterations')} "
+                 f"iterations)")
+    out.start_note = note.strip()
 
 
 def trajectory_layout(msg: PlannedTrajectory) -> dict[str, tuple[int, int]]:
@@ -449,6 +470,9 @@ def result_from_trajectory(msg: PlannedTrajectory) -> PlanResult:
             distance_impulse_fraction=float(msg.distance_impulse_fraction),
             max_phi_under_load=float(msg.max_phi_under_load),
             friction_cone_excess=float(msg.friction_cone_excess)),
+        start=StartReport(mode=resolved.start, source=msg.start_source or "cold",
+                          entry=msg.start_entry, distance=float(msg.start_distance),
+                          note=msg.start_note),
         **arrays)  # type: ignore[arg-type]
 
 

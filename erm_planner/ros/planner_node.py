@@ -78,6 +78,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..ids import shown_id
 from ..jsonio import to_jsonable
+from ..library import LibrarySettings
 from ..outcome import Outcome
 from ..planner import Planner, Progress
 from ..request import InvalidRequestError
@@ -149,6 +150,17 @@ PARAMETERS = [
               "worker keeps (one per problem shape, each measured); the least recently "
               "used are dropped beyond it, and a shape that alone needs more is refused "
               "with INVALID_REQUEST (read-only).", 1.0, 1e6, read_only=True),
+    ParamSpec("plan_library", True, "Keep every converged plan in a plan library and start "
+              "each request from its nearest stored plan of the same robot and scenario "
+              "(a request's 'start' field: library, cold or best); off: every request "
+              "starts cold (read-only).", read_only=True),
+    ParamSpec("plan_library_dir", "", "Directory the plan library persists to (one JSON "
+              "file per plan, shared with other processes that name it); '' = in the "
+              "solver worker's memory only, lost when the worker restarts (read-only).",
+              read_only=True),
+    ParamSpec("plan_library_mb", 256.0, "Budget (MB) of the plan library's stored plans "
+              "(their JSON size); the least recently used are evicted beyond it "
+              "(read-only).", 0.01, 1e6, read_only=True),
     ParamSpec("max_request_values", conv.MAX_REQUEST_VALUES, "Most values an array field "
               "of a request may hold; a longer one is refused (read-only).", 1, 10000000,
               read_only=True),
@@ -182,14 +194,17 @@ class PlannerNode(Node):
         self.robot_description_names = register_robot_descriptions(
             self._p["robot_descriptions"])
 
-        self.planner = planner or Planner()
+        library = LibrarySettings(str(self._p["plan_library_dir"]),
+                                  int(float(self._p["plan_library_mb"]) * 1e6)) \
+            if self._p["plan_library"] else None
+        self.planner = planner or Planner(library=library.open() if library else None)
         cache_bytes = int(float(self._p["solver_cache_mb"]) * 1e6)
         self.planner.solvers.max_bytes = cache_bytes
         solver: ProcessSolver | ThreadSolver
         if self._p["solver_isolation"] == "process":
             solver = ProcessSolver(self._p["worker_start_method"],
                                    float(self._p["stop_grace"]), log=self._log,
-                                   cache_bytes=cache_bytes)
+                                   cache_bytes=cache_bytes, library=library)
         else:
             solver = ThreadSolver(self.planner)
         # The ROS-free queue / answers / cancel logic; this node only wires channels to it.

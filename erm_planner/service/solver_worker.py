@@ -65,6 +65,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from ..library import LibrarySettings
 from ..outcome import Outcome
 from ..planner import Planner, Progress
 from ..request import InvalidRequestError, ResolvedRequest
@@ -149,13 +150,15 @@ def _fire(fault: str):
 
 
 # ---------------------------------------------------------------- worker process
-def worker_main(conn, cancel, parent_pid: int, cache_bytes: int | None = None):
+def worker_main(conn, cancel, parent_pid: int, cache_bytes: int | None = None,
+                library: LibrarySettings | None = None):
     """The worker process: solve the jobs the node sends, one at a time (its solver
-    cache holds at most ``cache_bytes``: SolverCache.max_bytes)."""
+    cache holds at most ``cache_bytes``: SolverCache.max_bytes), starting them from
+    its plan ``library`` (None: every job starts cold)."""
     # Ctrl-C in a terminal signals the whole process group: the node decides when
     # the worker stops (it cancels the solve, then sends "stop").
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    planner = Planner()
+    planner = Planner(library=library.open() if library is not None else None)
     planner.solvers.max_bytes = cache_bytes
 
     # The worker's parent is the node (spawn) or the node's forkserver, which exits
@@ -202,7 +205,8 @@ def cache_info(planner: Planner) -> dict:
     """The solver cache's state, for ~/status: entries, bytes, budget, evictions."""
     cache = planner.solvers
     return {"entries": len(cache), "bytes": cache.total_bytes, "max_bytes": cache.max_bytes,
-            "evictions": cache.evictions, "builds": cache.builds}
+            "evictions": cache.evictions, "builds": cache.builds,
+            "library": planner.library.status() if planner.library is not None else None}
 
 
 def _run_in_thread(planner: Planner, job: int, request: ResolvedRequest, fault: str | None,
@@ -286,7 +290,7 @@ class ProcessSolver:
 
     def __init__(self, start_method: str = "forkserver", stop_grace: float = 2.0,
                  log: Callable[[str, str], None] | None = None, poll_period: float = 0.02,
-                 cache_bytes: int | None = None):
+                 cache_bytes: int | None = None, library: LibrarySettings | None = None):
         if start_method not in START_METHODS:
             raise ValueError(f"worker_start_method: expected one of {START_METHODS}, "
                              f"got {start_method!r}")
@@ -296,6 +300,7 @@ class ProcessSolver:
             self._ctx.set_forkserver_preload([__name__])
         self.start_method = start_method
         self.cache_bytes = cache_bytes
+        self.library = library
         self.stop_grace = float(stop_grace)
         self.poll_period = float(poll_period)
         self._log = log or (lambda level, text: None)
@@ -331,7 +336,8 @@ class ProcessSolver:
             parent, child = self._ctx.Pipe(duplex=True)
             cancel = self._ctx.Event()
             process = self._ctx.Process(target=worker_main,
-                                        args=(child, cancel, os.getpid(), self.cache_bytes),
+                                        args=(child, cancel, os.getpid(), self.cache_bytes,
+                                              self.library),
                                         name="erm_planner_solver", daemon=True)
             with _main_module_hidden():
                 process.start()

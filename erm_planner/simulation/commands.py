@@ -54,6 +54,10 @@ def _replay_command(args) -> int:
                           replan_every=args.replan_every)
     for r in results:
         print(r.summary())
+        for solve in r.mpc.get("per_solve", []):
+            print(f"  re-solve at knot {solve['knot']}: {solve['status']}, "
+                  f"{solve['iterations']} iterations, {solve['solve_time']:.3f} s, "
+                  f"real-time factor {solve['real_time_factor']:.3g}")
         for t, message in r.lcp_failures:
             print(f"  LCP failure at t={t:.4f} s: {message}")
     extra: dict = {}

@@ -4,8 +4,11 @@ At knots k = 0, K, 2K, ... (K = ``replan_every``) the planner solves the plan's 
 contact-implicit problem (its request: model, method, contact handling, terrain model,
 sigmas, beta, weights, actuator limits) over the remaining horizon, from the simulated
 state (q, v) at knot k to the plan's goal at the plan's final time (N - k knots, the
-plan's step), warm-started from the previous solution's tail (at k = 0: from the plan
-itself). The solution's controls are applied, held per knot, until the next re-solve.
+plan's step), started from the previous solution shifted to knot k with its first
+state replaced by the simulated one (at k = 0: from the plan itself), through the
+planner's start from a stored plan (``Planner.plan(start_plan=...)``: mapped onto the
+re-solve's request and solved through the stages such a start needs, as a plan library
+start is). The solution's controls are applied, held per knot, until the next re-solve.
 The controller models the terrain as the plan does (it does not know the true one): it
 only sees the state the true terrain produced, as a robot would.
 
@@ -22,7 +25,6 @@ from typing import Any
 
 import numpy as np
 
-from ..optimization.transcription import Iterate
 
 REPLAN_EVERY = 10
 # the last re-solve is at a knot with at least this many knots left (the planner's
@@ -32,12 +34,20 @@ MIN_KNOTS = 3
 
 @dataclass
 class SolveRecord:
-    """One re-solve: the knot it started from, its outcome, iterations and time."""
+    """One re-solve: the knot it started from, its outcome, iterations and time, and its
+    real-time factor: solve time over the duration of the motion it plans (below 1, the
+    re-solve is faster than the motion it plans)."""
 
     knot: int
     status: str
     iterations: int
     solve_time: float
+    horizon: float = 0.0
+    start: str = ""
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.solve_time / self.horizon if self.horizon > 0 else float("inf")
 
 
 @dataclass
@@ -63,6 +73,7 @@ class RecedingHorizon:
         self._time = np.asarray(plan.time, dtype=float)
         self._h = float(self._time[1] - self._time[0])
         self._blocks = _plan_blocks(plan)     # the solution whose controls are applied
+        self._solution = plan                 # that solution as a PlanResult
         self._start = 0                       # its first knot
         self._next = 0                        # the knot of the next re-solve
         from .tracking import control_limits
@@ -83,6 +94,7 @@ class RecedingHorizon:
         return np.clip(u[:, j], self._lower, self._upper)
 
     def _resolve(self, k: int, state: np.ndarray) -> None:
+        from ..library import shifted_plan
         from ..planner import PlanRequest
 
         req = self.plan.request
@@ -90,28 +102,33 @@ class RecedingHorizon:
         offset = k - self._start
         guess = {name: np.array(block[:, offset:], dtype=float)
                  for name, block in self._blocks.items()}
-        guess["x"][:, 0] = state
+        horizon = (N - 1 - k) * self._h
         request = PlanRequest(
             model=req.model, method=req.method, contact_handling=req.contact_handling,
             friction_mean=req.friction_mean, friction_sigma=req.friction_sigma,
             height_mean=req.height_mean, height_sigma=req.height_sigma,
             erm_weight=req.erm_weight, initial_state=[float(x) for x in state],
-            goal_state=list(req.goal_state), duration=(N - 1 - k) * self._h, knots=N - k,
+            goal_state=list(req.goal_state), duration=horizon, knots=N - k,
             worst_case_frictions=list(req.worst_case_frictions),
             control_limits=list(req.control_limits) or None, formulation=req.formulation,
             hessian=req.hessian, height_distribution=req.height_distribution,
             friction_distribution=req.friction_distribution,
             terrain_profile=req.terrain_profile, request_id=f"{req.request_id}-mpc{k}")
-        result = self.planner.plan(request, warm_start=Iterate(guess))
+        result = self.planner.plan(request, start_plan=shifted_plan(self._solution, offset,
+                                                                    state))
         self.solves.append(SolveRecord(k, str(getattr(result.status, "value", result.status)),
                                        int(sum(s.iterations for s in result.stages)),
-                                       float(result.solve_time)))
+                                       float(result.solve_time), horizon,
+                                       result.start.source))
         if result.success:
             self._blocks = _plan_blocks(result)
+            self._solution = result
             self._start = k
         else:
             # keep the previous solution's controls from here on
+            guess["x"][:, 0] = state
             self._blocks = guess
+            self._solution = shifted_plan(self._solution, offset, state)
             self._start = k
 
     def summary(self) -> dict:
@@ -119,7 +136,11 @@ class RecedingHorizon:
         return {"replan_every": int(self.replan_every), "solves": len(self.solves),
                 "failures": self.failures,
                 "iterations": int(sum(s.iterations for s in self.solves)),
-                "solve_time": float(sum(s.solve_time for s in self.solves))}
+                "solve_time": float(sum(s.solve_time for s in self.solves)),
+                "per_solve": [{"knot": s.knot, "status": s.status,
+                               "iterations": s.iterations, "solve_time": s.solve_time,
+                               "real_time_factor": s.real_time_factor}
+                              for s in self.solves]}
 
 
 def _plan_blocks(plan) -> dict[str, np.ndarray]:

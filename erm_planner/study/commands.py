@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..cli import add_library_arguments
+from ..library import START_MODES
 from ..optimization.distributions import DISTRIBUTIONS
 from ..optimization.treatments import FORMULATIONS
 from ..robots import model_argument, robot_names
@@ -52,7 +54,8 @@ def _study_command(args) -> int:
         max_solve_time=args.max_solve_time, erm_weight=args.erm_weight,
         contact_handling=args.contact_handling, formulation=args.formulation,
         closed_loop=args.closed_loop, distribution=args.distribution,
-        sample_distribution=args.sample_distribution)
+        sample_distribution=args.sample_distribution, library=args.library,
+        library_mb=args.library_mb, start=args.start)
     result = run_study(config, args.output)
     print(format_table(result.table))
     comparison = paper_comparison(result)
@@ -163,6 +166,11 @@ def register(subparsers) -> None:
     s.add_argument("--sample-distribution", choices=sorted(DISTRIBUTIONS), default=None,
                    help="law of the --samples terrains only (default: --distribution), "
                         "to replay plans on terrains of another law")
+    add_library_arguments(s)
+    s.add_argument("--start", choices=START_MODES, default=None,
+                   help="every plan's start: library (default), cold (reproduces a study "
+                        "without --library) or best; the ERM plans start from the study's "
+                        "reference either way")
     s.add_argument("--no-worst-case", action="store_true", help="skip the worst-case plan")
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     s.add_argument("--output", required=True, help="output directory")

@@ -49,6 +49,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..jsonio import write_json_atomic
+from ..library import DEFAULT_MAX_BYTES, LibrarySettings
 from ..optimization.distributions import DISTRIBUTIONS
 from ..robots import get_robot, is_description_path, robot_names
 from ..scenario import load_scenario
@@ -116,6 +117,18 @@ class StudyConfig:
     # plans'), to measure a plan against terrains of another law. None: the scenario's
     distribution: str | None = None
     sample_distribution: str | None = None
+    # the plan library directory the plans start from and are added to (None: none; the
+    # ERM plans start from the study's own reference either way); start: every
+    # request's start (PlanRequest.start; cold reproduces a study without a library)
+    library: str | None = None
+    library_mb: float = DEFAULT_MAX_BYTES / 1e6
+    start: str | None = None
+
+    @property
+    def library_settings(self) -> LibrarySettings | None:
+        if not self.library:
+            return None
+        return LibrarySettings(str(self.library), int(self.library_mb * 1e6))
 
     def resolved(self) -> StudyConfig:
         if self.model not in robot_names() and not is_description_path(self.model):
@@ -176,17 +189,24 @@ class StudyResult:
 # Module-level functions, so that worker processes (local or Dask) import them.
 
 _PLANNER = None
+_PLANNER_LIBRARY: LibrarySettings | None = None    # the library _PLANNER was made with
 
 
-def plan_task(request: dict, warm_start: dict | None = None) -> dict:
-    """Solve one request (a PlanRequest as a dict); returns the PlanResult as a dict."""
+def plan_task(request: dict, warm_start: dict | None = None,
+              library: LibrarySettings | None = None) -> dict:
+    """Solve one request (a PlanRequest as a dict); returns the PlanResult as a dict.
+
+    ``library``: the plan library this worker's planner starts from and adds to (its
+    directory shared by the pool's processes); None: no library."""
     global _PLANNER
     from ..planner import Planner
     from ..request import PlanRequest
     from ..result import PlanResult
 
-    if _PLANNER is None:
-        _PLANNER = Planner()
+    global _PLANNER_LIBRARY
+    if _PLANNER is None or _PLANNER_LIBRARY != library:
+        _PLANNER = Planner(library=library.open() if library is not None else None)
+        _PLANNER_LIBRARY = library
     warm = PlanResult.from_dict(warm_start) if warm_start else None
     result = _PLANNER.plan(PlanRequest(**request), warm_start=warm)
     return result.to_dict()
@@ -268,7 +288,7 @@ def _executor(config: StudyConfig):
 def _requests(config: StudyConfig) -> tuple[dict, list[tuple[str, float, dict]]]:
     scenario = load_scenario(get_robot(config.model).name)
     base = {"model": config.model}
-    for key in ("knots", "duration", "max_solve_time"):
+    for key in ("knots", "duration", "max_solve_time", "start"):
         if getattr(config, key) is not None:
             base[key] = getattr(config, key)
     erm_weight: dict = {} if config.erm_weight is None else {
@@ -350,14 +370,16 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
                                       config.integrator, config.closed_loop)] = \
                     ("replay", label, j, len(parts))
 
-        ref_future = engine.submit(plan_task, reference_req, None)
+        ref_future = engine.submit(plan_task, reference_req, None,
+                                   config.library_settings)
         ref_dict = ref_future.result()
         plans["reference"] = PlanResult.from_dict(ref_dict)
         tick(f"planned reference: {plans['reference'].summary()}")
         warm = ref_dict if plans["reference"].success else None
         submit_replays("reference", ref_dict)
         for label, _, req in others:
-            pending[engine.submit(plan_task, req, warm if req["method"] == "erm" else None)] = \
+            pending[engine.submit(plan_task, req, warm if req["method"] == "erm" else None,
+                                  config.library_settings)] = \
                 ("plan", label, 0, 1)
         parts_done: dict[str, dict] = {}
         while pending:

@@ -70,3 +70,9 @@ string replay_controller
 # scenario's control_limits (config/<model>.yaml). A goal that cannot be reached
 # within them is answered INFEASIBLE naming the bound.
 float64[] control_limits
+
+# Where the solve starts: "" or "library" (the nearest plan of the planner's plan
+# library, mapped onto this request; the scenario's initial guess when it has none),
+# "cold" (the initial guess: the answer of a planner without a library), "best" (both;
+# the cheaper converged plan is answered, the other reported in PlannedTrajectory.start_*).
+string start

@@ -119,3 +119,14 @@ float64 min_phi
 float64 distance_impulse_fraction
 float64 max_phi_under_load
 float64 friction_cone_excess
+
+# Where the solve started: start_source "cold" (the scenario's initial guess), "library"
+# (the plan library's entry start_entry, at request distance start_distance: the
+# normalized distance between the two requests, erm_planner.library.request_distance;
+# NaN for a cold start) or "plan" (a given plan: a receding-horizon re-solve).
+# start_note: why a library start was not taken or did not hold, and with start "best"
+# the other start's outcome.
+string start_source
+string start_entry
+float64 start_distance
+string start_note

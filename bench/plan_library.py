@@ -1,0 +1,316 @@
+"""The plan library on families of varied requests: cold starts against library starts.
+
+    .venv/bin/python bench/plan_library.py                           # cart, hopper, leg
+    .venv/bin/python bench/plan_library.py --models cart --via planner node \
+        --output bench/results/plan-library.json
+
+For each robot a family of 24 requests (goals, frictions, heights, sigmas, durations,
+knots; reference and ERM, ``FAMILIES``) is solved in order, in one run:
+
+* ``cold``: a Planner without a library (every request from the scenario's guess);
+* ``planner``: one Planner with an empty in-memory library, the requests in order;
+* ``node``: one planner node (real DDS, its solver worker keeping the library),
+  the requests in order through its ``~/plan`` service.
+
+Per request: status, IPOPT iterations, cost, where the solve started, the largest
+violation of the strict complementarity conditions recomputed here from the plan's
+arrays with the robot's contact kinematics (:func:`strict_violation`; an ERM plan
+keeps only some pairs strict, so it is reported, not judged), and the contact
+diagnostics. Per family: total iterations against the cold total, median cost against
+the cold median, the requests more than 5 % costlier than cold, and the requests cold
+solves that a library run failed. Iterations and costs do not depend on the host;
+no time here is asserted by a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import sys
+import time
+
+import numpy as np
+
+from erm_planner.library import PlanLibrary
+from erm_planner.planner import Planner, PlanRequest
+from erm_planner.robots import get_robot
+from erm_planner.scenario import load_scenario
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+LEG = os.path.join(ROOT, "config", "robots", "leg.yaml")
+
+
+def _with_x(state: list, x: float) -> list:
+    out = list(state)
+    out[0] = x
+    return out
+
+
+def cart_family() -> list[dict]:
+    goal = load_scenario("cart").goal_state
+
+    def g(x):
+        return _with_x(goal, x)
+
+    ref, erm = {"method": "reference"}, {"method": "erm"}
+    return [
+        {**ref}, {**ref, "goal_state": g(4.5)}, {**ref, "goal_state": g(4.0)},
+        {**ref, "goal_state": g(3.5)}, {**ref, "goal_state": g(5.5)},
+        {**ref, "goal_state": g(6.0)}, {**ref, "friction_mean": 0.4},
+        {**ref, "friction_mean": 0.6}, {**ref, "friction_mean": 0.3},
+        {**ref, "height_mean": -0.01}, {**ref, "duration": 0.9}, {**ref, "duration": 1.2},
+        {**ref, "knots": 81}, {**ref, "knots": 121},
+        {**erm, "height_sigma": 0.01}, {**erm, "height_sigma": 0.0316},
+        {**erm, "height_sigma": 0.1}, {**erm, "height_sigma": 0.01, "goal_state": g(4.5)},
+        {**erm, "height_sigma": 0.0316, "goal_state": g(4.0)},
+        {**erm, "height_sigma": 0.1, "friction_mean": 0.4},
+        {**ref, "goal_state": g(4.75), "friction_mean": 0.45},
+        {**erm, "height_sigma": 0.0316, "duration": 1.1},
+        {**ref, "goal_state": g(5.25), "knots": 91},
+        {**erm, "height_sigma": 0.01, "height_mean": -0.01},
+    ]
+
+
+def hopper_family() -> list[dict]:
+    goal = load_scenario("hopper").goal_state
+
+    def g(x):
+        return _with_x(goal, x)
+
+    ref = {"method": "reference"}
+    erm = {"method": "erm", "friction_sigma": 0.01}
+    return [
+        {**ref}, {**ref, "goal_state": g(3.5)}, {**ref, "goal_state": g(3.0)},
+        {**ref, "goal_state": g(4.5)}, {**ref, "goal_state": g(5.0)},
+        {**ref, "friction_mean": 0.4}, {**ref, "friction_mean": 0.6},
+        {**ref, "friction_mean": 0.3}, {**ref, "height_mean": -0.02},
+        {**ref, "duration": 2.5}, {**ref, "duration": 3.5}, {**ref, "knots": 81},
+        {**ref, "knots": 121},
+        {**erm, "height_sigma": 0.05}, {**erm, "height_sigma": 0.28},
+        {**erm, "height_sigma": 0.5}, {**erm, "height_sigma": 0.05, "goal_state": g(3.5)},
+        {**erm, "height_sigma": 0.28, "friction_mean": 0.4},
+        {**ref, "goal_state": g(3.75), "friction_mean": 0.45},
+        {**erm, "height_sigma": 0.05, "duration": 3.25},
+        {**ref, "goal_state": g(4.25), "knots": 91},
+        {**erm, "height_sigma": 0.28, "goal_state": g(4.5)},
+        {**ref, "height_mean": -0.05, "goal_state": g(3.5)},
+        {**erm, "height_sigma": 0.5, "knots": 81},
+    ]
+
+
+def leg_step(length: float, hip_height: float = 0.8) -> tuple[list, list]:
+    """Initial and goal states of the leg stepping its foot from -length to +length
+    under a hip at ``hip_height``, by Newton's method on the foot's position (the
+    model's own contact kinematics)."""
+    model = get_robot(get_robot(LEG).name).model()
+
+    def solve(x_foot, guess):
+        q = np.array([hip_height, *guess], dtype=float)
+        for _ in range(50):
+            p = np.asarray(model.contact_positions(q), dtype=float)[:, 0]
+            r = p - np.array([x_foot, 0.0])
+            if np.linalg.norm(r) < 1e-12:
+                break
+            J = np.zeros((2, 2))
+            for j in range(2):
+                dq = np.zeros(3)
+                dq[1 + j] = 1e-7
+                J[:, j] = (np.asarray(model.contact_positions(q + dq), dtype=float)[:, 0]
+                           - p) / 1e-7
+            q[1:] -= np.linalg.solve(J, r)
+        return [float(x) for x in q] + [0.0, 0.0, 0.0]
+
+    default = load_scenario(get_robot(LEG).name)
+    x0 = solve(-length, default.initial_state[1:3])
+    xf = solve(length, default.goal_state[1:3])
+    return x0, xf
+
+
+def leg_family() -> list[dict]:
+    def step(length):
+        x0, xf = leg_step(length)
+        return {"initial_state": x0, "goal_state": xf}
+
+    ref, erm = {"method": "reference"}, {"method": "erm"}
+    return [
+        {**ref}, {**ref, **step(0.13)}, {**ref, **step(0.11)}, {**ref, **step(0.17)},
+        {**ref, **step(0.19)}, {**ref, "friction_mean": 0.8}, {**ref, "friction_mean": 1.2},
+        {**ref, "height_mean": -0.01}, {**ref, "duration": 0.5}, {**ref, "duration": 0.7},
+        {**ref, "knots": 13}, {**ref, "knots": 21},
+        {**erm, "height_sigma": 1e-3}, {**erm, "height_sigma": 1e-2},
+        {**erm, "height_sigma": 2e-2}, {**erm, "height_sigma": 1e-2, **step(0.13)},
+        {**erm, "height_sigma": 1e-3, "friction_mean": 0.8},
+        {**ref, **step(0.14), "friction_mean": 0.9}, {**erm, "height_sigma": 1e-2,
+                                                      "duration": 0.65},
+        {**ref, **step(0.16), "knots": 19}, {**erm, "height_sigma": 2e-2, **step(0.17)},
+        {**ref, "height_mean": -0.02, **step(0.12)}, {**erm, "height_sigma": 5e-3},
+        {**ref, **step(0.15), "duration": 0.55},
+    ]
+
+
+FAMILIES = {"cart": cart_family, "hopper": hopper_family, "leg": leg_family}
+
+
+def model_name(robot: str) -> str:
+    return get_robot(LEG).name if robot == "leg" else robot
+
+
+def strict_violation(result) -> float:
+    """The largest violation of the strict contact conditions of ``result``, recomputed
+    from its arrays: max over the normal, sliding and friction-cone pairs of a*b, -a,
+    -b, with phi and the tangent velocity from the robot's contact kinematics at the
+    knot each force pairs with (q_{k+1}, v_{k+1}), in the plan's force units."""
+    if result.q is None:
+        return math.nan
+    req = result.request
+    model = get_robot(req.model).model()
+    q, v = np.asarray(result.q[1:]), np.asarray(result.v[1:])
+    n = q.shape[0]
+    positions = np.asarray(model.contact_positions.map(n)(q.T))
+    phi = positions[1].reshape(n, model.nc) - req.height_mean
+    if req.profile is not None:
+        phi = req.profile.distance(positions[0].reshape(n, model.nc),
+                                   positions[1].reshape(n, model.nc))
+    jt = np.asarray(model.tangent_jacobian.map(n)(q.T)).reshape(model.nc, n, model.nq)
+    vt = np.einsum("ckq,kq->kc", jt, v)
+    lam_n, gamma = np.asarray(result.lambda_normal), np.asarray(result.gamma)
+    lp, lm = np.asarray(result.lambda_tangent_pos), np.asarray(result.lambda_tangent_neg)
+    mu = req.friction_mean
+    pairs = [(phi, lam_n), (gamma + vt, lp), (gamma - vt, lm), (mu * lam_n - lp - lm, gamma)]
+    worst = 0.0
+    for a, b in pairs:
+        worst = max(worst, float(np.max(a * b)), float(np.max(-a)), float(np.max(-b)))
+    return worst
+
+
+def row(result, seconds: float) -> dict:
+    return {"status": str(result.status.value), "solver_status": result.solver_status,
+            "iterations": int(result.iterations), "cost": float(result.cost),
+            "solve_time": float(result.solve_time), "wall_time": seconds,
+            "start": result.start.to_dict(),
+            "strict_violation": strict_violation(result),
+            "max_complementarity_violation": float(result.max_complementarity_violation),
+            "contact": result.contact.to_dict() if hasattr(result.contact, "to_dict")
+            else dict(vars(result.contact))}
+
+
+def run_planner(robot: str, family: list[dict], planner: Planner, label: str) -> list[dict]:
+    rows = []
+    for i, fields in enumerate(family):
+        request = PlanRequest(model=model_name(robot), request_id=f"{robot}-{i}", **fields)
+        t0 = time.monotonic()
+        result = planner.plan(request)
+        out = row(result, time.monotonic() - t0)
+        rows.append(out)
+        print(f"[{label}] {robot} {i:2d} {fields}: {out['status']} it={out['iterations']} "
+              f"cost={out['cost']:.6g} start={result.start.describe()}", flush=True)
+    return rows
+
+
+def run_node(robot: str, family: list[dict]) -> list[dict]:
+    """The family through a planner node's ~/plan service, in order (the node's solver
+    worker keeps its in-memory library across the requests)."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from erm_planner.ros import conversions as conv
+    from erm_planner.ros.client import PlanClient, RosSession, isolate_ros_environment
+    from erm_planner.ros.planner_node import PlannerNode
+
+    isolate_ros_environment()
+    rows = []
+    with RosSession("plan_library_bench") as session:
+        params = [Parameter("plan_library", value=True)]
+        if robot == "leg":
+            params.append(Parameter("robot_descriptions", value=[LEG]))
+        node = PlannerNode(context=session.context, parameter_overrides=params)
+        session.add_node(node)
+        client = PlanClient(session.node)
+        client.wait_for_planner("service", 60.0)
+        for i, fields in enumerate(family):
+            request = PlanRequest(model=model_name(robot), request_id=f"{robot}-node-{i}",
+                                  **fields)
+            msg = conv.request_to_msg(request)
+            t0 = time.monotonic()
+            answer = client.request(msg, via="service", timeout=1800.0)
+            seconds = time.monotonic() - t0
+            result = conv.result_from_trajectory(answer)
+            out = row(result, seconds)
+            rows.append(out)
+            print(f"[node] {robot} {i:2d}: {out['status']} it={out['iterations']} "
+                  f"cost={out['cost']:.6g} start={answer.start_source} "
+                  f"{answer.start_note}", flush=True)
+        node.destroy_node()
+    del rclpy
+    return rows
+
+
+def summary(cold: list[dict], other: list[dict]) -> dict:
+    """One library run against the cold one, request by request."""
+    ok = [i for i, c in enumerate(cold) if c["status"] == "success"]
+    both = [i for i in ok if other[i]["status"] == "success"]
+    ratios = [other[i]["cost"] / cold[i]["cost"] for i in both if cold[i]["cost"] > 0]
+    cold_costs = [cold[i]["cost"] for i in both]
+    other_costs = [other[i]["cost"] for i in both]
+    return {
+        "iterations": sum(r["iterations"] for r in other),
+        "cold_iterations": sum(r["iterations"] for r in cold),
+        "iteration_ratio": (sum(r["iterations"] for r in other)
+                            / max(sum(r["iterations"] for r in cold), 1)),
+        "median_cost": statistics.median(other_costs) if other_costs else math.nan,
+        "cold_median_cost": statistics.median(cold_costs) if cold_costs else math.nan,
+        "cost_ratio_geomean": (math.exp(statistics.fmean(math.log(r) for r in ratios))
+                               if ratios else math.nan),
+        "lower": sum(1 for r in ratios if r < 1 - 1e-6),
+        "same": sum(1 for r in ratios if abs(r - 1) <= 1e-6),
+        "higher": sum(1 for r in ratios if r > 1 + 1e-6),
+        "over_5_percent": [i for i in both if other[i]["cost"] > 1.05 * cold[i]["cost"]],
+        "failed_where_cold_solved": [i for i in ok if other[i]["status"] != "success"],
+        "solved_where_cold_failed": [i for i, c in enumerate(cold) if c["status"] != "success"
+                                     and other[i]["status"] == "success"],
+        "library_starts": sum(1 for r in other if r["start"]["source"] == "library"),
+        "fell_back": sum(1 for r in other if "solved cold" in r["start"]["note"]),
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--models", nargs="+", default=list(FAMILIES), choices=list(FAMILIES))
+    ap.add_argument("--via", nargs="+", default=["planner", "node"],
+                    choices=["planner", "node"])
+    ap.add_argument("--requests", type=int, default=None,
+                    help="only the first N requests of each family")
+    ap.add_argument("--output", default=os.path.join(HERE, "results", "plan-library.json"))
+    args = ap.parse_args(argv)
+    out: dict = {"machine": {"cpus": os.cpu_count(), "loadavg": os.getloadavg()},
+                 "robots": {}}
+    if os.path.exists(args.output):
+        with open(args.output) as f:
+            out["robots"] = json.load(f).get("robots", {})
+    get_robot(LEG)
+    for robot in args.models:
+        family = FAMILIES[robot]()[:args.requests]
+        runs = {"requests": family,
+                "cold": run_planner(robot, family, Planner(), "cold")}
+        if "planner" in args.via:
+            runs["planner"] = run_planner(robot, family, Planner(library=PlanLibrary()),
+                                          "library")
+            runs["planner_summary"] = summary(runs["cold"], runs["planner"])
+            print(json.dumps({robot: runs["planner_summary"]}, indent=1), flush=True)
+        if "node" in args.via:
+            runs["node"] = run_node(robot, family)
+            runs["node_summary"] = summary(runs["cold"], runs["node"])
+            print(json.dumps({robot: runs["node_summary"]}, indent=1), flush=True)
+        out["robots"][robot] = runs
+        os.makedirs(os.path.dirname(args.output), exist_ok=True)
+        with open(args.output, "w") as f:
+            json.dump(out, f, indent=1, default=float)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
