@@ -14,7 +14,8 @@ setup(
         ('share/' + package_name + '/config', sorted(glob('config/*.yaml'))),
         # robot descriptions (docs/robots.md) with their URDFs beside them
         ('share/' + package_name + '/config/robots',
-         sorted(glob('config/robots/*.yaml') + glob('config/robots/*.urdf'))),
+         sorted(glob('config/robots/*.yaml') + glob('config/robots/*.urdf')
+                + glob('config/robots/LICENSE*'))),
         ('share/' + package_name + '/launch', sorted(glob('launch/*.launch.py'))),
     ],
     install_requires=['setuptools'],

@@ -47,7 +47,13 @@ VIRTUAL_PREFIX = "erm_base_"          # names of the injected links and joints
 WORLD_LINK = VIRTUAL_PREFIX + "world"
 _AXIS_TOLERANCE = 1e-9
 _DESCRIPTION_KEYS = ("name", "urdf", "plane", "base", "actuated", "contacts", "joint_bounds",
-                     "display", "scenario", "study", "description")
+                     "locked", "display", "scenario", "study", "description")
+# URDF elements of a link that the dynamics use: everything else (visual and collision
+# geometry, meshes and their package:// URIs, simulator tags) is dropped unread
+_LINK_KEEPS = ("inertial",)
+# the parts of a joint adam reads; the rest (dynamics, calibration, safety_controller,
+# simulator tags) does not change the rigid-body model
+_JOINT_KEEPS = ("parent", "child", "origin", "axis", "limit")
 
 
 class DescriptionError(ValueError):
@@ -77,6 +83,42 @@ class _Joint:
     lower: float
     upper: float
     effort: float
+    xyz: np.ndarray         # <origin xyz>, the spec's default 0 0 0 when left out
+    rotation: np.ndarray    # <origin rpy> as a matrix, R = Rz(yaw) Ry(pitch) Rx(roll)
+    axis: np.ndarray        # the unit <axis> in the joint frame (default 1 0 0)
+    mimic: bool
+
+
+def rpy_matrix(rpy: Sequence[float]) -> np.ndarray:
+    """The rotation of a URDF ``rpy`` (fixed axes x, y, z: ``Rz(yaw) Ry(pitch) Rx(roll)``)."""
+    r, p, y = (float(a) for a in rpy)
+    cr, sr, cp, sp, cy, sy = (math.cos(r), math.sin(r), math.cos(p), math.sin(p),
+                              math.cos(y), math.sin(y))
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
+def matrix_rpy(R: np.ndarray) -> tuple[float, float, float]:
+    """The URDF ``rpy`` of a rotation matrix (the inverse of :func:`rpy_matrix`; at
+    pitch = +-pi/2 the yaw is taken as 0)."""
+    pitch = math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0]))
+    if math.hypot(R[0, 0], R[1, 0]) < 1e-12:
+        return math.atan2(-R[1, 2], R[1, 1]), pitch, 0.0
+    return math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0])
+
+
+def axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    """The rotation by ``angle`` about the unit ``axis`` (Rodrigues)."""
+    k = np.asarray(axis, dtype=float)
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
+
+
+def _keeps_the_plane(R: np.ndarray) -> bool:
+    """Whether a frame rotation keeps the x-z plane: it maps y to +y or -y (a rotation
+    about y, possibly composed with a flip of y), so every later joint stays planar."""
+    return abs(abs(R[1, 1]) - 1.0) <= _AXIS_TOLERANCE
 
 
 def _fail(where: str, text: str) -> NoReturn:
@@ -138,6 +180,9 @@ def _read_urdf(path: Path, where: str) -> ET.Element:
 
 
 def _parse_joints(root: ET.Element, links: set[str], where: str) -> list[_Joint]:
+    """The URDF's joints, as the spec reads them: a missing <origin> (or its xyz / rpy)
+    is the identity, a missing <axis> is 1 0 0; no plane checks here (they depend on
+    which joints the description locks: :func:`_check_plane`)."""
     joints = []
     for element in root.findall("joint"):
         name = element.get("name")
@@ -150,8 +195,6 @@ def _parse_joints(root: ET.Element, links: set[str], where: str) -> list[_Joint]
                          f"'base: {{type: planar, ...}}' in the description instead")
         if kind not in ("revolute", "continuous", "prismatic", "fixed"):
             _fail(where, f"{at}: unknown joint type {kind!r}")
-        if element.find("mimic") is not None:
-            _fail(where, f"{at}: mimic joints are not supported")
         parent = element.find("parent")
         child = element.find("child")
         if parent is None or child is None or not parent.get("link") or not child.get("link"):
@@ -160,25 +203,17 @@ def _parse_joints(root: ET.Element, links: set[str], where: str) -> list[_Joint]
             if link not in links:
                 _fail(where, f"{at}: its {end} link {link!r} is not a link of the URDF")
         origin = element.find("origin")
+        xyz = _triple(origin.get("xyz") if origin is not None else None, where, f"{at}: xyz")
         rpy = _triple(origin.get("rpy") if origin is not None else None, where, f"{at}: rpy")
-        if abs(rpy[0]) > _AXIS_TOLERANCE or abs(rpy[2]) > _AXIS_TOLERANCE:
-            _fail(where, f"{at}: is not in the x-z plane: its origin rotates about x or z "
-                         f"(rpy {rpy.tolist()}); only a pitch about y keeps the plane")
+        axis = np.array([1.0, 0.0, 0.0])
         if kind != "fixed":
             axis_el = element.find("axis")
-            axis = _triple(axis_el.get("xyz") if axis_el is not None else "1 0 0", where,
-                           f"{at}: axis")
+            if axis_el is not None and axis_el.get("xyz") is not None:
+                axis = _triple(axis_el.get("xyz"), where, f"{at}: axis")
             norm = float(np.linalg.norm(axis))
             if norm == 0.0:
                 _fail(where, f"{at}: axis is zero")
             axis = axis / norm
-            if kind in ("revolute", "continuous") and (abs(axis[0]) > _AXIS_TOLERANCE
-                                                       or abs(axis[2]) > _AXIS_TOLERANCE):
-                _fail(where, f"{at}: is not in the x-z plane: a revolute axis must be "
-                             f"along +-y, got {axis.tolist()}")
-            if kind == "prismatic" and abs(axis[1]) > _AXIS_TOLERANCE:
-                _fail(where, f"{at}: is not in the x-z plane: a prismatic axis must lie in "
-                             f"x-z, got {axis.tolist()}")
         limit = element.find("limit")
         lower, upper, effort = -math.inf, math.inf, math.inf
         if limit is not None:
@@ -191,8 +226,103 @@ def _parse_joints(root: ET.Element, links: set[str], where: str) -> list[_Joint]
             eff = _bound(limit.get("effort"), where, f"{at}: limit effort", math.inf)
             effort = eff if eff > 0 else math.inf
         joints.append(_Joint(name, kind, parent.get("link") or "", child.get("link") or "",
-                             lower, upper, effort))
+                             lower, upper, effort, xyz, rpy_matrix(rpy), axis,
+                             element.find("mimic") is not None))
     return joints
+
+
+def _locked(value, joint_of: dict[str, _Joint], where: str) -> dict[str, float]:
+    """The description's ``locked: {joint: angle}`` (m for a prismatic joint), checked."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        _fail(where, f"locked: expected a mapping joint: angle (rad), got {value!r}")
+    out = {}
+    for joint, angle in value.items():
+        at = f"locked: {joint}"
+        if joint not in joint_of:
+            _fail(where, f"{at}: not a joint of the URDF (joints: {sorted(joint_of)})")
+        j = joint_of[joint]
+        if j.kind == "fixed":
+            _fail(where, f"{at}: the joint is fixed already; leave it out")
+        a = _bound(angle, where, at, math.nan)
+        if not math.isfinite(a):
+            _fail(where, f"{at}: expected a finite angle (rad, m for a prismatic joint), "
+                         f"got {angle!r}")
+        if not j.lower <= a <= j.upper:
+            _fail(where, f"{at}: {a} is outside the joint's URDF limits "
+                         f"[{j.lower}, {j.upper}]; lock it within them")
+        out[str(joint)] = a
+    return out
+
+
+def _locked_origin(joint: _Joint, angle: float) -> tuple[np.ndarray, np.ndarray]:
+    """(xyz, R) of the fixed joint that ``joint`` locked at ``angle`` is: its origin
+    followed by its own motion at that angle (a rotation about its axis, or a shift
+    along it)."""
+    if joint.kind == "prismatic":
+        return joint.xyz + joint.rotation @ (joint.axis * angle), joint.rotation
+    return joint.xyz, joint.rotation @ axis_rotation(joint.axis, angle)
+
+
+def _check_plane(joints: Sequence[_Joint], locked: dict[str, float], where: str) -> None:
+    """Every joint keeps the motion in the x-z plane: each origin (a locked joint's
+    with its lock folded in) maps y to +-y, revolute axes are along +-y, prismatic axes
+    lie in x-z. The error names the joint, its child link and the fix."""
+    for j in joints:
+        at = f"urdf: joint {j.name!r} (child link {j.child!r})"
+        if j.name in locked:
+            _, R = _locked_origin(j, locked[j.name])
+            if not _keeps_the_plane(R):
+                _fail(where, f"{at}: locked at {locked[j.name]} it turns the links after "
+                             f"it out of the x-z plane; lock it at 0 (or at an angle that "
+                             f"keeps y along +-y)")
+            continue
+        if j.mimic:
+            _fail(where, f"{at}: mimic joints are not supported; lock it "
+                         f"('locked: {{{j.name}: 0.0}}' in the description)")
+        if not _keeps_the_plane(j.rotation):
+            _fail(where, f"{at}: is not in the x-z plane: its <origin rpy> turns y away "
+                         f"from +-y (rotation rows {np.round(j.rotation, 6).tolist()}); "
+                         f"only rotations about y (and flips of y) keep the plane")
+        if j.kind in ("revolute", "continuous") and (abs(j.axis[0]) > _AXIS_TOLERANCE
+                                                     or abs(j.axis[2]) > _AXIS_TOLERANCE):
+            _fail(where, f"{at}: is not in the x-z plane: a revolute axis must be along "
+                         f"+-y, got {j.axis.tolist()}; a joint out of the plane (abduction, "
+                         f"yaw) can be locked: 'locked: {{{j.name}: 0.0}}' in the "
+                         f"description")
+        if j.kind == "prismatic" and abs(j.axis[1]) > _AXIS_TOLERANCE:
+            _fail(where, f"{at}: is not in the x-z plane: a prismatic axis must lie in "
+                         f"x-z, got {j.axis.tolist()}; lock it ('locked: {{{j.name}: 0.0}}' "
+                         f"in the description)")
+
+
+def _tree_keypoints(link_names: Sequence[str], joints: Sequence[_Joint],
+                    contacts: Sequence[Contact], root: str, with_root: bool) -> list[str]:
+    """The default drawing: every link's frame origin (and its contact points) in one
+    polyline that walks the tree depth first, down each branch and back up to where the
+    next one starts (so a quadruped's four legs hang from its body); ``with_root``: the
+    root link is drawn (a planar base), else the polyline starts below it."""
+    children: dict[str, list[str]] = {n: [] for n in link_names}
+    for j in joints:
+        children[j.parent].append(j.child)
+    out: list[str] = []
+
+    def walk(link: str):
+        out.append(link)
+        for contact in contacts:
+            if contact.link == link:
+                out.extend([contact.name, link])
+        for child in children[link]:
+            walk(child)
+            out.append(link)
+
+    walk(root)
+    while len(out) > 1 and out[-1] in out[:-1]:
+        out.pop()          # the way back up after the last branch draws nothing new
+    if not with_root and len(out) > 1 and root not in out[1:]:
+        out = out[1:]
+    return out
 
 
 def _massless(link: ET.Element):
@@ -204,16 +334,82 @@ def _massless(link: ET.Element):
                                                           "izz")})
 
 
-def _adam_urdf(root: ET.Element, base_link: str, coordinates: Sequence[str]) -> str:
-    """The URDF adam reads: links without inertia get a zero one, and a planar base
-    the virtual joints world -> x -> z -> pitch -> base link (``coordinates`` of them)."""
-    root = copy.deepcopy(root)
-    for link in root.findall("link"):
-        inertial = link.find("inertial")
-        if inertial is None:
-            _massless(link)
-        elif inertial.find("origin") is None:    # the URDF default, which adam needs
-            inertial.insert(0, ET.Element("origin", {"xyz": "0 0 0", "rpy": "0 0 0"}))
+def _number_text(values) -> str:
+    return " ".join(repr(float(v)) for v in values)
+
+
+def _adam_urdf(root: ET.Element, base_link: str, coordinates: Sequence[str],
+               joints: Sequence[_Joint], locked: dict[str, float]) -> str:
+    """The URDF adam reads, written so that adam-robotics 0.5.0 reads it as the URDF spec
+    does (it fails on a joint without <origin>, on a missing <axis>, on a link without
+    <inertial>, and scales a rotation by a non-unit axis):
+
+    * only <link> and <joint> elements; a link keeps its <inertial> alone (visual and
+      collision geometry, meshes, ``package://`` URIs, simulator tags are dropped
+      unread), with the spec's defaults written out (origin identity, mass and inertia 0);
+    * every joint gets an explicit <origin xyz rpy> (identity when left out) and a moving
+      one a unit <axis> (1 0 0 when left out); values the URDF gives are kept as written;
+    * a locked joint becomes a fixed joint whose origin is its own followed by its motion
+      at the lock angle (:func:`_locked_origin`);
+    * a planar base: the virtual joints world -> x -> z -> pitch -> base link
+      (``coordinates`` of them).
+    """
+    source = root
+    root = ET.Element("robot", {"name": source.get("name", "robot")})
+    by_name = {j.name: j for j in joints}
+    for element in source:
+        if element.tag == "link":
+            link = ET.SubElement(root, "link", {"name": element.get("name", "")})
+            for keep in _LINK_KEEPS:
+                for child in element.findall(keep):
+                    link.append(copy.deepcopy(child))
+            inertial = link.find("inertial")
+            if inertial is None:
+                _massless(link)
+                continue
+            origin = inertial.find("origin")
+            if origin is None:        # the URDF default, which adam needs
+                origin = ET.Element("origin")
+                inertial.insert(0, origin)
+            origin.set("xyz", origin.get("xyz", "0 0 0"))
+            origin.set("rpy", origin.get("rpy", "0 0 0"))
+            if inertial.find("mass") is None:
+                ET.SubElement(inertial, "mass", {"value": "0"})
+            inertia = inertial.find("inertia")
+            if inertia is None:
+                inertia = ET.SubElement(inertial, "inertia")
+            for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+                inertia.set(k, inertia.get(k, "0"))
+        elif element.tag == "joint":
+            j = by_name[element.get("name", "")]
+            kind = "fixed" if j.name in locked else j.kind
+            joint = ET.SubElement(root, "joint", {"name": j.name, "type": kind})
+            for keep in _JOINT_KEEPS:
+                for child in element.findall(keep):
+                    joint.append(copy.deepcopy(child))
+            origin = joint.find("origin")
+            if origin is None:
+                origin = ET.SubElement(joint, "origin")
+            origin.set("xyz", origin.get("xyz", "0 0 0"))
+            origin.set("rpy", origin.get("rpy", "0 0 0"))
+            axis = joint.find("axis")
+            if j.name in locked:
+                xyz, R = _locked_origin(j, locked[j.name])
+                origin.set("xyz", _number_text(xyz))
+                origin.set("rpy", _number_text(matrix_rpy(R)))
+                for gone in joint.findall("axis") + joint.findall("limit"):
+                    joint.remove(gone)
+            elif kind != "fixed":
+                if axis is None:
+                    axis = ET.SubElement(joint, "axis")
+                given = axis.get("xyz")
+                if given is None or abs(float(np.linalg.norm(_triple(given, "", ""))) - 1.0) \
+                        > 1e-12:
+                    axis.set("xyz", _number_text(j.axis))
+                limit = joint.find("limit")
+                if limit is not None:     # urdf_parser_py needs effort and velocity
+                    for k in ("effort", "velocity"):
+                        limit.set(k, limit.get(k, "0"))
     if not coordinates:
         return ET.tostring(root, encoding="unicode")
     chain = [WORLD_LINK] + [f"{VIRTUAL_PREFIX}{c}_link" for c in coordinates[:-1]] + [base_link]
@@ -224,13 +420,13 @@ def _adam_urdf(root: ET.Element, base_link: str, coordinates: Sequence[str]) -> 
         _massless(element)
         root.insert(0, element)
     for i, coordinate in enumerate(coordinates):
-        kind, axis = axes[coordinate]
+        kind, axis_text = axes[coordinate]
         joint = ET.SubElement(root, "joint", {"name": VIRTUAL_PREFIX + coordinate,
                                               "type": kind})
         ET.SubElement(joint, "parent", {"link": chain[i]})
         ET.SubElement(joint, "child", {"link": chain[i + 1]})
         ET.SubElement(joint, "origin", {"xyz": "0 0 0", "rpy": "0 0 0"})
-        ET.SubElement(joint, "axis", {"xyz": axis})
+        ET.SubElement(joint, "axis", {"xyz": axis_text})
         ET.SubElement(joint, "limit", {"lower": "0", "upper": "0", "effort": "0",
                                        "velocity": "0"})
     return ET.tostring(root, encoding="unicode")
@@ -343,6 +539,13 @@ def load_description(path: str | Path) -> RobotSpec:
         _fail(where, f"urdf: links named twice: {duplicates}")
     links = set(link_names)
     joints = _parse_joints(root, links, where)
+    joint_names = [j.name for j in joints]
+    twice = sorted({n for n in joint_names if joint_names.count(n) > 1})
+    if twice:
+        _fail(where, f"urdf: joints named twice: {twice}")
+    joint_of = {j.name: j for j in joints}
+    locked = _locked(data.get("locked"), joint_of, where)
+    _check_plane(joints, locked, where)
     children = [j.child for j in joints]
     roots = [n for n in link_names if n not in children]
     if len(roots) != 1:
@@ -386,8 +589,7 @@ def load_description(path: str | Path) -> RobotSpec:
     base_names = dict(zip(base_coordinates, names))
 
     # --- coordinates: the base's, then the URDF's moving joints in document order
-    moving = [j for j in joints if j.kind != "fixed"]
-    joint_of = {j.name: j for j in joints}
+    moving = [j for j in joints if j.kind != "fixed" and j.name not in locked]
     coordinate_names = (tuple(base_names[c] for c in base_coordinates)
                         + tuple(j.name for j in moving))
     if len(set(coordinate_names)) != len(coordinate_names):
@@ -410,6 +612,10 @@ def load_description(path: str | Path) -> RobotSpec:
         _fail(where, f"joint_bounds: expected a mapping coordinate: [lower, upper], "
                      f"got {overrides!r}")
     for coordinate, pair in overrides.items():
+        if coordinate in locked:
+            _fail(where, f"joint_bounds: {coordinate!r} is locked (locked: "
+                         f"{{{coordinate}: {locked[coordinate]}}}); bound it or lock it, "
+                         f"not both")
         if coordinate not in index:
             _fail(where, f"joint_bounds: {coordinate!r} is not a coordinate "
                          f"({list(coordinate_names)})")
@@ -435,6 +641,10 @@ def load_description(path: str | Path) -> RobotSpec:
             _fail(where, f"{at}: expected a joint name or {{joint, control, effort}}, "
                          f"got {item!r}")
         joint = item["joint"]
+        if joint in locked:
+            _fail(where, f"{at}: joint {joint!r} is locked (locked: {{{joint}: "
+                         f"{locked[joint]}}}); a locked joint cannot be actuated: unlock "
+                         f"it or leave it out of actuated")
         if joint in joint_of and joint_of[joint].kind == "fixed":
             _fail(where, f"{at}: joint {joint!r} is fixed; it cannot be actuated")
         if joint not in index:
@@ -485,8 +695,8 @@ def load_description(path: str | Path) -> RobotSpec:
                               "display: scale")
     scale = (sx, sy, sz)
     contact_of = {c.name: c for c in contacts}
-    drawn_links = [n for n in link_names if n != roots[0] or base["type"] == "planar"]
-    keypoint_names = display.get("keypoints") or (drawn_links + [c.name for c in contacts])
+    keypoint_names = display.get("keypoints") or _tree_keypoints(
+        link_names, joints, contacts, roots[0], with_root=base["type"] == "planar")
     if not isinstance(keypoint_names, list):
         _fail(where, f"display: keypoints: expected a list of link or contact names, "
                      f"got {keypoint_names!r}")
@@ -494,7 +704,7 @@ def load_description(path: str | Path) -> RobotSpec:
         if kp not in links and kp not in contact_of:
             _fail(where, f"display: keypoints: {kp!r} is neither a link nor a contact")
 
-    urdf_text = _adam_urdf(root, base_link, base_coordinates)
+    urdf_text = _adam_urdf(root, base_link, base_coordinates, joints, locked)
     identity = hashlib.sha256(raw + b"\0" + urdf_text.encode()).hexdigest()[:16]
     scenario_source, scenario_data = _scenario(data["scenario"], path.parent, name, where)
 
