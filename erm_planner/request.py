@@ -26,6 +26,12 @@ MAX_HEIGHT = 100.0
 MAX_STATE_ABS = 1e4
 MAX_CONTROL_LIMIT = 1e6      # N or N m: the largest actuator limit a request may set
 MAX_FRICTION_SET = 50      # the robust LCP adds 2 constraints per friction, knot and contact
+# how far (m) a contact of the start or goal state may lie inside the terrain it is planned
+# on before the request is refused, beyond 3 sigma_phi of the terrain's height there (a
+# state that deep inside an uncertain terrain is still one of the terrains it describes)
+PENETRATION_TOLERANCE = 0.005
+PENETRATION_SIGMAS = 3.0
+LIMIT_TOLERANCE = 1e-9     # a state this close outside a joint or speed limit is on it
 
 
 class InvalidRequestError(ValueError):
@@ -464,9 +470,6 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
                                      nu)
     state_weights = [float(w) for w in scenario.state_weights]
     control_weights = [float(w) for w in scenario.control_weights]
-    if len(state_weights) != nx or len(control_weights) != nu:
-        raise InvalidRequestError("invalid_request", "scenario",
-                                  "state_weights / control_weights have the wrong length")
     # an ERM request's formulation may name warm-start options of its own in the
     # scenario (the cart's); the formulation is the ERM method's setting, so the other
     # methods' warm stages (robust LCP, chance constraints) keep erm.warm_start_solver
@@ -483,7 +486,7 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
     if hessian not in HESSIANS:
         raise InvalidRequestError("invalid_request", "hessian",
                                   f"expected one of {list(HESSIANS)}, got {hessian!r}")
-    return ResolvedRequest(
+    resolved = ResolvedRequest(
         request_id=str(request.request_id or ""), model=request.model, method=request.method,
         robot_description=get_robot(request.model).source,
         contact_handling=handling, friction_mean=friction_mean, friction_sigma=friction_sigma,
@@ -512,6 +515,81 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
         dynamics=scenario.dynamics, velocity_limits=list(scenario.velocity_limits),
         tracking_state_weights=list(scenario.tracking_state_weights),
         terrain_profile=None if profile is None else profile.to_dict())
+    check_states_and_sizes(resolved)
+    return resolved
+
+
+def check_states_and_sizes(req: ResolvedRequest) -> None:
+    """The checks of a resolved request against its robot, before anything is solved:
+
+    * the per-state and per-control vectors have the robot's sizes (``state_weights``:
+      2 nq, ``control_weights``: nu), else INVALID_REQUEST naming the expected count;
+    * the start and the goal (``initial_state``, ``goal_state``) lie within the robot's
+      joint limits (its configuration bounds: a URDF's <limit>, a description's
+      ``joint_bounds``) and the scenario's ``velocity_limits``, else INVALID_STATE
+      naming the coordinate, its value and its limits;
+    * no contact of the start or the goal lies deeper inside the terrain than
+      PENETRATION_TOLERANCE + PENETRATION_SIGMAS sigma_phi (phi from the model's
+      contact positions against the request's terrain: flat at ``height_mean``, or its
+      terrain profile's surface), else INVALID_STATE naming the contact and the depth.
+
+    Each error names the field and the fix.
+    """
+    spec = get_robot(req.model)
+    model = spec.model()
+    nq, nu = model.nq, model.nu
+    coordinates = list(model.coordinate_names)
+    if len(req.state_weights) != 2 * nq:
+        raise InvalidRequestError(
+            "invalid_request", "state_weights",
+            f"expected {2 * nq} values (one per state: q then v of the {nq} coordinates "
+            f"{coordinates}), got {len(req.state_weights)}; fix the scenario's "
+            f"state_weights")
+    if len(req.control_weights) != nu:
+        raise InvalidRequestError(
+            "invalid_request", "control_weights",
+            f"expected {nu} values (one per control input {list(model.control_names)}), "
+            f"got {len(req.control_weights)}; fix the scenario's control_weights")
+    speeds = np.asarray(req.velocity_limits, dtype=float)
+    profile = req.profile
+    for field_name in ("initial_state", "goal_state"):
+        state = np.asarray(getattr(req, field_name), dtype=float)
+        q, v = state[:nq], state[nq:]
+        for i, name in enumerate(coordinates):
+            lo, hi = float(model.q_lower[i]), float(model.q_upper[i])
+            if not lo - LIMIT_TOLERANCE <= q[i] <= hi + LIMIT_TOLERANCE:
+                raise InvalidRequestError(
+                    "invalid_state", field_name,
+                    f"coordinate {i} ({name}) = {q[i]:.6g} is outside its joint limits "
+                    f"[{lo:.6g}, {hi:.6g}] (the robot's configuration bounds); give a "
+                    f"value within them")
+            if speeds.size and abs(v[i]) > speeds[i] + LIMIT_TOLERANCE:
+                raise InvalidRequestError(
+                    "invalid_state", field_name,
+                    f"velocity {nq + i} ({name}) = {v[i]:.6g} exceeds the scenario's "
+                    f"velocity_limits[{i}] = {speeds[i]:.6g}; give a speed within it")
+        positions = np.asarray(model.contact_positions(q), dtype=float).reshape(2, -1)
+        px, pz = positions
+        if profile is None:
+            phi = pz - req.height_mean
+            sigma = np.full(px.shape, req.height_sigma)
+            surface = np.full(px.shape, req.height_mean)
+        else:
+            phi = np.asarray(profile.distance(px, pz), dtype=float).reshape(-1)
+            sigma = np.asarray(profile.evaluate("height_sigma", px), dtype=float).reshape(-1)
+            surface = np.asarray(profile.evaluate("height_mean", px), dtype=float).reshape(-1)
+        allowed = PENETRATION_TOLERANCE + PENETRATION_SIGMAS * sigma
+        deepest = int(np.argmin(phi + allowed))
+        if phi[deepest] < -allowed[deepest]:
+            raise InvalidRequestError(
+                "invalid_state", field_name,
+                f"contact {model.contact_names[deepest]!r} is {-phi[deepest]:.4g} m inside "
+                f"the terrain (phi = {phi[deepest]:.4g} m at x = {px[deepest]:.4g}, the "
+                f"terrain's height there {surface[deepest]:.4g} m); at most "
+                f"{allowed[deepest]:.4g} m is accepted ({PENETRATION_TOLERANCE:g} m + "
+                f"{PENETRATION_SIGMAS:g} sigma_phi): raise the state's contacts to the "
+                f"terrain or set the terrain's height (height_mean / terrain_profile) "
+                f"where the robot stands")
 
 
 def _terrain_profile(value, scenario: Scenario) -> TerrainProfile | None:

@@ -260,7 +260,9 @@ def test_terrain_sets():
         Terrain(-0.1)
     with pytest.raises(ValueError):
         terrain_set(nominal, frictions=[0.3], height_offsets=[0.0], samples=3)
-    req = resolve_request(PlanRequest(model="block", friction_mean=0.4, height_mean=0.1))
+    req = resolve_request(PlanRequest(model="block", friction_mean=0.4, height_mean=0.1,
+                                      initial_state=[0.0, 0.6, 0.0, 0.0],
+                                      goal_state=[5.0, 0.6, 0.0, 0.0]))
     assert nominal_terrain(req) == Terrain(0.4, 0.1)
 
 

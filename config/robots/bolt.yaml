@@ -33,7 +33,7 @@ study:
   sigma_label: sigma_phi (m)
   height_offsets: [-0.01, 0.0, 0.01]
 scenario:
-  duration: 0.4
+  duration: 0.5
   knots: 21
   # q = (x, z, pitch, FL_HFE, FL_KFE, FR_HFE, FR_KFE): the body 0.30 m up, the feet on the
   # ground at x = -0.05 (left) and +0.05 (right); at the goal at +0.15 (left), +0.05
