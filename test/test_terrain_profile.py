@@ -284,8 +284,10 @@ def test_erm_handling_follows_the_profile_sigmas():
     req = resolve_request(PlanRequest(model="block", method="erm",
                                       terrain_profile=friction_only))
     assert "friction" in req.contact_handling
+    # flat under the hopper's feet (its toe would start inside _profile()'s bump)
     height_only = resolve_request(PlanRequest(model="hopper", method="erm",
-                                              terrain_profile=_profile()))
+                                              terrain_profile=_profile(
+                                                  height_mean=[0.0, 0.0, 0.0])))
     assert height_only.contact_handling == "erm-distance"
 
 
