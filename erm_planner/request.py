@@ -569,7 +569,10 @@ def check_states_and_sizes(req: ResolvedRequest) -> None:
                     f"velocity {nq + i} ({name}) = {v[i]:.6g} exceeds the scenario's "
                     f"velocity_limits[{i}] = {speeds[i]:.6g}; give a speed within it")
         positions = np.asarray(model.contact_positions(q), dtype=float).reshape(2, -1)
-        px, pz = positions
+        px, pz = positions[0], positions[1]
+        phi: np.ndarray
+        sigma: np.ndarray
+        surface: np.ndarray
         if profile is None:
             phi = pz - req.height_mean
             sigma = np.full(px.shape, req.height_sigma)

@@ -217,3 +217,46 @@ def test_joints_out_of_the_plane_are_named_with_the_fix(tmp_path):
     turned.write_text(ET.tostring(root, encoding="unicode"))
     text = _error(tmp_path, turned)
     assert "'knee_pitch' (child link 'shank')" in text and "<origin rpy>" in text
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("file, method", [("bolt.yaml", "reference"), ("bolt.yaml", "erm"),
+                                          ("solo12.yaml", "erm")])
+def test_the_published_robots_step_through_the_command_line(tmp_path, file, method):
+    """`erm-plan plan --model config/robots/X.yaml` of the scenario's step (an ERM plan at
+    sigma_phi 5 mm solves the reference first: its stages are in the plan), the dynamics
+    residual recomputed here from the returned trajectory, every foot on the ground at the
+    start and at the goal, the contact diagnostics of the plan. About 15-30 s each."""
+    import subprocess
+    import sys
+
+    from erm_planner.result import PlanResult
+    from test_robots_urdf import _dynamics_residual
+
+    out = tmp_path / "plan.json"
+    extra = ["--method", "erm", "--height-sigma", "0.005"] if method == "erm" else []
+    done = subprocess.run([sys.executable, "-m", "erm_planner.cli", "plan", "--model",
+                           str(ROBOT_DIR / file), *extra, "--output", str(out)],
+                          capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stdout + done.stderr
+    result = PlanResult.from_json(out)
+    assert result.success, result.summary()
+    labels = [s.label for s in result.stages]
+    assert any(label.startswith("reference") for label in labels), labels
+    model = get_robot(result.request.robot_description).model()
+    assert _dynamics_residual(model, result) < 1e-6
+    scenario = get_robot(result.request.robot_description).scenario_data
+    np.testing.assert_allclose(result.q[-1], scenario["goal_state"][:model.nq], atol=1e-6)
+    phi = np.array([np.asarray(model.phi(q), dtype=float).ravel() for q in result.q])
+    _assert_close(phi[0], np.zeros(model.nc), "phi at the start", 1e-9)
+    _assert_close(phi[-1], np.zeros(model.nc), "phi at the goal", 1e-6)
+    # contact diagnostics: no force from a distance; the reference does not penetrate, the
+    # distance ERM by less than a millimetre (the trade it makes for robustness)
+    assert result.contact.distance_impulse_fraction < 0.01
+    assert result.contact.min_phi > (-1e-6 if method == "reference" else -1e-3)
+    assert result.contact.min_phi == pytest.approx(phi[1:].min(), abs=1e-9)
+    # a step: a foot leaves the ground by more than 3 mm; in the ERM plans every foot does
+    lifted = phi.max(axis=0)
+    assert lifted.max() > 0.003
+    if method == "erm":
+        assert lifted.min() > 0.003, dict(zip(model.contact_names, lifted))

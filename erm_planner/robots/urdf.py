@@ -89,7 +89,7 @@ class _Joint:
     mimic: bool
 
 
-def rpy_matrix(rpy: Sequence[float]) -> np.ndarray:
+def rpy_matrix(rpy: Sequence[float] | np.ndarray) -> np.ndarray:
     """The rotation of a URDF ``rpy`` (fixed axes x, y, z: ``Rz(yaw) Ry(pitch) Rx(roll)``)."""
     r, p, y = (float(a) for a in rpy)
     cr, sr, cp, sp, cy, sy = (math.cos(r), math.sin(r), math.cos(p), math.sin(p),
