@@ -66,6 +66,22 @@ def test_a_published_style_urdf_equals_the_leg():
                       "J_T")
 
 
+def test_the_published_style_leg_plans_the_legs_step():
+    """The leg's step from the published-style URDF: the same optimum (IPOPT takes
+    another path to it: the functions differ in their last bits; measured: costs equal to
+    4e-10 relative, q to 3e-10), the hip angle and torque of the other sign."""
+    from erm_planner.planner import Planner, PlanRequest
+
+    planner = Planner()
+    leg = planner.plan(PlanRequest(model=str(LEG)))
+    twin = planner.plan(PlanRequest(model=str(DATA / "published_style_leg.yaml")))
+    assert leg.success and twin.success
+    assert twin.cost == pytest.approx(leg.cost, rel=1e-7)
+    S = np.diag([1.0, -1.0, 1.0])
+    _assert_close(twin.q, leg.q @ S, "q", 1e-6)
+    _assert_close(twin.u, leg.u * np.array([-1.0, 1.0]), "u", 1e-4)
+
+
 def _description(tmp_path: Path, name: str, urdf: Path, **changes) -> Path:
     """The leg's description under another name, its URDF ``urdf``, with ``changes``."""
     data = yaml.safe_load(LEG.read_text())
@@ -122,6 +138,31 @@ def test_an_origin_that_flips_y_keeps_the_plane(tmp_path):
         _assert_close(flipped.bias_forces(q, v), leg.bias_forces(q - shift, v), "C", 1e-9)
         _assert_close(flipped.contact_positions(q), leg.contact_positions(q - shift),
                       "contacts", 1e-9)
+
+
+def test_a_rigid_frame_turned_out_of_the_plane_is_accepted(tmp_path):
+    """A sensor frame on the hip turned any way (published URDFs have IMU and camera
+    links so) moves nothing out of the plane: the model is the leg's, and a contact on it
+    is where its origin puts it."""
+    root = ET.parse(ROBOT_DIR / "leg.urdf").getroot()
+    ET.SubElement(root, "link", {"name": "imu"})
+    joint = ET.SubElement(root, "joint", {"name": "imu_fixed", "type": "fixed"})
+    ET.SubElement(joint, "parent", {"link": "hip"})
+    ET.SubElement(joint, "child", {"link": "imu"})
+    ET.SubElement(joint, "origin", {"xyz": "0.05 0.02 0.03", "rpy": "0.3 -0.2 1.1"})
+    urdf = tmp_path / "imu.urdf"
+    urdf.write_text(ET.tostring(root, encoding="unicode"))
+    contacts = yaml.safe_load(LEG.read_text())["contacts"] + [
+        {"name": "imu_point", "link": "imu", "point": [0.0, 0.0, 0.0]}]
+    model = load_description(_description(tmp_path, "leg_imu", urdf,
+                                          contacts=contacts)).model()
+    leg = get_robot(str(LEG)).model()
+    for q, v in zip(*_states(np.random.default_rng(9), 3)):
+        _assert_close(model.mass_matrix(q), leg.mass_matrix(q), "M")
+        _assert_close(model.bias_forces(q, v), leg.bias_forces(q, v), "C")
+        P = np.asarray(model.contact_positions(q))
+        _assert_close(P[:, 0], np.asarray(leg.contact_positions(q))[:, 0], "foot")
+        _assert_close(P[:, 1], [0.05, q[0] + 0.03], "imu")     # on the hip, which only rises
 
 
 def _masses(urdf: Path) -> float:
@@ -220,13 +261,13 @@ def test_joints_out_of_the_plane_are_named_with_the_fix(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("file, method", [("bolt.yaml", "reference"), ("bolt.yaml", "erm"),
-                                          ("solo12.yaml", "erm")])
-def test_the_published_robots_step_through_the_command_line(tmp_path, file, method):
-    """`erm-plan plan --model config/robots/X.yaml` of the scenario's step (an ERM plan at
-    sigma_phi 5 mm solves the reference first: its stages are in the plan), the dynamics
+@pytest.mark.parametrize("file", ["bolt.yaml", "solo12.yaml"])
+def test_the_published_robots_step_through_the_command_line(tmp_path, file):
+    """`erm-plan plan --model config/robots/X.yaml --method erm` of the scenario's step at
+    sigma_phi 5 mm (it solves the reference first: its stages are in the plan), the dynamics
     residual recomputed here from the returned trajectory, every foot on the ground at the
-    start and at the goal, the contact diagnostics of the plan. About 15-30 s each."""
+    start and at the goal, the contact diagnostics of the plan. About 30-60 s each; the
+    references alone: bench/published_robots.py."""
     import subprocess
     import sys
 
@@ -234,9 +275,9 @@ def test_the_published_robots_step_through_the_command_line(tmp_path, file, meth
     from test_robots_urdf import _dynamics_residual
 
     out = tmp_path / "plan.json"
-    extra = ["--method", "erm", "--height-sigma", "0.005"] if method == "erm" else []
     done = subprocess.run([sys.executable, "-m", "erm_planner.cli", "plan", "--model",
-                           str(ROBOT_DIR / file), *extra, "--output", str(out)],
+                           str(ROBOT_DIR / file), "--method", "erm", "--height-sigma",
+                           "0.005", "--output", str(out)],
                           capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stdout + done.stderr
     result = PlanResult.from_json(out)
@@ -250,13 +291,11 @@ def test_the_published_robots_step_through_the_command_line(tmp_path, file, meth
     phi = np.array([np.asarray(model.phi(q), dtype=float).ravel() for q in result.q])
     _assert_close(phi[0], np.zeros(model.nc), "phi at the start", 1e-9)
     _assert_close(phi[-1], np.zeros(model.nc), "phi at the goal", 1e-6)
-    # contact diagnostics: no force from a distance; the reference does not penetrate, the
-    # distance ERM by less than a millimetre (the trade it makes for robustness)
+    # contact diagnostics: no force from a distance; the distance ERM penetrates by less
+    # than a millimetre (the trade it makes for robustness)
     assert result.contact.distance_impulse_fraction < 0.01
-    assert result.contact.min_phi > (-1e-6 if method == "reference" else -1e-3)
+    assert result.contact.min_phi > -1e-3
     assert result.contact.min_phi == pytest.approx(phi[1:].min(), abs=1e-9)
-    # a step: a foot leaves the ground by more than 3 mm; in the ERM plans every foot does
+    # a step: every foot leaves the ground by more than 3 mm
     lifted = phi.max(axis=0)
-    assert lifted.max() > 0.003
-    if method == "erm":
-        assert lifted.min() > 0.003, dict(zip(model.contact_names, lifted))
+    assert lifted.min() > 0.003, dict(zip(model.contact_names, lifted))

@@ -15,8 +15,13 @@ defaults. :func:`load_description` checks it all and builds the model:
 * Contact positions come from adam's forward kinematics of the contact's link,
   ``p = H_link(q) [point; 1]``; ``J_N = dz/dq`` and ``J_T = dx/dq`` are CasADi's exact
   derivatives of them, as in :func:`erm_planner.robots.base.build_model`.
-* Every joint must keep the motion in the plane: revolute axes along +-y, prismatic axes in
-  x-z, joint origins rotated about y only (the checks name the joint).
+* Every moving joint must keep the motion in the plane: in the root frame, revolute axes
+  along +-y, prismatic axes in x-z (the checks name the joint and the fix). Joints out of
+  the plane (a 3D robot's abduction) can be locked at an angle (``locked:``).
+* The URDF adam reads is written from the user's (:func:`_adam_urdf`): the spec's
+  defaults filled in where adam-robotics 0.5.0 fails without them, visual and collision
+  geometry dropped unread (meshes and ``package://`` URIs are never opened), locked joints
+  made fixed.
 * URDF effort limits become the scenario's control limits (when the scenario gives none),
   position limits the configuration bounds; both can be overridden in the description.
 
@@ -194,7 +199,8 @@ def _parse_joints(root: ET.Element, links: set[str], where: str) -> list[_Joint]
             _fail(where, f"{at}: type {kind!r} is not supported; give the base as "
                          f"'base: {{type: planar, ...}}' in the description instead")
         if kind not in ("revolute", "continuous", "prismatic", "fixed"):
-            _fail(where, f"{at}: unknown joint type {kind!r}")
+            _fail(where, f"{at}: unknown joint type {kind!r}; expected revolute, "
+                         f"continuous, prismatic or fixed")
         parent = element.find("parent")
         child = element.find("child")
         if parent is None or child is None or not parent.get("link") or not child.get("link"):
@@ -265,36 +271,56 @@ def _locked_origin(joint: _Joint, angle: float) -> tuple[np.ndarray, np.ndarray]
     return joint.xyz, joint.rotation @ axis_rotation(joint.axis, angle)
 
 
-def _check_plane(joints: Sequence[_Joint], locked: dict[str, float], where: str) -> None:
-    """Every joint keeps the motion in the x-z plane: each origin (a locked joint's
-    with its lock folded in) maps y to +-y, revolute axes are along +-y, prismatic axes
-    lie in x-z. The error names the joint, its child link and the fix."""
+def _check_plane(joints: Sequence[_Joint], locked: dict[str, float], root: str,
+                 where: str) -> None:
+    """Every moving joint keeps the motion in the x-z plane: its axis in the root frame
+    (through the origins of the joints above it, a locked joint's with its lock folded in)
+    is along +-y for a revolute joint and in x-z for a prismatic one. Then it stays so in
+    every configuration (motions about y keep y). Rigid parts may be turned any way (a
+    sensor frame, a fixed link out of the plane). The error names the joint, its child
+    link, what turned it out of the plane and the fix."""
+    below: dict[str, list[_Joint]] = {}
     for j in joints:
-        at = f"urdf: joint {j.name!r} (child link {j.child!r})"
-        if j.name in locked:
-            _, R = _locked_origin(j, locked[j.name])
-            if not _keeps_the_plane(R):
-                _fail(where, f"{at}: locked at {locked[j.name]} it turns the links after "
-                             f"it out of the x-z plane; lock it at 0 (or at an angle that "
-                             f"keeps y along +-y)")
-            continue
-        if j.mimic:
-            _fail(where, f"{at}: mimic joints are not supported; lock it "
-                         f"('locked: {{{j.name}: 0.0}}' in the description)")
-        if not _keeps_the_plane(j.rotation):
-            _fail(where, f"{at}: is not in the x-z plane: its <origin rpy> turns y away "
-                         f"from +-y (rotation rows {np.round(j.rotation, 6).tolist()}); "
-                         f"only rotations about y (and flips of y) keep the plane")
-        if j.kind in ("revolute", "continuous") and (abs(j.axis[0]) > _AXIS_TOLERANCE
-                                                     or abs(j.axis[2]) > _AXIS_TOLERANCE):
-            _fail(where, f"{at}: is not in the x-z plane: a revolute axis must be along "
-                         f"+-y, got {j.axis.tolist()}; a joint out of the plane (abduction, "
-                         f"yaw) can be locked: 'locked: {{{j.name}: 0.0}}' in the "
-                         f"description")
-        if j.kind == "prismatic" and abs(j.axis[1]) > _AXIS_TOLERANCE:
-            _fail(where, f"{at}: is not in the x-z plane: a prismatic axis must lie in "
-                         f"x-z, got {j.axis.tolist()}; lock it ('locked: {{{j.name}: 0.0}}' "
-                         f"in the description)")
+        below.setdefault(j.parent, []).append(j)
+    # (link, its frame's rotation at q = 0, the joint above it that turned y away from +-y)
+    stack: list[tuple[str, np.ndarray, _Joint | None]] = [(root, np.eye(3), None)]
+    while stack:
+        link, R_parent, turned_by = stack.pop()
+        for j in below.get(link, []):
+            lock = locked.get(j.name)
+            R = R_parent @ (j.rotation if lock is None else _locked_origin(j, lock)[1])
+            culprit = None if _keeps_the_plane(R) else (turned_by or j)
+            stack.append((j.child, R, culprit))
+            if lock is not None or j.kind == "fixed":
+                continue
+            at = f"urdf: joint {j.name!r} (child link {j.child!r})"
+            if j.mimic:
+                _fail(where, f"{at}: mimic joints are not supported; lock it "
+                             f"('locked: {{{j.name}: 0.0}}' in the description)")
+            axis = R @ j.axis
+            if j.kind == "prismatic":
+                planar = abs(axis[1]) <= _AXIS_TOLERANCE
+                wanted = "a prismatic axis must lie in x-z"
+            else:
+                planar = abs(axis[0]) <= _AXIS_TOLERANCE and abs(axis[2]) <= _AXIS_TOLERANCE
+                wanted = "a revolute axis must be along +-y"
+            if planar:
+                continue
+            got = f"got {np.round(axis, 9).tolist()} in the root frame"
+            if culprit is j:
+                _fail(where, f"{at}: is not in the x-z plane: {wanted}, {got}: its <origin "
+                             f"rpy> turns y away from +-y; only rotations about y (and "
+                             f"flips of y) keep the plane")
+            if culprit is not None:
+                how = (f"locked at {locked[culprit.name]}" if culprit.name in locked
+                       else "its <origin rpy>")
+                _fail(where, f"{at}: is not in the x-z plane: {wanted}, {got}: joint "
+                             f"{culprit.name!r} ({how}) turns the links after it out of "
+                             f"the plane; lock it at 0 (or at an angle that keeps y along "
+                             f"+-y)")
+            _fail(where, f"{at}: is not in the x-z plane: {wanted}, {got}; a joint out "
+                         f"of the plane (abduction, yaw) can be locked: "
+                         f"'locked: {{{j.name}: 0.0}}' in the description")
 
 
 def _tree_keypoints(link_names: Sequence[str], joints: Sequence[_Joint],
@@ -545,12 +571,16 @@ def load_description(path: str | Path) -> RobotSpec:
         _fail(where, f"urdf: joints named twice: {twice}")
     joint_of = {j.name: j for j in joints}
     locked = _locked(data.get("locked"), joint_of, where)
-    _check_plane(joints, locked, where)
     children = [j.child for j in joints]
+    adopted = sorted({n for n in children if children.count(n) > 1})
+    if adopted:
+        _fail(where, f"urdf: links that are the child of two joints: {adopted}; a URDF "
+                     f"is a tree")
     roots = [n for n in link_names if n not in children]
     if len(roots) != 1:
         _fail(where, f"urdf: expected one root link (a link that is no joint's child), "
                      f"got {roots}")
+    _check_plane(joints, locked, roots[0], where)
     for name_ in link_names + [j.name for j in joints]:
         if name_.startswith(VIRTUAL_PREFIX):
             _fail(where, f"urdf: {name_!r}: names starting with {VIRTUAL_PREFIX!r} are "
