@@ -96,6 +96,7 @@ class RecedingHorizon:
     def _resolve(self, k: int, state: np.ndarray) -> None:
         from ..library import shifted_plan
         from ..planner import PlanRequest
+        from ..request import InvalidRequestError
 
         req = self.plan.request
         N = self._time.size
@@ -114,8 +115,19 @@ class RecedingHorizon:
             hessian=req.hessian, height_distribution=req.height_distribution,
             friction_distribution=req.friction_distribution,
             terrain_profile=req.terrain_profile, request_id=f"{req.request_id}-mpc{k}")
-        result = self.planner.plan(request, start_plan=shifted_plan(self._solution, offset,
-                                                                    state))
+        try:
+            result = self.planner.plan(request, start_plan=shifted_plan(self._solution,
+                                                                        offset, state))
+        except InvalidRequestError as exc:
+            # the simulated state is not a start the planner accepts (a contact deeper in
+            # the terrain the controller believes in than its tolerance): a failed
+            # re-solve, the previous controls kept
+            self.solves.append(SolveRecord(k, exc.code.value, 0, 0.0, horizon, ""))
+            guess["x"][:, 0] = state
+            self._blocks = guess
+            self._solution = shifted_plan(self._solution, offset, state)
+            self._start = k
+            return
         self.solves.append(SolveRecord(k, str(getattr(result.status, "value", result.status)),
                                        int(sum(s.iterations for s in result.stages)),
                                        float(result.solve_time), horizon,
