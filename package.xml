@@ -29,17 +29,21 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- tf2_msgs is not available as a PyPI wheel (not part of
-       ros-jazzy-common-interfaces), so it is deliberately not a dependency. -->
-  <!-- pip-only dependencies (no rosdep keys used here; see requirements.txt):
-         casadi==3.8.2          (IPOPT NLP solver)
-         mcap==1.6.0, mcap-ros2-support==0.6.0   (MCAP replay logs)
-         dask, distributed      (erm-plan study on a Dask cluster)
+  <!-- rosdep keys of pip packages (ros/rosdistro rosdep/python.yaml): casadi (IPOPT NLP
+       solver); mcap-ros2-support (MCAP replay logs; it installs mcap, imported too) -->
+  <exec_depend>casadi-pip</exec_depend>
+  <exec_depend>mcap-ros2-support</exec_depend>
+  <!-- the simulator's live /tf and /tf_static; the ROS 2 wheels on PyPI have no tf2_msgs,
+       so scripts/setup.sh builds its TFMessage (scripts/tf2_msgs/) into .venv there -->
+  <exec_depend>tf2_msgs</exec_depend>
+  <!-- pip-only dependencies (no rosdep key exists; pins in requirements.txt; the pip
+       line of docs/colcon.md installs them):
+         dask==2026.8.0, distributed==2026.8.0   (erm-plan study on a Dask cluster)
          foxglove-sdk==0.30.3   (the simulator's optional live view, live_view:=true)
-         adam-robotics[casadi]==0.5.0   (robots from URDF, docs/robots.md)
-         rosbags==0.11.9        (tests: reads the bag folders without ROS) -->
+         adam-robotics[casadi]==0.5.0   (robots from URDF, docs/robots.md) -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-rosbags-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

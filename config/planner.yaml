@@ -9,8 +9,13 @@ erm_planner:
     queue_depth: 4                  # requests waiting behind the running solve; more -> BUSY
     trajectory_history_depth: 10    # latched answers on ~/trajectory for late subscribers
     max_solve_time: 0.0             # s, limit for requests that set none (0 = none)
-    feedback_min_period: 0.0        # s between action feedback messages (0 = every iteration)
+    feedback_min_period: 0.1        # s between action feedback messages (0 = every iteration)
     publish_joint_trajectory: true  # also publish trajectory_msgs/JointTrajectory
+    # for ros2_control's joint_trajectory_controller: one topic per robot (remap the
+    # controller's ~/joint_trajectory to it), reliable + volatile (no old plans)
+    joint_trajectory_topic: "~/{robot}/joint_trajectory"
+    joint_trajectory_interfaces: [position, velocity]  # + acceleration, effort (B u)
+    joint_trajectory_start_delay: 0.0   # s; 0 = stamp zero (start on receipt)
     publish_feedback_gains: true    # also ~/feedback_gains (erm_planner_msgs/FeedbackGains, TVLQR)
     scenario_dir: ""                # "" = the package's config/<model>.yaml
     # Robots from URDF (docs/robots.md): description files loaded at start-up, e.g.

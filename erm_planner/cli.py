@@ -38,12 +38,43 @@ def _plan_command(args) -> int:
                           max_solve_time=args.max_solve_time, request_id=args.request_id or "",
                           height_distribution=args.height_distribution,
                           friction_distribution=args.friction_distribution,
-                          terrain_profile=profile, formulation=args.formulation)
+                          terrain_profile=profile, formulation=args.formulation,
+                          initial_state=args.initial_state, goal_state=args.goal_state,
+                          worst_case_frictions=args.worst_case_frictions,
+                          control_limits=args.control_limits,
+                          solver_options=dict(args.solver_option or []))
     result = Planner().plan(request, scenario=scenario)
     result.to_json(args.output)
     print(result.summary())
     print(f"wrote {args.output}")
     return 0 if result.success else 3
+
+
+def _numbers(option: str):
+    """An argparse type: 'a,b,c' (commas and / or spaces) -> a list of floats."""
+    def parse(text: str) -> list[float]:
+        parts = [p for p in text.replace(",", " ").split() if p]
+        try:
+            return [float(p) for p in parts]
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{option}: expected numbers separated by commas, e.g. 0,0.5,0,0; got "
+                f"{text!r}") from None
+    return parse
+
+
+def _solver_option(text: str) -> tuple[str, float | int | str]:
+    """An argparse type: NAME=VALUE -> (name, number or text)."""
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip():
+        raise argparse.ArgumentTypeError(f"--solver-option: expected NAME=VALUE, e.g. "
+                                         f"max_iter=200; got {text!r}")
+    for kind in (int, float):
+        try:
+            return name.strip(), kind(value)
+        except ValueError:
+            pass
+    return name.strip(), value
 
 
 def add_plan_parser(subparsers) -> None:
@@ -73,6 +104,19 @@ def add_plan_parser(subparsers) -> None:
                         "complementarity NLP along the IPOPT path the scenario gives that "
                         "name, the cart's; else as complementarity); default: the "
                         "scenario's erm.formulation")
+    p.add_argument("--initial-state", type=_numbers("--initial-state"), default=None,
+                   metavar="Q,V", help="start state [q; v] (2 nq numbers, e.g. 0,0.5,0,0 "
+                                       "for the block; default: the scenario's)")
+    p.add_argument("--goal-state", type=_numbers("--goal-state"), default=None,
+                   metavar="Q,V", help="goal state [q; v] (2 nq numbers, e.g. 3,0.5,0,0)")
+    p.add_argument("--worst-case-frictions", type=_numbers("--worst-case-frictions"),
+                   default=None, metavar="MU,...",
+                   help="frictions of the worst-case method (e.g. 0.3,0.7)")
+    p.add_argument("--control-limits", type=_numbers("--control-limits"), default=None,
+                   metavar="U,...", help="|u| bound per control (nu numbers)")
+    p.add_argument("--solver-option", type=_solver_option, action="append", default=None,
+                   metavar="NAME=VALUE", help="an IPOPT option, e.g. max_iter=200 "
+                                              "(repeatable)")
     p.add_argument("--knots", type=int, default=None)
     p.add_argument("--duration", type=float, default=None, help="horizon (s)")
     p.add_argument("--max-solve-time", type=float, default=None, help="wall-clock limit (s)")

@@ -21,7 +21,6 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="$ROOT/.venv"
 VPY="$VENV/bin/python"
-BUILD="$ROOT/build/erm_planner_msgs"
 MSG_SRC="$ROOT/msg_defs"
 JOBS="${JOBS:-$(nproc 2>/dev/null || echo 2)}"
 FORCE="${SETUP_FORCE:-0}"
@@ -100,40 +99,52 @@ if [ "${#CMAKE_FILES[@]}" -gt 0 ]; then
 fi
 
 # -------------------------------------------- (c) build erm_planner_msgs
-MSG_FILES=()
-mapfile -t MSG_FILES < <(cd "$ROOT" && find msg_defs -type f ! -name '*~' | LC_ALL=C sort)
-[ "${#MSG_FILES[@]}" -gt 0 ] || die "msg_defs/ is empty"
-MSG_HASH="$( (cd "$ROOT" && hash_files "${MSG_FILES[@]}"); echo "$REQ_HASH $VPY")"
-MSG_HASH="$(printf '%s' "$MSG_HASH" | sha256sum | cut -d' ' -f1)"
-MSG_STAMP="$VENV/.stamp-erm_planner_msgs"
+# build_interfaces NAME SRC_DIR: build the interface package in SRC_DIR with plain CMake
+# into .venv, unless its files, the requirements and the Python are unchanged.
 SITE="$VENV/lib/python$PYVER/site-packages"
-if stamp_ok "$MSG_STAMP" "$MSG_HASH" && [ -d "$SITE/erm_planner_msgs" ]; then
-    log "erm_planner_msgs: up to date"
-else
-    log "erm_planner_msgs: building msg_defs/ -> .venv (log: build/erm_planner_msgs/*.log)"
-    # A cache made for another source dir (moved checkout) cannot be reused.
-    if [ -f "$BUILD/CMakeCache.txt" ] &&
-        ! grep -qxF "CMAKE_HOME_DIRECTORY:INTERNAL=$MSG_SRC" "$BUILD/CMakeCache.txt"; then
-        rm -rf "$BUILD"
+build_interfaces() {
+    local name="$1" src="$2" build="$ROOT/build/$1" files=() hash stamp
+    mapfile -t files < <(cd "$ROOT" && find "${src#"$ROOT"/}" -type f ! -name '*~' | LC_ALL=C sort)
+    [ "${#files[@]}" -gt 0 ] || die "$src is empty"
+    hash="$( (cd "$ROOT" && hash_files "${files[@]}"); echo "$REQ_HASH $VPY")"
+    hash="$(printf '%s' "$hash" | sha256sum | cut -d' ' -f1)"
+    stamp="$VENV/.stamp-$name"
+    if stamp_ok "$stamp" "$hash" && [ -d "$SITE/$name" ]; then
+        log "$name: up to date"
+        return
     fi
-    mkdir -p "$BUILD"
+    log "$name: building ${src#"$ROOT"/}/ -> .venv (log: build/$name/*.log)"
+    # A cache made for another source dir (moved checkout) cannot be reused.
+    if [ -f "$build/CMakeCache.txt" ] &&
+        ! grep -qxF "CMAKE_HOME_DIRECTORY:INTERNAL=$src" "$build/CMakeCache.txt"; then
+        rm -rf "$build"
+    fi
+    mkdir -p "$build"
     # Remove what a previous build installed, so deleted interfaces do not linger.
-    if [ -f "$BUILD/install_manifest.txt" ]; then
+    if [ -f "$build/install_manifest.txt" ]; then
         while IFS= read -r f; do
             case "$f" in "$VENV"/*) rm -f "$f" ;; esac
-        done <"$BUILD/install_manifest.txt"
+        done <"$build/install_manifest.txt"
     fi
     export AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV" PATH="$VENV/bin:$PATH"
-    run_logged "$BUILD/configure.log" cmake -S "$MSG_SRC" -B "$BUILD" \
+    run_logged "$build/configure.log" cmake -S "$src" -B "$build" \
         -DCMAKE_BUILD_TYPE=Release \
         -DCMAKE_INSTALL_PREFIX="$VENV" \
         -DPython3_EXECUTABLE="$VPY" \
         -DBUILD_TESTING=OFF
-    log "erm_planner_msgs: configured; compiling with $JOBS jobs"
-    run_logged "$BUILD/build.log" cmake --build "$BUILD" -j "$JOBS"
-    run_logged "$BUILD/install.log" cmake --install "$BUILD"
-    echo "$MSG_HASH" >"$MSG_STAMP"
-    log "erm_planner_msgs: installed"
+    log "$name: configured; compiling with $JOBS jobs"
+    run_logged "$build/build.log" cmake --build "$build" -j "$JOBS"
+    run_logged "$build/install.log" cmake --install "$build"
+    echo "$hash" >"$stamp"
+    log "$name: installed"
+}
+build_interfaces erm_planner_msgs "$MSG_SRC"
+# tf2_msgs/msg/TFMessage (the simulator's live /tf, /tf_static) where no tf2_msgs is
+# installed: the ROS 2 wheels on PyPI have none (scripts/tf2_msgs/)
+if [ -d "$SITE/tf2_msgs" ] && [ ! -f "$VENV/.stamp-tf2_msgs" ]; then
+    log "tf2_msgs: installed (not built here)"
+else
+    build_interfaces tf2_msgs "$ROOT/scripts/tf2_msgs"
 fi
 
 # --------------------------------------------------- (d) erm_planner itself

@@ -125,6 +125,56 @@ def test_rosbags_reads_every_topic_of_the_bag_folder(recording):
     assert list(js.name) == ["x", "z"]
 
 
+def test_recording_has_the_type_hashes_and_metadata_record_rosbag2_writes(recording):
+    """Per channel ``topic_type_hash`` (RIHS01, REP-2011), per topic the
+    ``type_description_hash`` of metadata.yaml, and the ``rosbag2`` metadata record
+    (``serialized_metadata``), as rosbag2 Jazzy's MCAP storage writes them; the hashes
+    are those rosbags computes from the definitions on its own."""
+    import yaml
+    from mcap.reader import make_reader
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+
+    path, _ = recording
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        records = {m.name: m.metadata for m in reader.iter_metadata()}
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    for schema in summary.schemas.values():
+        if schema.name.startswith("erm_planner_msgs/"):
+            sections = schema.data.decode().split("\n" + "=" * 80 + "\n")
+            types = get_types_from_msg(sections[0], schema.name)
+            for section in sections[1:]:
+                header, _, body = section.partition("\n")
+                pkg, _, short = header.removeprefix("MSG: ").strip().partition("/")
+                if pkg == "erm_planner_msgs":
+                    types.update(get_types_from_msg(body, f"{pkg}/msg/{short}"))
+            typestore.register(types)
+    hashes = {}
+    for channel in summary.channels.values():
+        type_name = summary.schemas[channel.schema_id].name
+        assert channel.metadata["topic_type_hash"] == typestore.hash_rihs01(type_name), \
+            channel.topic
+        hashes[channel.topic] = channel.metadata["topic_type_hash"]
+    assert hashes["/tf_static"] == typestore.hash_rihs01("tf2_msgs/msg/TFMessage")
+
+    bag = yaml.safe_load(records["rosbag2"]["serialized_metadata"])
+    assert bag["version"] == 9 and bag["storage_identifier"] == "mcap"
+    assert bag["message_count"] == summary.statistics.message_count
+    assert bag["starting_time"]["nanoseconds_since_epoch"] == \
+        summary.statistics.message_start_time
+    assert bag["relative_file_paths"] == [path.name]
+    counts = {c.topic: summary.statistics.channel_message_counts[i]
+              for i, c in summary.channels.items()}
+    assert {t["topic_metadata"]["name"]: t["message_count"]
+            for t in bag["topics_with_message_count"]} == counts
+    assert {t["topic_metadata"]["name"]: t["topic_metadata"]["type_description_hash"]
+            for t in bag["topics_with_message_count"]} == hashes
+    with Reader(path.parent) as bag_folder:          # metadata.yaml's hashes
+        assert {c.topic: c.digest for c in bag_folder.connections} == hashes
+
+
 def _node():
     return shutil.which("node")
 

@@ -8,12 +8,15 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-# Python modules that are pip-only (no rosdep key; listed in package.xml's comment)
-PIP_ONLY = {"casadi": "casadi", "mcap": "mcap", "mcap_ros2": "mcap-ros2-support",
-            "distributed": "distributed", "dask": "dask", "foxglove": "foxglove-sdk",
+# Python modules that are pip-only (no rosdep key; listed in package.xml's comment and
+# installed by the colcon pip lines of the README and docs/colcon.md)
+PIP_ONLY = {"distributed": "distributed", "dask": "dask", "foxglove": "foxglove-sdk",
             "adam": "adam-robotics"}
+# module -> its rosdep key (ros/rosdistro rosdep/python.yaml); mcap itself has none, and
+# mcap-ros2-support's pip install brings it
 ROSDEP_KEYS = {"numpy": "python3-numpy", "yaml": "python3-yaml",
-               "matplotlib": "python3-matplotlib"}
+               "matplotlib": "python3-matplotlib", "casadi": "casadi-pip",
+               "mcap": "mcap-ros2-support", "mcap_ros2": "mcap-ros2-support"}
 
 
 def _imported_top_level_modules() -> set[str]:
@@ -39,6 +42,23 @@ def test_package_xml_declares_every_import():
         if key not in depends:
             missing.append(key)
     assert not missing, f"package.xml lacks exec_depend for {missing}"
+
+
+def _pip_lines(text: str) -> list[str]:
+    return [line for line in text.splitlines() if line.strip().startswith("pip install")]
+
+
+def test_colcon_pip_lines_install_every_pip_only_import():
+    """On a ROS install rosdep installs what has a key; the README's and docs/colcon.md's
+    pip lines must install the rest (a robot from URDF or a study fails without)."""
+    for doc in ("README.md", "docs/colcon.md"):
+        text = (ROOT / doc).read_text()
+        start = text.index("```bash", text.index("colcon"))    # the first colcon block
+        colcon = text[start:text.index("```", start + 7)]
+        pip = " ".join(_pip_lines(colcon))
+        assert "rosdep install" in colcon, doc
+        for module, name in PIP_ONLY.items():
+            assert name in pip, f"{doc}: the colcon pip line lacks {name} (for {module})"
 
 
 def test_license_matches_the_manifest():

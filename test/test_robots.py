@@ -191,7 +191,7 @@ def test_frame_builder_draws_the_keypoints():
         builder = FrameBuilder(name, model.parameters, (-1.0, 3.0), 2.0)
         markers = builder.lane("plan", None, q, np.asarray(model.contact_positions(q)).T,
                                [True] * model.nc, height=0.0, friction=0.5, label=name)
-        robot = [m for m in markers if m.ns == "robot"]
+        robot = [m for m in markers if m.ns == "plan/robot"]
         keypoints = spec.keypoints(q).T
         base = robot[0]
         assert base.type == {"cube": Marker.CUBE, "sphere": Marker.SPHERE}[spec.display.shape]

@@ -166,20 +166,105 @@ def test_outcome_table_is_the_one_mapping():
     assert conv.outcome_of(999) is Outcome.UNKNOWN
 
 
+ALL_INTERFACES = ("position", "velocity", "acceleration", "effort")
+
+
 def test_joint_trajectory_has_actuated_joints_q_v_a_and_feed_forward_effort():
     result = _fake_result()
+    result.v[-1] = 0.0                                   # the plan ends at rest
     B = np.array([[1.0], [0.0]])
-    jt = conv.joint_trajectory_from_result(result, B)
+    jt = conv.joint_trajectory_from_result(result, B, interfaces=ALL_INTERFACES)
     assert jt.joint_names == ["x"] and len(jt.points) == 6      # z is not actuated
     h = 0.2
     for k, point in enumerate(jt.points):
         np.testing.assert_array_equal(point.positions, result.q[k, :1])
         np.testing.assert_array_equal(point.velocities, result.v[k, :1])
-        np.testing.assert_allclose(point.accelerations,
-                                   (result.v[min(k, 4) + 1, :1] - result.v[min(k, 4), :1]) / h)
+        if k < 5:
+            np.testing.assert_allclose(point.accelerations,
+                                       (result.v[k + 1, :1] - result.v[k, :1]) / h)
         np.testing.assert_array_equal(point.effort, (B @ result.u[min(k, 4)])[:1])
+    assert list(jt.points[-1].accelerations) == [0.0]            # at rest: no acceleration
     assert jt.points[-1].time_from_start.sec == 1
-    assert conv.joint_trajectory_problems(jt, ["x"]) == []
+    assert conv.joint_trajectory_problems(jt, ["x"], command_interfaces=["effort"]) == []
+    assert conv.joint_trajectory_problems(jt, ["x"], command_interfaces=["position",
+                                                                         "effort"]) == []
+
+
+# The controller configurations the stock Jazzy joint_trajectory_controller accepts for
+# one command interface, and the usual combination.
+CONTROLLERS = [["position"], ["velocity"], ["effort"], ["position", "velocity"],
+               ["position", "velocity", "acceleration"]]
+
+
+@pytest.mark.parametrize("command_interfaces", CONTROLLERS)
+def test_default_joint_trajectory_is_accepted_by_position_velocity_and_effort_controllers(
+        command_interfaces):
+    """By default a plan carries positions and velocities only, stamp zero (start on
+    receipt) and ends at rest: every one of these controllers takes it."""
+    result = _fake_result()
+    result.v[-1] = [3e-9, -2e-9]           # the solver's residual of the at-rest goal
+    jt = conv.joint_trajectory_from_result(result, np.array([[1.0], [0.0]]))
+    assert all(len(p.effort) == 0 and len(p.accelerations) == 0 for p in jt.points)
+    assert list(jt.points[-1].velocities) == [0.0]
+    assert conv.stamp_to_ns(jt.header.stamp) == 0
+    assert conv.joint_trajectory_problems(jt, ["x"], command_interfaces=command_interfaces,
+                                          now_ns=10 ** 18) == []
+
+
+def test_joint_trajectory_problems_model_the_controllers_rules():
+    """Each rule of the controller's validate_trajectory_msg, one at a time."""
+    result = _fake_result()
+    result.v[-1] = 0.0
+    B = np.array([[1.0], [0.0]])
+
+    def jt(**kwargs):
+        return conv.joint_trajectory_from_result(result, B, **kwargs)
+
+    def problems(msg, *args, **kwargs):
+        return " | ".join(conv.joint_trajectory_problems(msg, *args, **kwargs))
+
+    with_effort = jt(interfaces=ALL_INTERFACES)
+    assert "effort" in problems(with_effort, ["x"], command_interfaces=["position"])
+    assert "effort" in problems(with_effort, ["x"], command_interfaces=["velocity"])
+    assert problems(with_effort, ["x"], command_interfaces=["effort"]) == ""
+    # partial goals: refused unless allow_partial_joints_goal
+    assert "don't match" in problems(jt(), ["x", "y"])
+    assert problems(jt(), ["x", "y"], allow_partial_joints_goal=True) == ""
+    assert "not one of the controller's" in problems(jt(), ["y"])
+    # the last point's velocity: float32 epsilon, unless allowed
+    moving = jt()
+    moving.points[-1].velocities = [1e-6]
+    assert "last point" in problems(moving, ["x"])
+    assert problems(moving, ["x"], allow_nonzero_velocity_at_trajectory_end=True) == ""
+    tiny = jt()
+    tiny.points[-1].velocities = [1e-8]                # within float32's epsilon
+    assert problems(tiny, ["x"]) == ""
+    # a chosen start time whose end has passed
+    stale = jt(stamp=conv.ns_to_stamp(1_000_000_000))
+    assert "in the past" in problems(stale, ["x"], now_ns=5_000_000_000)
+    assert problems(stale, ["x"], now_ns=1_500_000_000) == ""
+    assert problems(jt(), ["x"], now_ns=5_000_000_000) == ""        # zero: on receipt
+    # times strictly increasing (the first point's time is not checked)
+    bad = jt()
+    bad.points[3].time_from_start = bad.points[2].time_from_start
+    assert "increase" in problems(bad, ["x"])
+    # sizes: positions required (unless integration), the others empty or one per joint
+    bad = jt()
+    bad.points[1].positions = []
+    assert "positions" in problems(bad, ["x"])
+    assert problems(bad, ["x"], allow_integration_in_goal_trajectories=True) == ""
+    bad.points[1].velocities = []
+    assert "no positions, velocities" in problems(
+        bad, ["x"], allow_integration_in_goal_trajectories=True)
+    bad = jt()
+    bad.points[1].velocities = [0.0, 1.0]
+    assert "velocities" in problems(bad, ["x"])
+    for invalid in (["velocity", "effort"], ["effort", "position", "velocity"],
+                    ["acceleration"], ["torque"]):   # configurations the controller refuses
+        with pytest.raises(ValueError, match="command_interfaces"):
+            conv.joint_trajectory_problems(jt(), ["x"], command_interfaces=invalid)
+    with pytest.raises(ValueError, match="position"):
+        conv.joint_trajectory_from_result(result, B, interfaces=["velocity"])
 
 
 def _duration_s(d):
@@ -197,7 +282,7 @@ def test_joint_trajectory_checker_catches_what_the_controller_refuses():
     bad = conv.joint_trajectory_from_result(result, B)
     bad.points[1].velocities = [0.0, 1.0]
     assert any("velocities" in p for p in conv.joint_trajectory_problems(bad))
-    bad = conv.joint_trajectory_from_result(result, B)
+    bad = conv.joint_trajectory_from_result(result, B, interfaces=ALL_INTERFACES)
     bad.points[2].effort = [float("nan")]
     assert any("not finite" in p for p in conv.joint_trajectory_problems(bad))
     bad = conv.joint_trajectory_from_result(result, B)
@@ -223,7 +308,8 @@ def test_joint_trajectory_of_each_robot_meets_the_controllers_rules(model, joint
         status="success", message="", request=req, coordinate_names=list(m.coordinate_names),
         control_names=list(m.control_names), contact_names=list(m.contact_names),
         time=np.linspace(0, 1, n), q=rng.normal(size=(n, m.nq)) * 0.1 + 1.0,
-        v=rng.normal(size=(n, m.nq)), u=rng.normal(size=(n - 1, m.nu)),
+        v=np.vstack([rng.normal(size=(n - 1, m.nq)), np.zeros((1, m.nq))]),
+        u=rng.normal(size=(n - 1, m.nu)),
         lambda_normal=np.abs(rng.normal(size=(n - 1, m.nc))),
         lambda_tangent_pos=np.abs(rng.normal(size=(n - 1, m.nc))),
         lambda_tangent_neg=np.zeros((n - 1, m.nc)), gamma=np.zeros((n - 1, m.nc)))
@@ -242,6 +328,22 @@ def test_joint_trajectory_of_each_robot_meets_the_controllers_rules(model, joint
     assert (msg.num_intervals, msg.control_dim, msg.state_dim) == (n - 1, m.nu, 2 * m.nq)
     assert len(msg.time_from_start) == n and list(msg.control_names) == list(m.control_names)
     np.testing.assert_array_equal(conv.gains_from_msg(msg), gains.K)
+    # as a controller of the JointTrajectory's joints reads them: one row per actuated
+    # joint (its effort), the columns the whole state [q; v] in state_names order
+    joint_gains = conv.feedback_gains_msg(gains, "r", B=m.B, coordinate_names=m.coordinate_names)
+    assert list(joint_gains.control_names) == list(jt.joint_names)
+    assert list(joint_gains.state_names) == (list(m.coordinate_names)
+                                             + [f"{c}_dot" for c in m.coordinate_names])
+    B = np.asarray(m.B, dtype=float)
+    rows = conv.actuated_joints(m.B, m.coordinate_names)
+    K = conv.gains_from_msg(joint_gains)
+    dx = rng.normal(size=2 * m.nq)
+    for k in (0, n - 2):      # the joint efforts of the law u = u_ff - K dx, through B
+        np.testing.assert_allclose(K[k] @ dx, (B @ (gains.K[k] @ dx))[rows], atol=1e-12)
+    effort_bounds = np.array([B @ np.clip(u, gains.u_lower, gains.u_upper)
+                              for u in rng.normal(size=(200, m.nu)) * 1e3])[:, rows]
+    assert np.all(effort_bounds >= np.asarray(joint_gains.u_lower) - 1e-9)
+    assert np.all(effort_bounds <= np.asarray(joint_gains.u_upper) + 1e-9)
 
 
 @pytest.mark.parametrize("type_name", ["erm_planner_msgs/msg/PlannedTrajectory",

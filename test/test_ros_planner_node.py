@@ -23,7 +23,7 @@ from erm_planner.result import PlanResult
 from erm_planner.ros import conversions as conv
 from erm_planner.ros.client import PlanClient, wait_future, wait_until
 from erm_planner.ros.planner_node import PlannerNode
-from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, LATCHED
+from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, JOINT_TRAJECTORY_QOS, LATCHED
 from support.ros_harness import Inbox
 
 pytestmark = pytest.mark.ros
@@ -80,7 +80,8 @@ def test_readme_request_on_goal_topic_equals_library(harness, shared_planner,
                                                      library_reference):
     node = make_planner(harness, shared_planner)
     client = PlanClient(harness.client)
-    joints = Inbox(harness.client, JointTrajectory, "/erm_planner/joint_trajectory", LATCHED)
+    joints = Inbox(harness.client, JointTrajectory, "/erm_planner/block/joint_trajectory",
+                   JOINT_TRAJECTORY_QOS)
     from erm_planner_msgs.msg import ContactForceTrajectory, FeedbackGains
     gains_inbox = Inbox(harness.client, FeedbackGains, "/erm_planner/feedback_gains", LATCHED)
     forces_inbox = Inbox(harness.client, ContactForceTrajectory, "/erm_planner/contact_forces",
@@ -97,8 +98,8 @@ def test_readme_request_on_goal_topic_equals_library(harness, shared_planner,
     assert conv.joint_trajectory_problems(jt, ["x"]) == []
     np.testing.assert_allclose([p.positions for p in jt.points], library_reference.q[:, :1],
                                atol=1e-9)
-    np.testing.assert_allclose([p.effort[0] for p in jt.points[:-1]],
-                               library_reference.u[:, 0], atol=1e-9)
+    np.testing.assert_allclose([p.velocities[0] for p in jt.points[:-1]],
+                               library_reference.v[:-1, 0], atol=1e-9)
     gains = gains_inbox.wait_for(lambda m: m.request_id == "block-reference", TIMEOUT)
     assert gains is not None and (gains.num_intervals, gains.control_dim,
                                   gains.state_dim) == (100, 1, 4)
@@ -133,7 +134,8 @@ def test_the_answer_does_not_wait_for_the_feedback_gains(harness, shared_planner
     from erm_planner_msgs.msg import FeedbackGains
     gains_inbox = Inbox(harness.client, FeedbackGains, "/erm_planner/feedback_gains", LATCHED)
     answers = Inbox(harness.client, PlannedTrajectory, "/erm_planner/trajectory", LATCHED)
-    joints = Inbox(harness.client, JointTrajectory, "/erm_planner/joint_trajectory", LATCHED)
+    joints = Inbox(harness.client, JointTrajectory, "/erm_planner/block/joint_trajectory",
+                   JOINT_TRAJECTORY_QOS)
     service = harness.client.create_client(PlanTrajectoryService, "/erm_planner/plan",
                                            qos_profile=DEFAULT_SERVICE_QOS)
     assert service.wait_for_service(timeout_sec=30.0)
@@ -145,7 +147,7 @@ def test_the_answer_does_not_wait_for_the_feedback_gains(harness, shared_planner
         assert_equals_library(answer, library_reference)
         assert answers.wait_for(lambda m: m.request_id == "block-reference", TIMEOUT)
         jt = joints.wait_for(lambda m: len(m.points) == 101, TIMEOUT)
-        assert jt is not None and jt.header.stamp == answer.header.stamp
+        assert jt is not None and conv.stamp_to_ns(jt.header.stamp) == 0   # on receipt
         assert wait_until(held.is_set, TIMEOUT)     # the gains are being computed, held
         assert gains_inbox.messages == []
     finally:

@@ -112,7 +112,7 @@ def test_nodes_as_processes_plan_replay_and_record(nodes):
              "--output", str(answer_json)], env=env, capture_output=True, text=True,
             timeout=180)
         assert done.returncode == 0, done.stdout + done.stderr
-        assert "cli-service: NONE" in done.stdout
+        assert "cli-service: success" in done.stdout
         data = json.loads(answer_json.read_text())
         np.testing.assert_allclose(data["q"], list(plan.q), atol=1e-9)
 
@@ -204,7 +204,14 @@ def check_mcap(path: Path, plan: PlannedTrajectory, reports: list):
     assert [msg.log_time for msg, _, _ in markers] == stamps
     lanes = {mk.header.frame_id for _, m, _ in markers for mk in m.markers}
     assert lanes == {"plan", "replay_00", "replay_01", "replay_02", "replay_03"}
-    assert any(mk.type == 1 and mk.ns == "robot" for mk in markers[0][1].markers)  # CUBE
+    assert any(mk.type == 1 and mk.ns == "replay_00/robot"
+               for mk in markers[0][1].markers)  # CUBE
+    # RViz and Foxglove key markers by (ns, id): every lane's are its own, so the lanes
+    # draw side by side
+    for _, frame, _ in markers[:3]:
+        keys = [(mk.ns, mk.id) for mk in frame.markers]
+        assert len(set(keys)) == len(keys)
+        assert all(mk.ns.startswith(f"{mk.header.frame_id}/") for mk in frame.markers)
 
 
 def test_a_bad_parameter_stops_the_node_with_a_clear_error(tmp_path):
@@ -222,7 +229,10 @@ def test_demo_runs_the_main_job(tmp_path):
         [str(BIN / "erm-plan"), "demo", "--output-dir", str(out), "--timeout", "300",
          "--request", README_YAML], env=_env(), capture_output=True, text=True, timeout=400)
     assert done.returncode == 0, done.stdout + done.stderr
-    assert "reference   block-reference   NONE" in done.stdout
+    # success reads as success (error_code NONE is its nav2-style name)
+    assert "plan block-reference: success (Solve_Succeeded" in done.stdout
+    assert "reference   block-reference   success" in done.stdout
+    assert "NONE" not in done.stdout
     assert (out / f"{safe_name('block-reference')}.mcap").exists() and \
         (out / "demo_final_error.png").exists()
     assert "exit codes {'planner_node': 0, 'simulator_node': 0}" in done.stdout

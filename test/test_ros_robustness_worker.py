@@ -28,7 +28,7 @@ from trajectory_msgs.msg import JointTrajectory
 from erm_planner.ros import conversions as conv
 from erm_planner.ros.client import wait_future, wait_until
 from erm_planner.ros.launch import start_node, stop_node
-from erm_planner.ros.qos import LATCHED
+from erm_planner.ros.qos import JOINT_TRAJECTORY_QOS
 from support.ros_harness import (Inbox, NodeHarness, PlannerCalls, add_planner, record_figures,
                                  test_domain_id)
 
@@ -178,7 +178,8 @@ def test_a_stuck_solver_is_killed_on_cancel_and_on_its_time_limit(harness):
 def test_nan_is_numerical_error_and_never_a_plan(harness):
     add_planner(harness, allow_fault_injection=True)
     calls = Calls(harness)
-    joints = Inbox(harness.client, JointTrajectory, "/erm_planner/joint_trajectory", LATCHED)
+    joints = Inbox(harness.client, JointTrajectory, "/erm_planner/block/joint_trajectory",
+                   JOINT_TRAJECTORY_QOS)
     meets_nan = calls.call(CHEAP % "nan-in#fault=nan")
     assert meets_nan.error_code == PlannedTrajectory.NUMERICAL_ERROR, meets_nan.error_msg
     assert meets_nan.solver_status == "Invalid_Number_Detected"

@@ -101,7 +101,8 @@ def test_profile_plan_replayed_on_sampled_profiles_and_drawn(tmp_path):
     assert len(set(np.round(finals, 9))) == 3
     frames = _markers(batch.mcap_path)
     assert frames
-    plan_markers = {m.ns: m for m in frames[0].markers if m.header.frame_id == "plan"}
+    plan_markers = {m.ns.split("/")[-1]: m for m in frames[0].markers
+                    if m.header.frame_id == "plan"}
     band = plan_markers["terrain_band"]
     xs = np.array([p.x for p in band.points])
     zs = np.array([p.z for p in band.points])
@@ -120,7 +121,8 @@ def test_profile_plan_replayed_on_sampled_profiles_and_drawn(tmp_path):
     off_patch = (mid < 1.7) | (mid > 3.3)
     assert red[on_patch].max() < red[off_patch].min()        # the patch is slipperier
     # the replays' lanes draw their own (sampled) surfaces
-    lanes = [m for m in frames[0].markers if m.ns == "terrain" and m.header.frame_id != "plan"]
+    lanes = [m for m in frames[0].markers
+             if m.ns.endswith("/terrain") and m.header.frame_id != "plan"]
     assert len(lanes) == 3
 
 

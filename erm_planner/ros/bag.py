@@ -18,7 +18,9 @@ from pathlib import Path
 import yaml
 from mcap.reader import make_reader
 
-METADATA_VERSION = 9     # rosbag2 Jazzy
+from .mcap_io import BAG_METADATA_VERSION, bag_metadata_dict
+
+METADATA_VERSION = BAG_METADATA_VERSION     # rosbag2 Jazzy
 
 
 def bag_metadata(mcap_path: str | os.PathLike) -> dict:
@@ -29,8 +31,6 @@ def bag_metadata(mcap_path: str | os.PathLike) -> dict:
     if summary is None or summary.statistics is None:
         raise ValueError(f"{path}: no summary (the recording was not finished)")
     stats = summary.statistics
-    start, end = int(stats.message_start_time), int(stats.message_end_time)
-    count = int(stats.message_count)
     topics = []
     for channel_id, channel in sorted(summary.channels.items()):
         schema = summary.schemas.get(channel.schema_id)
@@ -41,28 +41,13 @@ def bag_metadata(mcap_path: str | os.PathLike) -> dict:
                 "type": schema.name if schema is not None else "",
                 "serialization_format": channel.message_encoding,
                 "offered_qos_profiles": qos,
-                "type_description_hash": "",
+                "type_description_hash": channel.metadata.get("topic_type_hash", ""),
             },
             "message_count": int(stats.channel_message_counts.get(channel_id, 0)),
         })
-    duration = max(0, end - start) if count else 0
-    return {"rosbag2_bagfile_information": {
-        "version": METADATA_VERSION,
-        "storage_identifier": "mcap",
-        "duration": {"nanoseconds": duration},
-        "starting_time": {"nanoseconds_since_epoch": start if count else 0},
-        "message_count": count,
-        "topics_with_message_count": topics,
-        "compression_format": "",
-        "compression_mode": "",
-        "relative_file_paths": [path.name],
-        "files": [{"path": path.name,
-                   "starting_time": {"nanoseconds_since_epoch": start if count else 0},
-                   "duration": {"nanoseconds": duration},
-                   "message_count": count}],
-        "custom_data": {},
-        "ros_distro": "jazzy",
-    }}
+    return {"rosbag2_bagfile_information": bag_metadata_dict(
+        [path.name], int(stats.message_start_time), int(stats.message_end_time),
+        int(stats.message_count), topics)}
 
 
 def write_bag_metadata(mcap_path: str | os.PathLike) -> Path:

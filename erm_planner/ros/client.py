@@ -250,8 +250,7 @@ class ReplayCollector:
 
 def summarize(msg: PlannedTrajectory) -> str:
     """A few lines about an answer, for a terminal."""
-    code = conv.error_code_name(msg.error_code)
-    head = f"{msg.request_id}: {code}"
+    head = f"{msg.request_id}: {conv.answer_label(msg.error_code)}"
     req = msg.request
     lines = [f"{head} ({req.model} {req.method}"
              + (f", {req.contact_handling}" if req.contact_handling else "") + ")"]

@@ -316,7 +316,7 @@ def _demo_command(args) -> int:
                     raise TimeoutError(f"no plan for {msg.request_id!r} in {args.timeout:g} s")
                 answer = waiter[1]
                 answers[msg.request_id] = answer
-                print(f"  plan {msg.request_id}: {conv.error_code_name(answer.error_code)} "
+                print(f"  plan {msg.request_id}: {conv.answer_label(answer.error_code)} "
                       f"({answer.solver_status}, {answer.iterations} iterations, "
                       f"{answer.solve_time:.2f} s)"
                       + (f" - {answer.error_msg}" if answer.error_msg else ""))
@@ -346,7 +346,7 @@ def _demo_command(args) -> int:
     for request_id, answer in answers.items():
         got = reports.get(request_id, [])
         s = spread_summary(got)
-        plan = conv.error_code_name(answer.error_code)
+        plan = conv.answer_label(answer.error_code)
         if s.get("finite"):
             print(f"  {answer.request.method:<11} {request_id:<17} {plan:<16} {s['count']:>3} "
                   f"{s['mean']:>+8.3f} {s['min']:>+8.3f} {s['max']:>+8.3f} "

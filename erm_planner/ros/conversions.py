@@ -22,6 +22,7 @@ import array
 import importlib
 import math
 import re
+import time
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -85,6 +86,12 @@ def outcome_of(code: int) -> Outcome:
 
 def error_code_name(code: int) -> str:
     return ERROR_CODE_NAMES.get(int(code), f"CODE_{int(code)}")
+
+
+def answer_label(code: int) -> str:
+    """An answer's outcome for a person: ``success`` for error_code NONE, else
+    ``error <NAME>`` (NONE, the nav2-style name of success, reads as a failure)."""
+    return "success" if int(code) == PlannedTrajectory.NONE else f"error {error_code_name(code)}"
 
 
 # --------------------------------------------------------------------- requests
@@ -479,20 +486,61 @@ def actuated_joints(B, coordinate_names) -> list[int]:
     return [i for i in range(len(coordinate_names)) if np.any(B[i] != 0.0)]
 
 
+# ros2_control's command / state interface names and the JointTrajectoryPoint field
+# each one reads.
+INTERFACE_FIELDS = {"position": "positions", "velocity": "velocities",
+                    "acceleration": "accelerations", "effort": "effort"}
+# What a plan's JointTrajectory carries by default: accepted by a position, a velocity
+# and an effort joint_trajectory_controller alike (every point needs positions; effort
+# is refused unless the controller commands effort).
+DEFAULT_TRAJECTORY_INTERFACES = ("position", "velocity")
+# A final velocity within this of zero is IPOPT's residual of the at-rest goal, written
+# as an exact 0 (the controller refuses a last point whose |velocity| exceeds float32's
+# epsilon unless allow_nonzero_velocity_at_trajectory_end).
+REST_TOLERANCE = 1e-6
+FLOAT32_EPSILON = float(np.finfo(np.float32).eps)
+
+
+def check_trajectory_interfaces(interfaces) -> tuple[str, ...]:
+    """The interface names a JointTrajectory is to carry, validated: a subset of
+    position / velocity / acceleration / effort that includes position (the controller
+    refuses a point without positions unless allow_integration_in_goal_trajectories)."""
+    names = tuple(str(i) for i in interfaces)
+    unknown = [n for n in names if n not in INTERFACE_FIELDS]
+    if unknown:
+        raise ValueError(f"joint_trajectory_interfaces: unknown interface(s) {unknown}; "
+                         f"expected a subset of {list(INTERFACE_FIELDS)}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"joint_trajectory_interfaces: {list(names)} names one twice")
+    if "position" not in names:
+        raise ValueError("joint_trajectory_interfaces: must include 'position' (the "
+                         "joint_trajectory_controller refuses points without positions)")
+    return names
+
+
 def joint_trajectory_from_result(result: PlanResult, B=None, *, stamp=None,
-                                 frame_id: str = DEFAULT_FRAME_ID) -> JointTrajectory:
+                                 frame_id: str = DEFAULT_FRAME_ID,
+                                 interfaces=DEFAULT_TRAJECTORY_INTERFACES
+                                 ) -> JointTrajectory:
     """The plan as a JointTrajectory that ros2_control's joint trajectory controller takes.
 
     ``joint_names``: the ACTUATED coordinates only (rows of ``B`` with a nonzero entry;
     the cart's track, a floating base and the block's z are not joints a controller
-    drives); one point per knot with their positions, velocities, accelerations
-    ``(v[k+1] - v[k]) / h`` (the backward Euler's, the last point repeating the one
-    before) and effort ``(B u)`` on those joints as feed-forward (point k: the control
-    held over [t_k, t_k+1); the last point repeats the last control).
-    ``time_from_start`` is the knot time from the plan's start: 0, then strictly
-    increasing. Without ``B`` every coordinate is taken as actuated and the effort is
-    ``u`` itself (only meaningful when nu == nq).
+    drives); one point per knot, ``time_from_start`` the knot time from the plan's
+    start (0, then strictly increasing). ``interfaces`` (controller interface names, see
+    :func:`check_trajectory_interfaces`) says which fields the points carry: positions,
+    velocities, accelerations ``(v[k+1] - v[k]) / h`` (the backward Euler's) and effort
+    ``B u`` on those joints as feed-forward (point k: the control held over
+    [t_k, t_k+1); the last point repeats the last control). By default positions and
+    velocities: what a position, velocity or effort controller all accept.
+
+    The last point is the goal at rest when the plan ends there: velocities within
+    :data:`REST_TOLERANCE` of zero are written as 0 and its accelerations are 0.
+    ``stamp``: None or zero (the controller starts on receipt) or the start time.
+    Without ``B`` every coordinate is taken as actuated and the effort is ``u`` itself
+    (only meaningful when nu == nq).
     """
+    fields = {INTERFACE_FIELDS[i] for i in check_trajectory_interfaces(interfaces)}
     out = JointTrajectory()
     out.header.stamp = _stamp(stamp)
     out.header.frame_id = frame_id
@@ -509,51 +557,128 @@ def joint_trajectory_from_result(result: PlanResult, B=None, *, stamp=None,
         effort = u
     out.joint_names = [names[j] for j in joints]
     accel = np.diff(v, axis=0) / np.diff(t)[:, None] if t.size > 1 else np.zeros_like(v)
+    v_end = v[-1, joints] if v.shape[0] else np.zeros(len(joints))
+    at_rest = bool(np.all(np.abs(v_end) <= REST_TOLERANCE))
+    last = len(t) - 1
     for k, tk in enumerate(t):
         point = JointTrajectoryPoint()
         point.positions = q[k, joints].tolist()
-        point.velocities = v[k, joints].tolist()
-        if accel.shape[0]:
-            point.accelerations = accel[min(k, accel.shape[0] - 1), joints].tolist()
-        if effort.shape[0]:
+        if "velocities" in fields:
+            velocities = v[k, joints]
+            if k == last:
+                velocities = np.where(np.abs(velocities) <= REST_TOLERANCE, 0.0, velocities)
+            point.velocities = velocities.tolist()
+        if "accelerations" in fields and accel.shape[0]:
+            if k == last and at_rest:
+                point.accelerations = [0.0] * len(joints)
+            else:
+                point.accelerations = accel[min(k, accel.shape[0] - 1), joints].tolist()
+        if "effort" in fields and effort.shape[0]:
             point.effort = [float(x) for x in effort[min(k, effort.shape[0] - 1)]]
         point.time_from_start = _duration(float(tk - t[0]))
         out.points.append(point)
     return out
 
 
-def joint_trajectory_problems(msg: JointTrajectory, expected_joints=None) -> list[str]:
-    """What ros2_control's joint_trajectory_controller would refuse in ``msg`` (empty
-    when it accepts it): the joint names (unique, non-empty, equal to
-    ``expected_joints`` as a set when given), time_from_start (>= 0 and strictly
-    increasing), every point's positions / velocities / accelerations / effort empty or
-    one value per joint (positions required), and no NaN or inf anywhere."""
+def check_command_interfaces(command_interfaces) -> tuple[str, ...]:
+    """A joint_trajectory_controller's ``command_interfaces``, validated as the
+    controller validates them (command_interface_type_combinations): effort alone or
+    with position; velocity alone or with position; acceleration with position or
+    velocity."""
+    names = tuple(str(i) for i in command_interfaces)
+    if not names or any(n not in INTERFACE_FIELDS for n in names):
+        raise ValueError(f"command_interfaces: expected a non-empty subset of "
+                         f"{list(INTERFACE_FIELDS)}, got {list(names)}")
+    if "velocity" in names and len(names) > 1 and "position" not in names:
+        raise ValueError("command_interfaces: 'velocity' is used alone or with 'position'")
+    if "acceleration" in names and "velocity" not in names and "position" not in names:
+        raise ValueError("command_interfaces: 'acceleration' needs 'velocity' or "
+                         "'position'")
+    if "effort" in names and not (len(names) == 1
+                                  or (len(names) == 2 and "position" in names)):
+        raise ValueError("command_interfaces: 'effort' is used alone or with 'position'")
+    return names
+
+
+def _seconds(value) -> float:
+    """A builtin_interfaces Time or Duration in seconds."""
+    return int(value.sec) + int(value.nanosec) * 1e-9
+
+
+def joint_trajectory_problems(msg: JointTrajectory, expected_joints=None, *,
+                              command_interfaces=("position",),
+                              allow_partial_joints_goal: bool = False,
+                              allow_nonzero_velocity_at_trajectory_end: bool = False,
+                              allow_integration_in_goal_trajectories: bool = False,
+                              now_ns: int | None = None) -> list[str]:
+    """Why ros2_control's joint_trajectory_controller (Jazzy) would refuse ``msg``
+    (empty when it accepts it), for a controller of joints ``expected_joints`` with
+    these ``command_interfaces`` and parameters (their defaults are the controller's).
+
+    The rules are those of the controller's ``validate_trajectory_msg``, in its order:
+    all the controller's joints unless allow_partial_joints_goal; joint names given and
+    each one of the controller's; points given; the last point's velocities within
+    float32's epsilon of 0 unless allow_nonzero_velocity_at_trajectory_end; a non-zero
+    header stamp (a chosen start time) plus the last time_from_start not before
+    ``now_ns`` (when given); time_from_start strictly increasing; every point's
+    positions one per joint and velocities / accelerations empty or one per joint
+    (allow_integration_in_goal_trajectories: any of the three, each empty or one per
+    joint); effort only for a controller that commands effort. Beyond the controller
+    (which takes them as they are): joint names unique, no NaN or infinity.
+    """
+    interfaces = check_command_interfaces(command_interfaces)
     problems = []
     names = list(msg.joint_names)
+    n = len(names)
+    if (expected_joints is not None and not allow_partial_joints_goal
+            and n != len(expected_joints)):
+        problems.append(f"joints on the trajectory {names} don't match the controller's "
+                        f"{list(expected_joints)}")
     if not names:
         problems.append("no joint names")
-    if len(set(names)) != len(names):
-        problems.append(f"joint names not unique: {names}")
-    if expected_joints is not None and set(names) != set(expected_joints):
-        problems.append(f"joint names {names} are not the actuated joints "
-                        f"{list(expected_joints)}")
     if not msg.points:
         problems.append("no points")
-    previous = None
-    n = len(names)
+    if expected_joints is not None:
+        for name in names:
+            if name not in expected_joints:
+                problems.append(f"joint {name!r} is not one of the controller's "
+                                f"{list(expected_joints)}")
+    if len(set(names)) != n:
+        problems.append(f"joint names not unique: {names}")
+    if msg.points and not allow_nonzero_velocity_at_trajectory_end:
+        for name, value in zip(names, msg.points[-1].velocities):
+            if not abs(value) <= FLOAT32_EPSILON:
+                problems.append(f"velocity of the last point of joint {name!r} is not "
+                                f"zero: {value!r} (allow_nonzero_velocity_at_trajectory_end"
+                                f" is false)")
+    start = _seconds(msg.header.stamp)
+    if msg.points and start != 0.0 and now_ns is not None:
+        end = start + _seconds(msg.points[-1].time_from_start)
+        if end < now_ns * 1e-9:
+            problems.append(f"non-zero start time {start:.9f} and the trajectory ends in "
+                            f"the past ({end:.9f} < now {now_ns * 1e-9:.9f})")
+    previous = 0.0
     for k, point in enumerate(msg.points):
-        t = point.time_from_start.sec + point.time_from_start.nanosec * 1e-9
-        if t < 0 or (previous is not None and t <= previous):
+        t = _seconds(point.time_from_start)
+        if k > 0 and t <= previous:
             problems.append(f"point {k}: time_from_start {t} does not increase strictly "
-                            f"from >= 0 (previous {previous})")
+                            f"(previous {previous})")
         previous = t
-        for field in ("positions", "velocities", "accelerations", "effort"):
-            values = list(getattr(point, field))
-            if field == "positions" and len(values) != n:
-                problems.append(f"point {k}: {len(values)} positions for {n} joints")
-            elif values and len(values) != n:
-                problems.append(f"point {k}: {len(values)} {field} for {n} joints")
-            if not all(np.isfinite(values)):
+        sizes = {f: len(getattr(point, f)) for f in INTERFACE_FIELDS.values()}
+        if allow_integration_in_goal_trajectories:
+            if not (sizes["positions"] or sizes["velocities"] or sizes["accelerations"]):
+                problems.append(f"point {k}: no positions, velocities or accelerations")
+            required: tuple[str, ...] = ()
+        else:
+            required = ("positions",)
+        for field in ("positions", "velocities", "accelerations"):
+            if (field in required or sizes[field]) and sizes[field] != n:
+                problems.append(f"point {k}: {sizes[field]} {field} for {n} joints")
+        if sizes["effort"] and "effort" not in interfaces:
+            problems.append(f"point {k}: effort given, which only a controller with the "
+                            f"'effort' command interface takes (it has {list(interfaces)})")
+        for field in INTERFACE_FIELDS.values():
+            if not all(np.isfinite(getattr(point, field))):
                 problems.append(f"point {k}: {field} not finite")
     return problems
 
@@ -584,9 +709,18 @@ def contact_forces_from_result(result: PlanResult, *, stamp=None,
 
 
 def feedback_gains_msg(gains, request_id: str, *, stamp=None,
-                       frame_id: str = DEFAULT_FRAME_ID):
+                       frame_id: str = DEFAULT_FRAME_ID, B=None, coordinate_names=None):
     """``erm_planner_msgs/FeedbackGains`` of a :class:`~erm_planner.simulation.tracking.
-    TrackingGains` (see the message's comments for the layout)."""
+    TrackingGains` (see the message's comments for the layout).
+
+    With the robot's ``B`` (and ``coordinate_names``) the rows are the EFFORTS of the
+    actuated joints, the joints of the plan's JointTrajectory in its order: row j of
+    interval k is ``(B K[k])[joint j]``, so ``effort = effort_ff - K_joint (x - x_ref)``
+    with the JointTrajectory's feed-forward effort ``B u``; the saturation becomes the
+    range of ``B u`` over the controls' box per joint (exact when each joint is driven
+    by one control, as on every built-in robot). Without ``B``: the rows are the
+    controls ``u`` themselves. The columns are the whole state in ``state_names`` order
+    (every coordinate, then every rate), unactuated ones included."""
     from erm_planner_msgs.msg import FeedbackGains
 
     out = FeedbackGains()
@@ -594,16 +728,29 @@ def feedback_gains_msg(gains, request_id: str, *, stamp=None,
     out.header.frame_id = frame_id
     out.request_id = request_id
     out.state_names = list(gains.state_names)
-    out.control_names = list(gains.control_names)
-    n, nu, nx = gains.K.shape
+    K = np.asarray(gains.K, dtype=float)
+    lower = np.asarray(gains.u_lower, dtype=float)
+    upper = np.asarray(gains.u_upper, dtype=float)
+    control_names = list(gains.control_names)
+    if B is not None:
+        names = list(coordinate_names)
+        joints = actuated_joints(B, names)
+        Bj = np.atleast_2d(np.asarray(B, dtype=float))[joints]
+        K = np.einsum("ji,kix->kjx", Bj, K)
+        low_terms = np.where(Bj > 0, Bj * lower, np.where(Bj < 0, Bj * upper, 0.0))
+        high_terms = np.where(Bj > 0, Bj * upper, np.where(Bj < 0, Bj * lower, 0.0))
+        lower, upper = low_terms.sum(axis=1), high_terms.sum(axis=1)
+        control_names = [names[j] for j in joints]
+    out.control_names = control_names
+    n, nu, nx = K.shape
     out.num_intervals, out.control_dim, out.state_dim = int(n), int(nu), int(nx)
     t = np.asarray(gains.time, dtype=float)
     out.time_from_start = (t[:n + 1] - t[0]).tolist()
-    out.gains = np.ascontiguousarray(gains.K, dtype=float).ravel().tolist()
+    out.gains = np.ascontiguousarray(K).ravel().tolist()
     out.num_contacts = int(gains.modes.shape[1]) if gains.modes.ndim == 2 else 0
     out.modes = bytes(int(m) for m in np.asarray(gains.modes).ravel())
-    out.u_lower = [float(x) for x in gains.u_lower]
-    out.u_upper = [float(x) for x in gains.u_upper]
+    out.u_lower = [float(x) for x in lower]
+    out.u_upper = [float(x) for x in upper]
     return out
 
 
@@ -712,9 +859,25 @@ def _convert(type_name: str, current, value, path: str):
             return [_message_value(cls(), item, f"{path}[{i}]") for i, item in enumerate(value)]
         return [_convert_scalar(element, item, f"{path}[{i}]") for i, item in enumerate(value)]
     if "/" in type_name:
+        if isinstance(value, str) and (type_name, value) in _STAMP_KEYWORDS:
+            return _STAMP_KEYWORDS[type_name, value]()
         return _message_value(current if _is_message(current) else message_class(type_name)(),
                               value, path)
     return _convert_scalar(type_name, value, path)
+
+
+def _now_header():
+    from std_msgs.msg import Header
+    return Header(stamp=ns_to_stamp(time.time_ns()))
+
+
+# What ``ros2 topic pub`` expands (rosidl_runtime_py's set_message_fields with
+# expand_time_now / expand_header_auto): ``now`` for a Time field is the current time,
+# ``auto`` for a Header field a header stamped now with an empty frame_id.
+_STAMP_KEYWORDS = {
+    ("builtin_interfaces/Time", "now"): lambda: ns_to_stamp(time.time_ns()),
+    ("std_msgs/Header", "auto"): _now_header,
+}
 
 
 def _message_value(msg, value, path: str):
@@ -755,7 +918,9 @@ def message_from_yaml(msg_type, text: str | dict | None):
     """A message of ``msg_type`` from YAML text (``ros2 topic pub`` syntax) or a dict.
 
     ``"{request_id: demo, model: block, terrain: {friction_mean: 0.5}}"``; an empty
-    string gives the default message. Raises :class:`MessageFieldError` (a
+    string gives the default message. As ``ros2 topic pub``: ``stamp: now`` (any
+    builtin_interfaces/Time field) is the current time, ``header: auto`` a header
+    stamped now. Raises :class:`MessageFieldError` (a
     ValueError) for bad YAML, unknown fields or wrong types.
     """
     if isinstance(text, str):
@@ -791,6 +956,13 @@ def _plain(value: Any):
     if isinstance(value, (bytes, bytearray)):
         return list(value)
     return value
+
+
+def ros_name_token(name: str) -> str:
+    """``name`` as one token of a ROS topic name (letters, digits, underscores; not
+    starting with a digit): a robot's name in its topics."""
+    token = re.sub(r"[^A-Za-z0-9_]", "_", str(name)) or "_"
+    return f"_{token}" if token[0].isdigit() else token
 
 
 def stamp_to_ns(stamp) -> int:

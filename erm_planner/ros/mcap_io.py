@@ -6,7 +6,11 @@ schema named ``pkg/msg/Type`` with encoding ``ros2msg`` and, as data, the type's
 ``=`` and ``MSG: pkg/Type`` (the definitions are read from the installed
 ``share/<pkg>/msg/*.msg`` files); messages encoded ``cdr`` (rclpy's own
 serialization); each channel's metadata holds ``offered_qos_profiles`` as rosbag2
-Jazzy writes it (YAML list, policies as strings).
+Jazzy writes it (YAML list, policies as strings) and ``topic_type_hash``, the type's
+RIHS01 hash (REP-2011; read from the ``share/<pkg>/msg/<Type>.json`` type description
+installed with the message package, see :func:`type_description_hash`); a finished
+file ends with the ``rosbag2`` metadata record (``serialized_metadata``: the bag's
+metadata as rosbag2 Jazzy's MCAP storage writes it when a recording is closed).
 
 ``tf2_msgs`` is not among the ROS 2 wheels on PyPI, so ``tf2_msgs/msg/TFMessage``
 (for ``/tf_static``) is written from its one-line definition with mcap-ros2's CDR
@@ -41,6 +45,15 @@ PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "in
 BUILTIN_DEFINITIONS = {
     "tf2_msgs/TFMessage": "geometry_msgs/TransformStamped[] transforms\n",
 }
+# Type descriptions (REP-2011, as in share/<pkg>/msg/<Type>.json) of the builtin
+# definitions: their fields; what they reference is read from the installed packages.
+BUILTIN_TYPE_FIELDS: dict[str, list[dict]] = {
+    "tf2_msgs/msg/TFMessage": [
+        {"name": "transforms", "type": {"type_id": 145, "capacity": 0, "string_capacity": 0,
+                                        "nested_type_name": "geometry_msgs/msg/TransformStamped"}},
+    ],
+}
+RIHS01_PREFIX = "RIHS01_"
 # rmw's "infinite" duration, as rosbag2 Jazzy records unset deadlines / lifespans.
 INFINITE = {"sec": 9223372036, "nsec": 854775807}
 
@@ -90,6 +103,66 @@ def msg_file_text(type_name: str) -> str:
             return path.read_text()
     raise FileNotFoundError(f"no definition of {type_name}: {pkg}/msg/{name}.msg is not in "
                             f"{[str(s) for s in share_directories()]}")
+
+
+def _type_description_file(type_name: str) -> dict | None:
+    """The installed ``share/<pkg>/msg/<Type>.json`` of ``type_name`` (None if absent)."""
+    import json
+
+    pkg, name = _short(type_name).split("/")
+    for share in share_directories():
+        path = share / pkg / "msg" / f"{name}.json"
+        if path.exists():
+            return json.loads(path.read_text())
+    return None
+
+
+def rihs01_hash(description: dict) -> str:
+    """The RIHS01 hash (REP-2011) of a type description ``{"type_description": ...,
+    "referenced_type_descriptions": [...]}``: SHA-256 of its JSON without the fields'
+    default values, with the separators rosidl uses."""
+    import copy
+    import hashlib
+    import json
+
+    hashable = copy.deepcopy(description)
+    for td in [hashable["type_description"]] + hashable["referenced_type_descriptions"]:
+        for f in td["fields"]:
+            f.pop("default_value", None)
+    text = json.dumps(hashable, ensure_ascii=True, allow_nan=False, indent=None,
+                      separators=(", ", ": "), sort_keys=False)
+    return RIHS01_PREFIX + hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def type_description_hash(type_name: str) -> str:
+    """The RIHS01 type hash of ``type_name`` (``pkg/msg/Type``) as rosbag2 records it
+    (``topic_type_hash``, ``type_description_hash``): the one its installed type
+    description names; for a builtin definition (tf2_msgs/msg/TFMessage) computed from
+    its fields and the installed descriptions of the types it references."""
+    full = _full(type_name)
+    data = _type_description_file(full)
+    if data is not None:
+        for entry in data.get("type_hashes", []):
+            if entry.get("type_name") == full:
+                return str(entry["hash_string"])
+    if full not in BUILTIN_TYPE_FIELDS:
+        raise FileNotFoundError(f"no type description of {full}: {_short(full)}.json is not "
+                                f"in {[str(s) for s in share_directories()]}")
+    fields = BUILTIN_TYPE_FIELDS[full]
+    referenced: dict[str, dict] = {}
+    for f in fields:
+        nested = f["type"]["nested_type_name"]
+        if nested:
+            sub = _type_description_file(nested)
+            if sub is None:
+                raise FileNotFoundError(f"no type description of {nested} (for {full})")
+            msg = sub["type_description_msg"]
+            for td in [msg["type_description"]] + msg["referenced_type_descriptions"]:
+                referenced[td["type_name"]] = td
+    return rihs01_hash({
+        "type_description": {"type_name": full,
+                             "fields": [{**f, "default_value": ""} for f in fields]},
+        "referenced_type_descriptions": [referenced[k] for k in sorted(referenced)]})
 
 
 _FIELD = re.compile(r"^\s*([A-Za-z][A-Za-z0-9_/]*)(?:<=\d+)?(?:\[[^\]]*\])?\s+"
@@ -239,6 +312,9 @@ class McapRecorder:
         self._channels: dict[str, tuple[int, str]] = {}
         self._pending: dict[str, tuple[str, QoSProfile]] = {}   # declared, no message yet
         self._encoders: dict[str, Callable[[dict], bytes]] = {}
+        self._type_hashes: dict[str, str] = {}
+        self._topics: dict[str, dict] = {}      # per channel: type, qos, hash, count
+        self._time_range: list[int] = []        # [first, last] log time
         self._sequence = 0
         self._closed = False
         self.checkpoints = 0
@@ -270,10 +346,15 @@ class McapRecorder:
             self._schemas[full] = self._writer.register_schema(
                 name=full, encoding=SchemaEncoding.ROS2,
                 data=message_definition(full).encode())
+        if full not in self._type_hashes:
+            self._type_hashes[full] = type_description_hash(full)
+        type_hash = self._type_hashes[full]
         channel_id = self._writer.register_channel(
             topic=topic, message_encoding=MessageEncoding.CDR, schema_id=self._schemas[full],
-            metadata={"offered_qos_profiles": qos_metadata(qos)})
+            metadata={"offered_qos_profiles": qos_metadata(qos),
+                      "topic_type_hash": type_hash})
         self._channels[topic] = (channel_id, full)
+        self._topics[topic] = {"type": full, "qos": qos, "type_hash": type_hash, "count": 0}
         return channel_id
 
     def write(self, topic: str, msg, log_time_ns: int, publish_time_ns: int | None = None):
@@ -286,6 +367,10 @@ class McapRecorder:
         else:
             data = serialize_message(msg)
         self._sequence += 1
+        self._topics[topic]["count"] += 1
+        t = int(log_time_ns)
+        self._time_range = [min(self._time_range[0], t), max(self._time_range[1], t)] \
+            if self._time_range else [t, t]
         now = time.monotonic()
         if self._chunk_opened is None:
             self._chunk_opened = now
@@ -319,17 +404,58 @@ class McapRecorder:
             self._writer.add_metadata("recording", {"status": status,
                                                     "messages": str(self._sequence),
                                                     **{k: str(v) for k, v in info.items()}})
+            self._writer.add_metadata("rosbag2", {"serialized_metadata": yaml.safe_dump(
+                self.bag_metadata(), sort_keys=False)})
             self._writer.finish()
             self._file.fsync()
         finally:
             self._file.close()
         return self.path
 
+    def bag_metadata(self) -> dict:
+        """The rosbag2 bag metadata of what was written (rosbag2_storage's BagMetadata,
+        version 9, as its YAML encoding has it: the ``rosbag2`` metadata record's
+        ``serialized_metadata``, and metadata.yaml's ``rosbag2_bagfile_information``)."""
+        start, end = self._time_range or [0, 0]
+        topics = [{"topic_metadata": {"name": topic, "type": t["type"],
+                                      "serialization_format": MessageEncoding.CDR,
+                                      "offered_qos_profiles": yaml.safe_load(
+                                          qos_metadata(t["qos"])),
+                                      "type_description_hash": t["type_hash"]},
+                   "message_count": t["count"]} for topic, t in self._topics.items()]
+        return bag_metadata_dict([self.path.name], start, end, self._sequence, topics)
+
     def abort(self):
         """Stop writing (after a write error): the file stays as far as it got, readable
         up to its last closed chunk."""
         self._closed = True
         self._file.close()
+
+
+BAG_METADATA_VERSION = 9     # rosbag2 Jazzy
+
+
+def bag_metadata_dict(files: list[str], start: int, end: int, count: int,
+                      topics: list[dict]) -> dict:
+    """rosbag2 Jazzy's BagMetadata as a dict (its YAML encoding), for one storage file."""
+    duration = max(0, end - start) if count else 0
+    start = start if count else 0
+    return {
+        "version": BAG_METADATA_VERSION,
+        "storage_identifier": "mcap",
+        "duration": {"nanoseconds": duration},
+        "starting_time": {"nanoseconds_since_epoch": start},
+        "message_count": count,
+        "topics_with_message_count": topics,
+        "compression_format": "",
+        "compression_mode": "",
+        "relative_file_paths": list(files),
+        "files": [{"path": name, "starting_time": {"nanoseconds_since_epoch": start},
+                   "duration": {"nanoseconds": duration}, "message_count": count}
+                  for name in files],
+        "custom_data": {},
+        "ros_distro": "jazzy",
+    }
 
 
 def recover_messages(path: str | os.PathLike):

@@ -11,15 +11,20 @@ Interfaces (relative names, so ``/erm_planner/...`` by default):
 * ``~/trajectory`` (erm_planner_msgs/PlannedTrajectory): every answer, whatever
   channel its request came on (errors included); reliable + transient_local, so a
   subscriber that starts late still gets the latest ``trajectory_history_depth``.
-* ``~/joint_trajectory`` (trajectory_msgs/JointTrajectory): every successful plan, for
-  ros2_control's joint trajectory controller (actuated joints only, positions,
-  velocities, accelerations, effort = B u as feed-forward);
+* ``~/<robot>/joint_trajectory`` (trajectory_msgs/JointTrajectory, parameter
+  ``joint_trajectory_topic``): every successful plan of that robot, for ros2_control's
+  joint_trajectory_controller (remap its ``~/joint_trajectory`` here): actuated joints
+  only, the fields of ``joint_trajectory_interfaces`` (positions and velocities by
+  default; accelerations, effort = B u as feed-forward on request), the last point at
+  rest, header stamp zero (start on receipt) or answer time + ``joint_trajectory_start_delay``;
+  reliable + volatile, so a controller that starts later is sent no old plan;
   ``~/contact_forces`` (erm_planner_msgs/ContactForceTrajectory) its planned contact
   forces and modes, ``~/feedback_gains`` (erm_planner_msgs/FeedbackGains) its
-  time-varying LQR gains (parameter ``publish_feedback_gains``). All three carry the
-  answer's stamp. The joint trajectory and the contact forces go out just before
-  ``~/trajectory``; the gains (a Riccati sweep along the plan) are computed after the
-  plan is answered, on a thread of their own, so no answer waits for them.
+  time-varying LQR gains as efforts of the actuated joints (parameter
+  ``publish_feedback_gains``). These two carry the answer's stamp. The joint
+  trajectory and the contact forces go out just before ``~/trajectory``; the gains (a
+  Riccati sweep along the plan) are computed after the plan is answered, on a thread of
+  their own, so no answer waits for them.
 * ``~/status`` (std_srvs/srv/Trigger): a JSON summary of the running and queued work.
 
 This node only wires ROS channels to the ROS-free request broker
@@ -71,7 +76,9 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.time import Time
 from std_srvs.srv import Trigger
 from erm_planner_msgs.msg import ContactForceTrajectory, FeedbackGains
 from trajectory_msgs.msg import JointTrajectory
@@ -88,7 +95,8 @@ from . import conversions as conv
 from .params import (ParamSpec, declare, load_yaml_parameters, on_set_validator,
                      package_config, register_robot_descriptions, robot_descriptions_spec)
 from .qos import (ACTION_FEEDBACK_QOS, ACTION_STATUS_QOS, DEFAULT_SERVICE_QOS,
-                  DEFAULT_TRAJECTORY_HISTORY_DEPTH, GOAL_QOS, SERVICE_QOS, latched_qos)
+                  DEFAULT_TRAJECTORY_HISTORY_DEPTH, GOAL_QOS, JOINT_TRAJECTORY_QOS,
+                  SERVICE_QOS, latched_qos)
 
 NODE_NAME = "erm_planner"
 
@@ -103,6 +111,24 @@ def _solver_options_check(value: str) -> str | None:
     return None
 
 
+DEFAULT_FEEDBACK_MIN_PERIOD = 0.1    # s: action feedback at most 10 Hz by default
+
+
+def _interfaces_check(value) -> str | None:
+    try:
+        conv.check_trajectory_interfaces(value)
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
+def _joint_topic_check(value: str) -> str | None:
+    if "{robot}" not in value:
+        return (f"joint_trajectory_topic: {value!r} must contain {{robot}} (one topic per "
+                f"robot, so a controller is sent only its robot's plans)")
+    return None
+
+
 PARAMETERS = [
     ParamSpec("frame_id", conv.DEFAULT_FRAME_ID,
               "Fixed frame of the published trajectories (when a request names none)."),
@@ -110,16 +136,27 @@ PARAMETERS = [
               "one more is answered BUSY (read-only: sizes the executor).", 0, 64,
               read_only=True),
     ParamSpec("trajectory_history_depth", DEFAULT_TRAJECTORY_HISTORY_DEPTH,
-              "Latched answers kept on ~/trajectory "
-              "and ~/joint_trajectory for late subscribers (reliable, transient_local).",
+              "Latched answers kept on ~/trajectory, ~/contact_forces and "
+              "~/feedback_gains for late subscribers (reliable, transient_local).",
               1, 1000, read_only=True),
     ParamSpec("max_solve_time", 0.0, "Wall-clock limit (s) of a plan whose request sets "
               "none (0 = no limit).", 0.0, 86400.0),
-    ParamSpec("feedback_min_period", 0.0, "Least time (s) between two action feedback "
-              "messages (0 = one per solver iteration).", 0.0, 60.0),
+    ParamSpec("feedback_min_period", DEFAULT_FEEDBACK_MIN_PERIOD, "Least time (s) between "
+              "two action feedback messages (0 = one per solver iteration).", 0.0, 60.0),
     ParamSpec("publish_joint_trajectory", True,
               "Publish successful plans on ~/joint_trajectory (actuated joints) and their "
               "contact forces on ~/contact_forces too."),
+    ParamSpec("joint_trajectory_topic", "~/{robot}/joint_trajectory", "Topic of a plan's "
+              "JointTrajectory; {robot} is the plan's robot name (read-only).",
+              read_only=True, check=_joint_topic_check),
+    ParamSpec("joint_trajectory_interfaces", list(conv.DEFAULT_TRAJECTORY_INTERFACES),
+              "Fields of the JointTrajectory points, as the controller's interface names: "
+              "position (required), velocity, acceleration, effort (B u; only a controller "
+              "with the effort command interface takes it).", array="string_array",
+              check=_interfaces_check),
+    ParamSpec("joint_trajectory_start_delay", 0.0, "0: header stamp zero (the controller "
+              "starts the plan on receipt); > 0: stamped answer time + this (s), the "
+              "plan's start time.", 0.0, 3600.0),
     ParamSpec("publish_feedback_gains", True,
               "Publish the time-varying LQR gains of each successful plan on "
               "~/feedback_gains (erm_planner_msgs/FeedbackGains)."),
@@ -202,8 +239,11 @@ class PlannerNode(Node):
         self.callback_group = ReentrantCallbackGroup()
         latched = latched_qos(int(self._p["trajectory_history_depth"]))
         self.trajectory_pub = self.create_publisher(PlannedTrajectory, "~/trajectory", latched)
-        self.joint_trajectory_pub = self.create_publisher(JointTrajectory,
-                                                          "~/joint_trajectory", latched)
+        # one publisher per robot (joint_trajectory_publisher), the registered robots'
+        # made now, so controllers are matched before the first plan
+        self._joint_trajectory_pubs: dict[str, object] = {}
+        for robot in robot_names():
+            self.joint_trajectory_publisher(robot)
         self.contact_forces_pub = self.create_publisher(ContactForceTrajectory,
                                                         "~/contact_forces", latched)
         self.feedback_gains_pub = self.create_publisher(FeedbackGains, "~/feedback_gains",
@@ -364,7 +404,7 @@ class PlannerNode(Node):
         except Exception as exc:
             print(f"[{NODE_NAME}] [{shown_id(job.request_id)}] answer not published: {exc}",
                   file=sys.stderr)
-        code = conv.error_code_name(msg.error_code)
+        code = conv.answer_label(msg.error_code)
         text = (f"[{shown_id(job.request_id)}] {job.source} answer {code}: "
                 + (f"{msg.solver_status}, {msg.iterations} iterations, "
                    f"{msg.solve_time:.3f} s, cost {msg.cost:.6g}"
@@ -390,9 +430,13 @@ class PlannerNode(Node):
         frame_id = self._frame_id(job.payload)
         try:
             model = self.planner.model(result.request.model)
-            msg = conv.joint_trajectory_from_result(result, model.B, stamp=stamp,
-                                                    frame_id=frame_id)
-            self.joint_trajectory_pub.publish(msg)
+            delay = float(self._p["joint_trajectory_start_delay"])
+            start = (Time.from_msg(stamp) + Duration(nanoseconds=int(delay * 1e9))).to_msg() \
+                if delay > 0 else None
+            msg = conv.joint_trajectory_from_result(
+                result, model.B, stamp=start, frame_id=frame_id,
+                interfaces=self._p["joint_trajectory_interfaces"])
+            self.joint_trajectory_publisher(model.name).publish(msg)
             self.contact_forces_pub.publish(conv.contact_forces_from_result(
                 result, stamp=stamp, frame_id=frame_id))
         except Exception as exc:
@@ -417,6 +461,17 @@ class PlannerNode(Node):
             return None
         return model
 
+    def joint_trajectory_publisher(self, robot: str):
+        """The JointTrajectory publisher of ``robot`` (made on first use): reliable and
+        volatile (JOINT_TRAJECTORY_QOS), so no controller is sent a plan that was
+        answered before it started."""
+        topic = self._p["joint_trajectory_topic"].format(robot=conv.ros_name_token(robot))
+        with self._action_lock:
+            if topic not in self._joint_trajectory_pubs:
+                self._joint_trajectory_pubs[topic] = self.create_publisher(
+                    JointTrajectory, topic, JOINT_TRAJECTORY_QOS)
+            return self._joint_trajectory_pubs[topic]
+
     def _publish_feedback_gains_loop(self):
         """The gains thread: the TVLQR gains of each answered plan (queued by
         :meth:`_on_answer`, in answer order) on ~/feedback_gains, until a None."""
@@ -431,7 +486,8 @@ class PlannerNode(Node):
                 from ..simulation.tracking import tvlqr
                 gains = tvlqr(result, model)
                 self.feedback_gains_pub.publish(conv.feedback_gains_msg(
-                    gains, request_id, stamp=stamp, frame_id=frame_id))
+                    gains, request_id, stamp=stamp, frame_id=frame_id, B=model.B,
+                    coordinate_names=model.coordinate_names))
             except Exception as exc:
                 self._log("error", f"[{shown_id(request_id)}] feedback_gains not published: "
                                    f"{exc}")

@@ -11,8 +11,11 @@ Planner node
     1000 requests (the rmw default, 10, drops requests of a larger burst).
   * ``ACTION_FEEDBACK_QOS`` / ``ACTION_STATUS_QOS``: the action's feedback and status
     topics (rclpy's defaults), on the server and in the clients.
-  * :func:`latched_qos` (``~/trajectory``, ``~/joint_trajectory``): reliable +
-    transient-local with the node's ``trajectory_history_depth``.
+  * :func:`latched_qos` (``~/trajectory``, ``~/contact_forces``, ``~/feedback_gains``):
+    reliable + transient-local with the node's ``trajectory_history_depth``.
+  * ``JOINT_TRAJECTORY_QOS`` (``~/<robot>/joint_trajectory``): reliable + volatile, as
+    the joint_trajectory_controller subscribes (rclcpp's SystemDefaultsQoS): a
+    controller is sent the plans answered while it listens, never an old one.
   * ``DEFAULT_SERVICE_QOS`` (``~/status`` of both nodes and every client of a service or
     action that needs no deep queue): the rmw default for services.
 
@@ -56,6 +59,7 @@ DEFAULT_SERVICE_QOS = qos_profile_services_default
 ACTION_FEEDBACK_QOS = QoSProfile(depth=10)
 ACTION_STATUS_QOS = qos_profile_action_status_default
 DEFAULT_TRAJECTORY_HISTORY_DEPTH = 10
+JOINT_TRAJECTORY_QOS = _reliable(10, DurabilityPolicy.VOLATILE)
 
 # ---------------------------------------------------------------- clients
 LATCHED = latched_qos(100)

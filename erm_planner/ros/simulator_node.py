@@ -9,6 +9,10 @@
   the plan's MCAP file (``output_dir/<safe id>-<id hash>.mcap``) is complete.
 * ``replay_mcap``: an MCAP file whose PlannedTrajectory messages are replayed at
   start-up (``erm-plan replay-mcap FILE`` does the same without a node).
+* Live (``live_topics``, on): while a plan's replays are shown, each lane's
+  ``~/<lane>/joint_states``, ``~/markers``, ``/tf`` (each lane's robot base) and
+  ``/tf_static`` (latched), for RViz and Foxglove without a file; ``live_view``: the
+  Foxglove WebSocket view, up from the node's start (:mod:`.live`).
 
 Replays run on a worker thread with a bounded queue; a plan that cannot be
 replayed (failed plan, malformed message, full queue) is logged with the reason.
@@ -125,6 +129,10 @@ PARAMETERS = [
               "by side).", check=_choice_check("controller", CONTROLLER_CHOICES)),
     ParamSpec("bag_folder", False, "Record each plan into a rosbag2 bag folder "
               "<output_dir>/<name>/ (the .mcap and its metadata.yaml)."),
+    ParamSpec("live_topics", True, "Publish each replay live on ROS topics while it is "
+              "shown: ~/<lane>/joint_states, ~/markers, /tf (lane -> <lane>/base) and "
+              "/tf_static (latched); streamed only while something subscribes "
+              "(read-only).", read_only=True),
     ParamSpec("live_view", False, "Stream each replay's joint states and markers to "
               "Foxglove live through a foxglove-sdk WebSocket server on 127.0.0.1.",
               read_only=True),
@@ -154,7 +162,8 @@ def settings_from(values: dict) -> ReplaySettings:
 class SimulatorNode(Node):
     """Replays planned trajectories and records them."""
 
-    live: Any = None        # the .live.LiveView when live_view is on (started on first use)
+    live: Any = None        # the .live.LiveView when live_view is on (started with the node)
+    live_topics: Any = None  # the .live.RosLiveTopics when live_topics is on
 
     def __init__(self, *, defaults_file: str | None = None, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
@@ -189,6 +198,13 @@ class SimulatorNode(Node):
         self._worker.start()
         if self._p["record_mcap"]:
             self._check_output_dir(self._p["output_dir"])
+        if self._p["live_topics"]:
+            try:
+                from .live import RosLiveTopics
+                self.live_topics = RosLiveTopics(self, float(self._p["live_view_rate"]))
+            except ImportError as exc:      # no tf2_msgs: scripts/setup.sh builds it
+                self.get_logger().warning(f"live_topics: off, {exc}")
+        self._live_view()        # the WebSocket view is up before the first replay
         if self._p["replay_mcap"]:
             self._enqueue_mcap(self._p["replay_mcap"])
         self.get_logger().info(
@@ -290,7 +306,7 @@ class SimulatorNode(Node):
         rid = shown_id(msg.request_id)
         engine = ReplayEngine(settings_from(dict(self._p)),
                               clock_ns=lambda: self.get_clock().now().nanoseconds,
-                              live=self._live_view())
+                              live=self._live_for(msg))
         try:
             batch = engine.process(msg, should_stop=lambda: self._stopping)
         except SkipPlan as exc:
@@ -373,8 +389,28 @@ class SimulatorNode(Node):
         self.live.rate = float(self._p["live_view_rate"])    # settable between plans
         return self.live
 
+    def _live_for(self, msg: PlannedTrajectory):
+        """What ``msg``'s replays are streamed to: the WebSocket view and the live
+        topics (while anything subscribes to them), None for neither."""
+        views = [] if self._live_view() is None else [self.live]
+        topics = self.live_topics
+        if topics is not None and topics.wanted():
+            try:
+                topics.set_robot(msg.request.model)
+            except ValueError:
+                topics.robot = None          # an unknown robot: refused by the engine
+            topics.rate = float(self._p["live_view_rate"])
+            views.append(topics)
+        if len(views) < 2:
+            return views[0] if views else None
+        from .live import LiveFanout
+        return LiveFanout(views, float(self._p["live_view_rate"]))
+
     def destroy_node(self):
         self.stop()
+        if self.live_topics is not None:
+            self.live_topics.close()
+            self.live_topics = None
         if self.live is not None:
             self.live.close()
             self.live = None

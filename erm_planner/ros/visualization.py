@@ -9,7 +9,9 @@ Each frame holds the terrain (coloured by friction: blue slippery ... red grippy
 terrain profile as its surface with the friction patches in colour and the band
 mean +- 2 sigma of its height, see :meth:`FrameBuilder.profile_markers`),
 the robot, its contact points (red while a contact carries force), the goal line
-and a label. What the robot looks like is its display in the robot registry
+and a label, each in a namespace ``<lane>/<part>`` (``replay_03/robot``): RViz and
+Foxglove key markers by (namespace, id), so the lanes draw side by side. What the
+robot looks like is its display in the robot registry
 (:mod:`erm_planner.robots`): the keypoints of its symbolic model (the base body at the
 first, the links as a line through all of them) and the base body's shape and size.
 """
@@ -59,7 +61,7 @@ class FrameBuilder:
         m = Marker()
         m.header.frame_id = frame
         m.header.stamp = stamp
-        m.ns = ns
+        m.ns = f"{frame}/{ns}"     # RViz and Foxglove key markers by (ns, id): one per lane
         m.id = marker_id
         m.type = kind
         m.action = Marker.ADD
