@@ -498,3 +498,27 @@ def test_plan_check_refuses_a_value_that_is_not_finite_naming_it(name):
     setattr(msg, name, values)
     with pytest.raises(PlanRefused, match=rf"^{name}\[{len(values) - 1}\] is .*finite"):
         check_plan(msg, 2, 1, 1)
+
+
+def test_type_hashes_are_the_installed_ones_and_computed_the_same_without(monkeypatch):
+    """RIHS01 hashes (REP-2011): each installed type description names its own; where
+    tf2_msgs is not installed, TFMessage's is computed from its fields and the installed
+    descriptions it references, and comes out as rosbags computes it on its own."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from erm_planner.ros import mcap_io
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    for name in ("sensor_msgs/msg/JointState", "visualization_msgs/msg/MarkerArray",
+                 "geometry_msgs/msg/WrenchStamped", "tf2_msgs/msg/TFMessage"):
+        assert mcap_io.type_description_hash(name) == store.hash_rihs01(name), name
+    installed = mcap_io._type_description_file
+
+    def without_tf2_msgs(type_name):
+        return None if type_name.startswith("tf2_msgs/") else installed(type_name)
+
+    monkeypatch.setattr(mcap_io, "_type_description_file", without_tf2_msgs)
+    assert mcap_io.type_description_hash("tf2_msgs/msg/TFMessage") == \
+        store.hash_rihs01("tf2_msgs/msg/TFMessage")
+    with pytest.raises(FileNotFoundError, match="erm_planner_msgs/NoSuchType"):
+        mcap_io.type_description_hash("erm_planner_msgs/msg/NoSuchType")

@@ -152,3 +152,70 @@ def test_erm_plan_request_takes_stamp_now_as_ros2_topic_pub_does(harness, capsys
     assert stamped.header.frame_id == "map"
     with pytest.raises(ValueError, match="header.stamp"):
         conv.message_from_yaml(PlanRequest, "{header: {stamp: later}}")
+
+
+def test_simulator_publishes_its_replays_live_for_rviz_and_foxglove(harness, tmp_path):
+    """While it replays, the simulator node publishes each lane's joint states, the
+    markers (one namespace per lane), /tf (each lane's robot base) and /tf_static
+    latched, which a viewer that starts after the replay still receives; the Foxglove
+    WebSocket view is up from the node's start, before any plan."""
+    import json
+
+    from erm_planner_msgs.msg import PlannedTrajectory, ReplayReport
+    from sensor_msgs.msg import JointState
+    from tf2_msgs.msg import TFMessage
+    from visualization_msgs.msg import MarkerArray
+
+    from erm_planner.ros.qos import PLAN_QOS, STREAM_QOS, TF_STATIC_QOS
+    from erm_planner.ros.simulator_node import SimulatorNode
+    from support.ws_client import WsClient
+
+    request = conv.message_from_yaml(
+        PlanRequest, "{request_id: live-topics, model: block, knots: 21}")
+    plan = conv.trajectory_from_result(Planner().plan(conv.request_from_msg(request)),
+                                       request)
+    assert plan.error_code == 0
+    node = harness.add(SimulatorNode(context=harness.context, parameter_overrides=[
+        Parameter("frictions", value="0.4,0.6"), Parameter("output_dir", value=str(tmp_path)),
+        Parameter("live_view", value=True), Parameter("live_view_port", value=0),
+        Parameter("live_view_rate", value=0.0)]))
+    ws = WsClient("127.0.0.1", node.live.port)       # before any plan
+    try:
+        info = ws.until(lambda op, p: op == 1 and json.loads(p)["op"] == "serverInfo")
+        assert info is not None
+    finally:
+        ws.close()
+
+    joint_states = Inbox(harness.client, JointState, "/erm_simulator/replay_01/joint_states",
+                         STREAM_QOS)
+    markers = Inbox(harness.client, MarkerArray, "/erm_simulator/markers", STREAM_QOS)
+    tf = Inbox(harness.client, TFMessage, "/tf", STREAM_QOS)
+    reports = Inbox(harness.client, ReplayReport, "/erm_simulator/replay", LATCHED)
+    assert wait_until(node.live_topics.wanted, 30.0)
+    pub = harness.client.create_publisher(PlannedTrajectory, "/erm_planner/trajectory",
+                                          PLAN_QOS)
+    pub.publish(plan)
+    assert len(reports.wait_count(lambda r: r.request_id == "live-topics", 2, TIMEOUT)) == 2
+
+    js = joint_states.wait_for(lambda m: True, 30.0)
+    assert js is not None and list(js.name) == ["x", "z"] and js.header.frame_id == "replay_01"
+    frame = markers.wait_for(lambda m: True, 30.0)
+    assert frame is not None
+    keys = [(m.ns, m.id) for m in frame.markers]
+    assert len(set(keys)) == len(keys)
+    assert {m.header.frame_id for m in frame.markers} == {"plan", "replay_00", "replay_01"}
+    bases = tf.wait_for(lambda m: m.transforms[0].child_frame_id == "replay_01/base", 30.0)
+    assert bases is not None and bases.transforms[0].header.frame_id == "replay_01"
+    stamped = {conv.stamp_to_ns(m.header.stamp): m for m in joint_states.messages}
+    t = bases.transforms[0]
+    if conv.stamp_to_ns(t.header.stamp) in stamped:      # the block's base point is (x, z)
+        q = stamped[conv.stamp_to_ns(t.header.stamp)].position
+        assert (t.transform.translation.x, t.transform.translation.z) == \
+            pytest.approx((q[0], q[1]), abs=1e-12)
+
+    # a viewer that starts now still places the lanes (latched, as tf2's static broadcaster)
+    late = Inbox(harness.client, TFMessage, "/tf_static", TF_STATIC_QOS)
+    static = late.wait_for(lambda m: True, 30.0)
+    assert static is not None
+    assert {t.child_frame_id for t in static.transforms} == {"plan", "replay_00", "replay_01"}
+    assert {t.header.frame_id for t in static.transforms} == {"world"}
