@@ -211,7 +211,7 @@ def test_bad_input_on_the_goal_topic_is_answered_on_trajectory(harness, shared_p
 
 
 def test_action_feedback_then_the_library_result(harness, shared_planner, library_reference):
-    make_planner(harness, shared_planner)
+    make_planner(harness, shared_planner, feedback_min_period=0.0)   # every iteration
     client = PlanClient(harness.client)
     feedback, events = [], []
 

@@ -81,7 +81,7 @@ def test_time_limits_per_request_and_per_node_give_timeout(harness):
 
 
 def test_action_cancel_stops_the_solve_within_a_few_iterations(harness):
-    add_planner(harness)
+    add_planner(harness, feedback_min_period=0.0)      # feedback per iteration: counted
     calls = Calls(harness)
     client = calls.client
     feedback = []
@@ -153,7 +153,7 @@ def test_worker_crashes_cost_only_their_request(harness):
 
 @pytest.mark.slow
 def test_a_stuck_solver_is_killed_on_cancel_and_on_its_time_limit(harness):
-    add_planner(harness, allow_fault_injection=True, stop_grace=0.5)
+    add_planner(harness, allow_fault_injection=True, stop_grace=0.5, feedback_min_period=0.0)
     calls = Calls(harness)
     feedback = []
     goal = calls.client.send_goal(conv.message_from_yaml(PlanRequest, CHEAP % "stuck#fault=hang"),

@@ -437,6 +437,14 @@ class PlannerNode(Node):
                 result, model.B, stamp=start, frame_id=frame_id,
                 interfaces=self._p["joint_trajectory_interfaces"])
             self.joint_trajectory_publisher(model.name).publish(msg)
+            interfaces = self._p["joint_trajectory_interfaces"]
+            problems = conv.joint_trajectory_problems(
+                msg, msg.joint_names,
+                command_interfaces=["effort"] if "effort" in interfaces else ["position"])
+            if problems:           # e.g. a goal that is not at rest
+                self._log("warn", f"[{shown_id(job.request_id)}] a joint_trajectory_"
+                                  f"controller refuses this plan's JointTrajectory: "
+                                  f"{'; '.join(problems[:3])}")
             self.contact_forces_pub.publish(conv.contact_forces_from_result(
                 result, stamp=stamp, frame_id=frame_id))
         except Exception as exc:

@@ -1,10 +1,14 @@
 # Time-varying state feedback of a plan (published with it on ~/feedback_gains):
 # during knot interval k, i.e. for time_from_start[k] <= t < time_from_start[k+1],
 #   u = u_ff[k] - K[k] (x - x_ref(t)),  then clipped to [u_lower, u_upper],
-# where x = [q; v] over state_names, u over control_names, x_ref(t) the plan's state
-# interpolated linearly between knots and u_ff the plan's control (the effort of
-# ~/joint_trajectory). K[k] is the time-varying LQR of the dynamics linearized along
-# the plan with its planned contact modes (erm_planner/simulation/tracking.py).
+# where u is the effort on each actuated joint, in control_names order (the joints of
+# ~/<robot>/joint_trajectory, in its order: one row of K per joint), u_ff the plan's
+# effort B u on those joints, x = [q; v] the WHOLE state in state_names order (every
+# coordinate of the robot, unactuated ones included, then their rates "<name>_dot": the
+# feedback needs the estimate of all of them) and x_ref(t) the plan's state
+# interpolated linearly between knots. K[k] is the time-varying LQR of the dynamics
+# linearized along the plan with its planned contact modes, mapped through B
+# (erm_planner/simulation/tracking.py, erm_planner/ros/conversions.py).
 
 # Stamp = the plan's stamp; frame_id = world frame.
 std_msgs/Header header
@@ -13,7 +17,7 @@ std_msgs/Header header
 string request_id
 
 # Names of the state entries (the coordinates, then their rates "<name>_dot") and of
-# the controls (the actuated joints of ~/joint_trajectory).
+# the rows (the actuated joints of ~/<robot>/joint_trajectory).
 string[] state_names
 string[] control_names
 
@@ -34,6 +38,7 @@ float64[] gains
 uint32 num_contacts
 uint8[] modes
 
-# Saturation of the controller (control_dim values each).
+# Saturation of each joint's effort (control_dim values each): the range of B u over
+# the controls' bounds.
 float64[] u_lower
 float64[] u_upper
