@@ -68,6 +68,9 @@ CLI_CASES = [
     (["--model", "block", "--knots", "1"], "knots"),
     (["--model", "block", "--duration", "-2"], "duration"),
     (["--model", "block", "--height-sigma", "nan"], "height_sigma"),
+    (["--model", "block", "--goal-state", "1,2"], "goal_state"),
+    (["--model", "block", "--initial-state", "0,x,0,0"], "--initial-state"),
+    (["--model", "block", "--solver-option", "max_iter"], "--solver-option"),
 ]
 
 
@@ -80,6 +83,25 @@ def test_cli_rejects_with_nonzero_exit_and_writes_nothing(tmp_path, args, field_
     assert field_name in proc.stderr
     assert not output.exists()
     assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_plan_takes_the_start_and_goal_states_and_solver_options(tmp_path):
+    """`erm-plan plan --initial-state ... --goal-state ...`: the plan runs from the one
+    to the other (no scenario file to write)."""
+    import json
+
+    from erm_planner import cli
+
+    output = tmp_path / "short.json"
+    status = cli.main(["plan", "--model", "block", "--initial-state", "0,0.5,0,0",
+                       "--goal-state", "2, 0.5, 0, 0", "--knots", "21",
+                       "--solver-option", "max_iter=400", "--output", str(output)])
+    assert status == 0
+    plan = json.loads(output.read_text())
+    assert plan["request"]["initial_state"] == [0.0, 0.5, 0.0, 0.0]
+    assert plan["request"]["goal_state"] == [2.0, 0.5, 0.0, 0.0]
+    assert plan["q"][0] == pytest.approx([0.0, 0.5], abs=1e-9)
+    assert plan["q"][-1][0] == pytest.approx(2.0, abs=1e-6)
 
 
 def test_cli_unknown_model_is_rejected_by_argparse(tmp_path):
