@@ -123,9 +123,11 @@ def _interfaces_check(value) -> str | None:
 
 
 def _joint_topic_check(value: str) -> str | None:
-    if "{robot}" not in value:
-        return (f"joint_trajectory_topic: {value!r} must contain {{robot}} (one topic per "
-                f"robot, so a controller is sent only its robot's plans)")
+    try:
+        value.format(robot="robot")
+    except (KeyError, IndexError, ValueError):
+        return (f"joint_trajectory_topic: {value!r} may hold {{robot}} and no other "
+                f"{{...}} field, e.g. '~/{{robot}}/joint_trajectory'")
     return None
 
 
@@ -144,11 +146,12 @@ PARAMETERS = [
     ParamSpec("feedback_min_period", DEFAULT_FEEDBACK_MIN_PERIOD, "Least time (s) between "
               "two action feedback messages (0 = one per solver iteration).", 0.0, 60.0),
     ParamSpec("publish_joint_trajectory", True,
-              "Publish successful plans on ~/joint_trajectory (actuated joints) and their "
-              "contact forces on ~/contact_forces too."),
+              "Publish successful plans on ~/<robot>/joint_trajectory (actuated joints) and "
+              "their contact forces on ~/contact_forces too."),
     ParamSpec("joint_trajectory_topic", "~/{robot}/joint_trajectory", "Topic of a plan's "
-              "JointTrajectory; {robot} is the plan's robot name (read-only).",
-              read_only=True, check=_joint_topic_check),
+              "JointTrajectory; {robot} is replaced by the plan's robot name, so a "
+              "controller is sent only its robot's plans (read-only).", read_only=True,
+              check=_joint_topic_check),
     ParamSpec("joint_trajectory_interfaces", list(conv.DEFAULT_TRAJECTORY_INTERFACES),
               "Fields of the JointTrajectory points, as the controller's interface names: "
               "position (required), velocity, acceleration, effort (B u; only a controller "
@@ -242,6 +245,7 @@ class PlannerNode(Node):
         # one publisher per robot (joint_trajectory_publisher), the registered robots'
         # made now, so controllers are matched before the first plan
         self._joint_trajectory_pubs: dict[str, object] = {}
+        self._joint_trajectory_lock = threading.Lock()
         for robot in robot_names():
             self.joint_trajectory_publisher(robot)
         self.contact_forces_pub = self.create_publisher(ContactForceTrajectory,
@@ -474,7 +478,7 @@ class PlannerNode(Node):
         volatile (JOINT_TRAJECTORY_QOS), so no controller is sent a plan that was
         answered before it started."""
         topic = self._p["joint_trajectory_topic"].format(robot=conv.ros_name_token(robot))
-        with self._action_lock:
+        with self._joint_trajectory_lock:
             if topic not in self._joint_trajectory_pubs:
                 self._joint_trajectory_pubs[topic] = self.create_publisher(
                     JointTrajectory, topic, JOINT_TRAJECTORY_QOS)
