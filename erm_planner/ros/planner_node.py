@@ -5,9 +5,9 @@ Interfaces (relative names, so ``/erm_planner/...`` by default):
 * ``~/goal`` (erm_planner_msgs/PlanRequest, subscription): fire-and-forget requests;
   the answer is published on ``~/trajectory``.
 * ``~/plan`` (erm_planner_msgs/srv/PlanTrajectory): request in, PlannedTrajectory out.
-* ``~/plan_trajectory`` (erm_planner_msgs/action/PlanTrajectory): with feedback per
-  solver iteration and cancelation (a cancel stops a running solve; the result
-  has error_code CANCELED).
+* ``~/plan_trajectory`` (erm_planner_msgs/action/PlanTrajectory): with feedback on
+  solver iterations, at most one per ``feedback_min_period`` s, and cancelation (a
+  cancel stops a running solve; the result has error_code CANCELED).
 * ``~/trajectory`` (erm_planner_msgs/PlannedTrajectory): every answer, whatever
   channel its request came on (errors included); reliable + transient_local, so a
   subscriber that starts late still gets the latest ``trajectory_history_depth``.
