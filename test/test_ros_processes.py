@@ -236,3 +236,58 @@ def test_demo_runs_the_main_job(tmp_path):
     assert (out / f"{safe_name('block-reference')}.mcap").exists() and \
         (out / "demo_final_error.png").exists()
     assert "exit codes {'planner_node': 0, 'simulator_node': 0}" in done.stdout
+
+
+def test_erm_plan_launch_starts_both_nodes_as_the_launch_file_does(tmp_path):
+    """`erm-plan launch` (the launch file's job from .venv, where ROS's launch package is
+    not): the same arguments as launch/erm_planner.launch.py, both nodes up with their
+    parameter files, the simulator's output_dir and controller set; SIGINT stops both."""
+    import ast
+    import signal
+
+    launch_file = Path(__file__).resolve().parent.parent / "launch" / "erm_planner.launch.py"
+    declared = {call.args[0].value for call in ast.walk(ast.parse(launch_file.read_text()))
+                if isinstance(call, ast.Call)
+                and getattr(call.func, "id", "") == "DeclareLaunchArgument"}
+    from erm_planner import cli
+    options = set(vars(cli.build_parser().parse_args(["launch"]))) - {"command", "func"}
+    assert options == declared == {"planner_params", "simulator_params", "output_dir",
+                                   "controller"}
+
+    params = tmp_path / "planner.yaml"
+    params.write_text("erm_planner:\n  ros__parameters:\n    queue_depth: 2\n")
+    out = tmp_path / "launched"
+    proc = subprocess.Popen(
+        [str(BIN / "erm-plan"), "launch", "--planner-params", str(params), "--output-dir",
+         str(out), "--controller", "both"], env=_env(), stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT, text=True)
+    harness = NodeHarness()
+    try:
+        status = {}
+        for node in ("erm_planner", "erm_simulator"):
+            client = harness.client.create_client(Trigger, f"/{node}/status",
+                                                  qos_profile=DEFAULT_SERVICE_QOS)
+            assert client.wait_for_service(timeout_sec=60.0), f"{node} did not come up"
+            future = client.call_async(Trigger.Request())
+            assert wait_future(future, 30.0)
+            status[node] = json.loads(future.result().message)
+        assert status["erm_simulator"]["output_dir"] == str(out.resolve())
+        from rcl_interfaces.srv import GetParameters
+        get = harness.client.create_client(GetParameters, "/erm_planner/get_parameters")
+        assert get.wait_for_service(timeout_sec=30.0)
+        future = get.call_async(GetParameters.Request(names=["queue_depth"]))
+        assert wait_future(future, 30.0) and future.result().values[0].integer_value == 2
+        get = harness.client.create_client(GetParameters, "/erm_simulator/get_parameters")
+        assert get.wait_for_service(timeout_sec=30.0)
+        future = get.call_async(GetParameters.Request(names=["controller"]))
+        assert wait_future(future, 30.0) and future.result().values[0].string_value == "both"
+    finally:
+        harness.close()
+        proc.send_signal(signal.SIGINT)
+        try:
+            output, _ = proc.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            output, _ = proc.communicate()
+    assert proc.returncode == 0, output
+    assert "exit codes {'planner_node': 0, 'simulator_node': 0}" in output

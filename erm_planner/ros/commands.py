@@ -1,4 +1,5 @@
-"""erm-plan sub-commands of the ROS 2 side: ``request``, ``replay-mcap`` and ``demo``.
+"""erm-plan sub-commands of the ROS 2 side: ``request``, ``replay-mcap``, ``demo`` and
+``launch``.
 
 ROS 2 imports happen inside the commands, so ``erm-plan plan`` works without them.
 """
@@ -73,6 +74,22 @@ def register(subparsers) -> None:
     p.add_argument("--request", action="append", default=None, metavar="YAML",
                    help="send this request instead of the README's (repeatable)")
     p.set_defaults(func=_demo_command)
+
+    p = subparsers.add_parser(
+        "launch", help="start planner_node and simulator_node with their parameter files, "
+                       "as launch/erm_planner.launch.py does, without ROS's launch package; "
+                       "Ctrl-C stops both")
+    p.add_argument("--planner-params", default=None, metavar="FILE",
+                   help="parameter file of the planner node (default: config/planner.yaml)")
+    p.add_argument("--simulator-params", default=None, metavar="FILE",
+                   help="parameter file of the simulator node (default: "
+                        "config/simulator.yaml)")
+    p.add_argument("--output-dir", default="out",
+                   help="directory of the simulator's recordings (default out/); the "
+                        "nodes' logs go to its logs/")
+    p.add_argument("--controller", choices=("open-loop", "tvlqr", "both"),
+                   default="open-loop", help="the simulator's replay controller")
+    p.set_defaults(func=_launch_command)
 
 
 # ---------------------------------------------------------------------- request
@@ -369,3 +386,55 @@ def _demo_command(args) -> int:
     if _plot(plot, rows):
         print(f"plot: {plot}")
     return status
+
+
+# ---------------------------------------------------------------------- launch
+def _launch_command(args) -> int:
+    """Both nodes as launch/erm_planner.launch.py starts them (same arguments), until
+    Ctrl-C / SIGTERM or until one of them exits."""
+    import signal
+
+    from .params import package_config
+
+    files = {}
+    for name, given, default in (("planner", args.planner_params, "planner.yaml"),
+                                 ("simulator", args.simulator_params, "simulator.yaml")):
+        path = Path(given) if given else package_config(default)
+        if not path.is_file():
+            raise ValueError(f"--{name}-params: no such file {str(path)!r}")
+        files[name] = str(path.resolve())
+    out = Path(args.output_dir).resolve()
+    logs = out / "logs"
+    procs = {
+        "planner_node": start_node("planner_node", ["--params-file", files["planner"]],
+                                   logs / "planner_node.log"),
+        "simulator_node": start_node(
+            "simulator_node", ["--params-file", files["simulator"], "-p",
+                               f"output_dir:={out}", "-p", f"controller:={args.controller}"],
+            logs / "simulator_node.log"),
+    }
+    print(f"erm-plan launch: planner_node ({files['planner']}) and simulator_node "
+          f"({files['simulator']}, output_dir {out}, controller {args.controller}); logs "
+          f"in {logs}; Ctrl-C stops both", flush=True)
+    stop = {"signal": False}
+
+    def on_signal(signum, frame):
+        stop["signal"] = True
+
+    previous = signal.signal(signal.SIGTERM, on_signal)
+    try:
+        while not stop["signal"] and all(p.poll() is None for p in procs.values()):
+            time.sleep(0.2)
+    except KeyboardInterrupt:       # Ctrl-C (the nodes may have taken it already)
+        stop["signal"] = True
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        early = [name for name, proc in procs.items() if proc.poll() is not None]
+        codes = {name: stop_node(proc) for name, proc in procs.items()}
+    print(f"erm-plan launch: nodes stopped (exit codes {codes})", flush=True)
+    if early and not stop["signal"]:
+        for name in early:
+            print(f"{name} exited early (exit {codes[name]}):\n{_tail(logs / f'{name}.log')}",
+                  file=sys.stderr)
+        return 1
+    return 0 if all(code == 0 for code in codes.values()) else 1
