@@ -188,8 +188,12 @@ def strict_violation(result) -> float:
 
 
 def row(result, seconds: float) -> dict:
+    """One answer; ``iterations`` counts the other start's solve too (a library start
+    that fell back, or ``start: best``)."""
+    other = result.start.alternative or {}
     return {"status": str(result.status.value), "solver_status": result.solver_status,
-            "iterations": int(result.iterations), "cost": float(result.cost),
+            "iterations": int(result.iterations) + int(other.get("iterations") or 0),
+            "answer_iterations": int(result.iterations), "cost": float(result.cost),
             "solve_time": float(result.solve_time), "wall_time": seconds,
             "start": result.start.to_dict(),
             "strict_violation": strict_violation(result),
@@ -249,6 +253,12 @@ def run_node(robot: str, family: list[dict]) -> list[dict]:
     return rows
 
 
+def _iterations(r: dict) -> int:
+    """A row's IPOPT iterations, the other start's included."""
+    other = r["start"].get("alternative") or {}
+    return int(r.get("answer_iterations", r["iterations"])) + int(other.get("iterations") or 0)
+
+
 def summary(cold: list[dict], other: list[dict]) -> dict:
     """One library run against the cold one, request by request."""
     ok = [i for i, c in enumerate(cold) if c["status"] == "success"]
@@ -257,10 +267,10 @@ def summary(cold: list[dict], other: list[dict]) -> dict:
     cold_costs = [cold[i]["cost"] for i in both]
     other_costs = [other[i]["cost"] for i in both]
     return {
-        "iterations": sum(r["iterations"] for r in other),
-        "cold_iterations": sum(r["iterations"] for r in cold),
-        "iteration_ratio": (sum(r["iterations"] for r in other)
-                            / max(sum(r["iterations"] for r in cold), 1)),
+        "iterations": sum(_iterations(r) for r in other),
+        "cold_iterations": sum(_iterations(r) for r in cold),
+        "iteration_ratio": (sum(_iterations(r) for r in other)
+                            / max(sum(_iterations(r) for r in cold), 1)),
         "median_cost": statistics.median(other_costs) if other_costs else math.nan,
         "cold_median_cost": statistics.median(cold_costs) if cold_costs else math.nan,
         "cost_ratio_geomean": (math.exp(statistics.fmean(math.log(r) for r in ratios))
@@ -285,7 +295,21 @@ def main(argv=None) -> int:
     ap.add_argument("--requests", type=int, default=None,
                     help="only the first N requests of each family")
     ap.add_argument("--output", default=os.path.join(HERE, "results", "plan-library.json"))
+    ap.add_argument("--summarize", nargs="+", default=None, metavar="FILE",
+                    help="only print (and write back) the summaries of these results files")
     args = ap.parse_args(argv)
+    if args.summarize:
+        for path in args.summarize:
+            with open(path) as f:
+                data = json.load(f)
+            for robot, runs in data["robots"].items():
+                for via in ("planner", "node"):
+                    if via in runs:
+                        runs[f"{via}_summary"] = summary(runs["cold"], runs[via])
+                        print(robot, via, json.dumps(runs[f"{via}_summary"]))
+            with open(path, "w") as f:
+                json.dump(data, f, indent=1, default=float)
+        return 0
     out: dict = {"machine": {"cpus": os.cpu_count(), "loadavg": os.getloadavg()},
                  "robots": {}}
     if os.path.exists(args.output):

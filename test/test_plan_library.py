@@ -269,3 +269,43 @@ def test_a_start_from_a_stored_plan_runs_only_the_chains_final_stage(robot_regis
     chain = planner.plan(PlanRequest(model=leg, friction_mean=0.9), scenario=every,
                          start_plan=cold)
     assert chain.success and chain.start.source == "plan" and len(chain.stages) == 4
+
+
+def test_erm_plan_plan_with_a_library_directory(tmp_path, capsys):
+    from erm_planner.cli import main
+
+    library = tmp_path / "plans"
+    first, second = tmp_path / "a.json", tmp_path / "b.json"
+    assert main(["plan", "--model", "block", "--knots", "41", "--library", str(library),
+                 "--output", str(first)]) == 0
+    assert main(["plan", "--model", "block", "--knots", "41", "--goal-state",
+                 "4.5,0.5,0,0", "--library", str(library), "--output", str(second)]) == 0
+    out = capsys.readouterr().out
+    assert "start=cold" in out and "start=library entry" in out
+    answer = PlanResult.from_json(second)
+    assert answer.start.source == "library" and answer.start.distance == pytest.approx(0.5)
+    assert len(list(library.glob("*.json"))) == 2
+    cold = tmp_path / "c.json"
+    assert main(["plan", "--model", "block", "--knots", "41", "--goal-state", "4.5,0.5,0,0",
+                 "--library", str(library), "--start", "cold", "--output", str(cold)]) == 0
+    assert PlanResult.from_json(cold).start.source == "cold"
+
+
+def test_a_study_plans_from_its_library_directory(tmp_path):
+    from erm_planner.study import StudyConfig, run_study
+
+    config = StudyConfig(model="block", sigmas=[0.1], frictions=[0.5], height_offsets=[0.0],
+                         workers=1, knots=21, worst_case=False, figures=False,
+                         library=str(tmp_path / "plans"))
+    first = run_study(config, tmp_path / "one", progress=lambda line: None)
+    assert first.plans["reference"].start.source == "cold"
+    again = run_study(config, tmp_path / "two", progress=lambda line: None)
+    assert again.plans["reference"].start.source == "library"
+    assert again.plans["reference"].start.distance == 0.0
+    # the ERM plan starts from the study's own reference either way
+    assert again.plans["erm sigma=0.1"].start.source == "plan"
+    cold = run_study(dataclasses.replace(config, start="cold"), tmp_path / "three",
+                     progress=lambda line: None)
+    assert cold.plans["reference"].start.source == "cold"
+    assert cold.plans["erm sigma=0.1"].cost == pytest.approx(
+        first.plans["erm sigma=0.1"].cost, rel=1e-12)
