@@ -202,6 +202,13 @@ def row(result, seconds: float) -> dict:
             else dict(vars(result.contact))}
 
 
+def with_knots(family: list[dict], knots: int, default: int) -> list[dict]:
+    """``family`` on ``knots`` knots where it uses the scenario's ``default``; a request
+    that varies the knots keeps its ratio to the default."""
+    return [{**f, "knots": max(3, round(f.get("knots", default) * knots / default))}
+            for f in family]
+
+
 def run_planner(robot: str, family: list[dict], planner: Planner, label: str) -> list[dict]:
     rows = []
     for i, fields in enumerate(family):
@@ -248,7 +255,6 @@ def run_node(robot: str, family: list[dict]) -> list[dict]:
             print(f"[node] {robot} {i:2d}: {out['status']} it={out['iterations']} "
                   f"cost={out['cost']:.6g} start={answer.start_source} "
                   f"{answer.start_note}", flush=True)
-        node.destroy_node()
     del rclpy
     return rows
 
@@ -294,6 +300,9 @@ def main(argv=None) -> int:
                     choices=["planner", "node"])
     ap.add_argument("--requests", type=int, default=None,
                     help="only the first N requests of each family")
+    ap.add_argument("--knots", type=int, default=None,
+                    help="the families on this many knots instead of each scenario's "
+                         "(the varied ones scaled alike)")
     ap.add_argument("--output", default=os.path.join(HERE, "results", "plan-library.json"))
     ap.add_argument("--summarize", nargs="+", default=None, metavar="FILE",
                     help="only print (and write back) the summaries of these results files")
@@ -318,6 +327,9 @@ def main(argv=None) -> int:
     get_robot(LEG)
     for robot in args.models:
         family = FAMILIES[robot]()[:args.requests]
+        if args.knots:
+            family = with_knots(family, args.knots,
+                                load_scenario(model_name(robot)).knots)
         runs = {"requests": family,
                 "cold": run_planner(robot, family, Planner(), "cold")}
         if "planner" in args.via:

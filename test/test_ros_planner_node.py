@@ -305,3 +305,11 @@ def test_parameters_are_declared_with_ranges_and_validated(harness, shared_plann
     assert node._solver_options() == {"mu_init": 0.1}
     assert set_one("max_solve_time", 10.0).successful
     assert node.get_parameter("max_solve_time").value == 10.0
+
+
+def test_destroying_the_node_twice_is_harmless(harness):
+    """A session that destroys the nodes it was given after their owner did (RosSession
+    of erm_planner.ros.client) must not fail on the second call."""
+    node = PlannerNode(context=harness.context)
+    node.destroy_node()
+    node.destroy_node()

@@ -226,6 +226,7 @@ class PlannerNode(Node):
     def __init__(self, *, defaults_file: str | None = None, planner: Planner | None = None,
                  **kwargs):
         super().__init__(NODE_NAME, **kwargs)
+        self._destroyed = False
         yaml_file = defaults_file if defaults_file is not None else \
             package_config("planner.yaml")
         self._p = declare(self, PARAMETERS, load_yaml_parameters(NODE_NAME, yaml_file))
@@ -610,6 +611,11 @@ class PlannerNode(Node):
         self.broker.stop(timeout)
 
     def destroy_node(self):
+        # once: a second call (a session that destroys the nodes it was given, after
+        # their owner did) returns at once, as the action server cannot be destroyed twice
+        if self._destroyed:
+            return None
+        self._destroyed = True
         self.stop()
         # the gains of plans answered before the stop are still published, within
         # GAINS_DRAIN_TIMEOUT; past it the rest are dropped, not published on a
