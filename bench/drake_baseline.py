@@ -3,6 +3,7 @@
     make bench-drake                                   # sets up bench/.venv-drake once, then runs
     bash bench/setup-drake.sh              # only the set-up (pinned: requirements-drake.txt)
     .venv/bin/python bench/drake_baseline.py [--runs 5] [--output bench/results-drake.json]
+    .venv/bin/python bench/drake_baseline.py --robots cart hopper [--knots 31] --output FILE
 
 Drake is an optional *benchmark* dependency, never a runtime one. It lives in its own venv
 (bench/.venv-drake, from bench/requirements-drake.txt), away from the ROS wheels of .venv.
@@ -59,6 +60,29 @@ beforehand (erm_planner: Planner.plan on its cached solver; Drake: Solver.Solve 
 built MathematicalProgram); the runs of the three solvers are interleaved, run by run, and
 the ratio erm_planner / baseline is taken run by run, so load from other processes on the
 machine hits all of them alike.
+
+The cart and the hopper (``--robots cart hopper``). Their dynamics are trigonometric, so
+their rows are not quadratic: bench/drake_export.py cuts each stage's NLP into local
+pieces (blocks of rows, cost terms), writes the affine blocks and the quadratic cost
+terms exactly and evaluates the others with CasADi Functions of their own variables, as
+Drake costs and constraints (its docstring says how). erm_planner plans the robot's
+reference (the cart: feasibility and optimal stages; the hopper: its seven relaxations
+s = 10 .. 0) and one ERM from it (the cart's distance ERM at height_sigma 0.01 m; the
+hopper's combined ERM at height_sigma 0.05 m, friction_sigma 0.01, three relaxations),
+with every IPOPT solve recorded as it is made (the stage's transcription, parameters,
+bounds and start point: ``recorded_stages``). Each stage's NLP is then checked in Drake
+(g, f and grad f at the start and at three random points within the bounds, relative
+error <= 1e-9, else the script stops) and solved by SNOPT from the same start point as
+erm_planner's IPOPT had for that stage, with the authors' SNOPT settings
+(``AUTHORS_SNOPT_OPTIONS``: tolerances 1e-6, the iteration limits and scaling of their
+runs; erm_planner's IPOPT runs at 1e-8). A stage that erm_planner starts from the
+previous stage's multipliers as well is marked (``start_with_multipliers``): Drake's
+Solve takes a primal start only. Each solution is scored by erm_planner's measures on
+the stage's NLP: cost, the largest constraint or bound violation, the strict
+complementarity of the pairs the stage enforces (max of a*b, -a, -b, the relaxation s
+not subtracted: at s > 0 it is s-sized by design) and the dynamics defect. SNOPT's
+time contains the Python evaluation of the non-affine pieces, counted apart
+(``python_evaluation_s``). One run per stage (minutes for the hopper), no repetition.
 """
 
 from __future__ import annotations
@@ -74,6 +98,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -82,6 +107,17 @@ ROOT = Path(__file__).resolve().parent.parent
 DRAKE_VENV_PYTHON = ROOT / "bench" / ".venv-drake" / "bin" / "python"
 SETUP_HINT = "bash bench/setup-drake.sh   (or: make bench-drake)"
 
+
+
+def _bench_module(name: str):
+    """A sibling module of bench/ (bench is no package; this script is also loaded by path)."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(f"bench_{name}",
+                                                  Path(__file__).resolve().parent / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def _erm_pairs(tr) -> tuple:
@@ -449,6 +485,272 @@ def solve_drake(kind: str, case: Case, dp: DrakeProgram):
     return elapsed, result, status, (int(found[-1]) if found else None)
 
 
+# ---------------------------------------------------------------------------- cart, hopper
+# The authors' SNOPT settings for the cart and the hopper (GTLIDAR/RobustContactERM, the
+# "SNOPT Settings" of each run's report.txt, e.g. examples/FootedHopper/PaperResults/
+# Feasible_Slack_Duration/Duration3/Slack_0E+00/report.txt): tolerances 1e-6, at most
+# 5000 major and 50000 minor iterations in all, SNOPT's scaling of the linear rows.
+AUTHORS_SNOPT_OPTIONS = {"Major feasibility tolerance": 1e-6,
+                         "Major optimality tolerance": 1e-6,
+                         "Minor feasibility tolerance": 1e-6,
+                         "Major iterations limit": 5000, "Iterations limit": 50000,
+                         "Minor iterations limit": 500, "Superbasics limit": 1500,
+                         "Scale option": 1, "Elastic weight": 1e4}
+
+
+@contextmanager
+def recorded_stages():
+    """Every IPOPT solve that erm_planner makes inside the block, as it makes it: the
+    stage's transcription, parameters, bounds, start point and outcome (CachedSolver.solve
+    wrapped, its behaviour unchanged)."""
+    from erm_planner.optimization.solver import CachedSolver
+    records: list[dict] = []
+    original = CachedSolver.solve
+
+    def solve(self, w0, p, lbx, ubx, **kwargs):
+        outcome = original(self, w0, p, lbx, ubx, **kwargs)
+        records.append({"tr": self.transcription, "w0": np.array(w0, float),
+                        "p": np.array(p, float), "lbx": np.array(lbx, float),
+                        "ubx": np.array(ubx, float),
+                        "multipliers": kwargs.get("lam_g0") is not None,
+                        "outcome": outcome})
+        return outcome
+
+    CachedSolver.solve = solve          # type: ignore[method-assign]
+    try:
+        yield records
+    finally:
+        CachedSolver.solve = original   # type: ignore[method-assign]
+
+
+class StageNLP:
+    """One recorded stage's NLP with its parameters substituted: w, f(w), g(w), bounds."""
+
+    def __init__(self, record: dict, label: str):
+        import casadi as ca
+        tr = record["tr"]
+        self.tr, self.label = tr, label
+        self.p, self.w0 = record["p"], record["w0"]
+        self.lbx, self.ubx = record["lbx"], record["ubx"]
+        self.lbg, self.ubg = np.asarray(tr.lbg, float), np.asarray(tr.ubg, float)
+        p = ca.SX(ca.DM(self.p))
+        self.w = tr.nlp["x"]
+        self.f = ca.substitute(tr.nlp["f"], tr.nlp["p"], p)
+        self.g = ca.substitute(tr.nlp["g"], tr.nlp["p"], p)
+        self.fg = ca.Function("fg", [self.w], [self.f, self.g])
+        self.outcome = record["outcome"]
+        self.multipliers = record["multipliers"]
+
+    def check_points(self, rng, count: int = 3) -> list:
+        """The start point and random points around it within the bounds."""
+        free = np.where(self.lbx == self.ubx, 0.0, 1.0)
+        scale = 0.1 * (1.0 + np.abs(self.w0))
+        return [self.w0] + [np.clip(self.w0 + free * scale * rng.normal(size=self.w0.size),
+                                    self.lbx, self.ubx) for _ in range(count)]
+
+    def score(self, x) -> dict:
+        """erm_planner's measures of a point of this NLP: cost, the largest violation of
+        its constraints and bounds, the strict complementarity of the pairs it enforces
+        (a*b, -a, -b recomputed from the diagnostics: the relaxation s not subtracted),
+        the largest dynamics defect."""
+        from erm_planner.planner import complementarity_violation
+        x = np.asarray(x, float)
+        f, g = (np.asarray(v, float).ravel() for v in self.fg(x))
+        values = self.tr.diagnostic_values(x, self.p)
+        handling = self.tr.handling
+        violation = float(np.max(np.concatenate([self.lbg - g, g - self.ubg,
+                                                 self.lbx - x, x - self.ubx, [0.0]])))
+        return {"cost": float(f[0]), "max_constraint_violation": violation,
+                "strict_complementarity_violation": complementarity_violation(
+                    values, handling.enforced_pairs(), handling.penalized_pairs()),
+                "max_dynamics_residual": float(np.max(np.abs(values["defects"]),
+                                                      initial=0.0))}
+
+
+def _iterations_from_print_file(kind: str, text: str) -> dict:
+    if kind == "snopt":
+        major = re.findall(r"No\. of major iterations\s+(\d+)", text)
+        minor = re.findall(r"No\. of iterations\s+(\d+)", text)
+        return {"iterations": int(major[-1]) if major else None,
+                "minor_iterations": int(minor[-1]) if minor else None}
+    found = re.findall(r"Number of Iterations\.*:\s*(\d+)", text)
+    return {"iterations": int(found[-1]) if found else None}
+
+
+def solve_exported(kind: str, stage: StageNLP, exported, options: dict,
+                   budget_s: float | None = None) -> dict:
+    """One timed Drake solve of the stage from erm_planner's start point of it, ended
+    after ``budget_s`` seconds (then no solution is scored). Drake's SNOPT writes no
+    iteration log to its print file, so SNOPT's effort is given as its evaluations of
+    the NLP (each with its gradient), at least one per major iteration."""
+    from pydrake.solvers import IpoptSolver, SnoptSolver
+    solver = SnoptSolver() if kind == "snopt" else IpoptSolver()
+    timer = exported.timer
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "solver.out")
+        so = _solver_options(solver.solver_id(), options, path)
+        start = time.perf_counter()
+        timer.update(calls=0, seconds=0.0, evaluations=0,
+                     deadline=start + budget_s if budget_s else None)
+        try:
+            result = solver.Solve(exported.prog, stage.w0, so)
+        except RuntimeError as exc:
+            if "TimeBudgetReached" not in str(exc) and "time budget" not in str(exc):
+                raise
+            result = None
+        finally:
+            timer["deadline"] = None
+        elapsed = time.perf_counter() - start
+        try:
+            text = Path(path).read_text(errors="replace")
+        except OSError:
+            text = ""
+    effort = {**_iterations_from_print_file(kind, text), "evaluations": timer["evaluations"],
+              "solve_s": elapsed, "python_evaluation_s": timer["seconds"],
+              "python_calls": timer["calls"]}
+    if result is None:
+        return {"status": f"stopped: time budget {budget_s:g} s reached", **effort,
+                "cost": None, "max_constraint_violation": None,
+                "strict_complementarity_violation": None, "max_dynamics_residual": None,
+                "w": None}
+    details = result.get_solver_details()
+    status = (f"SNOPT info {details.info}" if kind == "snopt"
+              else details.ConvertStatusToString())
+    x = result.GetSolution(exported.z)
+    return {"status": ("success" if result.is_success() else "failed") + f" ({status})",
+            **effort, **stage.score(x), "w": x}
+
+
+def robot_ipopt_options() -> dict:
+    """Drake's IPOPT on a cart or hopper stage: erm_planner's tolerances; limited-memory
+    Hessian and SPRAL, as Drake's IPOPT has them (see ipopt_options_for)."""
+    from erm_planner.optimization.solver import DEFAULT_SOLVER_OPTIONS
+    keep = ("tol", "constr_viol_tol", "acceptable_iter", "max_iter", "mu_strategy")
+    return {**{k: DEFAULT_SOLVER_OPTIONS[k] for k in keep}, "print_level": 0}
+
+
+def run_planner_case(planner, name: str, request, kinds, warm_start=None,
+                     snopt_options=None, ipopt_options=None, rng=None,
+                     check_only: bool = False, budget_s: float | None = None
+                     ) -> tuple[dict, object]:
+    """erm_planner plans ``request`` (every stage recorded), then each stage's NLP goes to
+    Drake: checked against erm_planner's, then solved by each of ``kinds`` from the point
+    erm_planner's IPOPT started that stage from."""
+    drake_export = _bench_module("drake_export")
+    rng = np.random.default_rng(0) if rng is None else rng
+    with recorded_stages() as records:
+        result = planner.plan(request, warm_start=warm_start)
+    if len(records) != len(result.stages):
+        raise SystemExit(f"drake_baseline: {name}: {len(records)} solves recorded for "
+                         f"{len(result.stages)} stages")
+    stages = []
+    for record, report in zip(records, result.stages):
+        stage = StageNLP(record, report.label)
+        exported = drake_export.ExportedProgram(stage.w, stage.f, stage.g, stage.lbg,
+                                                stage.ubg, stage.lbx, stage.ubx)
+        check = drake_export.check(exported, stage.w, stage.f, stage.g,
+                                   stage.check_points(rng))
+        worst = max(check["max_rel_error_g"], check["max_rel_error_f"],
+                    check["max_rel_error_grad_f"])
+        if worst > 1e-9:
+            raise SystemExit(f"drake_baseline: {name}, stage {report.label}: the Drake "
+                             f"program differs from erm_planner's NLP ({check})")
+        entry = {"stage": report.label, "nlp": exported.describe(), "identical_check": check,
+                 "start_with_multipliers": stage.multipliers, "solvers": {}}
+        ours = stage.score(stage.outcome.w)
+        entry["solvers"]["erm_planner"] = {
+            "solver": "erm_planner (CasADi + IPOPT + MUMPS, exact Hessian)",
+            "status": f"{report.outcome.value} ({report.solver_status})",
+            "iterations": report.iterations, "solve_s": report.solve_time, **ours}
+        if not check_only:
+            for kind in kinds:
+                options = snopt_options if kind == "snopt" else ipopt_options
+                out = solve_exported(kind, stage, exported, options, budget_s)
+                out.pop("w")
+                entry["solvers"][kind] = out
+                print(f"  {report.label}: {kind} {out['status']}, {out['solve_s']:.1f} s",
+                      flush=True)
+        stages.append(entry)
+        print_stage(name, entry)
+    totals = {}
+    for key in ("erm_planner", *([] if check_only else kinds)):
+        rows = [s["solvers"][key] for s in stages]
+        totals[key] = {"iterations": (sum(r["iterations"] for r in rows)
+                                      if all(r["iterations"] is not None for r in rows)
+                                      else None),
+                       "solve_s": sum(r["solve_s"] for r in rows),
+                       "final_stage": {k: rows[-1][k] for k in
+                                       ("status", "cost", "max_constraint_violation",
+                                        "strict_complementarity_violation")}}
+        if key != "erm_planner":
+            ours = stages[-1]["solvers"]["erm_planner"]["cost"]
+            totals[key].update(
+                evaluations=sum(r["evaluations"] for r in rows),
+                python_evaluation_s=sum(r["python_evaluation_s"] for r in rows),
+                erm_planner_time_over_this=totals["erm_planner"]["solve_s"]
+                / totals[key]["solve_s"],
+                stopped_by_budget=sum(r["cost"] is None for r in rows),
+                final_cost_rel_diff_vs_erm_planner=(
+                    None if rows[-1]["cost"] is None
+                    else (rows[-1]["cost"] - ours) / max(1.0, abs(ours))))
+    return {"case": name, "request": result.request.to_dict(), "knots": result.request.knots,
+            "plan_status": result.status.value, "stages": stages, "totals": totals}, result
+
+
+def print_stage(name: str, entry: dict):
+    nlp, check = entry["nlp"], entry["identical_check"]
+    err = max(check["max_rel_error_g"], check["max_rel_error_f"], check["max_rel_error_grad_f"])
+    print(f"\n== {name} / {entry['stage']}  (NLP {nlp['variables']} variables, "
+          f"{nlp['constraint_rows']} rows; Drake = erm_planner NLP to {err:.1e} at "
+          f"{check['points']} points)")
+    print(f"{'solver':12s} {'status':34s} {'iter':>6s} {'s':>8s} {'cost':>16s} "
+          f"{'constr.viol':>11s} {'compl.viol':>10s}")
+    for key, r in entry["solvers"].items():
+        it = (str(r["iterations"]) if r["iterations"] is not None
+              else f"{r.get('evaluations', '-')}ev")
+        if r["cost"] is None:
+            print(f"{key:12s} {r['status'][:34]:34s} {it:>6s} {r['solve_s']:8.2f}")
+            continue
+        print(f"{key:12s} {r['status'][:34]:34s} {it:>6s} {r['solve_s']:8.2f} "
+              f"{r['cost']:16.8g} {r['max_constraint_violation']:11.1e} "
+              f"{r['strict_complementarity_violation']:10.1e}", flush=True)
+
+
+ROBOT_CASES = {
+    # robot: (ERM request fields); the ERM starts from the robot's reference plan
+    "cart": {"method": "erm", "height_sigma": 0.01},
+    "hopper": {"method": "erm", "height_sigma": 0.05, "friction_sigma": 0.01},
+}
+
+
+def run_robot(planner, robot: str, kinds, knots=None, snopt_options=None,
+              ipopt_options=None, rng=None, check_only=False, cases=("reference", "erm"),
+              budget_s=None):
+    from erm_planner.planner import PlanRequest
+    entries = []
+    ref_request = PlanRequest(model=robot, method="reference", knots=knots)
+    entry, reference = run_planner_case(planner, f"{robot} reference", ref_request, kinds,
+                                        snopt_options=snopt_options,
+                                        ipopt_options=ipopt_options, rng=rng,
+                                        check_only=check_only, budget_s=budget_s)
+    if "reference" in cases:
+        entries.append(entry)
+    if "erm" in cases:
+        if not reference.success:
+            raise SystemExit(f"drake_baseline: erm_planner's {robot} reference failed: "
+                             f"{reference.message}")
+        fields = ROBOT_CASES[robot]
+        erm_request = PlanRequest(model=robot, knots=knots, **fields)
+        label = f"{robot} ERM " + ", ".join(f"{k} {v:g}" for k, v in fields.items()
+                                              if k != "method")
+        entry, _ = run_planner_case(planner, label, erm_request, kinds,
+                                    warm_start=reference, snopt_options=snopt_options,
+                                    ipopt_options=ipopt_options, rng=rng,
+                                    check_only=check_only, budget_s=budget_s)
+        entries.append(entry)
+    return entries
+
+
 # ---------------------------------------------------------------------------- the run
 def machine_info() -> dict:
     model = ""
@@ -565,6 +867,24 @@ def main(argv=None) -> int:
     parser.add_argument("--solvers", nargs="+", default=["snopt", "ipopt"],
                         choices=["snopt", "ipopt"],
                         help="the Drake solvers to run (Drake's IPOPT takes ~6 min on the ERM)")
+    parser.add_argument("--robots", nargs="+", default=["block"],
+                        choices=["block", "cart", "hopper"],
+                        help="block: the block's quadratic NLP (--runs, --erm-runs, "
+                             "--sigma); cart, hopper: each stage of the reference and of one "
+                             "ERM (cart height_sigma 0.01 m, hopper combined, height_sigma "
+                             "0.05 m), one run, the authors' SNOPT settings")
+    parser.add_argument("--robot-solvers", nargs="+", default=["snopt"],
+                        choices=["snopt", "ipopt"],
+                        help="the Drake solvers for the cart and hopper stages (Drake's "
+                             "IPOPT has no exact Hessian: L-BFGS)")
+    parser.add_argument("--stage-budget", type=float, default=600.0,
+                        help="cart and hopper: seconds a Drake solve of one stage may take "
+                             "(then it is stopped and reported so, unscored; 0: no limit)")
+    parser.add_argument("--knots", type=int, default=None,
+                        help="cart and hopper knots (default: the scenario's, 101)")
+    parser.add_argument("--check-only", action="store_true",
+                        help="cart and hopper: build and check each stage's Drake program "
+                             "against erm_planner's NLP, solve nothing with Drake")
     parser.add_argument("--output", default=str(ROOT / "bench" / "results-drake.json"))
     args = parser.parse_args(argv)
     if not HAVE_DRAKE:
@@ -578,7 +898,7 @@ def main(argv=None) -> int:
 
     import casadi
 
-    from erm_planner.planner import Planner, PlanRequest
+    from erm_planner.planner import Planner
     drake_version = version("drake")
 
     rng = np.random.default_rng(0)
@@ -589,6 +909,33 @@ def main(argv=None) -> int:
     options = json.loads(args.erm_planner_options)
     if options:
         print(f"erm_planner solver options: {options}")
+    robots = []
+    for robot in (r for r in args.robots if r != "block"):
+        robots += run_robot(planner, robot, args.robot_solvers, knots=args.knots,
+                            snopt_options=AUTHORS_SNOPT_OPTIONS,
+                            ipopt_options=robot_ipopt_options(), rng=rng,
+                            check_only=args.check_only, cases=args.cases,
+                            budget_s=args.stage_budget)
+    entries = []
+    if "block" in args.robots:
+        entries = run_block(planner, args, options, rng)
+    try:
+        machine["loadavg_end"] = os.getloadavg()
+    except OSError:
+        pass
+    with open(args.output, "w") as f:
+        json.dump({"machine": machine, "drake": drake_version,
+                   "casadi": casadi.__version__,
+                   "snopt_options": SNOPT_OPTIONS, "erm_planner_options": options,
+                   "cases": entries,
+                   "robot_snopt_options": AUTHORS_SNOPT_OPTIONS, "robots": robots},
+                  f, indent=1)
+    print(f"\nwrote {args.output}")
+    return 0
+
+
+def run_block(planner, args, options, rng) -> list:
+    from erm_planner.planner import PlanRequest
     ref_request = PlanRequest(model="block", method="reference", solver_options=options)
     reference = planner.plan(ref_request)
     if not reference.success:
@@ -604,17 +951,7 @@ def main(argv=None) -> int:
         entries.append(run_case(Case(planner, erm_request, warm_start=reference),
                                 args.erm_runs, rng, args.solvers))
         print_case(entries[-1])
-    try:
-        machine["loadavg_end"] = os.getloadavg()
-    except OSError:
-        pass
-    with open(args.output, "w") as f:
-        json.dump({"machine": machine, "drake": drake_version,
-                   "casadi": casadi.__version__,
-                   "snopt_options": SNOPT_OPTIONS, "erm_planner_options": options,
-                   "cases": entries}, f, indent=1)
-    print(f"\nwrote {args.output}")
-    return 0
+    return entries
 
 
 if __name__ == "__main__":
