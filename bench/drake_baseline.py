@@ -578,11 +578,11 @@ def _iterations_from_print_file(kind: str, text: str) -> dict:
 
 
 def solve_exported(kind: str, stage: StageNLP, exported, options: dict,
-                   budget_s: float | None = None) -> dict:
-    """One timed Drake solve of the stage from erm_planner's start point of it, ended
-    after ``budget_s`` seconds (then no solution is scored). Drake's SNOPT writes no
-    iteration log to its print file, so SNOPT's effort is given as its evaluations of
-    the NLP (each with its gradient), at least one per major iteration."""
+                   budget_s: float | None = None, start_point=None) -> dict:
+    """One timed Drake solve of the stage from ``start_point`` (default erm_planner's start
+    point of it), ended after ``budget_s`` seconds (then no solution is scored). Drake's
+    SNOPT writes no iteration log to its print file, so SNOPT's effort is given as its
+    evaluations of the NLP (each with its gradient), at least one per major iteration."""
     from pydrake.solvers import IpoptSolver, SnoptSolver
     solver = SnoptSolver() if kind == "snopt" else IpoptSolver()
     timer = exported.timer
@@ -593,7 +593,8 @@ def solve_exported(kind: str, stage: StageNLP, exported, options: dict,
         timer.update(calls=0, seconds=0.0, evaluations=0,
                      deadline=start + budget_s if budget_s else None)
         try:
-            result = solver.Solve(exported.prog, stage.w0, so)
+            result = solver.Solve(exported.prog,
+                                  stage.w0 if start_point is None else start_point, so)
         except RuntimeError as exc:
             if "TimeBudgetReached" not in str(exc) and "time budget" not in str(exc):
                 raise
@@ -631,11 +632,14 @@ def robot_ipopt_options() -> dict:
 
 def run_planner_case(planner, name: str, request, kinds, warm_start=None,
                      snopt_options=None, ipopt_options=None, rng=None,
-                     check_only: bool = False, budget_s: float | None = None
-                     ) -> tuple[dict, object]:
+                     check_only: bool = False, budget_s: float | None = None,
+                     chain: bool = False) -> tuple[dict, object]:
     """erm_planner plans ``request`` (every stage recorded), then each stage's NLP goes to
     Drake: checked against erm_planner's, then solved by each of ``kinds`` from the point
-    erm_planner's IPOPT started that stage from."""
+    erm_planner's IPOPT started that stage from; with ``chain``, every stage after the
+    first from the Drake solver's own previous solution instead (clipped to the stage's
+    bounds; erm_planner's start where that solve was stopped or the variables differ),
+    as the authors' pipelines warm-start each stage from the previous one."""
     drake_export = _bench_module("drake_export")
     rng = np.random.default_rng(0) if rng is None else rng
     with recorded_stages() as records:
@@ -644,6 +648,7 @@ def run_planner_case(planner, name: str, request, kinds, warm_start=None,
         raise SystemExit(f"drake_baseline: {name}: {len(records)} solves recorded for "
                          f"{len(result.stages)} stages")
     stages = []
+    previous: dict = {}        # the Drake solver's last solution (chain)
     for record, report in zip(records, result.stages):
         stage = StageNLP(record, report.label)
         exported = drake_export.ExportedProgram(stage.w, stage.f, stage.g, stage.lbg,
@@ -665,8 +670,14 @@ def run_planner_case(planner, name: str, request, kinds, warm_start=None,
         if not check_only:
             for kind in kinds:
                 options = snopt_options if kind == "snopt" else ipopt_options
-                out = solve_exported(kind, stage, exported, options, budget_s)
-                out.pop("w")
+                own = previous.get(kind)
+                start_point = (np.clip(own, stage.lbx, stage.ubx)
+                               if chain and own is not None and own.size == stage.w0.size
+                               else None)
+                out = solve_exported(kind, stage, exported, options, budget_s, start_point)
+                out["start"] = ("erm_planner's start of the stage" if start_point is None
+                                else f"{kind}'s previous stage")
+                previous[kind] = out.pop("w")
                 entry["solvers"][kind] = out
                 print(f"  {report.label}: {kind} {out['status']}, {out['solve_s']:.1f} s",
                       flush=True)
@@ -694,7 +705,8 @@ def run_planner_case(planner, name: str, request, kinds, warm_start=None,
                     None if rows[-1]["cost"] is None
                     else (rows[-1]["cost"] - ours) / max(1.0, abs(ours))))
     return {"case": name, "request": result.request.to_dict(), "knots": result.request.knots,
-            "plan_status": result.status.value, "stages": stages, "totals": totals}, result
+            "plan_status": result.status.value, "chain": chain, "stages": stages,
+            "totals": totals}, result
 
 
 def print_stage(name: str, entry: dict):
@@ -725,14 +737,15 @@ ROBOT_CASES = {
 
 def run_robot(planner, robot: str, kinds, knots=None, snopt_options=None,
               ipopt_options=None, rng=None, check_only=False, cases=("reference", "erm"),
-              budget_s=None):
+              budget_s=None, chain=False):
     from erm_planner.planner import PlanRequest
     entries = []
     ref_request = PlanRequest(model=robot, method="reference", knots=knots)
     entry, reference = run_planner_case(planner, f"{robot} reference", ref_request, kinds,
                                         snopt_options=snopt_options,
                                         ipopt_options=ipopt_options, rng=rng,
-                                        check_only=check_only, budget_s=budget_s)
+                                        check_only=check_only, budget_s=budget_s,
+                                        chain=chain)
     if "reference" in cases:
         entries.append(entry)
     if "erm" in cases:
@@ -746,7 +759,8 @@ def run_robot(planner, robot: str, kinds, knots=None, snopt_options=None,
         entry, _ = run_planner_case(planner, label, erm_request, kinds,
                                     warm_start=reference, snopt_options=snopt_options,
                                     ipopt_options=ipopt_options, rng=rng,
-                                    check_only=check_only, budget_s=budget_s)
+                                    check_only=check_only, budget_s=budget_s,
+                                    chain=chain)
         entries.append(entry)
     return entries
 
@@ -880,6 +894,10 @@ def main(argv=None) -> int:
     parser.add_argument("--stage-budget", type=float, default=600.0,
                         help="cart and hopper: seconds a Drake solve of one stage may take "
                              "(then it is stopped and reported so, unscored; 0: no limit)")
+    parser.add_argument("--chain", action="store_true",
+                        help="cart and hopper: each Drake stage after a case's first starts "
+                             "from that solver's own previous solution (default: from "
+                             "erm_planner's start of the stage)")
     parser.add_argument("--knots", type=int, default=None,
                         help="cart and hopper knots (default: the scenario's, 101)")
     parser.add_argument("--check-only", action="store_true",
@@ -915,7 +933,7 @@ def main(argv=None) -> int:
                             snopt_options=AUTHORS_SNOPT_OPTIONS,
                             ipopt_options=robot_ipopt_options(), rng=rng,
                             check_only=args.check_only, cases=args.cases,
-                            budget_s=args.stage_budget)
+                            budget_s=args.stage_budget, chain=args.chain)
     entries = []
     if "block" in args.robots:
         entries = run_block(planner, args, options, rng)
