@@ -487,7 +487,8 @@ def solve_drake(kind: str, case: Case, dp: DrakeProgram):
 
 # ---------------------------------------------------------------------------- cart, hopper
 # The authors' SNOPT settings for the cart and the hopper (GTLIDAR/RobustContactERM, the
-# "SNOPT Settings" of each run's report.txt, e.g. examples/FootedHopper/PaperResults/
+# "SNOPT Settings" of each run's report.txt, the same in examples/ContactDrivenCart/
+# Revisions/Timed/Optimal/report.txt and examples/FootedHopper/PaperResults/
 # Feasible_Slack_Duration/Duration3/Slack_0E+00/report.txt): tolerances 1e-6, at most
 # 5000 major and 50000 minor iterations in all, SNOPT's scaling of the linear rows.
 AUTHORS_SNOPT_OPTIONS = {"Major feasibility tolerance": 1e-6,
