@@ -26,7 +26,8 @@ erm_planner:
     solver_isolation: process       # solve in a worker process (crash isolation, hard stop) | thread
     worker_start_method: forkserver # forkserver (fast restarts) | spawn; never a fork of the node
     stop_grace: 2.0                 # s a solve may take to stop after a cancel / its time limit before its worker is killed
-    solver_cache_mb: 1024.0         # memory budget of the worker's built solvers (MB)
+    solver_cache_mb: 1024.0         # MB the solving process may hold above its start-up RSS (measured)
+    action_result_timeout: 60.0     # s a finished goal's result is kept for a late get_result
     max_request_values: 10000       # most values an array field of a request may hold
     allow_fault_injection: false    # TESTING ONLY: request ids ending in '#fault=KIND' inject faults
     solver:

@@ -8,7 +8,6 @@ A scenario's ``solver:`` block and a request's overrides are merged on top.
 from __future__ import annotations
 
 import math
-import os
 import threading
 import time
 from collections import OrderedDict
@@ -18,6 +17,7 @@ from collections.abc import Callable
 import casadi as ca
 import numpy as np
 
+from ..memory import MemoryBudget, register_holder, release_free_memory, resident_bytes
 from ..outcome import IPOPT_STATUS_OUTCOMES, Outcome
 from .transcription import Transcription
 
@@ -203,7 +203,10 @@ class CachedSolver:
 # whether a shape fits the budget at all, so it errs high); once built, an entry's size
 # is the RSS growth measured around its build (what the process really holds), floored
 # at a quarter of the estimate (after an eviction the allocator reuses freed pages, and
-# the measured growth can be near zero for a solver that does hold memory).
+# the measured growth can be near zero for a solver that does hold memory; freed memory
+# is handed back to the system before each build, which narrows that). These sizes are
+# the cache's own count; the budget that holds for the process is kept on its measured
+# memory (SolverCache.memory_budget, erm_planner.memory).
 BYTES_PER_JACOBIAN_NONZERO = 6000
 BYTES_PER_SOLVER_BASE = 2_000_000
 
@@ -231,17 +234,6 @@ def estimated_solver_bytes(knots: int, build_small: Callable[[int], Transcriptio
     return int(BYTES_PER_SOLVER_BASE + BYTES_PER_JACOBIAN_NONZERO * nnz)
 
 
-def _rss_bytes() -> int:
-    try:
-        with open("/proc/self/statm") as f:
-            return int(f.read().split()[1]) * _PAGE
-    except OSError:
-        return 0
-
-
-_PAGE = os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 4096
-
-
 class SolverTooLarge(ValueError):
     """A problem shape whose solver alone would exceed the cache's memory budget."""
 
@@ -256,25 +248,71 @@ class SolverCache:
     """Built solvers keyed by problem shape and options; thread-safe.
 
     Holds at most ``max_size`` solvers and, when ``max_bytes`` is set, at most that
-    many bytes of them (each entry's size: see BYTES_PER_JACOBIAN_NONZERO), dropping
-    the least recently used beyond either, so a client cycling through many shapes
-    cannot grow memory without bound. A shape whose estimate alone exceeds
-    ``max_bytes`` raises :class:`SolverTooLarge` before it is built.
+    many bytes of them by its own count (each entry's size: see
+    BYTES_PER_JACOBIAN_NONZERO), dropping the least recently used beyond either. A
+    shape whose estimate alone exceeds ``max_bytes`` raises :class:`SolverTooLarge`
+    before it is built.
+
+    Its own count is not what the process holds (see BYTES_PER_JACOBIAN_NONZERO). With
+    a ``memory_budget`` (:class:`erm_planner.memory.MemoryBudget`, the process's
+    measured memory above its baseline) a build first drops least recently used
+    entries until the measured memory plus the new solver's estimate fits; after each
+    job the service calls ``memory_budget.fit()``, which drops more if the process is
+    still above it. The cache is a :class:`~erm_planner.memory.MemoryHolder`
+    registered with :func:`erm_planner.memory.register_holder`.
     """
 
-    def __init__(self, max_size: int = 32, max_bytes: int | None = None):
+    memory_name = "solver_cache"
+
+    def __init__(self, max_size: int = 32, max_bytes: int | None = None,
+                 memory_budget: MemoryBudget | None = None):
         self._solvers: OrderedDict = OrderedDict()
         self._sizes: dict = {}
         self._lock = threading.Lock()
         self.max_size = max_size
         self.max_bytes = max_bytes
+        self.memory_budget = memory_budget
         self.builds = 0
         self.evictions = 0
         self.building = 0          # builds in progress (no iteration callback runs then)
+        register_holder(self)
 
     @property
     def total_bytes(self) -> int:
         return sum(self._sizes.values())
+
+    # -- MemoryHolder
+    def held_bytes(self) -> int:
+        return self.total_bytes
+
+    def entry_count(self) -> int:
+        return len(self._solvers)
+
+    def release_one(self) -> bool:
+        """Drop the least recently used solver; False when there is none, or when the
+        cache is busy (a build in progress holds it)."""
+        if not self._lock.acquire(blocking=False):
+            return False
+        try:
+            if not self._solvers:
+                return False
+            self._drop_oldest()
+            return True
+        finally:
+            self._lock.release()
+
+    def clear(self) -> int:
+        """Drop every solver (waits for a build in progress); how many were dropped."""
+        with self._lock:
+            n = len(self._solvers)
+            while self._solvers:
+                self._drop_oldest()
+            return n
+
+    def _drop_oldest(self):
+        key, _ = self._solvers.popitem(last=False)
+        self._sizes.pop(key, None)
+        self.evictions += 1
 
     def _evict(self, room: int = 0):
         """Drop least recently used entries until ``room`` more bytes fit (lock held)."""
@@ -282,18 +320,20 @@ class SolverCache:
                 len(self._solvers) > self.max_size
                 or (self.max_bytes is not None
                     and self.total_bytes + room > self.max_bytes)):
-            key, _ = self._solvers.popitem(last=False)
-            self._sizes.pop(key, None)
-            self.evictions += 1
+            self._drop_oldest()
 
     def _reserve(self, expected: int) -> None:
         """Room for a solver of ``expected`` bytes under the budget (lock held): evict
-        least recently used entries, or SolverTooLarge if it alone exceeds the budget."""
-        if self.max_bytes is None:
-            return
-        if expected > self.max_bytes:
-            raise SolverTooLarge(expected, self.max_bytes)
-        self._evict(room=expected)
+        least recently used entries, or SolverTooLarge if it alone exceeds the budget;
+        with a memory budget, also until the measured memory leaves room for it."""
+        if self.max_bytes is not None:
+            if expected > self.max_bytes:
+                raise SolverTooLarge(expected, self.max_bytes)
+            self._evict(room=expected)
+        budget = self.memory_budget
+        if budget is not None:
+            while self._solvers and not budget.fits_with(expected):
+                self._drop_oldest()
 
     def get(self, key, build_transcription: Callable[[], Transcription],
             options: dict, estimate: Callable[[], int] | None = None) -> CachedSolver:
@@ -312,7 +352,8 @@ class SolverCache:
                 expected = estimate() if estimate is not None else None
                 if expected is not None:
                     self._reserve(expected)
-                before = _rss_bytes()
+                release_free_memory()     # so that the growth below is what it takes
+                before = resident_bytes()
                 tr = build_transcription()
                 if expected is None:
                     expected = int(BYTES_PER_SOLVER_BASE
@@ -326,7 +367,7 @@ class SolverCache:
                     opts["hess_lag"] = tr.hess_lag
                 solver = ca.nlpsol("erm_nlp", "ipopt", tr.nlp, opts)
                 cached = CachedSolver(tr, solver, callback, time.monotonic() - start)
-                cached.size_bytes = max(_rss_bytes() - before, expected // 4)
+                cached.size_bytes = max(resident_bytes() - before, expected // 4)
                 cached.estimated_bytes = expected
             finally:
                 self.building -= 1

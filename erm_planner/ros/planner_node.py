@@ -62,6 +62,7 @@ DUPLICATE_REQUEST (ids may be reused once answered).
 from __future__ import annotations
 
 import json
+import math
 import queue
 import sys
 import threading
@@ -86,6 +87,7 @@ from trajectory_msgs.msg import JointTrajectory
 from ..ids import shown_id
 from ..jsonio import to_jsonable
 from ..library import LibrarySettings
+from ..memory import memory_sample
 from ..outcome import Outcome
 from ..planner import Planner, Progress
 from ..request import InvalidRequestError
@@ -100,6 +102,9 @@ from .qos import (ACTION_FEEDBACK_QOS, ACTION_STATUS_QOS, DEFAULT_SERVICE_QOS,
                   SERVICE_QOS, latched_qos)
 
 NODE_NAME = "erm_planner"
+# s a finished goal's result stays with the action server (rclpy's default is 900 s);
+# clients ask for it as soon as the goal is accepted, so a minute is ample
+DEFAULT_ACTION_RESULT_TIMEOUT = 60.0
 
 
 def _solver_options_check(value: str) -> str | None:
@@ -186,10 +191,22 @@ PARAMETERS = [
     ParamSpec("stop_grace", 2.0, "Seconds a solve may take to stop after a cancel, after "
               "its max_solve_time or at shutdown before its worker process is killed and "
               "replaced (process isolation only; read-only).", 0.05, 3600.0, read_only=True),
-    ParamSpec("solver_cache_mb", 1024.0, "Memory budget (MB) of the built solvers the "
-              "worker keeps (one per problem shape, each measured); the least recently "
-              "used are dropped beyond it, and a shape that alone needs more is refused "
-              "with INVALID_REQUEST (read-only).", 1.0, 1e6, read_only=True),
+    ParamSpec("solver_cache_mb", 1024.0, "Memory budget (MB) of the solving process: its "
+              "resident memory (RSS, measured after each job and after each eviction) "
+              "above its baseline, the RSS it has when it starts (Python, numpy, CasADi "
+              "and the library loaded: not counted; nor is the node's own process when "
+              "solver_isolation is process). Counted: built solvers, robot models, "
+              "IPOPT/MUMPS memory kept after a solve, freed memory the allocator keeps. "
+              "Above it the least recently used solvers are dropped and freed memory "
+              "returned to the system (glibc malloc_trim); a worker still above it with "
+              "its cache empty is replaced by a fresh one between jobs. A shape whose "
+              "estimated solver alone needs more is refused with INVALID_REQUEST "
+              "(read-only).", 1.0, 1e6, read_only=True),
+    ParamSpec("action_result_timeout", DEFAULT_ACTION_RESULT_TIMEOUT, "Seconds the action "
+              "server keeps a goal's result after the goal ends, for a client that asks "
+              "for it late (rclpy's result_timeout); the node's memory holds the results "
+              "of the goals answered within this time (read-only).", 1.0, 86400.0,
+              read_only=True),
     ParamSpec("plan_library", True, "Keep every converged plan in a plan library and start "
               "each request from its nearest stored plan of the same robot and scenario "
               "(a request's 'start' field: library, cold or best); off: every request "
@@ -244,9 +261,10 @@ class PlannerNode(Node):
         if self._p["solver_isolation"] == "process":
             solver = ProcessSolver(self._p["worker_start_method"],
                                    float(self._p["stop_grace"]), log=self._log,
-                                   cache_bytes=cache_bytes, library=library)
+                                   cache_bytes=cache_bytes, library=library,
+                                   memory_budget=cache_bytes)
         else:
-            solver = ThreadSolver(self.planner)
+            solver = ThreadSolver(self.planner, memory_budget=cache_bytes, log=self._log)
         # The ROS-free queue / answers / cancel logic; this node only wires channels to it.
         self.broker = RequestBroker(solver, queue_depth=int(self._p["queue_depth"]),
                                     allow_fault_injection=bool(self._p["allow_fault_injection"]),
@@ -290,7 +308,8 @@ class PlannerNode(Node):
             goal_service_qos_profile=SERVICE_QOS, result_service_qos_profile=SERVICE_QOS,
             cancel_service_qos_profile=SERVICE_QOS,
             feedback_pub_qos_profile=ACTION_FEEDBACK_QOS,
-            status_pub_qos_profile=ACTION_STATUS_QOS)
+            status_pub_qos_profile=ACTION_STATUS_QOS,
+            result_timeout=int(math.ceil(float(self._p["action_result_timeout"]))))
         if self._p["allow_fault_injection"]:
             self.get_logger().warning("allow_fault_injection is on: request ids ending in "
                                       "'#fault=KIND' make their solves fail (testing only)")
@@ -600,9 +619,19 @@ class PlannerNode(Node):
                                     for o, n in by_outcome.items()}
         state["solver_builds"] = self.solver_builds
         state["worker"] = self.solver.status()
+        state["node"] = self.memory_status()
         response.success = True
         response.message = json.dumps(to_jsonable(state))
         return response
+
+    def memory_status(self) -> dict:
+        """What the node's own process holds (its RSS and PSS) and the things it keeps
+        that grow with traffic, each bounded (docs/reliability.md, "Memory")."""
+        sample = memory_sample()
+        return {"rss_bytes": sample["rss"], "pss_bytes": sample["pss"],
+                "action_results_kept": len(getattr(self.action_server, "_goal_handles", ())),
+                "action_result_timeout": float(self._p["action_result_timeout"]),
+                "feedback_gains_queued": self._gains_queue.qsize()}
 
     # ------------------------------------------------------------------ shutdown
     def stop(self, timeout: float = 30.0):

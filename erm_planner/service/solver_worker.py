@@ -28,9 +28,10 @@ request of that shape rebuilds).
 Protocol (one duplex pipe, one Event):
 
 * node -> worker: ``("plan", job, ResolvedRequest, fault)`` and ``("stop",)``;
-* worker -> node: ``("progress", job, Progress)`` per solver iteration, then one of
-  ``("result", job, PlanResult, builds)``, ``("invalid", job, code, field, text)``,
-  ``("error", job, text, traceback)``;
+* worker -> node: ``("progress", job, Progress)`` per solver iteration, then
+  ``("memory", job, report, recycle)`` (below), then one of
+  ``("result", job, PlanResult, builds, cache)``, ``("stopped", job, code, text, builds,
+  cache)``, ``("invalid", job, code, field, text)``, ``("error", job, text, traceback)``;
 * the ``cancel`` Event: set by the node on cancel, time-out backstop or shutdown;
   the worker's ``should_stop`` polls it at every IPOPT iteration.
 
@@ -40,6 +41,21 @@ that does not stop within ``stop_grace`` seconds of a cancel, of its time limit 
 of shutdown is killed (SIGKILL). Either way the request gets an error code and the
 next request gets a fresh worker. :class:`ThreadSolver` runs the same job function
 in the node's own worker thread (``solver_isolation: thread``).
+
+Memory (:mod:`erm_planner.memory`). The worker keeps its resident memory above its
+baseline (measured when it starts: the interpreter, numpy, CasADi and the library
+loaded, a Planner made; not counted) within ``memory_budget`` bytes (the node's
+``solver_cache_mb``). After each job, before its answer, it hands freed memory back
+to the system (glibc ``malloc_trim``), measures its RSS and, while above the budget,
+drops least recently used solvers, measuring again after each
+(:meth:`~erm_planner.memory.MemoryBudget.fit`); a build also first drops solvers
+until the measured memory leaves room for it. The ``("memory", ...)`` report says
+what it holds; ``recycle`` is true when even with its caches empty it stays above
+the budget (memory the allocator cannot return). Then the worker exits once its
+answer is sent, and the node, before it passes that answer on, starts a fresh worker
+(as Celery's ``worker_max_memory_per_child``): the node's queue is untouched, no
+request is lost or answered twice, and the recycle is counted (``recycles`` in
+``~/status``) and logged.
 
 Fault injection, for tests only (the node's ``allow_fault_injection`` parameter,
 default false): a request_id ending in ``#fault=KIND`` makes the solve misbehave,
@@ -66,6 +82,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..library import LibrarySettings
+from ..memory import ALLOCATOR, RETURNS_FREED_MEMORY, MemoryBudget, memory_sample
 from ..outcome import Outcome
 from ..planner import Planner, Progress
 from ..request import InvalidRequestError, ResolvedRequest
@@ -151,15 +168,19 @@ def _fire(fault: str):
 
 # ---------------------------------------------------------------- worker process
 def worker_main(conn, cancel, parent_pid: int, cache_bytes: int | None = None,
-                library: LibrarySettings | None = None):
+                library: LibrarySettings | None = None,
+                memory_budget: int | None = None):
     """The worker process: solve the jobs the node sends, one at a time (its solver
-    cache holds at most ``cache_bytes``: SolverCache.max_bytes), starting them from
-    its plan ``library`` (None: every job starts cold)."""
+    cache holds at most ``cache_bytes`` by its own count: SolverCache.max_bytes; the
+    process at most ``memory_budget`` bytes above its baseline, measured), starting
+    them from its plan ``library`` (None: every job starts cold)."""
     # Ctrl-C in a terminal signals the whole process group: the node decides when
     # the worker stops (it cancels the solve, then sends "stop").
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     planner = Planner(library=library.open() if library is not None else None)
     planner.solvers.max_bytes = cache_bytes
+    budget = MemoryBudget(memory_budget) if memory_budget is not None else None
+    planner.solvers.memory_budget = budget
 
     # The worker's parent is the node (spawn) or the node's forkserver, which exits
     # with the node: a changed parent means the node is gone.
@@ -191,14 +212,28 @@ def worker_main(conn, cancel, parent_pid: int, cache_bytes: int | None = None,
             return
         _, job, request, fault = message
         try:
-            answered = _run_in_thread(planner, job, request, fault, send, cancel, orphaned)
+            answered = _run_in_thread(planner, job, request, fault, send, cancel, orphaned,
+                                      budget)
         except (BrokenPipeError, EOFError, OSError):
             return
-        if not answered:
+        if answered is None:
             return
+        if answered:              # recycled: the node starts a fresh worker
+            conn.close()
+            os._exit(0)
 
 
 WORKER_POLL = 0.02           # s: how often the worker checks a job's deadline and cancel
+
+
+def fit_memory(planner: Planner, budget: MemoryBudget | None) -> tuple[dict | None, bool]:
+    """After a job: the worker's memory report and whether to recycle it (above its
+    budget with nothing left to drop, and no build still running in it)."""
+    if budget is None:
+        return None, False
+    report = budget.fit()
+    recycle = report.over_budget and not report.busy and not planner.solvers.building
+    return report.as_dict(), recycle
 
 
 def cache_info(planner: Planner) -> dict:
@@ -210,14 +245,16 @@ def cache_info(planner: Planner) -> dict:
 
 
 def _run_in_thread(planner: Planner, job: int, request: ResolvedRequest, fault: str | None,
-                   send: Callable[[tuple], None], cancel, orphaned: Callable[[], bool]) -> bool:
+                   send: Callable[[tuple], None], cancel, orphaned: Callable[[], bool],
+                   budget: MemoryBudget | None = None) -> bool | None:
     """Solve one job on a thread of the worker and answer it: with its result, or, when
     its time limit passes (or it is canceled) while an NLP is being built (no iteration
     callback runs then, so the library cannot see its deadline), at once with
     TIMEOUT (CANCELED). The build goes on in the background and its solver stays in the
     cache (the warm cache is not lost, and no process is killed); that thread's solve
-    then stops at its first iteration and its result is dropped. Returns False when
-    the node is gone."""
+    then stops at its first iteration and its result is dropped. Each answer is
+    preceded by the worker's memory report (:func:`fit_memory`). Returns None when the
+    node is gone, else whether the worker is to be recycled."""
     stop = threading.Event()          # this job is answered: its thread stops
     done = threading.Event()
     box: dict[str, Any] = {}
@@ -250,7 +287,7 @@ def _run_in_thread(planner: Planner, job: int, request: ResolvedRequest, fault: 
     while not done.wait(WORKER_POLL):
         now = time.monotonic()
         if orphaned():
-            return False
+            return None
         why = None
         if cancel.is_set():
             why = (Outcome.CANCELED.value, "canceled")
@@ -258,15 +295,22 @@ def _run_in_thread(planner: Planner, job: int, request: ResolvedRequest, fault: 
             why = (Outcome.TIMEOUT.value, f"max_solve_time {limit:g} s exceeded")
         if why is not None and planner.solvers.building:
             stop.set()
+            report, recycle = fit_memory(planner, budget)
+            send(("memory", job, report, recycle))
             send(("stopped", job, why[0], f"{why[1]} while the solver was being built "
                                           f"(after {now - started:.2f} s); the build goes "
                                           f"on in the worker and stays cached",
                   planner.solvers.builds, cache_info(planner)))
-            return True
+            return recycle
     if box.get("gone"):
-        return False
-    send(box["reply"])
-    return True
+        return None
+    report, recycle = fit_memory(planner, budget)
+    send(("memory", job, report, recycle))
+    reply = box["reply"]
+    if reply[0] in ("result",):
+        reply = reply[:4] + (cache_info(planner),)     # the cache after the fit
+    send(reply)
+    return recycle
 
 
 # ---------------------------------------------------------------- node side
@@ -290,7 +334,8 @@ class ProcessSolver:
 
     def __init__(self, start_method: str = "forkserver", stop_grace: float = 2.0,
                  log: Callable[[str, str], None] | None = None, poll_period: float = 0.02,
-                 cache_bytes: int | None = None, library: LibrarySettings | None = None):
+                 cache_bytes: int | None = None, library: LibrarySettings | None = None,
+                 memory_budget: int | None = None):
         if start_method not in START_METHODS:
             raise ValueError(f"worker_start_method: expected one of {START_METHODS}, "
                              f"got {start_method!r}")
@@ -301,6 +346,8 @@ class ProcessSolver:
         self.start_method = start_method
         self.cache_bytes = cache_bytes
         self.library = library
+        # bytes the worker may hold above its baseline (measured), None: no limit
+        self.memory_budget = memory_budget
         self.stop_grace = float(stop_grace)
         self.poll_period = float(poll_period)
         self._log = log or (lambda level, text: None)
@@ -315,6 +362,10 @@ class ProcessSolver:
         self.kills = 0            # worker killed because it did not stop in time
         self.builds = 0           # solver builds of the current worker
         self.cache: dict = {}     # its solver cache (solver_worker.cache_info)
+        self.memory: dict | None = None   # its last memory report (MemoryReport.as_dict)
+        self.recycles = 0         # workers replaced between jobs for their memory
+        self.memory_evictions = 0  # solvers dropped by the measured-memory rule, all workers
+        self._recycle_due = False
         self.last_exit = ""
         self.last_cancel_iterations: int | None = None
         self._progress = 0
@@ -337,7 +388,7 @@ class ProcessSolver:
             cancel = self._ctx.Event()
             process = self._ctx.Process(target=worker_main,
                                         args=(child, cancel, os.getpid(), self.cache_bytes,
-                                              self.library),
+                                              self.library, self.memory_budget),
                                         name="erm_planner_solver", daemon=True)
             with _main_module_hidden():
                 process.start()
@@ -346,6 +397,8 @@ class ProcessSolver:
             self.starts += 1
             self.builds = 0
             self.cache = {}
+            self.memory = None
+            self._recycle_due = False
         self._log("info", f"solver worker process {process.pid} started "
                           f"({self.start_method}, start #{self.starts})")
 
@@ -433,6 +486,8 @@ class ProcessSolver:
                                 # (progress still in the pipe then counts too)
                                 self.last_cancel_iterations = \
                                     self._progress - progress_at_cancel
+                            if self._recycle_due:
+                                self._recycle()
                             return outcome
                 except (EOFError, OSError):
                     eof = True                   # the worker is gone (or going)
@@ -491,6 +546,13 @@ class ProcessSolver:
             if on_progress is not None:
                 on_progress(message[2])
             return None
+        if kind == "memory":
+            _, _, report, recycle = message
+            if report is not None:
+                self.memory = report
+                self.memory_evictions += int(report.get("evicted", 0))
+            self._recycle_due = bool(recycle)
+            return None
         if kind == "result":
             self.builds = int(message[3])
             self.cache = message[4]
@@ -508,11 +570,58 @@ class ProcessSolver:
             return WorkerAnswer(error=(Outcome.UNKNOWN, f"internal planner error: {message[2]}"))
         return None
 
+    def _recycle(self):
+        """Replace a worker that is above its memory budget with its caches empty; it
+        has sent its answer and exits by itself (between jobs: nothing is queued in it)."""
+        process = self._process
+        report = self.memory or {}
+        pid = process.pid if process is not None else None
+        if process is not None:
+            process.join(10.0)
+            if process.is_alive():
+                process.kill()
+                process.join(10.0)
+        with self._lock:
+            self._discard()
+        self.recycles += 1
+        mb = 1e6
+        self._log("warn", f"solver worker process {pid} recycled (recycle #{self.recycles}): "
+                          f"it held {report.get('held_bytes', 0) / mb:.0f} MB above its "
+                          f"baseline of {report.get('baseline_bytes', 0) / mb:.0f} MB with "
+                          f"its solver cache emptied, more than its budget of "
+                          f"{report.get('budget_bytes', 0) / mb:.0f} MB (solver_cache_mb: "
+                          f"memory the allocator could not return); starting a fresh one")
+        self._restart()
+
+    def memory_status(self) -> dict:
+        """The worker's memory: its last report (after its last job), measured now from
+        outside (/proc), the budget, the recycles."""
+        now = memory_sample(self.pid) if self.alive() else {}
+        return memory_status(self.memory, now, self.memory_budget, self.recycles,
+                             self.memory_evictions)
+
     def status(self) -> dict:
         return {"isolation": self.isolation, "start_method": self.start_method,
                 "pid": self.pid, "alive": self.alive(), "starts": self.starts,
                 "crashes": self.crashes, "kills": self.kills, "last_exit": self.last_exit,
-                "last_cancel_iterations": self.last_cancel_iterations, "cache": self.cache}
+                "last_cancel_iterations": self.last_cancel_iterations,
+                "recycles": self.recycles, "cache": self.cache,
+                "memory": self.memory_status()}
+
+
+def memory_status(report: dict | None, now: dict, budget: int | None, recycles: int,
+                  evictions: int) -> dict:
+    """``~/status``'s ``worker.memory``: what the solving process holds, measured
+    (``rss_bytes``, ``held_bytes`` = above ``baseline_bytes``, after its last job;
+    ``rss_now_bytes`` / ``pss_now_bytes`` read now), against ``budget_bytes``."""
+    report = report or {}
+    return {"budget_bytes": budget, "baseline_bytes": report.get("baseline_bytes"),
+            "rss_bytes": report.get("rss_bytes"), "held_bytes": report.get("held_bytes"),
+            "over_budget": report.get("over_budget"),
+            "rss_now_bytes": now.get("rss"), "pss_now_bytes": now.get("pss"),
+            "peak_rss_bytes": now.get("peak_rss"),
+            "evictions": evictions, "recycles": recycles,
+            "allocator": ALLOCATOR, "returns_freed_memory": RETURNS_FREED_MEMORY}
 
 
 class ThreadSolver:
@@ -520,9 +629,16 @@ class ThreadSolver:
 
     isolation = "thread"
 
-    def __init__(self, planner: Planner):
+    def __init__(self, planner: Planner, memory_budget: int | None = None,
+                 log: Callable[[str, str], None] | None = None):
         self.planner = planner
         self.starts = self.crashes = self.kills = 0
+        # the node's own process: its baseline includes rclpy and the node; a process
+        # cannot recycle itself, so above the budget with nothing to drop is only logged
+        self.budget = MemoryBudget(memory_budget) if memory_budget is not None else None
+        planner.solvers.memory_budget = self.budget
+        self._log = log or (lambda level, text: None)
+        self._over = False
 
     @property
     def builds(self) -> int:
@@ -541,11 +657,29 @@ class ThreadSolver:
             result = run_job(self.planner, request, fault, on_progress, should_cancel)
         except InvalidRequestError as exc:
             return WorkerAnswer(error=(Outcome.parse(exc.code), str(exc)))
+        finally:
+            self._fit()
         return WorkerAnswer(result=result, builds=self.builds)
 
+    def _fit(self):
+        if self.budget is None:
+            return
+        report = self.budget.fit()
+        if report.over_budget and not self._over:
+            self._log("warn", f"the planner process holds {report.held / 1e6:.0f} MB above "
+                              f"its baseline with its solver cache emptied, more than "
+                              f"solver_cache_mb ({report.budget / 1e6:.0f} MB); a thread "
+                              f"cannot be recycled (solver_isolation: process can)")
+        self._over = report.over_budget
+
     def status(self) -> dict:
+        budget = self.budget
+        report = budget.last.as_dict() if budget is not None and budget.last else None
         return {"isolation": self.isolation, "pid": os.getpid(), "alive": True,
-                "cache": cache_info(self.planner)}
+                "cache": cache_info(self.planner),
+                "memory": memory_status(report, memory_sample(),
+                                        budget.budget if budget is not None else None, 0,
+                                        budget.evictions if budget is not None else 0)}
 
 
 _MAIN_LOCK = threading.Lock()
