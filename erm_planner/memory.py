@@ -172,6 +172,19 @@ def registered_holders() -> list[MemoryHolder]:
 
 
 # ------------------------------------------------------------------ the budget
+_PROCESS_BUDGET: list = [None]
+
+
+def set_process_budget(budget: MemoryBudget | None) -> None:
+    """The budget this whole process keeps (a pool worker's), for code that builds
+    solvers in it to find (:func:`process_budget`)."""
+    _PROCESS_BUDGET[0] = budget
+
+
+def process_budget() -> MemoryBudget | None:
+    return _PROCESS_BUDGET[0]
+
+
 @dataclass
 class MemoryReport:
     """One :meth:`MemoryBudget.fit`: what the process held and what was done."""

@@ -390,7 +390,7 @@ class ProcessSolver:
                                         args=(child, cancel, os.getpid(), self.cache_bytes,
                                               self.library, self.memory_budget),
                                         name="erm_planner_solver", daemon=True)
-            with _main_module_hidden():
+            with main_module_hidden():
                 process.start()
             child.close()
             self._process, self._conn, self._cancel = process, parent, cancel
@@ -686,7 +686,7 @@ _MAIN_LOCK = threading.Lock()
 
 
 @contextlib.contextmanager
-def _main_module_hidden():
+def main_module_hidden():
     """Start a process without it re-running the node's ``__main__``.
 
     spawn and forkserver children import the parent's main module (by name, or by

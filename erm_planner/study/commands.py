@@ -55,7 +55,8 @@ def _study_command(args) -> int:
         contact_handling=args.contact_handling, formulation=args.formulation,
         closed_loop=args.closed_loop, distribution=args.distribution,
         sample_distribution=args.sample_distribution, library=args.library,
-        library_mb=args.library_mb, start=args.start)
+        library_mb=args.library_mb, start=args.start,
+        worker_memory_mb=args.worker_memory_mb or None)
     result = run_study(config, args.output)
     print(format_table(result.table))
     comparison = paper_comparison(result)
@@ -138,6 +139,10 @@ def register(subparsers) -> None:
                    help="replay integrator (see erm-plan replay --help)")
     s.add_argument("--workers", type=int, default=None,
                    help="local worker processes (default: one per core; 1: no pool)")
+    s.add_argument("--worker-memory-mb", type=float, default=1024.0,
+                   help="MB each local worker may hold above its start-up RSS (measured "
+                        "after each task; beyond it solvers are dropped, then the worker "
+                        "is recycled; 0: no budget). On Dask: the workers' memory_limit")
     s.add_argument("--scheduler", default=None,
                    help="address of an existing Dask distributed scheduler "
                         "(tcp://HOST:PORT) to run the tasks on instead of a local pool")

@@ -27,11 +27,20 @@ writes to an output directory:
   or ``fig5_foot_height.png`` (hopper).
 
 Parallelism: plans and replays are tasks run by a local process pool
-(``concurrent.futures.ProcessPoolExecutor``, one worker per core by default), or,
+(:class:`erm_planner.study.pool.MemoryBoundedPool`, one worker per core by default), or,
 given ``scheduler="tcp://host:port"``, by an existing Dask distributed cluster
 (``distributed.Client``); the cluster's workers must be able to import
 ``erm_planner``. The results do not depend on where the tasks ran: the terrain
 samples are drawn here, from the seed, before any task starts.
+
+Memory: each local worker keeps ``worker_memory_mb`` (resident memory above its
+baseline, measured after each task; the rule of the planner service's solver worker,
+:mod:`erm_planner.memory`) and is recycled between tasks when it cannot get back under
+it. On Dask the budget is Dask's own per-worker ``memory_limit`` (``dask worker
+--memory-limit``; its nanny restarts a worker beyond it and the scheduler reruns the
+worker's tasks): a worker's solver cache keeps to the limit's ``target`` fraction
+(``distributed.worker.memory.target``) above the worker's baseline, and a cluster whose
+workers have no limit is named in a warning.
 """
 
 from __future__ import annotations
@@ -39,7 +48,6 @@ from __future__ import annotations
 import concurrent.futures
 import csv
 import math
-import multiprocessing
 import os
 import time
 from dataclasses import asdict, dataclass, field
@@ -56,6 +64,7 @@ from ..scenario import load_scenario
 from ..simulation.simulator import error_stats
 from ..simulation.terrain import Terrain, terrain_set
 from ..terrain_profile import TerrainProfile
+from .pool import MemoryBoundedPool
 
 TABLE_COLUMNS = ("label", "method", "sigma", "plan_status", "solve_time", "replays",
                  "final_error_mean", "final_error_std", "final_error_min", "final_error_max",
@@ -123,6 +132,8 @@ class StudyConfig:
     library: str | None = None
     library_mb: float = DEFAULT_MAX_BYTES / 1e6
     start: str | None = None
+    # MB each local worker may hold above its baseline (measured; None: no budget)
+    worker_memory_mb: float | None = 1024.0
 
     @property
     def library_settings(self) -> LibrarySettings | None:
@@ -155,6 +166,10 @@ class StudyConfig:
             out.height_offsets = _list(defaults.height_offsets)
         if out.workers is None:
             out.workers = os.cpu_count() or 1
+        if out.worker_memory_mb is not None and not (
+                out.worker_memory_mb > 0 and math.isfinite(out.worker_memory_mb)):
+            raise ValueError(f"worker_memory_mb: must be a positive number of MB, got "
+                             f"{out.worker_memory_mb}")
         for key in ("distribution", "sample_distribution"):
             value = getattr(out, key)
             if value is not None and value not in DISTRIBUTIONS:
@@ -192,24 +207,74 @@ _PLANNER = None
 _PLANNER_LIBRARY: LibrarySettings | None = None    # the library _PLANNER was made with
 
 
+def _task_planner(library: LibrarySettings | None = None):
+    """This worker's Planner (made anew when the library differs), its solver cache
+    under the process's memory budget: the local pool's (set by its worker), else on a
+    Dask worker one made from the worker's memory_limit, else none."""
+    global _PLANNER, _PLANNER_LIBRARY
+    from ..memory import process_budget, set_process_budget
+    from ..planner import Planner
+
+    if _PLANNER is None or _PLANNER_LIBRARY != library:
+        budget = process_budget()
+        if budget is None:
+            budget = _dask_worker_budget()
+            set_process_budget(budget)
+        _PLANNER = Planner(library=library.open() if library is not None else None)
+        _PLANNER_LIBRARY = library
+        if budget is not None:
+            _PLANNER.solvers.memory_budget = budget
+            _PLANNER.solvers.max_bytes = budget.budget
+    return _PLANNER
+
+
+def _dask_worker_budget():
+    """On a Dask worker with a memory_limit: a MemoryBudget of the limit's target
+    fraction above the worker's present RSS (the nanny enforces the limit itself)."""
+    try:
+        from distributed import get_worker
+        worker = get_worker()
+    except (ImportError, ValueError):
+        return None
+    import dask
+
+    from ..memory import MemoryBudget, resident_bytes
+    limit = getattr(getattr(worker, "memory_manager", None), "memory_limit", None)
+    if not limit:
+        return None
+    target = dask.config.get("distributed.worker.memory.target", 0.6) or 0.6
+    room = int(float(target) * limit) - resident_bytes()
+    return MemoryBudget(max(room, 1))
+
+
 def plan_task(request: dict, warm_start: dict | None = None,
               library: LibrarySettings | None = None) -> dict:
     """Solve one request (a PlanRequest as a dict); returns the PlanResult as a dict.
 
     ``library``: the plan library this worker's planner starts from and adds to (its
-    directory shared by the pool's processes); None: no library."""
-    global _PLANNER
-    from ..planner import Planner
+    directory shared by the pool's processes); None: no library. On a Dask worker the
+    memory budget is kept here after the solve (a local pool's worker keeps it itself,
+    and recycles)."""
+    from ..memory import process_budget
     from ..request import PlanRequest
     from ..result import PlanResult
 
-    global _PLANNER_LIBRARY
-    if _PLANNER is None or _PLANNER_LIBRARY != library:
-        _PLANNER = Planner(library=library.open() if library is not None else None)
-        _PLANNER_LIBRARY = library
+    planner = _task_planner(library)
     warm = PlanResult.from_dict(warm_start) if warm_start else None
-    result = _PLANNER.plan(PlanRequest(**request), warm_start=warm)
+    result = planner.plan(PlanRequest(**request), warm_start=warm)
+    budget = process_budget()
+    if budget is not None and _in_dask_worker():
+        budget.fit()
     return result.to_dict()
+
+
+def _in_dask_worker() -> bool:
+    try:
+        from distributed import get_worker
+        get_worker()
+        return True
+    except (ImportError, ValueError):
+        return False
 
 
 def replay_task(plan: dict, terrains: list, dt: float | None,
@@ -257,12 +322,21 @@ class _InlineExecutor(concurrent.futures.Executor):
 class _DaskExecutor:
     """An existing Dask distributed cluster, by scheduler address."""
 
-    def __init__(self, address: str):
+    def __init__(self, address: str, say: Callable[[str], None] = print):
         from distributed import Client
 
         self.client = Client(address, set_as_default=False)
         self.executor = self.client.get_executor(pure=False)
         self.name = f"dask cluster at {address}"
+        workers = self.client.scheduler_info().get("workers", {})
+        limits = {addr: info.get("memory_limit") for addr, info in workers.items()}
+        unlimited = sorted(addr for addr, limit in limits.items() if not limit)
+        if unlimited:
+            say(f"[study] warning: dask workers without a memory limit (their memory is "
+                f"not bounded; start them with --memory-limit): {', '.join(unlimited)}")
+        elif limits:
+            self.name += (f" (memory_limit {min(limits.values()) / 1e6:.0f}"
+                          f"-{max(limits.values()) / 1e6:.0f} MB per worker)")
 
     def submit(self, fn, *args):
         return self.executor.submit(fn, *args)
@@ -272,15 +346,14 @@ class _DaskExecutor:
         self.client.close()
 
 
-def _executor(config: StudyConfig):
+def _executor(config: StudyConfig, say: Callable[[str], None] = print):
     if config.scheduler:
-        return _DaskExecutor(config.scheduler)
+        return _DaskExecutor(config.scheduler, say)
     if (config.workers or 1) <= 1:
         return _InlineExecutor()
-    pool = concurrent.futures.ProcessPoolExecutor(
-        max_workers=config.workers, mp_context=multiprocessing.get_context("spawn"))
-    pool.name = f"local pool ({config.workers} processes)"  # type: ignore[attr-defined]
-    return pool
+    budget = (int(config.worker_memory_mb * 1e6) if config.worker_memory_mb is not None
+              else None)
+    return MemoryBoundedPool(config.workers or 1, budget, log=say)
 
 
 # ----------------------------------------------------------------------- study ---
@@ -347,7 +420,7 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
                  **{label: req["method"] for label, _, req in others}}
     total = 2 * len(labels)
     done_count = 0
-    engine = _executor(config)
+    engine = _executor(config, say)
     say(f"[study] {config.model}: {len(labels)} plans x {len(terrains)} terrains on {engine.name}")
 
     plans: dict[str, PlanResult] = {}
