@@ -220,8 +220,9 @@ class MemoryBudget:
     """
 
     def __init__(self, budget: int, baseline: int | None = None,
-                 holders: list[MemoryHolder] | None = None):
+                 holders: list[MemoryHolder] | None = None, registered: bool = True):
         self.budget = int(budget)
+        self.registered = registered     # also ask the holders registered in the process
         release_free_memory()
         self.baseline = int(resident_bytes() if baseline is None else baseline)
         self._own = list(holders or [])
@@ -233,7 +234,8 @@ class MemoryBudget:
     @property
     def holders(self) -> list[MemoryHolder]:
         out = list(self._own)
-        out += [h for h in registered_holders() if all(h is not o for o in out)]
+        if self.registered:
+            out += [h for h in registered_holders() if all(h is not o for o in out)]
         return out
 
     def held(self, release: bool = True) -> int:

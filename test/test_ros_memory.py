@@ -143,8 +143,9 @@ def test_many_shapes_worker_memory_stays_within_budget_every_request_answered_on
             built_late |= BUILT_LATE in future.result().result.error_msg
         worker = calls.status()["worker"]
         rss = rss_bytes(worker["pid"])
-        if worker["memory"]["baseline_bytes"]:
-            baseline = max(baseline, worker["memory"]["baseline_bytes"])
+        reported = (worker.get("memory") or {}).get("baseline_bytes")
+        if reported:
+            baseline = max(baseline, reported)
         timeline.append({"requests": i + len(pair), "rss_mb": round(rss / 1e6, 1),
                          "cache_entries": worker["cache"].get("entries"),
                          "cache_counted_mb": round(worker["cache"].get("bytes", 0) / 1e6, 1),
@@ -164,8 +165,8 @@ def test_many_shapes_worker_memory_stays_within_budget_every_request_answered_on
     worker = calls.status()["worker"]
     record = {"budget_mb": budget_mb, "baseline_mb": round(baseline / 1e6, 1),
               "peak_rss_mb": max(t["rss_mb"] for t in timeline),
-              "recycles": worker["recycles"], "evictions": worker["memory"]["evictions"],
-              "timeline": timeline}
+              "recycles": worker.get("recycles"), "timeline": timeline}
     print("MEMORY", json.dumps(record))
     record_figures("memory_budget", **{k: v for k, v in record.items() if k != "timeline"})
     assert over == [], (over, record)
+    assert worker["memory"]["budget_bytes"] == int(budget)

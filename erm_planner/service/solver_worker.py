@@ -396,7 +396,8 @@ class ProcessSolver:
             self._process, self._conn, self._cancel = process, parent, cancel
             self.starts += 1
             self.builds = 0
-            self.cache = {}
+            self.cache = {"entries": 0, "bytes": 0, "max_bytes": self.cache_bytes,
+                          "evictions": 0, "builds": 0}
             self.memory = None
             self._recycle_due = False
         self._log("info", f"solver worker process {process.pid} started "
