@@ -138,7 +138,9 @@ class MemoryHolder(Protocol):
     ``memory_name``: shown in reports. ``held_bytes()``: its own count of what it
     holds (an estimate; the budget itself is kept on measured memory).
     ``entry_count()``: its entries. ``release_one()``: drop its least recently used
-    entry; False when it has none, or none it can drop now (one in use)."""
+    entry; False when it dropped none (it has none, keeps them, or one is in use).
+    Optional ``in_use()``: True while it is busy (a build in progress), so that the
+    process is not recycled under it."""
 
     memory_name: str
 
@@ -248,6 +250,15 @@ class MemoryBudget:
         """Whether ``extra`` more bytes fit (what a solver about to be built needs)."""
         return self.held() + int(extra) <= self.budget
 
+    def holder_counts(self) -> dict:
+        """Per holder name (summed over holders of one name): entries, their own count."""
+        out: dict = {}
+        for h in self.holders:
+            row = out.setdefault(h.memory_name, {"entries": 0, "counted_bytes": 0})
+            row["entries"] += int(h.entry_count())
+            row["counted_bytes"] += int(h.held_bytes())
+        return out
+
     def fit(self) -> MemoryReport:
         """Release free memory; while above the budget, drop least recently used
         entries (measuring after each). The report says whether it now fits."""
@@ -262,13 +273,12 @@ class MemoryBudget:
                 if holder.release_one():
                     dropped = True
                     break
-                if holder.entry_count():
-                    busy = True
             if not dropped:
                 break
             evicted += 1
             release_free_memory()
             held = self.held(release=False)
+        busy = any(getattr(h, "in_use", lambda: False)() for h in self.holders)
         rss = held + self.baseline
         self.fits += 1
         self.evictions += evicted
@@ -276,8 +286,6 @@ class MemoryBudget:
         report = MemoryReport(self.budget, self.baseline, rss, held, evicted, released,
                               over_budget=held > self.budget, busy=busy,
                               seconds=time.monotonic() - start,
-                              holders={h.memory_name: {"entries": h.entry_count(),
-                                                       "counted_bytes": h.held_bytes()}
-                                       for h in self.holders})
+                              holders=self.holder_counts())
         self.last = report
         return report

@@ -288,6 +288,10 @@ class SolverCache:
     def entry_count(self) -> int:
         return len(self._solvers)
 
+    def in_use(self) -> bool:
+        """A build in progress (it holds the cache)."""
+        return self.building > 0
+
     def release_one(self) -> bool:
         """Drop the least recently used solver; False when there is none, or when the
         cache is busy (a build in progress holds it)."""

@@ -82,7 +82,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..library import LibrarySettings
-from ..memory import ALLOCATOR, RETURNS_FREED_MEMORY, MemoryBudget, memory_sample
+from ..memory import (ALLOCATOR, RETURNS_FREED_MEMORY, MemoryBudget, memory_sample,
+                      register_holder)
 from ..outcome import Outcome
 from ..planner import Planner, Progress
 from ..request import InvalidRequestError, ResolvedRequest
@@ -179,7 +180,8 @@ def worker_main(conn, cancel, parent_pid: int, cache_bytes: int | None = None,
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     planner = Planner(library=library.open() if library is not None else None)
     planner.solvers.max_bytes = cache_bytes
-    budget = MemoryBudget(memory_budget) if memory_budget is not None else None
+    budget = (MemoryBudget(memory_budget, holders=memory_holders(planner))
+              if memory_budget is not None else None)
     planner.solvers.memory_budget = budget
 
     # The worker's parent is the node (spawn) or the node's forkserver, which exits
@@ -224,6 +226,41 @@ def worker_main(conn, cancel, parent_pid: int, cache_bytes: int | None = None,
 
 
 WORKER_POLL = 0.02           # s: how often the worker checks a job's deadline and cancel
+
+
+class LibraryMemory:
+    """The planner's plan library as a :class:`~erm_planner.memory.MemoryHolder`: its
+    entries and their size (its own count, the JSON text) in every memory report. It
+    drops nothing for the memory budget (it keeps to its own ``plan_library_mb``, and
+    its entries may be files other processes share); a recycled worker loses an
+    in-memory library (``plan_library_dir`` keeps one across workers)."""
+
+    memory_name = "plan_library"
+
+    def __init__(self, library):
+        self.library = library
+        register_holder(self)
+
+    @classmethod
+    def of(cls, planner: Planner) -> LibraryMemory | None:
+        library = getattr(planner, "library", None)
+        return cls(library) if library is not None else None
+
+    def held_bytes(self) -> int:
+        return int(self.library.bytes)
+
+    def entry_count(self) -> int:
+        return int(self.library.status()["entries"])
+
+    def release_one(self) -> bool:
+        return False
+
+
+def memory_holders(planner: Planner) -> list:
+    """What ``planner`` keeps across jobs, as memory holders: its solver cache (asked
+    first) and its plan library (reported)."""
+    library = LibraryMemory.of(planner)
+    return [planner.solvers] + ([library] if library is not None else [])
 
 
 def fit_memory(planner: Planner, budget: MemoryBudget | None) -> tuple[dict | None, bool]:
@@ -636,7 +673,8 @@ class ThreadSolver:
         self.starts = self.crashes = self.kills = 0
         # the node's own process: its baseline includes rclpy and the node; a process
         # cannot recycle itself, so above the budget with nothing to drop is only logged
-        self.budget = MemoryBudget(memory_budget) if memory_budget is not None else None
+        self.budget = (MemoryBudget(memory_budget, holders=memory_holders(planner))
+                       if memory_budget is not None else None)
         planner.solvers.memory_budget = self.budget
         self._log = log or (lambda level, text: None)
         self._over = False

@@ -205,6 +205,7 @@ class StudyResult:
 
 _PLANNER = None
 _PLANNER_LIBRARY: LibrarySettings | None = None    # the library _PLANNER was made with
+_HOLDERS: list = []      # what _PLANNER keeps, as memory holders (kept alive here)
 
 
 def _task_planner(library: LibrarySettings | None = None):
@@ -214,6 +215,7 @@ def _task_planner(library: LibrarySettings | None = None):
     global _PLANNER, _PLANNER_LIBRARY
     from ..memory import process_budget, set_process_budget
     from ..planner import Planner
+    from ..service.solver_worker import memory_holders
 
     if _PLANNER is None or _PLANNER_LIBRARY != library:
         budget = process_budget()
@@ -222,6 +224,7 @@ def _task_planner(library: LibrarySettings | None = None):
             set_process_budget(budget)
         _PLANNER = Planner(library=library.open() if library is not None else None)
         _PLANNER_LIBRARY = library
+        _HOLDERS[:] = memory_holders(_PLANNER)      # reported in the memory budget's fits
         if budget is not None:
             _PLANNER.solvers.memory_budget = budget
             _PLANNER.solvers.max_bytes = budget.budget
