@@ -58,6 +58,17 @@ def code_revision() -> str:
         return f"(no git: {root})"
 
 
+def dumps(data: dict) -> str:
+    """``data`` as indented JSON with each timeline row on one line."""
+    rows = {label: run.get("timeline", []) for label, run in data.items()}
+    shown = {label: {**run, "timeline": f"@{label}@"} for label, run in data.items()}
+    text = json.dumps(shown, indent=1)
+    for label, timeline in rows.items():
+        lines = ",\n   ".join(json.dumps(r) for r in timeline)
+        text = text.replace(f'"@{label}@"', f"[\n   {lines}\n  ]")
+    return text
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--label", required=True, help="key of this run in the output JSON")
@@ -121,7 +132,7 @@ def main(argv=None) -> int:
     out = Path(args.output)
     data = json.loads(out.read_text()) if out.exists() else {}
     data[args.label] = run
-    out.write_text(json.dumps(data, indent=1) + "\n")
+    out.write_text(dumps(data) + "\n")
     print(json.dumps({k: v for k, v in run.items() if k != "timeline"}, indent=1))
     return 0
 
