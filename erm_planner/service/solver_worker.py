@@ -344,7 +344,7 @@ def _run_in_thread(planner: Planner, job: int, request: ResolvedRequest, fault: 
     report, recycle = fit_memory(planner, budget)
     send(("memory", job, report, recycle))
     reply = box["reply"]
-    if reply[0] in ("result",):
+    if reply[0] == "result":
         reply = reply[:4] + (cache_info(planner),)     # the cache after the fit
     send(reply)
     return recycle
