@@ -69,3 +69,20 @@ IPOPT_STATUS_OUTCOMES = {
     "Invalid_Number_Detected": Outcome.NUMERICAL_ERROR,
     "User_Requested_Stop": Outcome.CANCELED,
 }
+
+
+class ReplayOutcome(StrEnum):
+    """How one replay of a plan on one terrain ended (the simulator's verdict, not the
+    planner's: :mod:`erm_planner.simulation.outcomes` decides it). Only ``REACHED``
+    is a success."""
+
+    REACHED = "reached"            # ended within the goal tolerance, nothing went wrong
+    MISSED = "missed"              # ended upright and within the joint limits, but away from the goal
+    FELL = "fell"                  # a body point (not a contact) went into the ground, or the base sank
+    JOINT_LIMIT = "joint_limit"    # a joint went beyond its limit (the simulator has no stops)
+    DIVERGED = "diverged"          # the state grew without bound or became NaN: the replay stopped
+    LCP_FAILED = "lcp_failed"      # a step's LCP could not be solved: the replay stopped
+
+    @property
+    def is_success(self) -> bool:
+        return self is ReplayOutcome.REACHED

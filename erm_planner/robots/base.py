@@ -76,6 +76,12 @@ class RobotModel:
             (row 0 x, row 1 z): the first is where the base body is drawn, all K
             (when K >= 2) the polyline of its links. Built from the same body
             kinematics as the contact points (see :func:`build_model`).
+        body_points: ``(q) -> 2 x P`` matrix (row 0 x, row 1 z), the robot's points
+            other than its contacts, named by :attr:`body_point_names`: the frame
+            origins and ends of its moving links (the first is the base). Nothing holds
+            them above the ground (only the contacts touch it), so a replay in which one
+            goes into the terrain has fallen (:mod:`erm_planner.simulation.outcomes`).
+            None when the model has none.
     """
 
     name: str
@@ -96,6 +102,8 @@ class RobotModel:
     total_mass: float = 0.0
     keypoints: ca.Function | None = None
     identity: str = ""
+    body_points: ca.Function | None = None
+    body_point_names: tuple[str, ...] = ()
 
     @property
     def shape_key(self) -> str:
@@ -139,11 +147,15 @@ def build_model(name: str,
                 q_upper: Sequence[float] | None = None,
                 description: str = "",
                 parameters: dict | None = None,
-                keypoints: Callable[[ca.SX], Sequence[Sequence[Any]]] | None = None) -> RobotModel:
+                keypoints: Callable[[ca.SX], Sequence[Sequence[Any]]] | None = None,
+                body_points: Callable[[ca.SX], Sequence[tuple[str, Sequence[Any]]]]
+                | None = None) -> RobotModel:
     """Derive M, C and the contact Jacobians from the bodies' kinematics.
 
     ``keypoints(q)`` lists the (x, z) points of the robot's drawing, as
     ``contact_points`` does the contacts; default: the first body's centre of mass.
+    ``body_points(q)`` lists ``(name, (x, z))`` of the link origins and ends that are
+    not contacts (:attr:`RobotModel.body_points`); default: each body's centre of mass.
     """
     nq = len(coordinate_names)
     q = ca.SX.sym("q", nq)
@@ -170,12 +182,16 @@ def build_model(name: str,
     if keypoints is None:
         keypoints = lambda q: [tuple(ca.vertsplit(bodies[0].com(q)))]  # noqa: E731
     K = ca.horzcat(*[ca.vertcat(*pt) for pt in keypoints(q)])  # 2 x K
+    named = list(body_points(q)) if body_points is not None else \
+        [(body.name, tuple(ca.vertsplit(body.com(q)))) for body in bodies]
 
     return model_from_expressions(
         name, q, v, M=M, C=C, P=P, K=K, T=T, V=V, coordinate_names=coordinate_names,
         control_names=control_names, contact_names=contact_names, B=B,
         q_lower=q_lower, q_upper=q_upper, description=description, parameters=parameters,
-        total_mass=float(sum(body.mass for body in bodies)))
+        total_mass=float(sum(body.mass for body in bodies)),
+        body_points=ca.horzcat(*[ca.vertcat(*pt) for _, pt in named]) if named else None,
+        body_point_names=[n for n, _ in named])
 
 
 def model_from_expressions(name: str, q: ca.SX, v: ca.SX, *, M, C, P, K, T, V,
@@ -184,7 +200,9 @@ def model_from_expressions(name: str, q: ca.SX, v: ca.SX, *, M, C, P, K, T, V,
                            q_lower: Sequence[float] | np.ndarray | None = None,
                            q_upper: Sequence[float] | np.ndarray | None = None,
                            description: str = "", parameters: dict | None = None,
-                           total_mass: float = 0.0, identity: str = "") -> RobotModel:
+                           total_mass: float = 0.0, identity: str = "",
+                           body_points=None, body_point_names: Sequence[str] = ()
+                           ) -> RobotModel:
     """The RobotModel of symbolic expressions in the configuration ``q`` and velocity
     ``v`` (SX symbols of length nq): ``M(q)``, ``C(q, v)``, the contact points ``P(q)``
     (2 x nc: rows x, z), the drawing's points ``K(q)`` (2 x K), the kinetic and
@@ -193,6 +211,8 @@ def model_from_expressions(name: str, q: ca.SX, v: ca.SX, *, M, C, P, K, T, V,
     Function (``<name>_M``, ``<name>_C``, ...). Where both ways to a model end: the
     bodies of :func:`build_model` and a URDF's dynamics (:mod:`.urdf`, adam-robotics).
     Bounds default to +-inf; ``B`` (nq x nu) and the bounds are copied.
+    ``body_points`` (2 x P, or None) are :attr:`RobotModel.body_points`, named by
+    ``body_point_names``.
     """
     nq, nu = len(coordinate_names), len(control_names)
     J_N = ca.jacobian(P[1, :].T, q)
@@ -217,4 +237,7 @@ def model_from_expressions(name: str, q: ca.SX, v: ca.SX, *, M, C, P, K, T, V,
         total_mass=float(total_mass),
         keypoints=ca.Function(f"{name}_keypoints", [q], [K], ["q"], ["p"]),
         identity=identity,
+        body_points=None if body_points is None else
+        ca.Function(f"{name}_body_points", [q], [body_points], ["q"], ["p"]),
+        body_point_names=tuple(body_point_names),
     )

@@ -30,6 +30,7 @@ def block(mass: float = 1.0, side: float = 1.0) -> RobotModel:
         description="sliding block",
         parameters={"mass": mass, "side": side},
         keypoints=lambda q: [(q[0], q[1])],
+        body_points=lambda q: [("centre", (q[0], q[1]))],
     )
 
 

@@ -57,6 +57,8 @@ def cart(cart_mass: float = 1.0, link_mass: float = 1.0, link_length: float = 1.
         parameters={"cart_mass": cart_mass, "link_mass": link_mass,
                     "link_length": link_length, "pivot_height": pivot_height},
         keypoints=lambda q: [tuple(ca.vertsplit(p(q))) for p in (pivot, elbow, tip)],
+        body_points=lambda q: [(n, tuple(ca.vertsplit(p(q))))
+                               for n, p in (("pivot", pivot), ("elbow", elbow))],
     )
 
 

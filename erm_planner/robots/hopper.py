@@ -84,6 +84,8 @@ def hopper(base_mass: float = 10.0, link_mass: float = 1.0, link_length: float =
                     "link_length": link_length, "foot_mass": foot_mass,
                     "foot_length": foot_length},
         keypoints=keypoints,
+        body_points=lambda q: [(n, tuple(ca.vertsplit(p(q)))) for n, p in
+                               (("base", base), ("knee", knee_point), ("ankle", ankle_point))],
     )
 
 

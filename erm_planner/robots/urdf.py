@@ -584,6 +584,7 @@ def _build_model(name: str, urdf_text: str, adam_joints: list[str],
     P: Any = ca.horzcat(*[point(c.link, c.point) for c in contacts])     # 2 x nc
     K = ca.horzcat(*[point(contact_of[k].link, contact_of[k].point) if k in contact_of
                      else point(k, (0.0, 0.0, 0.0)) for k in keypoint_names])
+    body_names, body = _body_points(urdf_text, point, q, contacts)
     total_mass = float(kindyn.get_total_mass())
     T = 0.5 * v.T @ M @ v
     V = total_mass * GRAVITY * kindyn.CoM_position_fun()(H_base, q)[2]
@@ -591,4 +592,26 @@ def _build_model(name: str, urdf_text: str, adam_joints: list[str],
         name, q, v, M=M, C=C, P=P, K=K, T=T, V=V, coordinate_names=coordinate_names,
         control_names=controls, contact_names=[c.name for c in contacts], B=B,
         q_lower=q_lower, q_upper=q_upper, description=description, total_mass=total_mass,
-        identity=f"{name}@{identity}")
+        identity=f"{name}@{identity}", body_points=body, body_point_names=body_names)
+
+
+def _body_points(urdf_text: str, point, q: ca.SX, contacts: Sequence[Contact]):
+    """(names, 2 x P points or None) of :attr:`RobotModel.body_points` for a URDF: the
+    frame origin of every link that moves with q (a link's frame origin is its parent's
+    end, so these are the ends of the links too), but for a link origin that is one of
+    the contacts (a contact at the point 0 0 0 of its link) and the injected base links."""
+    root = ET.fromstring(urdf_text)
+    at_origin = {c.link for c in contacts if not any(c.point)}
+    # the base first: links that no URDF joint (only an injected one, or none) moves
+    children = {j.find("child").get("link") for j in root.iter("joint")        # type: ignore[union-attr]
+                if not j.get("name", "").startswith(VIRTUAL_PREFIX)}
+    links = [link.get("name", "") for link in root.iter("link")]
+    names, points = [], []
+    for link_name in sorted(links, key=lambda n: n in children):
+        if link_name.startswith(VIRTUAL_PREFIX) or link_name in at_origin:
+            continue
+        p = point(link_name, (0.0, 0.0, 0.0))
+        if ca.depends_on(p, q):            # a link fixed to the world is not a body point
+            names.append(link_name)
+            points.append(p)
+    return names, (ca.horzcat(*points) if points else None)

@@ -72,7 +72,9 @@ class RecedingHorizon:
     def failures(self) -> int:
         return sum(1 for s in self.solves if s.status != "success")
 
-    def control(self, k: int, t: float, q, v) -> np.ndarray:
+    def control(self, k: int, t: float, q, v, contact=None) -> np.ndarray:
+        """The controller callback; ``contact`` is unused (each re-solve finds the
+        contact modes from the simulated state itself)."""
         N = self._time.size
         k = int(k)
         if k >= self._next and N - k >= MIN_KNOTS:

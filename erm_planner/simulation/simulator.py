@@ -51,14 +51,18 @@ import os
 import time as _time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
+from typing import NamedTuple
 from collections.abc import Sequence
 
 import casadi as ca
 import numpy as np
 
+from ..outcome import ReplayOutcome
 from ..jsonio import nan_to_none, none_to_nan, read_json, write_json_atomic
 from ..robots import RobotModel, get_robot, robot_names
 from .lcp import complementarity_residual, lemke
+from .outcomes import (GOAL_TOLERANCE, STOP_DIVERGED, STOP_LCP, judge, outcome_counts,
+                       success_rate)
 from ..terrain_profile import contact_frames
 from .terrain import Terrain
 
@@ -88,6 +92,14 @@ class StepResult:
 
 
 INTEGRATORS = ("semi-implicit", "implicit")
+
+
+class ContactReport(NamedTuple):
+    """What the simulator tells a controller about the contacts: the normal force of
+    each contact (N) in the last step, and that step's knot interval."""
+
+    interval: int
+    normal_force: np.ndarray
 
 
 class _Kernel:
@@ -415,8 +427,10 @@ class Simulator:
                  record_lcp: bool = False, controller=None) -> dict:
         """Replay ``controls`` (row k held on [knot_times[k], knot_times[k+1])).
 
-        ``controller``: None (open loop) or ``(k, t, q, v) -> u`` called at every step
-        (k the knot interval of the step's start time), which replaces the held control.
+        ``controller``: None (open loop) or ``(k, t, q, v, contact) -> u`` called at
+        every step (k the knot interval of the step's start time; ``contact`` the
+        :class:`ContactReport` of the step before, None at the first step), which
+        replaces the held control.
 
         Runs from knot_times[0] to knot_times[-1] in steps of ``dt`` (the last one
         shortened if ``dt`` does not divide the horizon). Returns the arrays of a
@@ -451,11 +465,14 @@ class Simulator:
         semi_kernel = self._kernels(terrain)[0]
         phi_slice = semi_kernel.out_slices["phi"]
         status = STATUS_OK
+        stop_reason = ""
         done = K
         for i in range(K):
             h = times[i + 1] - times[i]
             u = controls[k_index[i]] if controller is None else \
-                controller(k_index[i], times[i], q[i], v[i])
+                controller(k_index[i], times[i], q[i], v[i], ContactReport(
+                    int(k_index[i - 1]), z_all[i - 1, :nc] / (times[i] - times[i - 1]))
+                    if i else None)
             u_used[i] = u
             step = self.step(q[i], v[i], u, h, terrain, basis)
             phi[i] = semi_kernel.out[phi_slice]
@@ -466,14 +483,14 @@ class Simulator:
                 status = STATUS_LCP_FAILURES
             if step.failure and not math.isfinite(step.residual):
                 status = STATUS_ABORTED
-                done = i
+                stop_reason, done = STOP_LCP, i
                 break
             # (one dot product each: NaN fails the comparison too)
             if not (step.q @ step.q < DIVERGENCE ** 2 and step.v @ step.v < DIVERGENCE ** 2):
                 failures.append((float(times[i]), f"state diverged (|q| or |v| >= {DIVERGENCE:g} "
                                  "or not finite): replay stopped"))
                 status = STATUS_ABORTED
-                done = i
+                stop_reason, done = STOP_DIVERGED, i
                 break
             q[i + 1], v[i + 1] = step.q, step.v
             z_all[i] = step.z
@@ -495,7 +512,8 @@ class Simulator:
             "gamma": z_all[:, 3 * nc:],
             "contact_distance": phi,
             "lcp_residual": residuals, "lcp_pivots": pivots,
-            "lcp_failures": failures, "status": status,
+            "lcp_failures": failures, "status": status, "stop_reason": stop_reason,
+            "stop_time": float(times[done]) if stop_reason else float("nan"),
         }
         if record_lcp:
             out["lcp_problems"] = lcps
@@ -525,7 +543,10 @@ class ReplayResult:
     plan's ``force_units``. ``final_position_error`` is the final x minus the goal's
     x (signed: negative is short of the goal), the paper's metric.
     ``lcp_failures`` lists (time, message) of the steps whose LCP Lemke's method
-    did not solve.
+    did not solve. ``outcome`` says how the replay ended (reached, missed, fell,
+    joint_limit, diverged, lcp_failed: :mod:`.outcomes`), ``goal_distance`` how far
+    (m) the robot's points end from their places at the goal, against
+    ``goal_tolerance``; ``stop_reason`` why the simulator stopped early (or "").
     """
 
     model: str
@@ -561,6 +582,16 @@ class ReplayResult:
     mode_mismatch: float = float("nan")
     # controller "mpc": its re-solves (simulation/mpc.py RecedingHorizon.summary)
     mpc: dict = field(default_factory=dict)
+    # the verdict on the replay (simulation/outcomes.py judge): a ReplayOutcome value
+    # ("" in a replay recorded before outcomes) and what it rests on
+    outcome: str = ""
+    goal_tolerance: float = GOAL_TOLERANCE
+    goal_distance: float = float("nan")
+    min_body_clearance: float = float("nan")
+    fall_time: float = float("nan")
+    joint_limit_time: float = float("nan")
+    stop_reason: str = ""
+    stop_time: float = float("nan")
 
     ARRAYS = ("time", "q", "v", "u", "lambda_normal", "lambda_tangent", "gamma",
               "contact_distance", "lcp_residual", "lcp_pivots", "final_state", "goal_state")
@@ -604,14 +635,24 @@ class ReplayResult:
                 dtype = int if key == "lcp_pivots" else float
                 data[key] = np.asarray(none_to_nan(data[key]), dtype=dtype)
         data["terrain"] = Terrain.from_dict(data["terrain"])
-        if data.get("final_position_error") is None:
-            data["final_position_error"] = float("nan")
+        for key in ("final_position_error", "goal_distance", "min_body_clearance",
+                    "fall_time", "joint_limit_time", "stop_time"):
+            if key in data and data[key] is None or key == "final_position_error" \
+                    and data.get(key) is None:
+                data[key] = float("nan")
         data["lcp_failures"] = [(float(t), str(msg)) for t, msg in data.get("lcp_failures", [])]
         known = set(cls.__dataclass_fields__)
         return cls(**{k: v for k, v in data.items() if k in known})
 
+    @property
+    def success(self) -> bool:
+        """The replay reached its goal (:attr:`outcome` is ``reached``)."""
+        return self.outcome == ReplayOutcome.REACHED
+
     def summary(self) -> str:
         return (f"{self.model} {self.plan.get('method', '?')} on {self.terrain.label()}: "
+                f"{self.outcome or self.status} (goal distance {self.goal_distance:.3f} m, "
+                f"tolerance {self.goal_tolerance:g} m), "
                 f"final error {self.final_position_error:+.4f} m, {self.steps} steps, "
                 f"max LCP residual {self.max_lcp_residual:.1e}, "
                 f"{len(self.lcp_failures)} LCP failures ({self.status})")
@@ -626,10 +667,20 @@ def plan_info(plan) -> dict:
             } | {"status": str(plan.status), "force_units": plan.force_units}
 
 
+def register_plan_robot(plan) -> str:
+    """The name of ``plan``'s robot, registered in this process first when it comes
+    from a robot description (the plan's ``robot_description``) not yet loaded here."""
+    model_name = plan.request.model
+    if getattr(plan.request, "robot_description", "") and model_name not in robot_names():
+        get_robot(plan.request.robot_description)    # a robot from URDF, loaded here
+    return model_name
+
+
 def replay(plan, terrain: Terrain, dt: float | None = None, *,
            simulator: Simulator | None = None, record_lcp: bool = False,
            integrator: str = "semi-implicit", controller=None,
-           replan_every: int | None = None) -> ReplayResult:
+           replan_every: int | None = None,
+           goal_tolerance: float = GOAL_TOLERANCE) -> ReplayResult:
     """Replay ``plan``'s controls on ``terrain``: open loop, or closed loop around it.
 
     ``controller``: None or ``"open-loop"`` (the plan's controls held between knots),
@@ -643,13 +694,12 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
     held between knots; ``dt`` defaults to the plan's knot step and may be smaller
     (not larger: a step longer than a knot interval would skip controls).
     ``integrator`` picks the simulator's (see :class:`Simulator`) unless
-    ``simulator`` is given.
+    ``simulator`` is given. The result's ``outcome`` is judged with
+    ``goal_tolerance`` (m; :func:`.outcomes.judge`).
     """
     if plan.u is None or plan.q is None or plan.time is None:
         raise ValueError(f"replay: the plan has no trajectory (status {plan.status!r})")
-    model_name = plan.request.model
-    if getattr(plan.request, "robot_description", "") and model_name not in robot_names():
-        get_robot(plan.request.robot_description)    # a robot from URDF, loaded here
+    model_name = register_plan_robot(plan)
     sim = simulator or get_simulator(model_name, integrator)
     if sim.model.name != model_name:
         raise ValueError(f"replay: simulator is for {sim.model.name!r}, plan for {model_name!r}")
@@ -700,6 +750,11 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
         wall_time=wall, integrator=sim.integrator,
         controller="tvlqr" if gains is not None else "mpc" if horizon is not None
         else "open-loop", **arrays)
+    verdict = judge(m, arrays["time"], arrays["q"], terrain, goal[:m.nq], plan.q,
+                    float(plan.request.height_mean), arrays["stop_reason"],
+                    arrays["stop_time"], goal_tolerance)
+    for key, value in verdict.items():
+        setattr(result, key, value)
     if horizon is not None:
         result.mpc = horizon.summary()
     for key, value in tracking.tracking_metrics(result, plan).items():
@@ -710,38 +765,43 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
     return result
 
 
-def _replay_serial(plan, terrains, dt, integrator, controller, replan_every
-                   ) -> list[ReplayResult]:
+def _replay_serial(plan, terrains, dt, integrator, controller, replan_every,
+                   goal_tolerance=GOAL_TOLERANCE) -> list[ReplayResult]:
     """``plan`` on each terrain in this process; a ``"tvlqr"`` controller's gains are
     computed once for all of them."""
     if controller == "tvlqr":
         from .tracking import tvlqr
-        controller = tvlqr(plan, get_simulator(plan.request.model, integrator).model)
+        controller = tvlqr(plan, get_simulator(register_plan_robot(plan), integrator).model)
     return [replay(plan, t, dt, integrator=integrator, controller=controller,
-                   replan_every=replan_every) for t in terrains]
+                   replan_every=replan_every, goal_tolerance=goal_tolerance)
+            for t in terrains]
 
 
 def _replay_chunk(plan_dict: dict, terrains: list[dict], dt, integrator="semi-implicit",
-                  controller=None, replan_every=None):
+                  controller=None, replan_every=None, goal_tolerance=GOAL_TOLERANCE):
     from ..result import PlanResult
     plan = PlanResult.from_dict(plan_dict)
     return [r.to_dict() for r in _replay_serial(plan, [Terrain.from_dict(t) for t in terrains],
-                                                dt, integrator, controller, replan_every)]
+                                                dt, integrator, controller, replan_every,
+                                                goal_tolerance)]
 
 
 def replay_many(plan, terrains: Sequence[Terrain], dt: float | None = None,
                 workers: int = 1, integrator: str = "semi-implicit",
                 controller: str | None = None,
-                replan_every: int | None = None) -> list[ReplayResult]:
+                replan_every: int | None = None,
+                goal_tolerance: float = GOAL_TOLERANCE) -> list[ReplayResult]:
     """Replay ``plan`` on every terrain; ``workers > 1`` spreads them over processes.
 
-    ``controller`` as :func:`replay` (a name: the gains are computed once per process).
+    ``controller`` as :func:`replay` (a name: the gains are computed once per process);
+    ``goal_tolerance`` (m) as :func:`replay`.
 
     The results are in the order of ``terrains`` and do not depend on ``workers``.
     """
     terrains = list(terrains)
     if workers is None or workers <= 1 or len(terrains) <= 1:
-        return _replay_serial(plan, terrains, dt, integrator, controller, replan_every)
+        return _replay_serial(plan, terrains, dt, integrator, controller, replan_every,
+                              goal_tolerance)
     import multiprocessing
 
     workers = min(int(workers), len(terrains))
@@ -750,7 +810,8 @@ def replay_many(plan, terrains: Sequence[Terrain], dt: float | None = None,
     with ProcessPoolExecutor(max_workers=workers,
                              mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = [pool.submit(_replay_chunk, plan_dict, [t.to_dict() for t in c], dt,
-                               integrator, controller, replan_every) for c in chunks]
+                               integrator, controller, replan_every, goal_tolerance)
+                   for c in chunks]
         parts = [f.result() for f in futures]
     out: list = [None] * len(terrains)
     for i, part in enumerate(parts):
@@ -785,6 +846,8 @@ def write_replays(path: str | os.PathLike, replays: Sequence[ReplayResult],
         "count": len(replays),
         **{f"final_error_{key}": stats[key] if stats["count"] else None
            for key in ("mean", "std", "min", "max", "range")},
+        "outcomes": outcome_counts(r.outcome for r in replays),
+        "success_rate": nan_to_none(success_rate([r.outcome for r in replays])),
         "lcp_failures": int(sum(len(r.lcp_failures) for r in replays)),
         "max_lcp_residual": float(np.nanmax([r.max_lcp_residual for r in replays]))
         if replays else None,

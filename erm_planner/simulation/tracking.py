@@ -25,6 +25,26 @@ with ``x_ref(t)`` the plan's state interpolated linearly in time. The saturation
 the actuator limits of the plan's request (``control_limits``: every robot's scenario
 sets them), otherwise at ``saturation_factor`` times the plan's peak control per
 channel.
+
+Contact timing: the gains of knot k assume the robot is where the plan is at k,
+contacts included. The simulator reports, at every step, the normal forces of the
+step before and its knot interval p (:class:`.simulator.ContactReport`); a contact is
+active where its force exceeds the planned modes' threshold. When that active set is
+the plan's at p, the robot is on the plan's schedule and knot k's gains apply. When
+it is not (a touchdown later or earlier than planned, a lift-off that did not
+happen), the robot is at the plan's *nearest interval in its contact state*: the
+interval i whose planned active set differs from the reported one in the fewest
+contacts, the nearest to p among those; the controller goes on from there, at knot
+j = i + 1 (as knot k follows interval p on schedule), with that knot's state as the
+reference:
+
+    u = clip(u_j - K_j (x - x_j), u_lower, u_upper).
+
+A touchdown that comes late thus holds the plan's touchdown knot (its gains, made for
+landing, its state the one the plan lands in) until the foot is down, and from the
+next step on the plan is tracked on schedule again; the planned mode sequence is never
+imposed on a robot whose contacts are elsewhere (``switching=False`` gives the
+fixed-schedule controller).
 """
 
 from __future__ import annotations
@@ -156,6 +176,11 @@ class TrackingGains:
     u_upper: np.ndarray
     state_names: list = field(default_factory=list)
     control_names: list = field(default_factory=list)
+    # N: a contact whose reported normal force exceeds this is active (the planned
+    # modes' threshold, CONTACT_THRESHOLD of the plan's peak normal force)
+    contact_force: float = 0.0
+    # follow the reported contact state (module docstring); False: the planned schedule
+    switching: bool = True
 
     @property
     def nx(self) -> int:
@@ -168,11 +193,32 @@ class TrackingGains:
     def reference_state(self, t: float) -> np.ndarray:
         return np.array([np.interp(t, self.time, self.x_ref[:, j]) for j in range(self.nx)])
 
-    def control(self, k: int, t: float, q, v) -> np.ndarray:
+    def control(self, k: int, t: float, q, v, contact=None) -> np.ndarray:
+        """The control at knot interval k, time t, state (q, v); ``contact``: the
+        simulator's :class:`~.simulator.ContactReport` of its last step (None: on
+        schedule)."""
         k = min(max(int(k), 0), self.K.shape[0] - 1)
-        dx = np.concatenate([q, v]) - self.reference_state(t)
-        u = self.u_ref[min(k, self.u_ref.shape[0] - 1)] - self.K[k] @ dx
+        j = self.knot_in_contact_state(k, contact)
+        reference = self.reference_state(t) if j == k else self.x_ref[j]
+        dx = np.concatenate([q, v]) - reference
+        u = self.u_ref[min(j, self.u_ref.shape[0] - 1)] - self.K[j] @ dx
         return np.clip(u, self.u_lower, self.u_upper)
+
+    def knot_in_contact_state(self, k: int, contact=None) -> int:
+        """The knot whose gains apply at knot interval k after the reported contact
+        state (module docstring): k on schedule (or when not switching), else the knot
+        after the planned interval nearest in contact state to the reported one."""
+        if contact is None or not self.switching:
+            return k
+        last = min(max(int(contact.interval), 0), self.K.shape[0] - 1)
+        active = np.asarray(contact.normal_force, dtype=float) > self.contact_force
+        planned = self.modes != MODE_NONE
+        differ = np.count_nonzero(planned != active, axis=1)
+        if differ[last] == 0:
+            return k
+        distance = np.abs(np.arange(planned.shape[0]) - last)
+        nearest = int(np.lexsort((distance, differ))[0])
+        return min(nearest + (k - last), self.K.shape[0] - 1)
 
 
 def planned_modes(plan) -> np.ndarray:
@@ -182,13 +228,14 @@ def planned_modes(plan) -> np.ndarray:
 
 def tvlqr(plan, model: RobotModel | None = None, Q=None, R=None,
           terminal_weight: float = TERMINAL_WEIGHT,
-          limits: tuple | None = None) -> TrackingGains:
+          limits: tuple | None = None, switching: bool = True) -> TrackingGains:
     """The time-varying LQR of ``plan`` on its planned contact mode sequence.
 
     ``Q`` / ``R`` default to the plan's ``tracking_state_weights`` (the scenario's; else
     its state weights) and its control weights scaled to
     a largest entry of at most MAX_CONTROL_WEIGHT; the terminal cost is
-    ``terminal_weight * Q``; ``limits`` default :func:`control_limits`.
+    ``terminal_weight * Q``; ``limits`` default :func:`control_limits`;
+    ``switching``: follow the simulator's contact state (the module docstring).
     """
     req = plan.request
     m = model or get_robot(req.model).model()
@@ -241,7 +288,18 @@ def tvlqr(plan, model: RobotModel | None = None, Q=None, R=None,
         model=m.name, time=t, K=K, modes=modes, x_ref=np.hstack([q, v]), u_ref=u,
         u_lower=np.asarray(lower, dtype=float), u_upper=np.asarray(upper, dtype=float),
         state_names=[*m.coordinate_names, *(f"{n}_dot" for n in m.coordinate_names)],
-        control_names=list(m.control_names))
+        control_names=list(m.control_names), contact_force=contact_force_threshold(plan),
+        switching=switching)
+
+
+def contact_force_threshold(plan) -> float:
+    """The normal force (N) above which a simulated contact counts as active: the
+    planned modes' threshold (CONTACT_THRESHOLD of the plan's peak normal force, its
+    impulses divided by the knot step when the plan's forces are impulses)."""
+    scale = float(np.max(np.abs(np.asarray(plan.lambda_normal, dtype=float)), initial=0.0))
+    if getattr(plan, "force_units", "force") == "impulse":
+        scale = scale / float(np.min(np.diff(np.asarray(plan.time, dtype=float))))
+    return CONTACT_THRESHOLD * max(scale, 1e-12)
 
 
 def tracking_metrics(result, plan) -> dict:
@@ -268,10 +326,8 @@ def tracking_metrics(result, plan) -> dict:
     u = np.asarray(result.u, dtype=float)
     effort = float(np.nansum(dts[:, None] * u ** 2)) if u.size else 0.0
     planned = planned_modes(plan)
-    scale = float(np.max(np.abs(np.asarray(plan.lambda_normal, dtype=float)), initial=0.0))
-    if getattr(plan, "force_units", "force") == "impulse":
-        scale = scale / float(np.min(np.diff(pt)))     # the replay's forces are N
-    sim_modes = contact_modes(result.lambda_normal, result.gamma, scale=scale)
+    sim_modes = contact_modes(result.lambda_normal, result.gamma,
+                              scale=contact_force_threshold(plan) / CONTACT_THRESHOLD)
     k_index = np.clip(np.searchsorted(pt, time[:-1] + 1e-9 * dts.min(), side="right") - 1,
                       0, planned.shape[0] - 1)
     steps = np.all(np.isfinite(result.lambda_normal), axis=1)
