@@ -181,13 +181,14 @@ def _replay_mcap_command(args) -> int:
             print(f"  {msg.request_id}: {batch.recording_error}", file=sys.stderr)
         for r in batch.reports:
             print(f"  {r.request_id} #{r.replay_index}: mu={r.friction:.4g} "
-                  f"h={r.height_offset:+.4g}: final error {r.final_position_error:+.4f} m, "
+                  f"h={r.height_offset:+.4g}: {r.outcome}, final error "
+                  f"{r.final_position_error:+.4f} m, "
                   f"{r.lcp_failures} LCP failures")
         s = spread_summary(batch.reports)
         if s.get("finite"):
             print(f"  {msg.request_id} ({msg.request.method}): {s['count']} replays, mean "
                   f"{s['mean']:+.4f} m, range [{s['min']:+.4f}, {s['max']:+.4f}], spread "
-                  f"{s['spread']:.4f} m" + (f"; MCAP {batch.mcap_path}" if batch.mcap_path
+                  f"{s['spread']:.4f} m, {s['outcomes']}" + (f"; MCAP {batch.mcap_path}" if batch.mcap_path
                                             else ""))
         everything += [conv.message_to_dict(r) for r in batch.reports]
     if args.json:

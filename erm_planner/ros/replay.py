@@ -68,6 +68,7 @@ from visualization_msgs.msg import MarkerArray
 
 from ..ids import file_stem, shown_id
 from ..robots import get_robot, robot_names
+from ..simulation.outcomes import outcome_summary, success_rate
 from ..simulation.simulator import ReplayResult, get_simulator, replay
 from ..simulation.terrain import (Terrain, nominal_terrain, parse_values,
                                   profile_terrain_set, terrain_set)
@@ -496,8 +497,11 @@ class ReplayEngine:
         report.lcp_failure_times = [float(t) for t, _ in result.lcp_failures]
         report.mcap_path = path
         report.controller = str(result.controller)
-        for key in ("tracking_rms", "tracking_max", "control_effort", "mode_mismatch"):
+        for key in ("tracking_rms", "tracking_max", "control_effort", "mode_mismatch",
+                    "goal_tolerance", "goal_distance", "min_body_clearance",
+                    "joint_limit_violation"):
             setattr(report, key, float(getattr(result, key)))
+        report.outcome = str(result.outcome)
         return report
 
     def _marker_frames(self, model, plan, results, used, base_ns: int):
@@ -573,15 +577,19 @@ def _contacts(model, q) -> list:
 
 
 def spread_summary(reports: list[ReplayReport]) -> dict:
-    """Mean / min / max / spread (max - min) of the final position errors."""
+    """Mean / min / max / spread (max - min) of the final position errors, and how the
+    replays ended: ``outcomes`` (the text of :func:`.outcomes.outcome_summary`),
+    ``success_rate`` (the fraction reached)."""
+    outcomes = [r.outcome for r in reports]
+    ends = {"outcomes": outcome_summary(outcomes), "success_rate": success_rate(outcomes)}
     errors = np.array([r.final_position_error for r in reports], dtype=float)
     finite = errors[np.isfinite(errors)]
     if not finite.size:
-        return {"count": len(reports), "finite": 0}
+        return {"count": len(reports), "finite": 0, **ends}
     return {"count": len(reports), "finite": int(finite.size), "mean": float(finite.mean()),
             "min": float(finite.min()), "max": float(finite.max()),
             "spread": float(finite.max() - finite.min()),
-            "lcp_failures": int(sum(r.lcp_failures for r in reports))}
+            "lcp_failures": int(sum(r.lcp_failures for r in reports)), **ends}
 
 
 def _horizontal_positions(model, trajectories) -> np.ndarray:

@@ -318,13 +318,13 @@ class SimulatorNode(Node):
                            f"finalized as interrupted")
         s = spread_summary(batch.reports)
         if s.get("finite"):
-            logger.info(f"[{rid}] {s['count']} replays ({source}): final error "
+            logger.info(f"[{rid}] {s['count']} replays ({source}): {s['outcomes']}; final error "
                         f"mean {s['mean']:+.4f} m, range [{s['min']:+.4f}, {s['max']:+.4f}] "
                         f"(spread {s['spread']:.4f} m), {s['lcp_failures']} LCP failures; "
                         f"MCAP {batch.mcap_path or '(not recorded)'}")
         else:
-            logger.warning(f"[{rid}] {len(batch.reports)} replays, no finite "
-                           f"final error; MCAP {batch.mcap_path or '(not recorded)'}")
+            logger.warning(f"[{rid}] {len(batch.reports)} replays ({s['outcomes']}), no "
+                           f"finite final error; MCAP {batch.mcap_path or '(not recorded)'}")
         for report in batch.reports:
             try:
                 self.report_pub.publish(report)

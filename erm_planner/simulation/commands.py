@@ -2,8 +2,9 @@
 
 ``erm-plan replay --plan PLAN.json [--frictions 0.3:0.7:10] [--height-offsets a,b,...]
 [--samples N --seed S] [--dt DT] --output REPLAY.json`` replays a plan's controls open
-loop on perturbed terrains and writes the final states, final position errors,
-per-step states and contact forces, and LCP failures.
+loop on perturbed terrains and writes the final states, final position errors, the
+outcome of each replay (reached, missed, fell, joint_limit, diverged, lcp_failed:
+:mod:`.outcomes`), per-step states and contact forces, and LCP failures.
 
 ``erm-plan study`` is :mod:`erm_planner.study.commands`.
 
@@ -16,6 +17,7 @@ from __future__ import annotations
 import math
 
 from ..optimization.distributions import DISTRIBUTIONS
+from .outcomes import GOAL_TOLERANCE, outcome_summary
 from .simulator import INTEGRATORS, error_stats
 from .terrain import nominal_terrain, parse_values, profile_terrain_set, terrain_set
 
@@ -51,7 +53,7 @@ def _replay_command(args) -> int:
                                height_distribution=height_law)
     results = replay_many(plan, terrains, dt=args.dt, workers=args.workers,
                           integrator=args.integrator, controller=args.closed_loop,
-                          replan_every=args.replan_every)
+                          replan_every=args.replan_every, goal_tolerance=args.goal_tolerance)
     for r in results:
         print(r.summary())
         for t, message in r.lcp_failures:
@@ -59,7 +61,7 @@ def _replay_command(args) -> int:
     extra: dict = {}
     if args.closed_loop:
         open_loop = replay_many(plan, terrains, dt=args.dt, workers=args.workers,
-                                integrator=args.integrator)
+                                integrator=args.integrator, goal_tolerance=args.goal_tolerance)
         print(loop_comparison(open_loop, results))
         extra = {"controller": args.closed_loop,
                  "open_loop_replays": [r.to_dict() for r in open_loop]}
@@ -71,6 +73,8 @@ def _replay_command(args) -> int:
                            "friction_distribution": friction_law,
                            "height_distribution": height_law},
         "dt": args.dt, "integrator": args.integrator})
+    print(f"outcomes over {len(results)} terrains (goal tolerance {args.goal_tolerance:g} m): "
+          f"{outcome_summary(r.outcome for r in results)}")
     stats = error_stats([r.final_position_error for r in results])
     if stats["count"]:
         print(f"final position error over {len(results)} terrains: mean {stats['mean']:+.4f} m, "
@@ -87,11 +91,11 @@ COMPARISON_KEYS = (("final_position_error", "final err (m)", "+.4f"),
 
 def loop_comparison(open_loop, closed_loop) -> str:
     """Open and closed loop side by side, one row per terrain (a printable table)."""
-    head = ["terrain"] + [f"{label} {side}" for _, label, _ in COMPARISON_KEYS
-                          for side in ("open", "closed")]
+    head = ["terrain", "outcome open", "outcome closed"] + [
+        f"{label} {side}" for _, label, _ in COMPARISON_KEYS for side in ("open", "closed")]
     lines = [" | ".join(head)]
     for o, c in zip(open_loop, closed_loop):
-        cells = [o.terrain.label()]
+        cells = [o.terrain.label(), o.outcome, c.outcome]
         for key, _, fmt in COMPARISON_KEYS:
             cells += [format(getattr(r, key), fmt) for r in (o, c)]
         lines.append(" | ".join(cells))
@@ -150,5 +154,9 @@ def register(subparsers) -> None:
                         "open_loop_replays the others")
     p.add_argument("--replan-every", type=positive_integer, default=None,
                    help="with --closed-loop mpc: knots between re-solves (default 10)")
+    p.add_argument("--goal-tolerance", type=positive_number, default=GOAL_TOLERANCE,
+                   help="a replay has reached its goal when every point of the robot "
+                        "(contacts, link origins and ends) ends within this many metres "
+                        f"of its place at the goal (default {GOAL_TOLERANCE:g})")
     p.add_argument("--output", required=True, help="replay JSON path")
     p.set_defaults(func=_replay_command)

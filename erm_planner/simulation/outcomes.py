@@ -44,6 +44,8 @@ BASE_HEIGHT_FRACTION = 0.5
 JOINT_LIMIT_TOLERANCE = 0.02
 
 OUTCOMES = tuple(o.value for o in ReplayOutcome)
+# the outcomes of a robot that ended on its feet, within its joint limits
+UPRIGHT = (ReplayOutcome.REACHED.value, ReplayOutcome.MISSED.value)
 
 # why the simulator stopped a replay (Simulator.simulate's "stop_reason")
 STOP_DIVERGED = "diverged"

@@ -26,25 +26,25 @@ the actuator limits of the plan's request (``control_limits``: every robot's sce
 sets them), otherwise at ``saturation_factor`` times the plan's peak control per
 channel.
 
-Contact timing: the gains of knot k assume the robot is where the plan is at k,
-contacts included. The simulator reports, at every step, the normal forces of the
-step before and its knot interval p (:class:`.simulator.ContactReport`); a contact is
-active where its force exceeds the planned modes' threshold. When that active set is
-the plan's at p, the robot is on the plan's schedule and knot k's gains apply. When
-it is not (a touchdown later or earlier than planned, a lift-off that did not
-happen), the robot is at the plan's *nearest interval in its contact state*: the
-interval i whose planned active set differs from the reported one in the fewest
-contacts, the nearest to p among those; the controller goes on from there, at knot
-j = i + 1 (as knot k follows interval p on schedule), with that knot's state as the
-reference:
+Contact timing: the gains of knot k are those of the plan's contact mode at k; they
+assume the robot's contacts are where the plan's are. The simulator reports, at every
+step, the normal forces of the step before and its knot interval p
+(:class:`.simulator.ContactReport`); a contact is active where its force exceeds the
+planned modes' threshold. The robot is on schedule when each contact is as the plan
+has it at p, or at p - 1 (within an interval where the plan makes or breaks a contact
+the simulator's shorter steps see it either way). Off schedule (a touchdown later or
+earlier than planned, a lift-off that did not happen) the gains come from the plan's
+*nearest interval in the robot's contact state*: the interval i whose planned active
+set differs from the reported one in the fewest contacts, the nearest to p among
+those, advanced as the clock is (j = i + k - p):
 
-    u = clip(u_j - K_j (x - x_j), u_lower, u_upper).
+    u = clip(u_k - K_j (x - x_ref(t)), u_lower, u_upper),
 
-A touchdown that comes late thus holds the plan's touchdown knot (its gains, made for
-landing, its state the one the plan lands in) until the foot is down, and from the
-next step on the plan is tracked on schedule again; the planned mode sequence is never
-imposed on a robot whose contacts are elsewhere (``switching=False`` gives the
-fixed-schedule controller).
+the reference and its feed-forward still the plan's at time t. A touchdown that comes
+late thus keeps flight gains (made for a free leg) until the foot is down, where
+gains made for stance would push against a ground that is not there; the planned mode
+sequence is never imposed on a robot whose contacts are elsewhere
+(``switching=False`` gives the fixed-schedule controller).
 """
 
 from __future__ import annotations
@@ -199,23 +199,23 @@ class TrackingGains:
         schedule)."""
         k = min(max(int(k), 0), self.K.shape[0] - 1)
         j = self.knot_in_contact_state(k, contact)
-        reference = self.reference_state(t) if j == k else self.x_ref[j]
-        dx = np.concatenate([q, v]) - reference
-        u = self.u_ref[min(j, self.u_ref.shape[0] - 1)] - self.K[j] @ dx
+        dx = np.concatenate([q, v]) - self.reference_state(t)
+        u = self.u_ref[min(k, self.u_ref.shape[0] - 1)] - self.K[j] @ dx
         return np.clip(u, self.u_lower, self.u_upper)
 
     def knot_in_contact_state(self, k: int, contact=None) -> int:
         """The knot whose gains apply at knot interval k after the reported contact
-        state (module docstring): k on schedule (or when not switching), else the knot
-        after the planned interval nearest in contact state to the reported one."""
+        state (module docstring): k on schedule (or when not switching), else the
+        planned interval nearest in contact state to the reported one, advanced by the
+        intervals since the report."""
         if contact is None or not self.switching:
             return k
         last = min(max(int(contact.interval), 0), self.K.shape[0] - 1)
         active = np.asarray(contact.normal_force, dtype=float) > self.contact_force
         planned = self.modes != MODE_NONE
-        differ = np.count_nonzero(planned != active, axis=1)
-        if differ[last] == 0:
+        if np.all((planned[last] == active) | (planned[max(last - 1, 0)] == active)):
             return k
+        differ = np.count_nonzero(planned != active, axis=1)
         distance = np.abs(np.arange(planned.shape[0]) - last)
         nearest = int(np.lexsort((distance, differ))[0])
         return min(nearest + (k - last), self.K.shape[0] - 1)

@@ -52,6 +52,8 @@ from ..jsonio import write_json_atomic
 from ..optimization.distributions import DISTRIBUTIONS
 from ..robots import get_robot, is_description_path, robot_names
 from ..scenario import load_scenario
+from ..simulation.outcomes import (OUTCOMES, UPRIGHT, outcome_counts, outcome_summary,
+                                   success_rate)
 from ..simulation.simulator import error_stats
 from ..simulation.terrain import Terrain, terrain_set
 from ..terrain_profile import TerrainProfile
@@ -63,7 +65,12 @@ TABLE_COLUMNS = ("label", "method", "sigma", "plan_status", "solve_time", "repla
                  "replay_clearance_mean", "replay_clearance_max",
                  # contact physics of the plan (erm_planner.diagnostics)
                  "min_phi", "distance_impulse_fraction", "max_phi_under_load",
-                 "friction_cone_excess")
+                 "friction_cone_excess",
+                 # how the replays ended (simulation/outcomes.py): the fraction that
+                 # reached the goal, the count of each outcome, the counts as text, and
+                 # the final error range over the replays that ended upright (reached or
+                 # missed), the only ones whose final error measures a step taken
+                 "success_rate", *OUTCOMES, "outcomes", "upright_final_error_range")
 # with --closed-loop: each replay also runs under the plan's TVLQR (simulation/tracking.py);
 # per loop ("open" / "closed") the final error statistics and the mean tracking RMS,
 # control effort and contact-mode mismatch over the replays
@@ -72,7 +79,7 @@ CLOSED_LOOP_COLUMNS = (
     "closed_final_error_mean", "closed_final_error_std", "closed_final_error_range",
     "closed_final_error_abs_mean",  "open_final_error_abs_mean",
     *(f"{loop}_{m}_mean" for m in LOOP_METRICS for loop in ("open", "closed")),
-    "closed_aborted")
+    "closed_aborted", "closed_success_rate", "closed_outcomes")
 
 
 @dataclass
@@ -389,7 +396,8 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
                         if config.closed_loop:
                             closed[label] = merged_closed
                         errs = error_stats([r.final_position_error for r in merged])
-                        tick(f"replayed {label} on {len(merged)} terrains: final error "
+                        tick(f"replayed {label} on {len(merged)} terrains: "
+                             f"{outcome_summary(r.outcome for r in merged)}; final error "
                              f"mean {errs['mean']:+.3f} m, range {errs['range']:.3f} m")
     finally:
         engine.shutdown(wait=True, cancel_futures=True)
@@ -425,6 +433,7 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
                    distance_impulse_fraction=contact.distance_impulse_fraction,
                    max_phi_under_load=contact.max_phi_under_load,
                    friction_cone_excess=contact.friction_cone_excess)
+        row.update(_outcome_columns(reps))
         if config.closed_loop:
             row.update(_loop_columns(reps, closed.get(label, [])))
         table.append(row)
@@ -457,6 +466,15 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
     return result
 
 
+def _outcome_columns(replays: list) -> dict:
+    """The outcome columns of TABLE_COLUMNS for one plan's replays."""
+    outcomes = [r.outcome for r in replays]
+    upright = error_stats([r.final_position_error for r in replays if r.outcome in UPRIGHT])
+    return {"success_rate": success_rate(outcomes), **outcome_counts(outcomes),
+            "outcomes": outcome_summary(outcomes),
+            "upright_final_error_range": upright["range"]}
+
+
 def _loop_columns(open_loop: list, closed_loop: list) -> dict:
     """The CLOSED_LOOP_COLUMNS of one plan's open- and closed-loop replays."""
     def mean(values):                 # over the finite values, as the final-error stats
@@ -468,7 +486,9 @@ def _loop_columns(open_loop: list, closed_loop: list) -> dict:
            "closed_final_error_abs_mean": mean([abs(r.final_position_error)
                                                 for r in closed_loop]),
            "open_final_error_abs_mean": mean([abs(r.final_position_error) for r in open_loop]),
-           "closed_aborted": sum(r.status == "aborted" for r in closed_loop)}
+           "closed_aborted": sum(r.status == "aborted" for r in closed_loop),
+           "closed_success_rate": success_rate([r.outcome for r in closed_loop]),
+           "closed_outcomes": outcome_summary([r.outcome for r in closed_loop])}
     for m in LOOP_METRICS:
         row[f"open_{m}_mean"] = mean([getattr(r, m) for r in open_loop])
         row[f"closed_{m}_mean"] = mean([getattr(r, m) for r in closed_loop])
@@ -553,13 +573,14 @@ def study_command(config: StudyConfig, output) -> str:
 
 def format_table(rows: list) -> str:
     """The table as aligned text (for the terminal and the README)."""
-    cols = ["label", "plan_status", "final_error_mean", "final_error_std", "final_error_range",
-            "final_error_min", "final_error_max"]
+    cols = ["label", "plan_status", "outcomes", "final_error_mean", "final_error_std",
+            "final_error_range", "final_error_min", "final_error_max",
+            "upright_final_error_range"]
     if any(math.isfinite(r.get("plan_clearance_mean", float("nan"))) for r in rows):
         cols += ["plan_clearance_mean", "replay_clearance_mean"]
     cols += ["min_phi", "distance_impulse_fraction", "max_phi_under_load"]
     if any("closed_final_error_mean" in r for r in rows):
-        cols += ["closed_final_error_mean", "closed_final_error_range",
+        cols += ["closed_outcomes", "closed_final_error_mean", "closed_final_error_range",
                  "open_control_effort_mean", "closed_control_effort_mean",
                  "closed_tracking_rms_mean", "closed_mode_mismatch_mean"]
     cols += ["solve_time"]

@@ -50,6 +50,27 @@ float64 control_effort
 # contact) differs from the planned one.
 float64 mode_mismatch
 
+# How the replay ended (erm_planner/simulation/outcomes.py): "reached" (every point of
+# the robot within goal_tolerance of its place at the goal), "missed" (upright, within
+# the joint limits, farther than that), "fell" (a link other than a foot in the ground,
+# or the base sunk), "joint_limit" (a joint beyond its limit), "diverged" or
+# "lcp_failed" (the simulator stopped the replay). Empty in a refusal (error_msg).
+string outcome
+
+# The goal tolerance the outcome was judged with, and the largest distance of a point
+# of the robot (contacts, link origins and ends) at the end from its place at the goal,
+# in metres (m).
+float64 goal_tolerance
+float64 goal_distance
+
+# Lowest distance of a link origin or end (not a contact) to the terrain over the
+# replay, in metres (m; negative: inside the ground).
+float64 min_body_clearance
+
+# Largest excess of a joint beyond its limit over the replay (rad, or m for a
+# prismatic joint; 0 = within the limits).
+float64 joint_limit_violation
+
 # Why the plan was not replayed (empty = it was): a plan that fails the simulator's
 # checks (time not finite or not increasing, array sizes, horizon or knots beyond the
 # planner's limits) is answered with one report holding only this, request_id and method.
