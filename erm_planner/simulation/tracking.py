@@ -36,7 +36,7 @@ the simulator's shorter steps see it either way). Off schedule (a touchdown late
 earlier than planned, a lift-off that did not happen) the gains come from the plan's
 *nearest interval in the robot's contact state*: the interval i whose planned active
 set differs from the reported one in the fewest contacts, the nearest to p among
-those, advanced as the clock is (j = i + k - p):
+those (j = i):
 
     u = clip(u_k - K_j (x - x_ref(t)), u_lower, u_upper),
 
@@ -206,8 +206,7 @@ class TrackingGains:
     def knot_in_contact_state(self, k: int, contact=None) -> int:
         """The knot whose gains apply at knot interval k after the reported contact
         state (module docstring): k on schedule (or when not switching), else the
-        planned interval nearest in contact state to the reported one, advanced by the
-        intervals since the report."""
+        planned interval nearest in contact state to the reported one."""
         if contact is None or not self.switching:
             return k
         last = min(max(int(contact.interval), 0), self.K.shape[0] - 1)
@@ -217,8 +216,7 @@ class TrackingGains:
             return k
         differ = np.count_nonzero(planned != active, axis=1)
         distance = np.abs(np.arange(planned.shape[0]) - last)
-        nearest = int(np.lexsort((distance, differ))[0])
-        return min(nearest + (k - last), self.K.shape[0] - 1)
+        return int(np.lexsort((distance, differ))[0])
 
 
 def planned_modes(plan) -> np.ndarray:
