@@ -76,11 +76,11 @@ class ReplayOutcome(StrEnum):
     planner's: :mod:`erm_planner.simulation.outcomes` decides it). Only ``REACHED``
     is a success."""
 
-    REACHED = "reached"            # ended within the goal tolerance, nothing went wrong
-    MISSED = "missed"              # ended upright and within the joint limits, but away from the goal
-    FELL = "fell"                  # a body point (not a contact) went into the ground, or the base sank
-    JOINT_LIMIT = "joint_limit"    # a joint went beyond its limit (the simulator has no stops)
-    DIVERGED = "diverged"          # the state grew without bound or became NaN: the replay stopped
+    REACHED = "reached"            # within the goal tolerance, nothing went wrong
+    MISSED = "missed"              # upright, within the joint limits, away from the goal
+    FELL = "fell"                  # a body point (not a contact) in the ground, or base sunk
+    JOINT_LIMIT = "joint_limit"    # a joint beyond its limit (the simulator has no stops)
+    DIVERGED = "diverged"          # the state grew without bound or became NaN: stopped
     LCP_FAILED = "lcp_failed"      # a step's LCP could not be solved: the replay stopped
 
     @property

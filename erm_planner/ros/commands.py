@@ -188,8 +188,8 @@ def _replay_mcap_command(args) -> int:
         if s.get("finite"):
             print(f"  {msg.request_id} ({msg.request.method}): {s['count']} replays, mean "
                   f"{s['mean']:+.4f} m, range [{s['min']:+.4f}, {s['max']:+.4f}], spread "
-                  f"{s['spread']:.4f} m, {s['outcomes']}" + (f"; MCAP {batch.mcap_path}" if batch.mcap_path
-                                            else ""))
+                  f"{s['spread']:.4f} m, {s['outcomes']}"
+                  + (f"; MCAP {batch.mcap_path}" if batch.mcap_path else ""))
         everything += [conv.message_to_dict(r) for r in batch.reports]
     if args.json:
         _write_json(args.json, everything)

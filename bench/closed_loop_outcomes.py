@@ -1,0 +1,149 @@
+"""Replay outcomes open loop, under the TVLQR and under MPC (README "Closed loop").
+
+    .venv/bin/python bench/closed_loop_outcomes.py --output bench/closed-loop-outcomes.json
+
+For each robot (default: the leg and the hopper; ``--robot MODEL:SIGMAS:HEIGHTS`` adds
+or replaces one, e.g. a legged robot from a description,
+``--robot config/robots/<name>.yaml:0.01:-0.02,0,0.02``) the study's plans (its
+reference and its ERM plans at the given sigmas, made as ``erm-plan study`` makes
+them, or read from ``--plans DIR`` where a study wrote them) are replayed on ground
+offset by each height: open loop, under the TVLQR on the planned mode schedule
+(``tvlqr-schedule``), under the TVLQR that follows the simulator's contact state
+(``tvlqr``, the default controller) and, for the robots in ``--mpc``, under MPC
+re-solving every ``--replan-every`` knots. Each replay's outcome (reached within the
+goal tolerance, missed, fell, joint_limit, diverged, lcp_failed:
+erm_planner/simulation/outcomes.py) is counted per plan and controller; the JSON holds
+the counts, success rates, final errors and, for MPC, its re-solves (count, failures,
+IPOPT iterations, solve time).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from erm_planner.jsonio import write_json_atomic
+from erm_planner.result import PlanResult
+from erm_planner.simulation.mpc import RecedingHorizon
+from erm_planner.simulation.outcomes import GOAL_TOLERANCE, outcome_counts, success_rate
+from erm_planner.simulation.simulator import error_stats, replay
+from erm_planner.simulation.terrain import Terrain
+from erm_planner.simulation.tracking import tvlqr
+from erm_planner.study.core import StudyConfig, run_study
+
+# model: (ERM sigmas, height offsets (m), integrator, simulation step as a fraction of
+# the knot step). The hopper needs the planner's own integrator to be trackable at all
+# (README "Closed loop"); the leg is replayed at a quarter of its knot step, so that a
+# touchdown can fall between knots.
+ROBOTS = {
+    "config/robots/leg.yaml": ((0.01, 0.1), (-0.03, -0.02, -0.01, 0.0, 0.01, 0.02, 0.03),
+                               "semi-implicit", 0.25),
+    "hopper": ((0.05,), (-0.01, -0.005, -0.002, 0.0, 0.002, 0.005, 0.01), "implicit", 1.0),
+}
+CONTROLLERS = ("open-loop", "tvlqr-schedule", "tvlqr", "mpc")
+
+
+def _plans(model: str, sigmas, integrator: str, plans_dir: str | None) -> dict:
+    if plans_dir:
+        out = {}
+        for path in sorted(Path(plans_dir).glob("*.json")):
+            plan = PlanResult.from_json(path)
+            if plan.request.model in (model, Path(model).stem):
+                out[path.stem] = plan
+        if out:
+            return out
+    study = run_study(StudyConfig(model=model, sigmas=list(sigmas), height_offsets=[0.0],
+                                  worst_case=False, figures=False, workers=1,
+                                  integrator=integrator))
+    return dict(study.plans)
+
+
+def _replays(plan, controller: str, terrains, integrator, dt, replan_every):
+    results = []
+    gains = {"tvlqr": lambda: tvlqr(plan), "tvlqr-schedule": lambda: tvlqr(plan, switching=False)}
+    made = gains[controller]() if controller in gains else None
+    for terrain in terrains:
+        c = made if made is not None else \
+            RecedingHorizon(plan, replan_every=replan_every) if controller == "mpc" else None
+        results.append(replay(plan, terrain, dt=dt, integrator=integrator, controller=c))
+    return results
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--robot", action="append", default=None,
+                        help="MODEL:SIGMAS:HEIGHTS[:INTEGRATOR[:DT_FRACTION]] (comma lists); "
+                             "default the leg and the hopper")
+    parser.add_argument("--mpc", default="config/robots/leg.yaml",
+                        help="comma list of the robots also replayed under MPC")
+    parser.add_argument("--replan-every", type=int, default=4)
+    parser.add_argument("--plans", default=None, help="a study's plans/ folder to reuse")
+    parser.add_argument("--output", default="bench/closed-loop-outcomes.json")
+    args = parser.parse_args(argv)
+    robots = dict(ROBOTS)
+    if args.robot:
+        robots = {}
+        for item in args.robot:
+            parts = item.split(":")
+            model = parts[0]
+            base = ROBOTS.get(model, ((), (0.0,), "semi-implicit", 1.0))
+            sigmas = tuple(float(s) for s in parts[1].split(",")) if len(parts) > 1 else base[0]
+            heights = tuple(float(h) for h in parts[2].split(",")) if len(parts) > 2 \
+                else base[1]
+            integrator = parts[3] if len(parts) > 3 else base[2]
+            fraction = float(parts[4]) if len(parts) > 4 else base[3]
+            robots[model] = (sigmas, heights, integrator, fraction)
+    mpc_robots = {m for m in args.mpc.split(",") if m}
+    data: dict = {"command": "bench/closed_loop_outcomes.py " + " ".join(argv or []),
+                  "host": platform.processor() or platform.machine(),
+                  "load_average": os.getloadavg()[0], "goal_tolerance": GOAL_TOLERANCE,
+                  "robots": {}}
+    for model, (sigmas, heights, integrator, fraction) in robots.items():
+        start = time.monotonic()
+        plans = _plans(model, sigmas, integrator, args.plans)
+        entry: dict = {"sigmas": list(sigmas), "height_offsets": list(heights),
+                       "integrator": integrator, "dt_fraction": fraction, "plans": {}}
+        for label, plan in plans.items():
+            if not plan.success:
+                entry["plans"][label] = {"plan_status": str(plan.status)}
+                continue
+            h = float(plan.time[1] - plan.time[0])
+            terrains = [Terrain(friction=float(plan.request.friction_mean),
+                                height=float(plan.request.height_mean) + z) for z in heights]
+            row: dict = {"plan_status": str(plan.status)}
+            for controller in CONTROLLERS:
+                if controller == "mpc" and model not in mpc_robots:
+                    continue
+                t0 = time.monotonic()
+                results = _replays(plan, controller, terrains, integrator, h * fraction,
+                                   args.replan_every)
+                outcomes = [r.outcome for r in results]
+                err = error_stats([r.final_position_error for r in results])
+                cell = {"outcomes": outcome_counts(outcomes),
+                        "per_terrain": outcomes,
+                        "success_rate": success_rate(outcomes),
+                        "goal_distance": [float(r.goal_distance) for r in results],
+                        "final_error_mean": err["mean"], "final_error_range": err["range"],
+                        "wall_time": time.monotonic() - t0}
+                if controller == "mpc":
+                    cell["mpc"] = {k: int(np.sum([r.mpc[k] for r in results]))
+                                   for k in ("solves", "failures", "iterations")}
+                    cell["mpc"]["solve_time"] = float(np.sum([r.mpc["solve_time"]
+                                                              for r in results]))
+                row[controller] = cell
+                print(f"{model} {label} {controller}: {cell['outcomes']} "
+                      f"({cell['wall_time']:.1f} s)", flush=True)
+            entry["plans"][label] = row
+        entry["wall_time"] = time.monotonic() - start
+        data["robots"][model] = entry
+        write_json_atomic(args.output, data)
+    print(f"wrote {args.output}")
+
+
+if __name__ == "__main__":
+    main()
