@@ -10,7 +10,9 @@ them, or read from ``--plans DIR`` where a study wrote them) are replayed on gro
 offset by each height: open loop, under the TVLQR on the planned mode schedule
 (``tvlqr-schedule``), under the TVLQR that follows the simulator's contact state
 (``tvlqr``, the default controller) and, for the robots in ``--mpc``, under MPC
-re-solving every ``--replan-every`` knots. Each replay's outcome (reached within the
+re-solving every ``--replan-every`` knots, its controls open loop between re-solves
+(``mpc``, the default) or tracked by each solution's TVLQR, with the plan's TVLQR after
+a failed re-solve (``mpc-tvlqr``). Each replay's outcome (reached within the
 goal tolerance, missed, fell, joint_limit, diverged, lcp_failed:
 erm_planner/simulation/outcomes.py) is counted per plan and controller; the JSON holds
 the counts, success rates, final errors and, for MPC, its re-solves (count, failures,
@@ -45,7 +47,7 @@ ROBOTS = {
                                "semi-implicit", 0.25),
     "hopper": ((0.05,), (-0.01, -0.005, -0.002, 0.0, 0.002, 0.005, 0.01), "implicit", 1.0),
 }
-CONTROLLERS = ("open-loop", "tvlqr-schedule", "tvlqr", "mpc")
+CONTROLLERS = ("open-loop", "tvlqr-schedule", "tvlqr", "mpc", "mpc-tvlqr")
 
 
 def _plans(model: str, sigmas, integrator: str, plans_dir: str | None) -> dict:
@@ -69,7 +71,9 @@ def _replays(plan, controller: str, terrains, integrator, dt, replan_every):
     made = gains[controller]() if controller in gains else None
     for terrain in terrains:
         c = made if made is not None else \
-            RecedingHorizon(plan, replan_every=replan_every) if controller == "mpc" else None
+            RecedingHorizon(plan, replan_every=replan_every) if controller == "mpc" else \
+            RecedingHorizon(plan, replan_every=replan_every, between="tvlqr",
+                            fallback="tvlqr") if controller == "mpc-tvlqr" else None
         results.append(replay(plan, terrain, dt=dt, integrator=integrator, controller=c))
     return results
 
@@ -117,7 +121,7 @@ def main(argv=None) -> None:
                                 height=float(plan.request.height_mean) + z) for z in heights]
             row: dict = {"plan_status": str(plan.status)}
             for controller in CONTROLLERS:
-                if controller == "mpc" and model not in mpc_robots:
+                if controller.startswith("mpc") and model not in mpc_robots:
                     continue
                 t0 = time.monotonic()
                 results = _replays(plan, controller, terrains, integrator, h * fraction,
@@ -130,7 +134,7 @@ def main(argv=None) -> None:
                         "goal_distance": [float(r.goal_distance) for r in results],
                         "final_error_mean": err["mean"], "final_error_range": err["range"],
                         "wall_time": time.monotonic() - t0}
-                if controller == "mpc":
+                if controller.startswith("mpc"):
                     cell["mpc"] = {k: int(np.sum([r.mpc[k] for r in results]))
                                    for k in ("solves", "failures", "iterations")}
                     cell["mpc"]["solve_time"] = float(np.sum([r.mpc["solve_time"]

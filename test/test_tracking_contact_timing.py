@@ -99,3 +99,12 @@ def test_knot_in_contact_state():
     assert gains.knot_in_contact_state(3, ContactReport(3, ground)) == 4  # early: stance
     gains.switching = False
     assert gains.knot_in_contact_state(6, ContactReport(5, air)) == 6
+
+
+def test_receding_horizon_options_are_checked(leg_step):
+    from erm_planner.simulation.mpc import RecedingHorizon
+
+    with pytest.raises(ValueError, match="between"):
+        RecedingHorizon(leg_step, between="pid")
+    with pytest.raises(ValueError, match="fallback"):
+        RecedingHorizon(leg_step, fallback="pid")

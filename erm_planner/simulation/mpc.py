@@ -11,8 +11,12 @@ only sees the state the true terrain produced, as a robot would.
 
 Each distinct number of knots is a new NLP (one build per re-solve, cached by the
 planner), so a re-solve every knot of a 101-knot plan builds 100 solvers; the default
-``replan_every`` = 10 builds 10. A re-solve that does not converge keeps the previous
-solution's controls and is counted in ``failures``.
+``replan_every`` = 10 builds 10. Between re-solves the latest solution's controls are
+applied open loop (``between="open-loop"``, the default) or tracked by that solution's
+own TVLQR (``between="tvlqr"``, :func:`.tracking.tvlqr`, following the reported contact
+state). A re-solve that does not converge is counted in ``failures``; until the next
+re-solve the previous solution's controls are kept (``fallback="hold"``, the default)
+or the robot is tracked back to the plan by the plan's TVLQR (``fallback="tvlqr"``).
 """
 
 from __future__ import annotations
@@ -25,6 +29,8 @@ import numpy as np
 from ..optimization.transcription import Iterate
 
 REPLAN_EVERY = 10
+FALLBACKS = ("tvlqr", "hold")
+BETWEEN = ("tvlqr", "open-loop")
 # the last re-solve is at a knot with at least this many knots left (the planner's
 # minimum is 2)
 MIN_KNOTS = 3
@@ -52,10 +58,21 @@ class RecedingHorizon:
     planner: Any = None       # a Planner (default: this process's)
     replan_every: int = REPLAN_EVERY
     solves: list = field(default_factory=list)
+    # after a failed re-solve: "tvlqr" (track the plan) or "hold" (the last controls)
+    fallback: str = "hold"
+    # between re-solves: "tvlqr" (track the latest solution) or "open-loop" (its controls)
+    between: str = "open-loop"
 
     def __post_init__(self):
         if int(self.replan_every) < 1:
             raise ValueError(f"replan_every: must be at least 1, got {self.replan_every}")
+        if self.fallback not in FALLBACKS:
+            raise ValueError(f"fallback: expected one of {FALLBACKS}, got {self.fallback!r}")
+        if self.between not in BETWEEN:
+            raise ValueError(f"between: expected one of {BETWEEN}, got {self.between!r}")
+        self._gains = None                    # the plan's TVLQR, built on the first failure
+        self._failed = False                  # the latest re-solve failed
+        self._tracker = None                  # the TVLQR of the latest solution
         if self.planner is None:
             from ..planner import default_planner
             self.planner = default_planner()
@@ -80,6 +97,17 @@ class RecedingHorizon:
         if k >= self._next and N - k >= MIN_KNOTS:
             self._resolve(k, np.concatenate([np.asarray(q, float), np.asarray(v, float)]))
             self._next = k + int(self.replan_every)
+        if self._failed and self.fallback == "tvlqr":
+            if self._gains is None:
+                from .tracking import tvlqr
+                self._gains = tvlqr(self.plan)
+            return self._gains.control(k, t, q, v, contact)
+        if self._tracker is not None:
+            # the solution's knots and times start at its first knot
+            t0 = float(self._time[self._start])
+            shifted = None if contact is None else type(contact)(
+                contact.interval - self._start, contact.normal_force)
+            return self._tracker.control(k - self._start, t - t0, q, v, shifted)
         u = self._blocks["u"]
         j = min(max(k - self._start, 0), u.shape[1] - 1)
         return np.clip(u[:, j], self._lower, self._upper)
@@ -108,9 +136,14 @@ class RecedingHorizon:
         self.solves.append(SolveRecord(k, str(getattr(result.status, "value", result.status)),
                                        int(sum(s.iterations for s in result.stages)),
                                        float(result.solve_time)))
+        self._failed = not result.success
+        self._tracker = None
         if result.success:
             self._blocks = _plan_blocks(result)
             self._start = k
+            if self.between == "tvlqr":
+                from .tracking import tvlqr
+                self._tracker = tvlqr(result, limits=(self._lower, self._upper))
         else:
             # keep the previous solution's controls from here on
             self._blocks = guess
@@ -119,6 +152,7 @@ class RecedingHorizon:
     def summary(self) -> dict:
         """What a replay records of its MPC: re-solves, failures, iterations, time."""
         return {"replan_every": int(self.replan_every), "solves": len(self.solves),
+                "fallback": self.fallback, "between": self.between,
                 "failures": self.failures,
                 "iterations": int(sum(s.iterations for s in self.solves)),
                 "solve_time": float(sum(s.solve_time for s in self.solves))}
