@@ -48,6 +48,10 @@ def test_replay_mcap_parameter_replays_recorded_plans(harness, reference_plan, t
     low = min(got, key=lambda r: r.friction)
     assert low.final_position_error == pytest.approx(direct.final_position_error, abs=1e-12)
     np.testing.assert_allclose(low.final_state, direct.final_state, atol=1e-12)
+    # and so is its verdict on each replay
+    assert low.outcome == direct.outcome and low.outcome in ("reached", "missed")
+    assert low.goal_distance == pytest.approx(direct.goal_distance, abs=1e-12)
+    assert low.goal_tolerance == direct.goal_tolerance
 
 
 def test_failed_and_malformed_plans_are_logged_and_skipped(harness, reference_plan, tmp_path):

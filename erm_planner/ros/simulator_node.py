@@ -54,6 +54,8 @@ from .params import (ParamSpec, declare, load_yaml_parameters, on_set_validator,
 from .qos import DEFAULT_SERVICE_QOS, PLAN_QOS, REPORT_QOS
 from .replay import (CONTROLLER_CHOICES, MESSAGE_ORDERS, PAPER_FRICTIONS, ReplayEngine,
                      ReplaySettings, SkipPlan, spread_summary)
+from ..jsonio import nan_to_none
+from ..simulation.outcomes import outcome_counts, success_rate
 
 NODE_NAME = "erm_simulator"
 
@@ -173,6 +175,7 @@ class SimulatorNode(Node):
         self._stopping = False
         self._busy = False
         self.processed = 0
+        self.outcomes = outcome_counts(())      # replays so far, per ReplayOutcome
         self.refused = 0            # plans not replayed (plan_check, malformed)
         self.recording_errors = 0
         self.last_recording_error = ""
@@ -232,6 +235,9 @@ class SimulatorNode(Node):
                      "queued": len(self._queue), "processed": self.processed,
                      "refused": self.refused,
                      "recorded": self.recorded, "interrupted": self.interrupted,
+                     "replay_outcomes": dict(self.outcomes),
+                     "replay_success_rate": nan_to_none(success_rate(
+                         [k for k, n in self.outcomes.items() for _ in range(n)])),
                      "recording_errors": self.recording_errors,
                      "last_recording_error": self.last_recording_error,
                      "output_dir": self._p["output_dir"]}
@@ -312,6 +318,8 @@ class SimulatorNode(Node):
             self.processed += 1
             self.recorded += bool(batch.mcap_path)
             self.interrupted += batch.interrupted
+            for outcome, count in outcome_counts(r.outcome for r in batch.reports).items():
+                self.outcomes[outcome] += count
         if batch.interrupted:
             logger.warning(f"[{rid}] stopped after {len(batch.reports)} replays "
                            f"(shutting down); MCAP {batch.mcap_path or '(not recorded)'} "
