@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -88,6 +89,7 @@ def main(argv=None) -> None:
     parser.add_argument("--replan-every", type=int, default=4)
     parser.add_argument("--plans", default=None, help="a study's plans/ folder to reuse")
     parser.add_argument("--output", default="bench/closed-loop-outcomes.json")
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
     robots = dict(ROBOTS)
     if args.robot:
@@ -103,7 +105,7 @@ def main(argv=None) -> None:
             fraction = float(parts[4]) if len(parts) > 4 else base[3]
             robots[model] = (sigmas, heights, integrator, fraction)
     mpc_robots = {m for m in args.mpc.split(",") if m}
-    data: dict = {"command": "bench/closed_loop_outcomes.py " + " ".join(argv or []),
+    data: dict = {"command": " ".join(["bench/closed_loop_outcomes.py", *argv]),
                   "host": platform.processor() or platform.machine(),
                   "load_average": os.getloadavg()[0], "goal_tolerance": GOAL_TOLERANCE,
                   "robots": {}}
