@@ -635,10 +635,11 @@ class ReplayResult:
                 dtype = int if key == "lcp_pivots" else float
                 data[key] = np.asarray(none_to_nan(data[key]), dtype=dtype)
         data["terrain"] = Terrain.from_dict(data["terrain"])
-        for key in ("final_position_error", "goal_distance", "min_body_clearance",
-                    "fall_time", "joint_limit_time", "stop_time"):
-            if key in data and data[key] is None or key == "final_position_error" \
-                    and data.get(key) is None:
+        if data.get("final_position_error") is None:
+            data["final_position_error"] = float("nan")
+        for key in ("goal_distance", "min_body_clearance", "fall_time", "joint_limit_time",
+                    "stop_time"):
+            if key in data and data[key] is None:      # NaN, written as null
                 data[key] = float("nan")
         data["lcp_failures"] = [(float(t), str(msg)) for t, msg in data.get("lcp_failures", [])]
         known = set(cls.__dataclass_fields__)
