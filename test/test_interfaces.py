@@ -98,7 +98,8 @@ def test_field_names_and_types():
         'header', 'request_id', 'method', 'replay_index', 'friction',
         'height_offset', 'final_state', 'final_position_error', 'lcp_failures',
         'lcp_failure_times', 'mcap_path', 'controller', 'tracking_rms', 'tracking_max',
-        'control_effort', 'mode_mismatch', 'error_msg',
+        'control_effort', 'mode_mismatch', 'outcome', 'goal_tolerance', 'goal_distance',
+        'min_body_clearance', 'joint_limit_violation', 'error_msg',
     ]
     from erm_planner_msgs.msg import ContactForceTrajectory, FeedbackGains
     assert list(_fields(FeedbackGains)) == [
