@@ -197,3 +197,49 @@ def test_tvlqr_replay_command_of_a_robot_from_a_description(leg_plans, tmp_path)
     assert [r.controller for r in replays] == ["tvlqr"]
     assert replays[0].outcome == "reached"
     assert data["summary"]["outcomes"]["reached"] == 1
+
+
+def test_joint_stops_hold_the_collapsing_leg(leg_plans):
+    """With the joint limits as stops (``joint_stops=True``) the ERM plan's knee stops at
+    its limit instead of folding through it: the replay ends upright (not joint_limit),
+    within the limits; the stops' rows of the step's LCP are L M^-1 L^T and
+    gap/dt + L v_free, recomputed here from the model's M and C with numpy; a stop's
+    impulse is positive only at its limit."""
+    from erm_planner.simulation.simulator import Simulator
+
+    _, erm = leg_plans
+    terrain = Terrain(friction=1.0, height=-0.02)
+    free = replay(erm, terrain)
+    stopped = replay(erm, terrain, joint_stops=True, record_lcp=True)
+    assert free.outcome == "joint_limit"
+    assert stopped.joint_stops and stopped.outcome in ("reached", "missed")
+    q = stopped.q
+    assert np.all(q[:, 1] >= HIP_LIMITS[0] - 1e-3) and np.all(q[:, 1] <= HIP_LIMITS[1] + 1e-3)
+    assert np.all(q[:, 2] >= KNEE_LIMITS[0] - 1e-3) and np.all(q[:, 2] <= KNEE_LIMITS[1] + 1e-3)
+    model = get_robot(LEG).model()
+    nc = model.nc
+    z = stopped.lcp_solutions
+    p_stop = z[:, 4 * nc:]                       # hip lower, knee lower, hip upper, knee upper
+    bounds = [(1, HIP_LIMITS[0], 1), (2, KNEE_LIMITS[0], 1), (1, HIP_LIMITS[1], -1),
+              (2, KNEE_LIMITS[1], -1)]
+    assert p_stop.shape[1] == len(bounds) and np.max(p_stop) > 0
+    for i, (j, bound, sign) in enumerate(bounds):
+        gap_next = sign * (q[1:, j] - bound)
+        assert np.all(gap_next[p_stop[:, i] > 1e-9] < 1e-6)     # pushing only at the stop
+
+    sim = Simulator(model, joint_stops=True)
+    k = int(np.argmax(p_stop[:, 1]))                     # a step at the knee's stop
+    qk, vk, uk = q[k], stopped.v[k], stopped.u[k]
+    dt = float(stopped.time[k + 1] - stopped.time[k])
+    A, b = sim.lcp(qk, vk, uk, dt, terrain)
+    M = np.asarray(model.mass_matrix(qk), dtype=float)
+    C = np.asarray(model.bias_forces(qk, vk), dtype=float).ravel()
+    L = np.zeros((4, model.nq))
+    for i, (j, _, sign) in enumerate(bounds):
+        L[i, j] = sign
+    gap = np.array([sign * (qk[j] - bound) for j, bound, sign in bounds])
+    v_free = vk + dt * np.linalg.solve(M, model.B @ uk - C)
+    np.testing.assert_allclose(A[4 * nc:, 4 * nc:], L @ np.linalg.solve(M, L.T), atol=1e-9)
+    np.testing.assert_allclose(b[4 * nc:], gap / dt + L @ v_free, rtol=1e-9, atol=1e-9)
+    with pytest.raises(ValueError, match="joint_stops"):
+        Simulator(model, integrator="implicit", joint_stops=True)

@@ -53,7 +53,8 @@ def _replay_command(args) -> int:
                                height_distribution=height_law)
     results = replay_many(plan, terrains, dt=args.dt, workers=args.workers,
                           integrator=args.integrator, controller=args.closed_loop,
-                          replan_every=args.replan_every, goal_tolerance=args.goal_tolerance)
+                          replan_every=args.replan_every, goal_tolerance=args.goal_tolerance,
+                          joint_stops=args.joint_stops)
     for r in results:
         print(r.summary())
         for t, message in r.lcp_failures:
@@ -61,7 +62,8 @@ def _replay_command(args) -> int:
     extra: dict = {}
     if args.closed_loop:
         open_loop = replay_many(plan, terrains, dt=args.dt, workers=args.workers,
-                                integrator=args.integrator, goal_tolerance=args.goal_tolerance)
+                                integrator=args.integrator, goal_tolerance=args.goal_tolerance,
+                                joint_stops=args.joint_stops)
         print(loop_comparison(open_loop, results))
         extra = {"controller": args.closed_loop,
                  "open_loop_replays": [r.to_dict() for r in open_loop]}
@@ -158,5 +160,9 @@ def register(subparsers) -> None:
                    help="a replay has reached its goal when every point of the robot "
                         "(contacts, link origins and ends) ends within this many metres "
                         f"of its place at the goal (default {GOAL_TOLERANCE:g})")
+    p.add_argument("--joint-stops", action="store_true",
+                   help="the robot's joint limits as stops in the simulator's LCP "
+                        "(semi-implicit integrator); default: a joint passes its limit "
+                        "and the replay is reported joint_limit")
     p.add_argument("--output", required=True, help="replay JSON path")
     p.set_defaults(func=_replay_command)

@@ -28,6 +28,10 @@ linearization is pushed out in the next step (a Baumgarte-like correction with
 gain 1/dt). For a contact whose height is linear in q (the block) the prediction is
 exact and the condition equals the planner's ``phi(q_{k+1}) >= 0 _|_ lambda_N``.
 
+With ``joint_stops`` (:class:`Simulator`) each finite joint limit adds a unilateral
+row of the same kind as a contact's normal row, ``gap(q_k)/dt + L v_{k+1} >= 0 _|_
+p_L >= 0``, and z ends with the stops' impulses p_L.
+
 Differences from the planner's backward Euler, which evaluates M, C and J at
 ``q_{k+1}`` (and C at ``v_{k+1}``): none for the block (M, J constant and C = m g),
 first order in dt for the cart and the hopper.
@@ -114,10 +118,16 @@ class _Kernel:
     """
 
     def __init__(self, model: RobotModel, implicit: bool, profile_samples: int = 0,
-                 interpolation: str = ""):
+                 interpolation: str = "", stops: np.ndarray | None = None):
         m = model
         nq, nu, nc = m.nq, m.nu, m.nc
-        n = 4 * nc
+        # joint stops (semi-implicit only): rows (coordinate, sign, bound) with the gap
+        # sign (q_j - bound) >= 0 and its impulse p_L appended to z
+        stops = np.zeros((0, 3)) if stops is None else np.asarray(stops, dtype=float)
+        nl = stops.shape[0]
+        if nl and implicit:
+            raise ValueError("joint_stops: only with the semi-implicit integrator")
+        n = 4 * nc + nl
         n_profile = 3 * profile_samples + 1 if profile_samples else 0
         x = ca.SX.sym("x", 2 * nq + nu + 3 + n + nq + 3 * nc + 1 + n_profile)
         o = 0
@@ -178,6 +188,12 @@ class _Kernel:
             v_free = v + dt * ca.solve(M, Bu - m.bias_forces(q, v))
             phi = distance(q)
             b_normal = phi / dt + JN @ v_free
+            if nl:
+                rows = np.zeros((nl, nq))
+                rows[np.arange(nl), stops[:, 0].astype(int)] = stops[:, 1]
+                L = ca.DM(rows)
+                WL = ca.solve(M, L.T)
+                gap = L @ q - ca.DM(stops[:, 1] * stops[:, 2])
         else:
             # The planner's backward Euler, solved by Newton on the smooth part about the
             # iterate (v_hat, p_hat) with q_hat = q + dt v_hat:
@@ -213,6 +229,12 @@ class _Kernel:
         A = ca.blockcat([[G @ W, ca.vertcat(Z, I, I)],
                          [ca.horzcat(mu_rows, -I, -I, Z)]])
         b = ca.vertcat(b_normal, JT @ v_free, -JT @ v_free, ca.SX.zeros(nc))
+        if nl:
+            # the stops' rows: gap/dt + L v_{k+1} >= 0 _|_ p_L >= 0 (contacts' rows gain
+            # the columns G M^-1 L^T, the stops' rows L M^-1 [G^T, 0, L^T])
+            A = ca.blockcat([[A, ca.vertcat(G @ WL, ca.SX.zeros(nc, nl))],
+                             [ca.horzcat(L @ W, ca.SX.zeros(nl, nc)), L @ WL]])
+            b = ca.vertcat(b, gap / dt + L @ v_free)
         # Guessed basis s (1: z_i basic, w_i = 0; 0: z_i = 0, w_i basic):
         # w - A z = b with z = s y, w = (1 - s) y  =>  (diag(1 - s) - A diag(s)) y = b.
         AS = ca.diag(1 - s) - A @ ca.diag(s)
@@ -222,6 +244,9 @@ class _Kernel:
         residual = ca.fmax(ca.fmax(0, -ca.mmin(zg)),
                            ca.fmax(-ca.mmin(wg), ca.mmax(ca.fabs(zg * wg))))
         v_next = v_free + W @ zg[:3 * nc]
+        if nl:
+            v_next = v_next + WL @ zg[4 * nc:]
+            W = ca.horzcat(W, ca.SX.zeros(nq, nc), WL)      # v_{k+1} = v_free + W z
         q_next = q + dt * v_next
         pieces = [("A", ca.vec(A)), ("b", b), ("v_free", v_free), ("W", ca.vec(W)),
                   ("phi", phi), ("z", zg), ("v_next", v_next), ("q_next", q_next),
@@ -255,11 +280,18 @@ class Simulator:
     q_k) or ``implicit`` (the planner's backward Euler: M, C, J at q_{k+1}, solved by
     a Newton/fixed-point iteration with one LCP per iteration; for the block both are
     the same equations).
+
+    ``joint_stops`` (semi-implicit only): the model's finite joint limits become stops,
+    one more unilateral row of the step's LCP each, as a contact's normal row:
+    ``gap(q_k)/dt + L v_{k+1} >= 0 _|_ p_L >= 0`` with ``gap = q_j - lower_j`` (``L =
+    e_j``) or ``upper_j - q_j`` (``L = -e_j``) and the impulse ``L^T p_L`` in the momentum
+    balance; z is then ``(p_N, p_T+, p_T-, gamma, p_L)``. Without it (the default) a
+    joint passes its limit freely and the replay's outcome reports it (``joint_limit``).
     """
 
     def __init__(self, model: RobotModel | str, feasibility_tol: float = FEASIBILITY_TOL,
                  integrator: str = "semi-implicit", max_newton: int = 30,
-                 newton_tol: float = 1e-9):
+                 newton_tol: float = 1e-9, joint_stops: bool = False):
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator: expected one of {INTEGRATORS}, got {integrator!r}")
         self.model = get_robot(model).build() if isinstance(model, str) else model
@@ -268,9 +300,16 @@ class Simulator:
         self.max_newton = int(max_newton)
         self.newton_tol = float(newton_tol)
         m = self.model
-        self.n_lcp = 4 * m.nc
+        self.joint_stops = bool(joint_stops)
+        self.stops = np.array(
+            [(j, 1.0, lo) for j, lo in enumerate(m.q_lower) if np.isfinite(lo)]
+            + [(j, -1.0, up) for j, up in enumerate(m.q_upper) if np.isfinite(up)],
+            dtype=float).reshape(-1, 3) if joint_stops else np.zeros((0, 3))
+        if self.stops.shape[0] and integrator != "semi-implicit":
+            raise ValueError("joint_stops: only with the semi-implicit integrator")
+        self.n_lcp = 4 * m.nc + self.stops.shape[0]
         self.n_impulse = 3 * m.nc
-        self._semi = _Kernel(m, implicit=False)
+        self._semi = _Kernel(m, implicit=False, stops=self.stops)
         self._implicit = _Kernel(m, implicit=True) if integrator == "implicit" else None
         self._kernel = self._semi
         self.step_function = self._semi.function
@@ -290,7 +329,7 @@ class Simulator:
         if key not in self._profile_kernels:
             m = self.model
             self._profile_kernels[key] = (
-                _Kernel(m, False, *key),
+                _Kernel(m, False, *key, stops=self.stops),
                 _Kernel(m, True, *key) if self.integrator == "implicit" else None)
         return self._profile_kernels[key]
 
@@ -388,7 +427,7 @@ class Simulator:
         A = out[sl["A"]].reshape((n, n), order="F").copy()
         b = out[sl["b"]].copy()
         v_free = out[sl["v_free"]].copy()
-        W = out[sl["W"]].reshape((self.model.nq, self.n_impulse), order="F").copy()
+        W = out[sl["W"]].reshape((self.model.nq, -1), order="F").copy()
         z, w, status = lemke(A, b)
         failure = ""
         if not status.ok:
@@ -406,7 +445,7 @@ class Simulator:
                                   np.full(n, np.nan), float("nan"), status.pivots,
                                   np.zeros(n), failure)
         residual = complementarity_residual(A, b, z)
-        v_next = v_free + W @ z[:self.n_impulse]
+        v_next = v_free + W @ z[:W.shape[1]]
         q_next = q + dt * v_next
         basis = np.asarray(status.basis, dtype=float) if status.basis else (z > 0).astype(float)
         return StepResult(q_next, v_next, z, residual, max(status.pivots, 1), basis, failure)
@@ -509,7 +548,7 @@ class Simulator:
             "lambda_normal": p[:, :nc] / h_steps,
             "lambda_tangent": (np.stack([p[:, nc:2 * nc], p[:, 2 * nc:3 * nc]], axis=2)
                                / h_steps[:, :, None]),
-            "gamma": z_all[:, 3 * nc:],
+            "gamma": z_all[:, 3 * nc:4 * nc],
             "contact_distance": phi,
             "lcp_residual": residuals, "lcp_pivots": pivots,
             "lcp_failures": failures, "status": status, "stop_reason": stop_reason,
@@ -524,11 +563,12 @@ class Simulator:
 _SIMULATORS: dict[tuple, Simulator] = {}
 
 
-def get_simulator(model: str, integrator: str = "semi-implicit") -> Simulator:
+def get_simulator(model: str, integrator: str = "semi-implicit",
+                  joint_stops: bool = False) -> Simulator:
     """This process's simulator for ``model`` (built once, well under a second)."""
-    key = (model, integrator)
+    key = (model, integrator, bool(joint_stops))
     if key not in _SIMULATORS:
-        _SIMULATORS[key] = Simulator(model, integrator=integrator)
+        _SIMULATORS[key] = Simulator(model, integrator=integrator, joint_stops=joint_stops)
     return _SIMULATORS[key]
 
 
@@ -592,6 +632,7 @@ class ReplayResult:
     joint_limit_time: float = float("nan")
     stop_reason: str = ""
     stop_time: float = float("nan")
+    joint_stops: bool = False           # the simulator had the joint limits as stops
 
     ARRAYS = ("time", "q", "v", "u", "lambda_normal", "lambda_tangent", "gamma",
               "contact_distance", "lcp_residual", "lcp_pivots", "final_state", "goal_state")
@@ -681,7 +722,7 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
            simulator: Simulator | None = None, record_lcp: bool = False,
            integrator: str = "semi-implicit", controller=None,
            replan_every: int | None = None,
-           goal_tolerance: float = GOAL_TOLERANCE) -> ReplayResult:
+           goal_tolerance: float = GOAL_TOLERANCE, joint_stops: bool = False) -> ReplayResult:
     """Replay ``plan``'s controls on ``terrain``: open loop, or closed loop around it.
 
     ``controller``: None or ``"open-loop"`` (the plan's controls held between knots),
@@ -695,13 +736,14 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
     held between knots; ``dt`` defaults to the plan's knot step and may be smaller
     (not larger: a step longer than a knot interval would skip controls).
     ``integrator`` picks the simulator's (see :class:`Simulator`) unless
-    ``simulator`` is given. The result's ``outcome`` is judged with
+    ``simulator`` is given, and so does ``joint_stops`` (the joint limits as stops in
+    the step's LCP, :class:`Simulator`). The result's ``outcome`` is judged with
     ``goal_tolerance`` (m; :func:`.outcomes.judge`).
     """
     if plan.u is None or plan.q is None or plan.time is None:
         raise ValueError(f"replay: the plan has no trajectory (status {plan.status!r})")
     model_name = register_plan_robot(plan)
-    sim = simulator or get_simulator(model_name, integrator)
+    sim = simulator or get_simulator(model_name, integrator, joint_stops)
     if sim.model.name != model_name:
         raise ValueError(f"replay: simulator is for {sim.model.name!r}, plan for {model_name!r}")
     knot_times = np.asarray(plan.time, dtype=float)
@@ -748,7 +790,7 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
         model=model_name, terrain=terrain, dt=dt, final_state=final, goal_state=goal,
         final_position_error=error, joint_limit_violation=violation, plan=plan_info(plan),
         coordinate_names=list(m.coordinate_names), contact_names=list(m.contact_names),
-        wall_time=wall, integrator=sim.integrator,
+        wall_time=wall, integrator=sim.integrator, joint_stops=sim.joint_stops,
         controller="tvlqr" if gains is not None else "mpc" if horizon is not None
         else "open-loop", **arrays)
     verdict = judge(m, arrays["time"], arrays["q"], terrain, goal[:m.nq], plan.q,
@@ -767,42 +809,44 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
 
 
 def _replay_serial(plan, terrains, dt, integrator, controller, replan_every,
-                   goal_tolerance=GOAL_TOLERANCE) -> list[ReplayResult]:
+                   goal_tolerance=GOAL_TOLERANCE, joint_stops=False) -> list[ReplayResult]:
     """``plan`` on each terrain in this process; a ``"tvlqr"`` controller's gains are
     computed once for all of them."""
     if controller == "tvlqr":
         from .tracking import tvlqr
         controller = tvlqr(plan, get_simulator(register_plan_robot(plan), integrator).model)
     return [replay(plan, t, dt, integrator=integrator, controller=controller,
-                   replan_every=replan_every, goal_tolerance=goal_tolerance)
-            for t in terrains]
+                   replan_every=replan_every, goal_tolerance=goal_tolerance,
+                   joint_stops=joint_stops) for t in terrains]
 
 
 def _replay_chunk(plan_dict: dict, terrains: list[dict], dt, integrator="semi-implicit",
-                  controller=None, replan_every=None, goal_tolerance=GOAL_TOLERANCE):
+                  controller=None, replan_every=None, goal_tolerance=GOAL_TOLERANCE,
+                  joint_stops=False):
     from ..result import PlanResult
     plan = PlanResult.from_dict(plan_dict)
     return [r.to_dict() for r in _replay_serial(plan, [Terrain.from_dict(t) for t in terrains],
                                                 dt, integrator, controller, replan_every,
-                                                goal_tolerance)]
+                                                goal_tolerance, joint_stops)]
 
 
 def replay_many(plan, terrains: Sequence[Terrain], dt: float | None = None,
                 workers: int = 1, integrator: str = "semi-implicit",
                 controller: str | None = None,
                 replan_every: int | None = None,
-                goal_tolerance: float = GOAL_TOLERANCE) -> list[ReplayResult]:
+                goal_tolerance: float = GOAL_TOLERANCE,
+                joint_stops: bool = False) -> list[ReplayResult]:
     """Replay ``plan`` on every terrain; ``workers > 1`` spreads them over processes.
 
     ``controller`` as :func:`replay` (a name: the gains are computed once per process);
-    ``goal_tolerance`` (m) as :func:`replay`.
+    ``goal_tolerance`` (m) and ``joint_stops`` as :func:`replay`.
 
     The results are in the order of ``terrains`` and do not depend on ``workers``.
     """
     terrains = list(terrains)
     if workers is None or workers <= 1 or len(terrains) <= 1:
         return _replay_serial(plan, terrains, dt, integrator, controller, replan_every,
-                              goal_tolerance)
+                              goal_tolerance, joint_stops)
     import multiprocessing
 
     workers = min(int(workers), len(terrains))
@@ -811,8 +855,8 @@ def replay_many(plan, terrains: Sequence[Terrain], dt: float | None = None,
     with ProcessPoolExecutor(max_workers=workers,
                              mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = [pool.submit(_replay_chunk, plan_dict, [t.to_dict() for t in c], dt,
-                               integrator, controller, replan_every, goal_tolerance)
-                   for c in chunks]
+                               integrator, controller, replan_every, goal_tolerance,
+                               joint_stops) for c in chunks]
         parts = [f.result() for f in futures]
     out: list = [None] * len(terrains)
     for i, part in enumerate(parts):
