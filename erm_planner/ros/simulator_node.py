@@ -58,6 +58,8 @@ from .params import (ParamSpec, declare, load_yaml_parameters, on_set_validator,
 from .qos import DEFAULT_SERVICE_QOS, PLAN_QOS, REPORT_QOS
 from .replay import (CONTROLLER_CHOICES, MESSAGE_ORDERS, PAPER_FRICTIONS, ReplayEngine,
                      ReplaySettings, SkipPlan, spread_summary)
+from ..jsonio import nan_to_none
+from ..simulation.outcomes import outcome_counts, success_rate
 
 NODE_NAME = "erm_simulator"
 
@@ -182,6 +184,7 @@ class SimulatorNode(Node):
         self._stopping = False
         self._busy = False
         self.processed = 0
+        self.outcomes = outcome_counts(())      # replays so far, per ReplayOutcome
         self.refused = 0            # plans not replayed (plan_check, malformed)
         self.recording_errors = 0
         self.last_recording_error = ""
@@ -248,6 +251,9 @@ class SimulatorNode(Node):
                      "queued": len(self._queue), "processed": self.processed,
                      "refused": self.refused,
                      "recorded": self.recorded, "interrupted": self.interrupted,
+                     "replay_outcomes": dict(self.outcomes),
+                     "replay_success_rate": nan_to_none(success_rate(
+                         [k for k, n in self.outcomes.items() for _ in range(n)])),
                      "recording_errors": self.recording_errors,
                      "last_recording_error": self.last_recording_error,
                      "output_dir": self._p["output_dir"]}
@@ -328,19 +334,21 @@ class SimulatorNode(Node):
             self.processed += 1
             self.recorded += bool(batch.mcap_path)
             self.interrupted += batch.interrupted
+            for outcome, count in outcome_counts(r.outcome for r in batch.reports).items():
+                self.outcomes[outcome] += count
         if batch.interrupted:
             logger.warning(f"[{rid}] stopped after {len(batch.reports)} replays "
                            f"(shutting down); MCAP {batch.mcap_path or '(not recorded)'} "
                            f"finalized as interrupted")
         s = spread_summary(batch.reports)
         if s.get("finite"):
-            logger.info(f"[{rid}] {s['count']} replays ({source}): final error "
+            logger.info(f"[{rid}] {s['count']} replays ({source}): {s['outcomes']}; final error "
                         f"mean {s['mean']:+.4f} m, range [{s['min']:+.4f}, {s['max']:+.4f}] "
                         f"(spread {s['spread']:.4f} m), {s['lcp_failures']} LCP failures; "
                         f"MCAP {batch.mcap_path or '(not recorded)'}")
         else:
-            logger.warning(f"[{rid}] {len(batch.reports)} replays, no finite "
-                           f"final error; MCAP {batch.mcap_path or '(not recorded)'}")
+            logger.warning(f"[{rid}] {len(batch.reports)} replays ({s['outcomes']}), no "
+                           f"finite final error; MCAP {batch.mcap_path or '(not recorded)'}")
         for report in batch.reports:
             try:
                 self.report_pub.publish(report)

@@ -28,6 +28,10 @@ linearization is pushed out in the next step (a Baumgarte-like correction with
 gain 1/dt). For a contact whose height is linear in q (the block) the prediction is
 exact and the condition equals the planner's ``phi(q_{k+1}) >= 0 _|_ lambda_N``.
 
+With ``joint_stops`` (:class:`Simulator`) each finite joint limit adds a unilateral
+row of the same kind as a contact's normal row, ``gap(q_k)/dt + L v_{k+1} >= 0 _|_
+p_L >= 0``, and z ends with the stops' impulses p_L.
+
 Differences from the planner's backward Euler, which evaluates M, C and J at
 ``q_{k+1}`` (and C at ``v_{k+1}``): none for the block (M, J constant and C = m g),
 first order in dt for the cart and the hopper.
@@ -51,14 +55,18 @@ import os
 import time as _time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
+from typing import NamedTuple
 from collections.abc import Sequence
 
 import casadi as ca
 import numpy as np
 
+from ..outcome import ReplayOutcome
 from ..jsonio import nan_to_none, none_to_nan, read_json, write_json_atomic
 from ..robots import RobotModel, get_robot, robot_names
 from .lcp import complementarity_residual, lemke
+from .outcomes import (GOAL_TOLERANCE, STOP_DIVERGED, STOP_LCP, judge, outcome_counts,
+                       success_rate)
 from ..terrain_profile import contact_frames
 from .terrain import Terrain
 
@@ -90,6 +98,14 @@ class StepResult:
 INTEGRATORS = ("semi-implicit", "implicit")
 
 
+class ContactReport(NamedTuple):
+    """What the simulator tells a controller about the contacts: the normal force of
+    each contact (N) in the last step, and that step's knot interval."""
+
+    interval: int
+    normal_force: np.ndarray
+
+
 class _Kernel:
     """One CasADi function (called through its buffers) that sets up and tries a step.
 
@@ -102,10 +118,16 @@ class _Kernel:
     """
 
     def __init__(self, model: RobotModel, implicit: bool, profile_samples: int = 0,
-                 interpolation: str = ""):
+                 interpolation: str = "", stops: np.ndarray | None = None):
         m = model
         nq, nu, nc = m.nq, m.nu, m.nc
-        n = 4 * nc
+        # joint stops (semi-implicit only): rows (coordinate, sign, bound) with the gap
+        # sign (q_j - bound) >= 0 and its impulse p_L appended to z
+        stops = np.zeros((0, 3)) if stops is None else np.asarray(stops, dtype=float)
+        nl = stops.shape[0]
+        if nl and implicit:
+            raise ValueError("joint_stops: only with the semi-implicit integrator")
+        n = 4 * nc + nl
         n_profile = 3 * profile_samples + 1 if profile_samples else 0
         x = ca.SX.sym("x", 2 * nq + nu + 3 + n + nq + 3 * nc + 1 + n_profile)
         o = 0
@@ -166,6 +188,12 @@ class _Kernel:
             v_free = v + dt * ca.solve(M, Bu - m.bias_forces(q, v))
             phi = distance(q)
             b_normal = phi / dt + JN @ v_free
+            if nl:
+                rows = np.zeros((nl, nq))
+                rows[np.arange(nl), stops[:, 0].astype(int)] = stops[:, 1]
+                L = ca.DM(rows)
+                WL = ca.solve(M, L.T)
+                gap = L @ q - ca.DM(stops[:, 1] * stops[:, 2])
         else:
             # The planner's backward Euler, solved by Newton on the smooth part about the
             # iterate (v_hat, p_hat) with q_hat = q + dt v_hat:
@@ -201,6 +229,12 @@ class _Kernel:
         A = ca.blockcat([[G @ W, ca.vertcat(Z, I, I)],
                          [ca.horzcat(mu_rows, -I, -I, Z)]])
         b = ca.vertcat(b_normal, JT @ v_free, -JT @ v_free, ca.SX.zeros(nc))
+        if nl:
+            # the stops' rows: gap/dt + L v_{k+1} >= 0 _|_ p_L >= 0 (contacts' rows gain
+            # the columns G M^-1 L^T, the stops' rows L M^-1 [G^T, 0, L^T])
+            A = ca.blockcat([[A, ca.vertcat(G @ WL, ca.SX.zeros(nc, nl))],
+                             [ca.horzcat(L @ W, ca.SX.zeros(nl, nc)), L @ WL]])
+            b = ca.vertcat(b, gap / dt + L @ v_free)
         # Guessed basis s (1: z_i basic, w_i = 0; 0: z_i = 0, w_i basic):
         # w - A z = b with z = s y, w = (1 - s) y  =>  (diag(1 - s) - A diag(s)) y = b.
         AS = ca.diag(1 - s) - A @ ca.diag(s)
@@ -210,6 +244,9 @@ class _Kernel:
         residual = ca.fmax(ca.fmax(0, -ca.mmin(zg)),
                            ca.fmax(-ca.mmin(wg), ca.mmax(ca.fabs(zg * wg))))
         v_next = v_free + W @ zg[:3 * nc]
+        if nl:
+            v_next = v_next + WL @ zg[4 * nc:]
+            W = ca.horzcat(W, ca.SX.zeros(nq, nc), WL)      # v_{k+1} = v_free + W z
         q_next = q + dt * v_next
         pieces = [("A", ca.vec(A)), ("b", b), ("v_free", v_free), ("W", ca.vec(W)),
                   ("phi", phi), ("z", zg), ("v_next", v_next), ("q_next", q_next),
@@ -243,11 +280,18 @@ class Simulator:
     q_k) or ``implicit`` (the planner's backward Euler: M, C, J at q_{k+1}, solved by
     a Newton/fixed-point iteration with one LCP per iteration; for the block both are
     the same equations).
+
+    ``joint_stops`` (semi-implicit only): the model's finite joint limits become stops,
+    one more unilateral row of the step's LCP each, as a contact's normal row:
+    ``gap(q_k)/dt + L v_{k+1} >= 0 _|_ p_L >= 0`` with ``gap = q_j - lower_j`` (``L =
+    e_j``) or ``upper_j - q_j`` (``L = -e_j``) and the impulse ``L^T p_L`` in the momentum
+    balance; z is then ``(p_N, p_T+, p_T-, gamma, p_L)``. Without it (the default) a
+    joint passes its limit freely and the replay's outcome reports it (``joint_limit``).
     """
 
     def __init__(self, model: RobotModel | str, feasibility_tol: float = FEASIBILITY_TOL,
                  integrator: str = "semi-implicit", max_newton: int = 30,
-                 newton_tol: float = 1e-9):
+                 newton_tol: float = 1e-9, joint_stops: bool = False):
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator: expected one of {INTEGRATORS}, got {integrator!r}")
         self.model = get_robot(model).build() if isinstance(model, str) else model
@@ -256,9 +300,16 @@ class Simulator:
         self.max_newton = int(max_newton)
         self.newton_tol = float(newton_tol)
         m = self.model
-        self.n_lcp = 4 * m.nc
+        self.joint_stops = bool(joint_stops)
+        self.stops = np.array(
+            [(j, 1.0, lo) for j, lo in enumerate(m.q_lower) if np.isfinite(lo)]
+            + [(j, -1.0, up) for j, up in enumerate(m.q_upper) if np.isfinite(up)],
+            dtype=float).reshape(-1, 3) if joint_stops else np.zeros((0, 3))
+        if self.stops.shape[0] and integrator != "semi-implicit":
+            raise ValueError("joint_stops: only with the semi-implicit integrator")
+        self.n_lcp = 4 * m.nc + self.stops.shape[0]
         self.n_impulse = 3 * m.nc
-        self._semi = _Kernel(m, implicit=False)
+        self._semi = _Kernel(m, implicit=False, stops=self.stops)
         self._implicit = _Kernel(m, implicit=True) if integrator == "implicit" else None
         self._kernel = self._semi
         self.step_function = self._semi.function
@@ -278,7 +329,7 @@ class Simulator:
         if key not in self._profile_kernels:
             m = self.model
             self._profile_kernels[key] = (
-                _Kernel(m, False, *key),
+                _Kernel(m, False, *key, stops=self.stops),
                 _Kernel(m, True, *key) if self.integrator == "implicit" else None)
         return self._profile_kernels[key]
 
@@ -376,7 +427,7 @@ class Simulator:
         A = out[sl["A"]].reshape((n, n), order="F").copy()
         b = out[sl["b"]].copy()
         v_free = out[sl["v_free"]].copy()
-        W = out[sl["W"]].reshape((self.model.nq, self.n_impulse), order="F").copy()
+        W = out[sl["W"]].reshape((self.model.nq, -1), order="F").copy()
         z, w, status = lemke(A, b)
         failure = ""
         if not status.ok:
@@ -394,7 +445,7 @@ class Simulator:
                                   np.full(n, np.nan), float("nan"), status.pivots,
                                   np.zeros(n), failure)
         residual = complementarity_residual(A, b, z)
-        v_next = v_free + W @ z[:self.n_impulse]
+        v_next = v_free + W @ z[:W.shape[1]]
         q_next = q + dt * v_next
         basis = np.asarray(status.basis, dtype=float) if status.basis else (z > 0).astype(float)
         return StepResult(q_next, v_next, z, residual, max(status.pivots, 1), basis, failure)
@@ -415,8 +466,10 @@ class Simulator:
                  record_lcp: bool = False, controller=None) -> dict:
         """Replay ``controls`` (row k held on [knot_times[k], knot_times[k+1])).
 
-        ``controller``: None (open loop) or ``(k, t, q, v) -> u`` called at every step
-        (k the knot interval of the step's start time), which replaces the held control.
+        ``controller``: None (open loop) or ``(k, t, q, v, contact) -> u`` called at
+        every step (k the knot interval of the step's start time; ``contact`` the
+        :class:`ContactReport` of the step before, None at the first step), which
+        replaces the held control.
 
         Runs from knot_times[0] to knot_times[-1] in steps of ``dt`` (the last one
         shortened if ``dt`` does not divide the horizon). Returns the arrays of a
@@ -451,11 +504,14 @@ class Simulator:
         semi_kernel = self._kernels(terrain)[0]
         phi_slice = semi_kernel.out_slices["phi"]
         status = STATUS_OK
+        stop_reason = ""
         done = K
         for i in range(K):
             h = times[i + 1] - times[i]
             u = controls[k_index[i]] if controller is None else \
-                controller(k_index[i], times[i], q[i], v[i])
+                controller(k_index[i], times[i], q[i], v[i], ContactReport(
+                    int(k_index[i - 1]), z_all[i - 1, :nc] / (times[i] - times[i - 1]))
+                    if i else None)
             u_used[i] = u
             step = self.step(q[i], v[i], u, h, terrain, basis)
             phi[i] = semi_kernel.out[phi_slice]
@@ -466,14 +522,14 @@ class Simulator:
                 status = STATUS_LCP_FAILURES
             if step.failure and not math.isfinite(step.residual):
                 status = STATUS_ABORTED
-                done = i
+                stop_reason, done = STOP_LCP, i
                 break
             # (one dot product each: NaN fails the comparison too)
             if not (step.q @ step.q < DIVERGENCE ** 2 and step.v @ step.v < DIVERGENCE ** 2):
                 failures.append((float(times[i]), f"state diverged (|q| or |v| >= {DIVERGENCE:g} "
                                  "or not finite): replay stopped"))
                 status = STATUS_ABORTED
-                done = i
+                stop_reason, done = STOP_DIVERGED, i
                 break
             q[i + 1], v[i + 1] = step.q, step.v
             z_all[i] = step.z
@@ -492,10 +548,11 @@ class Simulator:
             "lambda_normal": p[:, :nc] / h_steps,
             "lambda_tangent": (np.stack([p[:, nc:2 * nc], p[:, 2 * nc:3 * nc]], axis=2)
                                / h_steps[:, :, None]),
-            "gamma": z_all[:, 3 * nc:],
+            "gamma": z_all[:, 3 * nc:4 * nc],
             "contact_distance": phi,
             "lcp_residual": residuals, "lcp_pivots": pivots,
-            "lcp_failures": failures, "status": status,
+            "lcp_failures": failures, "status": status, "stop_reason": stop_reason,
+            "stop_time": float(times[done]) if stop_reason else float("nan"),
         }
         if record_lcp:
             out["lcp_problems"] = lcps
@@ -506,11 +563,12 @@ class Simulator:
 _SIMULATORS: dict[tuple, Simulator] = {}
 
 
-def get_simulator(model: str, integrator: str = "semi-implicit") -> Simulator:
+def get_simulator(model: str, integrator: str = "semi-implicit",
+                  joint_stops: bool = False) -> Simulator:
     """This process's simulator for ``model`` (built once, well under a second)."""
-    key = (model, integrator)
+    key = (model, integrator, bool(joint_stops))
     if key not in _SIMULATORS:
-        _SIMULATORS[key] = Simulator(model, integrator=integrator)
+        _SIMULATORS[key] = Simulator(model, integrator=integrator, joint_stops=joint_stops)
     return _SIMULATORS[key]
 
 
@@ -525,7 +583,10 @@ class ReplayResult:
     plan's ``force_units``. ``final_position_error`` is the final x minus the goal's
     x (signed: negative is short of the goal), the paper's metric.
     ``lcp_failures`` lists (time, message) of the steps whose LCP Lemke's method
-    did not solve.
+    did not solve. ``outcome`` says how the replay ended (reached, missed, fell,
+    joint_limit, diverged, lcp_failed: :mod:`.outcomes`), ``goal_distance`` how far
+    (m) the robot's points end from their places at the goal, against
+    ``goal_tolerance``; ``stop_reason`` why the simulator stopped early (or "").
     """
 
     model: str
@@ -561,6 +622,17 @@ class ReplayResult:
     mode_mismatch: float = float("nan")
     # controller "mpc": its re-solves (simulation/mpc.py RecedingHorizon.summary)
     mpc: dict = field(default_factory=dict)
+    # the verdict on the replay (simulation/outcomes.py judge): a ReplayOutcome value
+    # ("" in a replay recorded before outcomes) and what it rests on
+    outcome: str = ""
+    goal_tolerance: float = GOAL_TOLERANCE
+    goal_distance: float = float("nan")
+    min_body_clearance: float = float("nan")
+    fall_time: float = float("nan")
+    joint_limit_time: float = float("nan")
+    stop_reason: str = ""
+    stop_time: float = float("nan")
+    joint_stops: bool = False           # the simulator had the joint limits as stops
 
     ARRAYS = ("time", "q", "v", "u", "lambda_normal", "lambda_tangent", "gamma",
               "contact_distance", "lcp_residual", "lcp_pivots", "final_state", "goal_state")
@@ -606,12 +678,23 @@ class ReplayResult:
         data["terrain"] = Terrain.from_dict(data["terrain"])
         if data.get("final_position_error") is None:
             data["final_position_error"] = float("nan")
+        for key in ("goal_distance", "min_body_clearance", "fall_time", "joint_limit_time",
+                    "stop_time"):
+            if key in data and data[key] is None:      # NaN, written as null
+                data[key] = float("nan")
         data["lcp_failures"] = [(float(t), str(msg)) for t, msg in data.get("lcp_failures", [])]
         known = set(cls.__dataclass_fields__)
         return cls(**{k: v for k, v in data.items() if k in known})
 
+    @property
+    def success(self) -> bool:
+        """The replay reached its goal (:attr:`outcome` is ``reached``)."""
+        return self.outcome == ReplayOutcome.REACHED
+
     def summary(self) -> str:
         return (f"{self.model} {self.plan.get('method', '?')} on {self.terrain.label()}: "
+                f"{self.outcome or self.status} (goal distance {self.goal_distance:.3f} m, "
+                f"tolerance {self.goal_tolerance:g} m), "
                 f"final error {self.final_position_error:+.4f} m, {self.steps} steps, "
                 f"max LCP residual {self.max_lcp_residual:.1e}, "
                 f"{len(self.lcp_failures)} LCP failures ({self.status})")
@@ -626,10 +709,20 @@ def plan_info(plan) -> dict:
             } | {"status": str(plan.status), "force_units": plan.force_units}
 
 
+def register_plan_robot(plan) -> str:
+    """The name of ``plan``'s robot, registered in this process first when it comes
+    from a robot description (the plan's ``robot_description``) not yet loaded here."""
+    model_name = plan.request.model
+    if getattr(plan.request, "robot_description", "") and model_name not in robot_names():
+        get_robot(plan.request.robot_description)    # a robot from URDF, loaded here
+    return model_name
+
+
 def replay(plan, terrain: Terrain, dt: float | None = None, *,
            simulator: Simulator | None = None, record_lcp: bool = False,
            integrator: str = "semi-implicit", controller=None,
-           replan_every: int | None = None) -> ReplayResult:
+           replan_every: int | None = None,
+           goal_tolerance: float = GOAL_TOLERANCE, joint_stops: bool = False) -> ReplayResult:
     """Replay ``plan``'s controls on ``terrain``: open loop, or closed loop around it.
 
     ``controller``: None or ``"open-loop"`` (the plan's controls held between knots),
@@ -643,14 +736,14 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
     held between knots; ``dt`` defaults to the plan's knot step and may be smaller
     (not larger: a step longer than a knot interval would skip controls).
     ``integrator`` picks the simulator's (see :class:`Simulator`) unless
-    ``simulator`` is given.
+    ``simulator`` is given, and so does ``joint_stops`` (the joint limits as stops in
+    the step's LCP, :class:`Simulator`). The result's ``outcome`` is judged with
+    ``goal_tolerance`` (m; :func:`.outcomes.judge`).
     """
     if plan.u is None or plan.q is None or plan.time is None:
         raise ValueError(f"replay: the plan has no trajectory (status {plan.status!r})")
-    model_name = plan.request.model
-    if getattr(plan.request, "robot_description", "") and model_name not in robot_names():
-        get_robot(plan.request.robot_description)    # a robot from URDF, loaded here
-    sim = simulator or get_simulator(model_name, integrator)
+    model_name = register_plan_robot(plan)
+    sim = simulator or get_simulator(model_name, integrator, joint_stops)
     if sim.model.name != model_name:
         raise ValueError(f"replay: simulator is for {sim.model.name!r}, plan for {model_name!r}")
     knot_times = np.asarray(plan.time, dtype=float)
@@ -697,9 +790,14 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
         model=model_name, terrain=terrain, dt=dt, final_state=final, goal_state=goal,
         final_position_error=error, joint_limit_violation=violation, plan=plan_info(plan),
         coordinate_names=list(m.coordinate_names), contact_names=list(m.contact_names),
-        wall_time=wall, integrator=sim.integrator,
+        wall_time=wall, integrator=sim.integrator, joint_stops=sim.joint_stops,
         controller="tvlqr" if gains is not None else "mpc" if horizon is not None
         else "open-loop", **arrays)
+    verdict = judge(m, arrays["time"], arrays["q"], terrain, goal[:m.nq], plan.q,
+                    float(plan.request.height_mean), arrays["stop_reason"],
+                    arrays["stop_time"], goal_tolerance)
+    for key, value in verdict.items():
+        setattr(result, key, value)
     if horizon is not None:
         result.mpc = horizon.summary()
     for key, value in tracking.tracking_metrics(result, plan).items():
@@ -710,38 +808,45 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
     return result
 
 
-def _replay_serial(plan, terrains, dt, integrator, controller, replan_every
-                   ) -> list[ReplayResult]:
+def _replay_serial(plan, terrains, dt, integrator, controller, replan_every,
+                   goal_tolerance=GOAL_TOLERANCE, joint_stops=False) -> list[ReplayResult]:
     """``plan`` on each terrain in this process; a ``"tvlqr"`` controller's gains are
     computed once for all of them."""
     if controller == "tvlqr":
         from .tracking import tvlqr
-        controller = tvlqr(plan, get_simulator(plan.request.model, integrator).model)
+        controller = tvlqr(plan, get_simulator(register_plan_robot(plan), integrator).model)
     return [replay(plan, t, dt, integrator=integrator, controller=controller,
-                   replan_every=replan_every) for t in terrains]
+                   replan_every=replan_every, goal_tolerance=goal_tolerance,
+                   joint_stops=joint_stops) for t in terrains]
 
 
 def _replay_chunk(plan_dict: dict, terrains: list[dict], dt, integrator="semi-implicit",
-                  controller=None, replan_every=None):
+                  controller=None, replan_every=None, goal_tolerance=GOAL_TOLERANCE,
+                  joint_stops=False):
     from ..result import PlanResult
     plan = PlanResult.from_dict(plan_dict)
     return [r.to_dict() for r in _replay_serial(plan, [Terrain.from_dict(t) for t in terrains],
-                                                dt, integrator, controller, replan_every)]
+                                                dt, integrator, controller, replan_every,
+                                                goal_tolerance, joint_stops)]
 
 
 def replay_many(plan, terrains: Sequence[Terrain], dt: float | None = None,
                 workers: int = 1, integrator: str = "semi-implicit",
                 controller: str | None = None,
-                replan_every: int | None = None) -> list[ReplayResult]:
+                replan_every: int | None = None,
+                goal_tolerance: float = GOAL_TOLERANCE,
+                joint_stops: bool = False) -> list[ReplayResult]:
     """Replay ``plan`` on every terrain; ``workers > 1`` spreads them over processes.
 
-    ``controller`` as :func:`replay` (a name: the gains are computed once per process).
+    ``controller`` as :func:`replay` (a name: the gains are computed once per process);
+    ``goal_tolerance`` (m) and ``joint_stops`` as :func:`replay`.
 
     The results are in the order of ``terrains`` and do not depend on ``workers``.
     """
     terrains = list(terrains)
     if workers is None or workers <= 1 or len(terrains) <= 1:
-        return _replay_serial(plan, terrains, dt, integrator, controller, replan_every)
+        return _replay_serial(plan, terrains, dt, integrator, controller, replan_every,
+                              goal_tolerance, joint_stops)
     import multiprocessing
 
     workers = min(int(workers), len(terrains))
@@ -750,7 +855,8 @@ def replay_many(plan, terrains: Sequence[Terrain], dt: float | None = None,
     with ProcessPoolExecutor(max_workers=workers,
                              mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = [pool.submit(_replay_chunk, plan_dict, [t.to_dict() for t in c], dt,
-                               integrator, controller, replan_every) for c in chunks]
+                               integrator, controller, replan_every, goal_tolerance,
+                               joint_stops) for c in chunks]
         parts = [f.result() for f in futures]
     out: list = [None] * len(terrains)
     for i, part in enumerate(parts):
@@ -785,6 +891,8 @@ def write_replays(path: str | os.PathLike, replays: Sequence[ReplayResult],
         "count": len(replays),
         **{f"final_error_{key}": stats[key] if stats["count"] else None
            for key in ("mean", "std", "min", "max", "range")},
+        "outcomes": outcome_counts(r.outcome for r in replays),
+        "success_rate": nan_to_none(success_rate([r.outcome for r in replays])),
         "lcp_failures": int(sum(len(r.lcp_failures) for r in replays)),
         "max_lcp_residual": float(np.nanmax([r.max_lcp_residual for r in replays]))
         if replays else None,
