@@ -56,6 +56,8 @@ DEFAULT_MAX_BYTES = 256 * 2**20
 #   cold:    from the scenario's initial guess (the library is not read, only added to);
 #   best:    both, the cheaper converged plan answered, both reported.
 START_MODES = ("library", "cold", "best")
+# below this request distance a stored plan is of the same request (its own answer again)
+SAME_REQUEST = 1e-9
 DEFAULT_START = "library"
 
 # What a plan started from (StartReport.source).
@@ -331,24 +333,39 @@ class PlanLibrary:
             self._scan()
             return list(self._entries.values())
 
-    def nearest(self, req) -> tuple[LibraryEntry, float] | None:
-        """The nearest entry of ``req``'s family (within ``max_distance``) and its
-        distance, or None."""
+    def nearest(self, req, method: str | None = None,
+                within: float | None = None) -> tuple[LibraryEntry, float] | None:
+        """The nearest entry of ``req``'s family (of ``method`` when given; within
+        ``within``, else ``max_distance``) and its distance, or None."""
         family = family_of(req)
         features = request_features(req)
+        limit = self.max_distance if within is None else within
         with self._lock:
             self._scan()
             best: tuple[LibraryEntry, float] | None = None
             for entry in self._entries.values():
-                if entry.family != family:
+                if entry.family != family or (method is not None
+                                              and entry.features["method"] != method):
                     continue
                 d = request_distance(features, entry.features)
-                if d <= self.max_distance and (best is None or d < best[1]
+                if d <= limit and (best is None or d < best[1]
                                                or (d == best[1] and entry.id < best[0].id)):
                     best = (entry, d)
             if best is not None:
                 best[0].used = time.time()
             return best
+
+    def start_for(self, req) -> tuple[LibraryEntry, float] | None:
+        """The entry ``req`` starts from. An ERM request starts from a plan of its own
+        request (distance below SAME_REQUEST), else from the nearest reference plan,
+        whose ERM chain it then runs as a cold ERM plan runs it from its reference:
+        starts from ERM plans of other requests reach other local optima, cheaper or
+        far costlier (docs/plan-library.md); else from the nearest plan of any method.
+        Any other request starts from the nearest plan."""
+        if req.method != "erm":
+            return self.nearest(req)
+        return (self.nearest(req, method="erm", within=SAME_REQUEST)
+                or self.nearest(req, method="reference") or self.nearest(req))
 
     def status(self) -> dict:
         """What ``~/status`` and the benches report of the library."""

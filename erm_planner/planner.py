@@ -320,7 +320,7 @@ class Planner:
 
     def _plan_from_library(self, req: ResolvedRequest, run: _Runner) -> PlanResult:
         """The ``library`` / ``cold`` / ``best`` starts of :meth:`plan`."""
-        match = self.library.nearest(req) \
+        match = self.library.start_for(req) \
             if self.library is not None and req.start != "cold" else None
         if match is None:
             result = run(_Start(SOURCE_COLD))

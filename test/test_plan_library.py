@@ -309,3 +309,21 @@ def test_a_study_plans_from_its_library_directory(tmp_path):
     assert cold.plans["reference"].start.source == "cold"
     assert cold.plans["erm sigma=0.1"].cost == pytest.approx(
         first.plans["erm sigma=0.1"].cost, rel=1e-12)
+
+
+def test_an_erm_request_starts_from_a_reference_plan_unless_its_own_is_stored():
+    planner = Planner(library=PlanLibrary())
+    reference = planner.plan(PlanRequest(**BLOCK))
+    erm = planner.plan(PlanRequest(**BLOCK, method="erm", friction_sigma=0.1))
+    assert reference.success and erm.success
+    ref_id = next(e.id for e in planner.library.entries()
+                  if e.features["method"] == "reference")
+    # from the reference: another method (1) and sigma_mu 0.1 (0.1 / 0.2) away
+    assert erm.start.entry == ref_id and erm.start.distance == pytest.approx(1.25 ** 0.5)
+    other = planner.plan(PlanRequest(**BLOCK, method="erm", friction_sigma=0.3))
+    ids = {e.features["friction_sigma"]: e.id for e in planner.library.entries()
+           if e.features["method"] == "erm"}
+    assert other.start.entry == ref_id             # not the nearer ERM plan at 0.1
+    again = planner.plan(PlanRequest(**BLOCK, method="erm", friction_sigma=0.1))
+    assert again.start.entry == ids[0.1] and again.start.distance == 0.0
+    assert [s.label.split(":")[0] for s in again.stages] == [erm.stages[-1].label.split(":")[0]]
