@@ -240,9 +240,17 @@ def test_receding_horizon_resolves_start_from_the_shifted_previous_plan(block_re
     for record, p in zip(horizon.solves, per_solve):
         assert p["real_time_factor"] == pytest.approx(record.solve_time / record.horizon)
         assert record.horizon == pytest.approx((100 - record.knot) * 0.01)
+    # the first re-solve, from the plan's own start, is the plan's own problem: not solved
+    assert horizon.solves[0].iterations == 0 and horizon.solves[1].iterations > 0
     off = RecedingHorizon(plan, planner=planner, replan_every=25)
     replay(plan, Terrain(friction=0.3, height=0.0), controller=off)
     assert off.failures == 0
+    cold = RecedingHorizon(plan, planner=planner, replan_every=50, start="cold")
+    replay(plan, Terrain(friction=0.3, height=0.0), controller=cold)
+    assert [s.start for s in cold.solves] == ["cold", "cold"]
+    assert all(s.iterations > 0 for s in cold.solves)
+    with pytest.raises(ValueError, match="start"):
+        RecedingHorizon(plan, planner=planner, start="warm")
 
 
 LEG = "config/robots/leg.yaml"

@@ -31,6 +31,7 @@ import numpy as np
 
 
 REPLAN_EVERY = 10
+STARTS = ("shifted", "cold")
 FALLBACKS = ("tvlqr", "hold")
 BETWEEN = ("tvlqr", "open-loop")
 # the last re-solve is at a knot with at least this many knots left (the planner's
@@ -72,6 +73,9 @@ class RecedingHorizon:
     fallback: str = "hold"
     # between re-solves: "tvlqr" (track the latest solution) or "open-loop" (its controls)
     between: str = "open-loop"
+    # where each re-solve starts: "shifted" (the previous solution shifted to its knot)
+    # or "cold" (the scenario's initial guess, the whole chain: what the shift saves)
+    start: str = "shifted"
 
     def __post_init__(self):
         if int(self.replan_every) < 1:
@@ -80,6 +84,8 @@ class RecedingHorizon:
             raise ValueError(f"fallback: expected one of {FALLBACKS}, got {self.fallback!r}")
         if self.between not in BETWEEN:
             raise ValueError(f"between: expected one of {BETWEEN}, got {self.between!r}")
+        if self.start not in STARTS:
+            raise ValueError(f"start: expected one of {STARTS}, got {self.start!r}")
         self._gains = None                    # the plan's TVLQR, built on the first failure
         self._failed = False                  # the latest re-solve failed
         self._tracker = None                  # the TVLQR of the latest solution
@@ -144,10 +150,23 @@ class RecedingHorizon:
             control_limits=list(req.control_limits) or None, formulation=req.formulation,
             hessian=req.hessian, height_distribution=req.height_distribution,
             friction_distribution=req.friction_distribution,
-            terrain_profile=req.terrain_profile, request_id=f"{req.request_id}-mpc{k}")
+            terrain_profile=req.terrain_profile, request_id=f"{req.request_id}-mpc{k}",
+            start="cold" if self.start == "cold" else None)
+        first = np.concatenate([np.asarray(self._solution.q[offset], dtype=float),
+                                np.asarray(self._solution.v[offset], dtype=float)])
+        if self.start == "shifted" and offset == 0 and np.allclose(state, first, rtol=0.0,
+                                                                    atol=1e-9):
+            # the state is the solution's own start: the re-solve's problem is the one
+            # that solution solved (the controller's terrain model is the plan's), so it
+            # is its answer already
+            self.solves.append(SolveRecord(k, "success", 0, 0.0, horizon, "plan"))
+            return
         try:
-            result = self.planner.plan(request, start_plan=shifted_plan(self._solution,
-                                                                        offset, state))
+            if self.start == "cold":
+                result = self.planner.plan(request)
+            else:
+                result = self.planner.plan(request, start_plan=shifted_plan(
+                    self._solution, offset, state))
         except InvalidRequestError as exc:
             # the simulated state is not a start the planner accepts (a contact deeper in
             # the terrain the controller believes in than its tolerance): a failed

@@ -1,0 +1,96 @@
+"""Receding-horizon re-solves from the shifted previous plan against cold re-solves.
+
+    .venv/bin/python bench/mpc_starts.py                     # block, leg, hopper (31 knots)
+    .venv/bin/python bench/mpc_starts.py --robots leg --output bench/results/mpc-starts.json
+
+For each robot its reference plan is replayed under MPC (simulation/mpc.py) on perturbed
+terrains, once with every re-solve started from the previous solution shifted to its
+knot (``start="shifted"``, the default, through the planner's start from a stored plan)
+and once with every re-solve started cold (the scenario's initial guess and the whole
+chain), in the same run, after a first pass of both that builds every re-solve's NLP (so no
+build is timed). Per re-solve: status, IPOPT iterations, solve time and the
+real-time factor (solve time over the duration of the motion it plans); per robot and
+start: the medians, the failed re-solves and the replays' outcomes. Iterations do not
+depend on the host; times and real-time factors do (the machine's load is recorded).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+
+from erm_planner.planner import Planner, PlanRequest
+from erm_planner.robots import get_robot
+from erm_planner.simulation.mpc import RecedingHorizon
+from erm_planner.simulation.simulator import replay
+from erm_planner.simulation.terrain import Terrain
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+LEG = os.path.join(os.path.dirname(HERE), "config", "robots", "leg.yaml")
+
+# robot -> (request fields, re-solve interval in knots, terrains as (friction, height))
+CASES = {
+    "block": ({}, 10, [(0.3, 0.0), (0.7, 0.0)]),
+    "leg": ({}, 3, [(1.0, -0.01), (0.8, 0.0)]),
+    "hopper": ({"knots": 31}, 5, [(0.4, 0.0), (0.5, -0.01)]),
+}
+
+
+def run(robot: str, start: str, planner: Planner) -> dict:
+    fields, every, terrains = CASES[robot]
+    model = get_robot(LEG).name if robot == "leg" else robot
+    plan = planner.plan(PlanRequest(model=model, method="reference", start="cold", **fields))
+    assert plan.success, plan.message
+    replays = []
+    for friction, height in terrains:
+        horizon = RecedingHorizon(plan, planner=planner, replan_every=every, start=start)
+        result = replay(plan, Terrain(friction=friction, height=height), controller=horizon)
+        summary = horizon.summary()
+        replays.append({"friction": friction, "height": height,
+                        "outcome": getattr(result, "outcome", ""),
+                        "final_position_error": result.final_position_error,
+                        "per_solve": summary["per_solve"]})
+        print(f"{robot} {start} mu={friction} h={height}: "
+              + ", ".join(f"k{s['knot']} {s['status']} {s['iterations']} it "
+                          f"rtf {s['real_time_factor']:.2g}" for s in summary["per_solve"]),
+              flush=True)
+    solves = [s for r in replays for s in r["per_solve"]]
+    good = [s for s in solves if s["status"] == "success"]
+    return {"replan_every": every, "replays": replays,
+            "resolves": len(solves), "failed": len(solves) - len(good),
+            "median_iterations": statistics.median(s["iterations"] for s in good)
+            if good else None,
+            "total_iterations": sum(s["iterations"] for s in solves),
+            "median_real_time_factor": statistics.median(s["real_time_factor"] for s in good)
+            if good else None}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--robots", nargs="+", default=list(CASES), choices=list(CASES))
+    ap.add_argument("--output", default=os.path.join(HERE, "results", "mpc-starts.json"))
+    args = ap.parse_args(argv)
+    get_robot(LEG)
+    out = {"machine": {"cpus": os.cpu_count(), "loadavg": os.getloadavg()}, "robots": {}}
+    for robot in args.robots:
+        planner = Planner()
+        # every re-solve's NLP built before anything is timed (both starts use the same)
+        run(robot, "shifted", planner)
+        run(robot, "cold", planner)
+        out["robots"][robot] = {start: run(robot, start, planner)
+                                for start in ("shifted", "cold")}
+        for start, r in out["robots"][robot].items():
+            print(f"{robot} {start}: {r['resolves']} re-solves, {r['failed']} failed, "
+                  f"median {r['median_iterations']} iterations, median real-time factor "
+                  f"{r['median_real_time_factor']}", flush=True)
+    os.makedirs(os.path.dirname(args.output), exist_ok=True)
+    with open(args.output, "w") as f:
+        json.dump(out, f, indent=1, default=str)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
