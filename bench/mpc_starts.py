@@ -1,7 +1,7 @@
 """Receding-horizon re-solves from the shifted previous plan against cold re-solves.
 
     .venv/bin/python bench/mpc_starts.py                     # block, leg, hopper (31 knots)
-    .venv/bin/python bench/mpc_starts.py --robots leg --output bench/results/mpc-starts.json
+    .venv/bin/python bench/mpc_starts.py --robots leg --output bench/mpc-starts.json
 
 For each robot its reference plan is replayed under MPC (simulation/mpc.py) on perturbed
 terrains, once with every re-solve started from the previous solution shifted to its
@@ -10,7 +10,9 @@ and once with every re-solve started cold (the scenario's initial guess and the 
 chain), in the same run, after a first pass of both that builds every re-solve's NLP (so no
 build is timed). Per re-solve: status, IPOPT iterations, solve time and the
 real-time factor (solve time over the duration of the motion it plans); per robot and
-start: the medians, the failed re-solves and the replays' outcomes. Iterations do not
+start: the medians over the re-solves that ran (the first one, from the plan's own start,
+is the plan itself with the shifted start and is not counted), the failed re-solves and
+the replays' outcomes. Iterations do not
 depend on the host; times and real-time factors do (the machine's load is recorded).
 """
 
@@ -57,10 +59,13 @@ def run(robot: str, start: str, planner: Planner) -> dict:
               + ", ".join(f"k{s['knot']} {s['status']} {s['iterations']} it "
                           f"rtf {s['real_time_factor']:.2g}" for s in summary["per_solve"]),
               flush=True)
-    solves = [s for r in replays for s in r["per_solve"]]
+    # a re-solve from the solution's own start is that solution (0 iterations, not solved)
+    solves = [s for r in replays for s in r["per_solve"]
+              if not (s["status"] == "success" and s["iterations"] == 0)]
     good = [s for s in solves if s["status"] == "success"]
     return {"replan_every": every, "replays": replays,
             "resolves": len(solves), "failed": len(solves) - len(good),
+            "failed_statuses": sorted({s["status"] for s in solves} - {"success"}),
             "median_iterations": statistics.median(s["iterations"] for s in good)
             if good else None,
             "total_iterations": sum(s["iterations"] for s in solves),
@@ -71,7 +76,7 @@ def run(robot: str, start: str, planner: Planner) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--robots", nargs="+", default=list(CASES), choices=list(CASES))
-    ap.add_argument("--output", default=os.path.join(HERE, "results", "mpc-starts.json"))
+    ap.add_argument("--output", default=os.path.join(HERE, "mpc-starts.json"))
     args = ap.parse_args(argv)
     get_robot(LEG)
     out = {"machine": {"cpus": os.cpu_count(), "loadavg": os.getloadavg()}, "robots": {}}
