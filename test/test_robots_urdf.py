@@ -353,7 +353,7 @@ def test_leg_study_in_worker_processes(tmp_path):
                            str(LEG), "--workers", "2", "--no-worst-case", "--no-figures",
                            "--output", str(out)], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout + done.stderr
-    assert "local pool (2 processes)" in done.stdout
+    assert "local pool (2 processes" in done.stdout
     table = json.loads((out / "table.json").read_text())
     rows = table["table"]
     assert [r["label"] for r in rows] == ["reference", "erm sigma=0.001", "erm sigma=0.01"]

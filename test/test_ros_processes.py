@@ -263,7 +263,7 @@ def test_erm_plan_launch_starts_both_nodes_as_the_launch_file_does(tmp_path):
     proc = subprocess.Popen(
         [str(BIN / "erm-plan"), "launch", "--planner-params", str(params), "--output-dir",
          str(out), "--controller", "both"], env=_env(), stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT, text=True)
+        stderr=subprocess.STDOUT, text=True, start_new_session=True)
     harness = NodeHarness()
     try:
         status = {}
@@ -290,7 +290,16 @@ def test_erm_plan_launch_starts_both_nodes_as_the_launch_file_does(tmp_path):
         try:
             output, _ = proc.communicate(timeout=60)
         except subprocess.TimeoutExpired:
-            proc.kill()
-            output, _ = proc.communicate()
+            output = ""
+        finally:
+            # whatever happened, no node of the launcher's survives the test (its process
+            # group: the launcher and both nodes), or later tests would meet them on DDS
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            if proc.poll() is None or not output:
+                more, _ = proc.communicate()
+                output += more or ""
     assert proc.returncode == 0, output
     assert "exit codes {'planner_node': 0, 'simulator_node': 0}" in output
