@@ -18,6 +18,11 @@ erm_planner:
     joint_trajectory_start_delay: 0.0   # s; 0 = stamp zero (start on receipt)
     publish_feedback_gains: true    # also ~/feedback_gains (erm_planner_msgs/FeedbackGains, TVLQR)
     scenario_dir: ""                # "" = the package's config/<model>.yaml
+    # Plan library (docs/plan-library.md): each request starts from the nearest converged
+    # plan of the same robot and scenario (a request's start: library | cold | best)
+    plan_library: true
+    plan_library_dir: ""            # "" = the solver worker's memory (lost when it restarts)
+    plan_library_mb: 256.0          # MB of stored plans (their JSON); least recently used evicted
     # Robots from URDF (docs/robots.md): description files loaded at start-up, e.g.
     # [robots/leg.yaml] (relative: the working directory, else the package's config/)
     robot_descriptions: []
