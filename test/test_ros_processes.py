@@ -17,7 +17,7 @@ from std_srvs.srv import Trigger
 
 from erm_planner.ros import conversions as conv
 from erm_planner.ros.client import PlanClient, wait_future, wait_until
-from erm_planner.ros.launch import start_node, stop_node
+from erm_planner.ros.launch import STOP_TIMEOUT, start_node, stop_node
 from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, LATCHED
 from erm_planner.ros.replay import safe_name
 from support.ros_harness import Inbox, NodeHarness, test_domain_id
@@ -51,7 +51,10 @@ def nodes(tmp_path):
         "planner_node": start_node("planner_node", ["--params-file", str(params)],
                                    tmp_path / "planner_node.log", env),
         "simulator_node": start_node(
-            "simulator_node", ["-p", f"output_dir:={out}", "-p", f"frictions:={FRICTIONS}"],
+            # no live topics: these tests stop the node with SIGINT while it may still be
+            # streaming to a subscriber an earlier test in the process left on the domain
+            "simulator_node", ["-p", f"output_dir:={out}", "-p", f"frictions:={FRICTIONS}",
+                               "-p", "live_topics:=false"],
             tmp_path / "simulator_node.log", env),
     }
     yield procs, out, tmp_path, env
@@ -259,9 +262,12 @@ def test_erm_plan_launch_starts_both_nodes_as_the_launch_file_does(tmp_path):
 
     params = tmp_path / "planner.yaml"
     params.write_text("erm_planner:\n  ros__parameters:\n    queue_depth: 2\n")
+    simulator_params = tmp_path / "simulator.yaml"       # (no live topics, as above)
+    simulator_params.write_text("erm_simulator:\n  ros__parameters:\n    live_topics: false\n")
     out = tmp_path / "launched"
     proc = subprocess.Popen(
-        [str(BIN / "erm-plan"), "launch", "--planner-params", str(params), "--output-dir",
+        [str(BIN / "erm-plan"), "launch", "--planner-params", str(params),
+         "--simulator-params", str(simulator_params), "--output-dir",
          str(out), "--controller", "both"], env=_env(), stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT, text=True, start_new_session=True)
     harness = NodeHarness()
@@ -288,7 +294,8 @@ def test_erm_plan_launch_starts_both_nodes_as_the_launch_file_does(tmp_path):
         harness.close()
         proc.send_signal(signal.SIGINT)
         try:
-            output, _ = proc.communicate(timeout=60)
+            # the launcher stops both nodes, each within launch.STOP_TIMEOUT
+            output, _ = proc.communicate(timeout=2 * STOP_TIMEOUT + 30)
         except subprocess.TimeoutExpired:
             output = ""
         finally:

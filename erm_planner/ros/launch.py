@@ -37,7 +37,13 @@ def start_node(name: str, ros_args: list[str], log_path: Path, env=None) -> subp
         log.close()
 
 
-def stop_node(proc: subprocess.Popen, timeout: float = 15.0) -> int:
+# s a node may take to stop after SIGINT: longer than the simulator node's own drain of
+# the replay batch it is working on (SimulatorNode.stop, 30 s), so a node that is
+# finishing its work is not killed in the middle of it
+STOP_TIMEOUT = 45.0
+
+
+def stop_node(proc: subprocess.Popen, timeout: float = STOP_TIMEOUT) -> int:
     """SIGINT (what Ctrl-C sends), then SIGKILL after ``timeout``."""
     if proc.poll() is None:
         proc.send_signal(signal.SIGINT)
