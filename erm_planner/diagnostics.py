@@ -4,7 +4,7 @@ Computed from the returned trajectories and the robot's own contact geometry (nu
 the solver's internals), at the terrain the planner assumed (flat, at the request's mean
 height, with its mean friction; or its terrain profile's mean surface and friction). The
 distance ERM replaces the normal-distance complementarity by a cost, so a plan may push
-from a distance or penetrate a little; these numbers say how much (issue 10 item 4):
+from a distance or penetrate a little; these numbers say how much:
 
 * ``min_phi`` (m): the largest penetration, min over knots and contacts of phi(q_{k+1}).
 * ``distance_impulse_fraction``: the fraction of the planned normal impulse applied while

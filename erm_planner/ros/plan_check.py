@@ -1,4 +1,4 @@
-"""The simulator's checks of a plan it is sent (issue 13, case 4).
+"""The simulator's checks of a plan it is sent: one it cannot trust is refused, with a report.
 
 A PlannedTrajectory is replayed step by step at its own time points, so a plan whose
 time array is not finite, not increasing, far finer or far longer than any plan the

@@ -1,4 +1,4 @@
-"""Terrain-profile studies (issue 14 item 2): what the ERM does with local uncertainty.
+"""Terrain-profile studies: what the ERM does with local uncertainty.
 
 * :func:`friction_patch_study`: the block pushed 5 m across a friction patch (x in
   [2, 3] m: mean 0.3, sigma 0.2; elsewhere mean 0.5, sigma 0.05, correlation length
