@@ -21,14 +21,28 @@ export AMENT_PREFIX_PATH := $(VENV)$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PAT
 # bootstrapper from putting .venv/lib on LD_LIBRARY_PATH.
 unexport _ROS_WHEELS_BOOTSTRAP_COMPLETE
 
-.PHONY: setup test test-fast lint demo bench bench-drake bench-formulations reliability clean distclean
+.PHONY: help setup test test-unit test-fast lint demo bench bench-drake bench-formulations reliability clean distclean
+
+help:
+	@echo "make setup       create or update .venv (every target runs it first)"
+	@echo "make test        every test (what CI runs)"
+	@echo "make test-unit   the ROS-free unit tier: no DDS, no rclpy, well under a minute"
+	@echo "make test-fast   unit + heavy + ROS tests, all but the slow group"
+	@echo "make lint        ruff (with the complexity gate) and mypy"
+	@echo "make demo | bench | bench-drake | bench-formulations | reliability | clean | distclean"
 
 setup:
 	bash scripts/setup.sh
 
+# The test tiers (pytest.ini): test-unit is ROS-free (test/ros/ not collected, no rclpy
+# in the process) and runs in well under a minute; test-fast adds the heavy ones and the
+# ROS tests that are not slow; test runs everything (what CI runs).
 test: setup
 	@echo "[make] ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE)"
 	$(PY) -m pytest -q test $(PYTEST_ARGS)
+
+test-unit: setup
+	$(PY) -m pytest -q test --ignore=test/ros -m "not slow and not heavy" $(PYTEST_ARGS)
 
 test-fast: setup
 	@echo "[make] ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE)"

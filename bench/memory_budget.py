@@ -4,7 +4,7 @@
     PYTHONPATH=<a checkout of the earlier code> .venv/bin/python bench/memory_budget.py \
         --label before --output bench/memory-budget.json
 
-The sequence of the test ``test_ros_memory.py::test_many_shapes_...``: 150 block
+The sequence of the test ``ros/test_worker_memory.py::test_many_shapes_...``: 150 block
 reference shapes (knots 10..159), after the hundredth three hopper references (knots
 11, 16, 21, each ended by ``max_solve_time 3``), one request at a time, solved by the
 planner node's worker process (:class:`erm_planner.service.solver_worker.ProcessSolver`,

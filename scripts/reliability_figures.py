@@ -4,8 +4,8 @@
     .venv/bin/python scripts/reliability_figures.py                 # print the figures
     .venv/bin/python scripts/reliability_figures.py --write docs/reliability.md
 
-1. Runs ``pytest test/test_ros_robustness_*.py test/test_service_broker.py`` (slow ones
-   included) with
+1. Runs the robustness tests (``ROBUSTNESS_TESTS``: hostile input, overload, worker
+   faults, recording crash safety, the NLP at extremes, the broker; slow ones included) with
    $ERM_RELIABILITY_FIGURES pointing at a JSON file the tests add their counts to
    (cases tried, requests sent and answered, crashes and kills survived, ...).
 2. Measures whether CasADi releases the GIL during an IPOPT solve: a Python thread
@@ -79,12 +79,17 @@ def gil_probe(solve_seconds: float = 3.0) -> list[dict]:
     return rows
 
 
+# the tests that add their counts to $ERM_RELIABILITY_FIGURES (support/figures.py)
+ROBUSTNESS_TESTS = ("test/ros/test_hostile_input.py", "test/ros/test_overload.py",
+                    "test/ros/test_worker_faults.py", "test/ros/test_recording_crash_safety.py",
+                    "test/optimization/test_nlp_stays_finite.py", "test/service/test_broker.py")
+
+
 def run_tests(figures: Path, extra: list[str]) -> tuple[int, float, str]:
     env = dict(os.environ, ERM_RELIABILITY_FIGURES=str(figures))
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 101)))
-    tests = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "test").glob(
-        "test_ros_robustness_*.py")) + ["test/test_service_broker.py"]
+    tests = list(ROBUSTNESS_TESTS)
     t0 = time.monotonic()
     done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                            *tests, *extra], cwd=ROOT, env=env, capture_output=True, text=True)

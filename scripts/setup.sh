@@ -169,7 +169,7 @@ ln -sfn "$ROOT/package.xml" "$VENV/share/erm_planner/package.xml"
 ln -sfn "$ROOT/config" "$VENV/share/erm_planner/config"
 
 # ------------------------------------- (d2) the TypeScript MCAP reader (test/js)
-# test/test_logs_readers.py reads the recordings with the stack Foxglove reads files
+# test/ros/test_recording_readers.py reads the recordings with the stack Foxglove reads files
 # with (@mcap/core, @foxglove/rosmsg, @foxglove/rosmsg2-serialization): `npm ci` from
 # test/js/package-lock.json. Without node/npm this is skipped (that test then skips).
 JS_DIR="$ROOT/test/js"

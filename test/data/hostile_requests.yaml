@@ -1,4 +1,4 @@
-# Malformed and hostile PlanRequests, sent by test/test_ros_robustness_input.py through
+# Malformed and hostile PlanRequests, sent by test/ros/test_hostile_input.py through
 # the planner node's ~/goal topic, ~/plan service and ~/plan_trajectory action.
 #
 # Each case: `request` (the YAML form `ros2 topic pub` takes; merged over `base`; the

@@ -4,7 +4,7 @@
      package:// URIs that do not exist on this machine, a continuous hip, a hip pitch
      axis of +y (the leg's is -y, so its hip angle has the other sign), an abduction joint
      about x (locked at 0 by the description), massless links without <inertial>,
-     <transmission>, <gazebo> and simulator tags. Used by test/test_robots_urdf.py. -->
+     <transmission>, <gazebo> and simulator tags. Used by test/robots/test_urdf.py. -->
 <robot name="published_style_leg" xmlns:xacro="http://www.ros.org/wiki/xacro">
   <material name="grey"><color rgba="0.8 0.8 0.8 1.0"/></material>
   <link name="hip">

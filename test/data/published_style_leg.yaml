@@ -1,6 +1,6 @@
 # config/robots/leg.yaml's leg from a URDF written the way vendors publish theirs
 # (published_style_leg.urdf): its abduction joint locked at 0, its hip angle of the other
-# sign (axis +y). Used by test/test_robots_urdf.py.
+# sign (axis +y). Used by test/robots/test_urdf.py.
 name: published_style_leg
 urdf: published_style_leg.urdf
 base:

@@ -1,7 +1,8 @@
-"""Helpers for launch-free ROS 2 tests of the nodes (used by test/test_ros_*.py).
+"""Helpers for launch-free ROS 2 tests of the nodes (used by test/ros/).
 
 Test support only: it lives under test/ (``from support.ros_harness import ...``;
-test/conftest.py puts test/ on sys.path) and nothing under erm_planner/ imports it.
+test/conftest.py puts test/ on sys.path; test/ros/conftest.py makes the ``harness``
+fixture) and nothing under erm_planner/ imports it. It imports rclpy: only test/ros/ uses it.
 
 * :func:`test_domain_id`: one ROS_DOMAIN_ID per test run (the environment's if set,
   as ``make test`` does, else a random one), exported so that node processes the
@@ -10,9 +11,8 @@ test/conftest.py puts test/ on sys.path) and nothing under erm_planner/ imports 
   and one MultiThreadedExecutor spinning in a background thread; closed at the end
   of each test.
 * :class:`Inbox`: a subscription that collects messages; waits on a condition.
-* :class:`AnswerLog`, :func:`load_request_corpus`: for the robustness tests
-  (test/test_ros_robustness_*.py): answers counted by request id, the corpus of
-  hostile requests.
+* :class:`AnswerLog`, :func:`load_request_corpus`: for the robustness tests in
+  test/ros/: answers counted by request id, the corpus of hostile requests.
 """
 
 from __future__ import annotations
@@ -21,7 +21,6 @@ import os
 import threading
 import time
 
-from erm_planner.jsonio import write_json_atomic
 from erm_planner.ros.client import RosSession, isolate_ros_environment
 from erm_planner.ros.qos import KEEP_ALL_LATCHED
 
@@ -279,31 +278,3 @@ def load_request_corpus(path) -> list[dict]:
     names = [c["name"] for c in cases]
     assert len(names) == len(set(names)), "corpus case names must be unique"
     return cases
-
-
-def record_figures(section: str, **values):
-    """Add ``values`` under ``section`` to the JSON file named by
-    $ERM_RELIABILITY_FIGURES (scripts/reliability_figures.py sets it); no-op otherwise."""
-    import json
-
-    path = os.environ.get("ERM_RELIABILITY_FIGURES")
-    if not path:
-        return
-    lock = _FIGURES_LOCK
-    with lock:
-        try:
-            with open(path) as f:
-                data = json.load(f)
-        except (OSError, ValueError):
-            data = {}
-        section_data = data.setdefault(section, {})
-        for key, value in values.items():
-            if isinstance(value, (int, float)) and isinstance(section_data.get(key), (int, float)) \
-                    and key.endswith("_total"):
-                section_data[key] += value
-            else:
-                section_data[key] = value
-        write_json_atomic(path, data)
-
-
-_FIGURES_LOCK = threading.Lock()

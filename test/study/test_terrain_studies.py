@@ -62,7 +62,7 @@ def test_the_sigma_study_refuses_a_scenario_on_a_terrain_profile(tmp_path):
 
     from erm_planner.study import StudyConfig
 
-    config = Path(__file__).resolve().parents[1] / "config"
+    config = Path(__file__).resolve().parents[2] / "config"
     scenario = yaml.safe_load((config / "block.yaml").read_text())
     scenario["terrain"]["profile"] = {"x": [0.0, 6.0], "height_mean": 0.0,
                                       "height_sigma": 0.0, "friction_mean": 0.5,

@@ -28,7 +28,7 @@ from mcap.records import Message
 from erm_planner.ros import conversions as conv
 from erm_planner.ros.replay import ReplayEngine, ReplaySettings
 
-JS_DIR = Path(__file__).resolve().parent / "js"
+JS_DIR = Path(__file__).resolve().parents[1] / "js"
 
 
 @pytest.fixture(scope="module")

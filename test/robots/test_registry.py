@@ -19,7 +19,7 @@ from erm_planner.request import PlanRequest
 from erm_planner.robots import ROBOTS, RobotSpec, get_robot, robot_names
 from erm_planner.scenario import load_scenario
 
-PACKAGE = Path(__file__).resolve().parent.parent / "erm_planner"
+PACKAGE = Path(__file__).resolve().parents[2] / "erm_planner"
 
 
 def _direction(angle):

@@ -16,7 +16,8 @@ from erm_planner.ros import conversions as conv
 from erm_planner.ros.client import PlanClient, wait_future, wait_until
 from erm_planner.ros.planner_node import PlannerNode
 from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, KEEP_ALL_VOLATILE, SERVICE_QOS
-from support.ros_harness import AnswerLog, NodeHarness, record_figures
+from support.figures import record_figures
+from support.ros_harness import AnswerLog, NodeHarness
 from rclpy.parameter import Parameter
 
 pytestmark = pytest.mark.ros

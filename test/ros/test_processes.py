@@ -24,7 +24,7 @@ from support.ros_harness import Inbox, NodeHarness, test_domain_id
 
 pytestmark = pytest.mark.ros
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 README_YAML = "{request_id: block-reference, model: block, method: reference}"
 FRICTIONS = "0.3:0.7:4"
@@ -253,7 +253,7 @@ def test_erm_plan_launch_starts_both_nodes_as_the_launch_file_does(tmp_path):
     import ast
     import signal
 
-    launch_file = Path(__file__).resolve().parent.parent / "launch" / "erm_planner.launch.py"
+    launch_file = Path(__file__).resolve().parents[2] / "launch" / "erm_planner.launch.py"
     declared = {call.args[0].value for call in ast.walk(ast.parse(launch_file.read_text()))
                 if isinstance(call, ast.Call)
                 and getattr(call.func, "id", "") == "DeclareLaunchArgument"}

@@ -22,7 +22,7 @@ import pytest
 
 from erm_planner.planner import Planner, PlanRequest
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 DRAKE_PYTHON = ROOT / "bench" / ".venv-drake" / "bin" / "python"
 
 

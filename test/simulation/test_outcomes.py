@@ -19,7 +19,7 @@ from erm_planner.simulation.outcomes import (BASE_HEIGHT_FRACTION, GOAL_TOLERANC
 from erm_planner.simulation.simulator import replay
 from erm_planner.simulation.terrain import Terrain
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 LEG = str(REPO / "config" / "robots" / "leg.yaml")
 # the leg's URDF: 0.5 m thigh and shank, hip within +-1.5 rad, knee within [-2.5, 0]
 LINK = 0.5

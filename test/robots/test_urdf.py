@@ -37,7 +37,7 @@ from erm_planner.request import InvalidRequestError, resolve_request
 from erm_planner.robots import get_robot, robot_names
 from erm_planner.scenario import config_dir, load_scenario
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 ROBOT_DIR = config_dir() / "robots"
 TWINS = {"block": "block.yaml", "cart": "cart.yaml", "hopper": "hopper.yaml"}
 LEG = ROBOT_DIR / "leg.yaml"

@@ -25,11 +25,12 @@ from erm_planner.ros import conversions as conv
 from erm_planner.ros.client import PlanClient, wait_future, wait_until
 from erm_planner.ros.planner_node import PlannerNode
 from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, KEEP_ALL_VOLATILE, SERVICE_QOS
-from support.ros_harness import AnswerLog, load_request_corpus, record_figures
+from support.figures import record_figures
+from support.ros_harness import AnswerLog, load_request_corpus
 
 pytestmark = pytest.mark.ros
 
-CORPUS_FILE = Path(__file__).parent / "data" / "hostile_requests.yaml"
+CORPUS_FILE = Path(__file__).resolve().parents[1] / "data" / "hostile_requests.yaml"
 CORPUS = load_request_corpus(CORPUS_FILE)
 VALID_YAML = "{request_id: %s, model: block, method: reference, knots: 21}"
 # A solve that runs for many seconds (it is canceled once the duplicate is answered).

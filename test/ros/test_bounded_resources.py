@@ -88,7 +88,28 @@ def summary_consistent(path: Path) -> list[str]:
     summary); stricter than doctor, no channel without a message (this writer declares
     a channel with its first message). Decodes every message with mcap_ros2. Returns
     the problems found."""
-    problems = []
+    problems: list[str] = []
+    data_channels, data_schemas, counts = _data_section(path, problems)
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    if summary is None:
+        return problems + ["no summary"]
+    for cid, channel in summary.channels.items():
+        if cid not in data_channels:
+            problems.append(f"summary channel {cid} {channel.topic} not in the data section")
+        elif counts.get(cid, 0) == 0:
+            problems.append(f"channel {cid} {channel.topic} holds no message")
+    for sid in summary.schemas:
+        if sid not in data_schemas:
+            problems.append(f"summary schema {sid} not in the data section")
+    if summary.statistics is not None:
+        problems += _statistics_problems(summary.statistics, len(summary.channels), counts)
+    return problems
+
+
+def _data_section(path: Path, problems: list[str]) -> tuple[dict, dict, dict]:
+    """(channels, schemas, message count per channel id) of the data section, every
+    message decoded; a message on an unknown channel is added to ``problems``."""
     data_channels, data_schemas, counts = {}, {}, {}
     decoders = DecoderFactory()
     with open(path, "rb") as f:
@@ -107,29 +128,21 @@ def summary_consistent(path: Path) -> list[str]:
                 decoders.decoder_for(channel.message_encoding,
                                      data_schemas[channel.schema_id])(record.data)
                 counts[record.channel_id] = counts.get(record.channel_id, 0) + 1
-    with open(path, "rb") as f:
-        summary = make_reader(f).get_summary()
-    if summary is None:
-        return problems + ["no summary"]
-    for cid, channel in summary.channels.items():
-        if cid not in data_channels:
-            problems.append(f"summary channel {cid} {channel.topic} not in the data section")
-        elif counts.get(cid, 0) == 0:
-            problems.append(f"channel {cid} {channel.topic} holds no message")
-    for sid in summary.schemas:
-        if sid not in data_schemas:
-            problems.append(f"summary schema {sid} not in the data section")
-    stats = summary.statistics
-    if stats is not None:
-        if stats.channel_count != len(summary.channels):
-            problems.append(f"statistics channel_count {stats.channel_count} != "
-                            f"{len(summary.channels)} channels")
-        if stats.message_count != sum(counts.values()):
-            problems.append(f"statistics message_count {stats.message_count} != "
-                            f"{sum(counts.values())} messages")
-        for cid, n in stats.channel_message_counts.items():
-            if counts.get(cid, 0) != n:
-                problems.append(f"channel {cid}: statistics {n} != {counts.get(cid, 0)}")
+    return data_channels, data_schemas, counts
+
+
+def _statistics_problems(stats, n_channels: int, counts: dict) -> list[str]:
+    """Where the summary's statistics disagree with the messages counted."""
+    problems = []
+    if stats.channel_count != n_channels:
+        problems.append(f"statistics channel_count {stats.channel_count} != "
+                        f"{n_channels} channels")
+    if stats.message_count != sum(counts.values()):
+        problems.append(f"statistics message_count {stats.message_count} != "
+                        f"{sum(counts.values())} messages")
+    for cid, n in stats.channel_message_counts.items():
+        if counts.get(cid, 0) != n:
+            problems.append(f"channel {cid}: statistics {n} != {counts.get(cid, 0)}")
     return problems
 
 

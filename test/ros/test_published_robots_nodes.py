@@ -30,7 +30,7 @@ from erm_planner.ros.planner_node import PlannerNode
 from erm_planner.ros.simulator_node import SimulatorNode
 from erm_planner.scenario import load_scenario
 from support.ros_harness import Inbox, PlannerCalls
-from test_ros_urdf_robot import _read_bag
+from test_urdf_robot_nodes import _read_bag
 
 pytestmark = [pytest.mark.ros, pytest.mark.usefixtures("robot_registry_restored")]
 

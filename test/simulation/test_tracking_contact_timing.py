@@ -12,7 +12,7 @@ from erm_planner.simulation.terrain import Terrain
 from erm_planner.simulation.tracking import MODE_NONE, TrackingGains, tvlqr
 from erm_planner.terrain_profile import TerrainProfile
 
-LEG = str(Path(__file__).resolve().parents[1] / "config" / "robots" / "leg.yaml")
+LEG = str(Path(__file__).resolve().parents[2] / "config" / "robots" / "leg.yaml")
 
 
 @pytest.fixture(scope="module")

@@ -1,5 +1,6 @@
-"""A distribution per uncertain quantity: requests, scenarios, messages, the NLP's shape,
-the simulator's samples, and logistic against Gaussian ERM plans of the block."""
+"""A distribution per uncertain quantity: requests, scenarios, the NLP's shape, the
+simulator's samples, and logistic against Gaussian ERM plans of the block (the messages:
+test/ros/test_distributions_messages.py)."""
 
 import subprocess
 import sys
@@ -7,7 +8,6 @@ import sys
 import numpy as np
 import pytest
 import yaml
-from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest as PlanRequestMsg
 
 from erm_planner.optimization.distributions import GAUSSIAN, get_distribution
 from erm_planner.optimization.distributions.gaussian import gaussian_erm_numeric
@@ -15,12 +15,12 @@ from erm_planner.optimization.distributions.logistic import logistic_erm_numeric
 from erm_planner.optimization.transcription import build_transcription
 from erm_planner.optimization.treatments import get_contact_handling
 from erm_planner.planner import Planner, PlanRequest
-from erm_planner.request import InvalidRequestError, resolve_request
+from erm_planner.request import resolve_request
 from erm_planner.robots import get_robot
-from erm_planner.ros import conversions as conv
 from erm_planner.scenario import Scenario, config_dir
 from erm_planner.simulation.terrain import sample_terrains, terrain_set, Terrain
 from erm_planner.study.core import StudyConfig
+
 
 
 def test_default_is_gaussian_and_names_resolve_per_quantity():
@@ -28,21 +28,6 @@ def test_default_is_gaussian_and_names_resolve_per_quantity():
     assert (req.height_distribution, req.friction_distribution) == ("gaussian", "gaussian")
     req = resolve_request(PlanRequest(model="cart", height_distribution="logistic"))
     assert (req.height_distribution, req.friction_distribution) == ("logistic", "gaussian")
-
-
-@pytest.mark.parametrize("field", ["height_distribution", "friction_distribution"])
-def test_unknown_distribution_names_the_field_and_the_known_names(field):
-    with pytest.raises(InvalidRequestError) as info:
-        resolve_request(PlanRequest(model="block", **{field: "cauchy"}))
-    assert info.value.field == field and info.value.code == "invalid_terrain"
-    assert "'cauchy'" in str(info.value) and "['gaussian', 'logistic']" in str(info.value)
-    # through a message: the answer names the field too
-    msg = conv.message_from_yaml(PlanRequestMsg, {"model": "block",
-                                                  "terrain": {field: "cauchy"}})
-    with pytest.raises(InvalidRequestError) as info:
-        resolve_request(conv.request_from_msg(msg))
-    answer = conv.error_from_exception(msg, info.value)
-    assert answer.error_code == PlannedTrajectory.INVALID_TERRAIN and field in answer.error_msg
 
 
 def test_scenario_terrain_section_sets_the_default_and_checks_it():
@@ -60,30 +45,6 @@ def test_scenario_terrain_section_sets_the_default_and_checks_it():
     with pytest.raises(ValueError, match="terrain: height_distribution: unknown distribution"
                                          " 'uniform'; expected one of"):
         Scenario.from_mapping(data, source="test")
-
-
-def test_message_round_trip_and_empty_means_the_scenarios():
-    lib = PlanRequest(model="block", method="erm", friction_sigma=0.1,
-                      friction_distribution="logistic")
-    msg = conv.request_to_msg(lib)
-    assert msg.terrain.friction_distribution == "logistic"
-    assert msg.terrain.height_distribution == ""
-    back = conv.request_from_msg(msg)
-    assert back.friction_distribution == "logistic" and back.height_distribution is None
-    # a resolved request (the echo a simulator resolves again) keeps both names
-    resolved = resolve_request(back)
-    echo = conv.request_from_msg(conv.request_to_msg(resolved))
-    assert resolve_request(echo).friction_distribution == "logistic"
-    assert resolve_request(echo).height_distribution == "gaussian"
-
-
-def test_an_oversized_distribution_name_is_refused_before_it_is_echoed():
-    msg = PlanRequestMsg(model="block")
-    msg.terrain.height_distribution = "x" * 100_000
-    with pytest.raises(InvalidRequestError) as info:
-        conv.check_request_limits(msg)
-    assert info.value.field == "terrain.height_distribution"
-    assert len(conv.trimmed_request(msg).terrain.height_distribution) == conv.MAX_NAME_CHARS
 
 
 def test_the_shape_names_a_law_only_where_the_nlp_reads_it():
@@ -178,20 +139,3 @@ def test_logistic_and_gaussian_erm_plans_are_close_but_different():
     # same mean and variance: close plans (under 5 % apart), yet different ones
     assert 1e-5 < relative < 0.05
     assert plans["logistic"].cost == pytest.approx(plans["gaussian"].cost, rel=0.01)
-
-
-def test_the_simulator_node_samples_from_the_law_its_plan_message_names():
-    # a plan as the simulator node receives it (PlannedTrajectory, request echoed) -> the
-    # replay engine's terrain set: drawn from the echoed request's friction law
-    from erm_planner.ros.replay import ReplayEngine, ReplaySettings
-    from erm_planner.result import PlanResult
-
-    resolved = resolve_request(PlanRequest(model="block", method="erm", friction_sigma=0.1,
-                                           friction_distribution="logistic"))
-    plan = PlanResult(status="success", message="", request=resolved)
-    received = conv.result_from_trajectory(conv.trajectory_from_result(plan))
-    assert received.request.friction_distribution == "logistic"
-    engine = ReplayEngine(ReplaySettings(frictions="", samples=200, seed=3))
-    frictions = [t.friction for t in engine.terrains(received)]
-    expected = get_distribution("logistic").sample(np.random.default_rng(3), 0.5, 0.1, 200)
-    np.testing.assert_array_equal(frictions, np.maximum(expected, 0.0))

@@ -39,7 +39,8 @@ from erm_planner.ros.replay import ReplayEngine, ReplaySettings, safe_name
 from erm_planner.ros.simulator_node import SimulatorNode
 from erm_planner.simulation.simulator import replay
 from erm_planner.simulation.terrain import Terrain
-from support.ros_harness import Inbox, NodeHarness, record_figures, test_domain_id
+from support.figures import record_figures
+from support.ros_harness import Inbox, NodeHarness, test_domain_id
 
 pytestmark = pytest.mark.ros
 

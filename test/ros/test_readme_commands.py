@@ -19,7 +19,7 @@ from rclpy.utilities import remove_ros_args
 from erm_planner import cli
 from erm_planner.ros import conversions as conv
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 NODES = (".venv/bin/planner_node", ".venv/bin/simulator_node", "ros2 run erm_planner ")
 
 

@@ -21,7 +21,7 @@ from erm_planner.optimization.treatments import get_contact_handling
 from erm_planner.robots import get_robot
 from erm_planner.optimization.transcription import build_transcription
 from erm_planner.request import MAX_DURATION, MAX_FRICTION, MAX_HEIGHT, MAX_SIGMA
-from support.ros_harness import record_figures
+from support.figures import record_figures
 
 KNOTS = 4
 SIGMAS = [0.0, 1e-12, 1e-3, 1.0, MAX_SIGMA]

@@ -29,8 +29,8 @@ from erm_planner.ros import conversions as conv
 from erm_planner.ros.client import wait_future, wait_until
 from erm_planner.ros.launch import start_node, stop_node
 from erm_planner.ros.qos import JOINT_TRAJECTORY_QOS
-from support.ros_harness import (Inbox, NodeHarness, PlannerCalls, add_planner, record_figures,
-                                 test_domain_id)
+from support.figures import record_figures
+from support.ros_harness import Inbox, NodeHarness, PlannerCalls, add_planner, test_domain_id
 
 pytestmark = pytest.mark.ros
 

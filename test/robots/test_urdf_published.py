@@ -31,7 +31,7 @@ from erm_planner.scenario import config_dir
 
 pytestmark = pytest.mark.usefixtures("robot_registry_restored")
 
-DATA = Path(__file__).resolve().parent / "data"
+DATA = Path(__file__).resolve().parents[1] / "data"
 ROBOT_DIR = config_dir() / "robots"
 LEG = ROBOT_DIR / "leg.yaml"
 
@@ -272,7 +272,7 @@ def test_the_published_robots_step_through_the_command_line(tmp_path, file):
     import sys
 
     from erm_planner.result import PlanResult
-    from test_robots_urdf import _dynamics_residual
+    from test_urdf import _dynamics_residual
 
     out = tmp_path / "plan.json"
     done = subprocess.run([sys.executable, "-m", "erm_planner.cli", "plan", "--model",

@@ -12,7 +12,7 @@ from erm_planner.planner import PlanRequest
 from erm_planner.request import resolve_request
 from erm_planner.scenario import load_scenario
 
-BENCH = Path(__file__).resolve().parent.parent / "bench"
+BENCH = Path(__file__).resolve().parents[2] / "bench"
 
 
 def _load(name: str):

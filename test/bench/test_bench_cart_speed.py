@@ -10,7 +10,7 @@ import numpy as np
 from erm_planner.planner import PlanRequest
 from erm_planner.request import resolve_request
 
-BENCH = Path(__file__).resolve().parent.parent / "bench"
+BENCH = Path(__file__).resolve().parents[2] / "bench"
 _spec = importlib.util.spec_from_file_location("bench_cart_speed", BENCH / "cart_speed.py")
 cart_speed = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(cart_speed)

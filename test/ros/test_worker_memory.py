@@ -22,7 +22,8 @@ from rcl_interfaces.msg import Log
 from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 
 from erm_planner.ros.client import wait_future, wait_until
-from support.ros_harness import AnswerLog, Inbox, PlannerCalls, add_planner, record_figures
+from support.figures import record_figures
+from support.ros_harness import AnswerLog, Inbox, PlannerCalls, add_planner
 
 pytestmark = pytest.mark.ros
 
