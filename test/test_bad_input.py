@@ -75,6 +75,7 @@ CLI_CASES = [
 
 
 @pytest.mark.parametrize("args,field_name", CLI_CASES)
+@pytest.mark.heavy
 def test_cli_rejects_with_nonzero_exit_and_writes_nothing(tmp_path, args, field_name):
     output = tmp_path / "plan.json"
     proc = subprocess.run([sys.executable, "-m", "erm_planner.cli", "plan", *args,
@@ -85,6 +86,7 @@ def test_cli_rejects_with_nonzero_exit_and_writes_nothing(tmp_path, args, field_
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.heavy
 def test_cli_plan_takes_the_start_and_goal_states_and_solver_options(tmp_path):
     """`erm-plan plan --initial-state ... --goal-state ...`: the plan runs from the one
     to the other (no scenario file to write)."""
@@ -104,6 +106,7 @@ def test_cli_plan_takes_the_start_and_goal_states_and_solver_options(tmp_path):
     assert plan["q"][-1][0] == pytest.approx(2.0, abs=1e-6)
 
 
+@pytest.mark.heavy
 def test_cli_unknown_model_is_rejected_by_argparse(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "erm_planner.cli", "plan", "--model", "tank",
                            "--output", str(tmp_path / "x.json")], capture_output=True, text=True,

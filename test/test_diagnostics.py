@@ -57,6 +57,7 @@ def test_impulse_units_scale_the_load_threshold():
     assert d.max_phi_under_load == pytest.approx(0.3)
 
 
+@pytest.mark.heavy
 def test_a_solved_plan_carries_its_diagnostics_through_json(tmp_path):
     plan = Planner().plan(PlanRequest(model="block", knots=21))
     d = plan.contact

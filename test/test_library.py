@@ -163,6 +163,7 @@ def _goal(x: float) -> list:
     return [x, 0.5, 0.0, 0.0]
 
 
+@pytest.mark.heavy
 def test_a_request_starts_from_the_nearest_plan_and_says_so(tmp_path):
     cold_planner = Planner()
     planner = Planner(library=PlanLibrary(tmp_path))
@@ -183,6 +184,7 @@ def test_a_request_starts_from_the_nearest_plan_and_says_so(tmp_path):
     assert again.start.source == "library" and again.start.entry == near.start.entry
 
 
+@pytest.mark.heavy
 def test_start_cold_reproduces_the_cold_answer_exactly(tmp_path):
     planner = Planner(library=PlanLibrary())
     planner.plan(PlanRequest(**BLOCK, goal_state=_goal(5.0)))
@@ -194,6 +196,7 @@ def test_start_cold_reproduces_the_cold_answer_exactly(tmp_path):
     assert opted_out.cost == cold.cost
 
 
+@pytest.mark.heavy
 def test_start_best_answers_the_cheaper_and_reports_both():
     planner = Planner(library=PlanLibrary())
     planner.plan(PlanRequest(**BLOCK, goal_state=_goal(5.0)))
@@ -206,6 +209,7 @@ def test_start_best_answers_the_cheaper_and_reports_both():
     assert best.cost <= cold.cost * (1 + 1e-9)
 
 
+@pytest.mark.heavy
 def test_a_library_start_that_fails_falls_back_to_the_cold_chain():
     planner = Planner(library=PlanLibrary())
     planner.plan(PlanRequest(**BLOCK, goal_state=_goal(5.0)))
@@ -220,6 +224,7 @@ def test_a_library_start_that_fails_falls_back_to_the_cold_chain():
     assert answer.cost == pytest.approx(cold.cost, rel=1e-9)
 
 
+@pytest.mark.heavy
 def test_receding_horizon_resolves_start_from_the_shifted_previous_plan(block_reference):
     """Each re-solve starts from the previous solution shifted to its knot, through the
     planner's start from a stored plan, and reports its iterations and real-time
@@ -256,6 +261,7 @@ def test_receding_horizon_resolves_start_from_the_shifted_previous_plan(block_re
 LEG = "config/robots/leg.yaml"
 
 
+@pytest.mark.heavy
 def test_a_start_from_a_stored_plan_runs_only_the_chains_final_stage(robot_registry_restored):
     """The leg's reference chain relaxes s = 0.1 ... 0; from a converged plan of a
     neighbouring request only its strict stage runs (library.stages final), and the
@@ -279,6 +285,7 @@ def test_a_start_from_a_stored_plan_runs_only_the_chains_final_stage(robot_regis
     assert chain.success and chain.start.source == "plan" and len(chain.stages) == 4
 
 
+@pytest.mark.heavy
 def test_erm_plan_plan_with_a_library_directory(tmp_path, capsys):
     from erm_planner.cli import main
 
@@ -299,6 +306,7 @@ def test_erm_plan_plan_with_a_library_directory(tmp_path, capsys):
     assert PlanResult.from_json(cold).start.source == "cold"
 
 
+@pytest.mark.heavy
 def test_a_study_plans_from_its_library_directory(tmp_path):
     from erm_planner.study import StudyConfig, run_study
 
@@ -319,6 +327,7 @@ def test_a_study_plans_from_its_library_directory(tmp_path):
         first.plans["erm sigma=0.1"].cost, rel=1e-12)
 
 
+@pytest.mark.heavy
 def test_an_erm_request_starts_from_a_reference_plan_unless_its_own_is_stored():
     planner = Planner(library=PlanLibrary())
     reference = planner.plan(PlanRequest(**BLOCK))

@@ -26,6 +26,7 @@ def test_resident_memory_agrees_with_proc_status():
 
 
 @pytest.mark.skipif(not memory.RETURNS_FREED_MEMORY, reason="glibc's malloc not in use")
+@pytest.mark.heavy
 def test_freed_heap_memory_goes_back_to_the_system_only_when_trimmed():
     memory.release_free_memory()
     before = memory.resident_bytes()
@@ -47,6 +48,7 @@ def test_allocator_is_named():
         "preloaded" in memory.ALLOCATOR
 
 
+@pytest.mark.heavy
 def test_fit_drops_least_recently_used_solvers_until_the_measured_memory_fits():
     planner = Planner()
     budget = memory.MemoryBudget(10**12, holders=[planner.solvers], registered=False)

@@ -7,6 +7,8 @@ import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 # Python modules that are pip-only (no rosdep key; listed in package.xml's comment and
 # installed by the colcon pip lines of the README and docs/colcon.md)
@@ -30,6 +32,7 @@ def _imported_top_level_modules() -> set[str]:
     return names - set(sys.stdlib_module_names) - {"erm_planner", "__future__"}
 
 
+@pytest.mark.heavy
 def test_package_xml_declares_every_import():
     root = ET.parse(ROOT / "package.xml").getroot()
     depends = {e.text for e in root.iter() if e.tag in ("depend", "exec_depend")}

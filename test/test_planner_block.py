@@ -87,6 +87,7 @@ def test_json_round_trip(block_reference, tmp_path):
     assert back.request.request_id == "ref"
 
 
+@pytest.mark.heavy
 def test_erm_converges_to_reference_as_sigma_vanishes(planner, block_reference):
     """Remark 1 / section VI-C: sigma_mu = 1e-4 gives (nearly) the reference."""
     reference, _ = block_reference
@@ -100,6 +101,7 @@ def test_erm_converges_to_reference_as_sigma_vanishes(planner, block_reference):
         assert np.mean((erm.u - reference.u) ** 2) < 1e-4
 
 
+@pytest.mark.heavy
 def test_erm_without_warm_start_solves_reference_first(planner):
     erm = planner.plan(PlanRequest(model="block", method="erm", friction_sigma=1e-3))
     assert erm.success
@@ -143,6 +145,7 @@ def test_worst_case_starts_on_the_sliding_branch_of_its_lowest_friction(planner)
         assert np.min(a) >= -1e-6 and np.min(b) >= -1e-6 and np.max(a * b) <= 1e-6, name
 
 
+@pytest.mark.heavy
 def test_robust_lcp_counterpart_solves(planner, block_reference):
     result = planner.plan(PlanRequest(model="block", method="worst-case",
                                       contact_handling="robust-lcp",
@@ -203,6 +206,7 @@ def test_stop_request_cancels_the_solve(planner):
     assert result.iterations <= 3
 
 
+@pytest.mark.heavy
 def test_time_limit_gives_timeout(planner):
     result = planner.plan(PlanRequest(model="block", method="erm", friction_sigma=0.3,
                                       knots=51, max_solve_time=1e-3))
@@ -210,6 +214,7 @@ def test_time_limit_gives_timeout(planner):
     assert not result.success
 
 
+@pytest.mark.heavy
 def test_unreachable_goal_is_a_failure_not_a_success(planner):
     # the block has no vertical actuation: it cannot end 2 m above the ground at rest
     result = planner.plan(PlanRequest(model="block", knots=21,
@@ -265,6 +270,7 @@ def test_multipliers_are_the_kkt_multipliers(block_reference):
     assert np.all(np.asarray(multipliers["bound_u"]) == 0.0)        # u has no bounds
 
 
+@pytest.mark.heavy
 def test_erm_warm_start_reuses_multipliers_to_the_same_optimum(planner, block_reference):
     """The block scenario warm-starts the ERM from the reference's multipliers too: a
     result read from JSON warm-starts exactly as the in-memory one, and the optimum is the
@@ -286,6 +292,7 @@ def test_erm_warm_start_reuses_multipliers_to_the_same_optimum(planner, block_re
     assert "friction_a" in result.multipliers
 
 
+@pytest.mark.heavy
 def test_a_plan_solved_again_within_the_actuator_limits_counts_both_solves(planner):
     """A plan whose unbounded controls exceed control_limits is solved again with the
     bounds; its result counts both solves: the first one's stages (marked) come first,

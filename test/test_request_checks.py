@@ -89,6 +89,7 @@ def test_states_beyond_joint_and_speed_limits_are_refused():
     assert error.field == "initial_state" and "velocity_limits[1]" in str(error)
 
 
+@pytest.mark.heavy
 def test_weights_of_the_wrong_length_name_the_expected_count(tmp_path):
     data = yaml.safe_load(LEG.read_text())
     data["name"] = "leg_pushed"

@@ -193,6 +193,7 @@ def test_transcription_phi_normal_tangent_match_point_to_line_geometry(interpola
         assert values["a_friction"][0, 1] == pytest.approx(mu, abs=1e-9)
 
 
+@pytest.mark.heavy
 def test_sampled_profiles_have_the_profile_statistics_and_correlation():
     x = [0.0, 0.3, 0.6, 1.5, 3.0]
     profile = TerrainProfile.from_dict({
@@ -256,6 +257,7 @@ def test_flat_profile_replays_as_flat_terrain(block_reference):
                        [(0.3, 0.0), (0.3, 0.1), (0.6, 0.0), (0.6, 0.1)])
 
 
+@pytest.mark.heavy
 def test_flat_profile_plan_equals_the_flat_plan(planner, block_reference):
     """The block's reference on a constant profile (height 0, friction 0.5) is the flat
     plan: the profile's geometry reduces to the flat one."""

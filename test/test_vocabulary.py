@@ -89,6 +89,7 @@ def test_result_keeps_the_request_typed_through_json(tmp_path):
         ResolvedRequest.from_dict({**result.request.to_dict(), "no_such_field": 1})
 
 
+@pytest.mark.heavy
 def test_warm_start_from_an_iterate_equals_one_from_the_result():
     planner = Planner()
     ref = planner.plan(PlanRequest(model="block", knots=21))

@@ -52,6 +52,7 @@ def cart_stages():
     return [drake_baseline.StageNLP(r, label) for r, label in zip(records, labels)]
 
 
+@pytest.mark.heavy
 def test_cost_terms_add_up_to_the_cost(cart_stages):
     rng = np.random.default_rng(1)
     for stage in cart_stages:
@@ -68,6 +69,7 @@ def test_cost_terms_add_up_to_the_cost(cart_stages):
         assert bool(nonquadratic) == erm, stage.label
 
 
+@pytest.mark.heavy
 def test_row_blocks_cover_g_once_in_order(cart_stages):
     stage = cart_stages[-1]
     supports = drake_export._jacobian_rows(ca.jacobian(stage.g, stage.w))

@@ -58,6 +58,7 @@ def test_paper_form_is_the_complementarity_handling():
     assert penalized is None     # a request naming its handling is compared as it is
 
 
+@pytest.mark.heavy
 def test_drake_penalty_quadratic_equals_the_penalty(planner):
     """beta * penalty_ratio * sum a*b over the sliding pairs, recomputed from the block's
     own sliding functions a = gamma +- v_x, b = lambda_T+-, equals the quadratic form the

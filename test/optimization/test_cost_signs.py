@@ -15,6 +15,7 @@ does a hopper combined-ERM penalty plan's cost of -3e5 come from?
 
 import casadi as ca
 import numpy as np
+import pytest
 
 from erm_planner.optimization.distributions.gaussian import gaussian_erm_numeric
 from erm_planner.optimization.distributions.logistic import logistic_erm_numeric
@@ -31,6 +32,7 @@ def extreme_grid():
     return np.meshgrid(values, values, sigmas, indexing="ij")
 
 
+@pytest.mark.heavy
 def test_gaussian_closed_form_is_non_negative_up_to_rounding():
     z, m, s = extreme_grid()
     value, grad = gaussian_erm_numeric(z, m, s)
@@ -43,6 +45,7 @@ def test_gaussian_closed_form_is_non_negative_up_to_rounding():
     assert np.all(x[negative] < -5)          # only in the lower tail (z far below the mean)
 
 
+@pytest.mark.heavy
 def test_logistic_closed_form_is_non_negative():
     z, m, s = extreme_grid()
     value, _ = logistic_erm_numeric(z, m, s)

@@ -91,6 +91,7 @@ def test_the_simulator_samples_each_quantity_from_its_law():
     assert 0.004 < beyond < 0.02          # logistic: 2 / (1 + e^{3 pi / sqrt 3}) = 0.0086
 
 
+@pytest.mark.heavy
 def test_study_and_cli_check_the_name():
     with pytest.raises(ValueError, match="distribution: unknown distribution 'cauchy'"):
         StudyConfig(model="block", distribution="cauchy").resolved()
@@ -119,6 +120,7 @@ def recomputed_treatment_cost(plan, law: str) -> float:
     return residual + penalty
 
 
+@pytest.mark.heavy
 def test_logistic_and_gaussian_erm_plans_are_close_but_different():
     planner = Planner()
     reference = planner.plan(PlanRequest(model="block", method="reference"))

@@ -21,6 +21,7 @@ MONTE_CARLO_LAWS = {
 
 
 @pytest.mark.parametrize("law", MONTE_CARLO_LAWS)
+@pytest.mark.heavy
 def test_matches_monte_carlo(law):
     draw, tail_sigmas = MONTE_CARLO_LAWS[law]
     distribution = get_distribution(law)

@@ -23,6 +23,7 @@ def _scenario(fallback):
     return dataclasses.replace(scenario, erm=erm)
 
 
+@pytest.mark.heavy
 def test_a_failed_erm_chain_is_tried_again_with_the_fallback_options():
     planner = Planner()
     without = planner.plan(REQUEST, scenario=_scenario(None))

@@ -48,6 +48,7 @@ def sliding_violation(plan) -> float:
     return worst
 
 
+@pytest.mark.heavy
 def test_penalty_plans_meet_the_strict_conditions(planner, reference):
     for sigma in (0.03, 0.3):
         plan = planner.plan(PlanRequest(model="block", method="erm", knots=KNOTS,
@@ -69,6 +70,7 @@ def _scenario(**changes):
     return dataclasses.replace(load_scenario("block"), **changes)
 
 
+@pytest.mark.heavy
 def test_a_weak_penalty_is_polished_on_the_strict_nlp(planner, reference):
     """With rho = 1e-3 beta the penalty is not exact at sigma 0.01 (the sliding pairs end
     violated), so the planner polishes the point on erm-friction."""
@@ -81,6 +83,7 @@ def test_a_weak_penalty_is_polished_on_the_strict_nlp(planner, reference):
     assert plan.success and sliding_violation(plan) <= 1e-6
 
 
+@pytest.mark.heavy
 def test_a_plan_that_misses_the_tolerance_is_never_reported_converged(planner, reference):
     req = resolve_request(PlanRequest(model="block", method="erm", knots=KNOTS,
                                       friction_sigma=0.01))
@@ -91,6 +94,7 @@ def test_a_plan_that_misses_the_tolerance_is_never_reported_converged(planner, r
     assert plan.stages[-1].label.startswith("polish")
 
 
+@pytest.mark.heavy
 def test_gaussian_gauss_newton_weights_match_monte_carlo():
     """E[2 grad r grad r^T] of r = min(z, m + s xi), against samples of xi."""
     z, m, s = 0.3, 0.25, 0.1
@@ -108,6 +112,7 @@ def test_gaussian_gauss_newton_weights_match_monte_carlo():
     assert np.min(np.linalg.eigvalsh(W)) >= -1e-12                  # positive semidefinite
 
 
+@pytest.mark.heavy
 def test_gauss_newton_hessian_solves_the_same_nlp(planner, reference):
     """Gradients are exact with either Hessian: both converge to the same KKT point."""
     exact = planner.plan(PlanRequest(model="block", method="erm", knots=KNOTS,
@@ -144,6 +149,7 @@ def test_gauss_newton_hessian_drops_only_product_curvature():
                                np.asarray(exact(w, p, 1.0, lam_g)), atol=1e-9)
 
 
+@pytest.mark.heavy
 def test_nonpenetrating_distance_erm_keeps_phi_and_bounds_the_standoff(planner):
     """phi >= 0 and phi * lambda_N <= 0.01 m x 1 % of the weight, recomputed from the plan."""
     fields = dict(model="block", method="erm", knots=31, height_sigma=0.05)
@@ -208,6 +214,7 @@ def test_bad_formulation_options_in_a_scenario_are_named(options, words):
         Scenario.from_mapping(data, source="test")
 
 
+@pytest.mark.heavy
 def test_plan_command_selects_the_formulation(tmp_path):
     from erm_planner.cli import main
     from erm_planner.result import PlanResult
@@ -222,6 +229,7 @@ def test_plan_command_selects_the_formulation(tmp_path):
     assert sliding_violation(plan) <= 1e-6
 
 
+@pytest.mark.heavy
 def test_the_block_erm_stage_stops_at_its_optimum_before_the_regularization_detour(planner):
     """config/block.yaml's ERM stage tolerance (tol 1e-7): at sigma 0.0316 the stage reaches
     its optimum, then at IPOPT's 1e-8 spends tens of iterations on a cut step that returns

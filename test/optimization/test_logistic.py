@@ -20,6 +20,7 @@ def dilog_neg_exact(u: Fraction, terms: int = 200) -> float:
     return float(sum((-u) ** k / Fraction(k * k) for k in range(1, terms + 1)))
 
 
+@pytest.mark.heavy
 def test_dilogarithm_matches_its_power_series_and_known_values():
     for u in [Fraction(0), Fraction(1, 10 ** 12), Fraction(1, 1000), Fraction(1, 10),
               Fraction(1, 4), Fraction(1, 3), Fraction(1, 2)]:
@@ -55,6 +56,7 @@ def quadrature(z, mean, sigma, n=400_001):
     return float(np.sum((values[1:] + values[:-1]) * 0.5 * np.diff(x)))
 
 
+@pytest.mark.heavy
 def test_matches_quadrature_on_a_grid():
     worst = 0.0
     for z in (-2.0, -0.5, 0.0, 0.3, 1.2, 5.0):
@@ -106,6 +108,7 @@ def test_branches_join_smoothly_at_t_zero():
             assert np.allclose(b, a, rtol=1e-6, atol=1e-6 * max(1.0, mean ** 2)), (mean, sigma)
 
 
+@pytest.mark.heavy
 def test_finite_and_non_negative_for_extreme_arguments():
     z = np.concatenate([-np.logspace(-12, 6, 31), [0.0], np.logspace(-12, 6, 31)])
     sigma = np.concatenate([[0.0], np.logspace(-12, 6, 31)])
@@ -132,6 +135,7 @@ def test_heavier_tails_than_the_gaussian_at_equal_variance():
     assert logistic > 10 * gaussian > 0
 
 
+@pytest.mark.heavy
 def test_gauss_newton_weights_are_the_monte_carlo_gram_matrix():
     # W = 2 E[grad r grad r^T] in (z, m, sigma) coordinates, r = min(z, m + c sigma X)
     dist = get_distribution("logistic")

@@ -63,6 +63,7 @@ def extreme_points(tr, model, rng, count: int):
     ("block", "erm-friction-penalty"), ("block", "erm-distance-nonpenetrating"),
     ("hopper", "erm-combined"),
     ("hopper", "erm-combined-penalty")])
+@pytest.mark.heavy
 def test_nlp_value_gradient_and_hessian_are_finite_at_extremes(model_name, handling):
     model, tr, fn = nlp_functions(model_name, handling)
     rng = np.random.default_rng(5)
@@ -92,6 +93,7 @@ def test_nlp_value_gradient_and_hessian_are_finite_at_extremes(model_name, handl
     record_figures("numerics", **{f"nlp_points_{model_name}_{handling}": n})
 
 
+@pytest.mark.heavy
 def test_erm_second_derivatives_are_finite_on_a_wide_grid():
     z, m, s = ca.SX.sym("z"), ca.SX.sym("m"), ca.SX.sym("s")
     value = gaussian_erm(z, m, s)

@@ -85,6 +85,7 @@ def test_reference_warm_start_key_errors_name_the_key(key, value, words):
         assert word in str(err.value)
 
 
+@pytest.mark.heavy
 def test_reference_warm_start_solver_applies_to_the_stages_after_the_first(planner):
     """reference.warm_start_solver: IPOPT options of the relaxation stages after the
     first only (the hopper's warm-started stages); max_iter 1 makes that visible."""
@@ -134,6 +135,7 @@ def test_shipped_scenarios_without_pipeline_resolve_empty():
     assert req.reference_pipeline == [] and req.erm_pipeline == []
 
 
+@pytest.mark.heavy
 def test_feasible_then_optimal_reference(planner):
     s = _scenario(FEASIBLE_OPTIMAL)
     result = planner.plan(PlanRequest(model="block", method="reference"), scenario=s)
@@ -150,6 +152,7 @@ def test_feasible_then_optimal_reference(planner):
     np.testing.assert_allclose(result.q, plain.q, atol=1e-4)
 
 
+@pytest.mark.heavy
 def test_slack_handling_solves_the_same_problem(planner):
     s = _scenario([{"label": "feasible", "handling": "slack", "running_cost": False},
                    {"label": "optimal", "handling": "slack"}])
@@ -161,6 +164,7 @@ def test_slack_handling_solves_the_same_problem(planner):
     assert result.cost == pytest.approx(plain.cost, rel=1e-4)
 
 
+@pytest.mark.heavy
 def test_stage_solver_options_apply_to_that_stage(planner):
     s = _scenario([{"label": "feasible", "running_cost": False, "solver": {"max_iter": 2}},
                    {"label": "optimal"}])
@@ -172,6 +176,7 @@ def test_stage_solver_options_apply_to_that_stage(planner):
     assert result.success
 
 
+@pytest.mark.heavy
 def test_erm_pipeline_intermediate_sigma_then_request_sigma(planner, block_reference):
     s = _scenario(erm_pipeline=[{"label": "erm at 0.1", "friction_sigma": 0.1},
                                 {"label": "erm"}])
@@ -191,6 +196,7 @@ def test_erm_pipeline_intermediate_sigma_then_request_sigma(planner, block_refer
     assert result.stages[1].objective != pytest.approx(result.stages[0].objective)
 
 
+@pytest.mark.heavy
 def test_worst_case_runs_the_reference_pipeline_at_lowest_friction(planner):
     s = _scenario(FEASIBLE_OPTIMAL)
     result = planner.plan(PlanRequest(model="block", method="worst-case"), scenario=s)
@@ -222,6 +228,7 @@ def test_paper_comparison_rows_from_a_study_table():
     assert len(rows) == 9 and all(not np.isfinite(r["ours"]) for r in rows)   # no such sigmas
 
 
+@pytest.mark.heavy
 def test_proximal_feasibility_stays_near_its_start(planner):
     """A feasibility stage with ``proximal`` is the projection of its start onto the
     feasible set (as the authors' SNOPT takes minimum-norm steps from the guess)."""

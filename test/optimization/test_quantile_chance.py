@@ -28,6 +28,7 @@ def test_quantile_is_the_inverse_of_the_cdf_and_matches_samples(law):
 
 
 @pytest.mark.parametrize("law", ["gaussian", "logistic"])
+@pytest.mark.heavy
 def test_chance_friction_plan_is_the_reference_at_the_quantile_friction(law):
     # P(mu lambda_N - e^T lambda_T >= 0) >= 1 - eps with mu ~ D(mu_bar, sigma_mu): the cone
     # at mu_bar + q_eps sigma_mu, so the plan is the strict reference at that friction

@@ -37,6 +37,7 @@ def _total_energy(model, q, v):
 
 
 @pytest.mark.parametrize("name", MODELS)
+@pytest.mark.heavy
 def test_passive_rollout_conserves_energy(name):
     """No contact, no control: RK4 with a small step keeps T + V constant."""
     model = get_robot(name).build()

@@ -162,6 +162,7 @@ def test_simulation_is_a_leaf():
         assert not bad, (path.name, bad)
 
 
+@pytest.mark.heavy
 def test_no_model_name_branches_outside_the_robots():
     """Robot names appear as string literals only in the robot modules."""
     names = set(robot_names())

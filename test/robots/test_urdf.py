@@ -49,6 +49,7 @@ ARRAYS = ("q", "v", "u", "lambda_normal", "lambda_tangent_pos", "lambda_tangent_
 pytestmark = pytest.mark.usefixtures("robot_registry_restored")
 
 
+@pytest.mark.heavy
 def test_adam_robotics_is_the_pinned_version():
     from adam.casadi import KinDynComputations  # noqa: F401  (the API the loader uses)
     pins = re.findall(r"^adam-robotics(?:\[[^\]]*\])?==(\S+)", (ROOT / "requirements.txt")
@@ -63,6 +64,7 @@ def _random_states(model, rng, count=25):
 
 
 @pytest.mark.parametrize("name", sorted(TWINS))
+@pytest.mark.heavy
 def test_urdf_twin_equals_the_hand_derived_model(name):
     twin = get_robot(str(ROBOT_DIR / TWINS[name])).model()
     hand = get_robot(name).model()
@@ -92,6 +94,7 @@ def test_urdf_twin_equals_the_hand_derived_model(name):
                                        rtol=0, atol=1e-9, err_msg=f"{name}: {what}")
 
 
+@pytest.mark.heavy
 def test_twin_scenarios_are_the_built_in_ones():
     for name, file in TWINS.items():
         twin = get_robot(str(ROBOT_DIR / file))
@@ -110,6 +113,7 @@ def _assert_plans_equal(a, b, atol):
     assert b.cost == pytest.approx(a.cost, rel=1e-9)
 
 
+@pytest.mark.heavy
 def test_block_twin_plans_equal_the_block_plans():
     """Reference and ERM (19 / 83 iterations): equal to 1e-9 (measured: identical)."""
     planner = Planner()
@@ -157,6 +161,7 @@ def _dynamics_residual(model, result) -> float:
     return worst
 
 
+@pytest.mark.heavy
 def test_builtin_hopper_reference_satisfies_the_twins_dynamics(planner):
     result = planner.plan(PlanRequest(model="hopper", method="reference", knots=31))
     assert result.success
@@ -168,6 +173,7 @@ def test_builtin_hopper_reference_satisfies_the_twins_dynamics(planner):
 
 
 # ------------------------------------------------------------------ the leg (URDF only)
+@pytest.mark.heavy
 def test_leg_description_and_geometry_from_its_urdf():
     leg = get_robot(str(LEG))
     model = leg.model()
@@ -199,6 +205,7 @@ def test_leg_description_and_geometry_from_its_urdf():
                                    [x, 0.0], atol=1e-12)
 
 
+@pytest.mark.heavy
 def test_leg_plans_through_the_command_line(tmp_path):
     """`erm-plan plan --model config/robots/leg.yaml`: the step, its residuals recomputed
     here; then `erm-plan replay` of it. About 4 s."""
@@ -231,6 +238,7 @@ def test_leg_plans_through_the_command_line(tmp_path):
     assert "0 LCP failures (ok)" in done.stdout and "over 2 terrains" in done.stdout
 
 
+@pytest.mark.heavy
 def test_cli_refuses_a_bad_description_with_exit_status_2(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("name: bad\nurdf: missing.urdf\nbase: {type: fixed}\n"
@@ -243,6 +251,7 @@ def test_cli_refuses_a_bad_description_with_exit_status_2(tmp_path):
 
 
 # ------------------------------------------------------------------ names
+@pytest.mark.heavy
 def test_get_robot_by_path_registers_once_and_names_are_unique(tmp_path):
     first = get_robot(str(LEG))
     assert get_robot("leg") is first and get_robot(str(LEG)) is first
@@ -269,6 +278,7 @@ def test_plan_request_with_a_path_resolves_to_the_robots_name():
     assert "no such file" in str(err.value)
 
 
+@pytest.mark.heavy
 def test_two_descriptions_of_one_robot_name_never_share_a_solver(tmp_path):
     """In one process a name is one robot; across processes (the node's worker, a study
     worker) the solver cache keys on the model's identity, a hash of the description
@@ -345,6 +355,7 @@ def test_missing_files_name_the_file(tmp_path):
         get_robot(str(unreadable))
 
 
+@pytest.mark.heavy
 def test_leg_study_in_worker_processes(tmp_path):
     """`erm-plan study --model leg.yaml` on a pool of 2 spawned processes, which load the
     description from its path (nothing is registered there). About 5 s."""

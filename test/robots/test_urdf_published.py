@@ -46,6 +46,7 @@ def _states(rng, nq, count=12):
     return rng.uniform(-1.4, 1.4, (count, nq)), rng.uniform(-3.0, 3.0, (count, nq))
 
 
+@pytest.mark.heavy
 def test_a_published_style_urdf_equals_the_leg():
     twin = get_robot(str(DATA / "published_style_leg.yaml")).model()
     leg = get_robot(str(LEG)).model()
@@ -66,6 +67,7 @@ def test_a_published_style_urdf_equals_the_leg():
                       "J_T")
 
 
+@pytest.mark.heavy
 def test_the_published_style_leg_plans_the_legs_step():
     """The leg's step from the published-style URDF: the same optimum (IPOPT takes
     another path to it: the functions differ in their last bits; measured: costs equal to
@@ -92,6 +94,7 @@ def _description(tmp_path: Path, name: str, urdf: Path, **changes) -> Path:
 
 
 @pytest.mark.parametrize("angle", [-1.2, -math.pi / 2])
+@pytest.mark.heavy
 def test_a_locked_joint_equals_the_unlocked_model_at_its_angle(tmp_path, angle):
     data = yaml.safe_load(LEG.read_text())
     scenario = data["scenario"]
@@ -118,6 +121,7 @@ def test_a_locked_joint_equals_the_unlocked_model_at_its_angle(tmp_path, angle):
                       "J_N")
 
 
+@pytest.mark.heavy
 def test_an_origin_that_flips_y_keeps_the_plane(tmp_path):
     """rpy (pi, 0, pi) is a rotation about y by pi: the thigh hangs from the hip turned
     by pi, i.e. the leg's model at hip angle q - pi (the leg's hip is about -y)."""
@@ -140,6 +144,7 @@ def test_an_origin_that_flips_y_keeps_the_plane(tmp_path):
                       "contacts", 1e-9)
 
 
+@pytest.mark.heavy
 def test_a_rigid_frame_turned_out_of_the_plane_is_accepted(tmp_path):
     """A sensor frame on the hip turned any way (published URDFs have IMU and camera
     links so) moves nothing out of the plane: the model is the leg's, and a contact on it
@@ -188,6 +193,7 @@ def _ry(angle):
 
 @pytest.mark.parametrize("file, legs", [("solo12.yaml", ("FL", "FR", "HL", "HR")),
                                         ("bolt.yaml", ("FL", "FR"))])
+@pytest.mark.heavy
 def test_the_published_robots_feet_follow_their_urdf(file, legs):
     """Each foot of the planar model is where the URDF's numbers put it by hand: base at
     (x, z) turned by pitch about -y, hip, upper leg about +y (HFE), lower leg (KFE)."""

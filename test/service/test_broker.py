@@ -106,6 +106,7 @@ def test_every_submitted_request_gets_exactly_one_answer(make_broker):
     assert job.answer.outcome is Outcome.INVALID_TERRAIN and "friction_sigma" in job.answer.message
 
 
+@pytest.mark.heavy
 def test_busy_and_duplicate_while_a_solve_runs(make_broker):
     broker, sink = make_broker(queue_depth=1)
     long = start_long(broker)
@@ -131,6 +132,7 @@ def test_busy_and_duplicate_while_a_solve_runs(make_broker):
     assert broker.received == broker.answered == 6
 
 
+@pytest.mark.heavy
 def test_cancel_of_a_queued_job_is_answered_at_once(make_broker):
     broker, sink = make_broker(queue_depth=2)
     long = start_long(broker)
@@ -153,6 +155,7 @@ def test_cancel_of_a_queued_job_is_answered_at_once(make_broker):
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="forkserver worker")
+@pytest.mark.heavy
 def test_cancel_of_a_running_job_in_the_worker_process(make_broker):
     solver = ProcessSolver("forkserver", stop_grace=5.0)
     broker, sink = make_broker(queue_depth=2, solver=solver)
@@ -172,6 +175,7 @@ def test_cancel_of_a_running_job_in_the_worker_process(make_broker):
     assert solver.pid == pid and sink.count("long") == 1
 
 
+@pytest.mark.heavy
 def test_stop_cancels_the_running_and_the_queued_jobs(make_broker):
     broker, sink = make_broker(queue_depth=2)
     long = start_long(broker)
@@ -186,6 +190,7 @@ def test_stop_cancels_the_running_and_the_queued_jobs(make_broker):
     assert all(sink.count(i) == 1 for i in ("long", "queued", "late"))
 
 
+@pytest.mark.heavy
 def test_the_service_package_does_not_import_ros():
     import subprocess
 

@@ -76,6 +76,7 @@ def expected_outcome(time, q, height, goal_q, plan_q):
     return first, fall, limit, distance
 
 
+@pytest.mark.heavy
 def test_collapsed_leg_replay_is_not_a_success(leg_plans):
     """The leg's ERM plan at sigma_phi = 0.1 m, open loop on ground 2 cm low: the
     simulator runs to the end without a failure (status ok), but the knee folds far
@@ -95,6 +96,7 @@ def test_collapsed_leg_replay_is_not_a_success(leg_plans):
     assert result.joint_limit_violation > 1.0
 
 
+@pytest.mark.heavy
 def test_leg_reference_under_tvlqr_reaches_its_goal(leg_plans):
     """The reference tracked by its TVLQR on nominal ground ends at its goal: reached,
     as the hand computation says."""
@@ -106,6 +108,7 @@ def test_leg_reference_under_tvlqr_reaches_its_goal(leg_plans):
     assert result.goal_distance == pytest.approx(distance, abs=1e-9)
 
 
+@pytest.mark.heavy
 def test_judge_on_constructed_leg_motions(leg_plans):
     """Motions built by hand: the straight leg sinking (its knee goes into the ground
     when the hip passes 0.5 m - GROUND_TOLERANCE: fell at that time), a knee bent past
@@ -150,6 +153,7 @@ def test_judge_on_constructed_leg_motions(leg_plans):
         judge(model, time, still, terrain, goal, reference.q, 0.0, goal_tolerance=0.0)
 
 
+@pytest.mark.heavy
 def test_study_table_counts_the_falls(leg_plans, tmp_path):
     """The leg's study at sigma_phi 0.1 m on ground 2 cm low and nominal: each row counts
     its replays' outcomes; the ERM plan's collapses are counted as what they are, its
@@ -178,6 +182,7 @@ def test_study_table_counts_the_falls(leg_plans, tmp_path):
     assert "reached" in (tmp_path / "table.csv").read_text().splitlines()[0]
 
 
+@pytest.mark.heavy
 def test_tvlqr_replay_command_of_a_robot_from_a_description(leg_plans, tmp_path):
     """`erm-plan replay --closed-loop tvlqr` in a fresh process, for a plan of a robot
     from a description: the robot is registered before its TVLQR is built."""
@@ -199,6 +204,7 @@ def test_tvlqr_replay_command_of_a_robot_from_a_description(leg_plans, tmp_path)
     assert data["summary"]["outcomes"]["reached"] == 1
 
 
+@pytest.mark.heavy
 def test_joint_stops_hold_the_collapsing_leg(leg_plans):
     """With the joint limits as stops (``joint_stops=True``) the ERM plan's knee stops at
     its limit instead of folding through it: the replay ends upright (not joint_limit),

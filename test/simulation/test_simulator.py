@@ -124,6 +124,7 @@ def test_lemke_random_problems(kind):
         assert np.allclose(w, M @ z + q, atol=1e-12)
 
 
+@pytest.mark.heavy
 def test_lemke_friction_lcps_nonsymmetric():
     """Stewart-Trinkle matrices (non-symmetric, singular blocks) are always solved."""
     rng = np.random.default_rng(4)
@@ -144,6 +145,7 @@ def test_lemke_friction_lcps_nonsymmetric():
     assert solved == 400
 
 
+@pytest.mark.heavy
 def test_lemke_matches_brute_force_on_p_matrices():
     """P-matrix LCPs have exactly one solution: Lemke must find it."""
     rng = np.random.default_rng(5)
@@ -383,6 +385,7 @@ def block_reference_plan():
     return plan
 
 
+@pytest.mark.heavy
 def test_reference_replay_reproduces_plan(block_reference_plan):
     """Nominal terrain, dt = h: the replay is the plan's own trajectory.
 
@@ -475,6 +478,7 @@ def test_replay_result_json_roundtrip(block_reference_plan, tmp_path):
     assert data["summary"]["final_error_range"] == 0.0
 
 
+@pytest.mark.heavy
 def test_replay_many_same_as_serial(block_reference_plan):
     terrains = [Terrain(m) for m in np.linspace(0.3, 0.7, 4)]
     serial = replay_many(block_reference_plan, terrains)
@@ -517,6 +521,7 @@ def test_failed_lcp_is_reported_not_zeroed(monkeypatch, block_sim):
     assert np.all(np.isnan(out["q"][1:]))
 
 
+@pytest.mark.heavy
 def test_replay_command(block_reference_plan, tmp_path):
     from erm_planner.cli import main
 

@@ -126,6 +126,7 @@ def test_replay_command_closed_loop_prints_both_loops(block_reference, tmp_path,
         assert abs(closed.final_position_error) < abs(opened["final_position_error"])
 
 
+@pytest.mark.heavy
 def test_block_mpc_reaches_the_goal_where_tvlqr_falls_short(planner, block_reference):
     """Receding horizon (simulation/mpc.py): the plan's problem re-solved every 10 knots
     from the simulated state, with the plan's own terrain model (mu 0.5) on terrain of
@@ -152,6 +153,7 @@ def test_block_mpc_reaches_the_goal_where_tvlqr_falls_short(planner, block_refer
         assert np.all(np.abs(closed.u) <= upper + 1e-9)
 
 
+@pytest.mark.heavy
 def test_replay_command_mpc(block_reference, tmp_path, capsys):
     from erm_planner.cli import main
     from erm_planner.simulation.simulator import read_replays

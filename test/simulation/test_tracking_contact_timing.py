@@ -39,6 +39,7 @@ def landing_step(dz: float) -> Terrain:
         "height_sigma": 0.0, "friction_mean": 1.0, "friction_sigma": 0.0}))
 
 
+@pytest.mark.heavy
 def test_late_touchdown_keeps_flight_gains_until_the_foot_is_down(leg_step):
     """The landing spot 1 cm low: the foot comes down after the plan's touchdown. While
     the simulator reports it in the air past that knot, the controller's gains are a
@@ -67,6 +68,7 @@ def test_late_touchdown_keeps_flight_gains_until_the_foot_is_down(leg_step):
     assert result.outcome == "reached", result.summary()
 
 
+@pytest.mark.heavy
 def test_early_touchdown_the_fixed_schedule_folds_the_leg(leg_step):
     """Ground 2 cm high: the foot starts pressed into it and lands early. Tracking the
     planned mode schedule drives the knee past its limit; following the reported
@@ -101,6 +103,7 @@ def test_knot_in_contact_state():
     assert gains.knot_in_contact_state(6, ContactReport(5, air)) == 6
 
 
+@pytest.mark.heavy
 def test_receding_horizon_options_are_checked(leg_step):
     from erm_planner.simulation.mpc import RecedingHorizon
 

@@ -25,6 +25,7 @@ def crash() -> None:
     os._exit(7)
 
 
+@pytest.mark.heavy
 def test_pool_recycles_a_worker_above_its_budget_between_tasks_and_keeps_every_task():
     logs: list[str] = []
     pool = MemoryBoundedPool(2, memory_budget=10_000_000, log=logs.append)
@@ -41,6 +42,7 @@ def test_pool_recycles_a_worker_above_its_budget_between_tasks_and_keeps_every_t
                for m in pool.last_memory.values())
 
 
+@pytest.mark.heavy
 def test_pool_without_budget_pressure_keeps_its_workers_and_a_crash_costs_one_task():
     pool = MemoryBoundedPool(2, memory_budget=500_000_000)
     try:
@@ -55,6 +57,7 @@ def test_pool_without_budget_pressure_keeps_its_workers_and_a_crash_costs_one_ta
     assert after > 0
 
 
+@pytest.mark.heavy
 def test_study_on_a_tightly_budgeted_pool_recycles_and_matches_one_process(tmp_path):
     config = dict(model="block", sigmas=[0.3], frictions=[0.3, 0.7], knots=21,
                   figures=False)

@@ -30,6 +30,7 @@ def _quiet(lines):
     return lines.append
 
 
+@pytest.mark.heavy
 def test_tiny_study_writes_table_plans_replays_figures(tmp_path):
     lines = []
     result = run_study(tiny(), tmp_path, progress=_quiet(lines))
@@ -62,6 +63,7 @@ def test_tiny_study_writes_table_plans_replays_figures(tmp_path):
     assert "erm sigma=0.3" in format_table(result.table)
 
 
+@pytest.mark.heavy
 def test_study_on_dask_cluster_matches_local_pool(tmp_path):
     """The same study on a real Dask LocalCluster (loopback) and on the local pool."""
     from distributed import LocalCluster
@@ -90,6 +92,7 @@ def test_study_on_dask_cluster_matches_local_pool(tmp_path):
                 assert a[key] == b[key], key
 
 
+@pytest.mark.heavy
 def test_study_command(tmp_path):
     from erm_planner.cli import main
 
@@ -103,6 +106,7 @@ def test_study_command(tmp_path):
     assert not list(out.glob("*.png"))
 
 
+@pytest.mark.heavy
 def test_study_command_plans_its_erm_in_the_formulation_it_is_given(tmp_path):
     """--formulation reaches the ERM plans (the block's default is the penalty form;
     complementarity is the paper's), not the reference; the plan meets the strict
@@ -183,6 +187,7 @@ def test_cart_and_hopper_studies_raise_clearance(model, sigmas, tmp_path):
     assert (tmp_path / fig).exists()
 
 
+@pytest.mark.heavy
 def test_tiny_closed_loop_study(tmp_path):
     """--closed-loop: every plan also replayed under its TVLQR; the closed-loop columns,
     files and figure; on the block the feedback shrinks the reference's final error."""

@@ -9,7 +9,7 @@ import py_compile
 import re
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 LAUNCH = ROOT / "launch" / "erm_planner.launch.py"
 
 
