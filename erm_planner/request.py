@@ -370,7 +370,8 @@ def _with_formulation(handling: str, formulation: str) -> str:
     return default_handling("erm", uncertain, formulation) or handling
 
 
-def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> ResolvedRequest:
+# complexity gate (ruff.toml) waived: the typed solve plan rebuilds this resolution
+def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> ResolvedRequest:  # noqa: C901
     """Validate ``request`` and fill its defaults from ``scenario`` (or config/<model>.yaml)."""
     if isinstance(request.model, str) and is_description_path(request.model):
         try:   # a robot description file: loaded and registered under its name

@@ -91,6 +91,40 @@ def _array(value, name: str, where: str, n: int | None) -> np.ndarray:
     return arr
 
 
+def _checked_field(value, name: str, where: str, n: int) -> np.ndarray:
+    """The per-sample field ``name`` (one of FIELDS[1:]) as an array, its range checked."""
+    arr = _array(value, name, where, n)
+    if name.endswith("sigma") and np.any(arr < 0):
+        i = int(np.flatnonzero(arr < 0)[0])
+        raise TerrainProfileError(f"{where}.{name}",
+                                  f"must be >= 0, got {arr[i]} at index {i}")
+    if name.endswith("sigma") and np.any(arr > MAX_SIGMA):
+        raise TerrainProfileError(f"{where}.{name}", f"must be <= {MAX_SIGMA:g}")
+    if name == "friction_mean" and np.any(arr <= 0):
+        i = int(np.flatnonzero(arr <= 0)[0])
+        raise TerrainProfileError(f"{where}.{name}",
+                                  f"must be > 0, got {arr[i]} at index {i}")
+    if name == "friction_mean" and np.any(arr > MAX_FRICTION):
+        raise TerrainProfileError(f"{where}.{name}", f"must be <= {MAX_FRICTION:g}")
+    if name == "height_mean" and np.any(np.abs(arr) > MAX_ABS):
+        raise TerrainProfileError(f"{where}.{name}",
+                                  f"values must be within +-{MAX_ABS:g} m")
+    return arr
+
+
+def _length(value, name: str, where: str) -> float:
+    """A length field (``smoothing``, ``correlation_length``): a finite number >= 0."""
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise TerrainProfileError(f"{where}.{name}",
+                                  f"expected a number, got {value!r}") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise TerrainProfileError(f"{where}.{name}",
+                                  f"must be finite and >= 0, got {value}")
+    return value
+
+
 @dataclass(frozen=True)
 class TerrainProfile:
     """Height and friction along x with a mean and a standard deviation per sample.
@@ -127,38 +161,13 @@ class TerrainProfile:
             raise TerrainProfileError(f"{where}.x", f"values must be within +-{MAX_ABS:g} m")
         values = {"x": x}
         for name in FIELDS[1:]:
-            arr = _array(getattr(self, name), name, where, n)
-            if name.endswith("sigma") and np.any(arr < 0):
-                i = int(np.flatnonzero(arr < 0)[0])
-                raise TerrainProfileError(f"{where}.{name}",
-                                          f"must be >= 0, got {arr[i]} at index {i}")
-            if name.endswith("sigma") and np.any(arr > MAX_SIGMA):
-                raise TerrainProfileError(f"{where}.{name}", f"must be <= {MAX_SIGMA:g}")
-            if name == "friction_mean" and np.any(arr <= 0):
-                i = int(np.flatnonzero(arr <= 0)[0])
-                raise TerrainProfileError(f"{where}.{name}",
-                                          f"must be > 0, got {arr[i]} at index {i}")
-            if name == "friction_mean" and np.any(arr > MAX_FRICTION):
-                raise TerrainProfileError(f"{where}.{name}", f"must be <= {MAX_FRICTION:g}")
-            if name == "height_mean" and np.any(np.abs(arr) > MAX_ABS):
-                raise TerrainProfileError(f"{where}.{name}",
-                                          f"values must be within +-{MAX_ABS:g} m")
-            values[name] = arr
+            values[name] = _checked_field(getattr(self, name), name, where, n)
         if self.interpolation not in INTERPOLATIONS:
             raise TerrainProfileError(f"{where}.interpolation",
                                       f"expected one of {list(INTERPOLATIONS)}, "
                                       f"got {self.interpolation!r}")
         for name in ("smoothing", "correlation_length"):
-            value = getattr(self, name)
-            try:
-                value = float(value)
-            except (TypeError, ValueError):
-                raise TerrainProfileError(f"{where}.{name}",
-                                          f"expected a number, got {value!r}") from None
-            if not (math.isfinite(value) and value >= 0):
-                raise TerrainProfileError(f"{where}.{name}",
-                                          f"must be finite and >= 0, got {value}")
-            object.__setattr__(self, name, value)
+            object.__setattr__(self, name, _length(getattr(self, name), name, where))
         if self.smoothing == 0.0:
             spacing = float(np.min(np.diff(x))) if n > 1 else 1.0
             object.__setattr__(self, "smoothing", min(DEFAULT_SMOOTHING_FRACTION * spacing,

@@ -380,74 +380,91 @@ def _adam_urdf(root: ET.Element, base_link: str, coordinates: Sequence[str],
     * a planar base: the virtual joints world -> x -> z -> pitch -> base link
       (``coordinates`` of them).
     """
-    source = root
-    root = ET.Element("robot", {"name": source.get("name", "robot")})
+    adam = ET.Element("robot", {"name": root.get("name", "robot")})
     by_name = {j.name: j for j in joints}
-    for element in source:
+    for element in root:
         if element.tag == "link":
-            link = ET.SubElement(root, "link", {"name": element.get("name", "")})
-            for keep in _LINK_KEEPS:
-                for child in element.findall(keep):
-                    link.append(copy.deepcopy(child))
-            inertial = link.find("inertial")
-            if inertial is None:
-                _massless(link)
-                continue
-            origin = inertial.find("origin")
-            if origin is None:        # the URDF default, which adam needs
-                origin = ET.Element("origin")
-                inertial.insert(0, origin)
-            origin.set("xyz", origin.get("xyz", "0 0 0"))
-            origin.set("rpy", origin.get("rpy", "0 0 0"))
-            if inertial.find("mass") is None:
-                ET.SubElement(inertial, "mass", {"value": "0"})
-            inertia = inertial.find("inertia")
-            if inertia is None:
-                inertia = ET.SubElement(inertial, "inertia")
-            for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
-                inertia.set(k, inertia.get(k, "0"))
+            _adam_link(adam, element)
         elif element.tag == "joint":
-            j = by_name[element.get("name", "")]
-            kind = "fixed" if j.name in locked else j.kind
-            joint = ET.SubElement(root, "joint", {"name": j.name, "type": kind})
-            for keep in _JOINT_KEEPS:
-                for child in element.findall(keep):
-                    joint.append(copy.deepcopy(child))
-            origin = joint.find("origin")
-            if origin is None:
-                origin = ET.SubElement(joint, "origin")
-            origin.set("xyz", origin.get("xyz", "0 0 0"))
-            origin.set("rpy", origin.get("rpy", "0 0 0"))
-            axis = joint.find("axis")
-            if j.name in locked:
-                xyz, R = _locked_origin(j, locked[j.name])
-                origin.set("xyz", _number_text(xyz))
-                origin.set("rpy", _number_text(matrix_rpy(R)))
-                for gone in joint.findall("axis") + joint.findall("limit"):
-                    joint.remove(gone)
-            elif kind != "fixed":
-                if axis is None:
-                    axis = ET.SubElement(joint, "axis")
-                given = axis.get("xyz")
-                if given is None or abs(float(np.linalg.norm(_triple(given, "", ""))) - 1.0) \
-                        > 1e-12:
-                    axis.set("xyz", _number_text(j.axis))
-                limit = joint.find("limit")
-                if limit is not None:     # urdf_parser_py needs effort and velocity
-                    for k in ("effort", "velocity"):
-                        limit.set(k, limit.get(k, "0"))
-    if not coordinates:
-        return ET.tostring(root, encoding="unicode")
+            _adam_joint(adam, element, by_name[element.get("name", "")], locked)
+    if coordinates:
+        _adam_planar_base(adam, base_link, coordinates)
+    return ET.tostring(adam, encoding="unicode")
+
+
+def _adam_link(adam: ET.Element, element: ET.Element) -> None:
+    """Append the link ``element`` to ``adam`` with its <inertial> alone, the spec's
+    defaults written out."""
+    link = ET.SubElement(adam, "link", {"name": element.get("name", "")})
+    for keep in _LINK_KEEPS:
+        for child in element.findall(keep):
+            link.append(copy.deepcopy(child))
+    inertial = link.find("inertial")
+    if inertial is None:
+        _massless(link)
+        return
+    origin = inertial.find("origin")
+    if origin is None:        # the URDF default, which adam needs
+        origin = ET.Element("origin")
+        inertial.insert(0, origin)
+    origin.set("xyz", origin.get("xyz", "0 0 0"))
+    origin.set("rpy", origin.get("rpy", "0 0 0"))
+    if inertial.find("mass") is None:
+        ET.SubElement(inertial, "mass", {"value": "0"})
+    inertia = inertial.find("inertia")
+    if inertia is None:
+        inertia = ET.SubElement(inertial, "inertia")
+    for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+        inertia.set(k, inertia.get(k, "0"))
+
+
+def _adam_joint(adam: ET.Element, element: ET.Element, j: _Joint,
+                locked: dict[str, float]) -> None:
+    """Append the joint ``element`` (parsed as ``j``) to ``adam``: an explicit origin, a
+    unit axis, a locked joint made fixed at its lock angle."""
+    kind = "fixed" if j.name in locked else j.kind
+    joint = ET.SubElement(adam, "joint", {"name": j.name, "type": kind})
+    for keep in _JOINT_KEEPS:
+        for child in element.findall(keep):
+            joint.append(copy.deepcopy(child))
+    origin = joint.find("origin")
+    if origin is None:
+        origin = ET.SubElement(joint, "origin")
+    origin.set("xyz", origin.get("xyz", "0 0 0"))
+    origin.set("rpy", origin.get("rpy", "0 0 0"))
+    axis = joint.find("axis")
+    if j.name in locked:
+        xyz, R = _locked_origin(j, locked[j.name])
+        origin.set("xyz", _number_text(xyz))
+        origin.set("rpy", _number_text(matrix_rpy(R)))
+        for gone in joint.findall("axis") + joint.findall("limit"):
+            joint.remove(gone)
+    elif kind != "fixed":
+        if axis is None:
+            axis = ET.SubElement(joint, "axis")
+        given = axis.get("xyz")
+        if given is None or abs(float(np.linalg.norm(_triple(given, "", ""))) - 1.0) \
+                > 1e-12:
+            axis.set("xyz", _number_text(j.axis))
+        limit = joint.find("limit")
+        if limit is not None:     # urdf_parser_py needs effort and velocity
+            for k in ("effort", "velocity"):
+                limit.set(k, limit.get(k, "0"))
+
+
+def _adam_planar_base(adam: ET.Element, base_link: str, coordinates: Sequence[str]) -> None:
+    """Insert the virtual links and joints world -> x -> z -> pitch -> ``base_link``
+    (``coordinates`` of them) into ``adam``."""
     chain = [WORLD_LINK] + [f"{VIRTUAL_PREFIX}{c}_link" for c in coordinates[:-1]] + [base_link]
     axes = {"x": ("prismatic", "1 0 0"), "z": ("prismatic", "0 0 1"),
             "pitch": ("continuous", "0 -1 0")}
     for virtual in chain[:-1]:
         element = ET.Element("link", {"name": virtual})
         _massless(element)
-        root.insert(0, element)
+        adam.insert(0, element)
     for i, coordinate in enumerate(coordinates):
         kind, axis_text = axes[coordinate]
-        joint = ET.SubElement(root, "joint", {"name": VIRTUAL_PREFIX + coordinate,
+        joint = ET.SubElement(adam, "joint", {"name": VIRTUAL_PREFIX + coordinate,
                                               "type": kind})
         ET.SubElement(joint, "parent", {"link": chain[i]})
         ET.SubElement(joint, "child", {"link": chain[i + 1]})
@@ -455,7 +472,6 @@ def _adam_urdf(root: ET.Element, base_link: str, coordinates: Sequence[str],
         ET.SubElement(joint, "axis", {"xyz": axis_text})
         ET.SubElement(joint, "limit", {"lower": "0", "upper": "0", "effort": "0",
                                        "velocity": "0"})
-    return ET.tostring(root, encoding="unicode")
 
 
 def _study(data, where: str) -> StudyDefaults:
@@ -522,13 +538,8 @@ def _scenario(value, directory: Path, name: str, where: str) -> tuple[str, dict]
     return source, data
 
 
-def load_description(path: str | Path) -> RobotSpec:
-    """Read, check and build the robot description at ``path`` (not registered).
-
-    Raises :class:`DescriptionError` (a ValueError) naming the item that is wrong.
-    """
-    path = Path(path).expanduser().resolve()
-    where = repr(str(path))
+def _read_description(path: Path, where: str) -> tuple[bytes, dict]:
+    """The description file's bytes and its mapping, its keys checked."""
     try:
         raw = path.read_bytes()
     except FileNotFoundError:
@@ -554,23 +565,39 @@ def load_description(path: str | Path) -> RobotSpec:
         _fail(where, f"plane: only 'x-z' is supported, got {data.get('plane')!r}")
     if not isinstance(data["urdf"], str):
         _fail(where, f"urdf: expected a file path, got {data['urdf']!r}")
-    urdf_path = (path.parent / data["urdf"]).resolve()
-    root = _read_urdf(urdf_path, where)
+    return raw, data
 
+
+@dataclass(frozen=True)
+class _Tree:
+    """The URDF's kinematic tree, checked: one root, planar joints, reserved names unused."""
+    link_names: list[str]           # in document order
+    joints: list[_Joint]            # in document order
+    locked: dict[str, float]        # joint name -> lock angle
+    root_link: str
+
+    @property
+    def links(self) -> set[str]:
+        return set(self.link_names)
+
+    @property
+    def joint_of(self) -> dict[str, _Joint]:
+        return {j.name: j for j in self.joints}
+
+
+def _tree(root: ET.Element, locked_data, where: str) -> _Tree:
     link_names = [el.get("name") or "" for el in root.findall("link")]
     if "" in link_names:
         _fail(where, "urdf: a <link> without a name")
     duplicates = sorted({n for n in link_names if link_names.count(n) > 1})
     if duplicates:
         _fail(where, f"urdf: links named twice: {duplicates}")
-    links = set(link_names)
-    joints = _parse_joints(root, links, where)
+    joints = _parse_joints(root, set(link_names), where)
     joint_names = [j.name for j in joints]
     twice = sorted({n for n in joint_names if joint_names.count(n) > 1})
     if twice:
         _fail(where, f"urdf: joints named twice: {twice}")
-    joint_of = {j.name: j for j in joints}
-    locked = _locked(data.get("locked"), joint_of, where)
+    locked = _locked(locked_data, {j.name: j for j in joints}, where)
     children = [j.child for j in joints]
     adopted = sorted({n for n in children if children.count(n) > 1})
     if adopted:
@@ -581,13 +608,16 @@ def load_description(path: str | Path) -> RobotSpec:
         _fail(where, f"urdf: expected one root link (a link that is no joint's child), "
                      f"got {roots}")
     _check_plane(joints, locked, roots[0], where)
-    for name_ in link_names + [j.name for j in joints]:
+    for name_ in link_names + joint_names:
         if name_.startswith(VIRTUAL_PREFIX):
             _fail(where, f"urdf: {name_!r}: names starting with {VIRTUAL_PREFIX!r} are "
                          f"reserved for the planar base")
+    return _Tree(link_names, joints, locked, roots[0])
 
-    # --- base
-    base = data["base"]
+
+def _base(base, tree: _Tree, where: str) -> tuple[str, tuple[str, ...], dict[str, str]]:
+    """(base link, its free coordinates among x / z / pitch, coordinate -> its name)."""
+    links = tree.links
     if not isinstance(base, dict) or base.get("type") not in ("fixed", "planar"):
         _fail(where, f"base: expected {{type: fixed}} or {{type: planar, link: ..., "
                      f"coordinates: [...]}}, got {base!r}")
@@ -595,12 +625,13 @@ def load_description(path: str | Path) -> RobotSpec:
     if extra:
         _fail(where, f"base: unknown keys {extra}")
     base_coordinates: tuple[str, ...] = ()
-    base_link = base.get("link", roots[0])
+    base_link = base.get("link", tree.root_link)
     if base_link not in links:
         _fail(where, f"base: link {base_link!r} is not a link of the URDF "
                      f"(links: {sorted(links)})")
-    if base_link != roots[0]:
-        _fail(where, f"base: link {base_link!r} is not the URDF's root link {roots[0]!r}")
+    if base_link != tree.root_link:
+        _fail(where, f"base: link {base_link!r} is not the URDF's root link "
+                     f"{tree.root_link!r}")
     if base["type"] == "planar":
         coords = base.get("coordinates", list(BASE_COORDINATES))
         if (not isinstance(coords, list) or not coords
@@ -616,31 +647,23 @@ def load_description(path: str | Path) -> RobotSpec:
             or not all(isinstance(n, str) and n for n in names):
         _fail(where, f"base: names: expected {len(base_coordinates)} names for "
                      f"{list(base_coordinates)}, got {names!r}")
-    base_names = dict(zip(base_coordinates, names))
+    return base_link, base_coordinates, dict(zip(base_coordinates, names))
 
-    # --- coordinates: the base's, then the URDF's moving joints in document order
-    moving = [j for j in joints if j.kind != "fixed" and j.name not in locked]
-    coordinate_names = (tuple(base_names[c] for c in base_coordinates)
-                        + tuple(j.name for j in moving))
-    if len(set(coordinate_names)) != len(coordinate_names):
-        _fail(where, f"coordinates named twice: {list(coordinate_names)}")
-    adam_joints = [VIRTUAL_PREFIX + c for c in base_coordinates] + [j.name for j in moving]
+
+def _joint_bounds(overrides, tree: _Tree, moving: Sequence[_Joint], n_base: int,
+                  coordinate_names: tuple[str, ...], index: dict[str, int],
+                  where: str) -> tuple[np.ndarray, np.ndarray]:
+    """(q_lower, q_upper): the URDF's position limits, overridden by ``joint_bounds``."""
     nq = len(coordinate_names)
-    if nq == 0:
-        _fail(where, "the robot has no coordinates (a fixed base and no moving joints)")
-    # a coordinate by its name, or a base coordinate by x / z / pitch too
-    index = {**{c: coordinate_names.index(base_names[c]) for c in base_coordinates},
-             **{n: i for i, n in enumerate(coordinate_names)}}
-
-    # --- bounds: URDF position limits, overridden by joint_bounds
     q_lower = np.full(nq, -np.inf)
     q_upper = np.full(nq, np.inf)
-    for i, j in enumerate(moving, start=len(base_coordinates)):
+    for i, j in enumerate(moving, start=n_base):
         q_lower[i], q_upper[i] = j.lower, j.upper
-    overrides = data.get("joint_bounds") or {}
+    overrides = overrides or {}
     if not isinstance(overrides, dict):
         _fail(where, f"joint_bounds: expected a mapping coordinate: [lower, upper], "
                      f"got {overrides!r}")
+    locked = tree.locked
     for coordinate, pair in overrides.items():
         if coordinate in locked:
             _fail(where, f"joint_bounds: {coordinate!r} is locked (locked: "
@@ -656,46 +679,52 @@ def load_description(path: str | Path) -> RobotSpec:
         if lo > hi:
             _fail(where, f"joint_bounds: {coordinate}: lower {lo} > upper {hi}")
         q_lower[index[coordinate]], q_upper[index[coordinate]] = lo, hi
+    return q_lower, q_upper
 
-    # --- actuators
-    actuated = data.get("actuated") or []
+
+def _actuator(k: int, item, tree: _Tree, coordinate_names: tuple[str, ...],
+              index: dict[str, int], where: str) -> Actuator:
+    at = f"actuated[{k}]"
+    if isinstance(item, str):
+        item = {"joint": item}
+    if not isinstance(item, dict) or "joint" not in item \
+            or set(item) - {"joint", "control", "effort"}:
+        _fail(where, f"{at}: expected a joint name or {{joint, control, effort}}, "
+                     f"got {item!r}")
+    joint = item["joint"]
+    locked, joint_of = tree.locked, tree.joint_of
+    if joint in locked:
+        _fail(where, f"{at}: joint {joint!r} is locked (locked: {{{joint}: "
+                     f"{locked[joint]}}}); a locked joint cannot be actuated: unlock "
+                     f"it or leave it out of actuated")
+    if joint in joint_of and joint_of[joint].kind == "fixed":
+        _fail(where, f"{at}: joint {joint!r} is fixed; it cannot be actuated")
+    if joint not in index:
+        _fail(where, f"{at}: joint {joint!r} is not a moving joint of the URDF or a "
+                     f"base coordinate (coordinates: {list(coordinate_names)})")
+    default_effort = joint_of[joint].effort if joint in joint_of else math.inf
+    effort = _bound(item.get("effort"), where, f"{at}: effort", default_effort)
+    if not effort > 0:
+        _fail(where, f"{at}: effort: must be > 0, got {effort}")
+    return Actuator(joint, str(item.get("control", f"tau_{joint}")), effort)
+
+
+def _actuators(actuated, tree: _Tree, coordinate_names: tuple[str, ...],
+               index: dict[str, int], where: str) -> list[Actuator]:
+    actuated = actuated or []
     if not isinstance(actuated, list):
         _fail(where, f"actuated: expected a list of joints, got {actuated!r}")
-    actuators = []
-    for k, item in enumerate(actuated):
-        at = f"actuated[{k}]"
-        if isinstance(item, str):
-            item = {"joint": item}
-        if not isinstance(item, dict) or "joint" not in item \
-                or set(item) - {"joint", "control", "effort"}:
-            _fail(where, f"{at}: expected a joint name or {{joint, control, effort}}, "
-                         f"got {item!r}")
-        joint = item["joint"]
-        if joint in locked:
-            _fail(where, f"{at}: joint {joint!r} is locked (locked: {{{joint}: "
-                         f"{locked[joint]}}}); a locked joint cannot be actuated: unlock "
-                         f"it or leave it out of actuated")
-        if joint in joint_of and joint_of[joint].kind == "fixed":
-            _fail(where, f"{at}: joint {joint!r} is fixed; it cannot be actuated")
-        if joint not in index:
-            _fail(where, f"{at}: joint {joint!r} is not a moving joint of the URDF or a "
-                         f"base coordinate (coordinates: {list(coordinate_names)})")
-        default_effort = joint_of[joint].effort if joint in joint_of else math.inf
-        effort = _bound(item.get("effort"), where, f"{at}: effort", default_effort)
-        if not effort > 0:
-            _fail(where, f"{at}: effort: must be > 0, got {effort}")
-        actuators.append(Actuator(joint, str(item.get("control", f"tau_{joint}")), effort))
+    actuators = [_actuator(k, item, tree, coordinate_names, index, where)
+                 for k, item in enumerate(actuated)]
     controls = [a.control for a in actuators]
     if len(set(controls)) != len(controls):
         _fail(where, f"actuated: controls named twice: {controls}")
     if len({a.joint for a in actuators}) != len(actuators):
         _fail(where, "actuated: a joint is listed twice")
-    B = np.zeros((nq, len(actuators)))
-    for k, a in enumerate(actuators):
-        B[index[a.joint], k] = 1.0
+    return actuators
 
-    # --- contacts
-    contacts_data = data["contacts"]
+
+def _contacts(contacts_data, links: set[str], where: str) -> list[Contact]:
     if not isinstance(contacts_data, list) or not contacts_data:
         _fail(where, f"contacts: expected a non-empty list, got {contacts_data!r}")
     contacts = []
@@ -713,9 +742,13 @@ def load_description(path: str | Path) -> RobotSpec:
         contacts.append(Contact(cname, item["link"], (x, y, z)))
     if len({c.name for c in contacts}) != len(contacts):
         _fail(where, f"contacts: names used twice: {[c.name for c in contacts]}")
+    return contacts
 
-    # --- display
-    display = data.get("display") or {}
+
+def _display(display, tree: _Tree, contacts: Sequence[Contact], planar: bool,
+             where: str) -> tuple[str, tuple[float, float, float], list]:
+    """(shape, scale, keypoint names) of the display hints."""
+    display = display or {}
     if not isinstance(display, dict) or set(display) - {"shape", "scale", "keypoints"}:
         _fail(where, f"display: expected {{shape, scale, keypoints}}, got {display!r}")
     shape = display.get("shape", "sphere")
@@ -723,18 +756,59 @@ def load_description(path: str | Path) -> RobotSpec:
         _fail(where, f"display: shape: expected sphere or cube, got {shape!r}")
     sx, sy, sz = _number_list(display.get("scale", [0.3, 0.3, 0.3]), 3, where,
                               "display: scale")
-    scale = (sx, sy, sz)
     contact_of = {c.name: c for c in contacts}
     keypoint_names = display.get("keypoints") or _tree_keypoints(
-        link_names, joints, contacts, roots[0], with_root=base["type"] == "planar")
+        tree.link_names, tree.joints, contacts, tree.root_link, with_root=planar)
     if not isinstance(keypoint_names, list):
         _fail(where, f"display: keypoints: expected a list of link or contact names, "
                      f"got {keypoint_names!r}")
+    links = tree.links
     for kp in keypoint_names:
         if kp not in links and kp not in contact_of:
             _fail(where, f"display: keypoints: {kp!r} is neither a link nor a contact")
+    return shape, (sx, sy, sz), keypoint_names
 
-    urdf_text = _adam_urdf(root, base_link, base_coordinates, joints, locked)
+
+def load_description(path: str | Path) -> RobotSpec:
+    """Read, check and build the robot description at ``path`` (not registered).
+
+    Raises :class:`DescriptionError` (a ValueError) naming the item that is wrong.
+    """
+    path = Path(path).expanduser().resolve()
+    where = repr(str(path))
+    raw, data = _read_description(path, where)
+    name = data["name"]
+    urdf_path = (path.parent / data["urdf"]).resolve()
+    root = _read_urdf(urdf_path, where)
+    tree = _tree(root, data.get("locked"), where)
+    locked = tree.locked
+    base_link, base_coordinates, base_names = _base(data["base"], tree, where)
+
+    # --- coordinates: the base's, then the URDF's moving joints in document order
+    moving = [j for j in tree.joints if j.kind != "fixed" and j.name not in locked]
+    coordinate_names = (tuple(base_names[c] for c in base_coordinates)
+                        + tuple(j.name for j in moving))
+    if len(set(coordinate_names)) != len(coordinate_names):
+        _fail(where, f"coordinates named twice: {list(coordinate_names)}")
+    adam_joints = [VIRTUAL_PREFIX + c for c in base_coordinates] + [j.name for j in moving]
+    nq = len(coordinate_names)
+    if nq == 0:
+        _fail(where, "the robot has no coordinates (a fixed base and no moving joints)")
+    # a coordinate by its name, or a base coordinate by x / z / pitch too
+    index = {**{c: coordinate_names.index(base_names[c]) for c in base_coordinates},
+             **{n: i for i, n in enumerate(coordinate_names)}}
+    q_lower, q_upper = _joint_bounds(data.get("joint_bounds"), tree, moving,
+                                     len(base_coordinates), coordinate_names, index, where)
+    actuators = _actuators(data.get("actuated"), tree, coordinate_names, index, where)
+    controls = [a.control for a in actuators]
+    B = np.zeros((nq, len(actuators)))
+    for k, a in enumerate(actuators):
+        B[index[a.joint], k] = 1.0
+    contacts = _contacts(data["contacts"], tree.links, where)
+    shape, scale, keypoint_names = _display(data.get("display"), tree, contacts,
+                                            data["base"]["type"] == "planar", where)
+
+    urdf_text = _adam_urdf(root, base_link, base_coordinates, tree.joints, locked)
     identity = hashlib.sha256(raw + b"\0" + urdf_text.encode()).hexdigest()[:16]
     scenario_source, scenario_data = _scenario(data["scenario"], path.parent, name, where)
 

@@ -213,7 +213,8 @@ class ReplayEngine:
                            height_distribution=req.height_distribution)
 
     # -------------------------------------------------------------- one plan
-    def process(self, msg: PlannedTrajectory, mcap_path: str | Path | None = None,
+    # complexity gate (ruff.toml) waived: replay orchestration moves out of ros/; split there
+    def process(self, msg: PlannedTrajectory, mcap_path: str | Path | None = None,  # noqa: C901
                 should_stop: Callable[[], bool] | None = None) -> ReplayBatch:
         """Replay ``msg`` on every configured terrain; record and report.
 

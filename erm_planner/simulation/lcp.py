@@ -139,15 +139,9 @@ def lemke(M, q, d=None, max_pivots: int | None = None, pivot_tol: float = 1e-12,
     q = np.asarray(q, dtype=float).ravel()
     n = q.shape[0]
     nan = np.full(n, np.nan)
-    if M.shape != (n, n):
-        return nan, nan.copy(), LCPStatus(INVALID_INPUT, 0, f"M is {M.shape}, q has {n} entries")
-    if not (np.all(np.isfinite(M)) and np.all(np.isfinite(q))):
-        return nan, nan.copy(), LCPStatus(INVALID_INPUT, 0, "M or q is not finite")
-    if n == 0 or q.min() >= 0.0:
-        return np.zeros(n), q.copy(), LCPStatus(TRIVIAL, 0, "q >= 0", (False,) * n)
-    d = np.ones(n) if d is None else np.asarray(d, dtype=float).ravel()
-    if d.shape != (n,) or np.any(d <= 0.0) or not np.all(np.isfinite(d)):
-        return nan, nan.copy(), LCPStatus(INVALID_INPUT, 0, "covering vector must be > 0")
+    early, d = _lemke_without_pivots(M, q, d)
+    if early is not None:
+        return early
     if max_pivots is None:
         max_pivots = max(100, 10 * (n + 1) ** 2)
 
@@ -199,6 +193,14 @@ def lemke(M, q, d=None, max_pivots: int | None = None, pivot_tol: float = 1e-12,
                 "secondary ray: Lemke's method found no solution (the LCP may be infeasible)")
         r = _lexicographic_row(x, Binv, col, rows, basis, z0)
 
+    return _basis_solution(M, q, basis, x, pivots, feas_tol)
+
+
+def _basis_solution(M, q, basis, x, pivots: int, feas_tol: float):
+    """``(z, w, status)`` of Lemke's final basis: polished from its complementary basis,
+    else the tableau's values ``x`` if they solve the LCP, else NaN."""
+    n = q.shape[0]
+    nan = np.full(n, np.nan)
     in_basis = np.zeros(n, dtype=bool)
     for var in basis:
         if n <= var < 2 * n:
@@ -220,6 +222,25 @@ def lemke(M, q, d=None, max_pivots: int | None = None, pivot_tol: float = 1e-12,
         return z, w, LCPStatus(SOLVED, pivots, "solved (tableau values)", tuple(in_basis))
     z, w = polished
     return z, w, LCPStatus(SOLVED, pivots, "solved", tuple(in_basis))
+
+
+def _lemke_without_pivots(M, q, d):
+    """``(answer, d)``: the ``(z, w, status)`` of an LCP answered before any pivot (invalid
+    input, q >= 0) or None, and the covering vector (default ones)."""
+    n = q.shape[0]
+    nan = np.full(n, np.nan)
+    if M.shape != (n, n):
+        return (nan, nan.copy(), LCPStatus(INVALID_INPUT, 0,
+                                           f"M is {M.shape}, q has {n} entries")), d
+    if not (np.all(np.isfinite(M)) and np.all(np.isfinite(q))):
+        return (nan, nan.copy(), LCPStatus(INVALID_INPUT, 0, "M or q is not finite")), d
+    if n == 0 or q.min() >= 0.0:
+        return (np.zeros(n), q.copy(), LCPStatus(TRIVIAL, 0, "q >= 0", (False,) * n)), d
+    d = np.ones(n) if d is None else np.asarray(d, dtype=float).ravel()
+    if d.shape != (n,) or np.any(d <= 0.0) or not np.all(np.isfinite(d)):
+        return (nan, nan.copy(), LCPStatus(INVALID_INPUT, 0,
+                                           "covering vector must be > 0")), d
+    return None, d
 
 
 def _lexicographic_row(x, Binv, col, rows, basis, z0) -> int:

@@ -106,6 +106,46 @@ class ContactReport(NamedTuple):
     normal_force: np.ndarray
 
 
+def _input_layout(nq: int, nu: int, nc: int, n: int,
+                  profile_samples: int) -> tuple[dict[str, slice], int]:
+    """The step kernel's input ``x``: each part's slice, and the size of ``x`` (``n``: the
+    LCP's size)."""
+    layout = [("q", nq), ("v", nq), ("u", nu), ("dt", 1), ("mu", 1), ("height", 1),
+              ("s", n), ("v_hat", nq), ("p_hat", 3 * nc), ("newton", 1)]
+    if profile_samples:
+        # a concrete terrain profile (terrain.Terrain.profile): the contacts see its
+        # height, slope and friction at their x; the scalar mu and height are unused
+        layout += [("profile_x", profile_samples), ("profile_height", profile_samples),
+                   ("profile_friction", profile_samples), ("profile_smoothing", 1)]
+    sl = {}
+    o = 0
+    for name, size in layout:
+        sl[name] = slice(o, o + size)
+        o += size
+    return sl, o
+
+
+def _profile_inputs(x, sl: dict[str, slice], profile_samples: int) -> dict:
+    """The concrete terrain profile's fields in the kernel's input (its sigmas are 0)."""
+    zeros = ca.SX.zeros(profile_samples)
+    return {"profile_x": x[sl["profile_x"]],
+            "profile_height_mean": x[sl["profile_height"]],
+            "profile_height_sigma": zeros,
+            "profile_friction_mean": x[sl["profile_friction"]],
+            "profile_friction_sigma": zeros,
+            "profile_smoothing": x[sl["profile_smoothing"]]}
+
+
+def _output_layout(pieces) -> dict[str, slice]:
+    """Each named output piece's slice in the kernel's stacked output."""
+    slices = {}
+    start = 0
+    for name, expr in pieces:
+        slices[name] = slice(start, start + expr.numel())
+        start += expr.numel()
+    return slices
+
+
 class _Kernel:
     """One CasADi function (called through its buffers) that sets up and tries a step.
 
@@ -128,34 +168,14 @@ class _Kernel:
         if nl and implicit:
             raise ValueError("joint_stops: only with the semi-implicit integrator")
         n = 4 * nc + nl
-        n_profile = 3 * profile_samples + 1 if profile_samples else 0
-        x = ca.SX.sym("x", 2 * nq + nu + 3 + n + nq + 3 * nc + 1 + n_profile)
-        o = 0
-        sl = {}
-        layout = [("q", nq), ("v", nq), ("u", nu), ("dt", 1), ("mu", 1), ("height", 1),
-                  ("s", n), ("v_hat", nq), ("p_hat", 3 * nc), ("newton", 1)]
-        if profile_samples:
-            # a concrete terrain profile (terrain.Terrain.profile): the contacts see its
-            # height, slope and friction at their x; the scalar mu and height are unused
-            layout += [("profile_x", profile_samples), ("profile_height", profile_samples),
-                       ("profile_friction", profile_samples), ("profile_smoothing", 1)]
-        for name, size in layout:
-            sl[name] = slice(o, o + size)
-            o += size
+        sl, size = _input_layout(nq, nu, nc, n, profile_samples)
+        x = ca.SX.sym("x", size)
         q, v, u = x[sl["q"]], x[sl["v"]], x[sl["u"]]
         dt, mu, height = x[sl["dt"]], x[sl["mu"]], x[sl["height"]]
         s, v_hat, p_hat, newton = x[sl["s"]], x[sl["v_hat"]], x[sl["p_hat"]], x[sl["newton"]]
         Bu = ca.DM(m.B) @ u
         self.profile_samples = profile_samples
-        profile = None
-        if profile_samples:
-            zeros = ca.SX.zeros(profile_samples)
-            profile = {"profile_x": x[sl["profile_x"]],
-                       "profile_height_mean": x[sl["profile_height"]],
-                       "profile_height_sigma": zeros,
-                       "profile_friction_mean": x[sl["profile_friction"]],
-                       "profile_friction_sigma": zeros,
-                       "profile_smoothing": x[sl["profile_smoothing"]]}
+        profile = _profile_inputs(x, sl, profile_samples) if profile_samples else None
 
         # the profile's contact geometry, built once per configuration expression (the
         # kernel reads phi, J_N, J_T and mu at the same q, or q_hat, every step)
@@ -251,11 +271,7 @@ class _Kernel:
         pieces = [("A", ca.vec(A)), ("b", b), ("v_free", v_free), ("W", ca.vec(W)),
                   ("phi", phi), ("z", zg), ("v_next", v_next), ("q_next", q_next),
                   ("residual", residual)]
-        self.out_slices = {}
-        start = 0
-        for name, expr in pieces:
-            self.out_slices[name] = slice(start, start + expr.numel())
-            start += expr.numel()
+        self.out_slices = _output_layout(pieces)
         out = ca.densify(ca.vertcat(*[e for _, e in pieces]))
         kind = "implicit" if implicit else "semi_implicit"
         self.function = ca.Function(f"{m.name}_{kind}_step", [x], [out], ["x"], ["out"])

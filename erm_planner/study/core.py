@@ -409,7 +409,6 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
               progress: Callable[[str], None] | None = None) -> StudyResult:
     """Run the study; write its table, plans, replays and figures under ``output``."""
     from ..result import PlanResult
-    from ..simulation.simulator import ReplayResult, write_replays
 
     say = progress or (lambda line: print(line, flush=True))
     config = config.resolved()
@@ -482,14 +481,8 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
                 else:
                     parts_done.setdefault(label, {})[j] = value
                     if len(parts_done[label]) == n_parts:
-                        merged: list = [None] * len(terrains)
-                        merged_closed: list = [None] * len(terrains)
-                        for jj, part in parts_done[label].items():
-                            for k, r in enumerate(part):
-                                c = r.pop("closed_loop", None)
-                                merged[jj + k * n_parts] = ReplayResult.from_dict(r)
-                                if c is not None:
-                                    merged_closed[jj + k * n_parts] = ReplayResult.from_dict(c)
+                        merged, merged_closed = _merged_replays(parts_done[label],
+                                                                len(terrains), n_parts)
                         replays[label] = merged
                         if config.closed_loop:
                             closed[label] = merged_closed
@@ -502,66 +495,98 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
 
     robot = get_robot(config.model)
     model = robot.model()
-    table = []
-    for label in labels:
-        plan = plans[label]
-        reps = replays.get(label, [])
-        err = error_stats([r.final_position_error for r in reps])
-        row = {"label": label, "method": method_of[label], "sigma": sigma_of[label],
-               "plan_status": plan.status, "solve_time": float(plan.solve_time),
-               "replays": len(reps),
-               "final_error_mean": err["mean"], "final_error_std": err["std"],
-               "final_error_min": err["min"], "final_error_max": err["max"],
-               "final_error_range": err["range"],
-               "lcp_failures": int(sum(len(r.lcp_failures) for r in reps)),
-               "max_lcp_residual": float(max((r.max_lcp_residual for r in reps),
-                                             default=float("nan")))}
-        if robot.study.clearance is not None and plan.q is not None:
-            c = _plan_clearance(model, plan)
-            rc = [float(np.nanmean(r.clearance)) for r in reps]
-            rmax = [float(np.nanmax(r.clearance)) for r in reps]
-            row.update(plan_clearance_mean=float(c.mean()), plan_clearance_max=float(c.max()),
-                       replay_clearance_mean=float(np.mean(rc)) if rc else float("nan"),
-                       replay_clearance_max=float(np.mean(rmax)) if rmax else float("nan"))
-        else:
-            row.update(plan_clearance_mean=float("nan"), plan_clearance_max=float("nan"),
-                       replay_clearance_mean=float("nan"), replay_clearance_max=float("nan"))
-        contact = plan.contact
-        row.update(min_phi=contact.min_phi,
-                   distance_impulse_fraction=contact.distance_impulse_fraction,
-                   max_phi_under_load=contact.max_phi_under_load,
-                   friction_cone_excess=contact.friction_cone_excess)
-        row.update(_outcome_columns(reps))
-        if config.closed_loop:
-            row.update(_loop_columns(reps, closed.get(label, [])))
-        table.append(row)
+    table = [_table_row(config, robot, model, label, method_of[label], sigma_of[label],
+                        plans[label], replays.get(label, []), closed.get(label, []))
+             for label in labels]
 
     result = StudyResult(config=config, table=table, terrains=terrains, plans=plans,
                          replays=replays, output=str(output or ""),
                          wall_time=time.monotonic() - start, closed_loop=closed)
     if output is not None:
-        out = Path(output)
-        (out / "plans").mkdir(parents=True, exist_ok=True)
-        (out / "replays").mkdir(parents=True, exist_ok=True)
-        for label in labels:
-            name = _file_name(label)
-            plans[label].to_json(out / "plans" / f"{name}.json")
-            write_replays(out / "replays" / f"{name}.json", replays.get(label, []),
-                          {"label": label, "plan": plans[label].request})
-            if config.closed_loop:
-                write_replays(out / "replays" / f"{name}_closed_loop.json",
-                              closed.get(label, []),
-                              {"label": label, "plan": plans[label].request,
-                               "controller": "tvlqr"})
-        write_table(result, out)
-        if config.figures:
-            from . import figures
-            for path in figures.study_figures(result, out):
-                say(f"[study] wrote {path}")
-        say(f"[study] wrote {out / 'table.csv'} and {out / 'table.json'}")
+        _write_study(result, Path(output), labels, say)
     result.wall_time = time.monotonic() - start
     say(f"[study] done in {result.wall_time:.1f} s")
     return result
+
+
+def _merged_replays(parts: dict[int, list], n_terrains: int,
+                    n_parts: int) -> tuple[list, list]:
+    """(open-loop, closed-loop) replays in terrain order from the replay tasks' ``parts``
+    (part j holds terrains j, j + n_parts, ...; a closed-loop replay rides with its
+    open-loop one)."""
+    from ..simulation.simulator import ReplayResult
+
+    merged: list = [None] * n_terrains
+    merged_closed: list = [None] * n_terrains
+    for jj, part in parts.items():
+        for k, r in enumerate(part):
+            c = r.pop("closed_loop", None)
+            merged[jj + k * n_parts] = ReplayResult.from_dict(r)
+            if c is not None:
+                merged_closed[jj + k * n_parts] = ReplayResult.from_dict(c)
+    return merged, merged_closed
+
+
+def _table_row(config: StudyConfig, robot, model, label: str, method: str, sigma: float,
+               plan, reps: list, closed_reps: list) -> dict:
+    """One plan's row of the study's table (TABLE_COLUMNS, and CLOSED_LOOP_COLUMNS with
+    ``closed_loop``)."""
+    err = error_stats([r.final_position_error for r in reps])
+    row = {"label": label, "method": method, "sigma": sigma,
+           "plan_status": plan.status, "solve_time": float(plan.solve_time),
+           "replays": len(reps),
+           "final_error_mean": err["mean"], "final_error_std": err["std"],
+           "final_error_min": err["min"], "final_error_max": err["max"],
+           "final_error_range": err["range"],
+           "lcp_failures": int(sum(len(r.lcp_failures) for r in reps)),
+           "max_lcp_residual": float(max((r.max_lcp_residual for r in reps),
+                                         default=float("nan")))}
+    if robot.study.clearance is not None and plan.q is not None:
+        c = _plan_clearance(model, plan)
+        rc = [float(np.nanmean(r.clearance)) for r in reps]
+        rmax = [float(np.nanmax(r.clearance)) for r in reps]
+        row.update(plan_clearance_mean=float(c.mean()), plan_clearance_max=float(c.max()),
+                   replay_clearance_mean=float(np.mean(rc)) if rc else float("nan"),
+                   replay_clearance_max=float(np.mean(rmax)) if rmax else float("nan"))
+    else:
+        row.update(plan_clearance_mean=float("nan"), plan_clearance_max=float("nan"),
+                   replay_clearance_mean=float("nan"), replay_clearance_max=float("nan"))
+    contact = plan.contact
+    row.update(min_phi=contact.min_phi,
+               distance_impulse_fraction=contact.distance_impulse_fraction,
+               max_phi_under_load=contact.max_phi_under_load,
+               friction_cone_excess=contact.friction_cone_excess)
+    row.update(_outcome_columns(reps))
+    if config.closed_loop:
+        row.update(_loop_columns(reps, closed_reps))
+    return row
+
+
+def _write_study(result: StudyResult, out: Path, labels: list[str],
+                 say: Callable[[str], None]) -> None:
+    """Write the study's plans, replays, table and (``figures``) figures under ``out``."""
+    from ..simulation.simulator import write_replays
+
+    config, plans, replays, closed = (result.config, result.plans, result.replays,
+                                      result.closed_loop)
+    (out / "plans").mkdir(parents=True, exist_ok=True)
+    (out / "replays").mkdir(parents=True, exist_ok=True)
+    for label in labels:
+        name = _file_name(label)
+        plans[label].to_json(out / "plans" / f"{name}.json")
+        write_replays(out / "replays" / f"{name}.json", replays.get(label, []),
+                      {"label": label, "plan": plans[label].request})
+        if config.closed_loop:
+            write_replays(out / "replays" / f"{name}_closed_loop.json",
+                          closed.get(label, []),
+                          {"label": label, "plan": plans[label].request,
+                           "controller": "tvlqr"})
+    write_table(result, out)
+    if config.figures:
+        from . import figures
+        for path in figures.study_figures(result, out):
+            say(f"[study] wrote {path}")
+    say(f"[study] wrote {out / 'table.csv'} and {out / 'table.json'}")
 
 
 def _outcome_columns(replays: list) -> dict:
@@ -625,18 +650,22 @@ def write_table(result: StudyResult, out: Path) -> None:
     write_json_atomic(out / "table.json", data, prefix=".table-")
 
 
-def study_command(config: StudyConfig, output) -> str:
-    """The ``erm-plan study`` command line that runs ``config`` (for tables and docs)."""
-    def values(v, log=False):
-        v = [float(x) for x in v]
-        if len(v) > 2:
-            spaced = np.geomspace(v[0], v[-1], len(v)) if log and v[0] > 0 and v[-1] > 0 \
-                else np.linspace(v[0], v[-1], len(v))
-            if np.allclose(v, spaced, rtol=1e-12, atol=1e-15):
-                return f"{v[0]!r}:{v[-1]!r}:{len(v)}"
-        return ",".join(repr(x) for x in v)
+def _values_argument(v, log: bool = False) -> str:
+    """A list of numbers as ``erm-plan study`` reads it: ``first:last:count`` when evenly
+    spaced (geometrically with ``log``), else comma-separated."""
+    v = [float(x) for x in v]
+    if len(v) > 2:
+        spaced = np.geomspace(v[0], v[-1], len(v)) if log and v[0] > 0 and v[-1] > 0 \
+            else np.linspace(v[0], v[-1], len(v))
+        if np.allclose(v, spaced, rtol=1e-12, atol=1e-15):
+            return f"{v[0]!r}:{v[-1]!r}:{len(v)}"
+    return ",".join(repr(x) for x in v)
 
-    parts = ["erm-plan", "study", "--model", config.model]
+
+def _terrain_arguments(config: StudyConfig) -> list[str]:
+    """The command line's sigmas, terrain grid and sampled terrains of ``config``."""
+    values = _values_argument
+    parts = []
     if config.sigmas is not None:
         parts += ["--sigmas", values(config.sigmas, log=True)]
     if config.frictions is not None:
@@ -650,6 +679,12 @@ def study_command(config: StudyConfig, output) -> str:
             parts += ["--sample-friction-sigma", f"{config.sample_friction_sigma:g}"]
         if config.sample_height_sigma:
             parts += ["--sample-height-sigma", f"{config.sample_height_sigma:g}"]
+    return parts
+
+
+def study_command(config: StudyConfig, output) -> str:
+    """The ``erm-plan study`` command line that runs ``config`` (for tables and docs)."""
+    parts = ["erm-plan", "study", "--model", config.model, *_terrain_arguments(config)]
     for flag, value in (("--dt", config.dt), ("--knots", config.knots),
                         ("--duration", config.duration),
                         ("--max-solve-time", config.max_solve_time)):

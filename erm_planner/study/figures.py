@@ -68,114 +68,131 @@ def study_figures(result, out: Path) -> list[Path]:
     paths = []
     cmap = plt.get_cmap("viridis")
     erm = _erm_labels(result)
-    sigma_of = {r["label"]: r["sigma"] for r in result.table}
     robot = get_robot(result.config.model)
-    param = robot.study.sigma_label
 
     # Fig. 3a, b: perturbed trajectories
     shown = [lab for lab in ("reference", highlighted_erm(result)) if lab in result.replays]
     if shown:
-        fig, axes = plt.subplots(1, len(shown), figsize=(5.5 * len(shown), 4), sharey=True,
-                                 squeeze=False)
-        for ax, label in zip(axes[0], shown):
-            plan = result.plans[label]
-            xi = _x_index(plan)
-            reps = result.replays[label]
-            values = [_perturbation_value(r.terrain, result) for r in reps]
-            lo, hi = (min(values), max(values)) if values else (0, 1)
-            for r, val in zip(reps, values):
-                c = cmap(0.5 if hi == lo else (val - lo) / (hi - lo))
-                ax.plot(r.time, r.q[:, xi], color=c, lw=1.2)
-            ax.plot(plan.time, plan.q[:, xi], "k--", lw=1.5, label="planned")
-            goal = plan.request.goal_state[xi]
-            ax.axhline(goal, color="0.5", lw=0.8, ls=":")
-            ax.set_title(f"{label} controls" + (f" ({_perturbation_name(result)} "
-                                                f"{lo:.3g} to {hi:.3g})" if values else ""))
-            ax.set_xlabel("time (s)")
-            ax.legend(loc="upper left")
-        axes[0][0].set_ylabel(f"{plan.coordinate_names[xi] if plan.coordinate_names else 'x'} (m)")
-        fig.tight_layout()
-        paths.append(_save(fig, out / "fig3ab_trajectories.png", plt))
-
+        paths.append(_trajectories_figure(result, shown, out, plt, cmap))
     # Fig. 3c: final error against sigma
-    rows = {r["label"]: r for r in result.table}
     if erm:
-        fig, ax = plt.subplots(figsize=(6, 4))
-        s = np.array([sigma_of[lab] for lab in erm])
-        mean = np.array([rows[lab]["final_error_mean"] for lab in erm])
-        low = np.array([rows[lab]["final_error_min"] for lab in erm])
-        high = np.array([rows[lab]["final_error_max"] for lab in erm])
-        ax.errorbar(s, mean, yerr=[mean - low, high - mean], fmt="o-", capsize=4, color="C0",
-                    label="ERM: mean, range")
-        for label, color in (("reference", "C1"), ("worst-case", "C3")):
-            if label in rows and math.isfinite(rows[label]["final_error_mean"]):
-                r = rows[label]
-                ax.axhline(r["final_error_mean"], color=color, lw=1.2, label=f"{label}: mean")
-                ax.axhspan(r["final_error_min"], r["final_error_max"], color=color, alpha=0.12,
-                           label=f"{label}: range")
-        ax.set_xscale("log")
-        ax.set_xlabel(param)
-        ax.set_ylabel("final position error (m)")
-        ax.axhline(0.0, color="0.3", lw=0.6)
-        ax.legend(fontsize=8)
-        ax.set_title(f"{result.config.model}: final error over {len(result.terrains)} terrains")
-        fig.tight_layout()
-        paths.append(_save(fig, out / "fig3c_error_vs_sigma.png", plt))
-
+        paths.append(_error_figure(result, erm, robot.study.sigma_label, out, plt))
     # Fig. 2: planned control and friction force across sigma
     curves = [lab for lab in ["reference"] + erm if lab in result.plans
               and result.plans[lab].u is not None]
     if curves:
-        fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-        for i, label in enumerate(curves):
-            plan = result.plans[label]
-            color = "k" if label == "reference" else cmap(i / max(1, len(curves) - 1))
-            t = plan.time[1:]
-            # u_k is held on [t_k, t_k+1): a step plot; the forces pair with knot k+1
-            axes[0].step(plan.time[:-1], plan.u[:, 0], where="post", color=color, lw=1.2,
-                         label=label)
-            ft = _forces(plan, "lambda_tangent_pos")
-            fn = _forces(plan, "lambda_tangent_neg")
-            if ft is not None and fn is not None:
-                axes[1].plot(t, (ft - fn).sum(axis=1), color=color, lw=1.2, label=label)
-        axes[0].set_ylabel(f"planned {result.plans[curves[0]].control_names[0]}"
-                           if result.plans[curves[0]].control_names else "control")
-        axes[1].set_ylabel("planned friction force (N)")
-        for ax in axes:
-            ax.set_xlabel("time (s)")
-        axes[1].legend(fontsize=7)
-        fig.tight_layout()
-        paths.append(_save(fig, out / "fig2_control_friction.png", plt))
-
+        paths.append(_control_figure(result, curves, out, plt, cmap))
     # Fig. 4 / 5: clearance
     clearance = robot.study.clearance
     if clearance is not None and curves:
-        model = robot.model()
-        panels = clearance.coordinate_panels
-        fig, axes = plt.subplots(1, 1 + len(panels), figsize=(5.5 * (1 + len(panels))
-                                                               if panels else 6, 4),
-                                 squeeze=False)
-        for i, label in enumerate(curves):
-            plan = result.plans[label]
-            color = "k" if label == "reference" else cmap(i / max(1, len(curves) - 1))
-            height = float(plan.request.height_mean)
-            phi = np.array([np.asarray(model.phi(q, height)).ravel() for q in plan.q])
-            axes[0][0].plot(plan.time, phi.min(axis=1), color=color, lw=1.2, label=label)
-            for ax, (index, _) in zip(axes[0][1:], panels):
-                ax.plot(plan.time, plan.q[:, index], color=color, lw=1.2, label=label)
-        axes[0][0].set_ylabel(clearance.ylabel)
-        for ax, (_, ylabel) in zip(axes[0][1:], panels):
-            ax.set_ylabel(ylabel)
-        for ax in axes[0]:
-            ax.set_xlabel("time (s)")
-            ax.legend(fontsize=7)
-        fig.tight_layout()
-        paths.append(_save(fig, out / clearance.file, plt))
-
+        paths.append(_clearance_figure(result, robot, curves, out, plt, cmap))
     # Fig. 6 (--closed-loop): open vs closed loop per plan
     if getattr(result, "closed_loop", None):
         paths.append(_closed_loop_figure(result, out, plt))
     return paths
+
+
+def _trajectories_figure(result, shown: list, out: Path, plt, cmap) -> Path:
+    """Fig. 3a, b: the replays' x under the perturbations, the plan dashed."""
+    fig, axes = plt.subplots(1, len(shown), figsize=(5.5 * len(shown), 4), sharey=True,
+                             squeeze=False)
+    for ax, label in zip(axes[0], shown):
+        plan = result.plans[label]
+        xi = _x_index(plan)
+        reps = result.replays[label]
+        values = [_perturbation_value(r.terrain, result) for r in reps]
+        lo, hi = (min(values), max(values)) if values else (0, 1)
+        for r, val in zip(reps, values):
+            c = cmap(0.5 if hi == lo else (val - lo) / (hi - lo))
+            ax.plot(r.time, r.q[:, xi], color=c, lw=1.2)
+        ax.plot(plan.time, plan.q[:, xi], "k--", lw=1.5, label="planned")
+        goal = plan.request.goal_state[xi]
+        ax.axhline(goal, color="0.5", lw=0.8, ls=":")
+        ax.set_title(f"{label} controls" + (f" ({_perturbation_name(result)} "
+                                            f"{lo:.3g} to {hi:.3g})" if values else ""))
+        ax.set_xlabel("time (s)")
+        ax.legend(loc="upper left")
+    axes[0][0].set_ylabel(f"{plan.coordinate_names[xi] if plan.coordinate_names else 'x'} (m)")
+    fig.tight_layout()
+    return _save(fig, out / "fig3ab_trajectories.png", plt)
+
+
+def _error_figure(result, erm: list[str], param: str, out: Path, plt) -> Path:
+    """Fig. 3c: the final error against sigma (mean and range), reference and worst case
+    as bands."""
+    sigma_of = {r["label"]: r["sigma"] for r in result.table}
+    rows = {r["label"]: r for r in result.table}
+    fig, ax = plt.subplots(figsize=(6, 4))
+    s = np.array([sigma_of[lab] for lab in erm])
+    mean = np.array([rows[lab]["final_error_mean"] for lab in erm])
+    low = np.array([rows[lab]["final_error_min"] for lab in erm])
+    high = np.array([rows[lab]["final_error_max"] for lab in erm])
+    ax.errorbar(s, mean, yerr=[mean - low, high - mean], fmt="o-", capsize=4, color="C0",
+                label="ERM: mean, range")
+    for label, color in (("reference", "C1"), ("worst-case", "C3")):
+        if label in rows and math.isfinite(rows[label]["final_error_mean"]):
+            r = rows[label]
+            ax.axhline(r["final_error_mean"], color=color, lw=1.2, label=f"{label}: mean")
+            ax.axhspan(r["final_error_min"], r["final_error_max"], color=color, alpha=0.12,
+                       label=f"{label}: range")
+    ax.set_xscale("log")
+    ax.set_xlabel(param)
+    ax.set_ylabel("final position error (m)")
+    ax.axhline(0.0, color="0.3", lw=0.6)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{result.config.model}: final error over {len(result.terrains)} terrains")
+    fig.tight_layout()
+    return _save(fig, out / "fig3c_error_vs_sigma.png", plt)
+
+
+def _control_figure(result, curves: list[str], out: Path, plt, cmap) -> Path:
+    """Fig. 2: the planned control and friction force of each plan."""
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for i, label in enumerate(curves):
+        plan = result.plans[label]
+        color = "k" if label == "reference" else cmap(i / max(1, len(curves) - 1))
+        t = plan.time[1:]
+        # u_k is held on [t_k, t_k+1): a step plot; the forces pair with knot k+1
+        axes[0].step(plan.time[:-1], plan.u[:, 0], where="post", color=color, lw=1.2,
+                     label=label)
+        ft = _forces(plan, "lambda_tangent_pos")
+        fn = _forces(plan, "lambda_tangent_neg")
+        if ft is not None and fn is not None:
+            axes[1].plot(t, (ft - fn).sum(axis=1), color=color, lw=1.2, label=label)
+    axes[0].set_ylabel(f"planned {result.plans[curves[0]].control_names[0]}"
+                       if result.plans[curves[0]].control_names else "control")
+    axes[1].set_ylabel("planned friction force (N)")
+    for ax in axes:
+        ax.set_xlabel("time (s)")
+    axes[1].legend(fontsize=7)
+    fig.tight_layout()
+    return _save(fig, out / "fig2_control_friction.png", plt)
+
+
+def _clearance_figure(result, robot, curves: list[str], out: Path, plt, cmap) -> Path:
+    """Fig. 4 / 5: each plan's contact distance (and the robot's coordinate panels)."""
+    clearance = robot.study.clearance
+    model = robot.model()
+    panels = clearance.coordinate_panels
+    fig, axes = plt.subplots(1, 1 + len(panels), figsize=(5.5 * (1 + len(panels))
+                                                           if panels else 6, 4),
+                             squeeze=False)
+    for i, label in enumerate(curves):
+        plan = result.plans[label]
+        color = "k" if label == "reference" else cmap(i / max(1, len(curves) - 1))
+        height = float(plan.request.height_mean)
+        phi = np.array([np.asarray(model.phi(q, height)).ravel() for q in plan.q])
+        axes[0][0].plot(plan.time, phi.min(axis=1), color=color, lw=1.2, label=label)
+        for ax, (index, _) in zip(axes[0][1:], panels):
+            ax.plot(plan.time, plan.q[:, index], color=color, lw=1.2, label=label)
+    axes[0][0].set_ylabel(clearance.ylabel)
+    for ax, (_, ylabel) in zip(axes[0][1:], panels):
+        ax.set_ylabel(ylabel)
+    for ax in axes[0]:
+        ax.set_xlabel("time (s)")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    return _save(fig, out / clearance.file, plt)
 
 
 def _closed_loop_figure(result, out: Path, plt) -> Path:
