@@ -1,4 +1,4 @@
-"""Bad input (issue 5, item 1): the corpus of hostile requests (test/data/
+"""Bad input: the corpus of hostile requests (test/data/
 hostile_requests.yaml) sent to the planner node through its ~/goal topic, its ~/plan
 service and its ~/plan_trajectory action.
 
@@ -27,8 +27,6 @@ from erm_planner.ros.planner_node import PlannerNode
 from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, KEEP_ALL_VOLATILE, SERVICE_QOS
 from support.figures import record_figures
 from support.ros_harness import AnswerLog, load_request_corpus
-
-pytestmark = pytest.mark.ros
 
 CORPUS_FILE = Path(__file__).resolve().parents[1] / "data" / "hostile_requests.yaml"
 CORPUS = load_request_corpus(CORPUS_FILE)
@@ -125,7 +123,7 @@ def check(case: dict, msg: PlanRequest, answer: PlannedTrajectory, status, via: 
     if case["field"]:
         assert case["field"] in answer.error_msg, (via, name, answer.error_msg[:300])
     if msg.request_id:
-        # the id in full, or (an oversized id, refused) its bounded form (issue 13)
+        # the id in full, or (an oversized id, refused) its bounded form
         assert answer.request_id == conv.answer_id(msg.request_id), (via, name)
         assert len(answer.request_id) <= conv.MAX_ID_CHARS
     else:   # an empty id: the node assigned one, and the answer carries it

@@ -22,8 +22,6 @@ from erm_planner.ros.simulator_node import SimulatorNode
 from support.ros_harness import Inbox
 from support.ws_client import WsClient
 
-pytestmark = pytest.mark.ros
-
 TIMEOUT = 120.0
 
 

@@ -1,4 +1,4 @@
-"""Overload (issue 5, item 2): a burst of 200 goal messages plus 50 concurrent service
+"""Overload: a burst of 200 goal messages plus 50 concurrent service
 calls while a long solve runs. Every request is answered exactly once (counted by
 request_id on ~/trajectory and per service future): queue_depth (a parameter) of them
 are queued and solved, the others are answered BUSY at once, before the long solve
@@ -19,8 +19,6 @@ from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, KEEP_ALL_VOLATILE, SERVICE_
 from support.figures import record_figures
 from support.ros_harness import AnswerLog, NodeHarness
 from rclpy.parameter import Parameter
-
-pytestmark = pytest.mark.ros
 
 GOALS = 200
 SERVICE_CALLS = 50

@@ -17,8 +17,6 @@ from erm_planner.ros import conversions as conv
 from erm_planner.ros.client import wait_future
 from support.ros_harness import PlannerCalls, add_planner
 
-pytestmark = pytest.mark.ros
-
 NEAR = "{request_id: %s, model: block, knots: 41, goal_state: [%s, 0.5, 0.0, 0.0]%s}"
 
 

@@ -26,8 +26,6 @@ from erm_planner.ros.planner_node import PlannerNode
 from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, JOINT_TRAJECTORY_QOS, LATCHED
 from support.ros_harness import Inbox
 
-pytestmark = pytest.mark.ros
-
 REFERENCE_YAML = "{request_id: block-reference, model: block, method: reference}"
 # Slow on purpose (tens of seconds; 201 knots for a margin should the solver get faster):
 # it runs until the test cancels it.

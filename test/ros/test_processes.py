@@ -22,8 +22,6 @@ from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, LATCHED
 from erm_planner.ros.replay import safe_name
 from support.ros_harness import Inbox, NodeHarness, test_domain_id
 
-pytestmark = pytest.mark.ros
-
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 README_YAML = "{request_id: block-reference, model: block, method: reference}"

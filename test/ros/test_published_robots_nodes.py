@@ -32,7 +32,7 @@ from erm_planner.scenario import load_scenario
 from support.ros_harness import Inbox, PlannerCalls
 from test_urdf_robot_nodes import _read_bag
 
-pytestmark = [pytest.mark.ros, pytest.mark.usefixtures("robot_registry_restored")]
+pytestmark = pytest.mark.usefixtures("robot_registry_restored")
 
 DESCRIPTIONS = ["robots/solo12.yaml", "robots/bolt.yaml"]
 TIMEOUT = 180.0

@@ -1,4 +1,4 @@
-"""Crash-safe MCAP recording (issue 5, item 4).
+"""Crash-safe MCAP recording.
 
 * simulator_node killed with SIGKILL mid-recording: the file it leaves reads back with
   mcap's StreamReader (no summary needed) and holds every message written before its
@@ -41,8 +41,6 @@ from erm_planner.simulation.simulator import replay
 from erm_planner.simulation.terrain import Terrain
 from support.figures import record_figures
 from support.ros_harness import Inbox, NodeHarness, test_domain_id
-
-pytestmark = pytest.mark.ros
 
 CHUNK = 64 * 1024
 DT = 0.002                        # 501 steps per replay

@@ -19,8 +19,6 @@ from erm_planner.ros.planner_node import PlannerNode
 from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, KEEP_ALL_LATCHED, LATCHED
 from support.ros_harness import Inbox
 
-pytestmark = pytest.mark.ros
-
 TIMEOUT = 120.0
 BLOCK_TOPIC = "/erm_planner/block/joint_trajectory"
 # what the stock controller takes for one command interface, and the usual combination

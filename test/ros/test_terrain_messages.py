@@ -126,7 +126,6 @@ def test_profile_plan_replayed_on_sampled_profiles_and_drawn(tmp_path):
     assert len(lanes) == 3
 
 
-@pytest.mark.ros
 @pytest.mark.slow
 def test_planner_node_plans_on_a_profile_and_names_a_bad_one(harness):
     """~15 s (two solves of the patch profile's reference). A profile request over the

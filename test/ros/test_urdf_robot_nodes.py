@@ -36,7 +36,7 @@ from support.ros_harness import Inbox, PlannerCalls
 
 # robots a test registers (descriptions loaded by the nodes it runs in this process) are
 # gone after it: conftest.robot_registry_restored
-pytestmark = [pytest.mark.ros, pytest.mark.usefixtures("robot_registry_restored")]
+pytestmark = pytest.mark.usefixtures("robot_registry_restored")
 
 LEG = str(config_dir() / "robots" / "leg.yaml")
 TIMEOUT = 120.0

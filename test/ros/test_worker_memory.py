@@ -25,8 +25,6 @@ from erm_planner.ros.client import wait_future, wait_until
 from support.figures import record_figures
 from support.ros_harness import AnswerLog, Inbox, PlannerCalls, add_planner
 
-pytestmark = pytest.mark.ros
-
 TIMEOUT = 180.0
 ROSOUT_QOS = QoSProfile(depth=1000, history=QoSHistoryPolicy.KEEP_LAST,
                         reliability=QoSReliabilityPolicy.RELIABLE,
