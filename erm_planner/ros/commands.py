@@ -407,6 +407,9 @@ def _launch_command(args) -> int:
         files[name] = str(path.resolve())
     out = Path(args.output_dir).resolve()
     logs = out / "logs"
+    # Ctrl-C stops both even where SIGINT came ignored (a background job of a script,
+    # nohup): Python then never installs its KeyboardInterrupt handler by itself
+    previous_sigint = signal.signal(signal.SIGINT, signal.default_int_handler)
     procs = {
         "planner_node": start_node("planner_node", ["--params-file", files["planner"]],
                                    logs / "planner_node.log"),
@@ -431,6 +434,7 @@ def _launch_command(args) -> int:
         stop["signal"] = True
     finally:
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_sigint)
         early = [name for name, proc in procs.items() if proc.poll() is not None]
         codes = {name: stop_node(proc) for name, proc in procs.items()}
     print(f"erm-plan launch: nodes stopped (exit codes {codes})", flush=True)

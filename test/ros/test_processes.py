@@ -242,12 +242,12 @@ def test_demo_runs_the_main_job(tmp_path):
     assert "exit codes {'planner_node': 0, 'simulator_node': 0}" in done.stdout
 
 
-@pytest.mark.xfail(strict=False, reason="in a full test run (not alone, not as a file) the "
-                   "launcher has not exited within its limit after SIGINT; cause not found")
 def test_erm_plan_launch_starts_both_nodes_as_the_launch_file_does(tmp_path):
     """`erm-plan launch` (the launch file's job from .venv, where ROS's launch package is
     not): the same arguments as launch/erm_planner.launch.py, both nodes up with their
-    parameter files, the simulator's output_dir and controller set; SIGINT stops both."""
+    parameter files, the simulator's output_dir and controller set; SIGINT stops both,
+    also when the launcher was started with SIGINT ignored (as a background job of a
+    script or under nohup is)."""
     import ast
     import signal
 
@@ -265,11 +265,15 @@ def test_erm_plan_launch_starts_both_nodes_as_the_launch_file_does(tmp_path):
     simulator_params = tmp_path / "simulator.yaml"       # (no live topics, as above)
     simulator_params.write_text("erm_simulator:\n  ros__parameters:\n    live_topics: false\n")
     out = tmp_path / "launched"
-    proc = subprocess.Popen(
-        [str(BIN / "erm-plan"), "launch", "--planner-params", str(params),
-         "--simulator-params", str(simulator_params), "--output-dir",
-         str(out), "--controller", "both"], env=_env(), stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    ignoring = signal.signal(signal.SIGINT, signal.SIG_IGN)     # inherited by the launcher
+    try:
+        proc = subprocess.Popen(
+            [str(BIN / "erm-plan"), "launch", "--planner-params", str(params),
+             "--simulator-params", str(simulator_params), "--output-dir",
+             str(out), "--controller", "both"], env=_env(), stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    finally:
+        signal.signal(signal.SIGINT, ignoring)
     harness = NodeHarness()
     try:
         status = {}
