@@ -229,7 +229,7 @@ def run_node(robot: str, family: list[dict]) -> list[dict]:
     from rclpy.parameter import Parameter
 
     from erm_planner.ros import conversions as conv
-    from erm_planner.ros.client import PlanClient, RosSession, isolate_ros_environment
+    from erm_planner.tools.client import PlanClient, RosSession, isolate_ros_environment
     from erm_planner.ros.planner_node import PlannerNode
 
     isolate_ros_environment()

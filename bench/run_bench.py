@@ -194,7 +194,7 @@ def bench_replay(references, replays: int) -> list[dict]:
 def bench_node(requests: int) -> dict | None:
     try:
         from erm_planner.ros import conversions as conv
-        from erm_planner.ros.client import PlanClient, RosSession, isolate_ros_environment
+        from erm_planner.tools.client import PlanClient, RosSession, isolate_ros_environment
         from erm_planner.ros.planner_node import PlannerNode
     except Exception as exc:
         print(f"node: SKIP (planner node not available: {exc!r})")

@@ -3,7 +3,7 @@
 Sub-commands are registered by the modules that implement them:
 ``plan`` here; ``replay`` in :mod:`erm_planner.simulation.commands`; ``study`` in
 :mod:`erm_planner.study.commands`;
-``request``, ``replay-mcap`` and ``demo`` in :mod:`erm_planner.ros.commands`.
+``request``, ``replay-mcap`` and ``demo`` in :mod:`erm_planner.tools.commands`.
 """
 
 from __future__ import annotations
@@ -159,7 +159,7 @@ def library_argument(args) -> PlanLibrary | None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .ros import commands as ros_commands
+    from .tools import commands as ros_commands
     from .simulation import commands as simulation_commands
     from .study import commands as study_commands
 

@@ -7,6 +7,7 @@ import sys
 import numpy as np
 import pytest
 import yaml
+from erm_planner.message_yaml import message_from_yaml
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest as PlanRequestMsg
 
 from erm_planner.optimization.distributions import GAUSSIAN, get_distribution
@@ -37,7 +38,7 @@ def test_unknown_distribution_names_the_field_and_the_known_names(field):
     assert info.value.field == field and info.value.code == "invalid_terrain"
     assert "'cauchy'" in str(info.value) and "['gaussian', 'logistic']" in str(info.value)
     # through a message: the answer names the field too
-    msg = conv.message_from_yaml(PlanRequestMsg, {"model": "block",
+    msg = message_from_yaml(PlanRequestMsg, {"model": "block",
                                                   "terrain": {field: "cauchy"}})
     with pytest.raises(InvalidRequestError) as info:
         resolve_request(conv.request_from_msg(msg))
@@ -183,7 +184,7 @@ def test_logistic_and_gaussian_erm_plans_are_close_but_different():
 def test_the_simulator_node_samples_from_the_law_its_plan_message_names():
     # a plan as the simulator node receives it (PlannedTrajectory, request echoed) -> the
     # replay engine's terrain set: drawn from the echoed request's friction law
-    from erm_planner.ros.replay import ReplayEngine, ReplaySettings
+    from erm_planner.replay.engine import ReplayEngine, ReplaySettings
     from erm_planner.result import PlanResult
 
     resolved = resolve_request(PlanRequest(model="block", method="erm", friction_sigma=0.1,

@@ -21,19 +21,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from erm_planner.message_yaml import message_from_yaml
 from erm_planner_msgs.msg import PlanRequest
 from mcap.stream_reader import StreamReader
 from mcap.records import Message
 
 from erm_planner.ros import conversions as conv
-from erm_planner.ros.replay import ReplayEngine, ReplaySettings
+from erm_planner.replay.engine import ReplayEngine, ReplaySettings
 
 JS_DIR = Path(__file__).resolve().parent / "js"
 
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory, planner):
-    request = conv.message_from_yaml(
+    request = message_from_yaml(
         PlanRequest, "{request_id: logs-check, model: block, method: reference}")
     result = planner.plan(conv.request_from_msg(request))
     msg = conv.trajectory_from_result(result, request)
@@ -74,7 +75,7 @@ def test_messages_are_in_log_time_order(recording):
 def test_streamed_order_goes_back_and_log_time_order_does_not(tmp_path, recording, planner):
     """mcap_message_order: replay streams each replay (log times go back between
     replays); the default log_time never does."""
-    request = conv.message_from_yaml(PlanRequest, "{request_id: s, model: block}")
+    request = message_from_yaml(PlanRequest, "{request_id: s, model: block}")
     msg = conv.trajectory_from_result(planner.plan(conv.request_from_msg(request)), request)
     streamed = ReplayEngine(ReplaySettings(frictions="0.3,0.7", output_dir=str(tmp_path),
                                            mcap_message_order="replay")).process(msg)

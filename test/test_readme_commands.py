@@ -12,12 +12,12 @@ from pathlib import Path
 
 import pytest
 import rclpy
+from erm_planner.message_yaml import message_from_yaml
 from erm_planner_msgs.msg import PlanRequest
 from rclpy.context import Context
 from rclpy.utilities import remove_ros_args
 
 from erm_planner import cli
-from erm_planner.ros import conversions as conv
 
 ROOT = Path(__file__).resolve().parent.parent
 NODES = (".venv/bin/planner_node", ".venv/bin/simulator_node", "ros2 run erm_planner ")
@@ -80,7 +80,7 @@ def test_erm_plan_command_lines_parse(command):
     words = _words(command)
     args = cli.build_parser().parse_args(words[1:])     # SystemExit on a bad line
     if getattr(args, "yaml", None):
-        conv.message_from_yaml(PlanRequest, args.yaml)
+        message_from_yaml(PlanRequest, args.yaml)
 
 
 def test_ros2_topic_pub_examples_are_requests():
@@ -89,4 +89,4 @@ def test_ros2_topic_pub_examples_are_requests():
     for command in pubs:
         words = _words(command)
         type_at = words.index("erm_planner_msgs/msg/PlanRequest")
-        conv.message_from_yaml(PlanRequest, words[type_at + 1])
+        message_from_yaml(PlanRequest, words[type_at + 1])

@@ -5,6 +5,8 @@ import math
 import numpy as np
 import pytest
 import yaml
+from erm_planner.message_yaml import (MessageFieldError, message_class, message_from_yaml,
+                                      message_to_dict)
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest
 from mcap_ros2._dynamic import generate_dynamic
 
@@ -12,7 +14,7 @@ from erm_planner.outcome import Outcome
 from erm_planner.request import InvalidRequestError, resolve_request
 from erm_planner.result import OUTCOMES, PlanResult
 from erm_planner.ros import conversions as conv
-from erm_planner.ros.mcap_io import SEPARATOR, message_definition, qos_metadata
+from erm_planner.recording.mcap_io import SEPARATOR, message_definition, qos_metadata
 from erm_planner.ros.plan_check import PlanRefused, check_plan
 from erm_planner.ros.qos import TF_STATIC_QOS
 
@@ -22,7 +24,7 @@ README_YAML = ("{request_id: demo, model: block, method: erm, "
 
 
 def test_readme_yaml_is_a_complete_request():
-    msg = conv.message_from_yaml(PlanRequest, README_YAML)
+    msg = message_from_yaml(PlanRequest, README_YAML)
     assert (msg.request_id, msg.model, msg.method) == ("demo", "block", "erm")
     assert msg.terrain.friction_mean == 0.5 and msg.terrain.friction_sigma == 0.1
     lib = conv.request_from_msg(msg)
@@ -39,7 +41,7 @@ def test_readme_yaml_is_a_complete_request():
 
 
 def test_yaml_nested_messages_arrays_and_header():
-    msg = conv.message_from_yaml(
+    msg = message_from_yaml(
         PlanRequest, "{header: {frame_id: map, stamp: {sec: 7, nanosec: 9}}, knots: 51, "
                      "duration: 2, initial_state: [0, 0.5, 0, 0], worst_case_frictions: "
                      "[0.3, 0.7], terrain: {height_mean: 0.1}}")
@@ -48,11 +50,11 @@ def test_yaml_nested_messages_arrays_and_header():
     assert list(msg.initial_state) == [0.0, 0.5, 0.0, 0.0]
     assert list(msg.worst_case_frictions) == [0.3, 0.7]
     assert msg.terrain.height_mean == 0.1
-    assert conv.message_from_yaml(PlanRequest, "") == PlanRequest()
+    assert message_from_yaml(PlanRequest, "") == PlanRequest()
     # dict in, dict out
-    data = conv.message_to_dict(msg)
+    data = message_to_dict(msg)
     assert data["terrain"]["height_mean"] == 0.1 and data["initial_state"][1] == 0.5
-    assert conv.message_from_yaml(PlanRequest, data) == msg
+    assert message_from_yaml(PlanRequest, data) == msg
 
 
 @pytest.mark.parametrize("text,field", [
@@ -66,8 +68,8 @@ def test_yaml_nested_messages_arrays_and_header():
     ("{terrain: 0.5}", "terrain"),
 ])
 def test_yaml_errors_name_the_field(text, field):
-    with pytest.raises(conv.MessageFieldError) as info:
-        conv.message_from_yaml(PlanRequest, text)
+    with pytest.raises(MessageFieldError) as info:
+        message_from_yaml(PlanRequest, text)
     assert info.value.path == field
     assert str(info.value).startswith(field)
 
@@ -75,14 +77,14 @@ def test_yaml_errors_name_the_field(text, field):
 @pytest.mark.parametrize("text", ["[1, 2]", "{a: [}", "just text"])
 def test_yaml_that_is_not_a_mapping(text):
     with pytest.raises(ValueError):
-        conv.message_from_yaml(PlanRequest, text)
+        message_from_yaml(PlanRequest, text)
 
 
 def test_zero_means_default_and_nan_is_rejected_by_field():
     lib = conv.request_from_msg(PlanRequest())
     assert lib.model == "block" and lib.method == "reference"
     assert lib.knots is None and lib.duration is None and lib.friction_mean is None
-    msg = conv.message_from_yaml(PlanRequest, "{model: block, duration: .nan}")
+    msg = message_from_yaml(PlanRequest, "{model: block, duration: .nan}")
     with pytest.raises(InvalidRequestError) as info:
         resolve_request(conv.request_from_msg(msg))
     assert (info.value.code, info.value.field) == ("invalid_horizon", "duration")
@@ -105,7 +107,7 @@ def test_every_library_outcome_has_an_error_code():
 def _fake_result(n=6, nq=2, nu=1, nc=1) -> PlanResult:
     rng = np.random.default_rng(3)
     req = resolve_request(conv.request_from_msg(
-        conv.message_from_yaml(PlanRequest, f"{{request_id: fake, knots: {n}}}"))).to_dict()
+        message_from_yaml(PlanRequest, f"{{request_id: fake, knots: {n}}}"))).to_dict()
     return PlanResult(
         status="success", message="converged", request=req, solver_status="Solve_Succeeded",
         iterations=5, solve_time=0.1, cost=1.5, max_complementarity_violation=1e-9,
@@ -119,7 +121,7 @@ def _fake_result(n=6, nq=2, nu=1, nc=1) -> PlanResult:
 
 def test_result_message_round_trip_has_one_row_per_interval():
     result = _fake_result()
-    request = conv.message_from_yaml(PlanRequest, "{request_id: fake, header: {stamp: {sec: 5}}}")
+    request = message_from_yaml(PlanRequest, "{request_id: fake, header: {stamp: {sec: 5}}}")
     msg = conv.trajectory_from_result(result, request)
     assert msg.error_code == PlannedTrajectory.NONE and msg.error_msg == ""
     assert (msg.num_knots, msg.nq, msg.nu, msg.nc) == (6, 2, 1, 1)
@@ -302,7 +304,7 @@ def test_joint_trajectory_of_each_robot_meets_the_controllers_rules(model, joint
     m = get_robot(model).model()
     n = 8
     rng = np.random.default_rng(1)
-    req = resolve_request(conv.request_from_msg(conv.message_from_yaml(
+    req = resolve_request(conv.request_from_msg(message_from_yaml(
         PlanRequest, f"{{request_id: r, model: {model}, knots: {n}}}"))).to_dict()
     result = PlanResult(
         status="success", message="", request=req, coordinate_names=list(m.coordinate_names),
@@ -382,7 +384,7 @@ def _set_path(msg, path, value):
 
 def _limited_request() -> PlanRequest:
     """A request with something in every field the limits guard, each within its limit."""
-    msg = conv.message_from_yaml(PlanRequest, (
+    msg = message_from_yaml(PlanRequest, (
         "{request_id: r1, model: block, method: erm, contact_handling: erm-friction, "
         "header: {frame_id: map, stamp: {sec: 3}}, initial_state: [0, 0.5, 0, 0], "
         "goal_state: [5, 0.5, 0, 0], worst_case_frictions: [0.3], control_limits: [100], "
@@ -405,7 +407,7 @@ def test_each_request_limit_is_named_refused_and_trimmed_from_its_table_row(path
     assert conv.trimmed_request(msg, max_values) is msg     # and echoed as it is
     over = [0.5] * (most + 1) if limit.max_chars is None else "a" * (most + 1)
     _set_path(msg, path, over)
-    before = conv.message_to_dict(msg)
+    before = message_to_dict(msg)
     with pytest.raises(InvalidRequestError) as info:
         conv.check_request_limits(msg, max_values)
     assert info.value.field == path and info.value.code == limit.code
@@ -416,7 +418,7 @@ def test_each_request_limit_is_named_refused_and_trimmed_from_its_table_row(path
         assert str(info.value).endswith(f"{most + 1} characters, more than {most}")
     echo = conv.trimmed_request(msg, max_values)
     conv.check_request_limits(echo, max_values)             # the echo is within every limit
-    assert conv.message_to_dict(msg) == before              # the request is left as it was
+    assert message_to_dict(msg) == before              # the request is left as it was
     if limit.echo_clears is not None:
         assert _at_path(echo, limit.echo_clears) == type(_at_path(msg, limit.echo_clears))()
     elif limit.max_chars is None:
@@ -424,7 +426,7 @@ def test_each_request_limit_is_named_refused_and_trimmed_from_its_table_row(path
     else:
         assert _at_path(echo, path) == "a" * most
     # every other field is echoed as sent
-    sent, echoed = conv.message_to_dict(msg), conv.message_to_dict(echo)
+    sent, echoed = message_to_dict(msg), message_to_dict(echo)
     cleared = (limit.echo_clears or path).split(".")
     parent_sent, parent_echoed = sent, echoed
     for name in cleared[:-1]:
@@ -456,7 +458,7 @@ def _unbounded_fields(msg_type, prefix=""):
         if type_name.startswith(("string", "sequence<")) or type_name.endswith("]"):
             out.append(path)
         elif "/" in type_name:
-            out += _unbounded_fields(conv.message_class(type_name), f"{path}.")
+            out += _unbounded_fields(message_class(type_name), f"{path}.")
     return out
 
 
@@ -506,7 +508,7 @@ def test_type_hashes_are_the_installed_ones_and_computed_the_same_without(monkey
     descriptions it references, and comes out as rosbags computes it on its own."""
     from rosbags.typesys import Stores, get_typestore
 
-    from erm_planner.ros import mcap_io
+    from erm_planner.recording import mcap_io
 
     store = get_typestore(Stores.ROS2_JAZZY)
     for name in ("sensor_msgs/msg/JointState", "visualization_msgs/msg/MarkerArray",

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from action_msgs.msg import GoalStatus
+from erm_planner.message_yaml import message_from_yaml
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest, ReplayReport
 from erm_planner_msgs.srv import PlanTrajectory as PlanTrajectoryService
 from mcap.reader import make_reader
@@ -33,8 +34,8 @@ from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReli
 
 from erm_planner.planner import Planner
 from erm_planner.ros import conversions as conv
-from erm_planner.ros import replay as replay_module
-from erm_planner.ros.client import wait_future, wait_until
+from erm_planner.replay import engine as replay_module
+from erm_planner.tools.client import wait_future, wait_until
 from erm_planner.ros.qos import LATCHED, PLAN_QOS
 from erm_planner.ros.simulator_node import SimulatorNode
 from support.ros_harness import PlannerCalls, add_planner, Inbox
@@ -63,7 +64,7 @@ def rss_bytes(pid: int) -> int:
 
 @pytest.fixture(scope="module")
 def block_plan():
-    request = conv.message_from_yaml(
+    request = message_from_yaml(
         PlanRequest, "{request_id: hard-ref, model: block, method: reference, knots: 21}")
     result = Planner().plan(conv.request_from_msg(request))
     assert result.success
@@ -166,7 +167,7 @@ def test_ids_reach_logs_and_answers_bounded(harness):
     rss0 = rss_bytes(os.getpid())
     futures = []
     for i in range(200):
-        msg = conv.message_from_yaml(PlanRequest, "{model: block, method: reference}")
+        msg = message_from_yaml(PlanRequest, "{model: block, method: reference}")
         msg.request_id = f"{i:03d}" + big
         futures.append(calls.service.call_async(PlanTrajectoryService.Request(request=msg)))
         if len(futures) >= 20:
@@ -218,7 +219,7 @@ def test_time_limit_holds_during_the_nlp_build_and_keeps_the_warm_cache(harness)
     assert calls.status()["worker"]["cache"]["builds"] == builds
     assert node.solver.kills == 0 and node.solver.pid == pid
     # a cancel during a build is answered at once too (action)
-    goal = calls.client.send_goal(conv.message_from_yaml(
+    goal = calls.client.send_goal(message_from_yaml(
         PlanRequest, "{request_id: cancel-build, model: hopper, method: reference, "
                      "knots: 71}"), timeout=30.0)
     assert wait_until(lambda: calls.status().get("state") == "solving", 30.0)
@@ -243,7 +244,7 @@ def test_a_queued_action_goal_canceled_ends_canceled_at_once(harness):
                             "contact_handling: erm-friction, "
                             "terrain: {friction_mean: 0.5, friction_sigma: 0.1}}")
     assert wait_until(lambda: calls.status().get("state") == "solving", 30.0)
-    goal = client.send_goal(conv.message_from_yaml(
+    goal = client.send_goal(message_from_yaml(
         PlanRequest, "{request_id: queued-goal, model: block, method: reference}"),
         timeout=30.0)
     assert wait_until(lambda: "queued-goal" in calls.status().get("queued", []), 30.0)
@@ -272,7 +273,7 @@ def test_the_simulator_refuses_plans_it_cannot_trust_with_a_report(harness, bloc
     inf[-1] = np.inf
     back = t.copy()
     back[3] = back[2]
-    long_request = conv.message_from_yaml(PlanRequest, "{model: block, duration: 300}")
+    long_request = message_from_yaml(PlanRequest, "{model: block, duration: 300}")
     bad = {
         "first-step-1e-5": ({"time": tiny.tolist()}, "steps must be equal"),
         "time-inf": ({"time": inf.tolist()}, "finite"),
@@ -388,7 +389,7 @@ def test_a_goal_beyond_the_actuator_limits_is_infeasible_naming_the_bound(harnes
     assert "control_limits" in far.error_msg and "2000" in far.error_msg, far.error_msg
     assert far.request.control_limits == [] or list(far.request.control_limits) == [2000.0]
     # a limit of the request's own: the plan keeps within it
-    msg = conv.message_from_yaml(PlanRequest, "{request_id: limited, model: block, "
+    msg = message_from_yaml(PlanRequest, "{request_id: limited, model: block, "
                                               "method: reference, knots: 21}")
     msg.control_limits = [30.0]
     future = calls.service.call_async(PlanTrajectoryService.Request(request=msg))
@@ -399,7 +400,7 @@ def test_a_goal_beyond_the_actuator_limits_is_infeasible_naming_the_bound(harnes
     free = calls.call("{request_id: free, model: block, method: reference, knots: 21}")
     assert free.error_code == PlannedTrajectory.NONE
     assert max(abs(x) for x in free.u) > 30.0        # the limit did bind above
-    bad = conv.message_from_yaml(PlanRequest, "{request_id: bad-limit, model: block}")
+    bad = message_from_yaml(PlanRequest, "{request_id: bad-limit, model: block}")
     bad.control_limits = [-1.0]
     future = calls.service.call_async(PlanTrajectoryService.Request(request=bad))
     assert wait_future(future, TIMEOUT)
@@ -462,7 +463,7 @@ def test_soak_mixed_requests_bounded_memory_every_answer_once_valid_recordings(
     pending = []
     for n, (rid, kind, text) in enumerate(requests, 1):
         if kind == "cancel":
-            goal = calls.client.send_goal(conv.message_from_yaml(PlanRequest, text),
+            goal = calls.client.send_goal(message_from_yaml(PlanRequest, text),
                                           timeout=30.0)
             time.sleep(float(rng.uniform(0.0, 0.3)))
             calls.client.cancel(goal)

@@ -9,15 +9,16 @@ import struct
 
 import numpy as np
 import pytest
+from erm_planner.message_yaml import message_from_yaml
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest, ReplayReport
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from erm_planner.ros import conversions as conv
-from erm_planner.ros.live import LiveView
+from erm_planner.replay.live import LiveView
 from erm_planner.ros.qos import LATCHED, PLAN_QOS
-from erm_planner.ros.replay import ReplayEngine, ReplaySettings
+from erm_planner.replay.engine import ReplayEngine, ReplaySettings
 from erm_planner.ros.simulator_node import SimulatorNode
 from support.ros_harness import Inbox
 from support.ws_client import WsClient
@@ -29,7 +30,7 @@ TIMEOUT = 120.0
 
 @pytest.fixture(scope="module")
 def block_plan(planner):
-    request = conv.message_from_yaml(
+    request = message_from_yaml(
         PlanRequest, "{request_id: live, model: block, method: reference}")
     result = planner.plan(conv.request_from_msg(request))
     return result, conv.trajectory_from_result(result, request)
@@ -83,7 +84,7 @@ def test_live_view_streams_joint_states_and_markers_on_loopback(block_plan, tmp_
     finally:
         live.close()
     # nothing but loopback: the server refuses other hosts by binding 127.0.0.1
-    from erm_planner.ros.live import HOST
+    from erm_planner.replay.live import HOST
     assert HOST == "127.0.0.1"
 
 
@@ -112,7 +113,7 @@ def test_plan_chooses_its_replay_controller(block_plan, tmp_path):
     """PlanRequest.replay_controller (echoed in the plan) overrides the node's
     controller parameter for that plan; an unknown value refuses the plan."""
     result, msg = block_plan
-    request = conv.message_from_yaml(
+    request = message_from_yaml(
         PlanRequest, "{request_id: per-plan, model: block, replay_controller: tvlqr}")
     own = conv.trajectory_from_result(result, request)
     assert own.request.replay_controller == "tvlqr"

@@ -17,11 +17,12 @@ import json
 import os
 
 import pytest
+from erm_planner.message_yaml import message_from_yaml
 from erm_planner_msgs.msg import PlannedTrajectory
 from rcl_interfaces.msg import Log
 from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 
-from erm_planner.ros.client import wait_future, wait_until
+from erm_planner.tools.client import wait_future, wait_until
 from support.ros_harness import AnswerLog, Inbox, PlannerCalls, add_planner, record_figures
 
 pytestmark = pytest.mark.ros
@@ -103,8 +104,7 @@ def test_status_reports_measured_memory_beside_the_cache_count_and_the_budget(ha
     # an action goal's result is kept for action_result_timeout, then dropped
     from erm_planner_msgs.msg import PlanRequest
 
-    from erm_planner.ros import conversions as conv
-    goal = calls.client.send_goal(conv.message_from_yaml(PlanRequest, BLOCK % ("goal-1", 21)),
+    goal = calls.client.send_goal(message_from_yaml(PlanRequest, BLOCK % ("goal-1", 21)),
                                   timeout=30.0)
     future = goal.get_result_async()
     assert wait_future(future, TIMEOUT)

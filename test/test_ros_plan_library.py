@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from erm_planner.message_yaml import message_from_yaml
 from erm_planner_msgs.action import PlanTrajectory as PlanTrajectoryAction
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest
 from rclpy.action import ActionClient
@@ -14,7 +15,7 @@ from rclpy.action import ActionClient
 from erm_planner.library import PlanLibrary
 from erm_planner.planner import Planner
 from erm_planner.ros import conversions as conv
-from erm_planner.ros.client import wait_future
+from erm_planner.tools.client import wait_future
 from support.ros_harness import PlannerCalls, add_planner
 
 pytestmark = pytest.mark.ros
@@ -39,14 +40,14 @@ def test_the_worker_keeps_its_library_and_every_answer_names_its_start(harness, 
     assert worker["cache"]["library"]["entries"] == 2
     # a cold request answers what a planner without a library answers
     cold = calls.call(NEAR % ("cold", 4.6, ", start: cold"))
-    alone = Planner().plan(conv.request_from_msg(conv.message_from_yaml(
+    alone = Planner().plan(conv.request_from_msg(message_from_yaml(
         PlanRequest, NEAR % ("alone", 4.6, ""))))
     assert cold.start_source == "cold" and cold.iterations == alone.iterations
     np.testing.assert_allclose(conv.trajectory_arrays(cold)["q"], alone.q, atol=1e-12)
     # the action result carries the start too
     action = ActionClient(harness.client, PlanTrajectoryAction, "/erm_planner/plan_trajectory")
     assert action.wait_for_server(timeout_sec=30.0)
-    goal = PlanTrajectoryAction.Goal(request=conv.message_from_yaml(
+    goal = PlanTrajectoryAction.Goal(request=message_from_yaml(
         PlanRequest, NEAR % ("by-action", 4.8, "")))
     sent = action.send_goal_async(goal)
     assert wait_future(sent, 60.0)

@@ -11,6 +11,7 @@ import threading
 import numpy as np
 import pytest
 from action_msgs.msg import GoalStatus
+from erm_planner.message_yaml import message_from_yaml
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest
 from erm_planner_msgs.srv import PlanTrajectory as PlanTrajectoryService
 from rcl_interfaces.srv import SetParameters
@@ -21,7 +22,7 @@ from trajectory_msgs.msg import JointTrajectory
 from erm_planner.planner import Planner
 from erm_planner.result import PlanResult
 from erm_planner.ros import conversions as conv
-from erm_planner.ros.client import PlanClient, wait_future, wait_until
+from erm_planner.tools.client import PlanClient, wait_future, wait_until
 from erm_planner.ros.planner_node import PlannerNode
 from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, JOINT_TRAJECTORY_QOS, LATCHED
 from support.ros_harness import Inbox
@@ -46,7 +47,7 @@ def shared_planner():
 @pytest.fixture(scope="module")
 def library_reference() -> PlanResult:
     """The library's own answer to REFERENCE_YAML (a Planner of its own)."""
-    msg = conv.message_from_yaml(PlanRequest, REFERENCE_YAML)
+    msg = message_from_yaml(PlanRequest, REFERENCE_YAML)
     return Planner().plan(conv.request_from_msg(msg))
 
 
@@ -86,7 +87,7 @@ def test_readme_request_on_goal_topic_equals_library(harness, shared_planner,
     gains_inbox = Inbox(harness.client, FeedbackGains, "/erm_planner/feedback_gains", LATCHED)
     forces_inbox = Inbox(harness.client, ContactForceTrajectory, "/erm_planner/contact_forces",
                          LATCHED)
-    request = conv.message_from_yaml(PlanRequest, REFERENCE_YAML)
+    request = message_from_yaml(PlanRequest, REFERENCE_YAML)
     answer = client.request(request, via="topic", timeout=TIMEOUT)
     assert_equals_library(answer, library_reference)
     assert answer.request.knots == 101 and answer.request.contact_handling == "strict"
@@ -139,7 +140,7 @@ def test_the_answer_does_not_wait_for_the_feedback_gains(harness, shared_planner
     service = harness.client.create_client(PlanTrajectoryService, "/erm_planner/plan",
                                            qos_profile=DEFAULT_SERVICE_QOS)
     assert service.wait_for_service(timeout_sec=30.0)
-    request = conv.message_from_yaml(PlanRequest, REFERENCE_YAML)
+    request = message_from_yaml(PlanRequest, REFERENCE_YAML)
     try:
         future = service.call_async(PlanTrajectoryService.Request(request=request))
         assert wait_future(future, TIMEOUT / 2), "the answer waited for the feedback gains"
@@ -181,7 +182,7 @@ def test_service_answers_bad_input_then_a_valid_request(harness, shared_planner,
          PlannedTrajectory.INVALID_HORIZON, "knots"),
     ]
     for text, code, field in cases:
-        msg = conv.message_from_yaml(PlanRequest, text)
+        msg = message_from_yaml(PlanRequest, text)
         answer = call(service, PlanTrajectoryService.Request(request=msg)).result
         assert answer.error_code == code, (text, answer.error_msg)
         assert field in answer.error_msg, (text, answer.error_msg)
@@ -189,9 +190,9 @@ def test_service_answers_bad_input_then_a_valid_request(harness, shared_planner,
     # every answer also went out on ~/trajectory
     ids = {m.request_id for m in trajectories.wait_count(
         lambda m: m.error_code != PlannedTrajectory.NONE, len(cases), 30.0)}
-    assert ids == {conv.message_from_yaml(PlanRequest, c[0]).request_id for c in cases}
+    assert ids == {message_from_yaml(PlanRequest, c[0]).request_id for c in cases}
     # the node still serves a valid request, with the library's answer
-    msg = conv.message_from_yaml(PlanRequest, REFERENCE_YAML)
+    msg = message_from_yaml(PlanRequest, REFERENCE_YAML)
     answer = call(service, PlanTrajectoryService.Request(request=msg)).result
     assert_equals_library(answer, library_reference)
 
@@ -199,12 +200,12 @@ def test_service_answers_bad_input_then_a_valid_request(harness, shared_planner,
 def test_bad_input_on_the_goal_topic_is_answered_on_trajectory(harness, shared_planner):
     make_planner(harness, shared_planner)
     client = PlanClient(harness.client)
-    answer = client.request(conv.message_from_yaml(
+    answer = client.request(message_from_yaml(
         PlanRequest, "{request_id: topic-nan, model: block, terrain: {friction_mean: .nan}}"),
         via="topic", timeout=30.0)
     assert answer.error_code == PlannedTrajectory.INVALID_TERRAIN
     assert "friction_mean" in answer.error_msg
-    answer = client.request(conv.message_from_yaml(PlanRequest, "{model: hoper}"),
+    answer = client.request(message_from_yaml(PlanRequest, "{model: hoper}"),
                             via="topic", timeout=30.0)
     assert answer.error_code == PlannedTrajectory.UNKNOWN_MODEL
     assert answer.request_id.startswith("client-")       # the client gave it an id
@@ -219,7 +220,7 @@ def test_action_feedback_then_the_library_result(harness, shared_planner, librar
         feedback.append(fb)
         events.append("feedback")
 
-    handle = client.send_goal(conv.message_from_yaml(PlanRequest, REFERENCE_YAML),
+    handle = client.send_goal(message_from_yaml(PlanRequest, REFERENCE_YAML),
                               on_feedback=on_feedback, timeout=30.0)
     future = handle.get_result_async()
     future.add_done_callback(lambda _f: events.append("result"))
@@ -243,19 +244,19 @@ def test_cancel_busy_duplicate_and_status_while_solving(harness, shared_planner)
     status = harness.client.create_client(Trigger, "/erm_planner/status",
                                           qos_profile=DEFAULT_SERVICE_QOS)
     first_feedback = []
-    running = client.send_goal(conv.message_from_yaml(PlanRequest, SLOW_YAML % "slow-a"),
+    running = client.send_goal(message_from_yaml(PlanRequest, SLOW_YAML % "slow-a"),
                                on_feedback=first_feedback.append, timeout=30.0)
     assert wait_until(lambda: len(first_feedback) > 0, TIMEOUT), "no feedback from the solve"
 
     # While it solves: a second goal waits in the queue, a third is refused BUSY ...
-    queued = client.send_goal(conv.message_from_yaml(PlanRequest, SLOW_YAML % "slow-b"),
+    queued = client.send_goal(message_from_yaml(PlanRequest, SLOW_YAML % "slow-b"),
                               timeout=30.0)
     assert wait_until(lambda: len(node.broker.queued) == 1, 30.0)
-    busy = client.request(conv.message_from_yaml(PlanRequest, REFERENCE_YAML), via="action",
+    busy = client.request(message_from_yaml(PlanRequest, REFERENCE_YAML), via="action",
                           timeout=30.0)
     assert busy.error_code == PlannedTrajectory.BUSY and "queue" in busy.error_msg
     # ... a request with the running one's id is a duplicate ...
-    dup = client.request(conv.message_from_yaml(PlanRequest, SLOW_YAML % "slow-a"),
+    dup = client.request(message_from_yaml(PlanRequest, SLOW_YAML % "slow-a"),
                          via="topic", timeout=30.0)
     assert dup.error_code == PlannedTrajectory.DUPLICATE_REQUEST and "slow-a" in dup.error_msg
     # ... and status queries are answered.
@@ -309,7 +310,7 @@ def test_parameters_are_declared_with_ranges_and_validated(harness, shared_plann
 
 def test_destroying_the_node_twice_is_harmless(harness):
     """A session that destroys the nodes it was given after their owner did (RosSession
-    of erm_planner.ros.client) must not fail on the second call."""
+    of erm_planner.tools.client) must not fail on the second call."""
     node = PlannerNode(context=harness.context)
     node.destroy_node()
     node.destroy_node()

@@ -10,16 +10,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from erm_planner.message_yaml import message_from_yaml
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest, ReplayReport
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from std_srvs.srv import Trigger
 
-from erm_planner.ros import conversions as conv
-from erm_planner.ros.client import PlanClient, wait_future, wait_until
-from erm_planner.ros.launch import STOP_TIMEOUT, start_node, stop_node
+from erm_planner.tools.client import PlanClient, wait_future, wait_until
+from erm_planner.tools.launch import STOP_TIMEOUT, start_node, stop_node
 from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, LATCHED
-from erm_planner.ros.replay import safe_name
+from erm_planner.replay.engine import safe_name
 from support.ros_harness import Inbox, NodeHarness, test_domain_id
 
 pytestmark = pytest.mark.ros
@@ -92,7 +92,7 @@ def test_nodes_as_processes_plan_replay_and_record(nodes):
         assert wait_future(future, 30.0)
         assert json.loads(future.result().message)["queue_depth"] == 3
 
-        request = conv.message_from_yaml(PlanRequest, README_YAML)
+        request = message_from_yaml(PlanRequest, README_YAML)
         plan = client.request(request, via="topic", timeout=TIMEOUT)
         assert plan.error_code == PlannedTrajectory.NONE, plan.error_msg
         got = reports.wait_count(lambda r: r.request_id == "block-reference", 4, TIMEOUT)

@@ -18,13 +18,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from erm_planner.message_yaml import message_from_yaml
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest, ReplayReport
 from rclpy.parameter import Parameter
 
 from erm_planner.planner import Planner
 from erm_planner.result import PlanResult
 from erm_planner.ros import conversions as conv
-from erm_planner.ros.client import PlanClient
+from erm_planner.tools.client import PlanClient
 from erm_planner.ros.qos import LATCHED
 from erm_planner.ros.planner_node import PlannerNode
 from erm_planner.ros.simulator_node import SimulatorNode
@@ -51,7 +52,7 @@ def _standing(model: str, request_id: str, method: str) -> str:
 def _assert_is_library_plan(msg: PlannedTrajectory, yaml_text: str, model: str):
     assert msg.error_code == PlannedTrajectory.NONE, msg.error_msg
     assert msg.request.model == model
-    library = Planner().plan(conv.request_from_msg(conv.message_from_yaml(PlanRequest,
+    library = Planner().plan(conv.request_from_msg(message_from_yaml(PlanRequest,
                                                                           yaml_text)))
     assert library.success
     arrays = conv.trajectory_arrays(msg)
@@ -81,7 +82,7 @@ def test_solo12_and_bolt_plan_through_the_nodes_and_are_drawn_with_their_links(h
     calls = PlannerCalls(harness, timeout=TIMEOUT)
     for model in ("solo12", "bolt"):
         topic_yaml = _standing(model, f"{model}-topic", "reference")
-        answer = client.request(conv.message_from_yaml(PlanRequest, topic_yaml),
+        answer = client.request(message_from_yaml(PlanRequest, topic_yaml),
                                 via="topic", timeout=TIMEOUT)
         _assert_is_library_plan(answer, topic_yaml, model)
         service_yaml = _standing(model, f"{model}-erm", "erm")

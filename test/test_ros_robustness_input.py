@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from action_msgs.msg import GoalStatus
+from erm_planner.message_yaml import message_from_yaml
 from erm_planner_msgs.action import PlanTrajectory as PlanTrajectoryAction
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest
 from erm_planner_msgs.srv import PlanTrajectory as PlanTrajectoryService
@@ -22,7 +23,7 @@ from std_srvs.srv import Trigger
 from erm_planner.planner import Planner
 from erm_planner.result import PlanResult
 from erm_planner.ros import conversions as conv
-from erm_planner.ros.client import PlanClient, wait_future, wait_until
+from erm_planner.tools.client import PlanClient, wait_future, wait_until
 from erm_planner.ros.planner_node import PlannerNode
 from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, KEEP_ALL_VOLATILE, SERVICE_QOS
 from support.ros_harness import AnswerLog, load_request_corpus, record_figures
@@ -62,7 +63,7 @@ def test_the_corpus_is_large_and_covers_the_issue():
 
 
 def build(case: dict, via: str, harness) -> PlanRequest:
-    msg = conv.message_from_yaml(PlanRequest, case["request"])
+    msg = message_from_yaml(PlanRequest, case["request"])
     if "request_id" in case:
         msg.request_id = case["request_id"]
     else:
@@ -156,7 +157,7 @@ def test_every_hostile_request_gets_its_error_code(harness, via):
     # The duplicate: a request with the id of one being solved.
     feedback = []
     inflight_id = f"{via}-inflight"
-    inflight = ch.client.send_goal(conv.message_from_yaml(PlanRequest,
+    inflight = ch.client.send_goal(message_from_yaml(PlanRequest,
                                                           INFLIGHT_YAML % inflight_id),
                                    on_feedback=feedback.append, timeout=30.0)
     assert wait_until(lambda: len(feedback) > 0, TIMEOUT), "the in-flight solve did not start"
@@ -186,7 +187,7 @@ def test_every_hostile_request_gets_its_error_code(harness, via):
         assert ch.answers.count(request_id) == 1, request_id
 
     # ... and the node still serves a valid request, with the library's own plan
-    msg = conv.message_from_yaml(PlanRequest, VALID_YAML % f"{via}-valid-after-corpus")
+    msg = message_from_yaml(PlanRequest, VALID_YAML % f"{via}-valid-after-corpus")
     msg.start = "cold"        # as a planner without a plan library answers it
     answer, _ = ch.send(via, msg)
     expected = Planner().plan(conv.request_from_msg(msg))

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from erm_planner.message_yaml import message_from_yaml
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest, ReplayReport
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
@@ -30,12 +31,12 @@ from std_srvs.srv import Trigger
 
 from erm_planner.planner import Planner
 from erm_planner.ros import conversions as conv
-from erm_planner.ros import mcap_io
-from erm_planner.ros.client import wait_future, wait_until
-from erm_planner.ros.launch import start_node, stop_node
-from erm_planner.ros.mcap_io import recover_messages
+from erm_planner.recording import mcap_io
+from erm_planner.tools.client import wait_future, wait_until
+from erm_planner.tools.launch import start_node, stop_node
+from erm_planner.recording.mcap_io import recover_messages
 from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, LATCHED, PLAN_QOS
-from erm_planner.ros.replay import ReplayEngine, ReplaySettings, safe_name
+from erm_planner.replay.engine import ReplayEngine, ReplaySettings, safe_name
 from erm_planner.ros.simulator_node import SimulatorNode
 from erm_planner.simulation.simulator import replay
 from erm_planner.simulation.terrain import Terrain
@@ -51,7 +52,7 @@ TIMEOUT = 120.0
 
 @pytest.fixture(scope="module")
 def plan():
-    request = conv.message_from_yaml(
+    request = message_from_yaml(
         PlanRequest, "{request_id: crash-safe, model: block, method: reference}")
     result = Planner().plan(conv.request_from_msg(request))
     return result, conv.trajectory_from_result(result, request)

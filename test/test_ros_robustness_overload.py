@@ -8,12 +8,12 @@ import json
 
 import pytest
 from action_msgs.msg import GoalStatus
+from erm_planner.message_yaml import message_from_yaml
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest
 from erm_planner_msgs.srv import PlanTrajectory as PlanTrajectoryService
 from std_srvs.srv import Trigger
 
-from erm_planner.ros import conversions as conv
-from erm_planner.ros.client import PlanClient, wait_future, wait_until
+from erm_planner.tools.client import PlanClient, wait_future, wait_until
 from erm_planner.ros.planner_node import PlannerNode
 from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, KEEP_ALL_VOLATILE, SERVICE_QOS
 from support.ros_harness import AnswerLog, NodeHarness, record_figures
@@ -62,7 +62,7 @@ def test_burst_and_concurrent_calls_are_each_answered_exactly_once(harness):
 
     # A long solve occupies the worker for the whole burst.
     feedback = []
-    long_goal = client.send_goal(conv.message_from_yaml(PlanRequest, LONG_YAML),
+    long_goal = client.send_goal(message_from_yaml(PlanRequest, LONG_YAML),
                                  on_feedback=feedback.append, timeout=30.0)
     assert wait_until(lambda: len(feedback) > 0, TIMEOUT), "the long solve did not start"
 
@@ -71,11 +71,11 @@ def test_burst_and_concurrent_calls_are_each_answered_exactly_once(harness):
     futures = {}
     calls = iter(service_ids)
     for i, request_id in enumerate(goal_ids):
-        goal_pub.publish(conv.message_from_yaml(PlanRequest, CHEAP_YAML % request_id))
+        goal_pub.publish(message_from_yaml(PlanRequest, CHEAP_YAML % request_id))
         if i % 4 == 0:                       # the service calls interleave with the burst
             sid = next(calls)
             futures[sid] = service.call_async(PlanTrajectoryService.Request(
-                request=conv.message_from_yaml(PlanRequest, CHEAP_YAML % sid)))
+                request=message_from_yaml(PlanRequest, CHEAP_YAML % sid)))
     assert len(futures) == SERVICE_CALLS
 
     # All refusals come back while the long solve still runs.
@@ -93,7 +93,7 @@ def test_burst_and_concurrent_calls_are_each_answered_exactly_once(harness):
     assert sorted(state["queued"]) == sorted(missing)
 
     # A new action goal and a cancel are answered while the long solve runs.
-    late = client.send_goal(conv.message_from_yaml(PlanRequest, CHEAP_YAML % "late-goal"),
+    late = client.send_goal(message_from_yaml(PlanRequest, CHEAP_YAML % "late-goal"),
                             timeout=30.0)
     late_future = late.get_result_async()
     assert wait_future(late_future, 30.0)

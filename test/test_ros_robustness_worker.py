@@ -21,13 +21,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from action_msgs.msg import GoalStatus
+from erm_planner.message_yaml import message_from_yaml
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest
 from rclpy.parameter import Parameter
 from trajectory_msgs.msg import JointTrajectory
 
-from erm_planner.ros import conversions as conv
-from erm_planner.ros.client import wait_future, wait_until
-from erm_planner.ros.launch import start_node, stop_node
+from erm_planner.tools.client import wait_future, wait_until
+from erm_planner.tools.launch import start_node, stop_node
 from erm_planner.ros.qos import JOINT_TRAJECTORY_QOS
 from support.ros_harness import (Inbox, NodeHarness, PlannerCalls, add_planner, record_figures,
                                  test_domain_id)
@@ -85,7 +85,7 @@ def test_action_cancel_stops_the_solve_within_a_few_iterations(harness):
     calls = Calls(harness)
     client = calls.client
     feedback = []
-    goal = client.send_goal(conv.message_from_yaml(PlanRequest, ERM % ("to-cancel", 101, "")),
+    goal = client.send_goal(message_from_yaml(PlanRequest, ERM % ("to-cancel", 101, "")),
                             on_feedback=feedback.append, timeout=30.0)
     # cancel in the ERM stage (stage 1), a few iterations in
     assert wait_until(lambda: any(f.relaxation_stage == 1 and f.iteration >= 3
@@ -156,7 +156,7 @@ def test_a_stuck_solver_is_killed_on_cancel_and_on_its_time_limit(harness):
     add_planner(harness, allow_fault_injection=True, stop_grace=0.5, feedback_min_period=0.0)
     calls = Calls(harness)
     feedback = []
-    goal = calls.client.send_goal(conv.message_from_yaml(PlanRequest, CHEAP % "stuck#fault=hang"),
+    goal = calls.client.send_goal(message_from_yaml(PlanRequest, CHEAP % "stuck#fault=hang"),
                                   on_feedback=feedback.append, timeout=30.0)
     assert wait_until(lambda: len(feedback) >= 2, TIMEOUT)
     calls.client.cancel(goal)
@@ -208,7 +208,7 @@ def test_shutdown_cancels_the_solve_and_stops_the_worker(harness):
     node = add_planner(harness)
     calls = Calls(harness)
     feedback = []
-    goal = calls.client.send_goal(conv.message_from_yaml(PlanRequest, ERM % ("at-exit", 101, "")),
+    goal = calls.client.send_goal(message_from_yaml(PlanRequest, ERM % ("at-exit", 101, "")),
                                   on_feedback=feedback.append, timeout=30.0)
     assert wait_until(lambda: len(feedback) > 0, TIMEOUT)
     worker = node.solver._process
@@ -244,7 +244,7 @@ def test_a_killed_node_leaves_no_worker_behind(tmp_path):
         # lose its response to discovery still under way)
         assert "worker" in calls.status()
         feedback = []
-        calls.client.send_goal(conv.message_from_yaml(PlanRequest, ERM % ("orphan", 101, "")),
+        calls.client.send_goal(message_from_yaml(PlanRequest, ERM % ("orphan", 101, "")),
                                on_feedback=feedback.append, timeout=30.0)
         assert wait_until(lambda: len(feedback) > 0, TIMEOUT)
         pid = calls.status()["worker"]["pid"]

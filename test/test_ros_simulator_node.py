@@ -3,15 +3,16 @@ failed and malformed plans with a log line while it keeps replaying good ones, a
 the perturbation settings."""
 import numpy as np
 import pytest
+from erm_planner.message_yaml import message_from_yaml
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest, ReplayReport
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 
 from erm_planner.planner import Planner
 from erm_planner.ros import conversions as conv
-from erm_planner.ros.client import wait_future
+from erm_planner.tools.client import wait_future
 from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, LATCHED, PLAN_QOS
-from erm_planner.ros.replay import ReplayEngine, ReplaySettings, safe_name
+from erm_planner.replay.engine import ReplayEngine, ReplaySettings, safe_name
 from erm_planner.ros.simulator_node import SimulatorNode, settings_from
 from erm_planner.simulation.simulator import replay
 from erm_planner.simulation.terrain import Terrain
@@ -24,7 +25,7 @@ TIMEOUT = 120.0
 
 @pytest.fixture(scope="module")
 def reference_plan():
-    request = conv.message_from_yaml(
+    request = message_from_yaml(
         PlanRequest, "{request_id: sim-ref, model: block, method: reference}")
     result = Planner().plan(conv.request_from_msg(request))
     return result, conv.trajectory_from_result(result, request)

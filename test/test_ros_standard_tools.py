@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 import pytest
+from erm_planner.message_yaml import message_from_yaml
 from erm_planner_msgs.msg import FeedbackGains, PlanRequest
 from erm_planner_msgs.srv import PlanTrajectory as PlanTrajectoryService
 from rclpy.parameter import Parameter
@@ -14,7 +15,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from erm_planner.planner import Planner
 from erm_planner.ros import conversions as conv
-from erm_planner.ros.client import wait_future, wait_until
+from erm_planner.tools.client import wait_future, wait_until
 from erm_planner.ros.planner_node import PlannerNode
 from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, KEEP_ALL_LATCHED, LATCHED
 from support.ros_harness import Inbox
@@ -31,7 +32,7 @@ def _plan(harness, request_id: str):
     service = harness.client.create_client(PlanTrajectoryService, "/erm_planner/plan",
                                            qos_profile=DEFAULT_SERVICE_QOS)
     assert service.wait_for_service(timeout_sec=30.0)
-    request = conv.message_from_yaml(
+    request = message_from_yaml(
         PlanRequest, f"{{request_id: {request_id}, model: block, method: reference}}")
     future = service.call_async(PlanTrajectoryService.Request(request=request))
     assert wait_future(future, TIMEOUT), "no answer"
@@ -109,13 +110,13 @@ def _thread_planner(harness, **overrides):
 def test_action_feedback_is_throttled_to_the_configured_period(harness):
     """One feedback per IPOPT iteration was ~30 Hz; by default at most one per 0.1 s
     (feedback_min_period), the first iteration of each relaxation stage always."""
-    from erm_planner.ros.client import PlanClient
+    from erm_planner.tools.client import PlanClient
 
     node = _thread_planner(harness)
     period = node.get_parameter("feedback_min_period").value
     assert period == pytest.approx(0.1)
     feedback = []
-    request = conv.message_from_yaml(
+    request = message_from_yaml(
         PlanRequest, "{request_id: throttled, model: block, method: reference}")
     answer = PlanClient(harness.client).request(request, via="action", timeout=TIMEOUT,
                                                 on_feedback=feedback.append)
@@ -145,13 +146,13 @@ def test_erm_plan_request_takes_stamp_now_as_ros2_topic_pub_does(harness, capsys
     assert "stamped: success" in out                  # success reads as success
     echoed = json.loads((tmp_path / "answer.json").read_text())["request"]["header"]["stamp"]
     assert before <= echoed["sec"] * 10 ** 9 + echoed["nanosec"] <= after
-    msg = conv.message_from_yaml(PlanRequest, "{header: auto}")
+    msg = message_from_yaml(PlanRequest, "{header: auto}")
     assert before <= conv.stamp_to_ns(msg.header.stamp) <= time.time_ns()
-    stamped = conv.message_from_yaml(PlanRequest, "{header: {stamp: now, frame_id: map}}")
+    stamped = message_from_yaml(PlanRequest, "{header: {stamp: now, frame_id: map}}")
     assert before <= conv.stamp_to_ns(stamped.header.stamp) <= time.time_ns()
     assert stamped.header.frame_id == "map"
     with pytest.raises(ValueError, match="header.stamp"):
-        conv.message_from_yaml(PlanRequest, "{header: {stamp: later}}")
+        message_from_yaml(PlanRequest, "{header: {stamp: later}}")
 
 
 def test_simulator_publishes_its_replays_live_for_rviz_and_foxglove(harness, tmp_path):
@@ -170,7 +171,7 @@ def test_simulator_publishes_its_replays_live_for_rviz_and_foxglove(harness, tmp
     from erm_planner.ros.simulator_node import SimulatorNode
     from support.ws_client import WsClient
 
-    request = conv.message_from_yaml(
+    request = message_from_yaml(
         PlanRequest, "{request_id: live-topics, model: block, knots: 21}")
     plan = conv.trajectory_from_result(Planner().plan(conv.request_from_msg(request)),
                                        request)

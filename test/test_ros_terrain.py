@@ -15,7 +15,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from erm_planner.planner import Planner
 from erm_planner.request import InvalidRequestError, resolve_request
 from erm_planner.ros import conversions as conv
-from erm_planner.ros.replay import TOPIC_MARKERS, ReplayEngine, ReplaySettings
+from erm_planner.replay.engine import TOPIC_MARKERS, ReplayEngine, ReplaySettings
 
 PROFILE = {"x": [-1.0, 1.75, 2.0, 3.0, 3.25, 6.0],
            "height_mean": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],

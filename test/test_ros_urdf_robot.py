@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from action_msgs.msg import GoalStatus
+from erm_planner.message_yaml import message_from_yaml
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest, ReplayReport
 from rclpy.parameter import Parameter
 
@@ -27,7 +28,7 @@ import erm_planner.robots as robots
 from erm_planner.planner import Planner
 from erm_planner.result import PlanResult
 from erm_planner.ros import conversions as conv
-from erm_planner.ros.client import PlanClient, wait_future
+from erm_planner.tools.client import PlanClient, wait_future
 from erm_planner.ros.planner_node import PlannerNode
 from erm_planner.ros.qos import LATCHED
 from erm_planner.ros.simulator_node import SimulatorNode
@@ -45,7 +46,7 @@ TIMEOUT = 120.0
 
 
 def _library_plan(yaml_text: str) -> PlanResult:
-    return Planner().plan(conv.request_from_msg(conv.message_from_yaml(PlanRequest, yaml_text)))
+    return Planner().plan(conv.request_from_msg(message_from_yaml(PlanRequest, yaml_text)))
 
 
 def _assert_is_library_plan(msg: PlannedTrajectory, result: PlanResult):
@@ -102,7 +103,7 @@ def test_the_leg_plans_on_topic_service_action_and_is_replayed_and_recorded(harn
     topic_yaml = "{request_id: leg-topic, model: leg}"
     library = _library_plan(topic_yaml)
     assert library.success
-    answer = client.request(conv.message_from_yaml(PlanRequest, topic_yaml), via="topic",
+    answer = client.request(message_from_yaml(PlanRequest, topic_yaml), via="topic",
                             timeout=TIMEOUT)
     _assert_is_library_plan(answer, library)
 
@@ -110,7 +111,7 @@ def test_the_leg_plans_on_topic_service_action_and_is_replayed_and_recorded(harn
     _assert_is_library_plan(calls.call(service_yaml), _library_plan(service_yaml))
 
     action_yaml = "{request_id: leg-action, model: leg, knots: 13}"
-    handle = client.send_goal(conv.message_from_yaml(PlanRequest, action_yaml), timeout=30.0)
+    handle = client.send_goal(message_from_yaml(PlanRequest, action_yaml), timeout=30.0)
     future = handle.get_result_async()
     assert wait_future(future, TIMEOUT)
     assert future.result().status == GoalStatus.STATUS_SUCCEEDED

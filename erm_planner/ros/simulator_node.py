@@ -16,7 +16,7 @@
 
 Replays run on a worker thread with a bounded queue; a plan that cannot be
 replayed (failed plan, malformed message, full queue) is logged with the reason.
-See :mod:`erm_planner.ros.replay` for what the MCAP files hold.
+See :mod:`erm_planner.replay.engine` for what the MCAP files hold.
 
 Crash safety of the recordings: each MCAP file is written as the replays run, in
 chunks of at most ``mcap_chunk_size`` bytes, each closed (and handed to the OS)
@@ -52,12 +52,12 @@ from std_srvs.srv import Trigger
 from ..ids import id_hash, shown_id
 from ..simulation.terrain import parse_values
 from . import conversions as conv
-from .mcap_io import DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_PERIOD
+from ..recording.mcap_io import DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_PERIOD
 from .params import (ParamSpec, declare, load_yaml_parameters, on_set_validator,
                      package_config, register_robot_descriptions, robot_descriptions_spec)
 from .qos import DEFAULT_SERVICE_QOS, PLAN_QOS, REPORT_QOS
-from .replay import (CONTROLLER_CHOICES, MESSAGE_ORDERS, PAPER_FRICTIONS, ReplayEngine,
-                     ReplaySettings, SkipPlan, spread_summary)
+from ..replay.engine import (CONTROLLER_CHOICES, MESSAGE_ORDERS, PAPER_FRICTIONS,
+                             ReplayEngine, ReplaySettings, SkipPlan, spread_summary)
 from ..jsonio import nan_to_none
 from ..simulation.outcomes import outcome_counts, success_rate
 
@@ -203,7 +203,7 @@ class SimulatorNode(Node):
             self._check_output_dir(self._p["output_dir"])
         if self._p["live_topics"]:
             try:
-                from .live import RosLiveTopics
+                from ..replay.live import RosLiveTopics
                 self.live_topics = RosLiveTopics(self, float(self._p["live_view_rate"]))
             except ImportError as exc:      # no tf2_msgs: scripts/setup.sh builds it
                 self.get_logger().warning(f"live_topics: off, {exc}")
@@ -389,7 +389,7 @@ class SimulatorNode(Node):
         if not self._p.get("live_view"):
             return None
         if self.live is None:
-            from .live import HOST, LiveView
+            from ..replay.live import HOST, LiveView
             self.live = LiveView(port=int(self._p["live_view_port"]),
                                  rate=float(self._p["live_view_rate"]))
             self.get_logger().info(f"live view: Foxglove WebSocket server on "
@@ -411,7 +411,7 @@ class SimulatorNode(Node):
             views.append(topics)
         if len(views) < 2:
             return views[0] if views else None
-        from .live import LiveFanout
+        from ..replay.live import LiveFanout
         return LiveFanout(views, float(self._p["live_view_rate"]))
 
     def destroy_node(self):

@@ -21,8 +21,9 @@ import os
 import threading
 import time
 
+from erm_planner.message_yaml import message_from_yaml
 from erm_planner.jsonio import write_json_atomic
-from erm_planner.ros.client import RosSession, isolate_ros_environment
+from erm_planner.tools.client import RosSession, isolate_ros_environment
 from erm_planner.ros.qos import KEEP_ALL_LATCHED
 
 _DOMAIN_ID: int | None = None
@@ -175,7 +176,7 @@ class PlannerCalls:
         from erm_planner_msgs.srv import PlanTrajectory as PlanTrajectoryService
         from std_srvs.srv import Trigger
 
-        from erm_planner.ros.client import PlanClient
+        from erm_planner.tools.client import PlanClient
         from erm_planner.ros.qos import DEFAULT_SERVICE_QOS, SERVICE_QOS
         node = harness.client
         self.timeout = timeout
@@ -192,12 +193,11 @@ class PlannerCalls:
     def call_async(self, yaml_text: str):
         from erm_planner_msgs.msg import PlanRequest
 
-        from erm_planner.ros import conversions as conv
         return self.service.call_async(self._request_type(
-            request=conv.message_from_yaml(PlanRequest, yaml_text)))
+            request=message_from_yaml(PlanRequest, yaml_text)))
 
     def call(self, yaml_text: str, timeout: float | None = None):
-        from erm_planner.ros.client import wait_future
+        from erm_planner.tools.client import wait_future
         future = self.call_async(yaml_text)
         assert wait_future(future, timeout or self.timeout), yaml_text
         return future.result().result
@@ -205,7 +205,7 @@ class PlannerCalls:
     def status(self) -> dict:
         import json
 
-        from erm_planner.ros.client import wait_future
+        from erm_planner.tools.client import wait_future
         future = self.status_client.call_async(self._trigger())
         assert wait_future(future, 30.0)
         return json.loads(future.result().message)

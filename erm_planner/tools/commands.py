@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+from ..message_yaml import message_from_yaml, message_to_dict
 from ..jsonio import write_json_atomic
 from .launch import start_node, stop_node
 
@@ -101,10 +102,9 @@ def _write_json(path: str, data) -> None:
 def _request_command(args) -> int:
     from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest
 
-    from . import conversions as conv
     from .client import PlanClient, RosSession, isolate_ros_environment, summarize
 
-    request = conv.message_from_yaml(PlanRequest, args.yaml)   # ValueError -> exit 2
+    request = message_from_yaml(PlanRequest, args.yaml)   # ValueError -> exit 2
     isolate_ros_environment()
     last = {"t": 0.0}
 
@@ -127,15 +127,15 @@ def _request_command(args) -> int:
             return EXIT_TIMEOUT
     print(summarize(answer))
     if args.output:
-        _write_json(args.output, conv.message_to_dict(answer))
+        _write_json(args.output, message_to_dict(answer))
         print(f"wrote {args.output}")
     return 0 if answer.error_code == PlannedTrajectory.NONE else EXIT_PLAN_ERROR
 
 
 # ---------------------------------------------------------------------- replay-mcap
 def _replay_settings(args):
-    from .params import load_yaml_parameters, package_config
-    from .simulator_node import NODE_NAME, PARAMETERS, settings_from
+    from ..ros.params import load_yaml_parameters, package_config
+    from ..ros.simulator_node import NODE_NAME, PARAMETERS, settings_from
 
     values = {spec.name: spec.default for spec in PARAMETERS}
     values.update(load_yaml_parameters(NODE_NAME, package_config("simulator.yaml")))
@@ -160,8 +160,7 @@ def _replay_settings(args):
 
 
 def _replay_mcap_command(args) -> int:
-    from . import conversions as conv
-    from .replay import ReplayEngine, SkipPlan, safe_name, spread_summary
+    from ..replay.engine import ReplayEngine, SkipPlan, safe_name, spread_summary
 
     source = Path(args.mcap)
     if not source.is_file():
@@ -207,7 +206,7 @@ def _replay_mcap_command(args) -> int:
                   f"{s['mean']:+.4f} m, range [{s['min']:+.4f}, {s['max']:+.4f}], spread "
                   f"{s['spread']:.4f} m, {s['outcomes']}"
                   + (f"; MCAP {batch.mcap_path}" if batch.mcap_path else ""))
-        everything += [conv.message_to_dict(r) for r in batch.reports]
+        everything += [message_to_dict(r) for r in batch.reports]
     if args.json:
         _write_json(args.json, everything)
         print(f"wrote {args.json}")
@@ -225,8 +224,8 @@ def _tail(path: Path, lines: int = 15) -> str:
 def _replay_count() -> int:
     """How many replays the simulator node makes per plan with config/simulator.yaml."""
     from ..simulation.terrain import Terrain, parse_values, terrain_set
-    from .params import load_yaml_parameters, package_config
-    from .simulator_node import NODE_NAME, PARAMETERS, settings_from
+    from ..ros.params import load_yaml_parameters, package_config
+    from ..ros.simulator_node import NODE_NAME, PARAMETERS, settings_from
 
     values = {spec.name: spec.default for spec in PARAMETERS}
     values.update(load_yaml_parameters(NODE_NAME, package_config("simulator.yaml")))
@@ -262,13 +261,13 @@ def _plot(path: Path, rows) -> bool:
 def _demo_command(args) -> int:
     from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest
 
-    from . import conversions as conv
+    from ..ros import conversions as conv
     from .client import (PlanClient, ReplayCollector, RosSession, isolate_ros_environment,
                          wait_until)
-    from .replay import spread_summary
+    from ..replay.engine import spread_summary
 
     requests = args.request or DEMO_REQUESTS
-    messages = [conv.message_from_yaml(PlanRequest, text) for text in requests]
+    messages = [message_from_yaml(PlanRequest, text) for text in requests]
     env = isolate_ros_environment(os.environ)
     out = Path(args.output_dir).resolve()
     logs = out / "logs"
@@ -395,7 +394,7 @@ def _launch_command(args) -> int:
     Ctrl-C / SIGTERM or until one of them exits."""
     import signal
 
-    from .params import package_config
+    from ..ros.params import package_config
 
     files = {}
     for name, given, default in (("planner", args.planner_params, "planner.yaml"),

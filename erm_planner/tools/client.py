@@ -21,9 +21,9 @@ from erm_planner_msgs.srv import PlanTrajectory as PlanTrajectoryService
 from rclpy.action import ActionClient
 from rclpy.executors import MultiThreadedExecutor
 
-from . import conversions as conv
-from .qos import (ACTION_FEEDBACK_QOS, ACTION_STATUS_QOS, DEFAULT_SERVICE_QOS, LATCHED,
-                  REQUEST_QOS)
+from ..ros import conversions as conv
+from ..ros.qos import (ACTION_FEEDBACK_QOS, ACTION_STATUS_QOS, DEFAULT_SERVICE_QOS, LATCHED,
+                       REQUEST_QOS)
 
 PLANNER = "/erm_planner"
 SIMULATOR = "/erm_simulator"

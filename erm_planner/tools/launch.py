@@ -2,7 +2,7 @@
 
 (ros2launch is not on PyPI.) Used by ``erm-plan demo`` and by the tests that run the
 nodes as separate processes. Environment isolation (ROS_DOMAIN_ID, LOCALHOST
-discovery) is the caller's: see :func:`erm_planner.ros.client.isolate_ros_environment`.
+discovery) is the caller's: see :func:`erm_planner.tools.client.isolate_ros_environment`.
 """
 
 from __future__ import annotations

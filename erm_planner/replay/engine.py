@@ -13,7 +13,7 @@
    that name with ``bag_folder``) and returns one
    ReplayReport per replay.
 
-What the MCAP holds (ROS 2 conventions, see :mod:`.mcap_io`):
+What the MCAP holds (ROS 2 conventions, see :mod:`erm_planner.recording.mcap_io`):
 
 ==========================================  ==========================================
 topic                                       type
@@ -39,10 +39,11 @@ the marker frames merged by log time, then the reports: log times never go back
 within the file (``mcap doctor --strict-message-order``). ``replay`` streams instead:
 each replay's states and forces as soon as that replay is simulated (log times go back
 between replays), then the marker frames and the reports. Either way (see
-:class:`~.mcap_io.McapRecorder`) a chunk is closed after the plan, when it is full or
-old, and (``replay``) after each replay, so a simulator killed mid-recording leaves a
-file whose every message up to its last closed chunk reads back. ``bag_folder``
-records into ``<output_dir>/<name>/`` with a rosbag2 ``metadata.yaml`` (:mod:`.bag`).
+:class:`~erm_planner.recording.mcap_io.McapRecorder`) a chunk is closed after the plan,
+when it is full or old, and (``replay``) after each replay, so a simulator killed
+mid-recording leaves a file whose every message up to its last closed chunk reads back.
+``bag_folder`` records into ``<output_dir>/<name>/`` with a rosbag2 ``metadata.yaml``
+(:mod:`erm_planner.recording.bag`).
 A recording that cannot be written (an unwritable or full ``output_dir``) costs only
 the file: the replays go on, the reports are published with an empty ``mcap_path``
 and the batch carries the error.
@@ -72,12 +73,12 @@ from ..simulation.outcomes import outcome_summary, success_rate
 from ..simulation.simulator import ReplayResult, get_simulator, replay
 from ..simulation.terrain import (Terrain, nominal_terrain, parse_values,
                                   profile_terrain_set, terrain_set)
-from . import conversions as conv
-from .plan_check import PlanRefused, check_plan
-from .mcap_io import (DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_PERIOD, McapRecorder, now_ns,
-                      read_messages)
-from .qos import PLAN_QOS, REPORT_QOS, STREAM_QOS, TF_STATIC_QOS
-from .visualization import FrameBuilder, static_transforms
+from ..ros import conversions as conv
+from ..ros.plan_check import PlanRefused, check_plan
+from ..recording.mcap_io import (DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_PERIOD, McapRecorder,
+                                 now_ns, read_messages)
+from ..ros.qos import PLAN_QOS, REPORT_QOS, STREAM_QOS, TF_STATIC_QOS
+from ..ros.visualization import FrameBuilder, static_transforms
 
 PAPER_FRICTIONS = "0.3:0.7:10"     # the paper's block study: linspace(0.3, 0.7, 10)
 
@@ -300,7 +301,7 @@ class ReplayEngine:
             rec = self._guard(rec, batch, rec.close, status, replays=len(results),
                               replays_planned=len(terrains))
         if rec is not None and s.bag_folder:
-            from .bag import write_bag_metadata
+            from ..recording.bag import write_bag_metadata
             rec = self._guard(rec, batch, write_bag_metadata, rec.path)
         if rec is not None:
             batch.mcap_path = str(path)
@@ -578,7 +579,8 @@ def _contacts(model, q) -> list:
 
 def spread_summary(reports: list[ReplayReport]) -> dict:
     """Mean / min / max / spread (max - min) of the final position errors, and how the
-    replays ended: ``outcomes`` (the text of :func:`.outcomes.outcome_summary`),
+    replays ended: ``outcomes`` (the text of
+    :func:`erm_planner.simulation.outcomes.outcome_summary`),
     ``success_rate`` (the fraction reached)."""
     outcomes = [r.outcome for r in reports]
     ends = {"outcomes": outcome_summary(outcomes), "success_rate": success_rate(outcomes)}

@@ -24,7 +24,8 @@ import time
 
 from rclpy.serialization import serialize_message
 
-from .mcap_io import _full, message_definition
+from ..message_yaml import message_class, set_message_fields
+from ..recording.mcap_io import _full, message_definition
 
 HOST = "127.0.0.1"     # loopback only: the live view is for this machine
 
@@ -104,7 +105,7 @@ class RosLiveTopics:
     def __init__(self, node, rate: float = 1.0):
         from tf2_msgs.msg import TFMessage
 
-        from .qos import STREAM_QOS, TF_STATIC_QOS
+        from ..ros.qos import STREAM_QOS, TF_STATIC_QOS
 
         self.node = node
         self.rate = float(rate)
@@ -134,19 +135,17 @@ class RosLiveTopics:
 
     def _publisher(self, topic: str, type_name: str):
         if topic not in self._publishers:
-            from . import conversions as conv
             self._publishers[topic] = self.node.create_publisher(
-                conv.message_class(type_name), topic, self._qos)
+                message_class(type_name), topic, self._qos)
         return self._publishers[topic]
 
     def log(self, topic: str, type_name: str, msg, log_time_ns: int):
         """Publish one message (a dict of a TFMessage, as the engine gives /tf_static,
         is converted); ``/tf_static`` transforms accumulate, and the whole set is
         published, as tf2's static broadcaster does."""
-        from . import conversions as conv
 
         if topic == TOPIC_TF_STATIC:
-            tf = conv.set_message_fields(self._TFMessage(), msg) if isinstance(msg, dict) \
+            tf = set_message_fields(self._TFMessage(), msg) if isinstance(msg, dict) \
                 else msg
             for transform in tf.transforms:
                 self._static[transform.child_frame_id] = transform
