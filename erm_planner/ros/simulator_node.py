@@ -14,8 +14,9 @@
   ``/tf_static`` (latched), for RViz and Foxglove without a file; ``live_view``: the
   Foxglove WebSocket view, up from the node's start (:mod:`.live`).
 
-Replays run on a worker thread with a bounded queue; a plan that cannot be
-replayed (failed plan, malformed message, full queue) is logged with the reason.
+Replays run on the worker thread of a bounded queue (the request broker's
+:class:`~erm_planner.service.broker.WorkQueue`); a plan that cannot be replayed
+(failed plan, malformed message, full queue) is logged with the reason.
 See :mod:`erm_planner.replay.engine` for what the MCAP files hold.
 
 Crash safety of the recordings: each MCAP file is written as the replays run, in
@@ -34,7 +35,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import collections
 import json
 import os
 import sys
@@ -59,6 +59,7 @@ from .qos import DEFAULT_SERVICE_QOS, PLAN_QOS, REPORT_QOS
 from ..replay.engine import (CONTROLLER_CHOICES, MESSAGE_ORDERS, PAPER_FRICTIONS,
                              ReplayEngine, ReplaySettings, SkipPlan, spread_summary)
 from ..jsonio import nan_to_none
+from ..service.broker import WorkQueue
 from ..simulation.outcomes import outcome_counts, success_rate
 
 NODE_NAME = "erm_simulator"
@@ -178,11 +179,11 @@ class SimulatorNode(Node):
         self.robot_description_names = register_robot_descriptions(
             self._p["robot_descriptions"])
 
-        self._lock = threading.Condition()
-        self._queue: collections.deque = collections.deque()
+        self._lock = threading.Lock()        # the counters and the plans seen
+        # (plan message, source) pairs waiting for replay, replayed in order
+        self._replays = WorkQueue(self._replay, depth=int(self._p["queue_depth"]),
+                                  name="erm_simulator_worker", log=self._log)
         self._seen: set[tuple] = set()
-        self._stopping = False
-        self._busy = False
         self.processed = 0
         self.outcomes = outcome_counts(())      # replays so far, per ReplayOutcome
         self.refused = 0            # plans not replayed (plan_check, malformed)
@@ -196,9 +197,7 @@ class SimulatorNode(Node):
                                                  self._on_plan, PLAN_QOS)
         self.status_srv = self.create_service(Trigger, "~/status", self._on_status,
                                               qos_profile=DEFAULT_SERVICE_QOS)
-        self._worker = threading.Thread(target=self._work, name="erm_simulator_worker",
-                                        daemon=True)
-        self._worker.start()
+        self._replays.start()
         if self._p["record_mcap"]:
             self._check_output_dir(self._p["output_dir"])
         if self._p["live_topics"]:
@@ -214,6 +213,13 @@ class SimulatorNode(Node):
             f"ready: replaying {self.plan_sub.topic_name} on frictions "
             f"{self._p['frictions']!r}, height offsets {self._p['height_offsets']!r}, "
             f"samples {self._p['samples']}; MCAP files in {self._p['output_dir']!r}")
+
+    def _log(self, level: str, text: str):
+        logger = self.get_logger()
+        if level == "error":
+            logger.error(text)
+        else:
+            logger.warning(text)
 
     def _apply(self, changes: dict) -> str | None:
         try:
@@ -247,8 +253,8 @@ class SimulatorNode(Node):
 
     def _on_status(self, request, response):
         with self._lock:
-            state = {"state": "replaying" if self._busy else "idle",
-                     "queued": len(self._queue), "processed": self.processed,
+            state = {"state": "replaying" if self._replays.running is not None else "idle",
+                     "queued": len(self._replays), "processed": self.processed,
                      "refused": self.refused,
                      "recorded": self.recorded, "interrupted": self.interrupted,
                      "replay_outcomes": dict(self.outcomes),
@@ -281,40 +287,22 @@ class SimulatorNode(Node):
             if dedupe and key in self._seen:
                 return      # the same message again (latched history): already replayed
             self._seen.add(key)
-            if len(self._queue) >= int(self._p["queue_depth"]):
-                full = True
-            else:
-                full = False
-                self._queue.append((msg, source))
-                self._lock.notify_all()
-        if full:
+        why = self._replays.put((msg, source))
+        if why is WorkQueue.FULL:
             self.get_logger().error(f"[{shown_id(msg.request_id)}] not replayed: replay "
                                     f"queue full ({self._p['queue_depth']} plans waiting)")
 
     # ------------------------------------------------------------------ worker
-    def _work(self):
-        while True:
-            with self._lock:
-                while not self._queue and not self._stopping:
-                    self._lock.wait()
-                if self._stopping:
-                    return
-                msg, source = self._queue.popleft()
-                self._busy = True
-            try:
-                self._process(msg, source)
-            finally:
-                with self._lock:
-                    self._busy = False
-
-    def _process(self, msg: PlannedTrajectory, source: str):
+    def _replay(self, item: tuple[PlannedTrajectory, str]):
+        """The queue's handler: replay one plan and publish its reports."""
+        msg, source = item
         logger = self.get_logger()
         rid = shown_id(msg.request_id)
         engine = ReplayEngine(settings_from(dict(self._p)),
                               clock_ns=lambda: self.get_clock().now().nanoseconds,
                               live=self._live_for(msg))
         try:
-            batch = engine.process(msg, should_stop=lambda: self._stopping)
+            batch = engine.process(msg, should_stop=lambda: self._replays.stopping)
         except SkipPlan as exc:
             logger.warning(f"[{rid}] {exc}")
             return
@@ -373,16 +361,11 @@ class SimulatorNode(Node):
 
     # ------------------------------------------------------------------ shutdown
     def stop(self, timeout: float = 30.0):
-        with self._lock:
-            self._stopping = True
-            pending = len(self._queue)
-            self._queue.clear()
-            self._lock.notify_all()
+        """Stop the replay in progress (its file is finalized) and drop the queued plans."""
+        pending = self._replays.stop(timeout)
         if pending:
-            print(f"[{NODE_NAME}] shutting down: {pending} queued plans not replayed",
+            print(f"[{NODE_NAME}] shutting down: {len(pending)} queued plans not replayed",
                   file=sys.stderr)
-        if self._worker.is_alive() and threading.current_thread() is not self._worker:
-            self._worker.join(timeout)
 
     def _live_view(self):
         """The Foxglove live-view server (parameter live_view), started on first use."""

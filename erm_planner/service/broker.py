@@ -107,8 +107,127 @@ def nonfinite_arrays(result: PlanResult) -> list[str]:
     return bad
 
 
+class WorkQueue:
+    """A bounded first-in, first-out queue served in order by one worker thread.
+
+    ``handle(item)`` runs on the worker for each item taken (an exception is logged and
+    the worker goes on); ``finish(item, value)``, if given, is called with what it
+    returned once the item no longer counts as running. :meth:`put` refuses an item
+    while stopping (:data:`STOPPING`) or when ``depth`` items already wait behind a
+    running one (:data:`FULL`). ``lock`` guards the queue; a caller may hold it to
+    make a check and a :meth:`put` one step.
+    """
+
+    STOPPING = "stopping"
+    FULL = "full"
+
+    def __init__(self, handle: Callable[[Any], Any], *, depth: int, name: str,
+                 finish: Callable[[Any, Any], None] | None = None,
+                 log: Callable[[str, str], None] | None = None):
+        self.depth = int(depth)
+        self.lock = threading.Condition(threading.RLock())
+        self._handle = handle
+        self._finish = finish
+        self._name = name
+        self._log = log or (lambda level, text: None)
+        self._items: collections.deque = collections.deque()
+        self._running: Any = None
+        self._stopping = False
+        self._worker: threading.Thread | None = None
+
+    def start(self) -> WorkQueue:
+        self._worker = threading.Thread(target=self._work, name=self._name, daemon=True)
+        self._worker.start()
+        return self
+
+    @property
+    def running(self) -> Any:
+        """The item being handled (None: none)."""
+        return self._running
+
+    @property
+    def stopping(self) -> bool:
+        return self._stopping
+
+    @property
+    def worker(self) -> threading.Thread | None:
+        return self._worker
+
+    def items(self) -> list:
+        """The queued items, in order (the running one not among them)."""
+        with self.lock:
+            return list(self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __contains__(self, item) -> bool:
+        with self.lock:
+            return item in self._items
+
+    def idle(self) -> bool:
+        with self.lock:
+            return self._running is None and not self._items
+
+    def put(self, item, admit: Callable[[Any], Any] | None = None) -> Any:
+        """Queue ``item``: None when queued, else why not: :data:`STOPPING`, what
+        ``admit(item)`` returned when not None (called under the lock), or :data:`FULL`."""
+        with self.lock:
+            if self._stopping:
+                return self.STOPPING
+            refusal = admit(item) if admit is not None else None
+            if refusal is not None:
+                return refusal
+            if len(self._items) >= self.depth and (self._running is not None or self._items):
+                return self.FULL
+            self._items.append(item)
+            self.lock.notify_all()
+        return None
+
+    def remove(self, item) -> bool:
+        """Take a queued ``item`` out; False if it is not queued (running or done)."""
+        with self.lock:
+            if item not in self._items:
+                return False
+            self._items.remove(item)
+            return True
+
+    def stop(self, timeout: float = 30.0) -> list:
+        """Refuse new items, take the queued ones out and wait (up to ``timeout`` s) for
+        the running one; returns the items that were queued, not handled."""
+        with self.lock:
+            self._stopping = True
+            pending = list(self._items)
+            self._items.clear()
+            self.lock.notify_all()
+        worker = self._worker
+        if worker is not None and worker.is_alive() and threading.current_thread() is not worker:
+            worker.join(timeout)
+        return pending
+
+    def _work(self):
+        while True:
+            with self.lock:
+                while not self._items and not self._stopping:
+                    self.lock.wait()
+                if self._stopping:
+                    return
+                item = self._items.popleft()
+                self._running = item
+            value = None
+            try:
+                value = self._handle(item)
+            except Exception as exc:
+                self._log("error", f"{self._name}: {exc}\n{traceback.format_exc()}")
+            finally:
+                with self.lock:
+                    self._running = None
+            if self._finish is not None:
+                self._finish(item, value)
+
+
 class RequestBroker:
-    """A bounded queue of plan requests in front of one solver."""
+    """A bounded queue of plan requests (a :class:`WorkQueue`) in front of one solver."""
 
     def __init__(self, solver, *, queue_depth: int = 4, allow_fault_injection: bool = False,
                  on_answer: Callable[[Job, Answer], Any] | None = None,
@@ -118,16 +237,14 @@ class RequestBroker:
         self.allow_fault_injection = bool(allow_fault_injection)
         self._on_answer = on_answer
         self._log = log or (lambda level, text: None)
-        self._lock = threading.Condition()
-        self._queue: collections.deque[Job] = collections.deque()
+        self._queue = WorkQueue(self._solve_job, depth=self.queue_depth,
+                                name="erm_planner_worker", finish=self._finish, log=self._log)
+        self._lock = self._queue.lock      # the queue's and the counters' lock
         self._active_ids: set[str] = set()
-        self._running: Job | None = None
-        self._stopping = False
         self._counter = itertools.count(1)
         self.received = 0
         self.answered = 0
         self.outcomes: collections.Counter = collections.Counter()
-        self._worker: threading.Thread | None = None
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> RequestBroker:
@@ -137,26 +254,18 @@ class RequestBroker:
         except Exception as exc:
             self._log("error", f"cannot start the solver worker process: {exc}; "
                                f"retrying at the first request")
-        self._worker = threading.Thread(target=self._work, name="erm_planner_worker",
-                                        daemon=True)
-        self._worker.start()
+        self._queue.start()
         return self
 
     @property
     def stopping(self) -> bool:
-        return self._stopping
+        return self._queue.stopping
 
     def stop(self, timeout: float = 30.0):
         """The running solve is canceled, the queued jobs answered CANCELED, the solver
         closed. Jobs submitted from now on are answered CANCELED at once."""
-        with self._lock:
-            self._stopping = True
-            self._lock.notify_all()
-        worker = self._worker
-        if worker is not None and worker.is_alive() and threading.current_thread() is not worker:
-            worker.join(timeout)
-        if worker is None:               # never started: answer what is queued here
-            self._cancel_pending()
+        for job in self._queue.stop(timeout):
+            self._finish(job, Answer(Outcome.CANCELED, SHUTTING_DOWN, refused=True))
         self.solver.close()
 
     # ------------------------------------------------------------------ intake
@@ -209,26 +318,26 @@ class RequestBroker:
                                f"{traceback.format_exc()}")
             self._finish(job, Answer(Outcome.UNKNOWN, f"internal planner error: {exc}"))
             return job
+        def duplicate(job: Job):
+            return job.request_id in self._active_ids or None
+
         with self._lock:
-            if self._stopping:
-                refusal = (Outcome.CANCELED, SHUTTING_DOWN)
-            elif job.request_id in self._active_ids:
-                refusal = (Outcome.DUPLICATE_REQUEST,
-                           f"request_id: {shown_id(job.request_id)!r} is already queued or "
-                           f"being solved")
-            elif len(self._queue) >= self.queue_depth and (
-                    self._running is not None or self._queue):
-                refusal = (Outcome.BUSY, f"queue full: {len(self._queue)} requests waiting "
-                                         f"(queue_depth {self.queue_depth}); try again later")
-            else:
-                refusal = None
+            waiting = len(self._queue)
+            ahead = waiting + (self._queue.running is not None)
+            why = self._queue.put(job, admit=duplicate)
+            if why is None:
                 job.accepted = True
-                ahead = len(self._queue) + (self._running is not None)
                 self._active_ids.add(job.request_id)
-                self._queue.append(job)
-                self._lock.notify_all()
-        if refusal is not None:
-            return self.refuse(job, *refusal)
+        if why is WorkQueue.STOPPING:
+            return self.refuse(job, Outcome.CANCELED, SHUTTING_DOWN)
+        if why is WorkQueue.FULL:
+            return self.refuse(job, Outcome.BUSY,
+                               f"queue full: {waiting} requests waiting "
+                               f"(queue_depth {self.queue_depth}); try again later")
+        if why is not None:
+            return self.refuse(job, Outcome.DUPLICATE_REQUEST,
+                               f"request_id: {shown_id(job.request_id)!r} is already queued "
+                               f"or being solved")
         self._log("info", f"[{shown_id(job.request_id)}] {job.source} request queued: "
                           f"{request.model} {request.method} ({ahead} ahead)")
         return job
@@ -237,10 +346,9 @@ class RequestBroker:
         """Cancel ``job``: a queued one is answered CANCELED now, a running one is stopped
         at the solver's next iteration. False if it has already been answered."""
         with self._lock:
-            if job in self._queue:
+            if self._queue.remove(job):
                 job.cancel_requested = True
-                self._queue.remove(job)
-            elif self._running is job:
+            elif self._queue.running is job:
                 job.cancel_requested = True
                 return True
             else:
@@ -252,9 +360,10 @@ class RequestBroker:
     def find(self, request_id: str) -> Job | None:
         """The queued or running job with ``request_id``."""
         with self._lock:
-            if self._running is not None and self._running.request_id == request_id:
-                return self._running
-            for job in self._queue:
+            running = self._queue.running
+            if running is not None and running.request_id == request_id:
+                return running
+            for job in self._queue.items():
                 if job.request_id == request_id:
                     return job
         return None
@@ -262,23 +371,21 @@ class RequestBroker:
     # ------------------------------------------------------------------ state
     @property
     def running(self) -> Job | None:
-        return self._running
+        return self._queue.running
 
     @property
     def queued(self) -> list[str]:
-        with self._lock:
-            return [j.request_id for j in self._queue]
+        return [j.request_id for j in self._queue.items()]
 
     def idle(self) -> bool:
-        with self._lock:
-            return self._running is None and not self._queue
+        return self._queue.idle()
 
     def snapshot(self) -> dict:
         """The running job, the queued ids and the counters (``answers_by_outcome``)."""
         with self._lock:
-            running = self._running
+            running = self._queue.running
             state: dict[str, Any] = {"state": "solving" if running else "idle",
-                     "queued": [j.request_id for j in self._queue],
+                     "queued": [j.request_id for j in self._queue.items()],
                      "received": self.received, "answered": self.answered,
                      "answers_by_outcome": {o.value: n for o, n in self.outcomes.items()},
                      "queue_depth": self.queue_depth}
@@ -294,32 +401,14 @@ class RequestBroker:
         return state
 
     # ------------------------------------------------------------------ worker
-    def _work(self):
-        while True:
-            with self._lock:
-                while not self._queue and not self._stopping:
-                    self._lock.wait()
-                if self._stopping:
-                    break
-                job = self._queue.popleft()
-                self._running = job
-            try:
-                answer = self._solve(job)
-            except Exception as exc:
-                self._log("error", f"[{shown_id(job.request_id)}] planner error: {exc}\n"
-                                   f"{traceback.format_exc()}")
-                answer = Answer(Outcome.UNKNOWN, f"internal planner error: {exc}")
-            with self._lock:
-                self._running = None
-            self._finish(job, answer)
-        self._cancel_pending()
-
-    def _cancel_pending(self):
-        with self._lock:
-            pending = list(self._queue)
-            self._queue.clear()
-        for job in pending:
-            self._finish(job, Answer(Outcome.CANCELED, SHUTTING_DOWN, refused=True))
+    def _solve_job(self, job: Job) -> Answer:
+        """The queue's handler: the job's answer (:meth:`_finish` follows)."""
+        try:
+            return self._solve(job)
+        except Exception as exc:
+            self._log("error", f"[{shown_id(job.request_id)}] planner error: {exc}\n"
+                               f"{traceback.format_exc()}")
+            return Answer(Outcome.UNKNOWN, f"internal planner error: {exc}")
 
     def _solve(self, job: Job) -> Answer:
         if job.canceled():
@@ -332,13 +421,13 @@ class RequestBroker:
                 job.on_progress(progress, time.monotonic() - started)
 
         def should_stop() -> bool:
-            return self._stopping or job.canceled()
+            return self._queue.stopping or job.canceled()
 
         self._log("info", f"[{shown_id(job.request_id)}] solving"
                           + (f" (injected fault: {job.fault})" if job.fault else ""))
         outcome = self.solver.solve(job.resolved, fault=job.fault, on_progress=on_progress,
                                     should_cancel=should_stop)
-        by_shutdown = self._stopping and not job.canceled()
+        by_shutdown = self._queue.stopping and not job.canceled()
         if outcome.error is not None:
             status, message = outcome.error
             status = Outcome.parse(status)
