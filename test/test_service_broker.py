@@ -13,7 +13,7 @@ import pytest
 
 from erm_planner.outcome import Outcome
 from erm_planner.request import PlanRequest
-from erm_planner.service.broker import Answer, RequestBroker
+from erm_planner.service.broker import Answer, RequestBroker, WorkQueue
 from erm_planner.service.solver_worker import ProcessSolver, ThreadSolver
 
 CHEAP = dict(model="block", method="reference", knots=11)
@@ -184,6 +184,56 @@ def test_stop_cancels_the_running_and_the_queued_jobs(make_broker):
     late = submit(broker, "late", CHEAP)
     assert late.done.is_set() and late.answer.outcome is Outcome.CANCELED
     assert all(sink.count(i) == 1 for i in ("long", "queued", "late"))
+
+
+def test_work_queue_serves_in_order_refuses_when_full_and_hands_back_the_queued():
+    """The queue the broker and the simulator node share: FIFO on one worker thread,
+    FULL when ``depth`` items wait behind a running one, an item's exception logged
+    without stopping the worker, STOPPING after stop(), which returns what was queued."""
+    release = threading.Event()
+    handled, finished, logged = [], [], []
+
+    def handle(item):
+        if item == "first":
+            release.wait(TIMEOUT)
+        if item == "bad":
+            raise RuntimeError("a bad item")
+        handled.append(item)
+        return item.upper()
+
+    queue = WorkQueue(handle, depth=2, name="test_queue",
+                      finish=lambda item, value: finished.append((item, value)),
+                      log=lambda level, text: logged.append((level, text)))
+    queue.start()
+    assert queue.put("first") is None
+    assert wait_for(lambda: queue.running == "first")
+    assert queue.put("bad") is None and queue.put("second") is None
+    assert queue.put("third") is WorkQueue.FULL              # two wait behind "first"
+    assert queue.put("other", admit=lambda item: "refused by admit") == "refused by admit"
+    release.set()
+    assert wait_for(queue.idle)
+    assert handled == ["first", "second"]
+    assert finished == [("first", "FIRST"), ("bad", None), ("second", "SECOND")]
+    assert logged and logged[0][0] == "error" and "a bad item" in logged[0][1]
+    release.clear()
+    assert queue.put("first") is None
+    assert wait_for(lambda: queue.running == "first")
+    assert queue.put("left") is None
+    threading.Timer(0.2, release.set).start()
+    assert queue.stop(TIMEOUT) == ["left"]                   # not handled: handed back
+    assert queue.put("late") is WorkQueue.STOPPING
+    assert handled == ["first", "second", "first"]
+
+
+def wait_for(predicate, timeout: float = TIMEOUT) -> bool:
+    done = threading.Event()
+    deadline = timeout
+    while deadline > 0:
+        if predicate():
+            return True
+        done.wait(0.01)
+        deadline -= 0.01
+    return False
 
 
 def test_the_service_package_does_not_import_ros():
