@@ -34,7 +34,6 @@ erm_planner:
     solver_cache_mb: 1024.0         # MB the solving process may hold above its start-up RSS (measured)
     action_result_timeout: 60.0     # s a finished goal's result is kept for a late get_result
     max_request_values: 10000       # most values an array field of a request may hold
-    allow_fault_injection: false    # TESTING ONLY: request ids ending in '#fault=KIND' inject faults
     solver:
       max_iter: 0                   # IPOPT max_iter (0 = scenario / library default, 5000)
       tol: 0.0                      # IPOPT tol (0 = default, 1e-8)

@@ -10,8 +10,8 @@ solves in a worker process (erm_planner/service/solver_worker.py).
 * a solve that meets NaN, or returns one, is NUMERICAL_ERROR and never a plan;
 * the node killed with SIGKILL mid-solve leaves no worker behind.
 
-Faults are injected with request ids ending in '#fault=KIND', which only a node with
-allow_fault_injection:=true honours.
+Faults are injected by the test's own job function (support/faults.py: request ids
+ending in '#fault=KIND' misbehave); the node's default job has no such hook.
 """
 import os
 import signal
@@ -29,6 +29,7 @@ from trajectory_msgs.msg import JointTrajectory
 from erm_planner.tools.client import wait_future, wait_until
 from erm_planner.tools.launch import start_node, stop_node
 from erm_planner.ros.qos import JOINT_TRAJECTORY_QOS
+from support.faults import faulty_job
 from support.ros_harness import (Inbox, NodeHarness, PlannerCalls, add_planner, record_figures,
                                  test_domain_id)
 
@@ -113,7 +114,7 @@ def test_action_cancel_stops_the_solve_within_a_few_iterations(harness):
 
 
 def test_worker_crashes_cost_only_their_request(harness):
-    node = add_planner(harness, allow_fault_injection=True)
+    node = add_planner(harness, job_function=faulty_job)
     calls = Calls(harness)
     assert calls.call(CHEAP % "warm-up").error_code == PlannedTrajectory.NONE
     pids = [calls.status()["worker"]["pid"]]
@@ -153,7 +154,7 @@ def test_worker_crashes_cost_only_their_request(harness):
 
 @pytest.mark.slow
 def test_a_stuck_solver_is_killed_on_cancel_and_on_its_time_limit(harness):
-    add_planner(harness, allow_fault_injection=True, stop_grace=0.5, feedback_min_period=0.0)
+    add_planner(harness, job_function=faulty_job, stop_grace=0.5, feedback_min_period=0.0)
     calls = Calls(harness)
     feedback = []
     goal = calls.client.send_goal(message_from_yaml(PlanRequest, CHEAP % "stuck#fault=hang"),
@@ -176,7 +177,7 @@ def test_a_stuck_solver_is_killed_on_cancel_and_on_its_time_limit(harness):
 
 
 def test_nan_is_numerical_error_and_never_a_plan(harness):
-    add_planner(harness, allow_fault_injection=True)
+    add_planner(harness, job_function=faulty_job)
     calls = Calls(harness)
     joints = Inbox(harness.client, JointTrajectory, "/erm_planner/block/joint_trajectory",
                    JOINT_TRAJECTORY_QOS)

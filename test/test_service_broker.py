@@ -236,6 +236,32 @@ def wait_for(predicate, timeout: float = TIMEOUT) -> bool:
     return False
 
 
+def test_faults_come_from_the_job_function_a_test_supplies(make_broker, planner):
+    """The solvers run the job function they are given (here the tests' faulty_job, in
+    the worker process and on a thread); the default job has no fault hook, so a
+    request id with a fault marker is solved like any other."""
+    from pathlib import Path
+
+    import erm_planner
+    from support.faults import faulty_job
+
+    broken = "py-error#fault=exception"
+    for solver in (ProcessSolver(job_function=faulty_job),
+                   ThreadSolver(planner, job_function=faulty_job)):
+        broker, _ = make_broker(solver=solver)
+        job = submit(broker, broken, CHEAP)
+        assert job.wait(TIMEOUT) and job.answer.outcome is Outcome.UNKNOWN
+        assert "injected fault" in job.answer.message
+        malformed = submit(broker, "bad#fault=nonsense", CHEAP)
+        assert malformed.wait(TIMEOUT) and malformed.answer.outcome is Outcome.INVALID_REQUEST
+        assert "unknown fault" in malformed.answer.message
+    broker, _ = make_broker()
+    plain = submit(broker, broken, CHEAP)
+    assert plain.wait(TIMEOUT) and plain.answer.outcome is Outcome.SUCCESS
+    root = Path(erm_planner.__file__).parent
+    assert not [str(p) for p in root.rglob("*.py") if "#fault=" in p.read_text()]
+
+
 def test_the_service_package_does_not_import_ros():
     import subprocess
 

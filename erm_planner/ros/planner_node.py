@@ -93,7 +93,8 @@ from ..planner import Planner, Progress
 from ..request import InvalidRequestError
 from ..robots import RobotModel, is_description_path, robot_names
 from ..service.broker import Answer, Job, RequestBroker
-from ..service.solver_worker import FAULTS, START_METHODS, ProcessSolver, ThreadSolver
+from ..service.solver_worker import (START_METHODS, JobFunction, ProcessSolver, ThreadSolver,
+                                     run_job)
 from . import conversions as conv
 from .params import (ParamSpec, declare, load_yaml_parameters, on_set_validator,
                      package_config, register_robot_descriptions, robot_descriptions_spec)
@@ -227,9 +228,6 @@ PARAMETERS = [
               "INVALID_REQUEST). Off: requests name robots registered at start-up "
               "(built-in or robot_descriptions), and a path is refused, so no request "
               "makes the node read files (read-only).", read_only=True),
-    ParamSpec("allow_fault_injection", False, "TESTING ONLY: a request_id ending in "
-              "'#fault=KIND' or '#fault=KIND@ITERATION' (" + ", ".join(FAULTS) + ") makes "
-              "its solve fail that way (read-only).", read_only=True),
 ]
 
 
@@ -241,7 +239,9 @@ class PlannerNode(Node):
     """Serves planning requests over a topic, a service and an action."""
 
     def __init__(self, *, defaults_file: str | None = None, planner: Planner | None = None,
-                 **kwargs):
+                 job_function: JobFunction = run_job, **kwargs):
+        """``job_function``: what the solver runs for each request (the planner's solve;
+        a module-level function, so that the worker process can unpickle it)."""
         super().__init__(NODE_NAME, **kwargs)
         self._destroyed = False
         yaml_file = defaults_file if defaults_file is not None else \
@@ -263,12 +263,12 @@ class PlannerNode(Node):
             solver = ProcessSolver(self._p["worker_start_method"],
                                    float(self._p["stop_grace"]), log=self._log,
                                    cache_bytes=cache_bytes, library=library,
-                                   memory_budget=cache_bytes)
+                                   memory_budget=cache_bytes, job_function=job_function)
         else:
-            solver = ThreadSolver(self.planner, memory_budget=cache_bytes, log=self._log)
+            solver = ThreadSolver(self.planner, memory_budget=cache_bytes, log=self._log,
+                                  job_function=job_function)
         # The ROS-free queue / answers / cancel logic; this node only wires channels to it.
         self.broker = RequestBroker(solver, queue_depth=int(self._p["queue_depth"]),
-                                    allow_fault_injection=bool(self._p["allow_fault_injection"]),
                                     on_answer=self._on_answer, log=self._log)
         self._action_lock = threading.Lock()
         self._action_jobs: dict[bytes, Job] = {}
@@ -311,9 +311,6 @@ class PlannerNode(Node):
             feedback_pub_qos_profile=ACTION_FEEDBACK_QOS,
             status_pub_qos_profile=ACTION_STATUS_QOS,
             result_timeout=int(math.ceil(float(self._p["action_result_timeout"]))))
-        if self._p["allow_fault_injection"]:
-            self.get_logger().warning("allow_fault_injection is on: request ids ending in "
-                                      "'#fault=KIND' make their solves fail (testing only)")
         self._gains_thread.start()
         self.broker.start()
         self.get_logger().info(

@@ -4,7 +4,8 @@
   DUPLICATE_REQUEST for an id already queued or being solved, cancel (queued and
   running), the hand-off to the solver worker.
 * :mod:`.solver_worker`: where the solves run (a worker process with crash isolation
-  and a hard stop, or a thread), and the test-only fault injection.
+  and a hard stop, or a thread), each running a job function (the planner's solve
+  unless a caller, e.g. a test, gives another).
 
 Nothing here imports rclpy: the planner node (:mod:`erm_planner.ros.planner_node`)
 wires its topic, service and action to a :class:`~.broker.RequestBroker` and turns

@@ -47,7 +47,6 @@ from ..planner import Progress
 from ..request import InvalidRequestError, PlanRequest, ResolvedRequest, resolve_request
 from ..result import PlanResult
 from ..scenario import load_scenario
-from .solver_worker import fault_of, parse_fault
 
 SHUTTING_DOWN = "the planner is shutting down"
 
@@ -79,7 +78,6 @@ class Job:
     is_canceled: Callable[[], bool] = lambda: False
     request: PlanRequest | None = None
     resolved: ResolvedRequest | None = None
-    fault: str | None = None
     received: float = field(default_factory=time.monotonic)
     accepted: bool = False
     started: float | None = None
@@ -229,12 +227,11 @@ class WorkQueue:
 class RequestBroker:
     """A bounded queue of plan requests (a :class:`WorkQueue`) in front of one solver."""
 
-    def __init__(self, solver, *, queue_depth: int = 4, allow_fault_injection: bool = False,
+    def __init__(self, solver, *, queue_depth: int = 4,
                  on_answer: Callable[[Job, Answer], Any] | None = None,
                  log: Callable[[str, str], None] | None = None):
         self.solver = solver
         self.queue_depth = int(queue_depth)
-        self.allow_fault_injection = bool(allow_fault_injection)
         self._on_answer = on_answer
         self._log = log or (lambda level, text: None)
         self._queue = WorkQueue(self._solve_job, depth=self.queue_depth,
@@ -294,14 +291,6 @@ class RequestBroker:
         none; ``solver_options`` are IPOPT options; ``scenario_dir`` holds the
         ``<model>.yaml`` scenarios ('' = the package's)."""
         try:
-            if self.allow_fault_injection:
-                job.fault = fault_of(job.request_id)
-                if job.fault is not None:
-                    try:
-                        parse_fault(job.fault)
-                    except ValueError as exc:
-                        raise InvalidRequestError(Outcome.INVALID_REQUEST.value, "request_id",
-                                                  str(exc)) from None
             if max_solve_time > 0 and request.max_solve_time is None:
                 request.max_solve_time = float(max_solve_time)
             request.solver_options = dict(solver_options or {})
@@ -423,9 +412,8 @@ class RequestBroker:
         def should_stop() -> bool:
             return self._queue.stopping or job.canceled()
 
-        self._log("info", f"[{shown_id(job.request_id)}] solving"
-                          + (f" (injected fault: {job.fault})" if job.fault else ""))
-        outcome = self.solver.solve(job.resolved, fault=job.fault, on_progress=on_progress,
+        self._log("info", f"[{shown_id(job.request_id)}] solving")
+        outcome = self.solver.solve(job.resolved, on_progress=on_progress,
                                     should_cancel=should_stop)
         by_shutdown = self._queue.stopping and not job.canceled()
         if outcome.error is not None:

@@ -27,7 +27,7 @@ request of that shape rebuilds).
 
 Protocol (one duplex pipe, one Event):
 
-* node -> worker: ``("plan", job, ResolvedRequest, fault)`` and ``("stop",)``;
+* node -> worker: ``("plan", job, ResolvedRequest)`` and ``("stop",)``;
 * worker -> node: ``("progress", job, Progress)`` per solver iteration, then
   ``("memory", job, report, recycle)`` (below), then one of
   ``("result", job, PlanResult, builds, cache)``, ``("stopped", job, code, text, builds,
@@ -57,17 +57,15 @@ answer is sent, and the node, before it passes that answer on, starts a fresh wo
 request is lost or answered twice, and the recycle is counted (``recycles`` in
 ``~/status``) and logged.
 
-Fault injection, for tests only (the node's ``allow_fault_injection`` parameter,
-default false): a request_id ending in ``#fault=KIND`` makes the solve misbehave,
-see :data:`FAULTS`.
+What a job runs is a *job function* (:data:`JobFunction`, by default :func:`run_job`:
+the planner's solve); both solvers take another one, e.g. a test's that wraps it to
+make solves misbehave. The worker process unpickles it by name, so it is a
+module-level function.
 """
 
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import dataclasses
-import math
 import multiprocessing
 import multiprocessing.connection
 import os
@@ -89,92 +87,31 @@ from ..planner import Planner, Progress
 from ..request import InvalidRequestError, ResolvedRequest
 from ..result import PlanResult
 
-FAULT_MARKER = "#fault="
-FAULTS = {
-    "abort": "os.abort() in the solver at its third iteration (SIGABRT)",
-    "segfault": "a NULL pointer read in the solver at its third iteration (SIGSEGV)",
-    "exit": "os._exit(3) in the solver at its third iteration",
-    "exception": "a Python exception raised before the solve",
-    "hang": "the solver stops answering (ignores cancels and time limits) at its third "
-            "iteration",
-    "nan": "a NaN in the NLP's parameters (the solver meets NaN: Invalid_Number_Detected)",
-    "nan-result": "a converged solve whose returned trajectory holds a NaN",
-}
-FAULT_ITERATION = 2          # iteration (0-based progress report) at which faults fire
 START_METHODS = ("forkserver", "spawn")
 
 
-def fault_of(request_id: str) -> str | None:
-    """The fault a request_id asks for (``...#fault=KIND`` or ``...#fault=KIND@ITERATION``),
-    or None."""
-    if FAULT_MARKER not in request_id:
-        return None
-    return request_id.rsplit(FAULT_MARKER, 1)[1]
-
-
-def parse_fault(fault: str) -> tuple[str, int]:
-    """``KIND`` or ``KIND@ITERATION`` -> (kind, iteration); ValueError if malformed."""
-    kind, _, at = fault.partition("@")
-    if kind not in FAULTS:
-        raise ValueError(f"unknown fault {kind!r}; expected one of {sorted(FAULTS)}")
-    iteration = FAULT_ITERATION
-    if at:
-        if not at.isdigit():
-            raise ValueError(f"fault iteration must be a number, got {at!r}")
-        iteration = int(at)
-    return kind, iteration
-
-
 # ---------------------------------------------------------------- the job itself
-def run_job(planner: Planner, request: ResolvedRequest, fault: str | None,
+# (planner, request, on_progress, should_stop) -> PlanResult: what one job runs
+JobFunction = Callable[[Planner, ResolvedRequest, Callable[[Progress], None] | None,
+                        Callable[[], bool]], PlanResult]
+
+
+def run_job(planner: Planner, request: ResolvedRequest,
             on_progress: Callable[[Progress], None] | None,
             should_stop: Callable[[], bool]) -> PlanResult:
-    """Solve ``request`` with ``planner`` (with the injected ``fault``, if any)."""
-    kind, at = parse_fault(fault) if fault else ("", 0)
-    if kind == "exception":
-        raise RuntimeError("injected fault: exception")
-    if kind == "nan":
-        request = dataclasses.replace(
-            request, state_weights=[math.nan] + list(request.state_weights[1:]))
-    count = {"n": 0}
-    crash = kind in ("abort", "segfault", "exit", "hang")
-
-    def progress(p: Progress):
-        if crash and count["n"] == at:
-            _fire(kind)
-        count["n"] += 1
-        if on_progress is not None:
-            on_progress(p)
-
-    wants_progress = on_progress is not None or crash
-    result = planner.plan(request, on_progress=progress if wants_progress else None,
-                          should_stop=should_stop)
-    if kind == "nan-result" and result.q is not None and result.q.size:
-        result.q = result.q.copy()
-        result.q[result.q.shape[0] // 2, 0] = math.nan
-    return result
-
-
-def _fire(fault: str):
-    if fault == "abort":
-        os.abort()
-    if fault == "segfault":
-        ctypes.string_at(0)
-    if fault == "exit":
-        os._exit(3)
-    if fault == "hang":
-        while True:              # deaf to the cancel Event and to the deadline
-            time.sleep(3600)
+    """Solve ``request`` with ``planner`` (the default job function)."""
+    return planner.plan(request, on_progress=on_progress, should_stop=should_stop)
 
 
 # ---------------------------------------------------------------- worker process
 def worker_main(conn, cancel, parent_pid: int, cache_bytes: int | None = None,
                 library: LibrarySettings | None = None,
-                memory_budget: int | None = None):
-    """The worker process: solve the jobs the node sends, one at a time (its solver
-    cache holds at most ``cache_bytes`` by its own count: SolverCache.max_bytes; the
-    process at most ``memory_budget`` bytes above its baseline, measured), starting
-    them from its plan ``library`` (None: every job starts cold)."""
+                memory_budget: int | None = None, job_function: JobFunction = run_job):
+    """The worker process: solve the jobs the node sends, one at a time, with
+    ``job_function`` (its solver cache holds at most ``cache_bytes`` by its own count:
+    SolverCache.max_bytes; the process at most ``memory_budget`` bytes above its
+    baseline, measured), starting them from its plan ``library`` (None: every job
+    starts cold)."""
     # Ctrl-C in a terminal signals the whole process group: the node decides when
     # the worker stops (it cancels the solve, then sends "stop").
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -212,10 +149,10 @@ def worker_main(conn, cancel, parent_pid: int, cache_bytes: int | None = None,
             return                       # the node is gone
         if message[0] != "plan":
             return
-        _, job, request, fault = message
+        _, job, request = message
         try:
-            answered = _run_in_thread(planner, job, request, fault, send, cancel, orphaned,
-                                      budget)
+            answered = _run_in_thread(planner, job, request, job_function, send, cancel,
+                                      orphaned, budget)
         except (BrokenPipeError, EOFError, OSError):
             return
         if answered is None:
@@ -281,8 +218,9 @@ def cache_info(planner: Planner) -> dict:
             "library": planner.library.status() if planner.library is not None else None}
 
 
-def _run_in_thread(planner: Planner, job: int, request: ResolvedRequest, fault: str | None,
-                   send: Callable[[tuple], None], cancel, orphaned: Callable[[], bool],
+def _run_in_thread(planner: Planner, job: int, request: ResolvedRequest,
+                   job_function: JobFunction, send: Callable[[tuple], None], cancel,
+                   orphaned: Callable[[], bool],
                    budget: MemoryBudget | None = None) -> bool | None:
     """Solve one job on a thread of the worker and answer it: with its result, or, when
     its time limit passes (or it is canceled) while an NLP is being built (no iteration
@@ -305,8 +243,8 @@ def _run_in_thread(planner: Planner, job: int, request: ResolvedRequest, fault: 
 
     def work():
         try:
-            result = run_job(planner, request, fault, on_progress,
-                             lambda: stop.is_set() or cancel.is_set() or orphaned())
+            result = job_function(planner, request, on_progress,
+                                  lambda: stop.is_set() or cancel.is_set() or orphaned())
             box["reply"] = ("result", job, result, planner.solvers.builds,
                             cache_info(planner))
         except InvalidRequestError as exc:
@@ -372,7 +310,7 @@ class ProcessSolver:
     def __init__(self, start_method: str = "forkserver", stop_grace: float = 2.0,
                  log: Callable[[str, str], None] | None = None, poll_period: float = 0.02,
                  cache_bytes: int | None = None, library: LibrarySettings | None = None,
-                 memory_budget: int | None = None):
+                 memory_budget: int | None = None, job_function: JobFunction = run_job):
         if start_method not in START_METHODS:
             raise ValueError(f"worker_start_method: expected one of {START_METHODS}, "
                              f"got {start_method!r}")
@@ -381,6 +319,7 @@ class ProcessSolver:
             # No effect once this process's forkserver runs (then it already has it).
             self._ctx.set_forkserver_preload([__name__])
         self.start_method = start_method
+        self.job_function = job_function    # what each job runs (a module-level function)
         self.cache_bytes = cache_bytes
         self.library = library
         # bytes the worker may hold above its baseline (measured), None: no limit
@@ -425,7 +364,8 @@ class ProcessSolver:
             cancel = self._ctx.Event()
             process = self._ctx.Process(target=worker_main,
                                         args=(child, cancel, os.getpid(), self.cache_bytes,
-                                              self.library, self.memory_budget),
+                                              self.library, self.memory_budget,
+                                              self.job_function),
                                         name="erm_planner_solver", daemon=True)
             with main_module_hidden():
                 process.start()
@@ -485,7 +425,7 @@ class ProcessSolver:
             self._discard()
 
     # -- one solve
-    def solve(self, request: ResolvedRequest, *, fault: str | None = None,
+    def solve(self, request: ResolvedRequest, *,
               on_progress: Callable[[Progress], None] | None = None,
               should_cancel: Callable[[], bool] = lambda: False) -> WorkerAnswer:
         """Solve ``request`` in the worker; never raises for what the worker does."""
@@ -498,7 +438,7 @@ class ProcessSolver:
         conn, process, cancel = self._conn, self._process, self._cancel
         cancel.clear()
         try:
-            conn.send(("plan", job, request, fault))
+            conn.send(("plan", job, request))
         except (OSError, ValueError) as exc:
             self._kill()
             return WorkerAnswer(error=(Outcome.SOLVER_FAILED,
@@ -668,8 +608,10 @@ class ThreadSolver:
     isolation = "thread"
 
     def __init__(self, planner: Planner, memory_budget: int | None = None,
-                 log: Callable[[str, str], None] | None = None):
+                 log: Callable[[str, str], None] | None = None,
+                 job_function: JobFunction = run_job):
         self.planner = planner
+        self.job_function = job_function
         self.starts = self.crashes = self.kills = 0
         # the node's own process: its baseline includes rclpy and the node; a process
         # cannot recycle itself, so above the budget with nothing to drop is only logged
@@ -689,11 +631,11 @@ class ThreadSolver:
     def close(self, timeout: float = 5.0):
         pass
 
-    def solve(self, request: ResolvedRequest, *, fault: str | None = None,
+    def solve(self, request: ResolvedRequest, *,
               on_progress: Callable[[Progress], None] | None = None,
               should_cancel: Callable[[], bool] = lambda: False) -> WorkerAnswer:
         try:
-            result = run_job(self.planner, request, fault, on_progress, should_cancel)
+            result = self.job_function(self.planner, request, on_progress, should_cancel)
         except InvalidRequestError as exc:
             return WorkerAnswer(error=(Outcome.parse(exc.code), str(exc)))
         finally:

@@ -91,7 +91,7 @@ cases:
   - {name: empty-request-id, request_id: "", code: NONE}
   - {name: duplicate-request-id, inflight_duplicate: true,
      code: DUPLICATE_REQUEST, field: request_id}
-  # fault injection is off by default: the marker is just part of an id
+  # the node's own job function injects no fault: the marker is just part of an id
   - {name: fault-marker-without-injection, request_id_suffix: "#fault=abort", code: NONE}
 
   # --- valid requests that must not come back as a plan, or as an error

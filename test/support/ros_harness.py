@@ -160,13 +160,15 @@ class AnswerLog:
                 self._cond.wait(remaining)
 
 
-def add_planner(harness: NodeHarness, **params):
-    """A PlannerNode with these parameter overrides, spun by ``harness``."""
+def add_planner(harness: NodeHarness, job_function=None, **params):
+    """A PlannerNode with these parameter overrides, spun by ``harness``; its solves run
+    ``job_function`` (e.g. :func:`support.faults.faulty_job`) if given."""
     from rclpy.parameter import Parameter
 
     from erm_planner.ros.planner_node import PlannerNode
+    extra = {"job_function": job_function} if job_function is not None else {}
     return harness.add(PlannerNode(context=harness.context, parameter_overrides=[
-        Parameter(k, value=v) for k, v in params.items()]))
+        Parameter(k, value=v) for k, v in params.items()], **extra))
 
 
 class PlannerCalls:
