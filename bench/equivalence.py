@@ -56,6 +56,14 @@ FAMILY = {
     "hopper_ref_31": ({"model": "hopper", "method": "reference", "knots": 31}, False),
     "hopper_combined_31": ({"model": "hopper", "method": "erm", "knots": 31,
                             "height_sigma": 0.05, "friction_sigma": 0.01}, True),
+    # the terrain-profile geometry (a bump, linear and smoothed interpolation)
+    **{f"block_profile_{interp}": ({"model": "block", "method": "erm", "knots": 31,
+                                    "terrain_profile": {
+                                        "x": [0.0, 1.0, 2.0], "height_mean": [0.0, 0.1, 0.0],
+                                        "height_sigma": [0.0, 0.01, 0.0],
+                                        "friction_mean": 0.5, "friction_sigma": 0.1,
+                                        "interpolation": interp}}, False)
+       for interp in ("linear", "smooth")},
 }
 
 
@@ -95,6 +103,8 @@ def main(argv=None) -> int:
     mode.add_argument("--compare", metavar="DIR", help="solve the family and compare to DIR")
     parser.add_argument("--only", nargs="*", default=None, help="names of the family to run")
     parser.add_argument("--tol", type=float, default=1e-9)
+    parser.add_argument("--json", metavar="PATH", default=None,
+                        help="with --compare: also write the comparison to PATH")
     args = parser.parse_args(argv)
     names = args.only or list(FAMILY)
 
@@ -109,6 +119,7 @@ def main(argv=None) -> int:
 
     worst = 0.0
     bad = []
+    rows = {}
     print(f"\n{'request':24s} {'status':>8s} {'iters':>6s} {'max |d array|':>14s} "
           f"{'|d cost|':>10s}")
     for name, new in records.items():
@@ -123,10 +134,20 @@ def main(argv=None) -> int:
         worst = max(worst, diff, dcost)
         if not (same_status and same_iters and diff <= args.tol and dcost <= args.tol):
             bad.append(name)
+        rows[name] = {"status": new["status"], "same_status": same_status,
+                      "same_iterations": same_iters, "iterations": new["iterations"],
+                      "max_array_difference": diff, "cost_difference": dcost}
         print(f"{name:24s} {'same' if same_status else 'DIFF':>8s} "
               f"{'same' if same_iters else 'DIFF':>6s} {diff:14.3g} {dcost:10.3g}")
     print(f"\nlargest difference {worst:.3g} (tolerance {args.tol:g}); "
           f"{len(records) - len(bad)} of {len(records)} requests equal")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(
+            {"command": "bench/equivalence.py --compare DIR --json " + args.json,
+             "tolerance": args.tol, "largest_difference": worst,
+             "equal": len(records) - len(bad), "requests": len(records),
+             "differ": bad, "plans": rows}, indent=1) + "\n")
     if bad:
         print("differ: " + ", ".join(bad))
         return 1

@@ -80,3 +80,30 @@ def test_cart_scenario_ships_the_momentum_form_and_speed_limits():
         scenario = load_scenario(name)
         assert scenario.dynamics == "velocity" and scenario.velocity_limits == []
         assert scenario.tracking_state_weights == []
+
+
+def test_a_dynamics_form_is_a_registered_component():
+    """The transcription writes the defect's dynamics row with the form registered under
+    the request's name (erm_planner/optimization/components): a form registered here
+    (the velocity form's row doubled) is used as it is, the kinematics row unchanged."""
+    from erm_planner.optimization.components import (DYNAMICS, TERRAINS, DynamicsForm,
+                                                     register_dynamics)
+
+    assert {"velocity", "momentum"} <= set(DYNAMICS) and {"flat", "profile"} <= set(TERRAINS)
+
+    @register_dynamics
+    class Doubled(DynamicsForm):
+        name = "test-doubled"
+
+        def defect(self, q, v, q_next, v_next, u, h, contact_impulse):
+            velocity = DYNAMICS["velocity"](self.model)
+            return 2 * velocity.defect(q, v, q_next, v_next, u, h, contact_impulse)
+
+    try:
+        model, _, velocity = _defects("cart", "velocity")
+        _, _, doubled = _defects("cart", "test-doubled")
+    finally:
+        DYNAMICS.pop("test-doubled")
+    nq = model.nq
+    np.testing.assert_array_equal(doubled[:nq], velocity[:nq])
+    np.testing.assert_allclose(doubled[nq:], 2 * velocity[nq:], rtol=1e-12, atol=1e-12)

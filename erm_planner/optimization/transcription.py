@@ -29,6 +29,11 @@ uncertainty, beta, relaxation, weights, goal, friction set) is an NLP *parameter
 and the boundary states and joint limits are variable *bounds*, so one built
 solver serves every request of the same shape (model, knots, handling, force
 units, size of the friction set).
+
+The dynamics form and the terrain are components (:mod:`.components`: a
+:class:`~.components.DynamicsForm` writes the defect's second row, a
+:class:`~.components.TerrainModel` gives the contact geometry at each knot), as the
+contact treatments (:mod:`.treatments`) add the complementarity pairs.
 """
 
 from __future__ import annotations
@@ -39,14 +44,16 @@ import casadi as ca
 import numpy as np
 
 from ..robots import RobotModel
-from ..terrain_profile import DEFAULT_INTERPOLATION, INTERPOLATIONS, contact_frames
+from ..terrain_profile import DEFAULT_INTERPOLATION, INTERPOLATIONS
+from .components import DYNAMICS, dynamics_form, terrain_model
 from .distributions import get_distribution
 from .treatments import (CONTACT_BLOCKS, COST_ORDER, PAIR_NAMES, ContactHandling, Curvature,
                          KnotTerms, PairTerms)
 
 FORCE_UNITS = ("force", "impulse")
-# how the dynamics defect is written (see the module docstring); "velocity" is the paper's
-DYNAMICS_FORMS = ("velocity", "momentum")
+# how the dynamics defect is written (see the module docstring and .components.dynamics);
+# "velocity" is the paper's
+DYNAMICS_FORMS = tuple(DYNAMICS)
 # How IPOPT gets second derivatives: "exact" (CasADi's exact Hessian of the Lagrangian) or
 # "gauss-newton" (exact for the running cost and the constraints' own curvature, the
 # treatments' Gauss-Newton models for their cost terms, none from complementarity
@@ -278,9 +285,7 @@ class TranscriptionBuilder:
         if hessian not in HESSIANS:
             raise ValueError(f"hessian: expected one of {HESSIANS}, got {hessian!r}")
         self.hessian = hessian
-        if dynamics not in DYNAMICS_FORMS:
-            raise ValueError(f"dynamics: expected one of {DYNAMICS_FORMS}, got {dynamics!r}")
-        self.dynamics = dynamics
+        self.dynamics = dynamics_form(dynamics, model)       # ValueError naming the forms
         if handling.needs_friction_set and n_frictions < 1:
             raise ValueError(f"{handling.name} handling needs at least one friction in the set")
         self.model, self.knots, self.handling = model, knots, handling
@@ -295,6 +300,9 @@ class TranscriptionBuilder:
                                   **names, dynamics=dynamics,
                                   profile_samples=profile_samples,
                                   interpolation=interpolation if profile_samples else "")
+        # what the contacts meet: the scalar terrain parameters, or a sampled profile
+        self.terrain = terrain_model("profile" if profile_samples else "flat",
+                                     self.shape.interpolation)
         self.variables = VariableLayout(model, knots, handling.extra_variables)
         self.parameters = ParameterLayout(model.nx, model.nu, self.shape.n_frictions, knots,
                                           profile_samples)
@@ -339,7 +347,6 @@ class TranscriptionBuilder:
         running_cost, treatment_cost = 0, 0
         Qd, Rd, xf = P["state_weights"], P["control_weights"], P["goal_state"]
         X_prox = ca.reshape(P["proximal_point"], model.nx, N)
-        lagrangian_dq = _lagrangian_gradient(model) if self.dynamics == "momentum" else None
         for k in range(N - 1):
             q, v = X[:nq, k], X[nq:, k]
             q_next, v_next = X[:nq, k + 1], X[nq:, k + 1]
@@ -349,36 +356,17 @@ class TranscriptionBuilder:
                                      at_k["lambda_tangent_neg"])
             gamma = at_k["gamma"]
 
+            contacts = self.terrain.contacts(model, q_next, P, lam_n, lam_tp, lam_tm)
             kinematics = q_next - q - h * v_next
-            if self.shape.profile_samples:
-                # a terrain profile: phi to the local surface, J_N / J_T on its normal and
-                # tangent, mu, sigma_mu and sigma_phi at the contact's x (terrain_profile)
-                frames = contact_frames(model, q_next, P, self.shape.interpolation)
-                contact_force = (frames.normal_jacobian.T @ lam_n
-                                 + frames.tangent_jacobian.T @ (lam_tp - lam_tm))
-                phi = frames.phi
-                tangent_jacobian = frames.tangent_jacobian
-                friction_mean, friction_sigma = frames.friction_mean, frames.friction_sigma
-                height_sigma = frames.height_sigma
-            else:
-                contact_force = model.contact_generalized_force(q_next, lam_n, lam_tp, lam_tm)
-            if lagrangian_dq is None:
-                dynamics = (model.mass_matrix(q_next) @ (v_next - v)
-                            + h * (model.bias_forces(q_next, v_next) - model.B @ u)
-                            - force_scale * contact_force)
-            else:
-                dynamics = (model.mass_matrix(q_next) @ v_next - model.mass_matrix(q) @ v
-                            - h * (lagrangian_dq(q_next, v_next) + model.B @ u)
-                            - force_scale * contact_force)
+            dynamics = self.dynamics.defect(q, v, q_next, v_next, u, h,
+                                            force_scale * contacts.contact_force)
             defect = ca.vertcat(kinematics, dynamics)
             defects.append(defect)
             self.constrain(defect, 0.0, 0.0, "defect")
 
-            if not self.shape.profile_samples:
-                phi = model.phi(q_next, P["height_mean"])
-                tangent_jacobian = model.tangent_jacobian(q_next)
-                friction_mean, friction_sigma = P["friction_mean"], P["friction_sigma"]
-                height_sigma = P["height_sigma"]
+            phi, tangent_jacobian = contacts.phi, contacts.tangent_jacobian
+            friction_mean, friction_sigma = contacts.friction_mean, contacts.friction_sigma
+            height_sigma = contacts.height_sigma
             tangential_velocity = tangent_jacobian @ v_next
             friction_cone = friction_mean * lam_n - lam_tp - lam_tm
 
@@ -476,13 +464,6 @@ def shape_distributions(handling: ContactHandling, height_distribution: str,
     return {f"{quantity}_distribution": (given[quantity] if handling.uses_distribution(pair)
                                          else DEFAULT_DISTRIBUTION)
             for pair, quantity in UNCERTAIN_QUANTITY.items()}
-
-
-def _lagrangian_gradient(model: RobotModel) -> ca.Function:
-    """(q, v) -> dL/dq = dT/dq - dV/dq of the model's energy (the momentum form's force)."""
-    q, v = ca.SX.sym("q", model.nq), ca.SX.sym("v", model.nq)
-    kinetic, potential = model.energy(q, v)
-    return ca.Function(f"{model.name}_dL_dq", [q, v], [ca.gradient(kinetic - potential, q)])
 
 
 def build_transcription(model: RobotModel, knots: int, handling: ContactHandling,
