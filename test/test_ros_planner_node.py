@@ -104,7 +104,10 @@ def test_readme_request_on_goal_topic_equals_library(harness, shared_planner,
     gains = gains_inbox.wait_for(lambda m: m.request_id == "block-reference", TIMEOUT)
     assert gains is not None and (gains.num_intervals, gains.control_dim,
                                   gains.state_dim) == (100, 1, 4)
-    assert np.all(np.isfinite(conv.gains_from_msg(gains)))
+    # computed in the solver worker: the TVLQR of the plan the node answered
+    from erm_planner.simulation.tracking import tvlqr
+    expected = tvlqr(conv.result_from_trajectory(answer), shared_planner.model("block"))
+    np.testing.assert_allclose(conv.gains_from_msg(gains), expected.K, rtol=1e-9, atol=1e-12)
     forces = forces_inbox.wait_for(lambda m: m.request_id == "block-reference", TIMEOUT)
     assert forces is not None and len(forces.normal_force) == 100
 
@@ -116,10 +119,10 @@ def test_readme_request_on_goal_topic_equals_library(harness, shared_planner,
 
 def test_the_answer_does_not_wait_for_the_feedback_gains(harness, shared_planner,
                                                         library_reference, monkeypatch):
-    """With the node's TVLQR held (the real one, run once the test lets it), the plan is
-    answered by the service and on ~/trajectory all the same; let go, ~/feedback_gains
-    carries that plan's gains, stamped with the answer's stamp. (Before, the gains were
-    computed in the answer's path: this test then got no answer while they were held.)"""
+    """With the solver's TVLQR held (the real one, run once the test lets it; the node
+    solves on a thread here, so the hold reaches it), the plan is answered by the service
+    and on ~/trajectory all the same; let go, ~/feedback_gains carries that plan's gains,
+    stamped with the answer's stamp."""
     from erm_planner.simulation import tracking
 
     held, release = threading.Event(), threading.Event()
@@ -131,7 +134,7 @@ def test_the_answer_does_not_wait_for_the_feedback_gains(harness, shared_planner
         return real_tvlqr(*args, **kwargs)
 
     monkeypatch.setattr(tracking, "tvlqr", held_tvlqr)
-    make_planner(harness, shared_planner)
+    make_planner(harness, shared_planner, solver_isolation="thread")
     from erm_planner_msgs.msg import FeedbackGains
     gains_inbox = Inbox(harness.client, FeedbackGains, "/erm_planner/feedback_gains", LATCHED)
     answers = Inbox(harness.client, PlannedTrajectory, "/erm_planner/trajectory", LATCHED)

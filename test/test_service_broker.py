@@ -9,6 +9,7 @@ queued job is answered CANCELED at once, a canceled running job stops, and stop(
 import sys
 import threading
 
+import numpy as np
 import pytest
 
 from erm_planner.outcome import Outcome
@@ -234,6 +235,48 @@ def wait_for(predicate, timeout: float = TIMEOUT) -> bool:
         done.wait(0.01)
         deadline -= 0.01
     return False
+
+
+def test_the_gains_are_computed_in_the_solver_worker_after_the_answer(planner):
+    """A job made with gains=True: the worker process solves it, answers, then computes
+    the plan's TVLQR gains, which reach on_gains after the answer (job.done is set by
+    then); they are the gains of the answered plan (tvlqr here, in the test process)."""
+    from erm_planner.simulation.tracking import tvlqr
+
+    events, gains_of = [], {}
+
+    def on_answer(job, answer):
+        events.append(("answer", job.request_id))
+
+    def on_gains(job, gains, why_not):
+        events.append(("gains", job.request_id, job.done.is_set()))
+        gains_of[job.request_id] = (gains, why_not)
+
+    broker = RequestBroker(ProcessSolver(), queue_depth=2, on_answer=on_answer,
+                           on_gains=on_gains).start()
+    try:
+        jobs = []
+        for rid, fields in (("with-gains", CHEAP), ("on-a-profile", dict(
+                CHEAP, terrain_profile={"x": [-5.0, 10.0], "height_mean": 0.0,
+                                        "height_sigma": 0.0, "friction_mean": 0.5,
+                                        "friction_sigma": 0.0}))):
+            job = broker.new_job(rid, "test", gains=True)
+            jobs.append(broker.submit(job, PlanRequest(request_id=rid, **fields)))
+        without = broker.new_job("without-gains", "test")
+        broker.submit(without, PlanRequest(request_id="without-gains", **CHEAP))
+        assert without.wait(TIMEOUT) and all(job.wait(TIMEOUT) for job in jobs)
+    finally:
+        broker.stop()
+    assert all(job.answer.outcome is Outcome.SUCCESS for job in jobs + [without])
+    assert [e for e in events if e[0] == "gains"] == [("gains", "with-gains", True),
+                                                      ("gains", "on-a-profile", True)]
+    assert events.index(("answer", "with-gains")) < events.index(("gains", "with-gains", True))
+    gains, why_not = gains_of["with-gains"]
+    expected = tvlqr(jobs[0].answer.result, planner.model("block"))
+    assert why_not == "" and gains.K.shape == expected.K.shape == (10, 1, 4)
+    np.testing.assert_allclose(gains.K, expected.K, rtol=1e-9, atol=1e-12)
+    gains, why_not = gains_of["on-a-profile"]
+    assert gains is None and "terrain profile" in why_not
 
 
 def test_faults_come_from_the_job_function_a_test_supplies(make_broker, planner):

@@ -23,8 +23,8 @@ Interfaces (relative names, so ``/erm_planner/...`` by default):
   time-varying LQR gains as efforts of the actuated joints (parameter
   ``publish_feedback_gains``). These two carry the answer's stamp. The joint
   trajectory and the contact forces go out just before ``~/trajectory``; the gains (a
-  Riccati sweep along the plan) are computed after the plan is answered, on a thread of
-  their own, so no answer waits for them.
+  Riccati sweep along the plan) are computed where the plan was solved (the solver
+  worker), after the plan is answered, so no answer waits for them.
 * ``~/status`` (std_srvs/srv/Trigger): a JSON summary of the running and queued work.
 
 This node only wires ROS channels to the ROS-free request broker
@@ -63,7 +63,6 @@ from __future__ import annotations
 
 import json
 import math
-import queue
 import sys
 import threading
 import time
@@ -91,7 +90,7 @@ from ..memory import memory_sample
 from ..outcome import Outcome
 from ..planner import Planner, Progress
 from ..request import InvalidRequestError
-from ..robots import RobotModel, is_description_path, robot_names
+from ..robots import is_description_path, robot_names
 from ..service.broker import Answer, Job, RequestBroker
 from ..service.solver_worker import (START_METHODS, JobFunction, ProcessSolver, ThreadSolver,
                                      run_job)
@@ -232,7 +231,6 @@ PARAMETERS = [
 
 
 MAX_LOG_CHARS = 8000       # a log line (a traceback included) is cut beyond this
-GAINS_DRAIN_TIMEOUT = 30.0  # s destroy_node waits for the gains of answered plans
 
 
 class PlannerNode(Node):
@@ -269,7 +267,8 @@ class PlannerNode(Node):
                                   job_function=job_function)
         # The ROS-free queue / answers / cancel logic; this node only wires channels to it.
         self.broker = RequestBroker(solver, queue_depth=int(self._p["queue_depth"]),
-                                    on_answer=self._on_answer, log=self._log)
+                                    on_answer=self._on_answer, on_gains=self._on_gains,
+                                    log=self._log)
         self._action_lock = threading.Lock()
         self._action_jobs: dict[bytes, Job] = {}
 
@@ -286,13 +285,6 @@ class PlannerNode(Node):
                                                         "~/contact_forces", latched)
         self.feedback_gains_pub = self.create_publisher(FeedbackGains, "~/feedback_gains",
                                                         latched)
-        # The TVLQR gains of answered plans, computed and published in answer order
-        # after the answer (see _on_answer); None ends the thread (destroy_node), and
-        # once _gains_closing is set (the drain timed out) what is left is dropped.
-        self._gains_queue: queue.Queue = queue.Queue()
-        self._gains_closing = threading.Event()
-        self._gains_thread = threading.Thread(target=self._publish_feedback_gains_loop,
-                                              name="erm_planner_feedback_gains", daemon=True)
         # A burst waits in DDS rather than being dropped: every request gets its answer.
         self.goal_sub = self.create_subscription(PlanRequest, "~/goal", self._on_goal, GOAL_QOS,
                                                  callback_group=self.callback_group)
@@ -311,7 +303,6 @@ class PlannerNode(Node):
             feedback_pub_qos_profile=ACTION_FEEDBACK_QOS,
             status_pub_qos_profile=ACTION_STATUS_QOS,
             result_timeout=int(math.ceil(float(self._p["action_result_timeout"]))))
-        self._gains_thread.start()
         self.broker.start()
         self.get_logger().info(
             f"ready: goal {self.goal_sub.topic_name}, "
@@ -363,7 +354,9 @@ class PlannerNode(Node):
                 is_canceled=None, register=None) -> Job:
         """Read ``msg`` and hand it to the broker; a refused request's job is done at once."""
         job = self.broker.new_job(msg.request_id, source, payload=msg,
-                                  on_progress=on_progress, is_canceled=is_canceled)
+                                  on_progress=on_progress, is_canceled=is_canceled,
+                                  gains=bool(self._p["publish_joint_trajectory"]
+                                             and self._p["publish_feedback_gains"]))
         if not msg.request_id:
             msg.request_id = job.request_id
         if register is not None:
@@ -428,13 +421,11 @@ class PlannerNode(Node):
 
         A successful plan's ~/joint_trajectory and ~/contact_forces go out first (a
         client that has the answer has those too), then ~/trajectory; the broker answers
-        the service / action caller when this returns. The plan's feedback gains are
-        only queued here (:meth:`_publish_feedback_gains_loop`): the answer's latency
-        does not include them."""
+        the service / action caller when this returns. The plan's feedback gains follow
+        (:meth:`_on_gains`): the answer's latency does not include them."""
         msg = self._answer_msg(job, answer)
-        gains_model = None
         if answer.success and self._p["publish_joint_trajectory"]:
-            gains_model = self._publish_joint_trajectory(job, answer.result, msg.header.stamp)
+            self._publish_joint_trajectory(job, answer.result, msg.header.stamp)
         try:
             self.trajectory_pub.publish(msg)
         except Exception as exc:
@@ -454,15 +445,29 @@ class PlannerNode(Node):
         else:
             level = "error"
         self._log(level, text)
-        if gains_model is not None:
-            self._gains_queue.put((job.request_id, answer.result, gains_model,
-                                   msg.header.stamp, msg.header.frame_id))
         return msg
 
-    def _publish_joint_trajectory(self, job: Job, result, stamp) -> RobotModel | None:
-        """Publish ~/joint_trajectory and ~/contact_forces of a successful plan; the
-        robot's model when its ~/feedback_gains are to follow (publish_feedback_gains,
-        and a plan the TVLQR takes), else None."""
+    def _on_gains(self, job: Job, gains, why_not: str):
+        """The broker's gains sink: ~/feedback_gains of an answered plan (its gains
+        computed by the solver, stamped as its answer), or why there are none."""
+        result = job.answer.result if job.answer is not None else None
+        if gains is None or result is None:
+            on_profile = result is not None and result.request.terrain_profile
+            self._log("info" if on_profile else "error",
+                      f"[{shown_id(job.request_id)}] feedback_gains not published: {why_not}")
+            return
+        try:
+            model = self.planner.model(result.request.model)
+            header = job.reply.header
+            self.feedback_gains_pub.publish(conv.feedback_gains_msg(
+                gains, job.request_id, stamp=header.stamp, frame_id=header.frame_id,
+                B=model.B, coordinate_names=model.coordinate_names))
+        except Exception as exc:
+            self._log("error", f"[{shown_id(job.request_id)}] feedback_gains not published: "
+                               f"{exc}")
+
+    def _publish_joint_trajectory(self, job: Job, result, stamp) -> None:
+        """Publish ~/joint_trajectory and ~/contact_forces of a successful plan."""
         frame_id = self._frame_id(job.payload)
         try:
             model = self.planner.model(result.request.model)
@@ -486,24 +491,6 @@ class PlannerNode(Node):
         except Exception as exc:
             self._log("error", f"[{shown_id(job.request_id)}] joint_trajectory not "
                                f"published: {exc}")
-            return None
-        if not self._p["publish_feedback_gains"]:
-            return None
-        if result.request.terrain_profile:   # tvlqr refuses it: not an error of this plan
-            self._log("info", f"[{shown_id(job.request_id)}] feedback_gains not published: "
-                              "the TVLQR linearizes flat terrain, and this plan is on a "
-                              "terrain profile")
-            return None
-        try:
-            # built here, on the thread that builds the solvers, so the gains thread only
-            # evaluates CasADi functions (building expressions beside a build is unsafe)
-            from ..simulation.tracking import linearization
-            linearization(model)
-        except Exception as exc:
-            self._log("error", f"[{shown_id(job.request_id)}] feedback_gains not published: "
-                               f"{exc}")
-            return None
-        return model
 
     def joint_trajectory_publisher(self, robot: str):
         """The JointTrajectory publisher of ``robot`` (made on first use): reliable and
@@ -515,26 +502,6 @@ class PlannerNode(Node):
                 self._joint_trajectory_pubs[topic] = self.create_publisher(
                     JointTrajectory, topic, JOINT_TRAJECTORY_QOS)
             return self._joint_trajectory_pubs[topic]
-
-    def _publish_feedback_gains_loop(self):
-        """The gains thread: the TVLQR gains of each answered plan (queued by
-        :meth:`_on_answer`, in answer order) on ~/feedback_gains, until a None."""
-        while True:
-            item = self._gains_queue.get()
-            if item is None:
-                return
-            request_id, result, model, stamp, frame_id = item
-            if self._gains_closing.is_set():
-                continue             # the node is being destroyed: nothing to publish on
-            try:
-                from ..simulation.tracking import tvlqr
-                gains = tvlqr(result, model)
-                self.feedback_gains_pub.publish(conv.feedback_gains_msg(
-                    gains, request_id, stamp=stamp, frame_id=frame_id, B=model.B,
-                    coordinate_names=model.coordinate_names))
-            except Exception as exc:
-                self._log("error", f"[{shown_id(request_id)}] feedback_gains not published: "
-                                   f"{exc}")
 
     # ------------------------------------------------------------------ channels
     def _on_goal(self, msg: PlanRequest):
@@ -628,8 +595,7 @@ class PlannerNode(Node):
         sample = memory_sample()
         return {"rss_bytes": sample["rss"], "pss_bytes": sample["pss"],
                 "action_results_kept": len(getattr(self.action_server, "_goal_handles", ())),
-                "action_result_timeout": float(self._p["action_result_timeout"]),
-                "feedback_gains_queued": self._gains_queue.qsize()}
+                "action_result_timeout": float(self._p["action_result_timeout"])}
 
     # ------------------------------------------------------------------ shutdown
     def stop(self, timeout: float = 30.0):
@@ -643,16 +609,6 @@ class PlannerNode(Node):
             return None
         self._destroyed = True
         self.stop()
-        # the gains of plans answered before the stop are still published, within
-        # GAINS_DRAIN_TIMEOUT; past it the rest are dropped, not published on a
-        # destroyed node
-        self._gains_queue.put(None)
-        if self._gains_thread.is_alive():
-            self._gains_thread.join(GAINS_DRAIN_TIMEOUT)
-        if self._gains_thread.is_alive():
-            self._gains_closing.set()
-            self._log("warn", "feedback gains of answered plans dropped: they were not "
-                              f"computed within {GAINS_DRAIN_TIMEOUT:g} s of shutdown")
         self.action_server.destroy()
         return super().destroy_node()
 

@@ -21,6 +21,9 @@ channels to it; tests drive it from plain threads. The life of a request:
    answer)`` once (a second answer would be a bug; it is logged and dropped), stores
    what that returns as ``job.reply`` (the node's PlannedTrajectory), then sets
    ``job.done``.
+6. A job made with ``gains=True`` whose answer is a plan then gets its TVLQR gains,
+   computed by the solver where the solve ran, after the answer:
+   ``on_gains(job, gains, why_not)`` (gains None with the reason when there are none).
 
 A result holding NaN or infinity is never a success: it is answered
 ``NUMERICAL_ERROR`` with the offending arrays named in ``Answer.nonfinite``.
@@ -78,6 +81,7 @@ class Job:
     is_canceled: Callable[[], bool] = lambda: False
     request: PlanRequest | None = None
     resolved: ResolvedRequest | None = None
+    gains: bool = False                           # its plan's TVLQR gains are wanted
     received: float = field(default_factory=time.monotonic)
     accepted: bool = False
     started: float | None = None
@@ -229,13 +233,16 @@ class RequestBroker:
 
     def __init__(self, solver, *, queue_depth: int = 4,
                  on_answer: Callable[[Job, Answer], Any] | None = None,
+                 on_gains: Callable[[Job, Any, str], None] | None = None,
                  log: Callable[[str, str], None] | None = None):
         self.solver = solver
         self.queue_depth = int(queue_depth)
         self._on_answer = on_answer
+        self._on_gains = on_gains
         self._log = log or (lambda level, text: None)
         self._queue = WorkQueue(self._solve_job, depth=self.queue_depth,
-                                name="erm_planner_worker", finish=self._finish, log=self._log)
+                                name="erm_planner_worker", finish=self._answer_then_gains,
+                                log=self._log)
         self._lock = self._queue.lock      # the queue's and the counters' lock
         self._active_ids: set[str] = set()
         self._counter = itertools.count(1)
@@ -268,13 +275,14 @@ class RequestBroker:
     # ------------------------------------------------------------------ intake
     def new_job(self, request_id: str = "", source: str = "", *, payload=None,
                 on_progress: Callable[[Progress, float], None] | None = None,
-                is_canceled: Callable[[], bool] | None = None) -> Job:
-        """A job for a request just received (an empty id gets one assigned)."""
+                is_canceled: Callable[[], bool] | None = None, gains: bool = False) -> Job:
+        """A job for a request just received (an empty id gets one assigned); ``gains``:
+        its plan's TVLQR gains are wanted (``on_gains``)."""
         with self._lock:
             self.received += 1
             number = next(self._counter)
         job = Job(request_id or f"req-{number}-{uuid.uuid4().hex[:8]}", source,
-                  payload=payload, on_progress=on_progress)
+                  payload=payload, on_progress=on_progress, gains=bool(gains))
         if is_canceled is not None:
             job.is_canceled = is_canceled
         return job
@@ -413,7 +421,7 @@ class RequestBroker:
             return self._queue.stopping or job.canceled()
 
         self._log("info", f"[{shown_id(job.request_id)}] solving")
-        outcome = self.solver.solve(job.resolved, on_progress=on_progress,
+        outcome = self.solver.solve(job.resolved, gains=job.gains, on_progress=on_progress,
                                     should_cancel=should_stop)
         by_shutdown = self._queue.stopping and not job.canceled()
         if outcome.error is not None:
@@ -435,6 +443,19 @@ class RequestBroker:
                       nonfinite=bad)
 
     # ------------------------------------------------------------------ answers
+    def _answer_then_gains(self, job: Job, answer: Answer):
+        """The queue's finish: the job's answer, then (asked for, and a plan) its gains."""
+        self._finish(job, answer)
+        if not job.gains or answer.result is None:
+            return
+        try:
+            gains, why = self.solver.collect_gains()
+            if answer.success and self._on_gains is not None:
+                self._on_gains(job, gains, why)
+        except Exception as exc:
+            self._log("error", f"[{shown_id(job.request_id)}] feedback gains failed: {exc}\n"
+                               f"{traceback.format_exc()}")
+
     def _finish(self, job: Job, answer: Answer):
         """Record ``answer`` as the one answer of ``job`` and hand it to ``on_answer``."""
         with self._lock:

@@ -27,11 +27,16 @@ request of that shape rebuilds).
 
 Protocol (one duplex pipe, one Event):
 
-* node -> worker: ``("plan", job, ResolvedRequest)`` and ``("stop",)``;
+* node -> worker: ``("plan", job, ResolvedRequest, gains)`` and ``("stop",)``;
 * worker -> node: ``("progress", job, Progress)`` per solver iteration, then
   ``("memory", job, report, recycle)`` (below), then one of
   ``("result", job, PlanResult, builds, cache)``, ``("stopped", job, code, text, builds,
   cache)``, ``("invalid", job, code, field, text)``, ``("error", job, text, traceback)``;
+  after a result, when ``gains`` was asked for, ``("gains", job, TrackingGains or None,
+  why not)``: the plan's TVLQR gains (:func:`plan_gains`), computed in the worker once
+  the result is sent, so no answer waits for them (the node reads them with
+  :meth:`ProcessSolver.collect_gains` after it has answered); a worker to be recycled
+  (below) sends them just before its result instead, as it exits after answering;
 * the ``cancel`` Event: set by the node on cancel, time-out backstop or shutdown;
   the worker's ``should_stop`` polls it at every IPOPT iteration.
 
@@ -103,6 +108,25 @@ def run_job(planner: Planner, request: ResolvedRequest,
     return planner.plan(request, on_progress=on_progress, should_stop=should_stop)
 
 
+FLAT_TERRAIN_ONLY = "the TVLQR linearizes flat terrain, and this plan is on a terrain profile"
+GAINS_TIMEOUT = 120.0   # s the node waits for a plan's gains before it restarts the worker
+
+
+def plan_gains(planner: Planner, result: PlanResult) -> tuple[Any, str]:
+    """The time-varying LQR gains of a successful plan
+    (:func:`erm_planner.simulation.tracking.tvlqr` with the planner's model), where the
+    plan was solved; (None, why) when there are none."""
+    if not result.success:
+        return None, f"the plan did not succeed ({result.status})"
+    if result.request.terrain_profile:
+        return None, FLAT_TERRAIN_ONLY
+    try:
+        from ..simulation.tracking import tvlqr
+        return tvlqr(result, planner.model(result.request.model)), ""
+    except Exception as exc:
+        return None, f"{type(exc).__name__}: {exc}"
+
+
 # ---------------------------------------------------------------- worker process
 def worker_main(conn, cancel, parent_pid: int, cache_bytes: int | None = None,
                 library: LibrarySettings | None = None,
@@ -149,10 +173,10 @@ def worker_main(conn, cancel, parent_pid: int, cache_bytes: int | None = None,
             return                       # the node is gone
         if message[0] != "plan":
             return
-        _, job, request = message
+        _, job, request, gains = message
         try:
             answered = _run_in_thread(planner, job, request, job_function, send, cancel,
-                                      orphaned, budget)
+                                      orphaned, budget, gains)
         except (BrokenPipeError, EOFError, OSError):
             return
         if answered is None:
@@ -221,15 +245,16 @@ def cache_info(planner: Planner) -> dict:
 def _run_in_thread(planner: Planner, job: int, request: ResolvedRequest,
                    job_function: JobFunction, send: Callable[[tuple], None], cancel,
                    orphaned: Callable[[], bool],
-                   budget: MemoryBudget | None = None) -> bool | None:
+                   budget: MemoryBudget | None = None, gains: bool = False) -> bool | None:
     """Solve one job on a thread of the worker and answer it: with its result, or, when
     its time limit passes (or it is canceled) while an NLP is being built (no iteration
     callback runs then, so the library cannot see its deadline), at once with
     TIMEOUT (CANCELED). The build goes on in the background and its solver stays in the
     cache (the warm cache is not lost, and no process is killed); that thread's solve
     then stops at its first iteration and its result is dropped. Each answer is
-    preceded by the worker's memory report (:func:`fit_memory`). Returns None when the
-    node is gone, else whether the worker is to be recycled."""
+    preceded by the worker's memory report (:func:`fit_memory`); a result is followed,
+    when ``gains`` is asked for, by the plan's gains. Returns None when the node is gone,
+    else whether the worker is to be recycled."""
     stop = threading.Event()          # this job is answered: its thread stops
     done = threading.Event()
     box: dict[str, Any] = {}
@@ -284,8 +309,22 @@ def _run_in_thread(planner: Planner, job: int, request: ResolvedRequest,
     reply = box["reply"]
     if reply[0] == "result":
         reply = reply[:4] + (cache_info(planner),)     # the cache after the fit
+    gains = gains and reply[0] == "result"
+    if gains and recycle:      # this worker exits once it has answered: its gains go first
+        send(_gains_message(planner, job, reply[2], orphaned))
     send(reply)
+    if gains and not recycle:
+        send(_gains_message(planner, job, reply[2], orphaned))
     return recycle
+
+
+def _gains_message(planner: Planner, job: int, result: PlanResult,
+                   orphaned: Callable[[], bool]) -> tuple:
+    # not beside a build an earlier, abandoned job left running: building CasADi
+    # expressions (the TVLQR's linearization, once per model) beside it is unsafe
+    while planner.solvers.building and not orphaned():
+        time.sleep(WORKER_POLL)
+    return ("gains", job) + plan_gains(planner, result)
 
 
 # ---------------------------------------------------------------- node side
@@ -342,6 +381,8 @@ class ProcessSolver:
         self.recycles = 0         # workers replaced between jobs for their memory
         self.memory_evictions = 0  # solvers dropped by the measured-memory rule, all workers
         self._recycle_due = False
+        self._gains_job: int | None = None     # the job whose gains the worker computes
+        self._gains_ready: tuple | None = None  # gains sent before their result (recycle)
         self.last_exit = ""
         self.last_cancel_iterations: int | None = None
         self._progress = 0
@@ -425,10 +466,15 @@ class ProcessSolver:
             self._discard()
 
     # -- one solve
-    def solve(self, request: ResolvedRequest, *,
+    def solve(self, request: ResolvedRequest, *, gains: bool = False,
               on_progress: Callable[[Progress], None] | None = None,
               should_cancel: Callable[[], bool] = lambda: False) -> WorkerAnswer:
-        """Solve ``request`` in the worker; never raises for what the worker does."""
+        """Solve ``request`` in the worker; never raises for what the worker does.
+        ``gains``: the worker then computes the plan's TVLQR gains, which
+        :meth:`collect_gains` reads (after the answer is passed on)."""
+        if self._gains_job is not None:       # gains nobody collected: read and dropped
+            self.collect_gains()
+        self._gains_ready = None
         try:
             self.start()
         except Exception as exc:
@@ -438,7 +484,7 @@ class ProcessSolver:
         conn, process, cancel = self._conn, self._process, self._cancel
         cancel.clear()
         try:
-            conn.send(("plan", job, request))
+            conn.send(("plan", job, request, bool(gains)))
         except (OSError, ValueError) as exc:
             self._kill()
             return WorkerAnswer(error=(Outcome.SOLVER_FAILED,
@@ -464,7 +510,10 @@ class ProcessSolver:
                                 # (progress still in the pipe then counts too)
                                 self.last_cancel_iterations = \
                                     self._progress - progress_at_cancel
-                            if self._recycle_due:
+                            if (gains and outcome.result is not None
+                                    and self._gains_ready is None):
+                                self._gains_job = job      # they follow the result
+                            elif self._recycle_due:        # (its gains came first)
                                 self._recycle()
                             return outcome
                 except (EOFError, OSError):
@@ -515,6 +564,41 @@ class ProcessSolver:
                                                 f"{self.stop_grace:g} s, so its worker "
                                                 f"process was killed and restarted"))
 
+    def collect_gains(self) -> tuple[Any, str]:
+        """The TVLQR gains the worker computes after the last solve's result (asked for
+        with ``gains``): (TrackingGains, "") or (None, why not). A worker that dies or
+        does not send them within GAINS_TIMEOUT s is replaced."""
+        ready, self._gains_ready = self._gains_ready, None
+        if ready is not None:
+            return ready
+        job, self._gains_job = self._gains_job, None
+        if job is None:
+            return None, "no gains were asked for"
+        conn, process = self._conn, self._process
+        deadline = time.monotonic() + GAINS_TIMEOUT
+        why = ""
+        try:
+            while time.monotonic() < deadline:
+                multiprocessing.connection.wait([conn, process.sentinel], self.poll_period)
+                while conn.poll():
+                    message = conn.recv()
+                    if message[0] == "gains" and message[1] == job:
+                        return message[2], message[3]
+                if not process.is_alive():
+                    break
+            why = "the solver worker process did not send them"
+        except (EOFError, OSError):
+            why = "the solver worker process is gone"
+        finally:
+            if self._recycle_due and not why:
+                self._recycle()      # (not due: a recycled worker sends its gains first)
+        pid = process.pid
+        self._kill()
+        self._log("error", f"solver worker process {pid}: no feedback gains ({why}, "
+                           f"{self.last_exit}); starting a fresh one")
+        self._restart()
+        return None, f"{why} ({self.last_exit}); the planner started a fresh one"
+
     def _handle(self, message, job: int, on_progress) -> WorkerAnswer | None:
         kind, message_job = message[0], message[1]
         if message_job != job:
@@ -523,6 +607,9 @@ class ProcessSolver:
             self._progress += 1
             if on_progress is not None:
                 on_progress(message[2])
+            return None
+        if kind == "gains":            # before the result: the worker is to be recycled
+            self._gains_ready = (message[2], message[3])
             return None
         if kind == "memory":
             _, _, report, recycle = message
@@ -612,6 +699,7 @@ class ThreadSolver:
                  job_function: JobFunction = run_job):
         self.planner = planner
         self.job_function = job_function
+        self._gains_of: PlanResult | None = None  # the last result whose gains are asked for
         self.starts = self.crashes = self.kills = 0
         # the node's own process: its baseline includes rclpy and the node; a process
         # cannot recycle itself, so above the budget with nothing to drop is only logged
@@ -631,16 +719,27 @@ class ThreadSolver:
     def close(self, timeout: float = 5.0):
         pass
 
-    def solve(self, request: ResolvedRequest, *,
+    def solve(self, request: ResolvedRequest, *, gains: bool = False,
               on_progress: Callable[[Progress], None] | None = None,
               should_cancel: Callable[[], bool] = lambda: False) -> WorkerAnswer:
+        self._gains_of = None
         try:
             result = self.job_function(self.planner, request, on_progress, should_cancel)
         except InvalidRequestError as exc:
             return WorkerAnswer(error=(Outcome.parse(exc.code), str(exc)))
         finally:
             self._fit()
+        if gains:
+            self._gains_of = result
         return WorkerAnswer(result=result, builds=self.builds)
+
+    def collect_gains(self) -> tuple[Any, str]:
+        """The last plan's TVLQR gains (asked for with ``gains``), computed now, in the
+        thread that solved it, once its answer has been passed on."""
+        result, self._gains_of = self._gains_of, None
+        if result is None:
+            return None, "no gains were asked for"
+        return plan_gains(self.planner, result)
 
     def _fit(self):
         if self.budget is None:

@@ -137,7 +137,7 @@ def linearization(model: RobotModel) -> ca.Function:
     """The model's step linearization (:func:`_linearization`), built once per model
     name. Building it creates CasADi expressions (not thread-safe beside another build);
     once built, evaluating it is: a caller that runs :func:`tvlqr` on another thread
-    builds it first on its own (the planner node's gains thread)."""
+    builds it first on its own."""
     if model.name not in _LINEARIZATIONS:
         _LINEARIZATIONS[model.name] = _linearization(model)
     return _LINEARIZATIONS[model.name]
