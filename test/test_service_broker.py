@@ -318,6 +318,25 @@ def test_the_service_package_does_not_import_ros():
     assert done.returncode == 0, done.stdout + done.stderr
 
 
+def test_the_ros_package_holds_nodes_and_message_adapters_only():
+    """Recording, the replay engine, the command-line tools and YAML -> message live
+    outside erm_planner/ros/; YAML -> message imports no rclpy."""
+    import subprocess
+    from pathlib import Path
+
+    import erm_planner
+
+    ros = Path(erm_planner.__file__).parent / "ros"
+    assert sorted(p.stem for p in ros.glob("*.py")) == [
+        "__init__", "conversions", "params", "plan_check", "planner_node", "qos",
+        "simulator_node", "visualization"]
+    code = ("import sys, erm_planner.message_yaml\n"
+            "assert 'rclpy' not in sys.modules and 'erm_planner.ros' not in sys.modules\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
 def test_the_package_does_not_import_test_support():
     import re
     from pathlib import Path
