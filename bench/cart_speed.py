@@ -13,7 +13,7 @@ stage: iterations, how many of them regularized the KKT matrix (an ``lg(rg)`` en
 an inertia correction), restoration iterations, IPOPT's CPU seconds in all, in the linear
 solves (PDSystemSolverTotal) and in function evaluations. Per plan: cost, the largest
 complementarity violation recomputed by the planner's diagnostics and the mean
-tip-to-terrain distance over the plan (issue 10). ``--runs`` > 1 repeats each solve on the
+tip-to-terrain distance over the plan. ``--runs`` > 1 repeats each solve on the
 built solver and reports the median wall time. No timing here is asserted by a test.
 
 ``--reference-family`` instead compares the shipped reference chain with reference chains

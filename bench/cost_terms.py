@@ -6,7 +6,7 @@ Rebuilds the NLP of the plan's last stage, evaluates its diagnostics at the retu
 trajectory and prints the treatment cost beside its parts: the normal and friction
 expected residuals (gaussian_erm of the returned arrays) and the sliding pairs'
 penalty products rho a b, with the knot of the most negative product. This is how
-issue 12's negative hopper cost was traced (docs/distributions.md).
+the negative hopper cost was traced (docs/distributions.md).
 """
 
 import sys

@@ -67,7 +67,7 @@ FORMS = ("default", "complementarity")
 FAMILY = ([{"goal_state": [gx, 0.5, 0.0, 0.0], "friction_mean": mu, "friction_sigma": s}
            for gx in (2.0, 5.0, 8.0) for mu in (0.3, 0.7) for s in (0.03, 0.3)]
           + [{"knots": n, "friction_sigma": s} for n in (51, 201) for s in (0.03, 0.1)])
-# issue 12's block targets (seconds; a benchmark shows them, no test asserts them)
+# the block's targets (seconds; a benchmark shows them, no test asserts them)
 BLOCK_TARGETS = {"reference_s": 0.03, "erm_s": 0.2, "sweep_s": 1.5, "drake_speedup": 20.0,
                  "erm_stage_iterations": 200, "sweep_iterations": 1000}
 

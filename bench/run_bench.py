@@ -21,7 +21,7 @@ Sections (each printed as a table and written to one JSON file, default bench/re
   reference requests to an in-process PlannerNode (erm_planner.ros.planner_node); skipped
   when rclpy or the node is missing.
 
-Targets (issue 6, medians on the 2-core benchmark machine) are printed next to each row
+Targets (medians on the 2-core benchmark machine) are printed next to each row
 (met / MISSED by how much).
 """
 
@@ -48,7 +48,7 @@ CASES = {
                ("erm", {"friction_sigma": 0.01, "height_sigma": 0.5})],
 }
 
-# issue 6 targets: (model, method) -> seconds (median); ERM rows are warm-started
+# targets: (model, method) -> seconds (median); ERM rows are warm-started
 TARGETS_S = {("block", "reference"): 0.15, ("block", "erm"): 0.3, ("cart", "erm"): 3.0,
              ("hopper", "reference"): 60.0, ("hopper", "erm"): 120.0}
 TARGET_REPLAY_STEPS_PER_S = {"block": 20000.0}

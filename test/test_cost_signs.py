@@ -1,4 +1,4 @@
-"""Issue 12's negative total cost: every cost term is >= 0 in exact arithmetic, so where
+"""The negative total cost once seen on the hopper: every cost term is >= 0 in exact arithmetic, so where
 does a hopper combined-ERM penalty plan's cost of -3e5 come from?
 
 * The closed forms are not it: the Gaussian expected residual goes below 0 only by

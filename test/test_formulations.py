@@ -235,5 +235,5 @@ def test_the_block_erm_stage_stops_at_its_optimum_before_the_regularization_deto
     assert shipped.cost == pytest.approx(tight.cost, rel=1e-8)
     for plan in (shipped, tight):
         assert sliding_violation(plan) <= plan.request.complementarity_tolerance
-    assert shipped.iterations <= 200                             # issue 12: <= 200 a stage
+    assert shipped.iterations <= 200                             # the budget: <= 200 a stage
     assert shipped.iterations < tight.iterations - 20

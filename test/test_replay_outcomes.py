@@ -77,7 +77,7 @@ def expected_outcome(time, q, height, goal_q, plan_q):
 
 
 def test_collapsed_leg_replay_is_not_a_success(leg_plans):
-    """The leg's ERM plan at sigma_phi = 0.1 m, open loop on ground 2 cm low: the
+    """The leg's ERM plan at sigma_phi = 0.1 m, open loop on ground at -2 cm: the
     simulator runs to the end without a failure (status ok), but the knee folds far
     beyond its limit; the outcome says so, and the same judgement from the hand
     computation of the leg's geometry agrees, times and goal distance included."""
@@ -151,7 +151,7 @@ def test_judge_on_constructed_leg_motions(leg_plans):
 
 
 def test_study_table_counts_the_falls(leg_plans, tmp_path):
-    """The leg's study at sigma_phi 0.1 m on ground 2 cm low and nominal: each row counts
+    """The leg's study at sigma_phi 0.1 m on ground at -2 cm and nominal: each row counts
     its replays' outcomes; the ERM plan's collapses are counted as what they are, its
     success rate is what its outcomes say, and the error range over upright replays
     leaves the collapsed ones out."""

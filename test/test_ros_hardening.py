@@ -1,5 +1,5 @@
-"""Hardening (issue 13): bounded memory, limits that hold from the first request,
-recordings never torn or overwritten, actuator limits. One test per case of the issue,
+"""Hardening: bounded memory, limits that hold from the first request,
+recordings never torn or overwritten, actuator limits. One test per case,
 through the real nodes (in-process, over DDS), plus the soak test (slow group).
 
 1. the solver cache has a memory budget (solver_cache_mb), evicts by size and refuses a
@@ -318,14 +318,14 @@ def test_a_plan_whose_every_replay_fails_leaves_a_consistent_file(harness, block
 
     def failing_replay(*args, **kwargs):
         if how == "raises":
-            # no replay result at all: before issue 13 the markers' and reports' channels
-            # were registered in the last chunk with no message, which mcap 1.6.0's
+            # no replay result at all: the markers' and reports' channels must not be
+            # registered in the last chunk with no message, which mcap 1.6.0's
             # writer drops at finish while its summary lists them (what `mcap doctor`
-            # reports)
+            # reports); channels are registered with their first message
             raise RuntimeError("injected: this replay fails")
         # a replay that diverges at once: its state is not finite from the first step,
-        # so none of its joint states or wrenches is written (the channels were
-        # registered, with no message, before issue 13)
+        # so none of its joint states or wrenches is written (and no channel may be
+        # registered without a message)
         result = real_replay(*args, **kwargs)
         result.q = np.full_like(np.asarray(result.q, dtype=float), np.nan)
         return result

@@ -1,4 +1,4 @@
-"""Bad input (issue 5, item 1): the corpus of hostile requests (test/data/
+"""Bad input: the corpus of hostile requests (test/data/
 hostile_requests.yaml) sent to the planner node through its ~/goal topic, its ~/plan
 service and its ~/plan_trajectory action.
 
@@ -43,7 +43,7 @@ def code(name: str) -> int:
     return getattr(PlannedTrajectory, name)
 
 
-def test_the_corpus_is_large_and_covers_the_issue():
+def test_the_corpus_is_large_and_covers_every_kind_of_bad_input():
     names = {c["name"] for c in CORPUS}
     assert len(CORPUS) >= 30
     for needed in ("unknown-model", "unknown-method", "negative-friction-sigma",
@@ -124,7 +124,7 @@ def check(case: dict, msg: PlanRequest, answer: PlannedTrajectory, status, via: 
     if case["field"]:
         assert case["field"] in answer.error_msg, (via, name, answer.error_msg[:300])
     if msg.request_id:
-        # the id in full, or (an oversized id, refused) its bounded form (issue 13)
+        # the id in full, or (an oversized id, refused) its bounded form
         assert answer.request_id == conv.answer_id(msg.request_id), (via, name)
         assert len(answer.request_id) <= conv.MAX_ID_CHARS
     else:   # an empty id: the node assigned one, and the answer carries it

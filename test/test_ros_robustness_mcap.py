@@ -1,4 +1,4 @@
-"""Crash-safe MCAP recording (issue 5, item 4).
+"""Crash-safe MCAP recording.
 
 * simulator_node killed with SIGKILL mid-recording: the file it leaves reads back with
   mcap's StreamReader (no summary needed) and holds every message written before its

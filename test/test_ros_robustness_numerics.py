@@ -1,4 +1,4 @@
-"""Numerical robustness (issue 5, item 5), through the transcription.
+"""Numerical robustness (NaN, extreme values, degenerate problems), through the transcription.
 
 test/test_erm.py checks the ERM function's value and gradient on a grid; here the
 whole NLP IPOPT sees is evaluated: objective, its gradient, the constraints, their

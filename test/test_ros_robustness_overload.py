@@ -1,4 +1,4 @@
-"""Overload (issue 5, item 2): a burst of 200 goal messages plus 50 concurrent service
+"""Overload: a burst of 200 goal messages plus 50 concurrent service
 calls while a long solve runs. Every request is answered exactly once (counted by
 request_id on ~/trajectory and per service future): queue_depth (a parameter) of them
 are queued and solved, the others are answered BUSY at once, before the long solve

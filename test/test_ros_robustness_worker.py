@@ -1,4 +1,4 @@
-"""Time limits, cancels, crashes and NaN (issue 5, items 3 and 5): the planner node
+"""Time limits, cancels, crashes and NaN: the planner node
 solves in a worker process (erm_planner/service/solver_worker.py).
 
 * max_solve_time (per request, or the node's parameter) ends a solve with TIMEOUT;
@@ -60,7 +60,7 @@ def test_time_limits_per_request_and_per_node_give_timeout(harness):
     assert node_default.error_code == PlannedTrajectory.TIMEOUT, node_default.error_msg
     assert node_default.request.max_solve_time == pytest.approx(0.5)
     for answer in (own, node_default):
-        # stopped by the library at an iteration, or (a cold shape: issue 13) by the
+        # stopped by the library at an iteration, or (a cold shape, whose build takes long) by the
         # worker while the NLP was still being built
         assert (answer.solver_status == "User_Requested_Stop" and "timeout" in answer.error_msg
                 or "while the solver was being built" in answer.error_msg), answer.error_msg

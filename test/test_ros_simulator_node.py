@@ -75,7 +75,7 @@ def test_failed_and_malformed_plans_are_logged_and_skipped(harness, reference_pl
     got = reports.wait_for(lambda r: r.request_id == "after-bad-ones", TIMEOUT)
     assert got is not None and got.friction == 0.5
     assert {r.request_id for r in reports.messages if not r.error_msg} == {"after-bad-ones"}
-    # a malformed plan is refused with a report that says why (issue 13); a failed plan
+    # a malformed plan is refused with a report that says why; a failed plan
     # (not to be replayed: replay_failed_plans) is only logged
     refused = [r for r in reports.messages if r.error_msg]
     assert [r.request_id for r in refused] == ["malformed"] and "time" in refused[0].error_msg

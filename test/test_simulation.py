@@ -21,7 +21,7 @@ from erm_planner.simulation.simulator import (ReplayResult, Simulator, get_simul
 from erm_planner.simulation.terrain import (Terrain, nominal_terrain, parse_values,
                                             sample_terrains, terrain_set)
 
-# The LCP acceptance bounds of the issue: z >= 0, w = Mz + q >= 0, |z.w| <= 1e-9.
+# The LCP acceptance bounds: z >= 0, w = Mz + q >= 0, |z.w| <= 1e-9.
 # w is recomputed here from M and z, so components that are zero in exact arithmetic
 # come back as +-1e-16 round-off: they are allowed down to -ROUNDOFF.
 COMPLEMENTARITY = 1e-9

@@ -1,4 +1,4 @@
-"""Terrain profiles (issue 14 item 2): validation, interpolation, the transcription's
+"""Terrain profiles: validation, interpolation, the transcription's
 geometry against a direct point-to-line computation, correlated sampling, and the
 simulator on slopes against the closed-form motion of a block on an incline."""
 

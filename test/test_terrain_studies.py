@@ -1,4 +1,4 @@
-"""What terrain profiles must show (issue 14 item 2): the block's ERM plan adapts to a
+"""What terrain profiles must show: the block's ERM plan adapts to a
 friction patch and is more robust over sampled terrains; the hopper's foot clearance
 over a step grows with the step's height sigma, not elsewhere. Full solves: slow."""
 

@@ -68,7 +68,7 @@ def test_late_touchdown_keeps_flight_gains_until_the_foot_is_down(leg_step):
 
 
 def test_early_touchdown_the_fixed_schedule_folds_the_leg(leg_step):
-    """Ground 2 cm high: the foot starts pressed into it and lands early. Tracking the
+    """Ground at +2 cm: the foot starts pressed into it and lands early. Tracking the
     planned mode schedule drives the knee past its limit; following the reported
     contacts reaches the goal."""
     plan = leg_step

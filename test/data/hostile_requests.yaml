@@ -98,7 +98,7 @@ cases:
   # the block has no vertical actuation: it cannot end 2 m above the ground at rest
   - {name: unreachable-goal, request: {knots: 21, goal_state: [5.0, 2.5, 0.0, 0.0]},
      code: INFEASIBLE}
-  # actuator limits (issue 13): bad limits are refused; a goal beyond them is INFEASIBLE
+  # actuator limits: bad limits are refused; a goal beyond them is INFEASIBLE
   - {name: control-limits-negative, request: {control_limits: [-1.0]},
      code: INVALID_REQUEST, field: control_limits}
   - {name: control-limits-wrong-count, request: {control_limits: [10.0, 10.0, 10.0]},
