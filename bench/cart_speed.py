@@ -1,7 +1,7 @@
 """The cart's default formulation against its previous one, interleaved, with IPOPT's own split.
 
     .venv/bin/python bench/cart_speed.py                       # reference + the seven ERM sigmas
-    .venv/bin/python bench/cart_speed.py --sigmas 0.01 0.1 --runs 3 --output bench/cart-speed.json
+    .venv/bin/python bench/cart_speed.py --sigmas 0.01 0.1 --runs 3 --output bench/results/cart-speed.json
 
 For each form (the scenario's default, ``formulation: warm-barrier``, and ``formulation:
 complementarity``, the authors' chain with IPOPT's default path) it solves the cart
@@ -26,7 +26,7 @@ At the end, per candidate and request: iterations and the cost's relative differ
 the shipped chain's (lower / same / higher), for the reference and each ERM:
 
     .venv/bin/python bench/cart_speed.py --reference-family \
-        --output bench/cart-reference-family.json
+        --output bench/results/cart-reference-family.json
     .venv/bin/python bench/cart_speed.py --reference-family --candidates \
         first-feasible-mu3e-3 first-feasible-mu1e-3 --erm-sigmas 0.01 0.0316 0.1
 """
@@ -307,7 +307,7 @@ def main(argv=None) -> int:
     parser.add_argument("--sigmas", type=float, nargs="*",
                         default=list(load_scenario("cart").erm.sigma_sweep))
     parser.add_argument("--runs", type=int, default=1)
-    parser.add_argument("--output", default="bench/cart-speed.json")
+    parser.add_argument("--output", default="bench/results/cart-speed.json")
     parser.add_argument("--reference-family", action="store_true",
                         help="the shipped reference chain against the faster candidate")
     parser.add_argument("--candidates", nargs="*", default=["first-feasible"],

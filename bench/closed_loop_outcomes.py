@@ -1,6 +1,6 @@
 """Replay outcomes open loop, under the TVLQR and under MPC (README "Closed loop").
 
-    .venv/bin/python bench/closed_loop_outcomes.py --output bench/closed-loop-outcomes.json
+    .venv/bin/python bench/closed_loop_outcomes.py --output bench/results/closed-loop-outcomes.json
 
 For each robot (default: the leg and the hopper; ``--robot MODEL:SIGMAS:HEIGHTS`` adds
 or replaces one, e.g. a legged robot from a description,
@@ -88,7 +88,7 @@ def main(argv=None) -> None:
                         help="comma list of the robots also replayed under MPC")
     parser.add_argument("--replan-every", type=int, default=4)
     parser.add_argument("--plans", default=None, help="a study's plans/ folder to reuse")
-    parser.add_argument("--output", default="bench/closed-loop-outcomes.json")
+    parser.add_argument("--output", default="bench/results/closed-loop-outcomes.json")
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
     robots = dict(ROBOTS)

@@ -2,7 +2,7 @@
 
     make bench-drake                                   # sets up bench/.venv-drake once, then runs
     bash bench/setup-drake.sh              # only the set-up (pinned: requirements-drake.txt)
-    .venv/bin/python bench/drake_baseline.py [--runs 5] [--output bench/results-drake.json]
+    .venv/bin/python bench/drake_baseline.py [--runs 5] [--output bench/results/drake.json]
     .venv/bin/python bench/drake_baseline.py --robots cart hopper [--knots 31] --output FILE
 
 Drake is an optional *benchmark* dependency, never a runtime one. It lives in its own venv
@@ -904,7 +904,7 @@ def main(argv=None) -> int:
     parser.add_argument("--check-only", action="store_true",
                         help="cart and hopper: build and check each stage's Drake program "
                              "against erm_planner's NLP, solve nothing with Drake")
-    parser.add_argument("--output", default=str(ROOT / "bench" / "results-drake.json"))
+    parser.add_argument("--output", default=str(ROOT / "bench" / "results" / "drake.json"))
     args = parser.parse_args(argv)
     if not HAVE_DRAKE:
         rc = _reexec_in_drake_venv(argv)

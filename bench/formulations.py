@@ -2,7 +2,7 @@
 
     make bench-formulations                                       # block, cart, hopper
     .venv/bin/python bench/formulations.py --models block --runs 3 \
-        --output bench/formulations-block.json
+        --output bench/results/formulations-block.json
     .venv/bin/python bench/formulations.py --models cart hopper --max-sigmas 2 --skip-replay
 
 One run reports, per robot and method, the scenario's default (whatever config/<robot>.yaml
@@ -313,7 +313,7 @@ def main(argv=None) -> int:
     parser.add_argument("--skip-drake", action="store_true")
     parser.add_argument("--drake-runs", type=int, default=3)
     parser.add_argument("--drake-sigma", type=float, default=0.1)
-    parser.add_argument("--output", default="bench/formulations.json")
+    parser.add_argument("--output", default="bench/results/formulations.json")
     args = parser.parse_args(argv)
     load = os.getloadavg()
     print(f"load average {load}", flush=True)

@@ -1,8 +1,8 @@
 """The solver worker's resident memory through many problem shapes under a small budget.
 
-    .venv/bin/python bench/memory_budget.py --label after --output bench/memory-budget.json
+    .venv/bin/python bench/memory_budget.py --label after --output bench/results/memory-budget.json
     PYTHONPATH=<a checkout of the earlier code> .venv/bin/python bench/memory_budget.py \
-        --label before --output bench/memory-budget.json
+        --label before --output bench/results/memory-budget.json
 
 The sequence of the test ``test_ros_memory.py::test_many_shapes_...``: 150 block
 reference shapes (knots 10..159), after the hundredth three hopper references (knots
@@ -72,7 +72,7 @@ def dumps(data: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--label", required=True, help="key of this run in the output JSON")
-    ap.add_argument("--output", default="bench/memory-budget.json")
+    ap.add_argument("--output", default="bench/results/memory-budget.json")
     ap.add_argument("--budget-mb", type=float, default=60.0)
     ap.add_argument("--first", type=int, default=10)
     ap.add_argument("--last", type=int, default=159)

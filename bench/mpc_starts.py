@@ -1,7 +1,7 @@
 """Receding-horizon re-solves from the shifted previous plan against cold re-solves.
 
     .venv/bin/python bench/mpc_starts.py                     # block, leg, hopper (31 knots)
-    .venv/bin/python bench/mpc_starts.py --robots leg --output bench/mpc-starts.json
+    .venv/bin/python bench/mpc_starts.py --robots leg --output bench/results/mpc-starts.json
 
 For each robot its reference plan is replayed under MPC (simulation/mpc.py) on perturbed
 terrains, once with every re-solve started from the previous solution shifted to its
@@ -76,7 +76,7 @@ def run(robot: str, start: str, planner: Planner) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--robots", nargs="+", default=list(CASES), choices=list(CASES))
-    ap.add_argument("--output", default=os.path.join(HERE, "mpc-starts.json"))
+    ap.add_argument("--output", default=os.path.join(HERE, "results", "mpc-starts.json"))
     args = ap.parse_args(argv)
     get_robot(LEG)
     out = {"machine": {"cpus": os.cpu_count(), "loadavg": os.getloadavg()}, "robots": {}}

@@ -3,7 +3,7 @@
     .venv/bin/python bench/option_sweep.py                       # block: library vs scenario
     .venv/bin/python bench/option_sweep.py --model block \\
         --set none='{}' candidate='{"mumps_scaling": 8, "bound_push": 1e-8, "bound_frac": 1e-8}'
-    .venv/bin/python bench/option_sweep.py --model cart --output bench/sweep-cart.json
+    .venv/bin/python bench/option_sweep.py --model cart --output bench/results/sweep-cart.json
 
 A scenario's options are a choice that must hold for every request a user may send, not
 only for the one a benchmark times, so this script solves a family of requests (the

@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/plan_library.py                           # cart, hopper, leg
     .venv/bin/python bench/plan_library.py --models cart --via planner node \
-        --output bench/plan-library.json
+        --output bench/results/plan-library.json
 
 For each robot a family of 24 requests (goals, frictions, heights, sigmas, durations,
 knots; reference and ERM, ``FAMILIES``) is solved in order, in one run:
@@ -303,7 +303,7 @@ def main(argv=None) -> int:
     ap.add_argument("--knots", type=int, default=None,
                     help="the families on this many knots instead of each scenario's "
                          "(the varied ones scaled alike)")
-    ap.add_argument("--output", default=os.path.join(HERE, "plan-library.json"))
+    ap.add_argument("--output", default=os.path.join(HERE, "results", "plan-library.json"))
     ap.add_argument("--summarize", nargs="+", default=None, metavar="FILE",
                     help="only print (and write back) the summaries of these results files")
     args = ap.parse_args(argv)

@@ -12,7 +12,7 @@ open-loop replays of each plan (erm_planner.simulation: the plan's controls held
 knots) on flat ground at the heights of the description's study (-1, 0, +1 cm) with the
 plan's friction: the final base error (x, z, pitch against the goal), the lowest base
 height, the largest joint-limit violation and the LCP failures. Written to
-bench/published-robots.json.
+bench/results/published-robots.json.
 """
 
 from __future__ import annotations
@@ -91,7 +91,7 @@ def main() -> None:
                       f"{r['final_pitch_error_rad']:+.3f}; lowest base {r['lowest_base_z_m']:.3f}"
                       f" m; joint limits exceeded by {r['joint_limit_violation']:.3f}; "
                       f"{r['lcp_failures']} LCP failures")
-    out = ROOT / "bench" / "published-robots.json"
+    out = ROOT / "bench" / "results" / "published-robots.json"
     out.write_text(json.dumps({"erm_sigma_phi": ERM_SIGMA, "airborne_phi": AIRBORNE,
                                "plans": rows}, indent=1) + "\n")
     print(f"wrote {out}")

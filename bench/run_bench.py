@@ -1,11 +1,11 @@
 """Solve-time benchmark: each robot's reference, ERM and worst-case solves; replay and node.
 
     make bench                       # or: .venv/bin/python bench/run_bench.py [--runs 5]
-    .venv/bin/python bench/run_bench.py --models block --runs 7 --output bench/out.json
+    .venv/bin/python bench/run_bench.py --models block --runs 7 --output bench/results/out.json
     .venv/bin/python bench/run_bench.py --models block --skip-replay --skip-node
     make bench-drake                 # the Drake + SNOPT / IPOPT peer baseline (drake_baseline.py)
 
-Sections (each printed as a table and written to one JSON file, default bench/results.json):
+Sections (each printed as a table and written to one JSON file, default bench/results/run-bench.json):
 
 * solves: for each robot and method (reference; ERM at the paper's sigmas, warm-started
   from the reference, as the paper's Table I; worst case) the median and spread of the
@@ -251,7 +251,7 @@ def main(argv=None) -> int:
     parser.add_argument("--solver-options", default="{}",
                         help='JSON IPOPT options for every request, e.g. \'{"mumps_scaling": 8}\' '
                              "(to measure a candidate option set; default: the library's)")
-    parser.add_argument("--output", default="bench/results.json")
+    parser.add_argument("--output", default="bench/results/run-bench.json")
     args = parser.parse_args(argv)
     SOLVER_OPTIONS.update(json.loads(args.solver_options))
 
