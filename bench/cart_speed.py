@@ -1,7 +1,8 @@
 """The cart's default formulation against its previous one, interleaved, with IPOPT's own split.
 
     .venv/bin/python bench/cart_speed.py                       # reference + the seven ERM sigmas
-    .venv/bin/python bench/cart_speed.py --sigmas 0.01 0.1 --runs 3 --output bench/results/cart-speed.json
+    .venv/bin/python bench/cart_speed.py --sigmas 0.01 0.1 --runs 3 \
+        --output bench/results/cart-speed.json
 
 For each form (the scenario's default, ``formulation: warm-barrier``, and ``formulation:
 complementarity``, the authors' chain with IPOPT's default path) it solves the cart

@@ -5,7 +5,8 @@
     .venv/bin/python bench/run_bench.py --models block --skip-replay --skip-node
     make bench-drake                 # the Drake + SNOPT / IPOPT peer baseline (drake_baseline.py)
 
-Sections (each printed as a table and written to one JSON file, default bench/results/run-bench.json):
+Sections (each printed as a table and written to one JSON file, default
+bench/results/run-bench.json):
 
 * solves: for each robot and method (reference; ERM at the paper's sigmas, warm-started
   from the reference, as the paper's Table I; worst case) the median and spread of the
