@@ -45,6 +45,7 @@ import tempfile
 import time
 
 import numpy as np
+from benchlib import load_average, machine_info, result_path, write_result
 
 from erm_planner.optimization.transcription import Iterate
 from erm_planner.planner import Planner, PlanRequest
@@ -308,7 +309,7 @@ def main(argv=None) -> int:
     parser.add_argument("--sigmas", type=float, nargs="*",
                         default=list(load_scenario("cart").erm.sigma_sweep))
     parser.add_argument("--runs", type=int, default=1)
-    parser.add_argument("--output", default="bench/results/cart-speed.json")
+    parser.add_argument("--output", default=str(result_path("cart-speed.json")))
     parser.add_argument("--reference-family", action="store_true",
                         help="the shipped reference chain against the faster candidate")
     parser.add_argument("--candidates", nargs="*", default=["first-feasible"],
@@ -321,13 +322,12 @@ def main(argv=None) -> int:
                         help="with --reference-family: indices into the family (0: nominal, "
                              "1: goal 4 m, 2: goal 6 m, 3: 51 knots, 4: friction 0.3)")
     args = parser.parse_args(argv)
-    print(f"load average {os.getloadavg()}", flush=True)
+    machine = machine_info()
+    print(f"load average {machine.get('loadavg_start')}", flush=True)
     if args.reference_family:
         family = reference_family(args.candidates, args.erm_sigmas, args.requests)
-        print(f"load average {os.getloadavg()}", flush=True)
-        with open(args.output, "w") as f:
-            json.dump({"reference_family": family}, f, indent=1)
-        print(f"wrote {args.output}")
+        machine["loadavg_end"] = load_average()
+        write_result(args.output, {"machine": machine, "reference_family": family})
         return 0
     planners = {form: Planner() for form in FORMS}
     rows, references = [], {}
@@ -344,10 +344,8 @@ def main(argv=None) -> int:
         print(f"{form}: {sum(r['iterations'] for r in mine)} IPOPT iterations, "
               f"{sum(r['median_s'] for r in mine):.2f} s over the reference and "
               f"{len(args.sigmas)} ERMs")
-    print(f"load average {os.getloadavg()}", flush=True)
-    with open(args.output, "w") as f:
-        json.dump({"rows": rows}, f, indent=1)
-    print(f"wrote {args.output}")
+    machine["loadavg_end"] = load_average()
+    write_result(args.output, {"machine": machine, "rows": rows})
     return 0
 
 

@@ -23,14 +23,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from benchlib import machine_info, result_path, write_result
 
-from erm_planner.jsonio import write_json_atomic
 from erm_planner.result import PlanResult
 from erm_planner.simulation.mpc import RecedingHorizon
 from erm_planner.simulation.outcomes import GOAL_TOLERANCE, outcome_counts, success_rate
@@ -88,7 +87,7 @@ def main(argv=None) -> None:
                         help="comma list of the robots also replayed under MPC")
     parser.add_argument("--replan-every", type=int, default=4)
     parser.add_argument("--plans", default=None, help="a study's plans/ folder to reuse")
-    parser.add_argument("--output", default="bench/results/closed-loop-outcomes.json")
+    parser.add_argument("--output", default=str(result_path("closed-loop-outcomes.json")))
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
     robots = dict(ROBOTS)
@@ -106,8 +105,7 @@ def main(argv=None) -> None:
             robots[model] = (sigmas, heights, integrator, fraction)
     mpc_robots = {m for m in args.mpc.split(",") if m}
     data: dict = {"command": " ".join(["bench/closed_loop_outcomes.py", *argv]),
-                  "host": platform.processor() or platform.machine(),
-                  "load_average": os.getloadavg()[0], "goal_tolerance": GOAL_TOLERANCE,
+                  "host": machine_info(), "goal_tolerance": GOAL_TOLERANCE,
                   "robots": {}}
     for model, (sigmas, heights, integrator, fraction) in robots.items():
         start = time.monotonic()
@@ -147,8 +145,7 @@ def main(argv=None) -> None:
             entry["plans"][label] = row
         entry["wall_time"] = time.monotonic() - start
         data["robots"][model] = entry
-        write_json_atomic(args.output, data)
-    print(f"wrote {args.output}")
+        write_result(args.output, data)
 
 
 if __name__ == "__main__":

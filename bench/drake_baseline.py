@@ -91,7 +91,6 @@ import argparse
 import json
 import math
 import os
-import platform
 import re
 import statistics
 import subprocess
@@ -102,6 +101,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
+from benchlib import load_average, machine_info, result_path, write_result
 
 ROOT = Path(__file__).resolve().parent.parent
 DRAKE_VENV_PYTHON = ROOT / "bench" / ".venv-drake" / "bin" / "python"
@@ -767,24 +767,6 @@ def run_robot(planner, robot: str, kinds, knots=None, snopt_options=None,
 
 
 # ---------------------------------------------------------------------------- the run
-def machine_info() -> dict:
-    model = ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    info = {"platform": platform.platform(), "python": sys.version.split()[0],
-            "cpus": os.cpu_count(), "cpu_model": model}
-    try:
-        info["loadavg_start"] = os.getloadavg()
-    except OSError:
-        pass
-    return info
-
-
 def run_case(case: Case, runs: int, rng, kinds=("snopt", "ipopt")) -> dict:
     dp = DrakeProgram(case)
     check = check_identical(case, dp, rng)
@@ -904,7 +886,7 @@ def main(argv=None) -> int:
     parser.add_argument("--check-only", action="store_true",
                         help="cart and hopper: build and check each stage's Drake program "
                              "against erm_planner's NLP, solve nothing with Drake")
-    parser.add_argument("--output", default=str(ROOT / "bench" / "results" / "drake.json"))
+    parser.add_argument("--output", default=str(result_path("drake.json")))
     args = parser.parse_args(argv)
     if not HAVE_DRAKE:
         rc = _reexec_in_drake_venv(argv)
@@ -938,18 +920,12 @@ def main(argv=None) -> int:
     entries = []
     if "block" in args.robots:
         entries = run_block(planner, args, options, rng)
-    try:
-        machine["loadavg_end"] = os.getloadavg()
-    except OSError:
-        pass
-    with open(args.output, "w") as f:
-        json.dump({"machine": machine, "drake": drake_version,
-                   "casadi": casadi.__version__,
-                   "snopt_options": SNOPT_OPTIONS, "erm_planner_options": options,
-                   "cases": entries,
-                   "robot_snopt_options": AUTHORS_SNOPT_OPTIONS, "robots": robots},
-                  f, indent=1)
-    print(f"\nwrote {args.output}")
+    machine["loadavg_end"] = load_average()
+    write_result(args.output, {"machine": machine, "drake": drake_version,
+                               "casadi": casadi.__version__,
+                               "snopt_options": SNOPT_OPTIONS, "erm_planner_options": options,
+                               "cases": entries,
+                               "robot_snopt_options": AUTHORS_SNOPT_OPTIONS, "robots": robots})
     return 0
 
 

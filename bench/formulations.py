@@ -52,6 +52,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from benchlib import load_average, machine_info, result_path, write_result
 
 from erm_planner.optimization.treatments import get_contact_handling
 from erm_planner.planner import Planner, PlanRequest
@@ -313,11 +314,11 @@ def main(argv=None) -> int:
     parser.add_argument("--skip-drake", action="store_true")
     parser.add_argument("--drake-runs", type=int, default=3)
     parser.add_argument("--drake-sigma", type=float, default=0.1)
-    parser.add_argument("--output", default="bench/results/formulations.json")
+    parser.add_argument("--output", default=str(result_path("formulations.json")))
     args = parser.parse_args(argv)
-    load = os.getloadavg()
-    print(f"load average {load}", flush=True)
-    out: dict = {"load_average_start": load, "args": vars(args), "rows": []}
+    machine = machine_info()
+    print(f"load average {machine.get('loadavg_start')}", flush=True)
+    out: dict = {"machine": machine, "args": vars(args), "rows": []}
     drake = None
     for model in args.models:
         runs = args.runs if model == "block" else args.slow_runs
@@ -339,10 +340,9 @@ def main(argv=None) -> int:
         print("\n".join(out["block_targets"]))
         if not args.skip_family:
             out["family"] = bench_family()
-    out["load_average_end"] = os.getloadavg()
-    with open(args.output, "w") as f:
-        json.dump(out, f, indent=1)
-    print(f"load average {out['load_average_end']}; wrote {args.output}")
+    machine["loadavg_end"] = load_average()
+    print(f"load average {machine['loadavg_end']}")
+    write_result(args.output, out)
     return 0
 
 

@@ -23,11 +23,12 @@ import argparse
 import inspect
 import json
 import os
-import platform
 import subprocess
 import sys
 import time
 from pathlib import Path
+
+from benchlib import machine_info, result_path
 
 from erm_planner.request import PlanRequest, resolve_request
 from erm_planner.service.solver_worker import ProcessSolver
@@ -72,7 +73,7 @@ def dumps(data: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--label", required=True, help="key of this run in the output JSON")
-    ap.add_argument("--output", default="bench/results/memory-budget.json")
+    ap.add_argument("--output", default=str(result_path("memory-budget.json")))
     ap.add_argument("--budget-mb", type=float, default=60.0)
     ap.add_argument("--first", type=int, default=10)
     ap.add_argument("--last", type=int, default=159)
@@ -126,8 +127,7 @@ def main(argv=None) -> int:
                         for o in sorted({r["outcome"] for r in rows})},
            "recycles": rows[-1]["recycles"],
            "log_recycled": sum("recycled" in line for line in logs),
-           "host": {"python": sys.version.split()[0], "machine": platform.machine(),
-                    "cpus": os.cpu_count(), "load_average": os.getloadavg()},
+           "host": machine_info(),
            "timeline": rows}
     out = Path(args.output)
     data = json.loads(out.read_text()) if out.exists() else {}

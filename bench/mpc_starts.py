@@ -24,6 +24,8 @@ import os
 import statistics
 import sys
 
+from benchlib import machine_info, result_path, write_result
+
 from erm_planner.planner import Planner, PlanRequest
 from erm_planner.robots import get_robot
 from erm_planner.simulation.mpc import RecedingHorizon
@@ -76,10 +78,10 @@ def run(robot: str, start: str, planner: Planner) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--robots", nargs="+", default=list(CASES), choices=list(CASES))
-    ap.add_argument("--output", default=os.path.join(HERE, "results", "mpc-starts.json"))
+    ap.add_argument("--output", default=str(result_path("mpc-starts.json")))
     args = ap.parse_args(argv)
     get_robot(LEG)
-    out = {"machine": {"cpus": os.cpu_count(), "loadavg": os.getloadavg()}, "robots": {}}
+    out: dict = {"machine": machine_info(), "robots": {}}
     for robot in args.robots:
         planner = Planner()
         # every re-solve's NLP built before anything is timed (both starts use the same)
@@ -91,9 +93,7 @@ def main(argv=None) -> int:
             print(f"{robot} {start}: {r['resolves']} re-solves, {r['failed']} failed, "
                   f"median {r['median_iterations']} iterations, median real-time factor "
                   f"{r['median_real_time_factor']}", flush=True)
-    os.makedirs(os.path.dirname(args.output), exist_ok=True)
-    with open(args.output, "w") as f:
-        json.dump(out, f, indent=1, default=str)
+    write_result(args.output, out)
     return 0
 
 

@@ -21,6 +21,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+from benchlib import machine_info, result_path, write_result
 
 from erm_planner.planner import Planner, PlanRequest
 from erm_planner.robots import get_robot
@@ -91,10 +92,9 @@ def main() -> None:
                       f"{r['final_pitch_error_rad']:+.3f}; lowest base {r['lowest_base_z_m']:.3f}"
                       f" m; joint limits exceeded by {r['joint_limit_violation']:.3f}; "
                       f"{r['lcp_failures']} LCP failures")
-    out = ROOT / "bench" / "results" / "published-robots.json"
-    out.write_text(json.dumps({"erm_sigma_phi": ERM_SIGMA, "airborne_phi": AIRBORNE,
-                               "plans": rows}, indent=1) + "\n")
-    print(f"wrote {out}")
+    write_result(result_path("published-robots.json"),
+                 {"machine": machine_info(), "erm_sigma_phi": ERM_SIGMA, "airborne_phi": AIRBORNE,
+                  "plans": rows})
 
 
 if __name__ == "__main__":

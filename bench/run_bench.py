@@ -31,11 +31,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import sys
 import time
 import traceback
+
+from benchlib import load_average, machine_info, result_path, write_result
 
 from erm_planner.planner import Planner, PlanRequest
 
@@ -54,30 +55,6 @@ TARGETS_S = {("block", "reference"): 0.15, ("block", "erm"): 0.3, ("cart", "erm"
              ("hopper", "reference"): 60.0, ("hopper", "erm"): 120.0}
 TARGET_REPLAY_STEPS_PER_S = {"block": 20000.0}
 TARGET_NODE_OVERHEAD_S = 0.020
-
-
-def machine_info() -> dict:
-    model = ""
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    model = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    info = {"platform": platform.platform(), "python": sys.version.split()[0],
-            "cpus": os.cpu_count(), "cpu_model": model}
-    try:
-        import casadi
-        info["casadi"] = casadi.__version__
-    except ImportError:
-        pass
-    try:
-        info["loadavg_start"] = os.getloadavg()
-    except OSError:
-        pass
-    return info
 
 
 def _target_note(value: float, target: float | None, higher_is_better: bool = False) -> str:
@@ -252,7 +229,7 @@ def main(argv=None) -> int:
     parser.add_argument("--solver-options", default="{}",
                         help='JSON IPOPT options for every request, e.g. \'{"mumps_scaling": 8}\' '
                              "(to measure a candidate option set; default: the library's)")
-    parser.add_argument("--output", default="bench/results/run-bench.json")
+    parser.add_argument("--output", default=str(result_path("run-bench.json")))
     args = parser.parse_args(argv)
     SOLVER_OPTIONS.update(json.loads(args.solver_options))
 
@@ -265,15 +242,9 @@ def main(argv=None) -> int:
                                      args.methods)
     replay_rows = [] if args.skip_replay else bench_replay(references, args.replays)
     node_row = None if args.skip_node else bench_node(args.node_requests)
-    try:
-        machine["loadavg_end"] = os.getloadavg()
-    except OSError:
-        pass
-    with open(args.output, "w") as f:
-        json.dump({"machine": machine, "solver_options": SOLVER_OPTIONS, "rows": rows,
-                   "replay": replay_rows, "node": node_row},
-                  f, indent=1)
-    print(f"wrote {args.output}")
+    machine["loadavg_end"] = load_average()
+    write_result(args.output, {"machine": machine, "solver_options": SOLVER_OPTIONS,
+                               "rows": rows, "replay": replay_rows, "node": node_row})
     return 0
 
 

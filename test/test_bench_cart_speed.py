@@ -1,19 +1,15 @@
 """bench/cart_speed.py's own logic: its candidate reference chains are the shipped chain
 with the named change, and its family summary compares each with the shipped chain."""
 
-import importlib.util
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
+from support.bench_scripts import load_bench_script
 
 from erm_planner.planner import PlanRequest
 from erm_planner.request import resolve_request
 
-BENCH = Path(__file__).resolve().parent.parent / "bench"
-_spec = importlib.util.spec_from_file_location("bench_cart_speed", BENCH / "cart_speed.py")
-cart_speed = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(cart_speed)
+cart_speed = load_bench_script("cart_speed")
 
 
 def _pipeline(scenario=None):

@@ -10,7 +10,6 @@ hopper reference and ERM, rebuilt in Drake's MathematicalProgram, gives the same
 and gradient of f as the CasADi NLP at its start point and at random points (relative
 1e-9). No Drake solver runs."""
 
-import importlib.util
 import json
 import os
 import subprocess
@@ -19,6 +18,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
+from support.bench_scripts import load_bench_script
 
 from erm_planner.planner import Planner, PlanRequest
 
@@ -26,16 +26,8 @@ ROOT = Path(__file__).resolve().parent.parent
 DRAKE_PYTHON = ROOT / "bench" / ".venv-drake" / "bin" / "python"
 
 
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(f"bench_{name}",
-                                                  ROOT / "bench" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-drake_baseline = _load("drake_baseline")
-drake_export = _load("drake_export")
+drake_baseline = load_bench_script("drake_baseline")
+drake_export = load_bench_script("drake_export")
 
 
 @pytest.fixture(scope="module")

@@ -2,28 +2,16 @@
 rows read from the scenarios, the paper's form of each request, and the Drake program's
 exact quadratic form of the penalty, checked against the penalty recomputed by hand."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
+from support.bench_scripts import load_bench_script
 
 from erm_planner.planner import PlanRequest
 from erm_planner.request import resolve_request
 from erm_planner.scenario import load_scenario
 
-BENCH = Path(__file__).resolve().parent.parent / "bench"
-
-
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(f"bench_{name}", BENCH / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-formulations = _load("formulations")
-drake_baseline = _load("drake_baseline")
+formulations = load_bench_script("formulations")
+drake_baseline = load_bench_script("drake_baseline")
 
 
 @pytest.mark.parametrize("model", ["block", "cart", "hopper"])

@@ -1,4 +1,4 @@
-"""Replay throughput: ``python -m erm_planner.simulation.bench [--plan PLAN.json]``.
+"""Replay throughput: ``.venv/bin/python bench/replay_throughput.py [--plan PLAN.json]``.
 
 Replays a plan (default: a freshly solved block reference) on a friction sweep
 several times and prints LCP steps per second, the share of steps solved by the
@@ -11,9 +11,13 @@ import argparse
 import time
 
 import numpy as np
+from benchlib import timed
 
-from .simulator import get_simulator, replay
-from .terrain import Terrain
+from erm_planner.planner import Planner
+from erm_planner.request import PlanRequest
+from erm_planner.result import PlanResult
+from erm_planner.simulation.simulator import get_simulator, replay
+from erm_planner.simulation.terrain import Terrain
 
 
 def main(argv=None) -> int:
@@ -24,19 +28,12 @@ def main(argv=None) -> int:
     parser.add_argument("--dt", type=float, default=None)
     parser.add_argument("--integrator", default="semi-implicit")
     args = parser.parse_args(argv)
-    from ..result import PlanResult
-
     if args.plan:
         plan = PlanResult.from_json(args.plan)
     else:
-        from ..planner import Planner
-        from ..request import PlanRequest
-
         plan = Planner().plan(PlanRequest(model=args.model, method="reference"))
     model = plan.request.model
-    start = time.perf_counter()
-    sim = get_simulator(model, args.integrator)
-    build = time.perf_counter() - start
+    sim, build = timed(get_simulator, model, args.integrator)
     frictions = np.linspace(0.3, 0.7, args.replays)
     steps = pivoting = pivots = 0
     start = time.perf_counter()
