@@ -11,8 +11,8 @@ control_weights: [1.0, 1.0]
 # the closed-loop TVLQR's Q: the cart's x (unactuated, corrected only through the tip's
 # contact) weighted like theta1; with the planner's weight 1 the controller lets x drift
 tracking_state_weights: [100.0, 100.0, 10.0, 10.0, 100.0, 10.0]
-control_limits: [2500.0, 2500.0]  # N m; the reference and ERM plans use at most ~230 / ~485 N m
-                 # (|u_i| <= limit: a variable bound of u; loose, so no default plan meets it)
+control_limits: [2500.0, 2500.0]  # N m, |u_i| <= limit as a bound on u: a guard against
+                                  # runaway plans, far above what the plans use
 terrain:
   height_mean: 0.0
   height_sigma: 0.0      # m; see distance_scale
@@ -22,17 +22,16 @@ erm_weight: 1.0e5
 force_units: force
 # The dynamics defect in momentum form (optimization/transcription.py): the cart's x is
 # cyclic, so its momentum changes only by the contact impulse. In the paper's velocity
-# form a plan at ~100 rad/s gains horizontal momentum with no contact at all (21 kg m/s
-# in one knot), which no simulator at a finer step and no controller reproduces
-# (docs/replay-and-study.md, "Closed loop").
+# form a fast-swinging plan gains horizontal momentum with no contact at all, which no
+# simulator at a finer step and no controller reproduces (docs/replay-and-study.md).
 dynamics: momentum
 # m/s, rad/s: a joint may turn at most 0.2 rad per knot, so the plan's motion is resolved
-# by its time grid (unbounded, the optimizer swings the links at 500 rad/s and moves the
+# by its time grid (unbounded, the optimizer swings the links far faster and moves the
 # cart through the discretization's position error instead)
 velocity_limits: [100.0, 10.0, 10.0]
 # The authors' code scaled phi by 10 inside the ERM term, so their sigma was in units
-# of 0.1 m. We keep sigma_phi in metres at every interface and apply the same scaling
-# internally: their sigma = 0.1 is our height_sigma = 0.01 m.
+# of 0.1 m. sigma_phi stays in metres at every interface and is scaled the same way
+# internally: their sigma = 0.1 is height_sigma = 0.01 m here.
 distance_scale: 10.0
 initial_guess: linear
 reference:
@@ -42,18 +41,12 @@ reference:
   # complementarity through slack variables, linear-interpolation guess), then
   # Optimal/ContactCart_DistanceScaled_Joint1Penalty_Optimal.m (the running cost,
   # warm-started from it, same options); each ERM starts from the optimal plan.
-  # "proximal": SNOPT reaches the feasible point by minimum-norm steps from the guess
-  # (8 s in their report); IPOPT with no objective at all ends anywhere in the feasible
-  # set (cost 21746 after the optimal stage, mean tip distance 0.32 m), so the
-  # feasibility stage here is the projection of the guess onto the feasible set.
-  # Measured (docs/replay-and-study.md, "Solve pipelines"): cost 9290 at 0.683 m mean tip
-  # distance, against 15982 at 0.626 m for the plain strict solve from the guess.
-  # Faster chains (the feasibility stage stopped early or at max_iter, other proximal
-  # weights, mu oracles, strict handling, coarse to fine from 51 knots: x0.2-0.5 of the
-  # iterations): each lands at other optima, on the varied requests some far costlier
-  # ones (+57-190 %), ERMs included (docs/performance.md, "Cart"; bench/cart_speed.py
-  # --reference-family --candidates ...). Even cut 37 iterations before its end, at the
-  # same objective to 8 digits, the projection leads to +4.5 %.
+  # "proximal": SNOPT reaches the feasible point by minimum-norm steps from the guess;
+  # IPOPT with no objective at all ends anywhere in the feasible set, so the feasibility
+  # stage here is the projection of the guess onto the feasible set (a proximal term).
+  # This chain reaches a lower-cost plan than a plain strict solve from the guess; the
+  # faster chains tried land at other optima, some far costlier on varied requests
+  # (docs/notebook/performance.md), so this one is the default.
   pipeline:
     - label: feasible
       handling: slack
@@ -63,13 +56,11 @@ reference:
       handling: slack
 erm:
   default_handling: erm-distance
-  # The distance ERM starts from the reference (a converged plan), so IPOPT's barrier
-  # starts small there, mu = 1e-6, and is lowered monotonically (formulation:
-  # warm-barrier, the paper's complementarity NLP; the adaptive default moves mu up from
-  # the start point first). Measured from the shipped reference (docs/performance.md,
-  # "Cart"): the same cost at six of the seven sweep sigmas, 7.7 % lower at 0.1 m, and
-  # 885 instead of 1492 IPOPT iterations over the sweep (0.1 m: 344 instead of 1007).
-  # formulation: complementarity (or penalty) keeps IPOPT's default path, for comparison.
+  # The distance ERM starts from the reference, a converged plan, so IPOPT's barrier
+  # starts small there (mu = 1e-6) and is lowered monotonically (formulation:
+  # warm-barrier, the paper's complementarity NLP); the adaptive default first moves mu
+  # up, away from the start. The same optima or cheaper ones in fewer iterations.
+  # formulation: complementarity (or penalty) keeps IPOPT's default path.
   formulation: warm-barrier
   formulation_warm_start_solver:
     warm-barrier: {mu_strategy: monotone, mu_init: 1.0e-6}

@@ -8,8 +8,9 @@ initial_state: [0.0, 1.5, 0.7227342478, -1.4454684956, 2.2935305746, 0.0, 0.0, 0
 goal_state:    [4.0, 1.5, 0.7227342478, -1.4454684956, 2.2935305746, 0.0, 0.0, 0.0, 0.0, 0.0]
 state_weights: [1.0, 10.0, 10.0, 100.0, 100.0, 1.0, 1.0, 1.0, 1.0, 1.0]
 control_weights: [0.01, 0.01, 0.01]
-control_limits: [1000.0, 1000.0, 1000.0]  # hip, knee, ankle; the plans use at most ~130 / ~185 / ~100
-                 # (|u_i| <= limit: a variable bound of u; loose, so no default plan meets it)
+control_limits: [1000.0, 1000.0, 1000.0]  # hip, knee, ankle; |u_i| <= limit as a bound on u:
+                                          # a guard against runaway plans, far above what
+                                          # the plans use
 terrain:
   height_mean: 0.0
   height_sigma: 0.0
@@ -21,17 +22,14 @@ distance_scale: 1.0
 initial_guess: zeros
 reference:
   relaxation_schedule: [10.0, 1.0, 0.1, 0.01, 1.0e-3, 1.0e-4, 0.0]   # Scholtes relaxation, ends strict
-  # 1719 IPOPT iterations, 1110 of them at s = 1 from the s = 10 point. Faster paths
-  # (from s = 1; warm_start_multipliers: true, each stage from the previous multipliers:
-  # 504) end at other strict optima, +0.05 % cost at 101 knots, -2 % at 31, +3 % at 51
-  # (docs/performance.md, "Hopper"), so this schedule stays. On 10 varied requests
-  # ("Hopper on a family of requests") warm_start_multipliers: true with this schedule
-  # passes the reference's rule (x0.72 iterations, cost ratio 0.991, at most +2.5 %), but
-  # the shipped combined ERM then fails on 6 of 12 requests at 31 / 51 knots: not adopted
+  # The faster schedules and multiplier warm starts tried end at other strict optima, and
+  # the ERMs started from them fail more often over varied requests
+  # (docs/notebook/performance.md), so the reference keeps this schedule, stage by stage
+  # from the previous stage's primal point only.
 erm:
   default_handling: erm-combined
   # the sliding complementarity that stays enforced is relaxed again and re-tightened
-  # from the reference: straight to s = 0, IPOPT stalls (3000 iterations at sigma 0.05)
+  # from the reference: IPOPT stalls when it is strict from the start
   relaxation_schedule: [1.0e-2, 1.0e-4, 0.0]
   sigma_sweep: [0.05, 0.28, 0.5]
   friction_sigma: 0.01
