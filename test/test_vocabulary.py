@@ -4,6 +4,8 @@ typed in results, the warm-start iterate, the treatment and distribution registr
 from __future__ import annotations
 
 import json
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -136,3 +138,47 @@ def test_the_simulator_samples_from_the_planners_distribution():
     assert float(GAUSSIAN.expected_residual(z, mean, sigma)) == pytest.approx(mc, rel=3e-3)
     with pytest.raises(ValueError, match="unknown distribution"):
         get_distribution("cauchy")
+
+
+# Words that name a period of work or a tracker entry instead of the reason itself: the
+# project speaks of the software alone (a comment says why, not when or for which entry).
+# "round" and "session" count only with a number after them (round(x), round-off and
+# pytest's session scope are fine); the pattern is built from parts so this file passes.
+_WORK_PERIOD = re.compile("|".join([
+    r"\b" + "issue" + r"s?\s*#?\d+", r"\btick" + r"ets?\b", r"\bthe " + "issue" + r"\b",
+    r"\b" + "round" + r"s?\s+\d+\b", r"\b" + "session" + r"s?\s+\d+\b"]), re.IGNORECASE)
+_TEXT_SUFFIXES = {".py", ".md", ".yaml", ".yml", ".msg", ".srv", ".action", ".cfg", ".ini",
+                  ".txt", ".sh", ".toml", ".xml"}
+_SKIPPED_DIRS = {".venv", "build", "install", "log", ".git", "node_modules", "__pycache__",
+                 ".pytest_cache", ".mypy_cache", ".ruff_cache"}
+
+
+def _project_text_files():
+    root = Path(__file__).resolve().parent.parent
+    for path in sorted(root.rglob("*")):
+        parts = path.relative_to(root).parts
+        if (path.is_file() and not _SKIPPED_DIRS.intersection(parts)
+                and not any(p.endswith(".egg-info") for p in parts)
+                and (path.suffix in _TEXT_SUFFIXES or path.name in {"Makefile", "README"})):
+            yield root, path
+
+
+def test_no_issue_numbers_or_work_period_labels_in_code_docs_or_config():
+    found = []
+    for root, path in _project_text_files():
+        for number, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+            if _WORK_PERIOD.search(line):
+                found.append(f"{path.relative_to(root)}:{number}: {line.strip()[:100]}")
+    assert not found, ("state the reason instead of an issue number or a work-period "
+                       "label:\n" + "\n".join(found))
+
+
+# the flagged examples are spelt in parts, so that this file passes its own scan
+@pytest.mark.parametrize("text,flagged", [
+    ("as " + "issue" + " 13 asked", True), ("Issue" + " 12's cost", True),
+    ("see #tick" + "et", True), ("Round" + " 3: the cart", True), ("in session" + " 4", True),
+    ("covers the " + "issue", True),
+    ("round(x, 3)", False), ("round-off", False), ("the ground 2 cm high", False),
+    ('scope="session"', False), ("a round trip", False), ("an issue of scale", False)])
+def test_the_work_period_pattern_flags_labels_and_nothing_else(text, flagged):
+    assert bool(_WORK_PERIOD.search(text)) is flagged
