@@ -150,7 +150,7 @@ def _chain(feasible_solver=None, optimal_solver=None, proximal=1.0, handling="sl
 
 
 _FIRST_FEASIBLE = {"tol": 1e10, "dual_inf_tol": 1e10}
-# Reference chains measured against the shipped one (docs/performance.md, "Cart"); none is
+# Reference chains measured against the shipped one (docs/notebook/performance.md); none is
 # shipped. "first-feasible-*": the feasibility stage stopped at its first feasible point,
 # the optimal stage with a monotone barrier from mu_init (or IPOPT's adaptive default);
 # "truncated-N": the full projection cut at max_iter N (the planner goes on from a stage

@@ -1,4 +1,4 @@
-"""Replay outcomes open loop, under the TVLQR and under MPC (README "Closed loop").
+"""Replay outcomes open loop, under the TVLQR and under MPC (docs/closed-loop.md).
 
     .venv/bin/python bench/closed_loop_outcomes.py --output bench/results/closed-loop-outcomes.json
 
@@ -40,7 +40,7 @@ from erm_planner.study.core import StudyConfig, run_study
 
 # model: (ERM sigmas, height offsets (m), integrator, simulation step as a fraction of
 # the knot step). The hopper needs the planner's own integrator to be trackable at all
-# (README "Closed loop"); the leg is replayed at a quarter of its knot step, so that a
+# (docs/closed-loop.md); the leg is replayed at a quarter of its knot step, so that a
 # touchdown can fall between knots.
 ROBOTS = {
     "config/robots/leg.yaml": ((0.01, 0.1), (-0.03, -0.02, -0.01, 0.0, 0.01, 0.02, 0.03),

@@ -1,5 +1,5 @@
 """The published legged robots (config/robots/solo12.yaml, bolt.yaml): their reference
-and ERM plans, the figures of README.md ("Your robot from URDF") and docs/robots.md.
+and ERM plans, the figures of docs/robots.md.
 
     .venv/bin/python bench/published_robots.py      # a few minutes on 2 free cores
 

@@ -198,7 +198,7 @@ class ReferenceSection:
     ``warm_start_init_point``; the stages share one NLP, so every multiplier maps), a
     primal-dual continuation of the relaxation schedule (not with a ``pipeline``: an
     error). Off by default: it changes which strict optimum the hopper's schedule
-    reaches (docs/performance.md, "Hopper").
+    reaches (docs/notebook/performance.md, the hopper).
 
     ``warm_start_solver``: IPOPT options of the relaxation stages after the first (over
     the scenario's ``solver``; a request's ``solver_options`` win), e.g. a small

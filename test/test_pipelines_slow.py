@@ -3,7 +3,7 @@
 The authors' chain for the cart (feasibility without running cost through slack
 complementarity, then the optimal solve warm-started from it; each ERM from the optimal
 plan) against the plain strict solve from the same guess, under the same cost function.
-The numbers are in docs/replay-and-study.md ("Solve pipelines") and the README.
+The numbers are in docs/replay-and-study.md ("Solve pipelines") and docs/results.md.
 """
 
 import numpy as np

@@ -173,7 +173,7 @@ def test_hopper_reference_stages_reuse_multipliers_when_the_scenario_says(planne
 
 def test_hopper_reference_continuation_candidates_meet_strict_complementarity(planner):
     """The shipped schedule (10 .. 0) and the fastest candidate measured in
-    docs/performance.md (from s = 1, each later stage from the previous multipliers) both
+    docs/notebook/performance.md (from s = 1, each later stage from the previous multipliers) both
     end at strict local optima of the same NLP: the conditions recomputed from the plans
     hold and their costs are within a few percent (which is lower depends on the knots:
     the reason the candidate is not the default). 31 knots, about 10 s."""
