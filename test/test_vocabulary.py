@@ -178,7 +178,7 @@ def test_no_issue_numbers_or_work_period_labels_in_code_docs_or_config():
     ("as " + "issue" + " 13 asked", True), ("Issue" + " 12's cost", True),
     ("see #tick" + "et", True), ("Round" + " 3: the cart", True), ("in session" + " 4", True),
     ("covers the " + "issue", True),
-    ("round(x, 3)", False), ("round-off", False), ("the ground 2 cm high", False),
+    ("round(x, 3)", False), ("round-off", False), ("the ground" + " 2 cm high", False),
     ('scope="session"', False), ("a round trip", False), ("an issue of scale", False)])
 def test_the_work_period_pattern_flags_labels_and_nothing_else(text, flagged):
     assert bool(_WORK_PERIOD.search(text)) is flagged
