@@ -19,7 +19,6 @@ depend on the host; times and real-time factors do (the machine's load is record
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import sys

@@ -17,7 +17,6 @@ bench/results/published-robots.json.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np

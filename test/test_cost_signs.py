@@ -1,5 +1,5 @@
-"""The negative total cost once seen on the hopper: every cost term is >= 0 in exact arithmetic, so where
-does a hopper combined-ERM penalty plan's cost of -3e5 come from?
+"""The negative total cost once seen on the hopper: every cost term is >= 0 in exact
+arithmetic, so where does a hopper combined-ERM penalty plan's cost of -3e5 come from?
 
 * The closed forms are not it: the Gaussian expected residual goes below 0 only by
   rounding (at most 1.7e-17 (z^2 + m^2 + sigma^2), in its lower tail), the logistic's

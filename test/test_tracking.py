@@ -12,8 +12,8 @@ from erm_planner.simulation.terrain import Terrain, nominal_terrain
 
 # the stated tracking bound of the hopper reference on nominal terrain (docs/closed-loop.md)
 HOPPER_TRACKING_MAX = 1e-3
-# ... and of the cart reference (max |q - q_plan(t)|, m and rad; docs/closed-loop.md: measured 0.099 at
-# the knot step, 0.077 at a tenth of it; open loop 0.63 and 0.49)
+# ... and of the cart reference (max |q - q_plan(t)|, m and rad; docs/closed-loop.md:
+# measured 0.099 at the knot step, 0.077 at a tenth of it; open loop 0.63 and 0.49)
 CART_TRACKING_MAX = 0.15
 
 
