@@ -16,11 +16,11 @@ friction forces) and what each plan's expected residual is under the other law.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
 
 import numpy as np
+from benchlib import machine_info, write_result
 
 from erm_planner.optimization.distributions import get_distribution
 from erm_planner.planner import Planner, PlanRequest
@@ -117,9 +117,9 @@ def main(argv=None) -> int:
     wall = time.monotonic() - start
     print(f"({wall:.0f} s)")
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump({"args": vars(args), "difference": difference, "table": table,
-                       "own_law_lowest_rms": own, "wall_s": wall}, f, indent=1)
+        write_result(args.json, {"machine": machine_info(), "args": vars(args),
+                                 "difference": difference, "table": table,
+                                 "own_law_lowest_rms": own, "wall_s": wall})
     return 0
 
 
