@@ -1,7 +1,8 @@
 """The cart's default formulation against its previous one, interleaved, with IPOPT's own split.
 
     .venv/bin/python bench/cart_speed.py                       # reference + the seven ERM sigmas
-    .venv/bin/python bench/cart_speed.py --sigmas 0.01 0.1 --runs 3 --output bench/cart-speed.json
+    .venv/bin/python bench/cart_speed.py --sigmas 0.01 0.1 --runs 3 \
+        --output bench/results/cart-speed.json
 
 For each form (the scenario's default, ``formulation: warm-barrier``, and ``formulation:
 complementarity``, the authors' chain with IPOPT's default path) it solves the cart
@@ -13,7 +14,7 @@ stage: iterations, how many of them regularized the KKT matrix (an ``lg(rg)`` en
 an inertia correction), restoration iterations, IPOPT's CPU seconds in all, in the linear
 solves (PDSystemSolverTotal) and in function evaluations. Per plan: cost, the largest
 complementarity violation recomputed by the planner's diagnostics and the mean
-tip-to-terrain distance over the plan (issue 10). ``--runs`` > 1 repeats each solve on the
+tip-to-terrain distance over the plan. ``--runs`` > 1 repeats each solve on the
 built solver and reports the median wall time. No timing here is asserted by a test.
 
 ``--reference-family`` instead compares the shipped reference chain with reference chains
@@ -26,7 +27,7 @@ At the end, per candidate and request: iterations and the cost's relative differ
 the shipped chain's (lower / same / higher), for the reference and each ERM:
 
     .venv/bin/python bench/cart_speed.py --reference-family \
-        --output bench/cart-reference-family.json
+        --output bench/results/cart-reference-family.json
     .venv/bin/python bench/cart_speed.py --reference-family --candidates \
         first-feasible-mu3e-3 first-feasible-mu1e-3 --erm-sigmas 0.01 0.0316 0.1
 """
@@ -44,6 +45,7 @@ import tempfile
 import time
 
 import numpy as np
+from benchlib import load_average, machine_info, result_path, write_result
 
 from erm_planner.optimization.transcription import Iterate
 from erm_planner.planner import Planner, PlanRequest
@@ -148,7 +150,7 @@ def _chain(feasible_solver=None, optimal_solver=None, proximal=1.0, handling="sl
 
 
 _FIRST_FEASIBLE = {"tol": 1e10, "dual_inf_tol": 1e10}
-# Reference chains measured against the shipped one (docs/performance.md, "Cart"); none is
+# Reference chains measured against the shipped one (docs/notebook/performance.md); none is
 # shipped. "first-feasible-*": the feasibility stage stopped at its first feasible point,
 # the optimal stage with a monotone barrier from mu_init (or IPOPT's adaptive default);
 # "truncated-N": the full projection cut at max_iter N (the planner goes on from a stage
@@ -307,7 +309,7 @@ def main(argv=None) -> int:
     parser.add_argument("--sigmas", type=float, nargs="*",
                         default=list(load_scenario("cart").erm.sigma_sweep))
     parser.add_argument("--runs", type=int, default=1)
-    parser.add_argument("--output", default="bench/cart-speed.json")
+    parser.add_argument("--output", default=str(result_path("cart-speed.json")))
     parser.add_argument("--reference-family", action="store_true",
                         help="the shipped reference chain against the faster candidate")
     parser.add_argument("--candidates", nargs="*", default=["first-feasible"],
@@ -320,13 +322,12 @@ def main(argv=None) -> int:
                         help="with --reference-family: indices into the family (0: nominal, "
                              "1: goal 4 m, 2: goal 6 m, 3: 51 knots, 4: friction 0.3)")
     args = parser.parse_args(argv)
-    print(f"load average {os.getloadavg()}", flush=True)
+    machine = machine_info()
+    print(f"load average {machine.get('loadavg_start')}", flush=True)
     if args.reference_family:
         family = reference_family(args.candidates, args.erm_sigmas, args.requests)
-        print(f"load average {os.getloadavg()}", flush=True)
-        with open(args.output, "w") as f:
-            json.dump({"reference_family": family}, f, indent=1)
-        print(f"wrote {args.output}")
+        machine["loadavg_end"] = load_average()
+        write_result(args.output, {"machine": machine, "reference_family": family})
         return 0
     planners = {form: Planner() for form in FORMS}
     rows, references = [], {}
@@ -343,10 +344,8 @@ def main(argv=None) -> int:
         print(f"{form}: {sum(r['iterations'] for r in mine)} IPOPT iterations, "
               f"{sum(r['median_s'] for r in mine):.2f} s over the reference and "
               f"{len(args.sigmas)} ERMs")
-    print(f"load average {os.getloadavg()}", flush=True)
-    with open(args.output, "w") as f:
-        json.dump({"rows": rows}, f, indent=1)
-    print(f"wrote {args.output}")
+    machine["loadavg_end"] = load_average()
+    write_result(args.output, {"machine": machine, "rows": rows})
     return 0
 
 
