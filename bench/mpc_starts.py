@@ -1,7 +1,7 @@
 """Receding-horizon re-solves from the shifted previous plan against cold re-solves.
 
     .venv/bin/python bench/mpc_starts.py                     # block, leg, hopper (31 knots)
-    .venv/bin/python bench/mpc_starts.py --robots leg --output bench/mpc-starts.json
+    .venv/bin/python bench/mpc_starts.py --robots leg --output bench/results/mpc-starts.json
 
 For each robot its reference plan is replayed under MPC (simulation/mpc.py) on perturbed
 terrains, once with every re-solve started from the previous solution shifted to its
@@ -19,10 +19,11 @@ depend on the host; times and real-time factors do (the machine's load is record
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import sys
+
+from benchlib import machine_info, result_path, write_result
 
 from erm_planner.planner import Planner, PlanRequest
 from erm_planner.robots import get_robot
@@ -76,10 +77,10 @@ def run(robot: str, start: str, planner: Planner) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--robots", nargs="+", default=list(CASES), choices=list(CASES))
-    ap.add_argument("--output", default=os.path.join(HERE, "mpc-starts.json"))
+    ap.add_argument("--output", default=str(result_path("mpc-starts.json")))
     args = ap.parse_args(argv)
     get_robot(LEG)
-    out = {"machine": {"cpus": os.cpu_count(), "loadavg": os.getloadavg()}, "robots": {}}
+    out: dict = {"machine": machine_info(), "robots": {}}
     for robot in args.robots:
         planner = Planner()
         # every re-solve's NLP built before anything is timed (both starts use the same)
@@ -91,9 +92,7 @@ def main(argv=None) -> int:
             print(f"{robot} {start}: {r['resolves']} re-solves, {r['failed']} failed, "
                   f"median {r['median_iterations']} iterations, median real-time factor "
                   f"{r['median_real_time_factor']}", flush=True)
-    os.makedirs(os.path.dirname(args.output), exist_ok=True)
-    with open(args.output, "w") as f:
-        json.dump(out, f, indent=1, default=str)
+    write_result(args.output, out)
     return 0
 
 

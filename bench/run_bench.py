@@ -1,11 +1,12 @@
 """Solve-time benchmark: each robot's reference, ERM and worst-case solves; replay and node.
 
     make bench                       # or: .venv/bin/python bench/run_bench.py [--runs 5]
-    .venv/bin/python bench/run_bench.py --models block --runs 7 --output bench/out.json
+    .venv/bin/python bench/run_bench.py --models block --runs 7 --output bench/results/out.json
     .venv/bin/python bench/run_bench.py --models block --skip-replay --skip-node
     make bench-drake                 # the Drake + SNOPT / IPOPT peer baseline (drake_baseline.py)
 
-Sections (each printed as a table and written to one JSON file, default bench/results.json):
+Sections (each printed as a table and written to one JSON file, default
+bench/results/run-bench.json):
 
 * solves: for each robot and method (reference; ERM at the paper's sigmas, warm-started
   from the reference, as the paper's Table I; worst case) the median and spread of the
@@ -21,7 +22,7 @@ Sections (each printed as a table and written to one JSON file, default bench/re
   reference requests to an in-process PlannerNode (erm_planner.ros.planner_node); skipped
   when rclpy or the node is missing.
 
-Targets (issue 6, medians on the 2-core benchmark machine) are printed next to each row
+Targets (medians on the 2-core benchmark machine) are printed next to each row
 (met / MISSED by how much).
 """
 
@@ -30,11 +31,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import sys
 import time
 import traceback
+
+from benchlib import load_average, machine_info, result_path, write_result
 
 from erm_planner.planner import Planner, PlanRequest
 
@@ -48,35 +50,11 @@ CASES = {
                ("erm", {"friction_sigma": 0.01, "height_sigma": 0.5})],
 }
 
-# issue 6 targets: (model, method) -> seconds (median); ERM rows are warm-started
+# targets: (model, method) -> seconds (median); ERM rows are warm-started
 TARGETS_S = {("block", "reference"): 0.15, ("block", "erm"): 0.3, ("cart", "erm"): 3.0,
              ("hopper", "reference"): 60.0, ("hopper", "erm"): 120.0}
 TARGET_REPLAY_STEPS_PER_S = {"block": 20000.0}
 TARGET_NODE_OVERHEAD_S = 0.020
-
-
-def machine_info() -> dict:
-    model = ""
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    model = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    info = {"platform": platform.platform(), "python": sys.version.split()[0],
-            "cpus": os.cpu_count(), "cpu_model": model}
-    try:
-        import casadi
-        info["casadi"] = casadi.__version__
-    except ImportError:
-        pass
-    try:
-        info["loadavg_start"] = os.getloadavg()
-    except OSError:
-        pass
-    return info
 
 
 def _target_note(value: float, target: float | None, higher_is_better: bool = False) -> str:
@@ -194,7 +172,7 @@ def bench_replay(references, replays: int) -> list[dict]:
 def bench_node(requests: int) -> dict | None:
     try:
         from erm_planner.ros import conversions as conv
-        from erm_planner.ros.client import PlanClient, RosSession, isolate_ros_environment
+        from erm_planner.tools.client import PlanClient, RosSession, isolate_ros_environment
         from erm_planner.ros.planner_node import PlannerNode
     except Exception as exc:
         print(f"node: SKIP (planner node not available: {exc!r})")
@@ -251,7 +229,7 @@ def main(argv=None) -> int:
     parser.add_argument("--solver-options", default="{}",
                         help='JSON IPOPT options for every request, e.g. \'{"mumps_scaling": 8}\' '
                              "(to measure a candidate option set; default: the library's)")
-    parser.add_argument("--output", default="bench/results.json")
+    parser.add_argument("--output", default=str(result_path("run-bench.json")))
     args = parser.parse_args(argv)
     SOLVER_OPTIONS.update(json.loads(args.solver_options))
 
@@ -264,15 +242,9 @@ def main(argv=None) -> int:
                                      args.methods)
     replay_rows = [] if args.skip_replay else bench_replay(references, args.replays)
     node_row = None if args.skip_node else bench_node(args.node_requests)
-    try:
-        machine["loadavg_end"] = os.getloadavg()
-    except OSError:
-        pass
-    with open(args.output, "w") as f:
-        json.dump({"machine": machine, "solver_options": SOLVER_OPTIONS, "rows": rows,
-                   "replay": replay_rows, "node": node_row},
-                  f, indent=1)
-    print(f"wrote {args.output}")
+    machine["loadavg_end"] = load_average()
+    write_result(args.output, {"machine": machine, "solver_options": SOLVER_OPTIONS,
+                               "rows": rows, "replay": replay_rows, "node": node_row})
     return 0
 
 

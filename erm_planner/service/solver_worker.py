@@ -27,11 +27,16 @@ request of that shape rebuilds).
 
 Protocol (one duplex pipe, one Event):
 
-* node -> worker: ``("plan", job, ResolvedRequest, fault)`` and ``("stop",)``;
+* node -> worker: ``("plan", job, ResolvedRequest, gains)`` and ``("stop",)``;
 * worker -> node: ``("progress", job, Progress)`` per solver iteration, then
   ``("memory", job, report, recycle)`` (below), then one of
   ``("result", job, PlanResult, builds, cache)``, ``("stopped", job, code, text, builds,
   cache)``, ``("invalid", job, code, field, text)``, ``("error", job, text, traceback)``;
+  after a result, when ``gains`` was asked for, ``("gains", job, TrackingGains or None,
+  why not)``: the plan's TVLQR gains (:func:`plan_gains`), computed in the worker once
+  the result is sent, so no answer waits for them (the node reads them with
+  :meth:`ProcessSolver.collect_gains` after it has answered); a worker to be recycled
+  (below) sends them just before its result instead, as it exits after answering;
 * the ``cancel`` Event: set by the node on cancel, time-out backstop or shutdown;
   the worker's ``should_stop`` polls it at every IPOPT iteration.
 
@@ -57,17 +62,15 @@ answer is sent, and the node, before it passes that answer on, starts a fresh wo
 request is lost or answered twice, and the recycle is counted (``recycles`` in
 ``~/status``) and logged.
 
-Fault injection, for tests only (the node's ``allow_fault_injection`` parameter,
-default false): a request_id ending in ``#fault=KIND`` makes the solve misbehave,
-see :data:`FAULTS`.
+What a job runs is a *job function* (:data:`JobFunction`, by default :func:`run_job`:
+the planner's solve); both solvers take another one, e.g. a test's that wraps it to
+make solves misbehave. The worker process unpickles it by name, so it is a
+module-level function.
 """
 
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import dataclasses
-import math
 import multiprocessing
 import multiprocessing.connection
 import os
@@ -89,92 +92,50 @@ from ..planner import Planner, Progress
 from ..request import InvalidRequestError, ResolvedRequest
 from ..result import PlanResult
 
-FAULT_MARKER = "#fault="
-FAULTS = {
-    "abort": "os.abort() in the solver at its third iteration (SIGABRT)",
-    "segfault": "a NULL pointer read in the solver at its third iteration (SIGSEGV)",
-    "exit": "os._exit(3) in the solver at its third iteration",
-    "exception": "a Python exception raised before the solve",
-    "hang": "the solver stops answering (ignores cancels and time limits) at its third "
-            "iteration",
-    "nan": "a NaN in the NLP's parameters (the solver meets NaN: Invalid_Number_Detected)",
-    "nan-result": "a converged solve whose returned trajectory holds a NaN",
-}
-FAULT_ITERATION = 2          # iteration (0-based progress report) at which faults fire
 START_METHODS = ("forkserver", "spawn")
 
 
-def fault_of(request_id: str) -> str | None:
-    """The fault a request_id asks for (``...#fault=KIND`` or ``...#fault=KIND@ITERATION``),
-    or None."""
-    if FAULT_MARKER not in request_id:
-        return None
-    return request_id.rsplit(FAULT_MARKER, 1)[1]
-
-
-def parse_fault(fault: str) -> tuple[str, int]:
-    """``KIND`` or ``KIND@ITERATION`` -> (kind, iteration); ValueError if malformed."""
-    kind, _, at = fault.partition("@")
-    if kind not in FAULTS:
-        raise ValueError(f"unknown fault {kind!r}; expected one of {sorted(FAULTS)}")
-    iteration = FAULT_ITERATION
-    if at:
-        if not at.isdigit():
-            raise ValueError(f"fault iteration must be a number, got {at!r}")
-        iteration = int(at)
-    return kind, iteration
-
-
 # ---------------------------------------------------------------- the job itself
-def run_job(planner: Planner, request: ResolvedRequest, fault: str | None,
+# (planner, request, on_progress, should_stop) -> PlanResult: what one job runs
+JobFunction = Callable[[Planner, ResolvedRequest, Callable[[Progress], None] | None,
+                        Callable[[], bool]], PlanResult]
+
+
+def run_job(planner: Planner, request: ResolvedRequest,
             on_progress: Callable[[Progress], None] | None,
             should_stop: Callable[[], bool]) -> PlanResult:
-    """Solve ``request`` with ``planner`` (with the injected ``fault``, if any)."""
-    kind, at = parse_fault(fault) if fault else ("", 0)
-    if kind == "exception":
-        raise RuntimeError("injected fault: exception")
-    if kind == "nan":
-        request = dataclasses.replace(
-            request, state_weights=[math.nan] + list(request.state_weights[1:]))
-    count = {"n": 0}
-    crash = kind in ("abort", "segfault", "exit", "hang")
-
-    def progress(p: Progress):
-        if crash and count["n"] == at:
-            _fire(kind)
-        count["n"] += 1
-        if on_progress is not None:
-            on_progress(p)
-
-    wants_progress = on_progress is not None or crash
-    result = planner.plan(request, on_progress=progress if wants_progress else None,
-                          should_stop=should_stop)
-    if kind == "nan-result" and result.q is not None and result.q.size:
-        result.q = result.q.copy()
-        result.q[result.q.shape[0] // 2, 0] = math.nan
-    return result
+    """Solve ``request`` with ``planner`` (the default job function)."""
+    return planner.plan(request, on_progress=on_progress, should_stop=should_stop)
 
 
-def _fire(fault: str):
-    if fault == "abort":
-        os.abort()
-    if fault == "segfault":
-        ctypes.string_at(0)
-    if fault == "exit":
-        os._exit(3)
-    if fault == "hang":
-        while True:              # deaf to the cancel Event and to the deadline
-            time.sleep(3600)
+FLAT_TERRAIN_ONLY = "the TVLQR linearizes flat terrain, and this plan is on a terrain profile"
+GAINS_TIMEOUT = 120.0   # s the node waits for a plan's gains before it restarts the worker
+
+
+def plan_gains(planner: Planner, result: PlanResult) -> tuple[Any, str]:
+    """The time-varying LQR gains of a successful plan
+    (:func:`erm_planner.simulation.tracking.tvlqr` with the planner's model), where the
+    plan was solved; (None, why) when there are none."""
+    if not result.success:
+        return None, f"the plan did not succeed ({result.status})"
+    if result.request.terrain_profile:
+        return None, FLAT_TERRAIN_ONLY
+    try:
+        from ..simulation.tracking import tvlqr
+        return tvlqr(result, planner.model(result.request.model)), ""
+    except Exception as exc:
+        return None, f"{type(exc).__name__}: {exc}"
 
 
 # ---------------------------------------------------------------- worker process
 def worker_main(conn, cancel, parent_pid: int, cache_bytes: int | None = None,
                 library: LibrarySettings | None = None,
-                memory_budget: int | None = None):
-    """The worker process: solve the jobs the node sends, one at a time (its solver
-    cache holds at most ``cache_bytes`` by its own count: SolverCache.max_bytes; the
-    process at most ``memory_budget`` bytes above its baseline, measured), starting
-    them from its plan ``library`` (None: every job starts cold)."""
+                memory_budget: int | None = None, job_function: JobFunction = run_job):
+    """The worker process: solve the jobs the node sends, one at a time, with
+    ``job_function`` (its solver cache holds at most ``cache_bytes`` by its own count:
+    SolverCache.max_bytes; the process at most ``memory_budget`` bytes above its
+    baseline, measured), starting them from its plan ``library`` (None: every job
+    starts cold)."""
     # Ctrl-C in a terminal signals the whole process group: the node decides when
     # the worker stops (it cancels the solve, then sends "stop").
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -212,10 +173,10 @@ def worker_main(conn, cancel, parent_pid: int, cache_bytes: int | None = None,
             return                       # the node is gone
         if message[0] != "plan":
             return
-        _, job, request, fault = message
+        _, job, request, gains = message
         try:
-            answered = _run_in_thread(planner, job, request, fault, send, cancel, orphaned,
-                                      budget)
+            answered = _run_in_thread(planner, job, request, job_function, send, cancel,
+                                      orphaned, budget, gains)
         except (BrokenPipeError, EOFError, OSError):
             return
         if answered is None:
@@ -281,17 +242,20 @@ def cache_info(planner: Planner) -> dict:
             "library": planner.library.status() if planner.library is not None else None}
 
 
-def _run_in_thread(planner: Planner, job: int, request: ResolvedRequest, fault: str | None,
-                   send: Callable[[tuple], None], cancel, orphaned: Callable[[], bool],
-                   budget: MemoryBudget | None = None) -> bool | None:
+# complexity gate (ruff.toml) waived until split: a job, its progress, cancel and answer
+def _run_in_thread(planner: Planner, job: int, request: ResolvedRequest,  # noqa: C901
+                   job_function: JobFunction, send: Callable[[tuple], None], cancel,
+                   orphaned: Callable[[], bool],
+                   budget: MemoryBudget | None = None, gains: bool = False) -> bool | None:
     """Solve one job on a thread of the worker and answer it: with its result, or, when
     its time limit passes (or it is canceled) while an NLP is being built (no iteration
     callback runs then, so the library cannot see its deadline), at once with
     TIMEOUT (CANCELED). The build goes on in the background and its solver stays in the
     cache (the warm cache is not lost, and no process is killed); that thread's solve
     then stops at its first iteration and its result is dropped. Each answer is
-    preceded by the worker's memory report (:func:`fit_memory`). Returns None when the
-    node is gone, else whether the worker is to be recycled."""
+    preceded by the worker's memory report (:func:`fit_memory`); a result is followed,
+    when ``gains`` is asked for, by the plan's gains. Returns None when the node is gone,
+    else whether the worker is to be recycled."""
     stop = threading.Event()          # this job is answered: its thread stops
     done = threading.Event()
     box: dict[str, Any] = {}
@@ -305,8 +269,8 @@ def _run_in_thread(planner: Planner, job: int, request: ResolvedRequest, fault: 
 
     def work():
         try:
-            result = run_job(planner, request, fault, on_progress,
-                             lambda: stop.is_set() or cancel.is_set() or orphaned())
+            result = job_function(planner, request, on_progress,
+                                  lambda: stop.is_set() or cancel.is_set() or orphaned())
             box["reply"] = ("result", job, result, planner.solvers.builds,
                             cache_info(planner))
         except InvalidRequestError as exc:
@@ -346,8 +310,22 @@ def _run_in_thread(planner: Planner, job: int, request: ResolvedRequest, fault: 
     reply = box["reply"]
     if reply[0] == "result":
         reply = reply[:4] + (cache_info(planner),)     # the cache after the fit
+    gains = gains and reply[0] == "result"
+    if gains and recycle:      # this worker exits once it has answered: its gains go first
+        send(_gains_message(planner, job, reply[2], orphaned))
     send(reply)
+    if gains and not recycle:
+        send(_gains_message(planner, job, reply[2], orphaned))
     return recycle
+
+
+def _gains_message(planner: Planner, job: int, result: PlanResult,
+                   orphaned: Callable[[], bool]) -> tuple:
+    # not beside a build an earlier, abandoned job left running: building CasADi
+    # expressions (the TVLQR's linearization, once per model) beside it is unsafe
+    while planner.solvers.building and not orphaned():
+        time.sleep(WORKER_POLL)
+    return ("gains", job) + plan_gains(planner, result)
 
 
 # ---------------------------------------------------------------- node side
@@ -372,7 +350,7 @@ class ProcessSolver:
     def __init__(self, start_method: str = "forkserver", stop_grace: float = 2.0,
                  log: Callable[[str, str], None] | None = None, poll_period: float = 0.02,
                  cache_bytes: int | None = None, library: LibrarySettings | None = None,
-                 memory_budget: int | None = None):
+                 memory_budget: int | None = None, job_function: JobFunction = run_job):
         if start_method not in START_METHODS:
             raise ValueError(f"worker_start_method: expected one of {START_METHODS}, "
                              f"got {start_method!r}")
@@ -381,6 +359,7 @@ class ProcessSolver:
             # No effect once this process's forkserver runs (then it already has it).
             self._ctx.set_forkserver_preload([__name__])
         self.start_method = start_method
+        self.job_function = job_function    # what each job runs (a module-level function)
         self.cache_bytes = cache_bytes
         self.library = library
         # bytes the worker may hold above its baseline (measured), None: no limit
@@ -403,6 +382,8 @@ class ProcessSolver:
         self.recycles = 0         # workers replaced between jobs for their memory
         self.memory_evictions = 0  # solvers dropped by the measured-memory rule, all workers
         self._recycle_due = False
+        self._gains_job: int | None = None     # the job whose gains the worker computes
+        self._gains_ready: tuple | None = None  # gains sent before their result (recycle)
         self.last_exit = ""
         self.last_cancel_iterations: int | None = None
         self._progress = 0
@@ -425,7 +406,8 @@ class ProcessSolver:
             cancel = self._ctx.Event()
             process = self._ctx.Process(target=worker_main,
                                         args=(child, cancel, os.getpid(), self.cache_bytes,
-                                              self.library, self.memory_budget),
+                                              self.library, self.memory_budget,
+                                              self.job_function),
                                         name="erm_planner_solver", daemon=True)
             with main_module_hidden():
                 process.start()
@@ -485,12 +467,16 @@ class ProcessSolver:
             self._discard()
 
     # -- one solve
-    # complexity gate (ruff.toml) waived: the gains and the fault-injection wrapper move
-    # into this solve; split it after
-    def solve(self, request: ResolvedRequest, *, fault: str | None = None,  # noqa: C901
+    # complexity gate (ruff.toml) waived until split: a job in the worker, its gains, its failures
+    def solve(self, request: ResolvedRequest, *, gains: bool = False,  # noqa: C901
               on_progress: Callable[[Progress], None] | None = None,
               should_cancel: Callable[[], bool] = lambda: False) -> WorkerAnswer:
-        """Solve ``request`` in the worker; never raises for what the worker does."""
+        """Solve ``request`` in the worker; never raises for what the worker does.
+        ``gains``: the worker then computes the plan's TVLQR gains, which
+        :meth:`collect_gains` reads (after the answer is passed on)."""
+        if self._gains_job is not None:       # gains nobody collected: read and dropped
+            self.collect_gains()
+        self._gains_ready = None
         try:
             self.start()
         except Exception as exc:
@@ -500,7 +486,7 @@ class ProcessSolver:
         conn, process, cancel = self._conn, self._process, self._cancel
         cancel.clear()
         try:
-            conn.send(("plan", job, request, fault))
+            conn.send(("plan", job, request, bool(gains)))
         except (OSError, ValueError) as exc:
             self._kill()
             return WorkerAnswer(error=(Outcome.SOLVER_FAILED,
@@ -526,7 +512,10 @@ class ProcessSolver:
                                 # (progress still in the pipe then counts too)
                                 self.last_cancel_iterations = \
                                     self._progress - progress_at_cancel
-                            if self._recycle_due:
+                            if (gains and outcome.result is not None
+                                    and self._gains_ready is None):
+                                self._gains_job = job      # they follow the result
+                            elif self._recycle_due:        # (its gains came first)
                                 self._recycle()
                             return outcome
                 except (EOFError, OSError):
@@ -577,6 +566,41 @@ class ProcessSolver:
                                                 f"{self.stop_grace:g} s, so its worker "
                                                 f"process was killed and restarted"))
 
+    def collect_gains(self) -> tuple[Any, str]:
+        """The TVLQR gains the worker computes after the last solve's result (asked for
+        with ``gains``): (TrackingGains, "") or (None, why not). A worker that dies or
+        does not send them within GAINS_TIMEOUT s is replaced."""
+        ready, self._gains_ready = self._gains_ready, None
+        if ready is not None:
+            return ready
+        job, self._gains_job = self._gains_job, None
+        if job is None:
+            return None, "no gains were asked for"
+        conn, process = self._conn, self._process
+        deadline = time.monotonic() + GAINS_TIMEOUT
+        why = ""
+        try:
+            while time.monotonic() < deadline:
+                multiprocessing.connection.wait([conn, process.sentinel], self.poll_period)
+                while conn.poll():
+                    message = conn.recv()
+                    if message[0] == "gains" and message[1] == job:
+                        return message[2], message[3]
+                if not process.is_alive():
+                    break
+            why = "the solver worker process did not send them"
+        except (EOFError, OSError):
+            why = "the solver worker process is gone"
+        finally:
+            if self._recycle_due and not why:
+                self._recycle()      # (not due: a recycled worker sends its gains first)
+        pid = process.pid
+        self._kill()
+        self._log("error", f"solver worker process {pid}: no feedback gains ({why}, "
+                           f"{self.last_exit}); starting a fresh one")
+        self._restart()
+        return None, f"{why} ({self.last_exit}); the planner started a fresh one"
+
     def _handle(self, message, job: int, on_progress) -> WorkerAnswer | None:
         kind, message_job = message[0], message[1]
         if message_job != job:
@@ -585,6 +609,9 @@ class ProcessSolver:
             self._progress += 1
             if on_progress is not None:
                 on_progress(message[2])
+            return None
+        if kind == "gains":            # before the result: the worker is to be recycled
+            self._gains_ready = (message[2], message[3])
             return None
         if kind == "memory":
             _, _, report, recycle = message
@@ -670,8 +697,11 @@ class ThreadSolver:
     isolation = "thread"
 
     def __init__(self, planner: Planner, memory_budget: int | None = None,
-                 log: Callable[[str, str], None] | None = None):
+                 log: Callable[[str, str], None] | None = None,
+                 job_function: JobFunction = run_job):
         self.planner = planner
+        self.job_function = job_function
+        self._gains_of: PlanResult | None = None  # the last result whose gains are asked for
         self.starts = self.crashes = self.kills = 0
         # the node's own process: its baseline includes rclpy and the node; a process
         # cannot recycle itself, so above the budget with nothing to drop is only logged
@@ -691,16 +721,27 @@ class ThreadSolver:
     def close(self, timeout: float = 5.0):
         pass
 
-    def solve(self, request: ResolvedRequest, *, fault: str | None = None,
+    def solve(self, request: ResolvedRequest, *, gains: bool = False,
               on_progress: Callable[[Progress], None] | None = None,
               should_cancel: Callable[[], bool] = lambda: False) -> WorkerAnswer:
+        self._gains_of = None
         try:
-            result = run_job(self.planner, request, fault, on_progress, should_cancel)
+            result = self.job_function(self.planner, request, on_progress, should_cancel)
         except InvalidRequestError as exc:
             return WorkerAnswer(error=(Outcome.parse(exc.code), str(exc)))
         finally:
             self._fit()
+        if gains:
+            self._gains_of = result
         return WorkerAnswer(result=result, builds=self.builds)
+
+    def collect_gains(self) -> tuple[Any, str]:
+        """The last plan's TVLQR gains (asked for with ``gains``), computed now, in the
+        thread that solved it, once its answer has been passed on."""
+        result, self._gains_of = self._gains_of, None
+        if result is None:
+            return None, "no gains were asked for"
+        return plan_gains(self.planner, result)
 
     def _fit(self):
         if self.budget is None:

@@ -1,6 +1,6 @@
-"""Numerical robustness, through the transcription.
+"""Numerical robustness (NaN, extreme values, degenerate problems), through the transcription.
 
-test/test_erm.py checks the ERM function's value and gradient on a grid; here the
+test/optimization/test_erm.py checks the ERM function's value and gradient on a grid; here the
 whole NLP IPOPT sees is evaluated: objective, its gradient, the constraints, their
 Jacobian and the Hessian of the Lagrangian (IPOPT runs with the exact Hessian) stay
 finite for every ERM handling, at extreme decision variables (forces 0 ... 1e6,
@@ -8,7 +8,7 @@ states -1e6 ... 1e6) and at extreme parameters within and at the edges of what a
 request may ask (sigma 0 ... MAX_SIGMA, friction mean 1e-9 ... MAX_FRICTION, height
 +-MAX_HEIGHT, beta 0 ... 1e12, step 1e-6 ... MAX_DURATION).
 (The ERM function's own grid is widened here too, to its second derivatives.)
-The solve that produces NaN is covered in test_ros_robustness_worker.py.
+The solve that produces NaN is covered in test/ros/test_worker_faults.py.
 """
 import itertools
 
