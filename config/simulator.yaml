@@ -23,6 +23,7 @@ erm_simulator:
     # log_time: replays simulated first, then every message in log-time order (rosbag2,
     # mcap doctor --strict-message-order); replay: each replay written when simulated
     mcap_message_order: log_time
+    joint_stops: false              # true: the joint limits are stops in the simulator's LCP
     bag_folder: false               # true: <output_dir>/<name>/<name>.mcap + metadata.yaml (rosbag2)
     # open-loop | tvlqr (the plan's time-varying LQR) | both (open and closed loop per terrain)
     controller: open-loop

@@ -243,3 +243,29 @@ def test_joint_stops_hold_the_collapsing_leg(leg_plans):
     np.testing.assert_allclose(b[4 * nc:], gap / dt + L @ v_free, rtol=1e-9, atol=1e-9)
     with pytest.raises(ValueError, match="joint_stops"):
         Simulator(model, integrator="implicit", joint_stops=True)
+
+
+def test_joint_stops_in_the_study(leg_plans):
+    """The opt-in reaches the study's replays (``StudyConfig.joint_stops``, the
+    ``--joint-stops`` flag of ``erm-plan study`` and its recorded command line) and the
+    with the implicit integrator, which has no stop rows, it is refused naming the field."""
+    import argparse
+
+    from erm_planner.study import commands as study_commands
+    from erm_planner.study.core import StudyConfig, replay_task, study_command
+
+    _, erm = leg_plans
+    terrain = Terrain(friction=1.0, height=-0.02).to_dict()
+    free, = replay_task(erm.to_dict(), [terrain], None)
+    stopped, = replay_task(erm.to_dict(), [terrain], None, joint_stops=True)
+    assert free["outcome"] == "joint_limit" and not free["joint_stops"]
+    assert stopped["joint_stops"] and stopped["outcome"] in ("reached", "missed")
+
+    parser = argparse.ArgumentParser()
+    study_commands.register(parser.add_subparsers())
+    args = parser.parse_args(["study", "--model", LEG, "--joint-stops", "--output", "x"])
+    assert args.joint_stops
+    config = StudyConfig(model=LEG, sigmas=[0.1], joint_stops=True)
+    assert "--joint-stops" in study_command(config, "x").split()
+    with pytest.raises(ValueError, match="joint_stops"):
+        StudyConfig(model=LEG, sigmas=[0.1], joint_stops=True, integrator="implicit").resolved()

@@ -109,6 +109,11 @@ def test_perturbation_parameters(harness, reference_plan, tmp_path):
     both = set_one("frictions", "0.5")           # both listed: nothing left to sample
     assert not both.successful and "samples" in both.reason
     assert node.get_parameter("frictions").value == ""
+    # the joint limits as stops: a boolean with a descriptor, off by default
+    assert node.get_parameter("joint_stops").value is False
+    assert "stops" in node.describe_parameters(["joint_stops"])[0].description
+    assert set_one("joint_stops", True).successful
+    assert settings_from(node._p).joint_stops is True
 
     plan = conv.result_from_trajectory(msg)
     plan.request.friction_sigma = 0.1

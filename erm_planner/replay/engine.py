@@ -130,6 +130,8 @@ class ReplaySettings:
     # record each plan into a rosbag2 bag folder <output_dir>/<name>/<name>.mcap with
     # metadata.yaml beside it (what ros2 bag info / play open)
     bag_folder: bool = False
+    # the robot's joint limits as stops in the simulator's LCP (simulation/simulator.py)
+    joint_stops: bool = False
 
     def validate(self):
         for name in ("frictions", "height_offsets"):
@@ -269,7 +271,8 @@ class ReplayEngine:
                         from ..simulation.tracking import tvlqr
                         gains = tvlqr(plan, model)
                     result = replay(plan, terrain, dt,
-                                    controller=gains if controller == "tvlqr" else None)
+                                    controller=gains if controller == "tvlqr" else None,
+                                    joint_stops=s.joint_stops)
                 except Exception as exc:
                     batch.errors.append(f"replay {index} ({controller}) on "
                                         f"{terrain.label()}: {exc}")

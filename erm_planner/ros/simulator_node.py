@@ -130,6 +130,9 @@ PARAMETERS = [
     ParamSpec("controller", "open-loop", "'open-loop', 'tvlqr' (the plan's time-varying "
               "LQR, closed loop) or 'both' (each terrain open and closed loop, reports side "
               "by side).", check=_choice_check("controller", CONTROLLER_CHOICES)),
+    ParamSpec("joint_stops", False, "The robot's joint limits as stops in the simulator's "
+              "contact LCP (semi-implicit integrator); false: a joint passes its limit and "
+              "the replay's outcome is joint_limit."),
     ParamSpec("bag_folder", False, "Record each plan into a rosbag2 bag folder "
               "<output_dir>/<name>/ (the .mcap and its metadata.yaml)."),
     ParamSpec("live_topics", True, "Publish each replay live on ROS topics while it is "
@@ -151,7 +154,7 @@ PARAMETERS = [
 SETTINGS_FIELDS = ("frictions", "height_offsets", "samples", "seed", "dt", "output_dir",
                    "record_mcap", "marker_period", "lane_spacing", "max_marker_lanes",
                    "frame_id", "replay_failed_plans", "mcap_chunk_size", "mcap_flush_period",
-                   "controller", "mcap_message_order", "bag_folder")
+                   "controller", "mcap_message_order", "bag_folder", "joint_stops")
 
 
 def settings_from(values: dict) -> ReplaySettings:

@@ -26,6 +26,10 @@ def _replay_command(args) -> int:
     from ..result import PlanResult
     from .simulator import STATUS_ABORTED, replay_many, write_replays
 
+    if args.joint_stops and args.integrator != "semi-implicit":
+        print(f"erm-plan replay: --joint-stops: the stops are rows of the semi-implicit "
+              f"step's LCP; use --integrator semi-implicit, not {args.integrator!r}")
+        return 2
     plan = PlanResult.from_json(args.plan)
     if plan.u is None or plan.q is None:
         print(f"erm-plan replay: {args.plan} holds no trajectory ({plan.status})")

@@ -53,7 +53,8 @@ def _study_command(args) -> int:
         worst_case=not args.no_worst_case, figures=not args.no_figures,
         max_solve_time=args.max_solve_time, erm_weight=args.erm_weight,
         contact_handling=args.contact_handling, formulation=args.formulation,
-        closed_loop=args.closed_loop, distribution=args.distribution,
+        closed_loop=args.closed_loop, joint_stops=args.joint_stops,
+        distribution=args.distribution,
         sample_distribution=args.sample_distribution, library=args.library,
         library_mb=args.library_mb, start=args.start,
         worker_memory_mb=args.worker_memory_mb or None)
@@ -164,6 +165,9 @@ def register(subparsers) -> None:
                    help="also replay every plan under its time-varying LQR "
                         "(simulation/tracking.py): closed-loop columns in the table, "
                         "replays/*_closed_loop.json, fig6_closed_loop.png")
+    s.add_argument("--joint-stops", action="store_true",
+                   help="the robot's joint limits as stops in the replays' simulator "
+                        "(see erm-plan replay --help)")
     s.add_argument("--distribution", choices=sorted(DISTRIBUTIONS), default=None,
                    help="law of the uncertain height and friction: of every plan's ERM "
                         "terms and of the --samples terrains (default: the scenario's, "

@@ -128,6 +128,7 @@ class StudyConfig:
     # of the ERM plans (complementarity: the paper's; FORMULATIONS); None: the scenario's
     formulation: str | None = None
     closed_loop: bool = False             # also replay under the plans' TVLQR
+    joint_stops: bool = False             # the joint limits as stops in the replays
     # law of the uncertain height and friction of every plan (its ERM terms) and of the
     # sampled terrains; sample_distribution: of the sampled terrains only (None: the
     # plans'), to measure a plan against terrains of another law. None: the scenario's
@@ -161,6 +162,9 @@ class StudyConfig:
                              "terrain profile (terrain.profile), and the study sweeps one "
                              "scalar sigma over flat-terrain replays; study a profile with "
                              "`erm-plan terrain-demo` or erm_planner.study.terrain")
+        if self.joint_stops and self.integrator != "semi-implicit":
+            raise ValueError(f"joint_stops: the stops are rows of the semi-implicit step's "
+                             f"LCP; use integrator semi-implicit, not {self.integrator!r}")
         defaults = get_robot(self.model).study
         out = StudyConfig(**asdict(self))
         if out.sigmas is None:
@@ -288,11 +292,13 @@ def _in_dask_worker() -> bool:
 
 
 def replay_task(plan: dict, terrains: list, dt: float | None,
-                integrator: str = "semi-implicit", closed_loop: bool = False) -> list:
+                integrator: str = "semi-implicit", closed_loop: bool = False,
+                joint_stops: bool = False) -> list:
     """Replay one plan on terrains (dicts); returns ReplayResult dicts.
 
     ``closed_loop``: each dict also carries, under ``"closed_loop"``, the replay on the
-    same terrain under the plan's TVLQR."""
+    same terrain under the plan's TVLQR; ``joint_stops``: the joint limits as stops in
+    the simulator (:class:`~erm_planner.simulation.simulator.Simulator`)."""
     from ..result import PlanResult
     from ..simulation.simulator import replay
     from ..simulation.tracking import tvlqr
@@ -302,10 +308,10 @@ def replay_task(plan: dict, terrains: list, dt: float | None,
     out = []
     for t in terrains:
         terrain = Terrain.from_dict(t)
-        r = replay(p, terrain, dt, integrator=integrator).to_dict()
+        r = replay(p, terrain, dt, integrator=integrator, joint_stops=joint_stops).to_dict()
         if gains is not None:
             r["closed_loop"] = replay(p, terrain, dt, integrator=integrator,
-                                      controller=gains).to_dict()
+                                      controller=gains, joint_stops=joint_stops).to_dict()
         out.append(r)
     return out
 
@@ -450,7 +456,8 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
             parts = [p for p in parts if p]
             for j, part in enumerate(parts):
                 pending[engine.submit(replay_task, plan_dict, part, config.dt,
-                                      config.integrator, config.closed_loop)] = \
+                                      config.integrator, config.closed_loop,
+                                      config.joint_stops)] = \
                     ("replay", label, j, len(parts))
 
         ref_future = engine.submit(plan_task, reference_req, None,
@@ -659,6 +666,8 @@ def study_command(config: StudyConfig, output) -> str:
         parts += ["--integrator", config.integrator]
     if config.closed_loop:
         parts.append("--closed-loop")
+    if config.joint_stops:
+        parts.append("--joint-stops")
     if not config.worst_case:
         parts.append("--no-worst-case")
     if config.scheduler:
