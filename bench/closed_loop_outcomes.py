@@ -16,7 +16,9 @@ a failed re-solve (``mpc-tvlqr``). Each replay's outcome (reached within the
 goal tolerance, missed, fell, joint_limit, diverged, lcp_failed:
 erm_planner/simulation/outcomes.py) is counted per plan and controller; the JSON holds
 the counts, success rates, final errors and, for MPC, its re-solves (count, failures,
-IPOPT iterations, solve time).
+IPOPT iterations, solve time), and per plan its ``step_defect`` (one simulator step
+from each knot against the plan's next knot, :func:`~erm_planner.simulation.simulator.
+step_defects`: where plan and simulation part).
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from benchlib import machine_info, result_path, write_result
 from erm_planner.result import PlanResult
 from erm_planner.simulation.mpc import RecedingHorizon
 from erm_planner.simulation.outcomes import GOAL_TOLERANCE, outcome_counts, success_rate
-from erm_planner.simulation.simulator import error_stats, replay
+from erm_planner.simulation.simulator import error_stats, replay, step_defects
 from erm_planner.simulation.terrain import Terrain
 from erm_planner.simulation.tracking import tvlqr
 from erm_planner.study.core import StudyConfig, run_study
@@ -118,7 +120,12 @@ def main(argv=None) -> None:
             h = float(plan.time[1] - plan.time[0])
             terrains = [Terrain(friction=float(plan.request.friction_mean),
                                 height=float(plan.request.height_mean) + z) for z in heights]
-            row: dict = {"plan_status": str(plan.status)}
+            defects = step_defects(plan, integrator)
+            row: dict = {"plan_status": str(plan.status),
+                         # one simulator step from each knot against the plan's next knot
+                         "step_defect": {"max": defects["max"], "knot": defects["knot"],
+                                         "median": defects["median"],
+                                         "failures": len(defects["failures"])}}
             for controller in CONTROLLERS:
                 if controller.startswith("mpc") and model not in mpc_robots:
                     continue
@@ -142,6 +149,8 @@ def main(argv=None) -> None:
                 print(f"{model} {label} {controller}: {cell['outcomes']} "
                       f"({cell['wall_time']:.1f} s)", flush=True)
             entry["plans"][label] = row
+            data["robots"][model] = entry       # written after each plan: a partial run
+            write_result(args.output, data)     # keeps what it measured
         entry["wall_time"] = time.monotonic() - start
         data["robots"][model] = entry
         write_result(args.output, data)

@@ -269,3 +269,23 @@ def test_joint_stops_in_the_study(leg_plans):
     assert "--joint-stops" in study_command(config, "x").split()
     with pytest.raises(ValueError, match="joint_stops"):
         StudyConfig(model=LEG, sigmas=[0.1], joint_stops=True, integrator="implicit").resolved()
+
+
+def test_step_defects_say_where_plan_and_simulation_part(leg_plans, block_reference):
+    """``step_defects``: one simulator step from each knot of a plan against the plan's
+    next knot. The block's contact is linear in q and its M, C constant, so both
+    integrators are the planner's equations and every defect is at the solver's
+    tolerance; the leg's plan satisfies the implicit step (the planner's backward Euler)
+    as well, while the semi-implicit step (M, C, J at q_k) parts from it at first order
+    in the knot step."""
+    from erm_planner.simulation.simulator import step_defects
+
+    block, _ = block_reference
+    for integrator in ("semi-implicit", "implicit"):
+        d = step_defects(block, integrator)
+        assert d["defect"].shape == (len(block.time) - 1,)
+        assert d["max"] < 1e-5 and not d["failures"]
+    reference, _ = leg_plans
+    implicit, semi = step_defects(reference, "implicit"), step_defects(reference, "semi-implicit")
+    assert implicit["max"] < 1e-5 and not implicit["failures"]
+    assert semi["max"] > 1e-3 and semi["defect"][semi["knot"]] == semi["max"]

@@ -68,7 +68,7 @@ from .lcp import complementarity_residual, lemke
 from .outcomes import (GOAL_TOLERANCE, STOP_DIVERGED, STOP_LCP, judge, outcome_counts,
                        success_rate)
 from ..terrain_profile import contact_frames
-from .terrain import Terrain
+from .terrain import Terrain, nominal_terrain
 
 # Residual (absolute) under which a warm-started LCP solution is accepted. Lemke's
 # solutions are re-solved exactly from their basis, so both paths end at round-off.
@@ -806,6 +806,39 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
         result.lcp_problems = extra["lcp_problems"]      # type: ignore[attr-defined]
         result.lcp_solutions = extra["lcp_solutions"]    # type: ignore[attr-defined]
     return result
+
+
+def step_defects(plan, integrator: str = "implicit",
+                 simulator: Simulator | None = None) -> dict:
+    """Does the simulator agree with ``plan``, one knot interval at a time?
+
+    From each knot k of the plan (its state, its control, the plan's own terrain) one
+    simulator step of the knot step; its defect is the largest difference of the
+    state it reaches from the plan's knot k+1 (``max |q - q_plan|``, ``max |v -
+    v_plan|``). A plan that satisfies the simulator's equations (the implicit
+    integrator is the planner's backward Euler) has defects at the planner's tolerance;
+    large ones say where plan and simulation part: a contact the simulator resolves
+    otherwise (the step's contact problem may have more than one solution) or a step it
+    cannot solve (``failures``, as :attr:`ReplayResult.lcp_failures`).
+
+    Returns ``defect`` (per interval), ``max``, ``knot`` (of the largest), ``median``
+    and ``failures`` ``[(knot, message)]``.
+    """
+    model_name = register_plan_robot(plan)
+    sim = simulator or get_simulator(model_name, integrator)
+    terrain = nominal_terrain(plan.request)
+    t = np.asarray(plan.time, dtype=float)
+    defect = np.zeros(len(t) - 1)
+    failures = []
+    for k in range(len(t) - 1):
+        r = sim.step(plan.q[k], plan.v[k], plan.u[k], float(t[k + 1] - t[k]), terrain)
+        defect[k] = max(float(np.max(np.abs(r.q - plan.q[k + 1]))),
+                        float(np.max(np.abs(r.v - plan.v[k + 1]))))
+        if r.failure:
+            failures.append((k, r.failure))
+    finite = np.where(np.isfinite(defect), defect, np.inf)
+    return {"defect": defect, "max": float(np.max(finite)), "knot": int(np.argmax(finite)),
+            "median": float(np.median(finite)), "failures": failures}
 
 
 def _replay_serial(plan, terrains, dt, integrator, controller, replan_every,
