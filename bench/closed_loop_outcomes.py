@@ -88,6 +88,8 @@ def main(argv=None) -> None:
                         help="comma list of the robots also replayed under MPC")
     parser.add_argument("--replan-every", type=int, default=4)
     parser.add_argument("--plans", default=None, help="a study's plans/ folder to reuse")
+    parser.add_argument("--save-plans", default=None,
+                        help="write the plans made here to this folder (for --plans)")
     parser.add_argument("--output", default=str(result_path("closed-loop-outcomes.json")))
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
@@ -111,6 +113,11 @@ def main(argv=None) -> None:
     for model, (sigmas, heights, integrator, fraction) in robots.items():
         start = time.monotonic()
         plans = _plans(model, sigmas, integrator, args.plans)
+        if args.save_plans:
+            Path(args.save_plans).mkdir(parents=True, exist_ok=True)
+            for label, plan in plans.items():
+                stem = f"{Path(model).stem}-{label}".replace(" ", "_").replace("=", "")
+                plan.to_json(Path(args.save_plans) / f"{stem}.json")
         entry: dict = {"sigmas": list(sigmas), "height_offsets": list(heights),
                        "integrator": integrator, "dt_fraction": fraction, "plans": {}}
         for label, plan in plans.items():
