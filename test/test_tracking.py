@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from erm_planner.planner import PlanRequest
+from erm_planner.robots import get_robot
 from erm_planner.simulation import tracking
 from erm_planner.simulation.simulator import STATUS_ABORTED, replay, replay_many
 from erm_planner.simulation.terrain import Terrain, nominal_terrain
@@ -65,9 +66,19 @@ def test_unknown_controller(block_reference):
 @pytest.mark.slow
 def test_hopper_reference_closed_loop_tracks_where_open_loop_diverges(planner):
     """Nominal terrain, the planner's integrator: open loop tumbles (aborted or metres
-    off) within the horizon; the TVLQR keeps the whole 3 s within HOPPER_TRACKING_MAX."""
+    off) within the horizon; the TVLQR keeps the whole 3 s within HOPPER_TRACKING_MAX
+    and reaches the goal. The plan keeps the joint limits and satisfies the implicit
+    step (the planner's backward Euler) knot by knot at the solver's tolerance (the
+    median; the semi-implicit step parts at first order): the open-loop drift is the
+    unstable hopper's amplification, not a plan the simulator disagrees with."""
+    from erm_planner.simulation.simulator import step_defects
+
     plan = planner.plan(PlanRequest(model="hopper", method="reference"))
     assert plan.success
+    model = get_robot("hopper").model()
+    assert np.all(plan.q >= model.q_lower) and np.all(plan.q <= model.q_upper)
+    assert step_defects(plan, "implicit")["median"] < 1e-5
+    assert step_defects(plan, "semi-implicit")["median"] > 1e-3
     terrain = nominal_terrain(plan.request)
     open_loop = replay(plan, terrain, integrator="implicit")
     closed = replay(plan, terrain, integrator="implicit", controller="tvlqr")
@@ -76,6 +87,7 @@ def test_hopper_reference_closed_loop_tracks_where_open_loop_diverges(planner):
     assert closed.tracking_max < HOPPER_TRACKING_MAX
     assert abs(closed.final_position_error) < HOPPER_TRACKING_MAX
     assert closed.mode_mismatch < 0.05
+    assert closed.outcome == "reached" and open_loop.outcome != "reached"
 
 
 @pytest.mark.slow
