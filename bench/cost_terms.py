@@ -16,14 +16,16 @@ import numpy as np
 from erm_planner.planner import Planner
 from erm_planner.result import PlanResult
 from erm_planner.optimization.transcription import build_transcription
+from erm_planner.optimization.treatments import get_contact_handling
 from erm_planner.optimization.distributions.gaussian import gaussian_erm_numeric
 
 r = PlanResult.from_json(sys.argv[1])
 req = r.request
 pl = Planner()
 model = pl.model(req.model)
-stage = pl._stages(req, True)[-1]
-tr = build_transcription(model, req.knots, stage.handling, req.force_units)
+stage = req.plan.stages[-1]
+tr = build_transcription(model, req.knots, get_contact_handling(stage.handling),
+                         req.force_units)
 p = Planner._parameters(tr, req, stage)
 blocks = {"x": np.vstack([np.asarray(r.q).T, np.asarray(r.v).T]),
           "u": np.asarray(r.u).T,

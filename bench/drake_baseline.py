@@ -159,7 +159,7 @@ class Case:
     """One erm_planner stage: its built solver, parameters, bounds and initial guess."""
 
     def __init__(self, planner, request, warm_start=None):
-        from erm_planner.optimization.solver import merge_solver_options
+        from erm_planner.optimization.treatments import get_contact_handling
         from erm_planner.request import resolve_request
 
         self.planner, self.request, self.warm_start = planner, request, warm_start
@@ -167,18 +167,17 @@ class Case:
         self.req = req
         model = planner.model(req.model)
         usable_warm = warm_start is not None
-        stages = planner._stages(req, usable_warm)
+        stages = req.plan.stages_for(from_plan=usable_warm, stored=False,
+                                     same_handling=False, method=req.method)
         if len(stages) != 1:
             raise SystemExit(f"drake_baseline: {request.model} {request.method} has "
                              f"{len(stages)} stages; only single-stage cases are mirrored")
         stage = stages[0]
-        self.warm_stage = stage.handling.starts_from_plan
-        options = merge_solver_options(req.solver_options)
-        if self.warm_stage:
-            options = merge_solver_options(req.warm_stage_solver_options)
+        self.warm_stage = get_contact_handling(stage.handling).starts_from_plan
+        options = stage.ipopt_options(have_multipliers=False)
         self.ipopt_options = {k: v for k, v in options.items()
                               if k not in ("print_level", "sb", "print_time")}
-        cached = planner._solver(model, req, stage.handling, options)
+        cached = planner._solver(model, req, stage, options)
         tr = cached.transcription
         self.tr = tr
         self.p = planner._parameters(tr, req, stage)

@@ -25,12 +25,33 @@ from pathlib import Path
 
 import numpy as np
 
+from erm_planner.library import PlanLibrary
 from erm_planner.planner import Planner, PlanRequest
+
+LEG = str(Path(__file__).resolve().parents[1] / "config" / "robots" / "leg.yaml")
 
 ARRAYS = ("time", "q", "v", "u", "lambda_normal", "lambda_tangent_pos",
           "lambda_tangent_neg", "gamma")
 
 # name -> (request fields, warm-started from the reference of the same model?)
+# Names in LIBRARY_FAMILY are solved by a planner with a plan library, in order: a plan
+# whose fields set ``start: library`` starts from the library's nearest plan (those
+# solved before it, cold), so its plan runs the stages a stored plan needs.
+LIBRARY_FAMILY = {
+    "lib_block_ref_seed": ({"model": "block", "method": "reference", "start": "cold"}, False),
+    "lib_block_ref_near": ({"model": "block", "method": "reference", "start": "library",
+                            "goal_state": [4.5, 0.5, 0.0, 0.0]}, False),
+    "lib_block_erm_seed": ({"model": "block", "method": "erm", "friction_sigma": 0.1,
+                            "start": "cold"}, False),
+    "lib_block_erm_near": ({"model": "block", "method": "erm", "friction_sigma": 0.2,
+                            "start": "library"}, False),
+    "lib_leg_ref_seed": ({"model": LEG, "method": "reference", "start": "cold"}, False),
+    "lib_leg_ref_near": ({"model": LEG, "method": "reference", "friction_mean": 0.9,
+                          "start": "library"}, False),
+    "lib_cart_ref_seed": ({"model": "cart", "method": "reference", "start": "cold"}, False),
+    "lib_cart_ref_near": ({"model": "cart", "method": "reference", "friction_mean": 0.55,
+                           "start": "library"}, False),
+}
 FAMILY = {
     **{f"block_ref_x{gx:g}_mu{mu:g}": ({"model": "block", "method": "reference",
                                         "goal_state": [gx, 0.5, 0.0, 0.0],
@@ -56,11 +77,15 @@ FAMILY = {
     "hopper_ref_31": ({"model": "hopper", "method": "reference", "knots": 31}, False),
     "hopper_combined_31": ({"model": "hopper", "method": "erm", "knots": 31,
                             "height_sigma": 0.05, "friction_sigma": 0.01}, True),
+    "leg_ref": ({"model": LEG, "method": "reference"}, False),
+    "leg_erm_friction": ({"model": LEG, "method": "erm", "friction_sigma": 0.05}, True),
+    **LIBRARY_FAMILY,
 }
 
 
 def _solve_family(names):
     planner = Planner()
+    library_planner = Planner(library=PlanLibrary())
     references: dict = {}
     out = {}
     for name in names:
@@ -75,11 +100,13 @@ def _solve_family(names):
                 references[key] = planner.plan(PlanRequest(**ref_fields))
             warm_start = references[key]
         start = time.perf_counter()
-        result = planner.plan(PlanRequest(**fields, request_id=name), warm_start=warm_start)
+        solver = library_planner if name in LIBRARY_FAMILY else planner
+        result = solver.plan(PlanRequest(**fields, request_id=name), warm_start=warm_start)
         elapsed = time.perf_counter() - start
         record = {"status": str(getattr(result.status, "value", result.status)),
                   "iterations": int(result.iterations),
                   "stage_iterations": [int(s.iterations) for s in result.stages],
+                  "stage_labels": [str(s.label) for s in result.stages],
                   "cost": float(result.cost),
                   "arrays": {a: np.asarray(getattr(result, a)).tolist() for a in ARRAYS}}
         print(f"{name:24s} {record['status']:14s} it={record['iterations']:5d} "
@@ -94,11 +121,21 @@ def main(argv=None) -> int:
     mode.add_argument("--record", metavar="DIR", help="solve the family and write DIR/*.json")
     mode.add_argument("--compare", metavar="DIR", help="solve the family and compare to DIR")
     parser.add_argument("--only", nargs="*", default=None, help="names of the family to run")
+    parser.add_argument("--recorded", metavar="DIR", default=None,
+                        help="with --compare: compare the plans recorded in DIR (--record "
+                             "on the new code) instead of solving them here")
     parser.add_argument("--tol", type=float, default=1e-9)
+    parser.add_argument("--json", metavar="PATH", default=None,
+                        help="with --compare: write the per-request comparison there "
+                             "(e.g. bench/results/equivalence.json)")
     args = parser.parse_args(argv)
     names = args.only or list(FAMILY)
 
-    records = _solve_family(names)
+    if args.recorded:
+        records = {name: json.loads((Path(args.recorded) / f"{name}.json").read_text())
+                   for name in names}
+    else:
+        records = _solve_family(names)
     if args.record:
         out = Path(args.record)
         out.mkdir(parents=True, exist_ok=True)
@@ -109,6 +146,7 @@ def main(argv=None) -> int:
 
     worst = 0.0
     bad = []
+    rows = {}
     print(f"\n{'request':24s} {'status':>8s} {'iters':>6s} {'max |d array|':>14s} "
           f"{'|d cost|':>10s}")
     for name, new in records.items():
@@ -119,14 +157,25 @@ def main(argv=None) -> int:
             diff = max(diff, math.inf if x.shape != y.shape else float(np.max(np.abs(x - y))))
         dcost = abs(old["cost"] - new["cost"])
         same_status = old["status"] == new["status"]
-        same_iters = old["stage_iterations"] == new["stage_iterations"]
+        same_iters = (old["stage_iterations"] == new["stage_iterations"]
+                      and old.get("stage_labels") == new.get("stage_labels"))
         worst = max(worst, diff, dcost)
         if not (same_status and same_iters and diff <= args.tol and dcost <= args.tol):
             bad.append(name)
+        rows[name] = {"status": new["status"], "same_status": same_status,
+                      "same_stages_and_iterations": same_iters,
+                      "stage_labels": new["stage_labels"], "iterations": new["iterations"],
+                      "max_array_difference": diff, "cost_difference": dcost}
         print(f"{name:24s} {'same' if same_status else 'DIFF':>8s} "
               f"{'same' if same_iters else 'DIFF':>6s} {diff:14.3g} {dcost:10.3g}")
     print(f"\nlargest difference {worst:.3g} (tolerance {args.tol:g}); "
           f"{len(records) - len(bad)} of {len(records)} requests equal")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(
+            {"tolerance": args.tol, "largest_difference": worst,
+             "equal": len(records) - len(bad), "requests": len(records), "differ": bad,
+             "results": rows}, indent=1) + "\n")
     if bad:
         print("differ: " + ", ".join(bad))
         return 1

@@ -25,23 +25,19 @@ from .diagnostics import contact_diagnostics, weight_scale
 from .library import (SOURCE_COLD, SOURCE_LIBRARY, SOURCE_PLAN, PlanLibrary, StartReport,
                       mapped_iterate)
 from .optimization.solver import (CachedSolver, IterationInfo, SolveOutcome, SolverCache,
-                                  SolverTooLarge, estimated_solver_bytes,
-                                  merge_solver_options)
-from .optimization.transcription import (Iterate, ProblemShape, build_transcription,
-                                         shape_distributions)
+                                  SolverTooLarge, estimated_solver_bytes)
+from .optimization.transcription import Iterate, transcription_of
 from .optimization.treatments import PAIR_NAMES, ContactHandling, get_contact_handling
 from .outcome import Outcome
 from .robots import RobotModel, get_robot, robot_names
 from .request import InvalidRequestError, PlanRequest, ResolvedRequest, resolve_request
 from .result import PlanResult, StageReport
 from .scenario import Scenario
+from .solve_plan import FALLBACK_STAGE_PREFIX, Stage
 
 # the label prefix of a plan's stages solved without the actuator bounds, before the plan
 # went beyond a limit and was solved again with them (Planner.plan)
 UNBOUNDED_STAGE_PREFIX = "without control limits: "
-# the label prefix of the stages of an ERM chain's second try (the scenario's
-# erm.fallback_solver), after its first try did not converge
-FALLBACK_STAGE_PREFIX = "fallback: "
 
 
 @dataclass
@@ -52,24 +48,6 @@ class Progress:
     stages: int              # number of stages planned
     stage_label: str
     iteration: IterationInfo
-
-
-@dataclass
-class _Stage:
-    label: str
-    handling: ContactHandling
-    relaxation: float
-    friction: float
-    hessian: str | None = None       # None: the request's
-    # a pipeline stage's own settings (scenario.PipelineStage); None: the request's
-    running_cost: bool = True
-    solver_options: dict | None = None
-    friction_sigma: float | None = None
-    height_sigma: float | None = None
-    proximal: float = 0.0
-    # a relaxation stage that starts from the previous stage's multipliers as well
-    # (reference.warm_start_multipliers)
-    reuse_multipliers: bool = False
 
 
 def complementarity_violation(values: dict, pairs, penalized=()) -> float:
@@ -100,123 +78,54 @@ class Planner:
 
     def __init__(self, library: PlanLibrary | None = None):
         self.solvers = SolverCache()
-        self._models: dict[tuple[str, str], RobotModel] = {}
         self.library = library
 
     def model(self, name: str, description: str = "") -> RobotModel:
-        """The model of robot ``name``; ``description``: its description file, loaded
-        when this process has not registered the robot (a robot from URDF)."""
-        key = (name, description)
-        if key not in self._models:
-            if description and (name not in robot_names()
-                                or get_robot(name).source != description):
-                get_robot(description)    # registers it, or names the clash
-            self._models[key] = get_robot(name).build()
-        return self._models[key]
+        """The model of robot ``name`` (the process's one, RobotSpec.model);
+        ``description``: its description file, loaded when this process has not
+        registered the robot (a robot from URDF)."""
+        if description and (name not in robot_names()
+                            or get_robot(name).source != description):
+            get_robot(description)    # registers it, or names the clash
+        return get_robot(name).model()
 
     # -- stages ---------------------------------------------------------------------
-    def _stages_from(self, req: ResolvedRequest, start: _Start) -> list[_Stage]:
-        """The stages ``req`` runs from ``start``: from the initial guess the method's
-        whole chain; from a given plan (warm_start) an ERM or robust-LCP plan skips
-        the reference; from a stored plan (the library, a receding-horizon re-solve)
-        also, and with the scenario's ``library.stages: final`` only the last stage of
-        the chain runs (of an ERM chain only when the stored plan is of the same
-        contact handling)."""
-        stages = self._stages(req, start.kind != SOURCE_COLD)
-        final_only = (start.kind in (SOURCE_LIBRARY, SOURCE_PLAN) and start.mapped
-                      and req.library_stages == "final"
-                      and (req.method != "erm" or start.same_handling))
-        return stages[-1:] if final_only else stages
+    @staticmethod
+    def _stages_from(req: ResolvedRequest, start: _Start) -> list[Stage]:
+        """The stages of ``req``'s solve plan that ``start`` runs (SolvePlan.stages_for)."""
+        return req.plan.stages_for(
+            from_plan=start.kind != SOURCE_COLD,
+            stored=start.kind in (SOURCE_LIBRARY, SOURCE_PLAN) and start.mapped,
+            same_handling=start.same_handling, method=req.method)
 
-    def _stages(self, req: ResolvedRequest, have_warm_start: bool) -> list[_Stage]:
-        """The method's chain: the reference's stages (none for an ERM request with a
-        warm start), then the method's own."""
-        handling = get_contact_handling(req.contact_handling)
-        ref_handling = get_contact_handling(req.reference_handling)
-
-        def pipeline(stages, friction, prefix=""):
-            # one solve per relaxation of each stage, labelled "<prefix><stage>: <handling> s=.."
-            return [_Stage(f"{prefix}{st['label']}: {st['handling']} s={s:g}",
-                           get_contact_handling(st["handling"]), s, friction,
-                           running_cost=st["running_cost"],
-                           solver_options=st["solver_options"],
-                           friction_sigma=st["friction_sigma"],
-                           height_sigma=st["height_sigma"],
-                           proximal=st.get("proximal", 0.0))
-                    for st in stages for s in st["relaxation_schedule"]]
-
-        def reference(friction, prefix="reference"):
-            if req.reference_pipeline:
-                return pipeline(req.reference_pipeline, friction,
-                                "" if prefix == "reference" else f"{prefix} ")
-            later = req.reference_warm_stage_solver_options or None
-            return [_Stage(f"{prefix} s={s:g}", ref_handling, s, friction,
-                           solver_options=later if i > 0 else None,
-                           reuse_multipliers=req.reference_warm_start_multipliers and i > 0)
-                    for i, s in enumerate(req.reference_schedule)]
-
-        if req.method == "reference":
-            return reference(req.friction_mean)
-        if req.method == "worst-case":
-            lowest = min(req.worst_case_frictions)
-            if handling.needs_friction_set:
-                return reference(req.friction_mean) + [
-                    _Stage(f"robust-lcp s={s:g}", handling, s, req.friction_mean)
-                    for s in req.relaxation_schedule]
-            return reference(lowest, prefix=f"worst-case mu={lowest:g}")
-        stages = [] if have_warm_start else reference(req.friction_mean)
-        if req.erm_pipeline:
-            return stages + pipeline(req.erm_pipeline, req.friction_mean)
-        return stages + [_Stage(f"{req.contact_handling} s={s:g}", handling, s,
-                                req.friction_mean) for s in req.relaxation_schedule]
-
-    def _solver(self, model: RobotModel, req: ResolvedRequest, handling: ContactHandling,
-                options: dict, hessian: str | None = None) -> CachedSolver:
-        n_frictions = len(req.worst_case_frictions) if handling.needs_friction_set else 0
-        hessian = hessian or req.hessian
-        laws = shape_distributions(handling, req.height_distribution,
-                                   req.friction_distribution)
-        profile = req.profile
-        samples = profile.samples if profile is not None else 0
-        interpolation = profile.interpolation if profile is not None else ""
-        shape = ProblemShape(model.shape_key, req.knots, handling.structure, req.force_units,
-                             n_frictions, hessian, **laws, dynamics=req.dynamics,
-                             profile_samples=samples, interpolation=interpolation)
+    def _solver(self, model: RobotModel, req: ResolvedRequest, stage: Stage,
+                options: dict) -> CachedSolver:
+        """The cached solver of ``stage``'s NLP shape with ``options``."""
+        problem = req.plan.problem
+        handling = get_contact_handling(stage.handling)
+        shape = problem.shape(model.shape_key, stage)
 
         def build(knots: int):
-            return build_transcription(model, knots, handling, req.force_units, n_frictions,
-                                       hessian, **laws, dynamics=req.dynamics,
-                                       profile_samples=samples, interpolation=interpolation)
+            return transcription_of(model, dataclasses.replace(shape, knots=knots), handling)
 
-        key: tuple = (model.shape_key, handling.structure, req.force_units, n_frictions,
-                      hessian, *laws.values(), req.dynamics)
-        if samples:
-            key += (samples, interpolation)
         try:
             return self.solvers.get(
-                shape, lambda: build(req.knots), options,
-                estimate=lambda: estimated_solver_bytes(req.knots, build, key))
+                shape, lambda: build(shape.knots), options,
+                estimate=lambda: estimated_solver_bytes(shape.knots, build,
+                                                        shape.without_knots()))
         except SolverTooLarge as exc:
             raise InvalidRequestError("invalid_request", "knots", str(exc)) from None
 
-    def _polish_stage(self, req: ResolvedRequest, stage: _Stage, tr, w, p) -> _Stage | None:
-        """After a stage whose formulation or Hessian is not the strict one, the strict
-        stage that polishes its point, or None when the point already meets the strict
-        complementarity conditions to ``req.complementarity_tolerance``."""
-        handling = stage.handling
-        strict = handling.strict_counterpart
-        if not strict and (stage.hessian or req.hessian) == "exact":
-            return None
+    @staticmethod
+    def _needs_polish(req: ResolvedRequest, stage: Stage, tr, w, p) -> bool:
+        """Whether the point ``w`` of ``stage`` (one with a polish stage: its formulation
+        or Hessian is not the strict one) misses the strict complementarity conditions
+        by more than ``req.complementarity_tolerance``."""
+        handling = get_contact_handling(stage.handling)
         values = tr.diagnostic_values(w, p)
-        if complementarity_violation(values, handling.enforced_pairs(),
-                                     handling.penalized_pairs()) \
-                <= req.complementarity_tolerance:
-            return None
-        target = get_contact_handling(strict) if strict else handling
-        return _Stage(f"polish ({target.name}) s={stage.relaxation:g}", target,
-                      stage.relaxation, stage.friction, hessian="exact",
-                      running_cost=stage.running_cost, solver_options=stage.solver_options,
-                      friction_sigma=stage.friction_sigma, height_sigma=stage.height_sigma)
+        return complementarity_violation(values, handling.enforced_pairs(),
+                                         handling.penalized_pairs()) \
+            > req.complementarity_tolerance
 
     @staticmethod
     def _initial_extra_blocks(tr, handling: ContactHandling, blocks: dict, missing: list,
@@ -406,10 +315,6 @@ class Planner:
         (``result.success`` is False), never as a success.
         """
         model = self.model(req.model, req.robot_description)
-        options = merge_solver_options(req.solver_options)
-        # stages that start from a converged plan (ERM, robust LCP) may use options of
-        # their own (the scenario's erm.warm_start_solver); the request's overrides win
-        warm_options = merge_solver_options(req.warm_stage_solver_options)
         started = time.monotonic()
         deadline = started + req.max_solve_time if req.max_solve_time > 0 else None
 
@@ -425,37 +330,26 @@ class Planner:
         outcome: SolveOutcome | None = None
         solver: CachedSolver | None = None
         polished = False
-        # the ERM chain's first stage and the point it started from (for its second try)
+        # the point the warm-started chain started from (for its second try)
         chain_start: tuple | None = None
         fell_back = False
         index = -1
         while index + 1 < len(stages):
             index += 1
             stage = stages[index]
-            warm_stage = stage.handling.starts_from_plan
-            stage_options = warm_options if warm_stage else options
-            if stage.solver_options is not None:
-                stage_options = merge_solver_options(stage.solver_options)
-            if stage.reuse_multipliers:
-                # (a request or scenario that sets warm_start_init_point wins)
-                stage_options = {"warm_start_init_point": "yes", **stage_options}
-            # IPOPT's warm_start_init_point starts from given multipliers as well: only
-            # for stages that start from a converged plan (or the previous relaxation),
-            # and only when there are some
-            reuse = (multipliers if (warm_stage or stage.reuse_multipliers)
-                     and stage_options.get("warm_start_init_point") == "yes" else None)
-            if reuse is None:
-                stage_options = {k: v for k, v in stage_options.items()
-                                 if k != "warm_start_init_point"}
-            solver = self._solver(model, req, stage.handling, stage_options, stage.hessian)
+            handling = get_contact_handling(stage.handling)
+            warm_stage = handling.starts_from_plan
+            options = stage.ipopt_options(have_multipliers=multipliers is not None)
+            reuse = multipliers if stage.reuse_multipliers else None
+            solver = self._solver(model, req, stage, options)
             tr = solver.transcription
             p = self._parameters(tr, req, stage, blocks["x"] if stage.proximal else None)
             lbx, ubx = tr.bounds(req.initial_state, req.goal_state, control_limits,
                                  req.velocity_limits)
             w0 = np.clip(tr.variables.pack(blocks), lbx, ubx)
-            missing = [b for b in stage.handling.extra_variables if b not in blocks]
+            missing = [b for b in handling.extra_variables if b not in blocks]
             if missing:
-                w0 = np.clip(self._initial_extra_blocks(tr, stage.handling, blocks, missing,
+                w0 = np.clip(self._initial_extra_blocks(tr, handling, blocks, missing,
                                                         w0, p), lbx, ubx)
             lam_g0, lam_x0 = tr.pack_multipliers(reuse) if reuse is not None else (None, None)
             report = None
@@ -467,7 +361,7 @@ class Planner:
             outcome = solver.solve(w0, p, lbx, ubx, on_iteration=report,
                                    should_stop=should_stop, deadline=deadline,
                                    lam_g0=lam_g0, lam_x0=lam_x0)
-            reports.append(StageReport(stage.label, stage.handling.name, stage.relaxation,
+            reports.append(StageReport(stage.label, stage.handling, stage.relaxation,
                                        stage.friction, outcome.outcome, outcome.solver_status,
                                        outcome.iterations, outcome.solve_time,
                                        outcome.objective))
@@ -476,24 +370,21 @@ class Planner:
             blocks = tr.variables.unpack(outcome.w)
             multipliers = tr.multipliers_by_group(outcome.lam_g, outcome.lam_x)
             if (index == len(stages) - 1 and warm_stage and chain_start is not None
-                    and not fell_back and req.erm_fallback_solver_options is not None
+                    and not fell_back and req.plan.fallback_options is not None
                     and not outcome.outcome.is_success
                     and outcome.outcome not in (Outcome.CANCELED, Outcome.TIMEOUT)):
-                # the ERM chain's second try (erm.fallback_solver), from its start point
+                # the warm-started chain's second try (erm.fallback_solver), from its start
                 fell_back = True
                 first, blocks, multipliers = chain_start
-                stages.extend([dataclasses.replace(
-                    st, label=f"{FALLBACK_STAGE_PREFIX}{st.label}",
-                    solver_options=req.erm_fallback_solver_options)
-                    for st in stages[first:index + 1]])
+                stages.extend(req.plan.fallback(stages[first:index + 1]))
                 continue
             if outcome.outcome.stops_the_plan:
                 break
-            if index == len(stages) - 1 and not polished and outcome.outcome.is_success:
-                polish = self._polish_stage(req, stage, tr, outcome.w, p)
-                if polish is not None:
-                    stages.append(polish)
-                    polished = True
+            if (index == len(stages) - 1 and not polished and outcome.outcome.is_success
+                    and stage.polish is not None
+                    and self._needs_polish(req, stage, tr, outcome.w, p)):
+                stages.append(stage.polish)
+                polished = True
         assert solver is not None and outcome is not None, "a plan has at least one stage"
         last = stages[len(reports) - 1]
         result = self._result(req, model, solver,
@@ -504,7 +395,7 @@ class Planner:
         return result
 
     @staticmethod
-    def _parameters(tr, req: ResolvedRequest, stage: _Stage,
+    def _parameters(tr, req: ResolvedRequest, stage: Stage,
                     start_x: np.ndarray | None = None) -> np.ndarray:
         # a feasibility stage (running_cost False) has zero state and control weights;
         # one with a proximal weight is pulled towards the states it starts from
@@ -673,5 +564,5 @@ def plan(request: PlanRequest, **kwargs) -> PlanResult:
     return default_planner().plan(request, **kwargs)
 
 
-__all__ = ["Planner", "Progress", "default_planner", "plan", "PlanRequest", "PlanResult",
-           "InvalidRequestError"]
+__all__ = ["FALLBACK_STAGE_PREFIX", "Planner", "Progress", "default_planner", "plan",
+           "PlanRequest", "PlanResult", "InvalidRequestError"]

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import copy
+import json
 import math
+import dataclasses
 from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
@@ -16,6 +18,8 @@ from .library import DEFAULT_START, START_MODES
 from .outcome import REQUEST_ERRORS, Outcome
 from .robots import get_robot, is_description_path, robot_names
 from .scenario import Scenario, load_scenario
+from .solve_plan import (ChainSettings, LayeredOptions, Problem, SolvePlan, build_stages,
+                         layered_options, resolved_pipeline)
 from .terrain_profile import TerrainProfile, TerrainProfileError
 
 METHODS = ("reference", "erm", "worst-case")
@@ -158,14 +162,9 @@ class ResolvedRequest:
     state_weights: list
     control_weights: list
     initial_guess: str
-    # IPOPT options, layered (later wins): library defaults, the scenario's ``solver``,
-    # the request's ``solver_options``; the warm-started stages (ERM, robust LCP) put
-    # the scenario's ``erm.warm_start_solver`` between the scenario's and the request's,
-    # and ``warm_start_init_point: yes`` when the scenario sets
-    # ``erm.warm_start_multipliers`` (the planner then passes the previous solution's
-    # multipliers along with its primal point)
-    solver_options: dict
-    warm_stage_solver_options: dict = field(default_factory=dict)
+    # the solve plan (erm_planner.solve_plan): the problem and its stages, each with
+    # its handling, relaxation, sigmas, proximal weight and fully layered IPOPT options
+    plan: SolvePlan
     # second derivatives IPOPT uses: exact, or gauss-newton (optimization.transcription)
     hessian: str = "exact"
     # rho / beta of the penalty treatment (optimization/treatments/penalty.py)
@@ -174,13 +173,6 @@ class ResolvedRequest:
     # the handling of the reference stages (the reference method's own, or the reference
     # an ERM / worst-case plan starts from)
     reference_handling: str = "strict"
-    # the scenario's reference.warm_start_multipliers: each reference relaxation stage
-    # after the first starts from the previous stage's IPOPT multipliers too
-    reference_warm_start_multipliers: bool = False
-    # the IPOPT options of the reference relaxation stages after the first (layered as
-    # solver_options, with the scenario's reference.warm_start_solver between the
-    # scenario's and the request's); empty: those stages take solver_options
-    reference_warm_stage_solver_options: dict = field(default_factory=dict)
     # largest complementarity violation (max of a*b, -a, -b over the pairs kept) of a plan
     # reported as converged; a penalty or Gauss-Newton solve above it is polished
     complementarity_tolerance: float = 1e-6
@@ -200,13 +192,6 @@ class ResolvedRequest:
     # Q of the closed-loop TVLQR (simulation/tracking.py), the scenario's; empty: the
     # state weights
     tracking_state_weights: list = field(default_factory=list)
-    # the scenario's solve pipelines (scenario.PipelineStage), resolved: each stage a
-    # mapping {label, handling, relaxation_schedule, running_cost, solver_options,
-    # friction_sigma, height_sigma, proximal} with every default filled in (solver_options
-    # layered as above, with the stage's own between the scenario's and the request's); empty:
-    # the stages of reference_schedule / relaxation_schedule
-    reference_pipeline: list = field(default_factory=list)
-    erm_pipeline: list = field(default_factory=list)
     # a robot from URDF: the absolute path of its description file (docs/robots.md), so a
     # process that has not registered the robot (the node's solver worker, a study
     # worker, a replay) can load it; "" for the built-in robots
@@ -217,19 +202,29 @@ class ResolvedRequest:
     # the terrain profile (TerrainProfile.to_dict(), validated), or None: flat terrain at
     # height_mean with friction_mean
     terrain_profile: dict | None = None
-    # the IPOPT options of the ERM chain's second try (the scenario's erm.fallback_solver,
-    # layered as warm_stage_solver_options, with warm_start_init_point yes); None: none
-    erm_fallback_solver_options: dict | None = None
     # where the solve starts (PlanRequest.start)
     start: str = "library"
-    # the scenario's library.stages: the stages a start from a stored plan runs
-    library_stages: str = "final"
     # Scenario.fingerprint of the scenario resolved against: a stored plan is a start
     # only for requests of the same fingerprint (erm_planner.library)
     scenario_fingerprint: str = ""
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    def to_json(self) -> str:
+        """:meth:`to_dict` as JSON text (the planned trajectory's resolved request)."""
+        return json.dumps(self.to_dict(), separators=(",", ":"))
+
+    @classmethod
+    def from_json(cls, text: str) -> ResolvedRequest:
+        """The inverse of :meth:`to_json`; a ValueError names what does not fit."""
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"request: not JSON ({exc})") from None
+        if not isinstance(data, dict):
+            raise ValueError("request: expected a JSON object")
+        return cls.from_dict(data)
 
     @property
     def profile(self) -> TerrainProfile | None:
@@ -265,8 +260,14 @@ class ResolvedRequest:
         unknown = sorted(set(data) - names)
         if unknown:
             raise ValueError(f"request: unknown keys {unknown}")
+        if not isinstance(data.get("plan"), (dict, SolvePlan)):
+            raise ValueError("request: no solve plan ('plan'): a request written before "
+                             "requests carried their solve plan; resolve it again")
+        plan = data["plan"]
         try:
-            return cls(**data)
+            if isinstance(plan, dict):
+                plan = SolvePlan.from_dict(plan)
+            return cls(**{**data, "plan": plan})
         except TypeError as exc:
             raise ValueError(f"request: {exc}") from None
 
@@ -487,18 +488,6 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
                                      nu)
     state_weights = [float(w) for w in scenario.state_weights]
     control_weights = [float(w) for w in scenario.control_weights]
-    # an ERM request's formulation may name warm-start options of its own in the
-    # scenario (the cart's); the formulation is the ERM method's setting, so the other
-    # methods' warm stages (robust LCP, chance constraints) keep erm.warm_start_solver
-    warm_start_solver = (scenario.erm.formulation_warm_start_solver.get(
-        formulation, scenario.erm.warm_start_solver) if request.method == "erm"
-        else scenario.erm.warm_start_solver)
-    reference_pipeline = _resolve_pipeline(
-        scenario.reference.pipeline, "reference", reference_handling, reference_schedule,
-        scenario, request.solver_options, scenario.erm.warm_start_solver)
-    erm_pipeline = _resolve_pipeline(
-        scenario.erm.pipeline, "erm", handling, scenario.erm_schedule, scenario,
-        request.solver_options, warm_start_solver) if request.method == "erm" else []
     start = _pick(request.start or None, DEFAULT_START)
     if start not in START_MODES:
         raise InvalidRequestError("invalid_request", "start",
@@ -519,31 +508,17 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
         force_units=scenario.force_units, distance_scale=float(scenario.distance_scale),
         state_weights=state_weights, control_weights=control_weights,
         initial_guess=scenario.initial_guess, control_limits=control_limits,
-        solver_options={**scenario.solver, **request.solver_options},
-        warm_stage_solver_options={**scenario.solver,
-                                   **warm_start_solver,
-                                   **({"warm_start_init_point": "yes"}
-                                      if scenario.erm.warm_start_multipliers else {}),
-                                   **request.solver_options},
+        plan=_solve_plan(request, scenario, handling, reference_handling, schedule,
+                         reference_schedule, formulation, hessian, knots, friction_mean,
+                         frictions, height_distribution, friction_distribution, profile),
         hessian=hessian, formulation=formulation, reference_handling=reference_handling,
-        reference_warm_start_multipliers=scenario.reference.warm_start_multipliers,
-        reference_warm_stage_solver_options=(
-            {**scenario.solver, **scenario.reference.warm_start_solver,
-             **request.solver_options} if scenario.reference.warm_start_solver else {}),
         penalty_ratio=scenario.penalty_ratio,
         complementarity_tolerance=scenario.complementarity_tolerance,
-        reference_pipeline=reference_pipeline, erm_pipeline=erm_pipeline,
         height_distribution=height_distribution, friction_distribution=friction_distribution,
         dynamics=scenario.dynamics, velocity_limits=list(scenario.velocity_limits),
         tracking_state_weights=list(scenario.tracking_state_weights),
         terrain_profile=None if profile is None else profile.to_dict(),
-        erm_fallback_solver_options=(
-            {**scenario.solver, "warm_start_init_point": "yes",
-             **scenario.erm.fallback_solver, **request.solver_options}
-            if scenario.erm.fallback_solver is not None and request.method == "erm"
-            else None),
-        start=start, library_stages=scenario.library.stages,
-        scenario_fingerprint=scenario.fingerprint)
+        start=start, scenario_fingerprint=scenario.fingerprint)
     check_states_and_sizes(resolved)
     return resolved
 
@@ -636,32 +611,60 @@ def _terrain_profile(value, scenario: Scenario) -> TerrainProfile | None:
                                   str(exc).split(": ", 1)[1]) from None
 
 
-def _resolve_pipeline(stages, method: str, handling: str, schedule: list,
-                      scenario: Scenario, request_options: dict,
-                      warm_start_solver: dict) -> list[dict]:
-    """The scenario's pipeline for ``method`` (reference or erm) with every default filled
-    in: a stage without a handling takes ``handling`` (the method's), one without a
-    schedule ``schedule`` ([0] for strict); its IPOPT options are layered like the
-    request's, the stage's own between the scenario's and the request's."""
-    out = []
-    for stage in stages:
-        name = stage.handling or handling
-        if name not in CONTACT_HANDLINGS or method not in CONTACT_HANDLINGS[name].methods:
-            raise InvalidRequestError("invalid_request", "scenario",
-                                      f"{method} pipeline stage {stage.label!r}: handling "
-                                      f"{name!r} is not one of {handlings_for(method)}")
-        h = CONTACT_HANDLINGS[name]
-        stage_schedule = list(stage.relaxation_schedule) if stage.relaxation_schedule \
-            is not None else ([0.0] if name == "strict" else list(schedule))
-        warm = {**warm_start_solver,
-                **({"warm_start_init_point": "yes"} if scenario.erm.warm_start_multipliers
-                   else {})} if h.starts_from_plan else {}
-        out.append({"label": stage.label, "handling": name,
-                    "relaxation_schedule": stage_schedule,
-                    "running_cost": bool(stage.running_cost),
-                    "solver_options": {**scenario.solver, **warm, **stage.solver,
-                                       **request_options},
-                    "friction_sigma": stage.friction_sigma,
-                    "height_sigma": stage.height_sigma,
-                    "proximal": float(stage.proximal)})
-    return out
+def _solve_plan(request: PlanRequest, scenario: Scenario, handling: str,
+                reference_handling: str, schedule: list, reference_schedule: list,
+                formulation: str, hessian: str, knots: int, friction_mean: float,
+                frictions: list, height_distribution: str, friction_distribution: str,
+                profile: TerrainProfile | None) -> SolvePlan:
+    """The request's solve plan (erm_planner.solve_plan): its problem, its stages and
+    their IPOPT options, layered from the scenario's and the request's."""
+    # an ERM request's formulation may name warm-start options of its own in the
+    # scenario (the cart's); the formulation is the ERM method's setting, so the other
+    # methods' warm stages (robust LCP, chance constraints) keep erm.warm_start_solver
+    warm_start_solver = (scenario.erm.formulation_warm_start_solver.get(
+        formulation, scenario.erm.warm_start_solver) if request.method == "erm"
+        else scenario.erm.warm_start_solver)
+    # a warm-started stage (ERM, robust LCP) starts from the previous solution's
+    # multipliers as well when the scenario sets erm.warm_start_multipliers
+    multipliers = {"warm_start_init_point": "yes"} if scenario.erm.warm_start_multipliers \
+        else {}
+    layers = LayeredOptions(
+        scenario=scenario.solver, request=request.solver_options,
+        warm={**warm_start_solver, **multipliers},
+        reference_later=(layered_options(scenario.solver, scenario.reference.warm_start_solver,
+                                         request_options=request.solver_options)
+                         if scenario.reference.warm_start_solver else None))
+
+    def error(message: str) -> InvalidRequestError:
+        return InvalidRequestError("invalid_request", "scenario", message)
+
+    # the reference pipeline's warm stages keep erm.warm_start_solver (the formulation
+    # is the ERM stages' setting)
+    reference_layers = dataclasses.replace(
+        layers, warm={**scenario.erm.warm_start_solver, **multipliers})
+    chain = ChainSettings(
+        method=request.method, handling=handling, reference_handling=reference_handling,
+        reference_schedule=reference_schedule, relaxation_schedule=schedule,
+        friction_mean=friction_mean, worst_case_frictions=frictions,
+        reference_pipeline=resolved_pipeline(scenario.reference.pipeline, "reference",
+                                             reference_handling, reference_schedule,
+                                             reference_layers, error),
+        erm_pipeline=resolved_pipeline(scenario.erm.pipeline, "erm", handling,
+                                       scenario.erm_schedule, layers, error)
+        if request.method == "erm" else [],
+        reference_warm_start_multipliers=scenario.reference.warm_start_multipliers)
+    fallback = (layered_options(scenario.solver, {"warm_start_init_point": "yes"},
+                                scenario.erm.fallback_solver,
+                                request_options=request.solver_options)
+                if scenario.erm.fallback_solver is not None and request.method == "erm"
+                else None)
+    robot = get_robot(request.model)
+    problem = Problem(robot=request.model, description=robot.source, knots=knots,
+                      force_units=scenario.force_units, dynamics=scenario.dynamics,
+                      hessian=hessian, height_distribution=height_distribution,
+                      friction_distribution=friction_distribution,
+                      n_frictions=len(frictions),
+                      profile_samples=profile.samples if profile is not None else 0,
+                      interpolation=profile.interpolation if profile is not None else "")
+    return SolvePlan(problem=problem, stages=build_stages(chain, layers, hessian),
+                     fallback_options=fallback, stored_plan_stages=scenario.library.stages)

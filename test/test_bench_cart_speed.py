@@ -17,8 +17,8 @@ _spec.loader.exec_module(cart_speed)
 
 
 def _pipeline(scenario=None):
-    return resolve_request(PlanRequest(model="cart", method="reference"),
-                           scenario).reference_pipeline
+    return [s for s in resolve_request(PlanRequest(model="cart", method="reference"),
+                                       scenario).plan.stages if s.reference]
 
 
 def test_the_unchanged_chain_is_the_shipped_one_and_every_candidate_differs():

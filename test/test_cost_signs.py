@@ -19,7 +19,7 @@ import numpy as np
 from erm_planner.optimization.distributions.gaussian import gaussian_erm_numeric
 from erm_planner.optimization.distributions.logistic import logistic_erm_numeric
 from erm_planner.optimization.transcription import build_transcription
-from erm_planner.optimization.treatments import KnotTerms, PairTerms
+from erm_planner.optimization.treatments import KnotTerms, PairTerms, get_contact_handling
 from erm_planner.optimization.treatments.penalty import Penalty
 from erm_planner.planner import Planner, PlanRequest
 from erm_planner.request import resolve_request
@@ -69,9 +69,9 @@ def hopper_penalty_problem():
                                       contact_handling="erm-combined-penalty",
                                       height_sigma=0.5, friction_sigma=0.01))
     planner = Planner()
-    stage = planner._stages(req, have_warm_start=True)[-1]
-    tr = build_transcription(planner.model("hopper"), req.knots, stage.handling,
-                             req.force_units)
+    stage = req.plan.stages[-1]
+    tr = build_transcription(planner.model("hopper"), req.knots,
+                             get_contact_handling(stage.handling), req.force_units)
     return tr, Planner._parameters(tr, req, stage)
 
 

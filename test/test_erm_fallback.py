@@ -40,7 +40,7 @@ def test_a_failed_erm_chain_is_tried_again_with_the_fallback_options():
 
 def test_the_fallback_options_are_layered_over_the_scenarios_solver():
     req = resolve_request(REQUEST, _scenario({"mu_init": 1e-6}))
-    assert req.erm_fallback_solver_options["mu_init"] == 1e-6
-    assert req.erm_fallback_solver_options["warm_start_init_point"] == "yes"
-    assert req.erm_fallback_solver_options["mumps_scaling"] == 8      # the block's solver
-    assert resolve_request(PlanRequest(model="block")).erm_fallback_solver_options is None
+    assert req.plan.fallback_options["mu_init"] == 1e-6
+    assert req.plan.fallback_options["warm_start_init_point"] == "yes"
+    assert req.plan.fallback_options["mumps_scaling"] == 8      # the block's solver
+    assert resolve_request(PlanRequest(model="block")).plan.fallback_options is None

@@ -169,14 +169,16 @@ def test_cart_formulations_resolve_to_their_warm_start_paths():
                                         formulation="complementarity"))
     assert (default.formulation, paper.formulation) == ("warm-barrier", "complementarity")
     assert default.contact_handling == paper.contact_handling == "erm-distance"
-    assert default.warm_stage_solver_options["mu_strategy"] == "monotone"
-    assert default.warm_stage_solver_options["mu_init"] == pytest.approx(1e-6)
-    assert "mu_strategy" not in paper.warm_stage_solver_options
+    erm_stage = default.plan.stages[-1]          # the ERM stage, warm-started
+    assert erm_stage.solver_options["mu_strategy"] == "monotone"
+    assert erm_stage.solver_options["mu_init"] == pytest.approx(1e-6)
+    assert paper.plan.stages[-1].solver_options["mu_strategy"] == "adaptive"   # IPOPT's path
     penalty = resolve_request(PlanRequest(model="cart", method="erm", height_sigma=0.01,
                                           formulation="penalty"))
     assert penalty.contact_handling == "erm-distance-penalty"
-    assert "mu_strategy" not in penalty.warm_stage_solver_options
-    assert default.reference_pipeline == paper.reference_pipeline
+    assert penalty.plan.stages[-1].solver_options["mu_strategy"] == "adaptive"
+    assert [s for s in default.plan.stages if s.reference] == \
+        [s for s in paper.plan.stages if s.reference]
     # a friction sigma under warm-barrier still picks the complementarity handling
     friction = resolve_request(PlanRequest(model="cart", method="erm", friction_sigma=0.1))
     assert friction.contact_handling == "erm-friction"
@@ -192,9 +194,10 @@ def test_the_cart_formulation_options_stay_with_its_erm_requests():
     default barrier."""
     worst = resolve_request(PlanRequest(model="cart", method="worst-case",
                                         contact_handling="robust-lcp"))
-    assert "mu_strategy" not in worst.warm_stage_solver_options
+    assert worst.plan.stages[-1].handling == "robust-lcp"
+    assert worst.plan.stages[-1].solver_options["mu_strategy"] == "adaptive"
     erm = resolve_request(PlanRequest(model="cart", method="erm", height_sigma=0.01))
-    assert erm.warm_stage_solver_options["mu_strategy"] == "monotone"
+    assert erm.plan.stages[-1].solver_options["mu_strategy"] == "monotone"
 
 
 @pytest.mark.parametrize("options, words", [({"fast": {}}, r"unknown formulations \['fast'\]"),

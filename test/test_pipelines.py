@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import yaml
 
+from erm_planner.optimization.solver import merge_solver_options
 from erm_planner.planner import PlanRequest
 from erm_planner.request import InvalidRequestError, resolve_request
 from erm_planner.scenario import PipelineStage, Scenario, config_dir, load_scenario
@@ -112,19 +113,23 @@ def test_resolved_pipeline_fills_defaults_and_layers_options():
                                       {"label": "optimal", "relaxation_schedule": [0.1, 0]}]}
     s = Scenario.from_mapping(data)
     req = resolve_request(PlanRequest(model="block", solver_options={"mu_init": 0.01}), s)
-    feasible, optimal = req.reference_pipeline
-    assert feasible["handling"] == "strict" and feasible["relaxation_schedule"] == [0.0]
-    # scenario < stage < request
-    assert feasible["solver_options"] == {"tol": 1e-7, "max_iter": 200, "mu_init": 0.01}
-    assert optimal["relaxation_schedule"] == [0.1, 0.0] and optimal["running_cost"]
-    assert req.erm_pipeline == []
+    feasible, *optimal = req.plan.stages
+    assert feasible.label == "feasible: strict s=0" and feasible.handling == "strict"
+    assert not feasible.running_cost and feasible.relaxation == 0.0
+    # library defaults < scenario < stage < request
+    assert feasible.solver_options == merge_solver_options(
+        {"tol": 1e-7, "max_iter": 200, "mu_init": 0.01})
+    assert [s.relaxation for s in optimal] == [0.1, 0.0]
+    assert all(s.running_cost and s.solver_options == merge_solver_options(
+        {"tol": 1e-7, "max_iter": 100, "mu_init": 0.01}) for s in optimal)
+    assert all(s.reference for s in req.plan.stages)        # no ERM stages
     # the plan's request records the pipeline (JSON round trip)
     assert type(req).from_dict(req.to_dict()) == req
 
 
 def test_shipped_scenarios_without_pipeline_resolve_empty():
     req = resolve_request(PlanRequest(model="block"), load_scenario("block"))
-    assert req.reference_pipeline == [] and req.erm_pipeline == []
+    assert [s.label for s in req.plan.stages] == ["reference s=0"]
 
 
 def test_feasible_then_optimal_reference(planner):

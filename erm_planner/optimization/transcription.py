@@ -33,6 +33,7 @@ units, size of the friction set).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import casadi as ca
@@ -79,6 +80,27 @@ class ProblemShape:
     # and its interpolation (terrain_profile.INTERPOLATIONS; "" when flat)
     profile_samples: int = 0
     interpolation: str = ""
+
+    @classmethod
+    def of(cls, model_key: str, knots: int, handling: ContactHandling, force_units: str,
+           n_frictions: int, hessian: str, height_distribution: str,
+           friction_distribution: str, dynamics: str, profile_samples: int,
+           interpolation: str) -> ProblemShape:
+        """The shape of an NLP of ``handling`` (the one place a shape is made): the
+        handling's structure, the friction set only where the handling reads it, the
+        laws only where its treatments read them (shape_distributions), the
+        interpolation only on a profile."""
+        return cls(model_key, knots, handling.structure, force_units,
+                   n_frictions if handling.needs_friction_set else 0, hessian,
+                   **shape_distributions(handling, height_distribution,
+                                         friction_distribution),
+                   dynamics=dynamics, profile_samples=profile_samples,
+                   interpolation=interpolation if profile_samples else "")
+
+    def without_knots(self) -> ProblemShape:
+        """The shape with its knots left out (0): what the sizes of its solvers at any
+        number of knots are extrapolated from (solver.estimated_solver_bytes)."""
+        return dataclasses.replace(self, knots=0)
 
 
 class ParameterLayout:
@@ -290,11 +312,10 @@ class TranscriptionBuilder:
         # requests are checked earlier, naming the field)
         self.distributions = {pair: get_distribution(names[f"{quantity}_distribution"])
                               for pair, quantity in UNCERTAIN_QUANTITY.items()}
-        self.shape = ProblemShape(model.shape_key, knots, handling.structure, force_units,
-                                  n_frictions if handling.needs_friction_set else 0, hessian,
-                                  **names, dynamics=dynamics,
-                                  profile_samples=profile_samples,
-                                  interpolation=interpolation if profile_samples else "")
+        self.shape = ProblemShape.of(model.shape_key, knots, handling, force_units,
+                                     n_frictions, hessian, height_distribution,
+                                     friction_distribution, dynamics, profile_samples,
+                                     interpolation)
         self.variables = VariableLayout(model, knots, handling.extra_variables)
         self.parameters = ParameterLayout(model.nx, model.nu, self.shape.n_frictions, knots,
                                           profile_samples)
@@ -500,3 +521,18 @@ def build_transcription(model: RobotModel, knots: int, handling: ContactHandling
                                 hessian, height_distribution, friction_distribution,
                                 dynamics=dynamics, profile_samples=profile_samples,
                                 interpolation=interpolation).build()
+
+
+def transcription_of(model: RobotModel, shape: ProblemShape,
+                     handling: ContactHandling) -> Transcription:
+    """The NLP of ``shape`` (ProblemShape.of) on ``model`` with ``handling`` (a handling
+    of the shape's structure)."""
+    if handling.structure != shape.handling or model.shape_key != shape.model:
+        raise ValueError(f"shape {shape} is not of handling {handling.name!r} on "
+                         f"{model.shape_key!r}")
+    tr = build_transcription(model, shape.knots, handling, shape.force_units,
+                             shape.n_frictions, shape.hessian, shape.height_distribution,
+                             shape.friction_distribution, dynamics=shape.dynamics,
+                             profile_samples=shape.profile_samples,
+                             interpolation=shape.interpolation)
+    return tr
