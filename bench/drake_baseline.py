@@ -625,7 +625,7 @@ def solve_exported(kind: str, stage: StageNLP, exported, options: dict,
 def robot_ipopt_options() -> dict:
     """Drake's IPOPT on a cart or hopper stage: erm_planner's tolerances; limited-memory
     Hessian and SPRAL, as Drake's IPOPT has them (see ipopt_options_for)."""
-    from erm_planner.optimization.solver import DEFAULT_SOLVER_OPTIONS
+    from erm_planner.solve_plan import DEFAULT_SOLVER_OPTIONS
     keep = ("tol", "constr_viol_tol", "acceptable_iter", "max_iter", "mu_strategy")
     return {**{k: DEFAULT_SOLVER_OPTIONS[k] for k in keep}, "print_level": 0}
 

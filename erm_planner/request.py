@@ -18,8 +18,8 @@ from .library import DEFAULT_START, START_MODES
 from .outcome import REQUEST_ERRORS, Outcome
 from .robots import get_robot, is_description_path, robot_names
 from .scenario import Scenario, load_scenario
-from .solve_plan import (ChainSettings, LayeredOptions, Problem, SolvePlan, build_stages,
-                         layered_options, resolved_pipeline)
+from .solve_plan import (WARM_START_INIT_POINT, ChainSettings, LayeredOptions, Problem,
+                         SolvePlan, build_stages, layered_options, resolved_pipeline)
 from .terrain_profile import TerrainProfile, TerrainProfileError
 
 METHODS = ("reference", "erm", "worst-case")
@@ -626,7 +626,7 @@ def _solve_plan(request: PlanRequest, scenario: Scenario, handling: str,
         else scenario.erm.warm_start_solver)
     # a warm-started stage (ERM, robust LCP) starts from the previous solution's
     # multipliers as well when the scenario sets erm.warm_start_multipliers
-    multipliers = {"warm_start_init_point": "yes"} if scenario.erm.warm_start_multipliers \
+    multipliers = {WARM_START_INIT_POINT: "yes"} if scenario.erm.warm_start_multipliers \
         else {}
     layers = LayeredOptions(
         scenario=scenario.solver, request=request.solver_options,
@@ -653,7 +653,7 @@ def _solve_plan(request: PlanRequest, scenario: Scenario, handling: str,
                                        scenario.erm_schedule, layers, error)
         if request.method == "erm" else [],
         reference_warm_start_multipliers=scenario.reference.warm_start_multipliers)
-    fallback = (layered_options(scenario.solver, {"warm_start_init_point": "yes"},
+    fallback = (layered_options(scenario.solver, {WARM_START_INIT_POINT: "yes"},
                                 scenario.erm.fallback_solver,
                                 request_options=request.solver_options)
                 if scenario.erm.fallback_solver is not None and request.method == "erm"

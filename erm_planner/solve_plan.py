@@ -32,7 +32,6 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from .optimization.solver import merge_solver_options
 from .optimization.transcription import ProblemShape
 from .optimization.treatments import CONTACT_HANDLINGS, get_contact_handling, handlings_for
 
@@ -45,12 +44,31 @@ FALLBACK_STAGE_PREFIX = "fallback: "
 PLAN_VERSION = 1
 
 
-def layered_options(scenario_solver: dict, *layers: dict | None,
+# the library's IPOPT options (without the ``ipopt.`` prefix), under every other layer
+DEFAULT_SOLVER_OPTIONS = {
+    "linear_solver": "mumps",
+    "hessian_approximation": "exact",
+    "tol": 1e-8,
+    "constr_viol_tol": 1e-8,
+    "acceptable_iter": 0,          # never stop at the "acceptable" level: converge or fail
+    "max_iter": 5000,
+    "mu_strategy": "adaptive",     # needed by the relaxation schedules (see notes)
+    "print_level": 0,
+    "sb": "yes",
+}
+
+
+def layered_options(scenario_solver: dict | None, *layers: dict | None,
                     request_options: dict | None = None) -> dict:
-    """The full IPOPT options of a stage: the library's defaults, the scenario's
+    """The full IPOPT options of a stage: DEFAULT_SOLVER_OPTIONS, the scenario's
     ``solver``, ``layers`` in order, then the request's ``solver_options`` (later wins;
     ``ipopt.`` prefixes dropped)."""
-    return merge_solver_options(scenario_solver, *layers, request_options)
+    options = dict(DEFAULT_SOLVER_OPTIONS)
+    for layer in (scenario_solver, *layers, request_options):
+        for key, value in (layer or {}).items():
+            key = key[len("ipopt."):] if key.startswith("ipopt.") else key
+            options[key] = value
+    return options
 
 
 @dataclass(frozen=True)

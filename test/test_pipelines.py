@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import yaml
 
-from erm_planner.optimization.solver import merge_solver_options
+from erm_planner.solve_plan import layered_options
 from erm_planner.planner import PlanRequest
 from erm_planner.request import InvalidRequestError, resolve_request
 from erm_planner.scenario import PipelineStage, Scenario, config_dir, load_scenario
@@ -117,10 +117,10 @@ def test_resolved_pipeline_fills_defaults_and_layers_options():
     assert feasible.label == "feasible: strict s=0" and feasible.handling == "strict"
     assert not feasible.running_cost and feasible.relaxation == 0.0
     # library defaults < scenario < stage < request
-    assert feasible.solver_options == merge_solver_options(
+    assert feasible.solver_options == layered_options(
         {"tol": 1e-7, "max_iter": 200, "mu_init": 0.01})
     assert [s.relaxation for s in optimal] == [0.1, 0.0]
-    assert all(s.running_cost and s.solver_options == merge_solver_options(
+    assert all(s.running_cost and s.solver_options == layered_options(
         {"tol": 1e-7, "max_iter": 100, "mu_init": 0.01}) for s in optimal)
     assert all(s.reference for s in req.plan.stages)        # no ERM stages
     # the plan's request records the pipeline (JSON round trip)

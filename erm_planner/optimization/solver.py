@@ -1,8 +1,9 @@
-"""CasADi + IPOPT: the solver options in one place, built solvers cached by shape.
+"""CasADi + IPOPT: one solve, and built solvers cached by shape and options.
 
-``DEFAULT_SOLVER_OPTIONS`` are IPOPT options (without the ``ipopt.`` prefix) and
-a few CasADi ``nlpsol`` options (keys that CasADi knows: ``print_time``, ...).
-A scenario's ``solver:`` block and a request's overrides are merged on top.
+The options a solver is built with are a stage's, layered once by the solve plan
+(erm_planner.solve_plan.layered_options): IPOPT options (without the ``ipopt.`` prefix)
+and a few CasADi ``nlpsol`` options (keys that CasADi knows: ``print_time``, ...), which
+are told apart here (``_casadi_options``).
 """
 
 from __future__ import annotations
@@ -21,29 +22,9 @@ from ..memory import MemoryBudget, register_holder, release_free_memory, residen
 from ..outcome import IPOPT_STATUS_OUTCOMES, Outcome
 from .transcription import Transcription
 
-DEFAULT_SOLVER_OPTIONS = {
-    "linear_solver": "mumps",
-    "hessian_approximation": "exact",
-    "tol": 1e-8,
-    "constr_viol_tol": 1e-8,
-    "acceptable_iter": 0,          # never stop at the "acceptable" level: converge or fail
-    "max_iter": 5000,
-    "mu_strategy": "adaptive",     # needed by the relaxation schedules (see notes)
-    "print_level": 0,
-    "sb": "yes",
-}
-
 _CASADI_OPTIONS = {"print_time", "expand", "record_time", "error_on_fail", "bound_consistency",
                    "calc_lam_p", "calc_lam_x", "calc_f", "calc_g", "jit", "jit_options",
                    "compiler", "verbose"}
-
-def merge_solver_options(*layers: dict | None) -> dict:
-    options = dict(DEFAULT_SOLVER_OPTIONS)
-    for layer in layers:
-        for key, value in (layer or {}).items():
-            key = key[len("ipopt."):] if key.startswith("ipopt.") else key
-            options[key] = value
-    return options
 
 
 def _casadi_options(options: dict) -> dict:
