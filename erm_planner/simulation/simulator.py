@@ -294,7 +294,7 @@ class Simulator:
                  newton_tol: float = 1e-9, joint_stops: bool = False):
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator: expected one of {INTEGRATORS}, got {integrator!r}")
-        self.model = get_robot(model).build() if isinstance(model, str) else model
+        self.model = get_robot(model).model() if isinstance(model, str) else model
         self.feasibility_tol = float(feasibility_tol)
         self.integrator = integrator
         self.max_newton = int(max_newton)
