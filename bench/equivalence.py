@@ -2,13 +2,16 @@
 
     .venv/bin/python bench/equivalence.py --record /tmp/before      # on the old code
     .venv/bin/python bench/equivalence.py --compare /tmp/before     # on the new code
+        [--json bench/results/equivalence.json] [--recorded /tmp/after]
 
 A refactor that keeps behaviour must give the same plans. ``--record`` solves a family of
 requests (every robot and method, ERM stages warm-started from that request's reference,
-varied goals, frictions, knots and handlings) and writes each plan's status, IPOPT
+varied goals, frictions, knots and handlings; the leg from its description; plans that
+start from a plan library's stored plan) and writes each plan's status, IPOPT
 iterations, cost and arrays to DIR/<name>.json. ``--compare`` solves the same family on
 the current code and reports, per request, the largest absolute difference of any array
-and of the cost, and whether the status and iteration counts agree; it exits 1 when any
+and of the cost, and whether the status, the stages run and their iteration counts
+agree (``--recorded``: of plans recorded on the new code instead); it exits 1 when any
 request differs by more than ``--tol`` (default 1e-9) or changed status or iterations.
 Only the public API (``Planner``, ``PlanRequest``, ``PlanResult`` attributes) is used, so
 the script runs unchanged on both sides of a change.

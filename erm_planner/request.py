@@ -39,6 +39,10 @@ PENETRATION_SIGMAS = 3.0
 LIMIT_TOLERANCE = 1e-9     # a state this close outside a joint or speed limit is on it
 
 
+# the version of ResolvedRequest.to_json's form
+RESOLVED_REQUEST_VERSION = 1
+
+
 class InvalidRequestError(ValueError):
     """A request field is missing, out of range or inconsistent.
 
@@ -212,19 +216,25 @@ class ResolvedRequest:
         return asdict(self)
 
     def to_json(self) -> str:
-        """:meth:`to_dict` as JSON text (the planned trajectory's resolved request)."""
-        return json.dumps(self.to_dict(), separators=(",", ":"))
+        """The request as versioned JSON text, ``{"version": RESOLVED_REQUEST_VERSION,
+        "request": to_dict()}`` (what a planned trajectory carries)."""
+        return json.dumps({"version": RESOLVED_REQUEST_VERSION, "request": self.to_dict()},
+                          separators=(",", ":"))
 
     @classmethod
     def from_json(cls, text: str) -> ResolvedRequest:
-        """The inverse of :meth:`to_json`; a ValueError names what does not fit."""
+        """The inverse of :meth:`to_json`; a ValueError says what does not fit."""
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise ValueError(f"request: not JSON ({exc})") from None
-        if not isinstance(data, dict):
-            raise ValueError("request: expected a JSON object")
-        return cls.from_dict(data)
+        if not isinstance(data, dict) or not isinstance(data.get("request"), dict):
+            raise ValueError('request: expected a JSON object {"version": ..., '
+                             '"request": {...}}')
+        if data.get("version") != RESOLVED_REQUEST_VERSION:
+            raise ValueError(f"request: version {data.get('version')!r} is not this "
+                             f"planner's ({RESOLVED_REQUEST_VERSION})")
+        return cls.from_dict(data["request"])
 
     @property
     def profile(self) -> TerrainProfile | None:

@@ -80,6 +80,9 @@ def test_field_names_and_types():
     assert list(planned)[:4] == ['header', 'request_id', 'error_code', 'error_msg']
     assert planned['error_code'] == 'uint16'
     assert planned['request'] == 'erm_planner_msgs/PlanRequest'
+    # the planner's resolved request (versioned JSON), right after its echo
+    assert list(planned)[list(planned).index('request') + 1] == 'resolved_request_json'
+    assert planned['resolved_request_json'] == 'string'
     for name in ('coordinate_names', 'control_names', 'contact_names'):
         assert planned[name] == 'sequence<string>'
     for name in ('num_knots', 'nq', 'nu', 'nc', 'iterations'):

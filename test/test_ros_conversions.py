@@ -1,5 +1,5 @@
 """Message <-> library conversions, the YAML -> message converter and the MCAP schema
-texts (no node, no DDS, no solve)."""
+texts (no node, no DDS; one small block solve for the carried request)."""
 import math
 
 import numpy as np
@@ -9,12 +9,16 @@ from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest
 from mcap_ros2._dynamic import generate_dynamic
 
 from erm_planner.outcome import Outcome
+from erm_planner.planner import Planner
+from erm_planner.planner import PlanRequest as PlanRequest_
 from erm_planner.request import InvalidRequestError, resolve_request
 from erm_planner.result import OUTCOMES, PlanResult
 from erm_planner.ros import conversions as conv
 from erm_planner.ros.mcap_io import SEPARATOR, message_definition, qos_metadata
 from erm_planner.ros.plan_check import PlanRefused, check_plan
 from erm_planner.ros.qos import TF_STATIC_QOS
+from erm_planner.scenario import Scenario, config_dir, load_scenario
+from erm_planner.simulation.tracking import tvlqr
 
 
 README_YAML = ("{request_id: demo, model: block, method: erm, "
@@ -522,3 +526,44 @@ def test_type_hashes_are_the_installed_ones_and_computed_the_same_without(monkey
         store.hash_rihs01("tf2_msgs/msg/TFMessage")
     with pytest.raises(FileNotFoundError, match="erm_planner_msgs/NoSuchType"):
         mcap_io.type_description_hash("erm_planner_msgs/msg/NoSuchType")
+
+
+def _planner_scenario():
+    """The block's scenario with values of its own for what the PlanRequest fields do not
+    carry: state and tracking weights, velocity limits, the dynamics form, IPOPT options."""
+    with open(config_dir() / "block.yaml") as f:
+        data = yaml.safe_load(f)
+    data.update(state_weights=[2.0, 1.0, 3.0, 1.0], tracking_state_weights=[50.0, 40.0, 5.0, 4.0],
+                velocity_limits=[40.0, 20.0], dynamics="momentum", knots=11)
+    data["solver"] = {**data.get("solver", {}), "max_iter": 400}
+    return Scenario.from_mapping(data, source="the planner's config")
+
+
+def test_a_replay_takes_the_planners_resolved_request_and_gains():
+    """The planned trajectory carries the planner's resolved request: its receiver
+    rebuilds exactly that request (weights, tracking weights, velocity limits, dynamics
+    form, solve plan), not one resolved again against its own config/, and so computes
+    the planner's TVLQR gains."""
+    result = Planner().plan(PlanRequest_(model="block", request_id="carried"),
+                            scenario=_planner_scenario())
+    assert result.success, result.message
+    msg = conv.trajectory_from_result(result)
+    back = conv.result_from_trajectory(msg)
+    assert back.request == result.request
+    assert back.request.tracking_state_weights == [50.0, 40.0, 5.0, 4.0]
+    assert back.request.dynamics == "momentum" and back.request.velocity_limits == [40.0, 20.0]
+    assert back.request.plan.stages[0].solver_options["max_iter"] == 400
+    np.testing.assert_array_equal(tvlqr(back).K, tvlqr(result).K)
+    # a message without the field (recorded before it existed): resolved again here,
+    # against this process's config (the block's own weights)
+    msg.resolved_request_json = ""
+    local = conv.result_from_trajectory(msg).request
+    assert local.tracking_state_weights == load_scenario("block").tracking_state_weights
+    # a malformed one names the field
+    msg.resolved_request_json = '{"version": 99, "request": {}}'
+    with pytest.raises(ValueError, match="resolved_request_json: .*version 99"):
+        conv.result_from_trajectory(msg)
+    msg.resolved_request_json = result.request.to_json().replace('"model":"block"',
+                                                                 '"model":"cart"')
+    with pytest.raises(ValueError, match="resolved_request_json: model 'cart'"):
+        conv.result_from_trajectory(msg)

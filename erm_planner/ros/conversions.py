@@ -368,6 +368,7 @@ def trajectory_from_result(result: PlanResult, request_msg: PlanRequestMsg | Non
     out.error_code = error_code(result.status)
     out.error_msg = "" if result.success else f"{result.status}: {result.message}"
     out.request = request_to_msg(result.request, header)
+    out.resolved_request_json = result.request.to_json()
     if request_msg is not None:       # not the planner's: echoed for the simulator
         out.request.replay_controller = request_msg.replay_controller
     out.solver_status = result.solver_status
@@ -453,13 +454,11 @@ def trajectory_arrays(msg: PlannedTrajectory) -> dict[str, np.ndarray]:
 def result_from_trajectory(msg: PlannedTrajectory) -> PlanResult:
     """A PlanResult (what the simulator replays) from a PlannedTrajectory.
 
-    The request dict is the echoed request resolved again against the scenario
-    config (it holds every value explicitly, so it resolves to what was solved).
-    The contact arrays' units come from the message's ``force_units`` (see
-    :func:`force_units_of`). Raises ValueError / InvalidRequestError for a malformed
-    message.
+    Its request is the planner's (:func:`resolved_request_of`). The contact arrays'
+    units come from the message's ``force_units`` (see :func:`force_units_of`). Raises
+    ValueError / InvalidRequestError for a malformed message.
     """
-    resolved = resolve_request(request_from_msg(msg.request))
+    resolved = resolved_request_of(msg)
     resolved.request_id = msg.request_id
     arrays = trajectory_arrays(msg)
     return PlanResult(
@@ -481,6 +480,25 @@ def result_from_trajectory(msg: PlannedTrajectory) -> PlanResult:
                           entry=msg.start_entry, distance=float(msg.start_distance),
                           note=msg.start_note),
         **arrays)  # type: ignore[arg-type]
+
+
+def resolved_request_of(msg: PlannedTrajectory) -> ResolvedRequest:
+    """The request the plan was solved with: from ``resolved_request_json`` (the
+    planner's weights, tracking weights, velocity limits, dynamics form and solve plan;
+    nothing resolved again here), a ValueError naming the field when it does not load or
+    is of another robot than the echoed request. Only a message without it (recorded
+    before the field existed) is resolved again from the echoed ``request`` against this
+    process's scenario config."""
+    if not msg.resolved_request_json:
+        return resolve_request(request_from_msg(msg.request))
+    try:
+        resolved = ResolvedRequest.from_json(msg.resolved_request_json)
+    except ValueError as exc:
+        raise ValueError(f"resolved_request_json: {exc}") from None
+    if resolved.model != msg.request.model:
+        raise ValueError(f"resolved_request_json: model {resolved.model!r} is not the "
+                         f"echoed request.model {msg.request.model!r}")
+    return resolved
 
 
 def force_units_of(msg: PlannedTrajectory, default: str | None = None) -> str:

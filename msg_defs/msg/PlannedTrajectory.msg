@@ -40,6 +40,16 @@ string error_msg
 # from the scenario config.
 PlanRequest request
 
+# The resolved request as the planner solved it, as versioned JSON
+# ({"version": 1, "request": erm_planner.request.ResolvedRequest.to_dict()}): every value,
+# also those the PlanRequest fields above do not carry (the scenario's state, control and
+# tracking weights, velocity limits, dynamics form) and the solve plan (its stages and
+# their IPOPT options). A replay rebuilds the plan's request from it, not from its own
+# config/, so its TVLQR gains are the planner's. Empty in an answer without a plan;
+# a message without it (recorded before the field existed) is resolved again from the
+# echoed request against the reader's scenario config.
+string resolved_request_json
+
 # Solver's own return status text (e.g. IPOPT "Solve_Succeeded").
 string solver_status
 
