@@ -168,8 +168,7 @@ class SolvePlan:
         warm-started stage to the end) with the fallback options; [] without them."""
         if self.fallback_options is None:
             return []
-        first = next((i for i, s in enumerate(stages)
-                      if get_contact_handling(s.handling).starts_from_plan), None)
+        first = next((i for i, s in enumerate(stages) if _starts_from_plan(s)), None)
         if first is None:
             return []
         return [_with_options(s, f"{FALLBACK_STAGE_PREFIX}{s.label}", self.fallback_options)
@@ -189,17 +188,18 @@ class SolvePlan:
 
 def _with_options(stage: Stage, label: str, options: dict) -> Stage:
     """``stage`` under ``label`` with ``options`` as its own (and its polish with them)."""
-    warm = get_contact_handling(stage.handling).starts_from_plan
-    full = _reuse_rule(options, warm or stage.reuse_multipliers)
-    polish = stage.polish and dataclasses.replace(
-        stage.polish, solver_options=_reuse_rule(
-            options, get_contact_handling(stage.polish.handling).starts_from_plan),
-        reuse_multipliers=_reuses(options, get_contact_handling(
-            stage.polish.handling).starts_from_plan))
-    return dataclasses.replace(stage, label=label, solver_options=full,
-                               reuse_multipliers=_reuses(options,
-                                                         warm or stage.reuse_multipliers),
-                               polish=polish)
+    def retuned(s: Stage, may_reuse: bool) -> Stage:
+        return dataclasses.replace(s, solver_options=_reuse_rule(options, may_reuse),
+                                   reuse_multipliers=_reuses(options, may_reuse))
+
+    polish = stage.polish and retuned(stage.polish, _starts_from_plan(stage.polish))
+    return dataclasses.replace(retuned(stage, _starts_from_plan(stage)
+                                       or stage.reuse_multipliers),
+                               label=label, polish=polish)
+
+
+def _starts_from_plan(stage: Stage) -> bool:
+    return get_contact_handling(stage.handling).starts_from_plan
 
 
 def _reuses(options: dict, may_reuse: bool) -> bool:
