@@ -104,6 +104,16 @@ def test_readme_request_on_goal_topic_equals_library(harness, shared_planner,
     assert gains is not None and (gains.num_intervals, gains.control_dim,
                                   gains.state_dim) == (100, 1, 4)
     assert np.all(np.isfinite(conv.gains_from_msg(gains)))
+    # the answer carries the planner's resolved request: a replay of it rebuilds that
+    # request and computes the gains the node published
+    from erm_planner.request import ResolvedRequest
+    from erm_planner.simulation.tracking import tvlqr
+    carried = ResolvedRequest.from_json(answer.resolved_request_json)
+    assert carried.plan == library_reference.request.plan
+    replayed = conv.result_from_trajectory(answer)
+    assert replayed.request == carried
+    np.testing.assert_allclose(tvlqr(replayed).K, conv.gains_from_msg(gains), rtol=0,
+                               atol=1e-9)
     forces = forces_inbox.wait_for(lambda m: m.request_id == "block-reference", TIMEOUT)
     assert forces is not None and len(forces.normal_force) == 100
 
