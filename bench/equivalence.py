@@ -82,6 +82,14 @@ FAMILY = {
                             "height_sigma": 0.05, "friction_sigma": 0.01}, True),
     "leg_ref": ({"model": LEG, "method": "reference"}, False),
     "leg_erm_friction": ({"model": LEG, "method": "erm", "friction_sigma": 0.05}, True),
+    # the terrain-profile geometry (a bump, linear and smoothed interpolation)
+    **{f"block_profile_{interp}": ({"model": "block", "method": "erm", "knots": 31,
+                                    "terrain_profile": {
+                                        "x": [0.0, 1.0, 2.0], "height_mean": [0.0, 0.1, 0.0],
+                                        "height_sigma": [0.0, 0.01, 0.0],
+                                        "friction_mean": 0.5, "friction_sigma": 0.1,
+                                        "interpolation": interp}}, False)
+       for interp in ("linear", "smooth")},
     **LIBRARY_FAMILY,
 }
 
@@ -129,8 +137,7 @@ def main(argv=None) -> int:
                              "on the new code) instead of solving them here")
     parser.add_argument("--tol", type=float, default=1e-9)
     parser.add_argument("--json", metavar="PATH", default=None,
-                        help="with --compare: write the per-request comparison there "
-                             "(e.g. bench/results/equivalence.json)")
+                        help="with --compare: also write the comparison to PATH")
     args = parser.parse_args(argv)
     names = args.only or list(FAMILY)
 
@@ -176,9 +183,10 @@ def main(argv=None) -> int:
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(
-            {"tolerance": args.tol, "largest_difference": worst,
-             "equal": len(records) - len(bad), "requests": len(records), "differ": bad,
-             "results": rows}, indent=1) + "\n")
+            {"command": "bench/equivalence.py --compare DIR --json " + args.json,
+             "tolerance": args.tol, "largest_difference": worst,
+             "equal": len(records) - len(bad), "requests": len(records),
+             "differ": bad, "plans": rows}, indent=1) + "\n")
     if bad:
         print("differ: " + ", ".join(bad))
         return 1

@@ -2,7 +2,7 @@
 
     make bench-formulations                                       # block, cart, hopper
     .venv/bin/python bench/formulations.py --models block --runs 3 \
-        --output bench/formulations-block.json
+        --output bench/results/formulations-block.json
     .venv/bin/python bench/formulations.py --models cart hopper --max-sigmas 2 --skip-replay
 
 One run reports, per robot and method, the scenario's default (whatever config/<robot>.yaml
@@ -52,6 +52,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from benchlib import load_average, machine_info, result_path, write_result
 
 from erm_planner.optimization.treatments import get_contact_handling
 from erm_planner.planner import Planner, PlanRequest
@@ -67,7 +68,7 @@ FORMS = ("default", "complementarity")
 FAMILY = ([{"goal_state": [gx, 0.5, 0.0, 0.0], "friction_mean": mu, "friction_sigma": s}
            for gx in (2.0, 5.0, 8.0) for mu in (0.3, 0.7) for s in (0.03, 0.3)]
           + [{"knots": n, "friction_sigma": s} for n in (51, 201) for s in (0.03, 0.1)])
-# issue 12's block targets (seconds; a benchmark shows them, no test asserts them)
+# the block's targets (seconds; a benchmark shows them, no test asserts them)
 BLOCK_TARGETS = {"reference_s": 0.03, "erm_s": 0.2, "sweep_s": 1.5, "drake_speedup": 20.0,
                  "erm_stage_iterations": 200, "sweep_iterations": 1000}
 
@@ -313,11 +314,11 @@ def main(argv=None) -> int:
     parser.add_argument("--skip-drake", action="store_true")
     parser.add_argument("--drake-runs", type=int, default=3)
     parser.add_argument("--drake-sigma", type=float, default=0.1)
-    parser.add_argument("--output", default="bench/formulations.json")
+    parser.add_argument("--output", default=str(result_path("formulations.json")))
     args = parser.parse_args(argv)
-    load = os.getloadavg()
-    print(f"load average {load}", flush=True)
-    out: dict = {"load_average_start": load, "args": vars(args), "rows": []}
+    machine = machine_info()
+    print(f"load average {machine.get('loadavg_start')}", flush=True)
+    out: dict = {"machine": machine, "args": vars(args), "rows": []}
     drake = None
     for model in args.models:
         runs = args.runs if model == "block" else args.slow_runs
@@ -339,10 +340,9 @@ def main(argv=None) -> int:
         print("\n".join(out["block_targets"]))
         if not args.skip_family:
             out["family"] = bench_family()
-    out["load_average_end"] = os.getloadavg()
-    with open(args.output, "w") as f:
-        json.dump(out, f, indent=1)
-    print(f"load average {out['load_average_end']}; wrote {args.output}")
+    machine["loadavg_end"] = load_average()
+    print(f"load average {machine['loadavg_end']}")
+    write_result(args.output, out)
     return 0
 
 

@@ -1,5 +1,5 @@
 """The published legged robots (config/robots/solo12.yaml, bolt.yaml): their reference
-and ERM plans, the figures of README.md ("Your robot from URDF") and docs/robots.md.
+and ERM plans, the figures of docs/robots.md.
 
     .venv/bin/python bench/published_robots.py      # a few minutes on 2 free cores
 
@@ -12,15 +12,15 @@ open-loop replays of each plan (erm_planner.simulation: the plan's controls held
 knots) on flat ground at the heights of the description's study (-1, 0, +1 cm) with the
 plan's friction: the final base error (x, z, pitch against the goal), the lowest base
 height, the largest joint-limit violation and the LCP failures. Written to
-bench/published-robots.json.
+bench/results/published-robots.json.
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
+from benchlib import machine_info, result_path, write_result
 
 from erm_planner.planner import Planner, PlanRequest
 from erm_planner.robots import get_robot
@@ -91,10 +91,9 @@ def main() -> None:
                       f"{r['final_pitch_error_rad']:+.3f}; lowest base {r['lowest_base_z_m']:.3f}"
                       f" m; joint limits exceeded by {r['joint_limit_violation']:.3f}; "
                       f"{r['lcp_failures']} LCP failures")
-    out = ROOT / "bench" / "published-robots.json"
-    out.write_text(json.dumps({"erm_sigma_phi": ERM_SIGMA, "airborne_phi": AIRBORNE,
-                               "plans": rows}, indent=1) + "\n")
-    print(f"wrote {out}")
+    write_result(result_path("published-robots.json"),
+                 {"machine": machine_info(), "erm_sigma_phi": ERM_SIGMA, "airborne_phi": AIRBORNE,
+                  "plans": rows})
 
 
 if __name__ == "__main__":

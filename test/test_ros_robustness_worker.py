@@ -1,4 +1,4 @@
-"""Time limits, cancels, crashes and NaN (issue 5, items 3 and 5): the planner node
+"""Time limits, cancels, crashes and NaN: the planner node
 solves in a worker process (erm_planner/service/solver_worker.py).
 
 * max_solve_time (per request, or the node's parameter) ends a solve with TIMEOUT;
@@ -10,8 +10,8 @@ solves in a worker process (erm_planner/service/solver_worker.py).
 * a solve that meets NaN, or returns one, is NUMERICAL_ERROR and never a plan;
 * the node killed with SIGKILL mid-solve leaves no worker behind.
 
-Faults are injected with request ids ending in '#fault=KIND', which only a node with
-allow_fault_injection:=true honours.
+Faults are injected by the test's own job function (support/faults.py: request ids
+ending in '#fault=KIND' misbehave); the node's default job has no such hook.
 """
 import os
 import signal
@@ -21,14 +21,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 from action_msgs.msg import GoalStatus
+from erm_planner.message_yaml import message_from_yaml
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest
 from rclpy.parameter import Parameter
 from trajectory_msgs.msg import JointTrajectory
 
-from erm_planner.ros import conversions as conv
-from erm_planner.ros.client import wait_future, wait_until
-from erm_planner.ros.launch import start_node, stop_node
+from erm_planner.tools.client import wait_future, wait_until
+from erm_planner.tools.launch import start_node, stop_node
 from erm_planner.ros.qos import JOINT_TRAJECTORY_QOS
+from support.faults import faulty_job
 from support.ros_harness import (Inbox, NodeHarness, PlannerCalls, add_planner, record_figures,
                                  test_domain_id)
 
@@ -60,7 +61,7 @@ def test_time_limits_per_request_and_per_node_give_timeout(harness):
     assert node_default.error_code == PlannedTrajectory.TIMEOUT, node_default.error_msg
     assert node_default.request.max_solve_time == pytest.approx(0.5)
     for answer in (own, node_default):
-        # stopped by the library at an iteration, or (a cold shape: issue 13) by the
+        # stopped by the library at an iteration, or (a cold shape, whose build takes long) by the
         # worker while the NLP was still being built
         assert (answer.solver_status == "User_Requested_Stop" and "timeout" in answer.error_msg
                 or "while the solver was being built" in answer.error_msg), answer.error_msg
@@ -85,7 +86,7 @@ def test_action_cancel_stops_the_solve_within_a_few_iterations(harness):
     calls = Calls(harness)
     client = calls.client
     feedback = []
-    goal = client.send_goal(conv.message_from_yaml(PlanRequest, ERM % ("to-cancel", 101, "")),
+    goal = client.send_goal(message_from_yaml(PlanRequest, ERM % ("to-cancel", 101, "")),
                             on_feedback=feedback.append, timeout=30.0)
     # cancel in the ERM stage (stage 1), a few iterations in
     assert wait_until(lambda: any(f.relaxation_stage == 1 and f.iteration >= 3
@@ -113,7 +114,7 @@ def test_action_cancel_stops_the_solve_within_a_few_iterations(harness):
 
 
 def test_worker_crashes_cost_only_their_request(harness):
-    node = add_planner(harness, allow_fault_injection=True)
+    node = add_planner(harness, job_function=faulty_job)
     calls = Calls(harness)
     assert calls.call(CHEAP % "warm-up").error_code == PlannedTrajectory.NONE
     pids = [calls.status()["worker"]["pid"]]
@@ -153,10 +154,10 @@ def test_worker_crashes_cost_only_their_request(harness):
 
 @pytest.mark.slow
 def test_a_stuck_solver_is_killed_on_cancel_and_on_its_time_limit(harness):
-    add_planner(harness, allow_fault_injection=True, stop_grace=0.5, feedback_min_period=0.0)
+    add_planner(harness, job_function=faulty_job, stop_grace=0.5, feedback_min_period=0.0)
     calls = Calls(harness)
     feedback = []
-    goal = calls.client.send_goal(conv.message_from_yaml(PlanRequest, CHEAP % "stuck#fault=hang"),
+    goal = calls.client.send_goal(message_from_yaml(PlanRequest, CHEAP % "stuck#fault=hang"),
                                   on_feedback=feedback.append, timeout=30.0)
     assert wait_until(lambda: len(feedback) >= 2, TIMEOUT)
     calls.client.cancel(goal)
@@ -176,7 +177,7 @@ def test_a_stuck_solver_is_killed_on_cancel_and_on_its_time_limit(harness):
 
 
 def test_nan_is_numerical_error_and_never_a_plan(harness):
-    add_planner(harness, allow_fault_injection=True)
+    add_planner(harness, job_function=faulty_job)
     calls = Calls(harness)
     joints = Inbox(harness.client, JointTrajectory, "/erm_planner/block/joint_trajectory",
                    JOINT_TRAJECTORY_QOS)
@@ -208,7 +209,7 @@ def test_shutdown_cancels_the_solve_and_stops_the_worker(harness):
     node = add_planner(harness)
     calls = Calls(harness)
     feedback = []
-    goal = calls.client.send_goal(conv.message_from_yaml(PlanRequest, ERM % ("at-exit", 101, "")),
+    goal = calls.client.send_goal(message_from_yaml(PlanRequest, ERM % ("at-exit", 101, "")),
                                   on_feedback=feedback.append, timeout=30.0)
     assert wait_until(lambda: len(feedback) > 0, TIMEOUT)
     worker = node.solver._process
@@ -244,7 +245,7 @@ def test_a_killed_node_leaves_no_worker_behind(tmp_path):
         # lose its response to discovery still under way)
         assert "worker" in calls.status()
         feedback = []
-        calls.client.send_goal(conv.message_from_yaml(PlanRequest, ERM % ("orphan", 101, "")),
+        calls.client.send_goal(message_from_yaml(PlanRequest, ERM % ("orphan", 101, "")),
                                on_feedback=feedback.append, timeout=30.0)
         assert wait_until(lambda: len(feedback) > 0, TIMEOUT)
         pid = calls.status()["worker"]["pid"]

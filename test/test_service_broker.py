@@ -9,11 +9,12 @@ queued job is answered CANCELED at once, a canceled running job stops, and stop(
 import sys
 import threading
 
+import numpy as np
 import pytest
 
 from erm_planner.outcome import Outcome
 from erm_planner.request import PlanRequest
-from erm_planner.service.broker import Answer, RequestBroker
+from erm_planner.service.broker import Answer, RequestBroker, WorkQueue
 from erm_planner.service.solver_worker import ProcessSolver, ThreadSolver
 
 CHEAP = dict(model="block", method="reference", knots=11)
@@ -186,6 +187,124 @@ def test_stop_cancels_the_running_and_the_queued_jobs(make_broker):
     assert all(sink.count(i) == 1 for i in ("long", "queued", "late"))
 
 
+def test_work_queue_serves_in_order_refuses_when_full_and_hands_back_the_queued():
+    """The queue the broker and the simulator node share: FIFO on one worker thread,
+    FULL when ``depth`` items wait behind a running one, an item's exception logged
+    without stopping the worker, STOPPING after stop(), which returns what was queued."""
+    release = threading.Event()
+    handled, finished, logged = [], [], []
+
+    def handle(item):
+        if item == "first":
+            release.wait(TIMEOUT)
+        if item == "bad":
+            raise RuntimeError("a bad item")
+        handled.append(item)
+        return item.upper()
+
+    queue = WorkQueue(handle, depth=2, name="test_queue",
+                      finish=lambda item, value: finished.append((item, value)),
+                      log=lambda level, text: logged.append((level, text)))
+    queue.start()
+    assert queue.put("first") is None
+    assert wait_for(lambda: queue.running == "first")
+    assert queue.put("bad") is None and queue.put("second") is None
+    assert queue.put("third") is WorkQueue.FULL              # two wait behind "first"
+    assert queue.put("other", admit=lambda item: "refused by admit") == "refused by admit"
+    release.set()
+    assert wait_for(queue.idle)
+    assert handled == ["first", "second"]
+    assert finished == [("first", "FIRST"), ("bad", None), ("second", "SECOND")]
+    assert logged and logged[0][0] == "error" and "a bad item" in logged[0][1]
+    release.clear()
+    assert queue.put("first") is None
+    assert wait_for(lambda: queue.running == "first")
+    assert queue.put("left") is None
+    threading.Timer(0.2, release.set).start()
+    assert queue.stop(TIMEOUT) == ["left"]                   # not handled: handed back
+    assert queue.put("late") is WorkQueue.STOPPING
+    assert handled == ["first", "second", "first"]
+
+
+def wait_for(predicate, timeout: float = TIMEOUT) -> bool:
+    done = threading.Event()
+    deadline = timeout
+    while deadline > 0:
+        if predicate():
+            return True
+        done.wait(0.01)
+        deadline -= 0.01
+    return False
+
+
+def test_the_gains_are_computed_in_the_solver_worker_after_the_answer(planner):
+    """A job made with gains=True: the worker process solves it, answers, then computes
+    the plan's TVLQR gains, which reach on_gains after the answer (job.done is set by
+    then); they are the gains of the answered plan (tvlqr here, in the test process)."""
+    from erm_planner.simulation.tracking import tvlqr
+
+    events, gains_of = [], {}
+
+    def on_answer(job, answer):
+        events.append(("answer", job.request_id))
+
+    def on_gains(job, gains, why_not):
+        events.append(("gains", job.request_id, job.done.is_set()))
+        gains_of[job.request_id] = (gains, why_not)
+
+    broker = RequestBroker(ProcessSolver(), queue_depth=2, on_answer=on_answer,
+                           on_gains=on_gains).start()
+    try:
+        jobs = []
+        for rid, fields in (("with-gains", CHEAP), ("on-a-profile", dict(
+                CHEAP, terrain_profile={"x": [-5.0, 10.0], "height_mean": 0.0,
+                                        "height_sigma": 0.0, "friction_mean": 0.5,
+                                        "friction_sigma": 0.0}))):
+            job = broker.new_job(rid, "test", gains=True)
+            jobs.append(broker.submit(job, PlanRequest(request_id=rid, **fields)))
+        without = broker.new_job("without-gains", "test")
+        broker.submit(without, PlanRequest(request_id="without-gains", **CHEAP))
+        assert without.wait(TIMEOUT) and all(job.wait(TIMEOUT) for job in jobs)
+    finally:
+        broker.stop()
+    assert all(job.answer.outcome is Outcome.SUCCESS for job in jobs + [without])
+    assert [e for e in events if e[0] == "gains"] == [("gains", "with-gains", True),
+                                                      ("gains", "on-a-profile", True)]
+    assert events.index(("answer", "with-gains")) < events.index(("gains", "with-gains", True))
+    gains, why_not = gains_of["with-gains"]
+    expected = tvlqr(jobs[0].answer.result, planner.model("block"))
+    assert why_not == "" and gains.K.shape == expected.K.shape == (10, 1, 4)
+    np.testing.assert_allclose(gains.K, expected.K, rtol=1e-9, atol=1e-12)
+    gains, why_not = gains_of["on-a-profile"]
+    assert gains is None and "terrain profile" in why_not
+
+
+def test_faults_come_from_the_job_function_a_test_supplies(make_broker, planner):
+    """The solvers run the job function they are given (here the tests' faulty_job, in
+    the worker process and on a thread); the default job has no fault hook, so a
+    request id with a fault marker is solved like any other."""
+    from pathlib import Path
+
+    import erm_planner
+    from support.faults import faulty_job
+
+    broken = "py-error#fault=exception"
+    for solver in (ProcessSolver(job_function=faulty_job),
+                   ThreadSolver(planner, job_function=faulty_job)):
+        broker, _ = make_broker(solver=solver)
+        job = submit(broker, broken, CHEAP)
+        assert job.wait(TIMEOUT) and job.answer.outcome is Outcome.UNKNOWN
+        assert "injected fault" in job.answer.message
+        malformed = submit(broker, "bad#fault=nonsense", CHEAP)
+        assert malformed.wait(TIMEOUT) and malformed.answer.outcome is Outcome.INVALID_REQUEST
+        assert "unknown fault" in malformed.answer.message
+    broker, _ = make_broker()
+    plain = submit(broker, broken, CHEAP)
+    assert plain.wait(TIMEOUT) and plain.answer.outcome is Outcome.SUCCESS
+    root = Path(erm_planner.__file__).parent
+    assert not [str(p) for p in root.rglob("*.py") if "#fault=" in p.read_text()]
+
+
 def test_the_service_package_does_not_import_ros():
     import subprocess
 
@@ -194,6 +313,25 @@ def test_the_service_package_does_not_import_ros():
             "('rclpy', 'erm_planner_msgs', 'erm_planner') and m.startswith(('rclpy', "
             "'erm_planner_msgs', 'erm_planner.ros')))\n"
             "assert not bad, bad\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_the_ros_package_holds_nodes_and_message_adapters_only():
+    """Recording, the replay engine, the command-line tools and YAML -> message live
+    outside erm_planner/ros/; YAML -> message imports no rclpy."""
+    import subprocess
+    from pathlib import Path
+
+    import erm_planner
+
+    ros = Path(erm_planner.__file__).parent / "ros"
+    assert sorted(p.stem for p in ros.glob("*.py")) == [
+        "__init__", "conversions", "params", "plan_check", "planner_node", "qos",
+        "simulator_node", "visualization"]
+    code = ("import sys, erm_planner.message_yaml\n"
+            "assert 'rclpy' not in sys.modules and 'erm_planner.ros' not in sys.modules\n")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr

@@ -91,14 +91,14 @@ cases:
   - {name: empty-request-id, request_id: "", code: NONE}
   - {name: duplicate-request-id, inflight_duplicate: true,
      code: DUPLICATE_REQUEST, field: request_id}
-  # fault injection is off by default: the marker is just part of an id
+  # the node's own job function injects no fault: the marker is just part of an id
   - {name: fault-marker-without-injection, request_id_suffix: "#fault=abort", code: NONE}
 
   # --- valid requests that must not come back as a plan, or as an error
   # the block has no vertical actuation: it cannot end 2 m above the ground at rest
   - {name: unreachable-goal, request: {knots: 21, goal_state: [5.0, 2.5, 0.0, 0.0]},
      code: INFEASIBLE}
-  # actuator limits (issue 13): bad limits are refused; a goal beyond them is INFEASIBLE
+  # actuator limits: bad limits are refused; a goal beyond them is INFEASIBLE
   - {name: control-limits-negative, request: {control_limits: [-1.0]},
      code: INVALID_REQUEST, field: control_limits}
   - {name: control-limits-wrong-count, request: {control_limits: [10.0, 10.0, 10.0]},
