@@ -139,7 +139,11 @@ def main(argv=None) -> int:
     parser.add_argument("--json", metavar="PATH", default=None,
                         help="with --compare: also write the comparison to PATH")
     args = parser.parse_args(argv)
-    names = args.only or list(FAMILY)
+    # in the family's order: a library start needs the plans solved before it
+    names = [name for name in FAMILY if args.only is None or name in args.only]
+    unknown = sorted(set(args.only or ()) - set(FAMILY))
+    if unknown:
+        parser.error(f"--only: not in the family: {unknown}")
 
     if args.recorded:
         records = {name: json.loads((Path(args.recorded) / f"{name}.json").read_text())
