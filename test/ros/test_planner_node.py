@@ -102,9 +102,15 @@ def test_readme_request_on_goal_topic_equals_library(harness, shared_planner,
     gains = gains_inbox.wait_for(lambda m: m.request_id == "block-reference", TIMEOUT)
     assert gains is not None and (gains.num_intervals, gains.control_dim,
                                   gains.state_dim) == (100, 1, 4)
-    # computed in the solver worker: the TVLQR of the plan the node answered
+    # computed in the solver worker: the TVLQR of the plan the node answered, which a
+    # replay rebuilds from the planner's resolved request the answer carries
+    from erm_planner.request import ResolvedRequest
     from erm_planner.simulation.tracking import tvlqr
-    expected = tvlqr(conv.result_from_trajectory(answer), shared_planner.model("block"))
+    carried = ResolvedRequest.from_json(answer.resolved_request_json)
+    assert carried.plan == library_reference.request.plan
+    replayed = conv.result_from_trajectory(answer)
+    assert replayed.request == carried
+    expected = tvlqr(replayed, shared_planner.model("block"))
     np.testing.assert_allclose(conv.gains_from_msg(gains), expected.K, rtol=1e-9, atol=1e-12)
     forces = forces_inbox.wait_for(lambda m: m.request_id == "block-reference", TIMEOUT)
     assert forces is not None and len(forces.normal_force) == 100
