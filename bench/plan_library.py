@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/plan_library.py                           # cart, hopper, leg
     .venv/bin/python bench/plan_library.py --models cart --via planner node \
-        --output bench/plan-library.json
+        --output bench/results/plan-library.json
 
 For each robot a family of 24 requests (goals, frictions, heights, sigmas, durations,
 knots; reference and ERM, ``FAMILIES``) is solved in order, in one run:
@@ -196,6 +196,7 @@ def row(result, seconds: float) -> dict:
             "answer_iterations": int(result.iterations), "cost": float(result.cost),
             "solve_time": float(result.solve_time), "wall_time": seconds,
             "start": result.start.to_dict(),
+            "stages": [[s.label, s.solver_status, int(s.iterations)] for s in result.stages],
             "strict_violation": strict_violation(result),
             "max_complementarity_violation": float(result.max_complementarity_violation),
             "contact": result.contact.to_dict() if hasattr(result.contact, "to_dict")
@@ -293,6 +294,19 @@ def summary(cold: list[dict], other: list[dict]) -> dict:
     }
 
 
+def _cold_rows(path: str | None, robot: str, family: list[dict]) -> list[dict] | None:
+    """The cold rows of ``robot`` in results file ``path`` when they are of ``family``."""
+    if not path:
+        return None
+    with open(path) as f:
+        runs = json.load(f).get("robots", {}).get(robot, {})
+    if runs.get("requests") != family or len(runs.get("cold", [])) != len(family):
+        print(f"[cold] {robot}: {path} holds other requests; solving cold", flush=True)
+        return None
+    print(f"[cold] {robot}: the cold rows of {path}", flush=True)
+    return runs["cold"]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--models", nargs="+", default=list(FAMILIES), choices=list(FAMILIES))
@@ -303,7 +317,11 @@ def main(argv=None) -> int:
     ap.add_argument("--knots", type=int, default=None,
                     help="the families on this many knots instead of each scenario's "
                          "(the varied ones scaled alike)")
-    ap.add_argument("--output", default=os.path.join(HERE, "plan-library.json"))
+    ap.add_argument("--output", default=os.path.join(HERE, "results", "plan-library.json"))
+    ap.add_argument("--cold-from", default=None, metavar="FILE",
+                    help="take the cold rows from this results file where it holds the "
+                         "same requests (a cold start reads no library, and its "
+                         "iterations and costs do not depend on the host)")
     ap.add_argument("--summarize", nargs="+", default=None, metavar="FILE",
                     help="only print (and write back) the summaries of these results files")
     args = ap.parse_args(argv)
@@ -330,8 +348,8 @@ def main(argv=None) -> int:
         if args.knots:
             family = with_knots(family, args.knots,
                                 load_scenario(model_name(robot)).knots)
-        runs = {"requests": family,
-                "cold": run_planner(robot, family, Planner(), "cold")}
+        runs = {"requests": family, "cold": _cold_rows(args.cold_from, robot, family)
+                or run_planner(robot, family, Planner(), "cold")}
         if "planner" in args.via:
             runs["planner"] = run_planner(robot, family, Planner(library=PlanLibrary()),
                                           "library")

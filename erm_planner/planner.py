@@ -42,6 +42,13 @@ UNBOUNDED_STAGE_PREFIX = "without control limits: "
 # the label prefix of the stages of an ERM chain's second try (the scenario's
 # erm.fallback_solver), after its first try did not converge
 FALLBACK_STAGE_PREFIX = "fallback: "
+# A feasibility stage (no running cost) of the solve without the actuator bounds runs at
+# most this many IPOPT iterations: with no cost on the controls nothing there holds them
+# inside the limits, and a projection that has not settled by then (the default cart's
+# takes ~1750) hands over to the solve within the limits, from the same start, instead
+# of running on to max_iter and an optimal stage whose plan is solved again anyway.
+UNBOUNDED_FEASIBILITY_MAX_ITER = 2500
+UNSETTLED_FEASIBILITY = "the feasibility stage did not settle without the control limits"
 
 
 @dataclass
@@ -363,15 +370,21 @@ class Planner:
         move. So the plan is solved without them first; only a plan whose controls go
         beyond a limit is solved again with the bounds (from the same start); its result
         counts both solves (iterations, solve time; the first solve's stages come first,
-        labelled ``UNBOUNDED_STAGE_PREFIX``). If that fails, the request cannot be met
-        within the limits: INFEASIBLE, naming them.
+        labelled ``UNBOUNDED_STAGE_PREFIX``). A feasibility stage of the first solve that
+        has not settled within UNBOUNDED_FEASIBILITY_MAX_ITER iterations ends it, and the
+        solve with the bounds takes over likewise. If that fails, the request cannot be
+        met within the limits: INFEASIBLE, naming them.
         """
         result = self._plan_once(req, start, on_progress=on_progress,
-                                 should_stop=should_stop)
+                                 should_stop=should_stop,
+                                 feasibility_max_iter=UNBOUNDED_FEASIBILITY_MAX_ITER
+                                 if req.control_limits else None)
         names = list(self.model(req.model, req.robot_description).control_names)
         beyond = _controls_beyond(result.u, req.control_limits, names) \
             if result.success else ""
-        if not beyond:
+        unsettled = result.message if result.message.startswith(UNSETTLED_FEASIBILITY) \
+            else ""
+        if not beyond and not unsettled:
             return result
         limited = req
         if req.max_solve_time > 0:        # one time limit for both solves
@@ -392,18 +405,22 @@ class Planner:
         at = _controls_beyond(bounded.u, req.control_limits, names, margin=1e-3) or beyond
         bounded.status = Outcome.INFEASIBLE
         bounded.message = (f"not solvable within the actuator limits (control_limits): "
-                           f"{at}; without them the plan needs {beyond} "
-                           f"({bounded.solver_status})")
+                           f"{at}; " + (f"without them the plan needs {beyond}"
+                                        if beyond else unsettled)
+                           + f" ({bounded.solver_status})")
         return bounded
 
     def _plan_once(self, req: ResolvedRequest, start: _Start, *,
                    on_progress: Callable[[Progress], None] | None = None,
                    should_stop: Callable[[], bool] | None = None,
-                   control_limits: list | None = None) -> PlanResult:
+                   control_limits: list | None = None,
+                   feasibility_max_iter: int | None = None) -> PlanResult:
         """Solve ``req`` from ``start`` through the stages that start needs.
 
         A solve that does not converge is returned with its failure status
-        (``result.success`` is False), never as a success.
+        (``result.success`` is False), never as a success. ``feasibility_max_iter``: the
+        iterations a feasibility stage may take; one that reaches them ends the solve
+        (its message starts with UNSETTLED_FEASIBILITY).
         """
         model = self.model(req.model, req.robot_description)
         options = merge_solver_options(req.solver_options)
@@ -428,6 +445,7 @@ class Planner:
         # the ERM chain's first stage and the point it started from (for its second try)
         chain_start: tuple | None = None
         fell_back = False
+        unsettled = ""
         index = -1
         while index + 1 < len(stages):
             index += 1
@@ -436,6 +454,11 @@ class Planner:
             stage_options = warm_options if warm_stage else options
             if stage.solver_options is not None:
                 stage_options = merge_solver_options(stage.solver_options)
+            capped = feasibility_max_iter is not None and not stage.running_cost
+            if feasibility_max_iter is not None and capped:
+                stage_options = {**stage_options, "max_iter": min(
+                    int(stage_options.get("max_iter", feasibility_max_iter)),
+                    feasibility_max_iter)}
             if stage.reuse_multipliers:
                 # (a request or scenario that sets warm_start_init_point wins)
                 stage_options = {"warm_start_init_point": "yes", **stage_options}
@@ -471,6 +494,9 @@ class Planner:
                                        stage.friction, outcome.outcome, outcome.solver_status,
                                        outcome.iterations, outcome.solve_time,
                                        outcome.objective))
+            if capped and outcome.outcome is Outcome.MAX_ITERATIONS:
+                unsettled = f"{stage.label} after {outcome.iterations} iterations"
+                break
             if warm_stage and chain_start is None:
                 chain_start = (index, blocks, multipliers)
             blocks = tr.variables.unpack(outcome.w)
@@ -501,6 +527,8 @@ class Planner:
                               reports, time.monotonic() - started, multipliers)
         result.start = StartReport(source=start.kind, entry=start.entry,
                                    distance=start.distance)
+        if unsettled:
+            result.message = f"{UNSETTLED_FEASIBILITY} ({unsettled})"
         return result
 
     @staticmethod
