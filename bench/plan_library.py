@@ -154,6 +154,37 @@ def leg_family() -> list[dict]:
 
 FAMILIES = {"cart": cart_family, "hopper": hopper_family, "leg": leg_family}
 
+# The hopper's combined ERM requests whose shipped chain did not converge in its strict
+# stage (from the shipped reference; docs/performance.md, "Hopper on a family of
+# requests"): goal x, friction, duration, knots, sigma_phi.
+ERM_FALLBACK_REQUESTS = [(3.0, 0.7, 2.5, 31, 0.5), (5.0, 0.7, 3.0, 51, 0.05),
+                         (5.0, 0.7, 3.0, 51, 0.5)]
+
+
+def run_erm_fallback() -> list[dict]:
+    """Each of ERM_FALLBACK_REQUESTS planned as a cold ERM plan plans it: its reference,
+    then the ERM chain from it, with the scenario's erm.fallback_solver (its stages say
+    whether the first try converged and what the second try did)."""
+    goal = load_scenario("hopper").goal_state
+    rows = []
+    for x, mu, T, N, sigma in ERM_FALLBACK_REQUESTS:
+        common = {"model": "hopper", "goal_state": _with_x(goal, x), "friction_mean": mu,
+                  "duration": T, "knots": N}
+        planner = Planner()
+        reference = planner.plan(PlanRequest(method="reference", **common))
+        t0 = time.monotonic()
+        erm = planner.plan(PlanRequest(method="erm", height_sigma=sigma, friction_sigma=0.01,
+                                       **common), warm_start=reference)
+        out = {"request": {**common, "height_sigma": sigma, "friction_sigma": 0.01},
+               "reference": row(reference, math.nan), "erm": row(erm, time.monotonic() - t0)}
+        first = [st for st in out["erm"]["stages"] if not st[0].startswith("fallback")]
+        out["first_try"] = {"status": first[-1][1], "iterations": sum(st[2] for st in first)}
+        rows.append(out)
+        print(f"[fallback] x={x} mu={mu} T={T} N={N} sigma={sigma}: reference "
+              f"{reference.iterations} it {reference.cost:.6g}; erm {erm.status.value} "
+              f"{erm.iterations} it {erm.cost:.6g}; stages {out['erm']['stages']}", flush=True)
+    return rows
+
 
 def model_name(robot: str) -> str:
     return get_robot(LEG).name if robot == "leg" else robot
@@ -324,7 +355,16 @@ def main(argv=None) -> int:
                          "iterations and costs do not depend on the host)")
     ap.add_argument("--summarize", nargs="+", default=None, metavar="FILE",
                     help="only print (and write back) the summaries of these results files")
+    ap.add_argument("--erm-fallback", action="store_true",
+                    help="only the hopper's ERM requests whose chain failed before "
+                         "(ERM_FALLBACK_REQUESTS), with erm.fallback_solver; to --output")
     args = ap.parse_args(argv)
+    if args.erm_fallback:
+        rows = run_erm_fallback()
+        with open(args.output, "w") as f:
+            json.dump({"machine": {"cpus": os.cpu_count(), "loadavg": os.getloadavg()},
+                       "hopper_erm_fallback": rows}, f, indent=1, default=float)
+        return 0
     if args.summarize:
         for path in args.summarize:
             with open(path) as f:

@@ -56,8 +56,6 @@ DEFAULT_MAX_BYTES = 256 * 2**20
 #   cold:    from the scenario's initial guess (the library is not read, only added to);
 #   best:    both, the cheaper converged plan answered, both reported.
 START_MODES = ("library", "cold", "best")
-# below this request distance a stored plan is of the same request (its own answer again)
-SAME_REQUEST = 1e-9
 DEFAULT_START = "library"
 
 # What a plan started from (StartReport.source).
@@ -183,6 +181,15 @@ def request_distance(a: dict, b: dict) -> float:
                / s["terrain_profile"]]
     total = sum(float(np.dot(t, t)) for t in terms) + sum(x * x for x in scalars)
     return math.sqrt(total)
+
+
+def _same_sigmas(a: dict, b: dict) -> bool:
+    """Whether two requests' features are of the same contact handling and terrain
+    sigmas (sigma_phi, sigma_mu): ERM plans of one robust problem's family."""
+    return (a["contact_handling"] == b["contact_handling"]
+            and math.isclose(a["height_sigma"], b["height_sigma"], rel_tol=1e-9, abs_tol=1e-12)
+            and math.isclose(a["friction_sigma"], b["friction_sigma"], rel_tol=1e-9,
+                             abs_tol=1e-12))
 
 
 def _decades(x: float, y: float) -> float:
@@ -333,9 +340,10 @@ class PlanLibrary:
             self._scan()
             return list(self._entries.values())
 
-    def nearest(self, req, method: str | None = None,
-                within: float | None = None) -> tuple[LibraryEntry, float] | None:
-        """The nearest entry of ``req``'s family (of ``method`` when given; within
+    def nearest(self, req, method: str | None = None, within: float | None = None,
+                same_sigmas: bool = False) -> tuple[LibraryEntry, float] | None:
+        """The nearest entry of ``req``'s family (of ``method`` when given; with the
+        request's contact handling and terrain sigmas when ``same_sigmas``; within
         ``within``, else ``max_distance``) and its distance, or None."""
         family = family_of(req)
         features = request_features(req)
@@ -347,6 +355,8 @@ class PlanLibrary:
                 if entry.family != family or (method is not None
                                               and entry.features["method"] != method):
                     continue
+                if same_sigmas and not _same_sigmas(features, entry.features):
+                    continue
                 d = request_distance(features, entry.features)
                 if d <= limit and (best is None or d < best[1]
                                                or (d == best[1] and entry.id < best[0].id)):
@@ -356,15 +366,16 @@ class PlanLibrary:
             return best
 
     def start_for(self, req) -> tuple[LibraryEntry, float] | None:
-        """The entry ``req`` starts from. An ERM request starts from a plan of its own
-        request (distance below SAME_REQUEST), else from the nearest reference plan,
-        whose ERM chain it then runs as a cold ERM plan runs it from its reference:
-        starts from ERM plans of other requests reach other local optima, cheaper or
-        far costlier (docs/plan-library.md); else from the nearest plan of any method.
-        Any other request starts from the nearest plan."""
+        """The entry ``req`` starts from. An ERM request starts from the nearest ERM plan
+        of its own terrain sigmas and contact handling (its own request's plan first,
+        at distance 0), through the chain's final stage; else from the nearest
+        reference plan, whose ERM chain it then runs as a cold ERM plan runs it from
+        its reference: starts from ERM plans of other sigmas reach other local optima,
+        cheaper or far costlier (docs/plan-library.md); else from the nearest plan of
+        any method. Any other request starts from the nearest plan."""
         if req.method != "erm":
             return self.nearest(req)
-        return (self.nearest(req, method="erm", within=SAME_REQUEST)
+        return (self.nearest(req, method="erm", same_sigmas=True)
                 or self.nearest(req, method="reference") or self.nearest(req))
 
     def status(self) -> dict:

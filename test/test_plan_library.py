@@ -335,3 +335,22 @@ def test_an_erm_request_starts_from_a_reference_plan_unless_its_own_is_stored():
     again = planner.plan(PlanRequest(**BLOCK, method="erm", friction_sigma=0.1))
     assert again.start.entry == ids[0.1] and again.start.distance == 0.0
     assert [s.label.split(":")[0] for s in again.stages] == [erm.stages[-1].label.split(":")[0]]
+
+
+def test_an_erm_request_starts_from_an_erm_plan_of_its_own_sigmas():
+    """Another goal at the same sigma_mu: from that ERM plan through the chain's final
+    stage, not from the nearer reference plan; another sigma_mu: from the reference."""
+    planner = Planner(library=PlanLibrary())
+    planner.plan(PlanRequest(**BLOCK, goal_state=_goal(4.5)))
+    erm = planner.plan(PlanRequest(**BLOCK, method="erm", friction_sigma=0.1))
+    assert erm.success and erm.start.source == "library"
+    ids = {(e.features["method"], e.features["goal_state"][0]): e.id
+           for e in planner.library.entries()}
+    near = planner.plan(PlanRequest(**BLOCK, method="erm", friction_sigma=0.1,
+                                    goal_state=_goal(4.5)))
+    assert near.success
+    assert near.start.entry == ids[("erm", 5.0)] and near.start.distance == pytest.approx(0.5)
+    assert len(near.stages) == 1
+    other = planner.plan(PlanRequest(**BLOCK, method="erm", friction_sigma=0.2,
+                                     goal_state=_goal(4.5)))
+    assert other.start.entry == ids[("reference", 4.5)]
