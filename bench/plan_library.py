@@ -3,6 +3,10 @@
     .venv/bin/python bench/plan_library.py                           # cart, hopper, leg
     .venv/bin/python bench/plan_library.py --models cart --via planner node \
         --output bench/results/plan-library.json
+    .venv/bin/python bench/plan_library.py --models hopper --knots 31 --via planner \
+        --cold-from bench/results/plan-library.json     # the cold rows of an earlier run
+    .venv/bin/python bench/plan_library.py --erm-fallback \
+        --output bench/results/hopper-erm-fallback.json
 
 For each robot a family of 24 requests (goals, frictions, heights, sigmas, durations,
 knots; reference and ERM, ``FAMILIES``) is solved in order, in one run:
@@ -20,6 +24,10 @@ diagnostics. Per family: total iterations against the cold total, median cost ag
 the cold median, the requests more than 5 % costlier than cold, and the requests cold
 solves that a library run failed. Iterations and costs do not depend on the host;
 no time here is asserted by a test.
+
+``--erm-fallback``: the hopper's combined ERM requests whose chain did not converge
+before (ERM_FALLBACK_REQUESTS), each from its reference with the scenario's
+``erm.fallback_solver``: the first try's stages and exit, the second try's, the cost.
 """
 
 from __future__ import annotations
