@@ -7,6 +7,8 @@
         --cold-from bench/results/plan-library.json     # the cold rows of an earlier run
     .venv/bin/python bench/plan_library.py --erm-fallback \
         --output bench/results/hopper-erm-fallback.json
+    .venv/bin/python bench/plan_library.py --hopper-101 \
+        --output bench/results/plan-library-hopper-101.json
 
 For each robot a family of 24 requests (goals, frictions, heights, sigmas, durations,
 knots; reference and ERM, ``FAMILIES``) is solved in order, in one run:
@@ -167,6 +169,26 @@ FAMILIES = {"cart": cart_family, "hopper": hopper_family, "leg": leg_family}
 # requests"): goal x, friction, duration, knots, sigma_phi.
 ERM_FALLBACK_REQUESTS = [(3.0, 0.7, 2.5, 31, 0.5), (5.0, 0.7, 3.0, 51, 0.05),
                          (5.0, 0.7, 3.0, 51, 0.5)]
+
+
+def run_hopper_101() -> dict:
+    """The hopper's scenario request (101 knots): its reference, then its worst case
+    through one Planner with a library (the worst case starts from the reference plan),
+    and the worst case cold; IPOPT's time per iteration of each."""
+    planner = Planner(library=PlanLibrary())
+    rows = {}
+    for name, request, who in (
+            ("reference", PlanRequest(model="hopper", method="reference"), planner),
+            ("worst-case", PlanRequest(model="hopper", method="worst-case"), planner),
+            ("worst-case cold", PlanRequest(model="hopper", method="worst-case"), Planner())):
+        t0 = time.monotonic()
+        result = who.plan(request)
+        rows[name] = out = row(result, time.monotonic() - t0)
+        out["seconds_per_iteration"] = out["solve_time"] / max(out["answer_iterations"], 1)
+        print(f"[hopper 101] {name}: {out['status']} {out['iterations']} it "
+              f"{out['cost']:.8g} {out['seconds_per_iteration'] * 1e3:.1f} ms/it "
+              f"start={result.start.describe()}", flush=True)
+    return rows
 
 
 def run_erm_fallback() -> list[dict]:
@@ -366,7 +388,16 @@ def main(argv=None) -> int:
     ap.add_argument("--erm-fallback", action="store_true",
                     help="only the hopper's ERM requests whose chain failed before "
                          "(ERM_FALLBACK_REQUESTS), with erm.fallback_solver; to --output")
+    ap.add_argument("--hopper-101", action="store_true",
+                    help="only the hopper's reference and worst case at 101 knots, the "
+                         "worst case from the library and cold (run_hopper_101); to --output")
     args = ap.parse_args(argv)
+    if args.hopper_101:
+        rows_101 = run_hopper_101()
+        with open(args.output, "w") as f:
+            json.dump({"machine": {"cpus": os.cpu_count(), "loadavg": os.getloadavg()},
+                       "hopper_101": rows_101}, f, indent=1, default=float)
+        return 0
     if args.erm_fallback:
         rows = run_erm_fallback()
         with open(args.output, "w") as f:
