@@ -1,6 +1,6 @@
-"""Replay outcomes open loop, under the TVLQR and under MPC (README "Closed loop").
+"""Replay outcomes open loop, under the TVLQR and under MPC (docs/closed-loop.md).
 
-    .venv/bin/python bench/closed_loop_outcomes.py --output bench/closed-loop-outcomes.json
+    .venv/bin/python bench/closed_loop_outcomes.py --output bench/results/closed-loop-outcomes.json
 
 For each robot (default: the leg and the hopper; ``--robot MODEL:SIGMAS:HEIGHTS`` adds
 or replaces one, e.g. a legged robot from a description,
@@ -16,32 +16,32 @@ a failed re-solve (``mpc-tvlqr``). Each replay's outcome (reached within the
 goal tolerance, missed, fell, joint_limit, diverged, lcp_failed:
 erm_planner/simulation/outcomes.py) is counted per plan and controller; the JSON holds
 the counts, success rates, final errors and, for MPC, its re-solves (count, failures,
-IPOPT iterations, solve time).
+IPOPT iterations, solve time), and per plan its ``step_defect`` (one simulator step
+from each knot against the plan's next knot, :func:`~erm_planner.simulation.simulator.
+step_defects`: where plan and simulation part).
 """
 
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from benchlib import machine_info, result_path, write_result
 
-from erm_planner.jsonio import write_json_atomic
 from erm_planner.result import PlanResult
 from erm_planner.simulation.mpc import RecedingHorizon
 from erm_planner.simulation.outcomes import GOAL_TOLERANCE, outcome_counts, success_rate
-from erm_planner.simulation.simulator import error_stats, replay
+from erm_planner.simulation.simulator import error_stats, replay, step_defects
 from erm_planner.simulation.terrain import Terrain
 from erm_planner.simulation.tracking import tvlqr
 from erm_planner.study.core import StudyConfig, run_study
 
 # model: (ERM sigmas, height offsets (m), integrator, simulation step as a fraction of
 # the knot step). The hopper needs the planner's own integrator to be trackable at all
-# (README "Closed loop"); the leg is replayed at a quarter of its knot step, so that a
+# (docs/closed-loop.md); the leg is replayed at a quarter of its knot step, so that a
 # touchdown can fall between knots.
 ROBOTS = {
     "config/robots/leg.yaml": ((0.01, 0.1), (-0.03, -0.02, -0.01, 0.0, 0.01, 0.02, 0.03),
@@ -88,7 +88,9 @@ def main(argv=None) -> None:
                         help="comma list of the robots also replayed under MPC")
     parser.add_argument("--replan-every", type=int, default=4)
     parser.add_argument("--plans", default=None, help="a study's plans/ folder to reuse")
-    parser.add_argument("--output", default="bench/closed-loop-outcomes.json")
+    parser.add_argument("--save-plans", default=None,
+                        help="write the plans made here to this folder (for --plans)")
+    parser.add_argument("--output", default=str(result_path("closed-loop-outcomes.json")))
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
     robots = dict(ROBOTS)
@@ -106,12 +108,16 @@ def main(argv=None) -> None:
             robots[model] = (sigmas, heights, integrator, fraction)
     mpc_robots = {m for m in args.mpc.split(",") if m}
     data: dict = {"command": " ".join(["bench/closed_loop_outcomes.py", *argv]),
-                  "host": platform.processor() or platform.machine(),
-                  "load_average": os.getloadavg()[0], "goal_tolerance": GOAL_TOLERANCE,
+                  "host": machine_info(), "goal_tolerance": GOAL_TOLERANCE,
                   "robots": {}}
     for model, (sigmas, heights, integrator, fraction) in robots.items():
         start = time.monotonic()
         plans = _plans(model, sigmas, integrator, args.plans)
+        if args.save_plans:
+            Path(args.save_plans).mkdir(parents=True, exist_ok=True)
+            for label, plan in plans.items():
+                stem = f"{Path(model).stem}-{label}".replace(" ", "_").replace("=", "")
+                plan.to_json(Path(args.save_plans) / f"{stem}.json")
         entry: dict = {"sigmas": list(sigmas), "height_offsets": list(heights),
                        "integrator": integrator, "dt_fraction": fraction, "plans": {}}
         for label, plan in plans.items():
@@ -121,7 +127,12 @@ def main(argv=None) -> None:
             h = float(plan.time[1] - plan.time[0])
             terrains = [Terrain(friction=float(plan.request.friction_mean),
                                 height=float(plan.request.height_mean) + z) for z in heights]
-            row: dict = {"plan_status": str(plan.status)}
+            defects = step_defects(plan, integrator)
+            row: dict = {"plan_status": str(plan.status),
+                         # one simulator step from each knot against the plan's next knot
+                         "step_defect": {"max": defects["max"], "knot": defects["knot"],
+                                         "median": defects["median"],
+                                         "failures": len(defects["failures"])}}
             for controller in CONTROLLERS:
                 if controller.startswith("mpc") and model not in mpc_robots:
                     continue
@@ -145,10 +156,11 @@ def main(argv=None) -> None:
                 print(f"{model} {label} {controller}: {cell['outcomes']} "
                       f"({cell['wall_time']:.1f} s)", flush=True)
             entry["plans"][label] = row
+            data["robots"][model] = entry       # written after each plan: a partial run
+            write_result(args.output, data)     # keeps what it measured
         entry["wall_time"] = time.monotonic() - start
         data["robots"][model] = entry
-        write_json_atomic(args.output, data)
-    print(f"wrote {args.output}")
+        write_result(args.output, data)
 
 
 if __name__ == "__main__":

@@ -455,10 +455,8 @@ class Planner:
             if stage.solver_options is not None:
                 stage_options = merge_solver_options(stage.solver_options)
             capped = feasibility_max_iter is not None and not stage.running_cost
-            if feasibility_max_iter is not None and capped:
-                stage_options = {**stage_options, "max_iter": min(
-                    int(stage_options.get("max_iter", feasibility_max_iter)),
-                    feasibility_max_iter)}
+            stage_options = _with_max_iter(stage_options, feasibility_max_iter if capped
+                                           else None)
             if stage.reuse_multipliers:
                 # (a request or scenario that sets warm_start_init_point wins)
                 stage_options = {"warm_start_init_point": "yes", **stage_options}
@@ -527,8 +525,8 @@ class Planner:
                               reports, time.monotonic() - started, multipliers)
         result.start = StartReport(source=start.kind, entry=start.entry,
                                    distance=start.distance)
-        if unsettled:
-            result.message = f"{UNSETTLED_FEASIBILITY} ({unsettled})"
+        result.message = f"{UNSETTLED_FEASIBILITY} ({unsettled})" if unsettled \
+            else result.message
         return result
 
     @staticmethod
@@ -612,6 +610,13 @@ def _controls_beyond(u: np.ndarray | None, limits: list, names: list[str],
             name = names[i] if i < len(names) else f"u{i}"
             hits.append(f"u[{i}] ({name}) limit +-{limit:g} (max |u| {peak:.4g})")
     return ", ".join(hits)
+
+
+def _with_max_iter(options: dict, max_iter: int | None) -> dict:
+    """``options`` with IPOPT's max_iter at most ``max_iter`` (None: as they are)."""
+    if max_iter is None:
+        return options
+    return {**options, "max_iter": min(int(options.get("max_iter", max_iter)), max_iter)}
 
 
 def _pick(value, default):

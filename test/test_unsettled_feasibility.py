@@ -24,6 +24,7 @@ def _pipeline_scenario():
         scenario.reference, pipeline=pipeline))
 
 
+@pytest.mark.heavy
 def test_an_unsettled_feasibility_stage_hands_over_to_the_solve_within_the_limits(
         monkeypatch):
     scenario = _pipeline_scenario()
