@@ -3,6 +3,12 @@
     .venv/bin/python bench/plan_library.py                           # cart, hopper, leg
     .venv/bin/python bench/plan_library.py --models cart --via planner node \
         --output bench/results/plan-library.json
+    .venv/bin/python bench/plan_library.py --models hopper --knots 31 --via planner \
+        --cold-from bench/results/plan-library.json     # the cold rows of an earlier run
+    .venv/bin/python bench/plan_library.py --erm-fallback \
+        --output bench/results/hopper-erm-fallback.json
+    .venv/bin/python bench/plan_library.py --hopper-101 \
+        --output bench/results/plan-library-hopper-101.json
 
 For each robot a family of 24 requests (goals, frictions, heights, sigmas, durations,
 knots; reference and ERM, ``FAMILIES``) is solved in order, in one run:
@@ -20,6 +26,10 @@ diagnostics. Per family: total iterations against the cold total, median cost ag
 the cold median, the requests more than 5 % costlier than cold, and the requests cold
 solves that a library run failed. Iterations and costs do not depend on the host;
 no time here is asserted by a test.
+
+``--erm-fallback``: the hopper's combined ERM requests whose chain did not converge
+before (ERM_FALLBACK_REQUESTS), each from its reference with the scenario's
+``erm.fallback_solver``: the first try's stages and exit, the second try's, the cost.
 """
 
 from __future__ import annotations
@@ -154,6 +164,57 @@ def leg_family() -> list[dict]:
 
 FAMILIES = {"cart": cart_family, "hopper": hopper_family, "leg": leg_family}
 
+# The hopper's combined ERM requests whose shipped chain did not converge in its strict
+# stage (from the shipped reference; docs/performance.md, "Hopper on a family of
+# requests"): goal x, friction, duration, knots, sigma_phi.
+ERM_FALLBACK_REQUESTS = [(3.0, 0.7, 2.5, 31, 0.5), (5.0, 0.7, 3.0, 51, 0.05),
+                         (5.0, 0.7, 3.0, 51, 0.5)]
+
+
+def run_hopper_101() -> dict:
+    """The hopper's scenario request (101 knots): its reference, then its worst case
+    through one Planner with a library (the worst case starts from the reference plan),
+    and the worst case cold; IPOPT's time per iteration of each."""
+    planner = Planner(library=PlanLibrary())
+    rows = {}
+    for name, request, who in (
+            ("reference", PlanRequest(model="hopper", method="reference"), planner),
+            ("worst-case", PlanRequest(model="hopper", method="worst-case"), planner),
+            ("worst-case cold", PlanRequest(model="hopper", method="worst-case"), Planner())):
+        t0 = time.monotonic()
+        result = who.plan(request)
+        rows[name] = out = row(result, time.monotonic() - t0)
+        out["seconds_per_iteration"] = out["solve_time"] / max(out["answer_iterations"], 1)
+        print(f"[hopper 101] {name}: {out['status']} {out['iterations']} it "
+              f"{out['cost']:.8g} {out['seconds_per_iteration'] * 1e3:.1f} ms/it "
+              f"start={result.start.describe()}", flush=True)
+    return rows
+
+
+def run_erm_fallback() -> list[dict]:
+    """Each of ERM_FALLBACK_REQUESTS planned as a cold ERM plan plans it: its reference,
+    then the ERM chain from it, with the scenario's erm.fallback_solver (its stages say
+    whether the first try converged and what the second try did)."""
+    goal = load_scenario("hopper").goal_state
+    rows = []
+    for x, mu, T, N, sigma in ERM_FALLBACK_REQUESTS:
+        common = {"model": "hopper", "goal_state": _with_x(goal, x), "friction_mean": mu,
+                  "duration": T, "knots": N}
+        planner = Planner()
+        reference = planner.plan(PlanRequest(method="reference", **common))
+        t0 = time.monotonic()
+        erm = planner.plan(PlanRequest(method="erm", height_sigma=sigma, friction_sigma=0.01,
+                                       **common), warm_start=reference)
+        out = {"request": {**common, "height_sigma": sigma, "friction_sigma": 0.01},
+               "reference": row(reference, math.nan), "erm": row(erm, time.monotonic() - t0)}
+        first = [st for st in out["erm"]["stages"] if not st[0].startswith("fallback")]
+        out["first_try"] = {"status": first[-1][1], "iterations": sum(st[2] for st in first)}
+        rows.append(out)
+        print(f"[fallback] x={x} mu={mu} T={T} N={N} sigma={sigma}: reference "
+              f"{reference.iterations} it {reference.cost:.6g}; erm {erm.status.value} "
+              f"{erm.iterations} it {erm.cost:.6g}; stages {out['erm']['stages']}", flush=True)
+    return rows
+
 
 def model_name(robot: str) -> str:
     return get_robot(LEG).name if robot == "leg" else robot
@@ -196,6 +257,7 @@ def row(result, seconds: float) -> dict:
             "answer_iterations": int(result.iterations), "cost": float(result.cost),
             "solve_time": float(result.solve_time), "wall_time": seconds,
             "start": result.start.to_dict(),
+            "stages": [[s.label, s.solver_status, int(s.iterations)] for s in result.stages],
             "strict_violation": strict_violation(result),
             "max_complementarity_violation": float(result.max_complementarity_violation),
             "contact": result.contact.to_dict() if hasattr(result.contact, "to_dict")
@@ -293,6 +355,19 @@ def summary(cold: list[dict], other: list[dict]) -> dict:
     }
 
 
+def _cold_rows(path: str | None, robot: str, family: list[dict]) -> list[dict] | None:
+    """The cold rows of ``robot`` in results file ``path`` when they are of ``family``."""
+    if not path:
+        return None
+    with open(path) as f:
+        runs = json.load(f).get("robots", {}).get(robot, {})
+    if runs.get("requests") != family or len(runs.get("cold", [])) != len(family):
+        print(f"[cold] {robot}: {path} holds other requests; solving cold", flush=True)
+        return None
+    print(f"[cold] {robot}: the cold rows of {path}", flush=True)
+    return runs["cold"]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--models", nargs="+", default=list(FAMILIES), choices=list(FAMILIES))
@@ -304,9 +379,31 @@ def main(argv=None) -> int:
                     help="the families on this many knots instead of each scenario's "
                          "(the varied ones scaled alike)")
     ap.add_argument("--output", default=os.path.join(HERE, "results", "plan-library.json"))
+    ap.add_argument("--cold-from", default=None, metavar="FILE",
+                    help="take the cold rows from this results file where it holds the "
+                         "same requests (a cold start reads no library, and its "
+                         "iterations and costs do not depend on the host)")
     ap.add_argument("--summarize", nargs="+", default=None, metavar="FILE",
                     help="only print (and write back) the summaries of these results files")
+    ap.add_argument("--erm-fallback", action="store_true",
+                    help="only the hopper's ERM requests whose chain failed before "
+                         "(ERM_FALLBACK_REQUESTS), with erm.fallback_solver; to --output")
+    ap.add_argument("--hopper-101", action="store_true",
+                    help="only the hopper's reference and worst case at 101 knots, the "
+                         "worst case from the library and cold (run_hopper_101); to --output")
     args = ap.parse_args(argv)
+    if args.hopper_101:
+        rows_101 = run_hopper_101()
+        with open(args.output, "w") as f:
+            json.dump({"machine": {"cpus": os.cpu_count(), "loadavg": os.getloadavg()},
+                       "hopper_101": rows_101}, f, indent=1, default=float)
+        return 0
+    if args.erm_fallback:
+        rows = run_erm_fallback()
+        with open(args.output, "w") as f:
+            json.dump({"machine": {"cpus": os.cpu_count(), "loadavg": os.getloadavg()},
+                       "hopper_erm_fallback": rows}, f, indent=1, default=float)
+        return 0
     if args.summarize:
         for path in args.summarize:
             with open(path) as f:
@@ -330,8 +427,8 @@ def main(argv=None) -> int:
         if args.knots:
             family = with_knots(family, args.knots,
                                 load_scenario(model_name(robot)).knots)
-        runs = {"requests": family,
-                "cold": run_planner(robot, family, Planner(), "cold")}
+        runs = {"requests": family, "cold": _cold_rows(args.cold_from, robot, family)
+                or run_planner(robot, family, Planner(), "cold")}
         if "planner" in args.via:
             runs["planner"] = run_planner(robot, family, Planner(library=PlanLibrary()),
                                           "library")
