@@ -372,9 +372,11 @@ class PlanLibrary:
         reference plan, whose ERM chain it then runs as a cold ERM plan runs it from
         its reference: starts from ERM plans of other sigmas reach other local optima,
         cheaper or far costlier (docs/plan-library.md); else from the nearest plan of
-        any method. Any other request starts from the nearest plan."""
+        any method. Any other request starts from the nearest plan of its own method,
+        else cold: a reference started from an ERM plan (of a problem with other
+        residual terms) lands at costlier optima than its cold chain reaches."""
         if req.method != "erm":
-            return self.nearest(req)
+            return self.nearest(req, method=req.method)
         return (self.nearest(req, method="erm", same_sigmas=True)
                 or self.nearest(req, method="reference") or self.nearest(req))
 

@@ -266,13 +266,13 @@ class ResolvedRequest:
     def from_dict(cls, data: dict) -> ResolvedRequest:
         """The inverse of :meth:`to_dict` (a plan JSON's ``request``). Keys this version
         does not know are an error naming them; fields with a default may be missing."""
+        if not isinstance(data.get("plan"), (dict, SolvePlan)):
+            raise ValueError("request: no solve plan ('plan'): a plan written before "
+                             "requests carried their solve plan; plan its request again")
         names = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - names)
         if unknown:
             raise ValueError(f"request: unknown keys {unknown}")
-        if not isinstance(data.get("plan"), (dict, SolvePlan)):
-            raise ValueError("request: no solve plan ('plan'): a request written before "
-                             "requests carried their solve plan; resolve it again")
         plan = data["plan"]
         try:
             if isinstance(plan, dict):

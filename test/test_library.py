@@ -364,3 +364,17 @@ def test_an_erm_request_starts_from_an_erm_plan_of_its_own_sigmas():
     other = planner.plan(PlanRequest(**BLOCK, method="erm", friction_sigma=0.2,
                                      goal_state=_goal(4.5)))
     assert other.start.entry == ids[("reference", 4.5)]
+
+
+@pytest.mark.heavy
+def test_a_reference_request_never_starts_from_an_erm_plan():
+    """With only an ERM plan of the same boundaries stored, a reference request starts
+    cold and is the cold answer (a start from the ERM plan lands at a costlier optimum)."""
+    planner = Planner(library=PlanLibrary())
+    erm = planner.plan(PlanRequest(**BLOCK, method="erm", friction_sigma=0.1))
+    assert erm.success
+    assert [e.features["method"] for e in planner.library.entries()] == ["erm"]
+    reference = planner.plan(PlanRequest(**BLOCK))
+    cold = Planner().plan(PlanRequest(**BLOCK))
+    assert reference.success and reference.start.source == "cold"
+    assert reference.cost == pytest.approx(cold.cost, rel=1e-9)
