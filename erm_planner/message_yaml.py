@@ -62,45 +62,64 @@ def _is_message(value) -> bool:
     return hasattr(type(value), "get_fields_and_field_types")
 
 
-# complexity gate (ruff.toml) waived until split: a branch per ROS field type
-def _convert_scalar(type_name: str, value, path: str):  # noqa: C901
-    if type_name in _FLOAT_TYPES:
-        if isinstance(value, bool):
-            raise MessageFieldError(path, f"expected a number, got {value!r}")
+def _float_value(value, path: str) -> float:
+    if isinstance(value, bool):
+        raise MessageFieldError(path, f"expected a number, got {value!r}")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise MessageFieldError(path, f"expected a number, got {value!r}") from None
+
+
+def _integer_value(type_name: str, value, path: str) -> int:
+    """An integer of ``type_name`` (a whole float or a string in any base is taken)
+    within the type's range."""
+    if isinstance(value, bool):
+        raise MessageFieldError(path, f"expected an integer, got {value!r}")
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
+    if isinstance(value, str):
         try:
-            return float(value)
-        except (TypeError, ValueError):
-            raise MessageFieldError(path, f"expected a number, got {value!r}") from None
+            value = int(value, 0)
+        except ValueError:
+            pass
+    if not isinstance(value, (int, np.integer)):
+        raise MessageFieldError(path, f"expected an integer, got {value!r}")
+    low, high = _INT_RANGES[type_name]
+    if not low <= int(value) <= high:
+        raise MessageFieldError(path, f"{type_name} must be in [{low}, {high}], "
+                                      f"got {value}")
+    return int(value)
+
+
+def _boolean_value(value, path: str) -> bool:
+    if not isinstance(value, bool):
+        raise MessageFieldError(path, f"expected true or false, got {value!r}")
+    return value
+
+
+def _string_value(bound: str | None, value, path: str) -> str:
+    """A string of at most ``bound`` characters (None: unbounded); a scalar is written
+    as text."""
+    if isinstance(value, (dict, list)) or value is None:
+        raise MessageFieldError(path, f"expected a string, got {value!r}")
+    text = value if isinstance(value, str) else str(value)
+    if bound is not None and len(text) > int(bound):
+        raise MessageFieldError(path, f"at most {bound} characters, got {len(text)}")
+    return text
+
+
+def _convert_scalar(type_name: str, value, path: str):
+    """The value to assign to a scalar field of type ``type_name``."""
+    if type_name in _FLOAT_TYPES:
+        return _float_value(value, path)
     if type_name in _INT_RANGES:
-        if isinstance(value, bool):
-            raise MessageFieldError(path, f"expected an integer, got {value!r}")
-        if isinstance(value, float) and value.is_integer():
-            value = int(value)
-        if isinstance(value, str):
-            try:
-                value = int(value, 0)
-            except ValueError:
-                pass
-        if not isinstance(value, (int, np.integer)):
-            raise MessageFieldError(path, f"expected an integer, got {value!r}")
-        low, high = _INT_RANGES[type_name]
-        if not low <= int(value) <= high:
-            raise MessageFieldError(path, f"{type_name} must be in [{low}, {high}], "
-                                          f"got {value}")
-        return int(value)
+        return _integer_value(type_name, value, path)
     if type_name == "boolean":
-        if not isinstance(value, bool):
-            raise MessageFieldError(path, f"expected true or false, got {value!r}")
-        return value
+        return _boolean_value(value, path)
     match = _STRING.match(type_name)
     if match:
-        if isinstance(value, (dict, list)) or value is None:
-            raise MessageFieldError(path, f"expected a string, got {value!r}")
-        text = value if isinstance(value, str) else str(value)
-        bound = match.group("bound")
-        if bound is not None and len(text) > int(bound):
-            raise MessageFieldError(path, f"at most {bound} characters, got {len(text)}")
-        return text
+        return _string_value(match.group("bound"), value, path)
     raise MessageFieldError(path, f"unsupported field type {type_name!r}")
 
 

@@ -381,9 +381,9 @@ def _with_formulation(handling: str, formulation: str) -> str:
     return default_handling("erm", uncertain, formulation) or handling
 
 
-# complexity gate (ruff.toml) waived: the typed solve plan rebuilds this resolution
-def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> ResolvedRequest:  # noqa: C901
-    """Validate ``request`` and fill its defaults from ``scenario`` (or config/<model>.yaml)."""
+def _registered_model(request: PlanRequest) -> PlanRequest:
+    """``request`` with its model a registered robot's name (a description file is
+    loaded and registered), else INVALID_REQUEST / UNKNOWN_MODEL; its method checked."""
     if isinstance(request.model, str) and is_description_path(request.model):
         try:   # a robot description file: loaded and registered under its name
             robot = get_robot(request.model)
@@ -399,32 +399,41 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
         raise InvalidRequestError("unknown_method", "method",
                                   f"unknown method {request.method!r}; expected one of "
                                   f"{list(METHODS)}")
-    scenario = scenario or load_scenario(request.model)
-    if scenario.model != request.model:
-        raise InvalidRequestError("invalid_request", "scenario",
-                                  f"scenario is for model {scenario.model!r}, "
-                                  f"request is for {request.model!r}")
-    nq, nu, _ = get_robot(request.model).dimensions
-    nx = 2 * nq
-    terrain = scenario.terrain
-    friction_mean = _finite(_pick(request.friction_mean, terrain.friction_mean),
-                            "friction_mean", "invalid_terrain", 0.0, MAX_FRICTION,
-                            lower_open=True)
-    friction_sigma = _finite(_pick(request.friction_sigma, terrain.friction_sigma),
-                             "friction_sigma", "invalid_terrain", 0.0, MAX_SIGMA)
-    height_mean = _finite(_pick(request.height_mean, terrain.height_mean),
-                          "height_mean", "invalid_terrain", -MAX_HEIGHT, MAX_HEIGHT)
-    height_sigma = _finite(_pick(request.height_sigma, terrain.height_sigma),
-                           "height_sigma", "invalid_terrain", 0.0, MAX_SIGMA)
-    height_distribution = _distribution(
-        request.height_distribution or terrain.height_distribution, "height_distribution")
-    friction_distribution = _distribution(
-        request.friction_distribution or terrain.friction_distribution,
-        "friction_distribution")
-    erm_weight = _finite(_pick(request.erm_weight, scenario.erm_weight), "erm_weight",
-                         "invalid_request", 0.0, 1e12)
-    duration = _finite(_pick(request.duration, scenario.duration), "duration",
-                       "invalid_horizon", 0.0, MAX_DURATION, lower_open=True)
+    return request
+
+
+@dataclass(frozen=True)
+class _TerrainValues:
+    """The request's terrain after the scenario's defaults, checked."""
+
+    friction_mean: float
+    friction_sigma: float
+    height_mean: float
+    height_sigma: float
+    height_distribution: str
+    friction_distribution: str
+
+
+def _terrain_values(request: PlanRequest, terrain) -> _TerrainValues:
+    return _TerrainValues(
+        friction_mean=_finite(_pick(request.friction_mean, terrain.friction_mean),
+                              "friction_mean", "invalid_terrain", 0.0, MAX_FRICTION,
+                              lower_open=True),
+        friction_sigma=_finite(_pick(request.friction_sigma, terrain.friction_sigma),
+                               "friction_sigma", "invalid_terrain", 0.0, MAX_SIGMA),
+        height_mean=_finite(_pick(request.height_mean, terrain.height_mean),
+                            "height_mean", "invalid_terrain", -MAX_HEIGHT, MAX_HEIGHT),
+        height_sigma=_finite(_pick(request.height_sigma, terrain.height_sigma),
+                             "height_sigma", "invalid_terrain", 0.0, MAX_SIGMA),
+        height_distribution=_distribution(
+            request.height_distribution or terrain.height_distribution,
+            "height_distribution"),
+        friction_distribution=_distribution(
+            request.friction_distribution or terrain.friction_distribution,
+            "friction_distribution"))
+
+
+def _knots(request: PlanRequest, scenario: Scenario) -> int:
     knots_value = _pick(request.knots, scenario.knots)
     if not _is_integer(knots_value):
         raise InvalidRequestError("invalid_horizon", "knots",
@@ -433,9 +442,10 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
     if not 2 <= knots <= MAX_KNOTS:
         raise InvalidRequestError("invalid_horizon", "knots",
                                   f"must be between 2 and {MAX_KNOTS}, got {knots}")
-    initial_state = _state(_pick(request.initial_state, scenario.initial_state),
-                           "initial_state", nx)
-    goal_state = _state(_pick(request.goal_state, scenario.goal_state), "goal_state", nx)
+    return knots
+
+
+def _worst_case_frictions(request: PlanRequest, scenario: Scenario) -> list[float]:
     frictions = _pick(request.worst_case_frictions, scenario.worst_case_frictions)
     if not isinstance(frictions, (list, tuple)) or len(frictions) == 0:
         raise InvalidRequestError("invalid_terrain", "worst_case_frictions",
@@ -443,50 +453,125 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
     if len(frictions) > MAX_FRICTION_SET:
         raise InvalidRequestError("invalid_terrain", "worst_case_frictions",
                                   f"at most {MAX_FRICTION_SET} frictions, got {len(frictions)}")
-    frictions = [_finite(m, "worst_case_frictions", "invalid_terrain", 0.0, MAX_FRICTION,
-                         lower_open=True) for m in frictions]
-    max_solve_time = _finite(_pick(request.max_solve_time, 0.0), "max_solve_time",
-                             "invalid_request", 0.0, 86400.0)
+    return [_finite(m, "worst_case_frictions", "invalid_terrain", 0.0, MAX_FRICTION,
+                    lower_open=True) for m in frictions]
 
+
+def _request_profile(request: PlanRequest, scenario: Scenario):
+    """The request's terrain profile (None: flat); a worst-case plan takes none."""
     profile = _terrain_profile(request.terrain_profile, scenario)
     if profile is not None and request.method == "worst-case":
         raise InvalidRequestError("invalid_terrain", "terrain_profile",
                                   "the worst-case method plans over a friction set on flat "
                                   "terrain; a terrain profile needs method reference or erm")
+    return profile
 
+
+def _formulation(request: PlanRequest, scenario: Scenario) -> str:
+    formulation = _pick(request.formulation, scenario.erm.formulation)
+    if formulation not in FORMULATIONS:
+        raise InvalidRequestError("invalid_request", "formulation",
+                                  f"expected one of {list(FORMULATIONS)}, got {formulation!r}")
+    return formulation
+
+
+def _scenario_reference_handling(scenario: Scenario) -> str:
+    """The scenario's reference handling (default: strict for the schedule [0],
+    else relaxed), checked to be one."""
+    handling = scenario.reference.handling or (
+        "strict" if scenario.reference_schedule == [0.0] else "relaxed")
+    if handling not in handlings_for("reference"):
+        raise InvalidRequestError("invalid_request", "scenario",
+                                  f"reference.handling {handling!r} is not a "
+                                  f"reference handling: {handlings_for('reference')}")
+    return handling
+
+
+def _default_erm_handling(terrain: _TerrainValues, profile, formulation: str,
+                          scenario: Scenario) -> str:
+    """An ERM request's handling when it names none: the one for its uncertain
+    parameters (the profile's, on a profile) in its formulation, else the scenario's."""
+    uncertain = {name for name, sigma in (("friction_sigma", terrain.friction_sigma),
+                                          ("height_sigma", terrain.height_sigma)) if sigma > 0}
+    if profile is not None:       # the profile's sigmas, not the scalar ones
+        uncertain = ({"friction_sigma"} if profile.has_friction_uncertainty
+                     else set()) | ({"height_sigma"} if profile.has_height_uncertainty
+                                    else set())
+    return (default_handling("erm", uncertain, formulation)
+            or _with_formulation(scenario.default_erm_handling, formulation))
+
+
+def _named_handling(request: PlanRequest) -> str | None:
+    """The contact handling the request names (None: none), checked to be one."""
     handling = request.contact_handling or None
     if handling is not None and handling not in CONTACT_HANDLINGS:
         raise InvalidRequestError("unknown_method", "contact_handling",
                                   f"unknown contact handling {handling!r}; expected one of "
                                   f"{sorted(CONTACT_HANDLINGS)}")
-    formulation = _pick(request.formulation, scenario.erm.formulation)
-    if formulation not in FORMULATIONS:
-        raise InvalidRequestError("invalid_request", "formulation",
-                                  f"expected one of {list(FORMULATIONS)}, got {formulation!r}")
-    reference_schedule = scenario.reference_schedule
-    reference_handling = scenario.reference.handling or (
-        "strict" if reference_schedule == [0.0] else "relaxed")
-    if reference_handling not in handlings_for("reference"):
-        raise InvalidRequestError("invalid_request", "scenario",
-                                  f"reference.handling {reference_handling!r} is not a "
-                                  f"reference handling: {handlings_for('reference')}")
-    allowed = handlings_for(request.method)
+    return handling
+
+
+def _contact_handling(request: PlanRequest, handling: str | None, reference_handling: str,
+                      terrain: _TerrainValues, profile, formulation: str,
+                      scenario: Scenario) -> str:
+    """The request's contact handling: ``handling`` (the one it names) or the default,
+    checked against its method."""
     if handling is None:
-        if request.method == "erm":
-            uncertain = {name for name, sigma in (("friction_sigma", friction_sigma),
-                                                  ("height_sigma", height_sigma)) if sigma > 0}
-            if profile is not None:       # the profile's sigmas, not the scalar ones
-                uncertain = ({"friction_sigma"} if profile.has_friction_uncertainty
-                             else set()) | ({"height_sigma"} if profile.has_height_uncertainty
-                                            else set())
-            handling = (default_handling("erm", uncertain, formulation)
-                        or _with_formulation(scenario.default_erm_handling, formulation))
-        else:
-            handling = reference_handling
+        handling = (_default_erm_handling(terrain, profile, formulation, scenario)
+                    if request.method == "erm" else reference_handling)
+    allowed = handlings_for(request.method)
     if handling not in allowed:
         raise InvalidRequestError("unknown_method", "contact_handling",
                                   f"{handling!r} does not fit method {request.method!r}; "
                                   f"expected one of {list(allowed)}")
+    return handling
+
+
+def _start_and_hessian(request: PlanRequest, scenario: Scenario) -> tuple[str, str]:
+    start = _pick(request.start or None, DEFAULT_START)
+    if start not in START_MODES:
+        raise InvalidRequestError("invalid_request", "start",
+                                  f"expected one of {list(START_MODES)} (empty: "
+                                  f"{DEFAULT_START}), got {start!r}")
+    hessian = _pick(request.hessian, scenario.hessian)
+    if hessian not in HESSIANS:
+        raise InvalidRequestError("invalid_request", "hessian",
+                                  f"expected one of {list(HESSIANS)}, got {hessian!r}")
+    return start, hessian
+
+
+def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> ResolvedRequest:
+    """Validate ``request`` and fill its defaults from ``scenario`` (or config/<model>.yaml)."""
+    request = _registered_model(request)
+    scenario = scenario or load_scenario(request.model)
+    if scenario.model != request.model:
+        raise InvalidRequestError("invalid_request", "scenario",
+                                  f"scenario is for model {scenario.model!r}, "
+                                  f"request is for {request.model!r}")
+    nq, nu, _ = get_robot(request.model).dimensions
+    nx = 2 * nq
+    terrain = _terrain_values(request, scenario.terrain)
+    friction_mean, friction_sigma = terrain.friction_mean, terrain.friction_sigma
+    height_distribution = terrain.height_distribution
+    friction_distribution = terrain.friction_distribution
+    erm_weight = _finite(_pick(request.erm_weight, scenario.erm_weight), "erm_weight",
+                         "invalid_request", 0.0, 1e12)
+    duration = _finite(_pick(request.duration, scenario.duration), "duration",
+                       "invalid_horizon", 0.0, MAX_DURATION, lower_open=True)
+    knots = _knots(request, scenario)
+    initial_state = _state(_pick(request.initial_state, scenario.initial_state),
+                           "initial_state", nx)
+    goal_state = _state(_pick(request.goal_state, scenario.goal_state), "goal_state", nx)
+    frictions = _worst_case_frictions(request, scenario)
+    max_solve_time = _finite(_pick(request.max_solve_time, 0.0), "max_solve_time",
+                             "invalid_request", 0.0, 86400.0)
+    profile = _request_profile(request, scenario)
+    named_handling = _named_handling(request)
+    formulation = _formulation(request, scenario)
+    reference_schedule = scenario.reference_schedule
+    reference_handling = _scenario_reference_handling(scenario)
+    handling = _contact_handling(request, named_handling, reference_handling, terrain,
+                                 profile, formulation, scenario)
     if request.method == "reference" or (request.method == "worst-case"
                                          and "reference" in CONTACT_HANDLINGS[handling].methods):
         reference_handling = handling
@@ -499,20 +584,13 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
                                      nu)
     state_weights = [float(w) for w in scenario.state_weights]
     control_weights = [float(w) for w in scenario.control_weights]
-    start = _pick(request.start or None, DEFAULT_START)
-    if start not in START_MODES:
-        raise InvalidRequestError("invalid_request", "start",
-                                  f"expected one of {list(START_MODES)} (empty: "
-                                  f"{DEFAULT_START}), got {start!r}")
-    hessian = _pick(request.hessian, scenario.hessian)
-    if hessian not in HESSIANS:
-        raise InvalidRequestError("invalid_request", "hessian",
-                                  f"expected one of {list(HESSIANS)}, got {hessian!r}")
+    start, hessian = _start_and_hessian(request, scenario)
     resolved = ResolvedRequest(
         request_id=str(request.request_id or ""), model=request.model, method=request.method,
         robot_description=get_robot(request.model).source,
         contact_handling=handling, friction_mean=friction_mean, friction_sigma=friction_sigma,
-        height_mean=height_mean, height_sigma=height_sigma, erm_weight=erm_weight,
+        height_mean=terrain.height_mean, height_sigma=terrain.height_sigma,
+        erm_weight=erm_weight,
         initial_state=initial_state, goal_state=goal_state, duration=duration, knots=knots,
         worst_case_frictions=frictions, max_solve_time=max_solve_time,
         relaxation_schedule=schedule, reference_schedule=reference_schedule,

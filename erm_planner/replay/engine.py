@@ -216,8 +216,7 @@ class ReplayEngine:
                            height_distribution=req.height_distribution)
 
     # -------------------------------------------------------------- one plan
-    # complexity gate (ruff.toml) waived until split: a replay batch end to end
-    def process(self, msg: PlannedTrajectory, mcap_path: str | Path | None = None,  # noqa: C901
+    def process(self, msg: PlannedTrajectory, mcap_path: str | Path | None = None,
                 should_stop: Callable[[], bool] | None = None) -> ReplayBatch:
         """Replay ``msg`` on every configured terrain; record and report.
 
@@ -227,9 +226,47 @@ class ReplayEngine:
         ``should_stop`` (polled between replays and marker frames) ends the work
         early with the recording finalized as ``interrupted``.
         """
-        s = self.settings
         stop = should_stop or (lambda: False)
-        if msg.error_code != PlannedTrajectory.NONE and not s.replay_failed_plans:
+        self._check_replayable(msg)
+        plan = conv.result_from_trajectory(msg)
+        loops = self.controllers(msg)
+        terrains = self.terrains(plan)
+        path = self._recording_path(msg, mcap_path) if self.settings.record_mcap else None
+        base_ns = self.clock_ns()
+        batch = ReplayBatch(msg.request_id, [], [])
+        model = get_simulator(plan.request.model).model
+        rec = self._open(path, msg, plan, terrains, base_ns, batch) if path else None
+
+        results, used, rec = self._replay_terrains(plan, model, terrains, loops, batch, rec,
+                                                   base_ns, stop)
+        streamed = self.settings.mcap_message_order == "replay"
+        if rec is not None and not streamed:
+            rec = self._guard(rec, batch, self._record_ordered, rec, model, plan, results,
+                              used, base_ns, stop)
+        if self.live is not None and results:
+            try:
+                self._stream_live(model, plan, results, used, base_ns, stop,
+                                  self._lanes(len(terrains), loops))
+            except Exception as exc:
+                batch.errors.append(f"live view: {exc}")
+        finished = self.clock_ns()
+        reports = [self._report(msg, plan, r, i, str(path) if rec is not None else "",
+                                finished) for i, r in zip(used, results)]
+        rec = self._finish_recording(rec, batch, model, plan, results, used, reports,
+                                     len(terrains), base_ns, stop)
+        if rec is not None:
+            batch.mcap_path = str(path)
+        else:
+            for report in reports:
+                report.mcap_path = ""
+        batch.reports, batch.results = reports, results
+        return batch
+
+    def _check_replayable(self, msg: PlannedTrajectory) -> None:
+        """Raise SkipPlan for a plan not to be replayed (a failed plan unless
+        replay_failed_plans, no trajectory), PlanRefused for an unknown model and
+        ValueError for a malformed one."""
+        if msg.error_code != PlannedTrajectory.NONE and not self.settings.replay_failed_plans:
             raise SkipPlan(f"plan {shown_id(msg.request_id)!r} has error_code "
                            f"{conv.error_code_name(msg.error_code)} ({msg.error_msg}); "
                            f"not replayed (replay_failed_plans is false)")
@@ -239,25 +276,28 @@ class ReplayEngine:
         if msg.request.model not in robot_names():
             raise PlanRefused(f"request.model: unknown model {msg.request.model[:64]!r}")
         check_plan(msg, *get_robot(msg.request.model).dimensions)
-        plan = conv.result_from_trajectory(msg)
-        loops = self.controllers(msg)
-        terrains = self.terrains(plan)
-        path = None
-        if s.record_mcap:
-            name = safe_name(msg.request_id)
-            if mcap_path:
-                path = Path(mcap_path)
-            elif s.bag_folder:                # <name>/<name>.mcap beside metadata.yaml
-                folder = unused_path(Path(s.output_dir) / name, folder=True)
-                path = folder / f"{folder.name}.mcap"
-            else:
-                path = unused_path(Path(s.output_dir) / f"{name}.mcap")
-            path = path.parent.resolve() / path.name
-        base_ns = self.clock_ns()
-        batch = ReplayBatch(msg.request_id, [], [])
-        model = get_simulator(plan.request.model).model
-        rec = self._open(path, msg, plan, terrains, base_ns, batch) if path else None
 
+    def _recording_path(self, msg: PlannedTrajectory, mcap_path: str | Path | None) -> Path:
+        """Where the plan's recording goes: ``mcap_path``, else a new name under
+        output_dir (a bag folder <name>/<name>.mcap when bag_folder)."""
+        s = self.settings
+        name = safe_name(msg.request_id)
+        if mcap_path:
+            path = Path(mcap_path)
+        elif s.bag_folder:                # <name>/<name>.mcap beside metadata.yaml
+            folder = unused_path(Path(s.output_dir) / name, folder=True)
+            path = folder / f"{folder.name}.mcap"
+        else:
+            path = unused_path(Path(s.output_dir) / f"{name}.mcap")
+        return path.parent.resolve() / path.name
+
+    def _replay_terrains(self, plan, model, terrains, loops: list[str], batch: ReplayBatch,
+                         rec, base_ns: int, stop: Callable[[], bool]):
+        """Replay ``plan`` on each terrain under each controller of ``loops`` (a
+        replay that raises is noted in ``batch.errors``), recording each as it ends
+        when the messages go in replay order. Returns the results, the terrain index
+        of each, and the recording (None once it failed)."""
+        s = self.settings
         results, used = [], []
         dt = s.dt if s.dt > 0 else None
         streamed = s.mcap_message_order == "replay"
@@ -283,19 +323,15 @@ class ReplayEngine:
                 if rec is not None and streamed:
                     rec = self._guard(rec, batch, self._record_replay, rec, model, index,
                                       result, base_ns)
-        if rec is not None and not streamed:
-            rec = self._guard(rec, batch, self._record_ordered, rec, model, plan, results,
-                              used, base_ns, stop)
-        if self.live is not None and results:
-            try:
-                self._stream_live(model, plan, results, used, base_ns, stop,
-                                  self._lanes(len(terrains), loops))
-            except Exception as exc:
-                batch.errors.append(f"live view: {exc}")
-        finished = self.clock_ns()
-        reports = [self._report(msg, plan, r, i, str(path) if rec is not None else "",
-                                finished) for i, r in zip(used, results)]
-        if rec is not None and streamed:
+        return results, used, rec
+
+    def _finish_recording(self, rec, batch: ReplayBatch, model, plan, results, used, reports,
+                          n_terrains: int, base_ns: int, stop: Callable[[], bool]):
+        """Write the reports (and, in replay order, the end of the recording), close it
+        as complete or interrupted and write a bag folder's metadata. Returns the
+        recording, None when there is none or it failed."""
+        s = self.settings
+        if rec is not None and s.mcap_message_order == "replay":
             rec = self._guard(rec, batch, self._record_end, rec, model, plan, results, used,
                               reports, base_ns, stop)
         elif rec is not None:
@@ -303,17 +339,11 @@ class ReplayEngine:
         if rec is not None:
             status = "interrupted" if batch.interrupted else "complete"
             rec = self._guard(rec, batch, rec.close, status, replays=len(results),
-                              replays_planned=len(terrains))
+                              replays_planned=n_terrains)
         if rec is not None and s.bag_folder:
             from ..recording.bag import write_bag_metadata
             rec = self._guard(rec, batch, write_bag_metadata, rec.path)
-        if rec is not None:
-            batch.mcap_path = str(path)
-        else:
-            for report in reports:
-                report.mcap_path = ""
-        batch.reports, batch.results = reports, results
-        return batch
+        return rec
 
     def _lanes(self, n_terrains: int, loops: list[str]) -> list[tuple[str, float]]:
         """(frame name, y offset) of each drawn replay: terrain by terrain (the first

@@ -642,8 +642,80 @@ def _seconds(value) -> float:
     return int(value.sec) + int(value.nanosec) * 1e-9
 
 
-# complexity gate (ruff.toml) waived until split: a check per controller rule
-def joint_trajectory_problems(msg: JointTrajectory, expected_joints=None, *,  # noqa: C901
+def _joint_name_problems(names: list, expected_joints, allow_partial_joints_goal: bool,
+                         has_points: bool) -> list[str]:
+    """The controller's rules on the joint names (and that points are given)."""
+    problems = []
+    if (expected_joints is not None and not allow_partial_joints_goal
+            and len(names) != len(expected_joints)):
+        problems.append(f"joints on the trajectory {names} don't match the controller's "
+                        f"{list(expected_joints)}")
+    if not names:
+        problems.append("no joint names")
+    if not has_points:
+        problems.append("no points")
+    if expected_joints is not None:
+        for name in names:
+            if name not in expected_joints:
+                problems.append(f"joint {name!r} is not one of the controller's "
+                                f"{list(expected_joints)}")
+    if len(set(names)) != len(names):
+        problems.append(f"joint names not unique: {names}")
+    return problems
+
+
+def _trajectory_end_problems(msg: JointTrajectory, names: list,
+                             allow_nonzero_velocity_at_trajectory_end: bool,
+                             now_ns: int | None) -> list[str]:
+    """The controller's rules on the last point: at rest, and not ending in the past
+    when the header chooses a start time."""
+    problems: list[str] = []
+    if not msg.points:
+        return problems
+    if not allow_nonzero_velocity_at_trajectory_end:
+        for name, value in zip(names, msg.points[-1].velocities):
+            if not abs(value) <= FLOAT32_EPSILON:
+                problems.append(f"velocity of the last point of joint {name!r} is not "
+                                f"zero: {value!r} (allow_nonzero_velocity_at_trajectory_end"
+                                f" is false)")
+    start = _seconds(msg.header.stamp)
+    if start != 0.0 and now_ns is not None:
+        end = start + _seconds(msg.points[-1].time_from_start)
+        if end < now_ns * 1e-9:
+            problems.append(f"non-zero start time {start:.9f} and the trajectory ends in "
+                            f"the past ({end:.9f} < now {now_ns * 1e-9:.9f})")
+    return problems
+
+
+def _point_problems(k: int, point, n: int, interfaces, previous: float,
+                    allow_integration_in_goal_trajectories: bool) -> list[str]:
+    """The rules on point ``k`` of a trajectory of ``n`` joints whose previous point's
+    time_from_start is ``previous``."""
+    problems = []
+    t = _seconds(point.time_from_start)
+    if k > 0 and t <= previous:
+        problems.append(f"point {k}: time_from_start {t} does not increase strictly "
+                        f"(previous {previous})")
+    sizes = {f: len(getattr(point, f)) for f in INTERFACE_FIELDS.values()}
+    if allow_integration_in_goal_trajectories:
+        if not (sizes["positions"] or sizes["velocities"] or sizes["accelerations"]):
+            problems.append(f"point {k}: no positions, velocities or accelerations")
+        required: tuple[str, ...] = ()
+    else:
+        required = ("positions",)
+    for field in ("positions", "velocities", "accelerations"):
+        if (field in required or sizes[field]) and sizes[field] != n:
+            problems.append(f"point {k}: {sizes[field]} {field} for {n} joints")
+    if sizes["effort"] and "effort" not in interfaces:
+        problems.append(f"point {k}: effort given, which only a controller with the "
+                        f"'effort' command interface takes (it has {list(interfaces)})")
+    for field in INTERFACE_FIELDS.values():
+        if not all(np.isfinite(getattr(point, field))):
+            problems.append(f"point {k}: {field} not finite")
+    return problems
+
+
+def joint_trajectory_problems(msg: JointTrajectory, expected_joints=None, *,
                               command_interfaces=("position",),
                               allow_partial_joints_goal: bool = False,
                               allow_nonzero_velocity_at_trajectory_end: bool = False,
@@ -665,59 +737,16 @@ def joint_trajectory_problems(msg: JointTrajectory, expected_joints=None, *,  # 
     (which takes them as they are): joint names unique, no NaN or infinity.
     """
     interfaces = check_command_interfaces(command_interfaces)
-    problems = []
     names = list(msg.joint_names)
-    n = len(names)
-    if (expected_joints is not None and not allow_partial_joints_goal
-            and n != len(expected_joints)):
-        problems.append(f"joints on the trajectory {names} don't match the controller's "
-                        f"{list(expected_joints)}")
-    if not names:
-        problems.append("no joint names")
-    if not msg.points:
-        problems.append("no points")
-    if expected_joints is not None:
-        for name in names:
-            if name not in expected_joints:
-                problems.append(f"joint {name!r} is not one of the controller's "
-                                f"{list(expected_joints)}")
-    if len(set(names)) != n:
-        problems.append(f"joint names not unique: {names}")
-    if msg.points and not allow_nonzero_velocity_at_trajectory_end:
-        for name, value in zip(names, msg.points[-1].velocities):
-            if not abs(value) <= FLOAT32_EPSILON:
-                problems.append(f"velocity of the last point of joint {name!r} is not "
-                                f"zero: {value!r} (allow_nonzero_velocity_at_trajectory_end"
-                                f" is false)")
-    start = _seconds(msg.header.stamp)
-    if msg.points and start != 0.0 and now_ns is not None:
-        end = start + _seconds(msg.points[-1].time_from_start)
-        if end < now_ns * 1e-9:
-            problems.append(f"non-zero start time {start:.9f} and the trajectory ends in "
-                            f"the past ({end:.9f} < now {now_ns * 1e-9:.9f})")
+    problems = _joint_name_problems(names, expected_joints, allow_partial_joints_goal,
+                                    bool(msg.points))
+    problems += _trajectory_end_problems(msg, names, allow_nonzero_velocity_at_trajectory_end,
+                                         now_ns)
     previous = 0.0
     for k, point in enumerate(msg.points):
-        t = _seconds(point.time_from_start)
-        if k > 0 and t <= previous:
-            problems.append(f"point {k}: time_from_start {t} does not increase strictly "
-                            f"(previous {previous})")
-        previous = t
-        sizes = {f: len(getattr(point, f)) for f in INTERFACE_FIELDS.values()}
-        if allow_integration_in_goal_trajectories:
-            if not (sizes["positions"] or sizes["velocities"] or sizes["accelerations"]):
-                problems.append(f"point {k}: no positions, velocities or accelerations")
-            required: tuple[str, ...] = ()
-        else:
-            required = ("positions",)
-        for field in ("positions", "velocities", "accelerations"):
-            if (field in required or sizes[field]) and sizes[field] != n:
-                problems.append(f"point {k}: {sizes[field]} {field} for {n} joints")
-        if sizes["effort"] and "effort" not in interfaces:
-            problems.append(f"point {k}: effort given, which only a controller with the "
-                            f"'effort' command interface takes (it has {list(interfaces)})")
-        for field in INTERFACE_FIELDS.values():
-            if not all(np.isfinite(getattr(point, field))):
-                problems.append(f"point {k}: {field} not finite")
+        problems += _point_problems(k, point, len(names), interfaces, previous,
+                                    allow_integration_in_goal_trajectories)
+        previous = _seconds(point.time_from_start)
     return problems
 
 

@@ -242,27 +242,12 @@ def cache_info(planner: Planner) -> dict:
             "library": planner.library.status() if planner.library is not None else None}
 
 
-# complexity gate (ruff.toml) waived until split: a job, its progress, cancel and answer
-def _run_in_thread(planner: Planner, job: int, request: ResolvedRequest,  # noqa: C901
-                   job_function: JobFunction, send: Callable[[tuple], None], cancel,
-                   orphaned: Callable[[], bool],
-                   budget: MemoryBudget | None = None, gains: bool = False) -> bool | None:
-    """Solve one job on a thread of the worker and answer it: with its result, or, when
-    its time limit passes (or it is canceled) while an NLP is being built (no iteration
-    callback runs then, so the library cannot see its deadline), at once with
-    TIMEOUT (CANCELED). The build goes on in the background and its solver stays in the
-    cache (the warm cache is not lost, and no process is killed); that thread's solve
-    then stops at its first iteration and its result is dropped. Each answer is
-    preceded by the worker's memory report (:func:`fit_memory`); a result is followed,
-    when ``gains`` is asked for, by the plan's gains. Returns None when the node is gone,
-    else whether the worker is to be recycled."""
-    stop = threading.Event()          # this job is answered: its thread stops
-    done = threading.Event()
-    box: dict[str, Any] = {}
-    started = time.monotonic()
-    limit = float(request.max_solve_time or 0.0)
-    deadline = started + limit if limit > 0 else None
-
+def _start_job_thread(planner: Planner, job: int, request: ResolvedRequest,
+                      job_function: JobFunction, send: Callable[[tuple], None], cancel,
+                      orphaned: Callable[[], bool], stop: threading.Event,
+                      done: threading.Event, box: dict) -> None:
+    """Run ``job_function`` on a thread: its progress is sent until ``stop``; its reply
+    (or ``gone`` when the pipe to the node broke) goes into ``box``, then ``done``."""
     def on_progress(p: Progress):
         if not stop.is_set():
             send(("progress", job, p))
@@ -283,17 +268,64 @@ def _run_in_thread(planner: Planner, job: int, request: ResolvedRequest,  # noqa
         finally:
             done.set()
 
-    thread = threading.Thread(target=work, name=f"erm_planner_job_{job}", daemon=True)
-    thread.start()
+    threading.Thread(target=work, name=f"erm_planner_job_{job}", daemon=True).start()
+
+
+def _stop_reason(cancel, deadline: float | None, limit: float,
+                 now: float) -> tuple[str, str] | None:
+    """(outcome, why) when the job is canceled or past its time limit, else None."""
+    if cancel.is_set():
+        return (Outcome.CANCELED.value, "canceled")
+    if deadline is not None and now > deadline:
+        return (Outcome.TIMEOUT.value, f"max_solve_time {limit:g} s exceeded")
+    return None
+
+
+def _send_reply(planner: Planner, job: int, reply: tuple, send: Callable[[tuple], None],
+                orphaned: Callable[[], bool], budget: MemoryBudget | None,
+                gains: bool) -> bool:
+    """Send the memory report, then ``reply`` (a result with the cache after the fit)
+    and, for a result when ``gains``, the plan's gains: before the reply when the worker
+    is to be recycled (it exits once it has answered). Returns whether to recycle."""
+    report, recycle = fit_memory(planner, budget)
+    send(("memory", job, report, recycle))
+    if reply[0] == "result":
+        reply = reply[:4] + (cache_info(planner),)     # the cache after the fit
+    gains = gains and reply[0] == "result"
+    if gains and recycle:      # this worker exits once it has answered: its gains go first
+        send(_gains_message(planner, job, reply[2], orphaned))
+    send(reply)
+    if gains and not recycle:
+        send(_gains_message(planner, job, reply[2], orphaned))
+    return recycle
+
+
+def _run_in_thread(planner: Planner, job: int, request: ResolvedRequest,
+                   job_function: JobFunction, send: Callable[[tuple], None], cancel,
+                   orphaned: Callable[[], bool],
+                   budget: MemoryBudget | None = None, gains: bool = False) -> bool | None:
+    """Solve one job on a thread of the worker and answer it: with its result, or, when
+    its time limit passes (or it is canceled) while an NLP is being built (no iteration
+    callback runs then, so the library cannot see its deadline), at once with
+    TIMEOUT (CANCELED). The build goes on in the background and its solver stays in the
+    cache (the warm cache is not lost, and no process is killed); that thread's solve
+    then stops at its first iteration and its result is dropped. Each answer is
+    preceded by the worker's memory report (:func:`fit_memory`); a result is followed,
+    when ``gains`` is asked for, by the plan's gains. Returns None when the node is gone,
+    else whether the worker is to be recycled."""
+    stop = threading.Event()          # this job is answered: its thread stops
+    done = threading.Event()
+    box: dict[str, Any] = {}
+    started = time.monotonic()
+    limit = float(request.max_solve_time or 0.0)
+    deadline = started + limit if limit > 0 else None
+    _start_job_thread(planner, job, request, job_function, send, cancel, orphaned, stop,
+                      done, box)
     while not done.wait(WORKER_POLL):
         now = time.monotonic()
         if orphaned():
             return None
-        why = None
-        if cancel.is_set():
-            why = (Outcome.CANCELED.value, "canceled")
-        elif deadline is not None and now > deadline:
-            why = (Outcome.TIMEOUT.value, f"max_solve_time {limit:g} s exceeded")
+        why = _stop_reason(cancel, deadline, limit, now)
         if why is not None and planner.solvers.building:
             stop.set()
             report, recycle = fit_memory(planner, budget)
@@ -305,18 +337,7 @@ def _run_in_thread(planner: Planner, job: int, request: ResolvedRequest,  # noqa
             return recycle
     if box.get("gone"):
         return None
-    report, recycle = fit_memory(planner, budget)
-    send(("memory", job, report, recycle))
-    reply = box["reply"]
-    if reply[0] == "result":
-        reply = reply[:4] + (cache_info(planner),)     # the cache after the fit
-    gains = gains and reply[0] == "result"
-    if gains and recycle:      # this worker exits once it has answered: its gains go first
-        send(_gains_message(planner, job, reply[2], orphaned))
-    send(reply)
-    if gains and not recycle:
-        send(_gains_message(planner, job, reply[2], orphaned))
-    return recycle
+    return _send_reply(planner, job, box["reply"], send, orphaned, budget, gains)
 
 
 def _gains_message(planner: Planner, job: int, result: PlanResult,
@@ -329,6 +350,24 @@ def _gains_message(planner: Planner, job: int, result: PlanResult,
 
 
 # ---------------------------------------------------------------- node side
+@dataclass
+class _SolveWatch:
+    """The clocks of one solve on the node side: its time limit, the backstop past
+    which an unanswered worker is killed, and when a cancel was passed on."""
+
+    limit: float                 # max_solve_time (0: none)
+    stop_grace: float
+    cancel_sent: float | None = None
+    progress_at_cancel: int = 0  # progress reports counted when the cancel was sent
+    backstop: float | None = None
+
+    def __post_init__(self):
+        # The library ends a solve at its deadline by itself (checked every iteration);
+        # the node kills the worker only if it has not answered stop_grace s later.
+        if self.limit > 0:
+            self.backstop = time.monotonic() + self.limit + self.stop_grace
+
+
 @dataclass
 class WorkerAnswer:
     """What a solve gave: a result, or an error (its :class:`Outcome`, message).
@@ -467,8 +506,7 @@ class ProcessSolver:
             self._discard()
 
     # -- one solve
-    # complexity gate (ruff.toml) waived until split: a job in the worker, its gains, its failures
-    def solve(self, request: ResolvedRequest, *, gains: bool = False,  # noqa: C901
+    def solve(self, request: ResolvedRequest, *, gains: bool = False,
               on_progress: Callable[[Progress], None] | None = None,
               should_cancel: Callable[[], bool] = lambda: False) -> WorkerAnswer:
         """Solve ``request`` in the worker; never raises for what the worker does.
@@ -491,33 +529,15 @@ class ProcessSolver:
             self._kill()
             return WorkerAnswer(error=(Outcome.SOLVER_FAILED,
                                        f"solver worker unreachable ({exc}); restarted"))
-        started = time.monotonic()
-        limit = float(request.max_solve_time or 0.0)
-        # The library ends a solve at its deadline by itself (checked every iteration);
-        # the node kills the worker only if it has not answered stop_grace s later.
-        backstop = started + limit + self.stop_grace if limit > 0 else None
-        cancel_sent: float | None = None
+        watch = _SolveWatch(float(request.max_solve_time or 0.0), self.stop_grace)
         self._progress = 0
-        progress_at_cancel = 0
         eof = False
         while True:
             if not eof:
                 try:
-                    multiprocessing.connection.wait([conn, process.sentinel], self.poll_period)
-                    while conn.poll():
-                        outcome = self._handle(conn.recv(), job, on_progress)
-                        if outcome is not None:
-                            if cancel_sent is not None:
-                                # iterations the solver ran after the cancel was sent
-                                # (progress still in the pipe then counts too)
-                                self.last_cancel_iterations = \
-                                    self._progress - progress_at_cancel
-                            if (gains and outcome.result is not None
-                                    and self._gains_ready is None):
-                                self._gains_job = job      # they follow the result
-                            elif self._recycle_due:        # (its gains came first)
-                                self._recycle()
-                            return outcome
+                    outcome = self._read_answer(conn, process, job, on_progress)
+                    if outcome is not None:
+                        return self._answered(outcome, job, gains, watch)
                 except (EOFError, OSError):
                     eof = True                   # the worker is gone (or going)
                 except Exception as exc:
@@ -528,43 +548,86 @@ class ProcessSolver:
             else:
                 process.join(self.poll_period)
             if eof or not process.is_alive():
-                if process.is_alive():
-                    process.join(1.0)
-                if not process.is_alive():
-                    self.crashes += 1
-                    self.last_exit = _exit_text(process.exitcode)
-                    pid = process.pid
-                    self._discard()
-                    self._log("error", f"solver worker process {pid} died during a solve "
-                                       f"({self.last_exit}); starting a fresh one")
-                    self._restart()
-                    return WorkerAnswer(error=(
-                        Outcome.SOLVER_FAILED, f"the solver worker process died during the solve "
-                                         f"({self.last_exit}); the planner started a fresh one"))
-            now = time.monotonic()
-            why: Outcome | None = None
-            if cancel_sent is None and should_cancel():
-                cancel_sent = now
-                progress_at_cancel = self._progress
-                cancel.set()
-            if cancel_sent is not None and now - cancel_sent > self.stop_grace:
-                why = Outcome.CANCELED
-            elif backstop is not None and now > backstop:
-                why = Outcome.TIMEOUT
+                died = self._died_during_solve(process)
+                if died is not None:
+                    return died
+            why = self._overdue(watch, should_cancel, cancel)
             if why is not None:
-                self.kills += 1
-                pid = process.pid
-                self._kill()
-                self._log("error", f"solver worker process {pid} did not stop within "
-                                   f"{self.stop_grace:g} s of a "
-                                   f"{'cancel' if why is Outcome.CANCELED else 'time limit'}; "
-                                   f"killed, starting a fresh one")
-                self._restart()
-                text = ("canceled" if why is Outcome.CANCELED else
-                        f"max_solve_time {limit:g} s exceeded")
-                return WorkerAnswer(error=(why, f"{text}; the solver did not stop within "
-                                                f"{self.stop_grace:g} s, so its worker "
-                                                f"process was killed and restarted"))
+                return self._kill_unresponsive(process, why, watch.limit)
+
+    def _read_answer(self, conn, process, job: int, on_progress) -> WorkerAnswer | None:
+        """Wait up to poll_period for the worker's messages and handle them; the
+        answer of ``job`` when it came."""
+        multiprocessing.connection.wait([conn, process.sentinel], self.poll_period)
+        while conn.poll():
+            outcome = self._handle(conn.recv(), job, on_progress)
+            if outcome is not None:
+                return outcome
+        return None
+
+    def _answered(self, outcome: WorkerAnswer, job: int, gains: bool,
+                  watch: _SolveWatch) -> WorkerAnswer:
+        """Book ``outcome`` of ``job``: the iterations after a cancel, the gains that
+        follow a result, a recycle that is due."""
+        if watch.cancel_sent is not None:
+            # iterations the solver ran after the cancel was sent (progress still in
+            # the pipe then counts too)
+            self.last_cancel_iterations = self._progress - watch.progress_at_cancel
+        if gains and outcome.result is not None and self._gains_ready is None:
+            self._gains_job = job      # they follow the result
+        elif self._recycle_due:        # (its gains came first)
+            self._recycle()
+        return outcome
+
+    def _died_during_solve(self, process) -> WorkerAnswer | None:
+        """The answer when the worker process has died (it is then replaced), None
+        while it still runs."""
+        if process.is_alive():
+            process.join(1.0)
+        if process.is_alive():
+            return None
+        self.crashes += 1
+        self.last_exit = _exit_text(process.exitcode)
+        pid = process.pid
+        self._discard()
+        self._log("error", f"solver worker process {pid} died during a solve "
+                           f"({self.last_exit}); starting a fresh one")
+        self._restart()
+        return WorkerAnswer(error=(
+            Outcome.SOLVER_FAILED, f"the solver worker process died during the solve "
+                             f"({self.last_exit}); the planner started a fresh one"))
+
+    def _overdue(self, watch: _SolveWatch, should_cancel: Callable[[], bool],
+                 cancel) -> Outcome | None:
+        """Pass a cancel on to the worker once asked; CANCELED (TIMEOUT) when the
+        worker has not answered stop_grace s after the cancel (after its time limit)."""
+        now = time.monotonic()
+        if watch.cancel_sent is None and should_cancel():
+            watch.cancel_sent = now
+            watch.progress_at_cancel = self._progress
+            cancel.set()
+        if watch.cancel_sent is not None and now - watch.cancel_sent > self.stop_grace:
+            return Outcome.CANCELED
+        if watch.backstop is not None and now > watch.backstop:
+            return Outcome.TIMEOUT
+        return None
+
+    def _kill_unresponsive(self, process, why: Outcome, limit: float) -> WorkerAnswer:
+        """Kill a worker that did not stop at a cancel or its time limit and start a
+        fresh one; the answer says so."""
+        self.kills += 1
+        pid = process.pid
+        self._kill()
+        self._log("error", f"solver worker process {pid} did not stop within "
+                           f"{self.stop_grace:g} s of a "
+                           f"{'cancel' if why is Outcome.CANCELED else 'time limit'}; "
+                           f"killed, starting a fresh one")
+        self._restart()
+        text = ("canceled" if why is Outcome.CANCELED else
+                f"max_solve_time {limit:g} s exceeded")
+        return WorkerAnswer(error=(why, f"{text}; the solver did not stop within "
+                                        f"{self.stop_grace:g} s, so its worker "
+                                        f"process was killed and restarted"))
 
     def collect_gains(self) -> tuple[Any, str]:
         """The TVLQR gains the worker computes after the last solve's result (asked for

@@ -258,103 +258,107 @@ def _plot(path: Path, rows) -> bool:
     return True
 
 
-# complexity gate (ruff.toml) waived until split: the demo end to end
-def _demo_command(args) -> int:  # noqa: C901
-    from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest
+class _DemoNodes:
+    """The demo's planner and simulator node processes, their logs and the deadline
+    of the whole run."""
 
+    def __init__(self, out: Path, env: dict, timeout: float):
+        self.logs = out / "logs"
+        self.procs = {
+            "planner_node": start_node("planner_node", [], self.logs / "planner_node.log",
+                                       env),
+            "simulator_node": start_node(
+                "simulator_node",
+                ["-p", f"output_dir:={out}", "-p", "replay_failed_plans:=true"],
+                self.logs / "simulator_node.log", env),
+        }
+        self.start = time.monotonic()
+        self.deadline = self.start + timeout
+
+    def alive(self) -> bool:
+        return all(p.poll() is None for p in self.procs.values())
+
+    def wait_alive(self, step) -> bool:
+        """Repeat ``step()`` (a wait of at most 0.5 s that returns whether it is
+        done) until the deadline; give up if a node process died."""
+        while not step():
+            if not self.alive():
+                dead = [n for n, p in self.procs.items() if p.poll() is not None]
+                raise RuntimeError(f"{', '.join(dead)} exited early; see "
+                                   f"{self.logs}:\n" + "\n".join(
+                                       _tail(self.logs / f"{n}.log") for n in dead))
+            if time.monotonic() > self.deadline:
+                return False
+        return True
+
+    def wait_up(self, session, client) -> None:
+        """Until the planner takes goals and the simulator listens to its plans."""
+        def simulator_listening() -> bool:
+            infos = session.node.get_subscriptions_info_by_topic("/erm_planner/trajectory")
+            return any(i.node_name == "erm_simulator" for i in infos)
+
+        from .client import wait_until
+        ready = wait_until(lambda: (client.wait_for_planner("topic", 0.0)
+                                    and simulator_listening()) or not self.alive(), 60.0)
+        if not ready or not self.alive():
+            for name, proc in self.procs.items():
+                print(f"{name} (exit {proc.poll()}):\n{_tail(self.logs / f'{name}.log')}",
+                      file=sys.stderr)
+            raise RuntimeError("planner_node / simulator_node did not come up")
+
+    def stop(self) -> dict:
+        """SIGINT to each node; their exit codes."""
+        return {name: stop_node(proc) for name, proc in self.procs.items()}
+
+
+def _demo_plans(nodes: _DemoNodes, client, requests: list[str], messages: list,
+                timeout: float, answers: dict) -> None:
+    """Publish each request on /erm_planner/goal (printing the command that does it)
+    and wait for its plan; each plan into ``answers`` by request id as it arrives."""
     from ..ros import conversions as conv
-    from .client import (PlanClient, ReplayCollector, RosSession, isolate_ros_environment,
-                         wait_until)
+
+    waiters = []
+    for text, msg in zip(requests, messages):
+        client.prepare(msg)
+        waiters.append((msg, client.expect(msg)))
+        print(f"  ros2 topic pub --once /erm_planner/goal "
+              f"erm_planner_msgs/msg/PlanRequest \"{text}\"")
+        client.goal_pub.publish(msg)
+    for msg, waiter in waiters:
+        if not nodes.wait_alive(lambda waiter=waiter: waiter[0].wait(0.5)):
+            raise TimeoutError(f"no plan for {msg.request_id!r} in {timeout:g} s")
+        answer = waiter[1]
+        answers[msg.request_id] = answer
+        print(f"  plan {msg.request_id}: {conv.answer_label(answer.error_code)} "
+              f"({answer.solver_status}, {answer.iterations} iterations, "
+              f"{answer.solve_time:.2f} s)"
+              + (f" - {answer.error_msg}" if answer.error_msg else ""))
+
+
+def _demo_replays(nodes: _DemoNodes, collector, answers: dict, count: int,
+                  reports: dict) -> bool:
+    """Collect into ``reports`` the ``count`` replay reports of each plan with a
+    trajectory; False when some did not arrive by the deadline."""
+    complete = True
+    for request_id, answer in answers.items():
+        expected = count if answer.num_knots else 0
+        nodes.wait_alive(lambda rid=request_id, n=expected: len(collector.wait(rid, n, 0.5)) >= n)
+        got = collector.wait(request_id, expected, 0.0)
+        reports[request_id] = got
+        if len(got) < expected:
+            print(f"  replays of {request_id}: only {len(got)} of {expected} "
+                  f"arrived", file=sys.stderr)
+            complete = False
+    return complete
+
+
+def _demo_summary(answers: dict, reports: dict, count: int, out: Path, status: int) -> int:
+    """Print the table of final position errors, the MCAP files and the plot; the exit
+    status (``status``, else EXIT_PLAN_ERROR when a plan has an error code)."""
+    from erm_planner_msgs.msg import PlannedTrajectory
+
     from ..replay.engine import spread_summary
-
-    requests = args.request or DEMO_REQUESTS
-    messages = [message_from_yaml(PlanRequest, text) for text in requests]
-    env = isolate_ros_environment(os.environ)
-    out = Path(args.output_dir).resolve()
-    logs = out / "logs"
-    print(f"erm-plan demo: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} "
-          f"ROS_AUTOMATIC_DISCOVERY_RANGE={env['ROS_AUTOMATIC_DISCOVERY_RANGE']}; "
-          f"output in {out}")
-    count = _replay_count()
-    procs = {
-        "planner_node": start_node("planner_node", [], logs / "planner_node.log", env),
-        "simulator_node": start_node(
-            "simulator_node", ["-p", f"output_dir:={out}", "-p", "replay_failed_plans:=true"],
-            logs / "simulator_node.log", env),
-    }
-    start = time.monotonic()
-    deadline = start + args.timeout
-    answers: dict[str, PlannedTrajectory] = {}
-    reports: dict[str, list] = {}
-    status = 0
-    try:
-        with RosSession("erm_plan_demo") as session:
-            client = PlanClient(session.node)
-            collector = ReplayCollector(session.node)
-
-            def simulator_listening() -> bool:
-                infos = session.node.get_subscriptions_info_by_topic("/erm_planner/trajectory")
-                return any(i.node_name == "erm_simulator" for i in infos)
-
-            def nodes_alive() -> bool:
-                return all(p.poll() is None for p in procs.values())
-
-            ready = wait_until(lambda: (client.wait_for_planner("topic", 0.0)
-                                        and simulator_listening()) or not nodes_alive(), 60.0)
-            if not ready or not nodes_alive():
-                for name, proc in procs.items():
-                    print(f"{name} (exit {proc.poll()}):\n{_tail(logs / f'{name}.log')}",
-                          file=sys.stderr)
-                raise RuntimeError("planner_node / simulator_node did not come up")
-            print(f"nodes up in {time.monotonic() - start:.1f} s; sending "
-                  f"{len(messages)} requests on /erm_planner/goal")
-            waiters = []
-            for text, msg in zip(requests, messages):
-                client.prepare(msg)
-                waiters.append((msg, client.expect(msg)))
-                print(f"  ros2 topic pub --once /erm_planner/goal "
-                      f"erm_planner_msgs/msg/PlanRequest \"{text}\"")
-                client.goal_pub.publish(msg)
-
-            def wait_alive(step) -> bool:
-                """Repeat ``step()`` (a wait of at most 0.5 s that returns whether it is
-                done) until the deadline; give up if a node process died."""
-                while not step():
-                    if not nodes_alive():
-                        dead = [n for n, p in procs.items() if p.poll() is not None]
-                        raise RuntimeError(f"{', '.join(dead)} exited early; see "
-                                           f"{logs}:\n" + "\n".join(
-                                               _tail(logs / f"{n}.log") for n in dead))
-                    if time.monotonic() > deadline:
-                        return False
-                return True
-
-            for msg, waiter in waiters:
-                if not wait_alive(lambda waiter=waiter: waiter[0].wait(0.5)):
-                    raise TimeoutError(f"no plan for {msg.request_id!r} in {args.timeout:g} s")
-                answer = waiter[1]
-                answers[msg.request_id] = answer
-                print(f"  plan {msg.request_id}: {conv.answer_label(answer.error_code)} "
-                      f"({answer.solver_status}, {answer.iterations} iterations, "
-                      f"{answer.solve_time:.2f} s)"
-                      + (f" - {answer.error_msg}" if answer.error_msg else ""))
-            for request_id, answer in answers.items():
-                expected = count if answer.num_knots else 0
-                wait_alive(lambda rid=request_id, n=expected: len(collector.wait(rid, n, 0.5)) >= n)
-                got = collector.wait(request_id, expected, 0.0)
-                reports[request_id] = got
-                if len(got) < expected:
-                    print(f"  replays of {request_id}: only {len(got)} of {expected} "
-                          f"arrived", file=sys.stderr)
-                    status = EXIT_TIMEOUT
-    except (TimeoutError, RuntimeError) as exc:
-        print(f"erm-plan demo: {exc}", file=sys.stderr)
-        status = EXIT_TIMEOUT
-    finally:
-        codes = {name: stop_node(proc) for name, proc in procs.items()}
-    print(f"nodes stopped with SIGINT (exit codes {codes}); logs in {logs}")
-    if not answers:
-        return status or EXIT_TIMEOUT
+    from ..ros import conversions as conv
 
     print("\nFinal position error (final x - goal x, m) of the open-loop replays on "
           f"{count} terrains:")
@@ -387,6 +391,44 @@ def _demo_command(args) -> int:  # noqa: C901
     if _plot(plot, rows):
         print(f"plot: {plot}")
     return status
+
+
+def _demo_command(args) -> int:
+    from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest
+
+    from .client import PlanClient, ReplayCollector, RosSession, isolate_ros_environment
+
+    requests = args.request or DEMO_REQUESTS
+    messages = [message_from_yaml(PlanRequest, text) for text in requests]
+    env = isolate_ros_environment(os.environ)
+    out = Path(args.output_dir).resolve()
+    print(f"erm-plan demo: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} "
+          f"ROS_AUTOMATIC_DISCOVERY_RANGE={env['ROS_AUTOMATIC_DISCOVERY_RANGE']}; "
+          f"output in {out}")
+    count = _replay_count()
+    nodes = _DemoNodes(out, env, args.timeout)
+    answers: dict[str, PlannedTrajectory] = {}
+    reports: dict[str, list] = {}
+    status = 0
+    try:
+        with RosSession("erm_plan_demo") as session:
+            client = PlanClient(session.node)
+            collector = ReplayCollector(session.node)
+            nodes.wait_up(session, client)
+            print(f"nodes up in {time.monotonic() - nodes.start:.1f} s; sending "
+                  f"{len(messages)} requests on /erm_planner/goal")
+            _demo_plans(nodes, client, requests, messages, args.timeout, answers)
+            if not _demo_replays(nodes, collector, answers, count, reports):
+                status = EXIT_TIMEOUT
+    except (TimeoutError, RuntimeError) as exc:
+        print(f"erm-plan demo: {exc}", file=sys.stderr)
+        status = EXIT_TIMEOUT
+    finally:
+        codes = nodes.stop()
+    print(f"nodes stopped with SIGINT (exit codes {codes}); logs in {nodes.logs}")
+    if not answers:
+        return status or EXIT_TIMEOUT
+    return _demo_summary(answers, reports, count, out, status)
 
 
 # ---------------------------------------------------------------------- launch
