@@ -19,7 +19,7 @@ from .outcome import REQUEST_ERRORS, Outcome
 from .robots import get_robot, is_description_path, robot_names
 from .scenario import Scenario, load_scenario
 from .solve_plan import (WARM_START_INIT_POINT, ChainSettings, LayeredOptions, Problem,
-                         SolvePlan, build_stages, layered_options, resolved_pipeline)
+                         SolvePlan, build_stages, resolved_pipeline)
 from .terrain_profile import TerrainProfile, TerrainProfileError
 
 METHODS = ("reference", "erm", "worst-case")
@@ -540,8 +540,11 @@ def _start_and_hessian(request: PlanRequest, scenario: Scenario) -> tuple[str, s
     return start, hessian
 
 
-def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> ResolvedRequest:
-    """Validate ``request`` and fill its defaults from ``scenario`` (or config/<model>.yaml)."""
+def resolve_request(request: PlanRequest, scenario: Scenario | None = None, *,
+                    node_options: dict | None = None) -> ResolvedRequest:
+    """Validate ``request`` and fill its defaults from ``scenario`` (or config/<model>.yaml).
+    ``node_options``: the planner node's IPOPT options (its ``solver.*`` parameters), a
+    layer under the request's own ``solver_options`` (solve_plan.layered_options)."""
     request = _registered_model(request)
     scenario = scenario or load_scenario(request.model)
     if scenario.model != request.model:
@@ -599,7 +602,8 @@ def resolve_request(request: PlanRequest, scenario: Scenario | None = None) -> R
         initial_guess=scenario.initial_guess, control_limits=control_limits,
         plan=_solve_plan(request, scenario, handling, reference_handling, schedule,
                          reference_schedule, formulation, hessian, knots, friction_mean,
-                         frictions, height_distribution, friction_distribution, profile),
+                         frictions, height_distribution, friction_distribution, profile,
+                         dict(node_options or {})),
         hessian=hessian, formulation=formulation, reference_handling=reference_handling,
         penalty_ratio=scenario.penalty_ratio,
         complementarity_tolerance=scenario.complementarity_tolerance,
@@ -704,9 +708,10 @@ def _solve_plan(request: PlanRequest, scenario: Scenario, handling: str,
                 reference_handling: str, schedule: list, reference_schedule: list,
                 formulation: str, hessian: str, knots: int, friction_mean: float,
                 frictions: list, height_distribution: str, friction_distribution: str,
-                profile: TerrainProfile | None) -> SolvePlan:
+                profile: TerrainProfile | None, node_options: dict) -> SolvePlan:
     """The request's solve plan (erm_planner.solve_plan): its problem, its stages and
-    their IPOPT options, layered from the scenario's and the request's."""
+    their IPOPT options, layered from the scenario's, the node's (``node_options``)
+    and the request's."""
     # an ERM request's formulation may name warm-start options of its own in the
     # scenario (the cart's); the formulation is the ERM method's setting, so the other
     # methods' warm stages (robust LCP, chance constraints) keep erm.warm_start_solver
@@ -719,10 +724,9 @@ def _solve_plan(request: PlanRequest, scenario: Scenario, handling: str,
         else {}
     layers = LayeredOptions(
         scenario=scenario.solver, request=request.solver_options,
-        warm={**warm_start_solver, **multipliers},
-        reference_later=(layered_options(scenario.solver, scenario.reference.warm_start_solver,
-                                         request_options=request.solver_options)
-                         if scenario.reference.warm_start_solver else None))
+        warm={**warm_start_solver, **multipliers}, reference_later=None, node=node_options)
+    if scenario.reference.warm_start_solver:
+        layers.reference_later = layers.layered(scenario.reference.warm_start_solver)
 
     def error(message: str) -> InvalidRequestError:
         return InvalidRequestError("invalid_request", "scenario", message)
@@ -742,9 +746,7 @@ def _solve_plan(request: PlanRequest, scenario: Scenario, handling: str,
                                        scenario.erm_schedule, layers, error)
         if request.method == "erm" else [],
         reference_warm_start_multipliers=scenario.reference.warm_start_multipliers)
-    fallback = (layered_options(scenario.solver, {WARM_START_INIT_POINT: "yes"},
-                                scenario.erm.fallback_solver,
-                                request_options=request.solver_options)
+    fallback = (layers.layered({WARM_START_INIT_POINT: "yes"}, scenario.erm.fallback_solver)
                 if scenario.erm.fallback_solver is not None and request.method == "erm"
                 else None)
     robot = get_robot(request.model)

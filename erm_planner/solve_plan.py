@@ -23,8 +23,9 @@ IPOPT options are layered in :func:`layered_options` only (later wins): the libr
 defaults (optimization.solver.DEFAULT_SOLVER_OPTIONS), the scenario's ``solver``, the
 layers of the stage's kind (a warm-started stage's ``erm.warm_start_solver`` and
 ``warm_start_init_point``, a reference stage's ``reference.warm_start_solver``, a
-pipeline stage's own ``solver``, the ERM chain's ``erm.fallback_solver``), and last the
-request's ``solver_options`` (the node's ``solver.*`` parameters).
+pipeline stage's own ``solver``, the ERM chain's ``erm.fallback_solver``), then the
+planner node's ``solver.*`` parameters (the server's choice for every plan), and last the
+request's own ``solver_options`` (the one plan's choice).
 """
 
 from __future__ import annotations
@@ -59,12 +60,14 @@ DEFAULT_SOLVER_OPTIONS = {
 
 
 def layered_options(scenario_solver: dict | None, *layers: dict | None,
+                    node_options: dict | None = None,
                     request_options: dict | None = None) -> dict:
     """The full IPOPT options of a stage: DEFAULT_SOLVER_OPTIONS, the scenario's
-    ``solver``, ``layers`` in order, then the request's ``solver_options`` (later wins;
+    ``solver``, ``layers`` in order, the planner node's ``solver.*`` parameters
+    (``node_options``), then the request's own ``solver_options`` (later wins;
     ``ipopt.`` prefixes dropped)."""
     options = dict(DEFAULT_SOLVER_OPTIONS)
-    for layer in (scenario_solver, *layers, request_options):
+    for layer in (scenario_solver, *layers, node_options, request_options):
         for key, value in (layer or {}).items():
             key = key[len("ipopt."):] if key.startswith("ipopt.") else key
             options[key] = value
@@ -221,13 +224,19 @@ class LayeredOptions:
     request: dict                       # the request's solver_options
     warm: dict                          # layers of a stage that starts from a plan
     reference_later: dict | None        # reference.warm_start_solver (None: none)
+    node: dict = field(default_factory=dict)   # the planner node's solver.* parameters
+
+    def layered(self, *layers: dict | None) -> dict:
+        """:func:`layered_options` with ``layers`` between the scenario's and the
+        node's."""
+        return layered_options(self.scenario, *layers, node_options=self.node,
+                               request_options=self.request)
 
     def plain(self) -> dict:
-        return layered_options(self.scenario, request_options=self.request)
+        return self.layered()
 
     def of_kind(self, warm: bool) -> dict:
-        return layered_options(self.scenario, self.warm if warm else None,
-                               request_options=self.request)
+        return self.layered(self.warm if warm else None)
 
 
 @dataclass
@@ -359,7 +368,6 @@ def resolved_pipeline(stages, method: str, handling: str, schedule: list, layers
         h = CONTACT_HANDLINGS[name]
         stage_schedule = list(stage.relaxation_schedule) if stage.relaxation_schedule \
             is not None else ([0.0] if name == "strict" else list(schedule))
-        options = layered_options(layers.scenario, layers.warm if h.starts_from_plan else None,
-                                  stage.solver, request_options=layers.request)
+        options = layers.layered(layers.warm if h.starts_from_plan else None, stage.solver)
         out.append((stage, name, stage_schedule, options))
     return out

@@ -9,7 +9,7 @@ from erm_planner.library import PlanLibrary
 from erm_planner.planner import Planner, PlanRequest
 from erm_planner.request import ResolvedRequest, resolve_request
 from erm_planner.solve_plan import (DEFAULT_SOLVER_OPTIONS, WARM_START_INIT_POINT, SolvePlan,
-                                    Stage)
+                                    Stage, layered_options)
 
 KNOTS = 11
 
@@ -75,3 +75,12 @@ def test_a_request_without_its_plan_does_not_load():
     del data["plan"]
     with pytest.raises(ValueError, match="no solve plan"):
         ResolvedRequest.from_dict(data)
+
+
+def test_option_layers_in_order_defaults_scenario_stage_node_request():
+    options = layered_options({"tol": 1e-6, "mu_init": 0.1, "max_iter": 100},
+                              {"mu_init": 0.2, "bound_push": 1e-3},
+                              node_options={"ipopt.max_iter": 50, "bound_push": 1e-4},
+                              request_options={"max_iter": 40})
+    assert options == {**DEFAULT_SOLVER_OPTIONS, "tol": 1e-6, "mu_init": 0.2,
+                       "bound_push": 1e-4, "max_iter": 40}

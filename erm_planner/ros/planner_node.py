@@ -380,7 +380,7 @@ class PlannerNode(Node):
             return self.broker.refuse(job, Outcome.UNKNOWN, f"internal planner error: {exc}")
         return self.broker.submit(job, library_request,
                                   max_solve_time=float(self._p["max_solve_time"]),
-                                  solver_options=self._solver_options(),
+                                  node_solver_options=self._solver_options(),
                                   scenario_dir=self._p["scenario_dir"])
 
     def _solver_options(self) -> dict:

@@ -293,18 +293,18 @@ class RequestBroker:
         return job
 
     def submit(self, job: Job, request: PlanRequest, *, max_solve_time: float = 0.0,
-               solver_options: dict | None = None, scenario_dir: str = "") -> Job:
+               node_solver_options: dict | None = None, scenario_dir: str = "") -> Job:
         """Validate ``request`` and queue ``job``, or answer it at once (invalid, busy,
         duplicate, shutting down). ``max_solve_time`` (> 0) applies when the request sets
-        none; ``solver_options`` are IPOPT options; ``scenario_dir`` holds the
+        none; ``node_solver_options`` are the node's IPOPT options, passed on as their
+        layer of the solve plan (solve_plan.layered_options); ``scenario_dir`` holds the
         ``<model>.yaml`` scenarios ('' = the package's)."""
         try:
             if max_solve_time > 0 and request.max_solve_time is None:
                 request.max_solve_time = float(max_solve_time)
-            request.solver_options = dict(solver_options or {})
             scenario = (load_scenario(f"{scenario_dir.rstrip('/')}/{request.model}.yaml")
                         if scenario_dir else None)
-            job.resolved = resolve_request(request, scenario)
+            job.resolved = resolve_request(request, scenario, node_options=node_solver_options)
             job.request = request
         except InvalidRequestError as exc:
             return self.refuse(job, Outcome.parse(exc.code), str(exc))

@@ -355,3 +355,21 @@ def test_the_package_does_not_import_test_support():
                  if imports.search(path.read_text())]
     assert not offenders, offenders
     assert not (root / "ros" / "testing.py").exists()
+
+
+def test_node_solver_options_are_a_layer_under_the_request_own(make_broker):
+    """The node's solver.* options reach every stage over the scenario's, and the
+    request's own solver_options win over them (solve_plan.layered_options)."""
+    broker, sink = make_broker()
+    job = broker.new_job("layers", "test")
+    request = PlanRequest(request_id="layers", model="block", method="erm", knots=11,
+                          friction_sigma=0.1, solver_options={"tol": 1e-7})
+    broker.submit(job, request, node_solver_options={"tol": 1e-6, "mu_init": 0.05})
+    assert job.accepted
+    stages = job.resolved.plan.stages
+    assert [s.reference for s in stages] == [True, False]        # a reference, then ERM
+    for stage in stages:
+        assert stage.solver_options["tol"] == 1e-7               # the request's own
+        assert stage.solver_options["mu_init"] == 0.05           # the node's over the block's
+    assert request.solver_options == {"tol": 1e-7}               # the request is not rewritten
+    assert wait_for(lambda: sink.count("layers") == 1)
