@@ -271,7 +271,12 @@ def test_cancel_busy_duplicate_and_status_while_solving(harness, shared_planner)
     assert state["state"] == "solving" and state["current"]["request_id"] == "slow-a"
     assert state["queued"] == ["slow-b"]
 
-    # Cancel the running solve: it ends with a canceled result.
+    # Cancel the running solve once its ERM stage iterates: it ends with a canceled
+    # result that carries the last iterate. (A cancel that lands while a stage's solver
+    # is being built is answered at once, without a trajectory: the worker's contract.)
+    assert wait_until(lambda: any(f.stage_label.startswith("erm-friction")
+                                  for f in first_feedback), TIMEOUT), \
+        "no feedback from the ERM stage"
     cancel = client.cancel(running)
     assert len(cancel.goals_canceling) == 1
     future = running.get_result_async()
