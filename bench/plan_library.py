@@ -44,8 +44,9 @@ import time
 
 import numpy as np
 
-from erm_planner.library import PlanLibrary
+from erm_planner.library import SOURCE_LIBRARY, PlanLibrary, StartReport
 from erm_planner.planner import Planner, PlanRequest
+from erm_planner.request import resolve_request
 from erm_planner.robots import get_robot
 from erm_planner.scenario import load_scenario
 
@@ -284,6 +285,47 @@ def run_planner(robot: str, family: list[dict], planner: Planner, label: str) ->
     return rows
 
 
+def run_candidates(robot: str, family: list[dict], count: int, label: str) -> list[dict]:
+    """The family in order with one library, each request solved from each of its
+    ``count`` preferred entries (PlanLibrary.starts_for) and the cheapest converged
+    plan kept (the only one added to the library); cold when the library has none, or
+    when no start converges. A row counts every try's iterations and lists the tries
+    (``candidates``: entry, distance, status, iterations, cost)."""
+    library = PlanLibrary()
+    solver = Planner()          # no library of its own: only the kept plan is added
+    rows = []
+    for i, fields in enumerate(family):
+        req = resolve_request(PlanRequest(model=model_name(robot),
+                                          request_id=f"{robot}-{i}", **fields))
+        t0 = time.monotonic()
+        tries = []
+        for entry, distance in library.starts_for(req, count):
+            result = solver.plan(req, start_plan=entry.plan)
+            result.start = StartReport(req.start, SOURCE_LIBRARY, entry.id, distance)
+            tries.append(result)
+        converged = [r for r in tries if r.success]
+        if converged:
+            answer = min(converged, key=lambda r: r.cost)
+        else:
+            answer = solver.plan(req)
+            if tries:
+                answer.start.note = "no library start converged: solved cold"
+        seconds = time.monotonic() - t0
+        out = row(answer, seconds)
+        out["iterations"] = sum(int(r.iterations) for r in tries) + (
+            0 if converged else int(answer.iterations))
+        out["candidates"] = [[r.start.entry, r.start.distance, str(r.status.value),
+                              int(r.iterations), float(r.cost)] for r in tries]
+        if answer.success:
+            library.add(req, answer)
+        rows.append(out)
+        print(f"[{label}] {robot} {i:2d} {fields}: {out['status']} it={out['iterations']} "
+              f"cost={out['cost']:.6g} start={answer.start.describe()} "
+              f"tries={[(c[1], c[3], round(c[4], 6)) for c in out['candidates']]}",
+              flush=True)
+    return rows
+
+
 def run_node(robot: str, family: list[dict]) -> list[dict]:
     """The family through a planner node's ~/plan service, in order (the node's solver
     worker keeps its in-memory library across the requests)."""
@@ -322,7 +364,9 @@ def run_node(robot: str, family: list[dict]) -> list[dict]:
 
 
 def _iterations(r: dict) -> int:
-    """A row's IPOPT iterations, the other start's included."""
+    """A row's IPOPT iterations, the other start's (or tries') included."""
+    if "candidates" in r:
+        return int(r["iterations"])
     other = r["start"].get("alternative") or {}
     return int(r.get("answer_iterations", r["iterations"])) + int(other.get("iterations") or 0)
 
@@ -383,6 +427,10 @@ def main(argv=None) -> int:
                     help="take the cold rows from this results file where it holds the "
                          "same requests (a cold start reads no library, and its "
                          "iterations and costs do not depend on the host)")
+    ap.add_argument("--candidates", type=int, default=None, metavar="K",
+                    help="only the library run, each request from each of its K "
+                         "preferred entries, the cheapest kept (run_candidates); added to "
+                         "the robot's results as candidates_K with its summary")
     ap.add_argument("--summarize", nargs="+", default=None, metavar="FILE",
                     help="only print (and write back) the summaries of these results files")
     ap.add_argument("--erm-fallback", action="store_true",
@@ -429,6 +477,14 @@ def main(argv=None) -> int:
                                 load_scenario(model_name(robot)).knots)
         runs = {"requests": family, "cold": _cold_rows(args.cold_from, robot, family)
                 or run_planner(robot, family, Planner(), "cold")}
+        if args.candidates:
+            key = f"candidates_{args.candidates}"
+            kept = out["robots"].get(robot, {})
+            runs = {**kept, **runs} if kept.get("requests") == family else runs
+            runs[key] = run_candidates(robot, family, args.candidates, key)
+            runs[f"{key}_summary"] = summary(runs["cold"], runs[key])
+            print(json.dumps({robot: runs[f"{key}_summary"]}, indent=1), flush=True)
+            args.via = []
         if "planner" in args.via:
             runs["planner"] = run_planner(robot, family, Planner(library=PlanLibrary()),
                                           "library")

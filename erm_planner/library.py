@@ -345,12 +345,21 @@ class PlanLibrary:
         """The nearest entry of ``req``'s family (of ``method`` when given; with the
         request's contact handling and terrain sigmas when ``same_sigmas``; within
         ``within``, else ``max_distance``) and its distance, or None."""
+        ranked = self._ranked(req, method, within, same_sigmas)
+        if not ranked:
+            return None
+        ranked[0][0].used = time.time()
+        return ranked[0]
+
+    def _ranked(self, req, method: str | None = None, within: float | None = None,
+                same_sigmas: bool = False) -> list[tuple[LibraryEntry, float]]:
+        """The entries :meth:`nearest` chooses among, nearest first (ties by id)."""
         family = family_of(req)
         features = request_features(req)
         limit = self.max_distance if within is None else within
         with self._lock:
             self._scan()
-            best: tuple[LibraryEntry, float] | None = None
+            found = []
             for entry in self._entries.values():
                 if entry.family != family or (method is not None
                                               and entry.features["method"] != method):
@@ -358,27 +367,42 @@ class PlanLibrary:
                 if same_sigmas and not _same_sigmas(features, entry.features):
                     continue
                 d = request_distance(features, entry.features)
-                if d <= limit and (best is None or d < best[1]
-                                               or (d == best[1] and entry.id < best[0].id)):
-                    best = (entry, d)
-            if best is not None:
-                best[0].used = time.time()
-            return best
+                if d <= limit:
+                    found.append((entry, d))
+        return sorted(found, key=lambda match: (match[1], match[0].id))
 
     def start_for(self, req) -> tuple[LibraryEntry, float] | None:
-        """The entry ``req`` starts from. An ERM request starts from the nearest ERM plan
-        of its own terrain sigmas and contact handling (its own request's plan first,
-        at distance 0), through the chain's final stage; else from the nearest
-        reference plan, whose ERM chain it then runs as a cold ERM plan runs it from
-        its reference: starts from ERM plans of other sigmas reach other local optima,
-        cheaper or far costlier (docs/plan-library.md); else from the nearest plan of
-        any method. Any other request starts from the nearest plan of its own method,
-        else cold: a reference started from an ERM plan (of a problem with other
-        residual terms) lands at costlier optima than its cold chain reaches."""
+        """The entry ``req`` starts from: the first of :meth:`starts_for`, or None."""
+        starts = self.starts_for(req, 1)
+        return starts[0] if starts else None
+
+    def starts_for(self, req, count: int) -> list[tuple[LibraryEntry, float]]:
+        """The ``count`` entries ``req`` may start from, in the order it prefers them.
+
+        An ERM request starts from the nearest ERM plans of its own terrain sigmas and
+        contact handling (its own request's plan first, at distance 0), through the
+        chain's final stage; then from the nearest reference plans, whose ERM chain it
+        then runs as a cold ERM plan runs it from its reference: starts from ERM plans
+        of other sigmas reach other local optima, cheaper or far costlier
+        (docs/plan-library.md); then from the nearest plans of any method. Any other
+        request starts only from the nearest plans of its own method, else cold: a
+        reference started from an ERM plan (of a problem with other residual terms)
+        lands at costlier optima than its cold chain reaches."""
         if req.method != "erm":
-            return self.nearest(req, method=req.method)
-        return (self.nearest(req, method="erm", same_sigmas=True)
-                or self.nearest(req, method="reference") or self.nearest(req))
+            tiers = [self._ranked(req, method=req.method)]
+        else:
+            tiers = [self._ranked(req, method="erm", same_sigmas=True),
+                     self._ranked(req, method="reference"), self._ranked(req)]
+        chosen: list[tuple[LibraryEntry, float]] = []
+        for match in (m for tier in tiers for m in tier):
+            if len(chosen) == count:
+                break
+            if all(match[0].id != c[0].id for c in chosen):
+                chosen.append(match)
+        now = time.time()
+        for entry, _ in chosen:
+            entry.used = now
+        return chosen
 
     def status(self) -> dict:
         """What ``~/status`` and the benches report of the library."""

@@ -149,6 +149,40 @@ def test_the_budget_evicts_the_least_recently_used(tmp_path):
     assert len(list(tmp_path.glob("*.json"))) == 2
 
 
+def _stored(lib: PlanLibrary, goal_x: float, **fields) -> str:
+    """The id of a synthetic block plan kept in ``lib`` as the plan of the request of
+    goal x ``goal_x`` (and ``fields``)."""
+    req = resolve_request(PlanRequest(model="block", duration=1.0, knots=11,
+                                      goal_state=[goal_x, 0.5, 0.0, 0.0], **fields))
+    entry = lib.add(req, dataclasses.replace(_quadratic_plan(1.0, 11), request=req))
+    assert entry is not None
+    return entry.id
+
+
+def test_the_starts_of_a_request_come_nearest_first_by_its_start_rule():
+    lib = PlanLibrary()
+    ref = {x: _stored(lib, x) for x in (1.0, 1.4, 2.0)}
+    erm = _stored(lib, 3.0, method="erm", friction_sigma=0.1)
+    other_sigma = _stored(lib, 1.1, method="erm", friction_sigma=0.3)
+
+    def request(goal_x: float, **fields):
+        return resolve_request(PlanRequest(model="block", duration=1.0, knots=11,
+                                           goal_state=[goal_x, 0.5, 0.0, 0.0], **fields))
+
+    # a reference: the nearest references only, never an ERM plan
+    starts = lib.starts_for(request(1.3), 2)
+    assert [e.id for e, _ in starts] == [ref[1.4], ref[1.0]]
+    assert [d for _, d in starts] == pytest.approx([0.1, 0.3])
+    assert [e.id for e, _ in lib.starts_for(request(1.3), 9)] == [ref[1.4], ref[1.0], ref[2.0]]
+    assert lib.start_for(request(1.3))[0].id == ref[1.4]
+    # an ERM request: its own sigmas' plan first (however far), then the references,
+    # then the rest (an ERM plan of other sigmas)
+    sigma = request(1.3, method="erm", friction_sigma=0.1)
+    assert [e.id for e, _ in lib.starts_for(sigma, 3)] == [erm, ref[1.4], ref[1.0]]
+    assert [e.id for e, _ in lib.starts_for(sigma, 9)][-1] == other_sigma
+    assert lib.start_for(sigma)[0].id == erm
+
+
 def test_an_unknown_start_is_refused_naming_the_field():
     with pytest.raises(InvalidRequestError) as err:
         resolve_request(PlanRequest(model="block", start="warm"))
