@@ -35,6 +35,7 @@ before (ERM_FALLBACK_REQUESTS), each from its reference with the scenario's
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import os
@@ -44,7 +45,8 @@ import time
 
 import numpy as np
 
-from erm_planner.library import SOURCE_LIBRARY, PlanLibrary, StartReport
+from erm_planner.library import (SOURCE_LIBRARY, PlanLibrary, StartReport, family_of,
+                                 request_features)
 from erm_planner.planner import Planner, PlanRequest
 from erm_planner.request import resolve_request
 from erm_planner.robots import get_robot
@@ -399,6 +401,26 @@ def summary(cold: list[dict], other: list[dict]) -> dict:
     }
 
 
+def costlier_starts(robot: str, family: list[dict], cold: list[dict],
+                    other: list[dict]) -> list[dict]:
+    """The requests of ``other`` more than 5 % costlier than cold: which, its cost over
+    cold's, the entry it started from (by its request's index in the family) and the
+    distance."""
+    requests = [resolve_request(PlanRequest(model=model_name(robot), **fields))
+                for fields in family]
+    index = {hashlib.sha256(json.dumps([family_of(r), request_features(r)], sort_keys=True)
+                            .encode()).hexdigest()[:16]: i for i, r in enumerate(requests)}
+    out = []
+    for i, (c, r) in enumerate(zip(cold, other)):
+        if c["status"] == r["status"] == "success" and r["cost"] > 1.05 * c["cost"]:
+            start = r["start"]
+            out.append({"request": i, "method": family[i].get("method"),
+                        "cost_over_cold": r["cost"] / c["cost"],
+                        "from_request": index.get(start["entry"]),
+                        "distance": start["distance"]})
+    return out
+
+
 def _cold_rows(path: str | None, robot: str, family: list[dict]) -> list[dict] | None:
     """The cold rows of ``robot`` in results file ``path`` when they are of ``family``."""
     if not path:
@@ -457,9 +479,12 @@ def main(argv=None) -> int:
             with open(path) as f:
                 data = json.load(f)
             for robot, runs in data["robots"].items():
-                for via in ("planner", "node"):
+                for via in [k for k in list(runs) if k in ("planner", "node") or (
+                        k.startswith("candidates_") and not k.endswith("_summary"))]:
                     if via in runs:
                         runs[f"{via}_summary"] = summary(runs["cold"], runs[via])
+                        runs[f"{via}_summary"]["costlier"] = costlier_starts(
+                            robot, runs["requests"], runs["cold"], runs[via])
                         print(robot, via, json.dumps(runs[f"{via}_summary"]))
             with open(path, "w") as f:
                 json.dump(data, f, indent=1, default=float)
