@@ -39,6 +39,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import statistics
 import sys
 import time
@@ -357,6 +358,7 @@ def run_node(robot: str, family: list[dict]) -> list[dict]:
             seconds = time.monotonic() - t0
             result = conv.result_from_trajectory(answer)
             out = row(result, seconds)
+            out["iterations"] = _iterations(out)
             rows.append(out)
             print(f"[node] {robot} {i:2d}: {out['status']} it={out['iterations']} "
                   f"cost={out['cost']:.6g} start={answer.start_source} "
@@ -365,12 +367,19 @@ def run_node(robot: str, family: list[dict]) -> list[dict]:
     return rows
 
 
+OTHER_START_ITERATIONS = re.compile(r"\(other start: [^()]*, (\d+) iterations\)")
+
+
 def _iterations(r: dict) -> int:
-    """A row's IPOPT iterations, the other start's (or tries') included."""
+    """A row's IPOPT iterations, the other start's (or tries') included. A node's answer
+    names the other start's outcome only in its start note (ros.conversions.start_to_msg:
+    "(other start: ..., N iterations)"), whence a node row's count of it."""
     if "candidates" in r:
         return int(r["iterations"])
     other = r["start"].get("alternative") or {}
-    return int(r.get("answer_iterations", r["iterations"])) + int(other.get("iterations") or 0)
+    named = OTHER_START_ITERATIONS.search(r["start"].get("note") or "")
+    extra = other.get("iterations") or (named.group(1) if named and not other else 0)
+    return int(r.get("answer_iterations", r["iterations"])) + int(extra)
 
 
 def summary(cold: list[dict], other: list[dict]) -> dict:
