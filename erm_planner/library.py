@@ -273,13 +273,16 @@ def shifted_plan(plan, knot: int, state=None):
 @dataclass(frozen=True)
 class LibrarySettings:
     """How a process that plans opens its library (picklable: the node's solver worker
-    and a study's workers open their own). ``directory`` "": in memory only."""
+    and a study's workers open their own). ``directory`` "": in memory only.
+    ``candidates``: as :class:`PlanLibrary`'s."""
 
     directory: str = ""
     max_bytes: int = DEFAULT_MAX_BYTES
+    candidates: int = 1
 
     def open(self) -> PlanLibrary:
-        return PlanLibrary(self.directory or None, max_bytes=self.max_bytes)
+        return PlanLibrary(self.directory or None, max_bytes=self.max_bytes,
+                           candidates=self.candidates)
 
 
 @dataclass
@@ -306,14 +309,20 @@ class PlanLibrary:
     ``directory``: where entries persist (None: in memory only). ``max_bytes``: the
     budget of the entries' JSON text, least recently used evicted past it.
     ``max_distance``: entries farther than this from a request are not used (inf: any
-    entry of the family). Thread-safe.
+    entry of the family). ``candidates``: how many entries (:meth:`starts_for`) the
+    planner solves a request from, answering the cheapest converged plan (1: the
+    nearest only; more costs each one's solve). Thread-safe.
     """
 
     def __init__(self, directory: str | os.PathLike | None = None,
-                 max_bytes: int = DEFAULT_MAX_BYTES, max_distance: float = math.inf):
+                 max_bytes: int = DEFAULT_MAX_BYTES, max_distance: float = math.inf,
+                 candidates: int = 1):
+        if int(candidates) < 1:
+            raise ValueError(f"plan library: candidates must be at least 1, got {candidates}")
         self.directory = Path(directory).expanduser() if directory else None
         self.max_bytes = int(max_bytes)
         self.max_distance = float(max_distance)
+        self.candidates = int(candidates)
         self._entries: dict[str, LibraryEntry] = {}
         self._lock = threading.RLock()
         self._seen: dict[str, tuple[int, int]] = {}     # file name -> (mtime_ns, size)

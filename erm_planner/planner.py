@@ -236,18 +236,16 @@ class Planner:
 
     def _plan_from_library(self, req: ResolvedRequest, run: _Runner) -> PlanResult:
         """The ``library`` / ``cold`` / ``best`` starts of :meth:`plan`."""
-        match = self.library.start_for(req) \
-            if self.library is not None and req.start != "cold" else None
-        if match is None:
+        matches = self.library.starts_for(req, self.library.candidates) \
+            if self.library is not None and req.start != "cold" else []
+        if not matches:
             result = run(_Start(SOURCE_COLD))
             if req.start != "cold":
                 result.start.note = ("the planner has no plan library" if self.library is None
                                      else "no library plan of this robot and scenario")
             return result
-        entry, distance = match
-        from_library = run(_Start(SOURCE_LIBRARY, mapped_iterate(entry.plan, req),
-                                  mapped=True, entry=entry.id, distance=distance,
-                                  same_handling=_same_handling(entry.plan.request, req)))
+        entry, distance = matches[0]
+        from_library = self._plan_from_entries(req, run, matches)
         if req.start == "library" and from_library.success:
             return from_library
         if not run.time_left():
@@ -268,6 +266,31 @@ class Planner:
         from_library.start.note = "start best: the library start's plan is the cheaper" \
             if cold.success else f"start best: the cold solve ended {cold.status.value}"
         return from_library
+
+    @staticmethod
+    def _plan_from_entries(req: ResolvedRequest, run: _Runner,
+                           matches: list) -> PlanResult:
+        """``req`` solved from each library entry of ``matches`` (nearest first, while
+        time is left): the cheapest converged plan, the other tries named in its start
+        note and the next one in ``start.alternative``; the first try when none
+        converged."""
+        tries: list[PlanResult] = []
+        for entry, distance in matches:
+            if tries and not run.time_left():
+                break
+            tries.append(run(_Start(SOURCE_LIBRARY, mapped_iterate(entry.plan, req),
+                                    mapped=True, entry=entry.id, distance=distance,
+                                    same_handling=_same_handling(entry.plan.request, req))))
+        converged = [r for r in tries if r.success]
+        if len(tries) == 1 or not converged:
+            return tries[0]
+        answer = min(converged, key=lambda r: r.cost)
+        others = [r for r in tries if r is not answer]
+        answer.start.alternative = _alternative(others[0])
+        answer.start.note = f"the cheapest of {len(tries)} library starts; the others: " + \
+            "; ".join(f"entry {r.start.entry} {r.status.value}, cost {r.cost:.6g}, "
+                      f"{r.iterations} iterations" for r in others)
+        return answer
 
     def _plan_within_limits(self, req: ResolvedRequest, start: _Start, *,
                             on_progress: Callable[[Progress], None] | None = None,

@@ -412,3 +412,27 @@ def test_a_reference_request_never_starts_from_an_erm_plan():
     cold = Planner().plan(PlanRequest(**BLOCK))
     assert reference.success and reference.start.source == "cold"
     assert reference.cost == pytest.approx(cold.cost, rel=1e-9)
+
+
+@pytest.mark.heavy
+def test_a_library_of_two_candidates_answers_the_cheaper_of_both_starts():
+    """With ``candidates=2`` a request is solved from its two nearest plans and answers
+    the cheaper, naming the other; each start solved alone (from that plan, by a planner
+    without a library) gives the same two plans."""
+    with pytest.raises(ValueError, match="candidates"):
+        PlanLibrary(candidates=0)
+    planner = Planner(library=PlanLibrary(candidates=2))
+    for x in (5.0, 4.0):
+        assert planner.plan(PlanRequest(**BLOCK, goal_state=_goal(x))).success
+    plans = {e.features["goal_state"][0]: (e.id, e.plan) for e in planner.library.entries()}
+    request = PlanRequest(**BLOCK, goal_state=_goal(4.6))
+    alone = {entry: Planner().plan(request, start_plan=plan) for entry, plan in plans.values()}
+    answer = planner.plan(request)
+    assert answer.success and answer.start.source == "library"
+    assert "cheapest of 2 library starts" in answer.start.note
+    chosen, other = answer.start.entry, answer.start.alternative["entry"]
+    assert {chosen, other} == set(alone)
+    assert answer.cost == pytest.approx(min(r.cost for r in alone.values()), rel=1e-9)
+    assert answer.cost <= answer.start.alternative["cost"]
+    assert answer.iterations == alone[chosen].iterations
+    assert answer.start.alternative["iterations"] == alone[other].iterations
