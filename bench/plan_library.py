@@ -9,6 +9,8 @@
         --output bench/results/hopper-erm-fallback.json
     .venv/bin/python bench/plan_library.py --hopper-101 \
         --output bench/results/plan-library-hopper-101.json
+    .venv/bin/python bench/plan_library.py --models leg --candidates 2 \
+        --cold-from bench/results/plan-library.json     # two starts, the cheaper kept
 
 For each robot a family of 24 requests (goals, frictions, heights, sigmas, durations,
 knots; reference and ERM, ``FAMILIES``) is solved in order, in one run:
@@ -46,8 +48,7 @@ import time
 
 import numpy as np
 
-from erm_planner.library import (SOURCE_LIBRARY, PlanLibrary, StartReport, family_of,
-                                 request_features)
+from erm_planner.library import PlanLibrary, family_of, request_features
 from erm_planner.planner import Planner, PlanRequest
 from erm_planner.request import resolve_request
 from erm_planner.robots import get_robot
@@ -282,50 +283,10 @@ def run_planner(robot: str, family: list[dict], planner: Planner, label: str) ->
         t0 = time.monotonic()
         result = planner.plan(request)
         out = row(result, time.monotonic() - t0)
+        out["iterations"] = _iterations(out)
         rows.append(out)
         print(f"[{label}] {robot} {i:2d} {fields}: {out['status']} it={out['iterations']} "
               f"cost={out['cost']:.6g} start={result.start.describe()}", flush=True)
-    return rows
-
-
-def run_candidates(robot: str, family: list[dict], count: int, label: str) -> list[dict]:
-    """The family in order with one library, each request solved from each of its
-    ``count`` preferred entries (PlanLibrary.starts_for) and the cheapest converged
-    plan kept (the only one added to the library); cold when the library has none, or
-    when no start converges. A row counts every try's iterations and lists the tries
-    (``candidates``: entry, distance, status, iterations, cost)."""
-    library = PlanLibrary()
-    solver = Planner()          # no library of its own: only the kept plan is added
-    rows = []
-    for i, fields in enumerate(family):
-        req = resolve_request(PlanRequest(model=model_name(robot),
-                                          request_id=f"{robot}-{i}", **fields))
-        t0 = time.monotonic()
-        tries = []
-        for entry, distance in library.starts_for(req, count):
-            result = solver.plan(req, start_plan=entry.plan)
-            result.start = StartReport(req.start, SOURCE_LIBRARY, entry.id, distance)
-            tries.append(result)
-        converged = [r for r in tries if r.success]
-        if converged:
-            answer = min(converged, key=lambda r: r.cost)
-        else:
-            answer = solver.plan(req)
-            if tries:
-                answer.start.note = "no library start converged: solved cold"
-        seconds = time.monotonic() - t0
-        out = row(answer, seconds)
-        out["iterations"] = sum(int(r.iterations) for r in tries) + (
-            0 if converged else int(answer.iterations))
-        out["candidates"] = [[r.start.entry, r.start.distance, str(r.status.value),
-                              int(r.iterations), float(r.cost)] for r in tries]
-        if answer.success:
-            library.add(req, answer)
-        rows.append(out)
-        print(f"[{label}] {robot} {i:2d} {fields}: {out['status']} it={out['iterations']} "
-              f"cost={out['cost']:.6g} start={answer.start.describe()} "
-              f"tries={[(c[1], c[3], round(c[4], 6)) for c in out['candidates']]}",
-              flush=True)
     return rows
 
 
@@ -368,6 +329,9 @@ def run_node(robot: str, family: list[dict]) -> list[dict]:
 
 
 OTHER_START_ITERATIONS = re.compile(r"\(other start: [^()]*, (\d+) iterations\)")
+# Planner._plan_from_entries's note: "the cheapest of K library starts; the others:
+# entry E status, cost C, N iterations; ..."
+OTHER_LIBRARY_STARTS = re.compile(r"entry \S+ \S+, cost [^,;]+, (\d+) iterations")
 
 
 def _iterations(r: dict) -> int:
@@ -376,6 +340,9 @@ def _iterations(r: dict) -> int:
     "(other start: ..., N iterations)"), whence a node row's count of it."""
     if "candidates" in r:
         return int(r["iterations"])
+    tries = OTHER_LIBRARY_STARTS.findall(r["start"].get("note") or "")
+    if "library starts; the others:" in (r["start"].get("note") or ""):
+        return int(r.get("answer_iterations", r["iterations"])) + sum(map(int, tries))
     other = r["start"].get("alternative") or {}
     named = OTHER_START_ITERATIONS.search(r["start"].get("note") or "")
     extra = other.get("iterations") or (named.group(1) if named and not other else 0)
@@ -459,9 +426,10 @@ def main(argv=None) -> int:
                          "same requests (a cold start reads no library, and its "
                          "iterations and costs do not depend on the host)")
     ap.add_argument("--candidates", type=int, default=None, metavar="K",
-                    help="only the library run, each request from each of its K "
-                         "preferred entries, the cheapest kept (run_candidates); added to "
-                         "the robot's results as candidates_K with its summary")
+                    help="only the library run, with PlanLibrary(candidates=K): each "
+                         "request from each of its K preferred entries, the cheapest "
+                         "answered; added to the robot's results as candidates_K with "
+                         "its summary")
     ap.add_argument("--summarize", nargs="+", default=None, metavar="FILE",
                     help="only print (and write back) the summaries of these results files")
     ap.add_argument("--erm-fallback", action="store_true",
@@ -515,7 +483,8 @@ def main(argv=None) -> int:
             key = f"candidates_{args.candidates}"
             kept = out["robots"].get(robot, {})
             runs = {**kept, **runs} if kept.get("requests") == family else runs
-            runs[key] = run_candidates(robot, family, args.candidates, key)
+            runs[key] = run_planner(robot, family, Planner(
+                library=PlanLibrary(candidates=args.candidates)), key)
             runs[f"{key}_summary"] = summary(runs["cold"], runs[key])
             print(json.dumps({robot: runs[f"{key}_summary"]}, indent=1), flush=True)
             args.via = []
