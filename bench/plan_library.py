@@ -9,6 +9,8 @@
         --output bench/results/hopper-erm-fallback.json
     .venv/bin/python bench/plan_library.py --hopper-101 \
         --output bench/results/plan-library-hopper-101.json
+    .venv/bin/python bench/plan_library.py --models leg --candidates 2 \
+        --cold-from bench/results/plan-library.json     # two starts, the cheaper kept
 
 For each robot a family of 24 requests (goals, frictions, heights, sigmas, durations,
 knots; reference and ERM, ``FAMILIES``) is solved in order, in one run:
@@ -35,17 +37,20 @@ before (ERM_FALLBACK_REQUESTS), each from its reference with the scenario's
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import os
+import re
 import statistics
 import sys
 import time
 
 import numpy as np
 
-from erm_planner.library import PlanLibrary
+from erm_planner.library import PlanLibrary, family_of, request_features
 from erm_planner.planner import Planner, PlanRequest
+from erm_planner.request import resolve_request
 from erm_planner.robots import get_robot
 from erm_planner.scenario import load_scenario
 
@@ -278,6 +283,7 @@ def run_planner(robot: str, family: list[dict], planner: Planner, label: str) ->
         t0 = time.monotonic()
         result = planner.plan(request)
         out = row(result, time.monotonic() - t0)
+        out["iterations"] = _iterations(out)
         rows.append(out)
         print(f"[{label}] {robot} {i:2d} {fields}: {out['status']} it={out['iterations']} "
               f"cost={out['cost']:.6g} start={result.start.describe()}", flush=True)
@@ -313,6 +319,7 @@ def run_node(robot: str, family: list[dict]) -> list[dict]:
             seconds = time.monotonic() - t0
             result = conv.result_from_trajectory(answer)
             out = row(result, seconds)
+            out["iterations"] = _iterations(out)
             rows.append(out)
             print(f"[node] {robot} {i:2d}: {out['status']} it={out['iterations']} "
                   f"cost={out['cost']:.6g} start={answer.start_source} "
@@ -321,10 +328,25 @@ def run_node(robot: str, family: list[dict]) -> list[dict]:
     return rows
 
 
+OTHER_START_ITERATIONS = re.compile(r"\(other start: [^()]*, (\d+) iterations\)")
+# Planner._plan_from_entries's note: "the cheapest of K library starts; the others:
+# entry E status, cost C, N iterations; ..."
+OTHER_LIBRARY_STARTS = re.compile(r"entry \S+ \S+, cost [^,;]+, (\d+) iterations")
+
+
 def _iterations(r: dict) -> int:
-    """A row's IPOPT iterations, the other start's included."""
+    """A row's IPOPT iterations, the other start's (or tries') included. A node's answer
+    names the other start's outcome only in its start note (ros.conversions.start_to_msg:
+    "(other start: ..., N iterations)"), whence a node row's count of it."""
+    if "candidates" in r:
+        return int(r["iterations"])
+    tries = OTHER_LIBRARY_STARTS.findall(r["start"].get("note") or "")
+    if "library starts; the others:" in (r["start"].get("note") or ""):
+        return int(r.get("answer_iterations", r["iterations"])) + sum(map(int, tries))
     other = r["start"].get("alternative") or {}
-    return int(r.get("answer_iterations", r["iterations"])) + int(other.get("iterations") or 0)
+    named = OTHER_START_ITERATIONS.search(r["start"].get("note") or "")
+    extra = other.get("iterations") or (named.group(1) if named and not other else 0)
+    return int(r.get("answer_iterations", r["iterations"])) + int(extra)
 
 
 def summary(cold: list[dict], other: list[dict]) -> dict:
@@ -355,6 +377,26 @@ def summary(cold: list[dict], other: list[dict]) -> dict:
     }
 
 
+def costlier_starts(robot: str, family: list[dict], cold: list[dict],
+                    other: list[dict]) -> list[dict]:
+    """The requests of ``other`` more than 5 % costlier than cold: which, its cost over
+    cold's, the entry it started from (by its request's index in the family) and the
+    distance."""
+    requests = [resolve_request(PlanRequest(model=model_name(robot), **fields))
+                for fields in family]
+    index = {hashlib.sha256(json.dumps([family_of(r), request_features(r)], sort_keys=True)
+                            .encode()).hexdigest()[:16]: i for i, r in enumerate(requests)}
+    out = []
+    for i, (c, r) in enumerate(zip(cold, other)):
+        if c["status"] == r["status"] == "success" and r["cost"] > 1.05 * c["cost"]:
+            start = r["start"]
+            out.append({"request": i, "method": family[i].get("method"),
+                        "cost_over_cold": r["cost"] / c["cost"],
+                        "from_request": index.get(start["entry"]),
+                        "distance": start["distance"]})
+    return out
+
+
 def _cold_rows(path: str | None, robot: str, family: list[dict]) -> list[dict] | None:
     """The cold rows of ``robot`` in results file ``path`` when they are of ``family``."""
     if not path:
@@ -383,6 +425,11 @@ def main(argv=None) -> int:
                     help="take the cold rows from this results file where it holds the "
                          "same requests (a cold start reads no library, and its "
                          "iterations and costs do not depend on the host)")
+    ap.add_argument("--candidates", type=int, default=None, metavar="K",
+                    help="only the library run, with PlanLibrary(candidates=K): each "
+                         "request from each of its K preferred entries, the cheapest "
+                         "answered; added to the robot's results as candidates_K with "
+                         "its summary")
     ap.add_argument("--summarize", nargs="+", default=None, metavar="FILE",
                     help="only print (and write back) the summaries of these results files")
     ap.add_argument("--erm-fallback", action="store_true",
@@ -409,9 +456,12 @@ def main(argv=None) -> int:
             with open(path) as f:
                 data = json.load(f)
             for robot, runs in data["robots"].items():
-                for via in ("planner", "node"):
+                for via in [k for k in list(runs) if k in ("planner", "node") or (
+                        k.startswith("candidates_") and not k.endswith("_summary"))]:
                     if via in runs:
                         runs[f"{via}_summary"] = summary(runs["cold"], runs[via])
+                        runs[f"{via}_summary"]["costlier"] = costlier_starts(
+                            robot, runs["requests"], runs["cold"], runs[via])
                         print(robot, via, json.dumps(runs[f"{via}_summary"]))
             with open(path, "w") as f:
                 json.dump(data, f, indent=1, default=float)
@@ -429,6 +479,15 @@ def main(argv=None) -> int:
                                 load_scenario(model_name(robot)).knots)
         runs = {"requests": family, "cold": _cold_rows(args.cold_from, robot, family)
                 or run_planner(robot, family, Planner(), "cold")}
+        if args.candidates:
+            key = f"candidates_{args.candidates}"
+            kept = out["robots"].get(robot, {})
+            runs = {**kept, **runs} if kept.get("requests") == family else runs
+            runs[key] = run_planner(robot, family, Planner(
+                library=PlanLibrary(candidates=args.candidates)), key)
+            runs[f"{key}_summary"] = summary(runs["cold"], runs[key])
+            print(json.dumps({robot: runs[f"{key}_summary"]}, indent=1), flush=True)
+            args.via = []
         if "planner" in args.via:
             runs["planner"] = run_planner(robot, family, Planner(library=PlanLibrary()),
                                           "library")

@@ -149,6 +149,40 @@ def test_the_budget_evicts_the_least_recently_used(tmp_path):
     assert len(list(tmp_path.glob("*.json"))) == 2
 
 
+def _stored(lib: PlanLibrary, goal_x: float, **fields) -> str:
+    """The id of a synthetic block plan kept in ``lib`` as the plan of the request of
+    goal x ``goal_x`` (and ``fields``)."""
+    req = resolve_request(PlanRequest(model="block", duration=1.0, knots=11,
+                                      goal_state=[goal_x, 0.5, 0.0, 0.0], **fields))
+    entry = lib.add(req, dataclasses.replace(_quadratic_plan(1.0, 11), request=req))
+    assert entry is not None
+    return entry.id
+
+
+def test_the_starts_of_a_request_come_nearest_first_by_its_start_rule():
+    lib = PlanLibrary()
+    ref = {x: _stored(lib, x) for x in (1.0, 1.4, 2.0)}
+    erm = _stored(lib, 3.0, method="erm", friction_sigma=0.1)
+    other_sigma = _stored(lib, 1.1, method="erm", friction_sigma=0.3)
+
+    def request(goal_x: float, **fields):
+        return resolve_request(PlanRequest(model="block", duration=1.0, knots=11,
+                                           goal_state=[goal_x, 0.5, 0.0, 0.0], **fields))
+
+    # a reference: the nearest references only, never an ERM plan
+    starts = lib.starts_for(request(1.3), 2)
+    assert [e.id for e, _ in starts] == [ref[1.4], ref[1.0]]
+    assert [d for _, d in starts] == pytest.approx([0.1, 0.3])
+    assert [e.id for e, _ in lib.starts_for(request(1.3), 9)] == [ref[1.4], ref[1.0], ref[2.0]]
+    assert lib.start_for(request(1.3))[0].id == ref[1.4]
+    # an ERM request: its own sigmas' plan first (however far), then the references,
+    # then the rest (an ERM plan of other sigmas)
+    sigma = request(1.3, method="erm", friction_sigma=0.1)
+    assert [e.id for e, _ in lib.starts_for(sigma, 3)] == [erm, ref[1.4], ref[1.0]]
+    assert [e.id for e, _ in lib.starts_for(sigma, 9)][-1] == other_sigma
+    assert lib.start_for(sigma)[0].id == erm
+
+
 def test_an_unknown_start_is_refused_naming_the_field():
     with pytest.raises(InvalidRequestError) as err:
         resolve_request(PlanRequest(model="block", start="warm"))
@@ -378,3 +412,27 @@ def test_a_reference_request_never_starts_from_an_erm_plan():
     cold = Planner().plan(PlanRequest(**BLOCK))
     assert reference.success and reference.start.source == "cold"
     assert reference.cost == pytest.approx(cold.cost, rel=1e-9)
+
+
+@pytest.mark.heavy
+def test_a_library_of_two_candidates_answers_the_cheaper_of_both_starts():
+    """With ``candidates=2`` a request is solved from its two nearest plans and answers
+    the cheaper, naming the other; each start solved alone (from that plan, by a planner
+    without a library) gives the same two plans."""
+    with pytest.raises(ValueError, match="candidates"):
+        PlanLibrary(candidates=0)
+    planner = Planner(library=PlanLibrary(candidates=2))
+    for x in (5.0, 4.0):
+        assert planner.plan(PlanRequest(**BLOCK, goal_state=_goal(x))).success
+    plans = {e.features["goal_state"][0]: (e.id, e.plan) for e in planner.library.entries()}
+    request = PlanRequest(**BLOCK, goal_state=_goal(4.6))
+    alone = {entry: Planner().plan(request, start_plan=plan) for entry, plan in plans.values()}
+    answer = planner.plan(request)
+    assert answer.success and answer.start.source == "library"
+    assert "cheapest of 2 library starts" in answer.start.note
+    chosen, other = answer.start.entry, answer.start.alternative["entry"]
+    assert {chosen, other} == set(alone)
+    assert answer.cost == pytest.approx(min(r.cost for r in alone.values()), rel=1e-9)
+    assert answer.cost <= answer.start.alternative["cost"]
+    assert answer.iterations == alone[chosen].iterations
+    assert answer.start.alternative["iterations"] == alone[other].iterations
