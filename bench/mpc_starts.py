@@ -2,6 +2,8 @@
 
     .venv/bin/python bench/mpc_starts.py                     # block, leg, hopper (31 knots)
     .venv/bin/python bench/mpc_starts.py --robots leg --output bench/results/mpc-starts.json
+    .venv/bin/python bench/mpc_starts.py --robots hopper --between tvlqr \
+        --output bench/results/mpc-starts-hopper-tvlqr.json
 
 For each robot its reference plan is replayed under MPC (simulation/mpc.py) on perturbed
 terrains, once with every re-solve started from the previous solution shifted to its
@@ -12,7 +14,9 @@ build is timed). Per re-solve: status, IPOPT iterations, solve time and the
 real-time factor (solve time over the duration of the motion it plans); per robot and
 start: the medians over the re-solves that ran (the first one, from the plan's own start,
 is the plan itself with the shifted start and is not counted), the failed re-solves and
-the replays' outcomes. Iterations do not
+the replays' outcomes. ``--between tvlqr`` tracks the latest solution with its TVLQR
+between re-solves instead of applying its controls open loop (the hopper, open-loop
+unstable, leaves its joint limits within one interval of open-loop controls). Iterations do not
 depend on the host; times and real-time factors do (the machine's load is recorded).
 """
 
@@ -42,14 +46,15 @@ CASES = {
 }
 
 
-def run(robot: str, start: str, planner: Planner) -> dict:
+def run(robot: str, start: str, planner: Planner, between: str = "open-loop") -> dict:
     fields, every, terrains = CASES[robot]
     model = get_robot(LEG).name if robot == "leg" else robot
     plan = planner.plan(PlanRequest(model=model, method="reference", start="cold", **fields))
     assert plan.success, plan.message
     replays = []
     for friction, height in terrains:
-        horizon = RecedingHorizon(plan, planner=planner, replan_every=every, start=start)
+        horizon = RecedingHorizon(plan, planner=planner, replan_every=every, start=start,
+                                   between=between)
         result = replay(plan, Terrain(friction=friction, height=height), controller=horizon)
         summary = horizon.summary()
         replays.append({"friction": friction, "height": height,
@@ -64,7 +69,7 @@ def run(robot: str, start: str, planner: Planner) -> dict:
     solves = [s for r in replays for s in r["per_solve"]
               if not (s["status"] == "success" and s["iterations"] == 0)]
     good = [s for s in solves if s["status"] == "success"]
-    return {"replan_every": every, "replays": replays,
+    return {"replan_every": every, "between": between, "replays": replays,
             "resolves": len(solves), "failed": len(solves) - len(good),
             "failed_statuses": sorted({s["status"] for s in solves} - {"success"}),
             "median_iterations": statistics.median(s["iterations"] for s in good)
@@ -77,6 +82,9 @@ def run(robot: str, start: str, planner: Planner) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--robots", nargs="+", default=list(CASES), choices=list(CASES))
+    ap.add_argument("--between", default="open-loop", choices=["open-loop", "tvlqr"],
+                    help="between re-solves: the latest solution's controls open loop, "
+                         "or tracked with its TVLQR")
     ap.add_argument("--output", default=str(result_path("mpc-starts.json")))
     args = ap.parse_args(argv)
     get_robot(LEG)
@@ -84,9 +92,9 @@ def main(argv=None) -> int:
     for robot in args.robots:
         planner = Planner()
         # every re-solve's NLP built before anything is timed (both starts use the same)
-        run(robot, "shifted", planner)
-        run(robot, "cold", planner)
-        out["robots"][robot] = {start: run(robot, start, planner)
+        run(robot, "shifted", planner, args.between)
+        run(robot, "cold", planner, args.between)
+        out["robots"][robot] = {start: run(robot, start, planner, args.between)
                                 for start in ("shifted", "cold")}
         for start, r in out["robots"][robot].items():
             print(f"{robot} {start}: {r['resolves']} re-solves, {r['failed']} failed, "

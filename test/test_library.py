@@ -436,3 +436,22 @@ def test_a_library_of_two_candidates_answers_the_cheaper_of_both_starts():
     assert answer.cost <= answer.start.alternative["cost"]
     assert answer.iterations == alone[chosen].iterations
     assert answer.start.alternative["iterations"] == alone[other].iterations
+
+
+@pytest.mark.heavy
+def test_a_refused_receding_horizon_resolve_records_why(block_reference):
+    """A simulated state the planner refuses (here the block 0.3 m inside the ground)
+    is a failed re-solve that names the field and the reason, in its record and in the
+    summary a replay reports; the previous controls are kept."""
+    from erm_planner.simulation.mpc import RecedingHorizon
+
+    plan, _ = block_reference
+    horizon = RecedingHorizon(plan, planner=Planner(), replan_every=25)
+    q, v = np.array(plan.q[0], dtype=float), np.array(plan.v[0], dtype=float)
+    q[1] -= 0.8                                         # z: deep below the ground
+    u = horizon.control(25, float(plan.time[25]), q, v)
+    (record,) = horizon.solves
+    assert record.status == "invalid_state" and record.iterations == 0
+    assert "initial_state" in record.message
+    assert horizon.summary()["per_solve"][0]["message"] == record.message
+    np.testing.assert_allclose(u, np.clip(plan.u[25], horizon._lower, horizon._upper), atol=0)

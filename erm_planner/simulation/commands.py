@@ -64,7 +64,8 @@ def _replay_command(args) -> int:
         for solve in r.mpc.get("per_solve", []):
             print(f"  re-solve at knot {solve['knot']}: {solve['status']}, "
                   f"{solve['iterations']} iterations, {solve['solve_time']:.3f} s, "
-                  f"real-time factor {solve['real_time_factor']:.3g}")
+                  f"real-time factor {solve['real_time_factor']:.3g}"
+                  + (f": {solve['message']}" if solve.get("message") else ""))
         for t, message in r.lcp_failures:
             print(f"  LCP failure at t={t:.4f} s: {message}")
     extra: dict = {}

@@ -51,6 +51,8 @@ class SolveRecord:
     solve_time: float
     horizon: float = 0.0
     start: str = ""
+    # why a re-solve failed or was refused (the planner's message), empty on success
+    message: str = ""
 
     @property
     def real_time_factor(self) -> float:
@@ -171,7 +173,7 @@ class RecedingHorizon:
             # the simulated state is not a start the planner accepts (a contact deeper in
             # the terrain the controller believes in than its tolerance): a failed
             # re-solve, the previous controls kept
-            self.solves.append(SolveRecord(k, exc.code.value, 0, 0.0, horizon, ""))
+            self.solves.append(SolveRecord(k, exc.code.value, 0, 0.0, horizon, "", str(exc)))
             self._failed, self._tracker = True, None
             guess["x"][:, 0] = state
             self._blocks = guess
@@ -181,7 +183,8 @@ class RecedingHorizon:
         self.solves.append(SolveRecord(k, str(getattr(result.status, "value", result.status)),
                                        int(sum(s.iterations for s in result.stages)),
                                        float(result.solve_time), horizon,
-                                       result.start.source))
+                                       result.start.source,
+                                       "" if result.success else result.message))
         self._failed = not result.success
         self._tracker = None
         if result.success:
@@ -207,7 +210,8 @@ class RecedingHorizon:
                 "solve_time": float(sum(s.solve_time for s in self.solves)),
                 "per_solve": [{"knot": s.knot, "status": s.status,
                                "iterations": s.iterations, "solve_time": s.solve_time,
-                               "real_time_factor": s.real_time_factor}
+                               "real_time_factor": s.real_time_factor,
+                               "message": s.message}
                               for s in self.solves]}
 
 
