@@ -47,6 +47,7 @@ import sys
 import time
 
 import numpy as np
+from benchlib import machine_info
 
 from erm_planner.library import PlanLibrary, family_of, request_features
 from erm_planner.planner import Planner, PlanRequest
@@ -440,16 +441,11 @@ def main(argv=None) -> int:
                          "worst case from the library and cold (run_hopper_101); to --output")
     args = ap.parse_args(argv)
     if args.hopper_101:
-        rows_101 = run_hopper_101()
-        with open(args.output, "w") as f:
-            json.dump({"machine": {"cpus": os.cpu_count(), "loadavg": os.getloadavg()},
-                       "hopper_101": rows_101}, f, indent=1, default=float)
+        _write(args.output, {"machine": machine_info(), "hopper_101": run_hopper_101()})
         return 0
     if args.erm_fallback:
-        rows = run_erm_fallback()
-        with open(args.output, "w") as f:
-            json.dump({"machine": {"cpus": os.cpu_count(), "loadavg": os.getloadavg()},
-                       "hopper_erm_fallback": rows}, f, indent=1, default=float)
+        _write(args.output, {"machine": machine_info(),
+                             "hopper_erm_fallback": run_erm_fallback()})
         return 0
     if args.summarize:
         for path in args.summarize:
@@ -463,11 +459,9 @@ def main(argv=None) -> int:
                         runs[f"{via}_summary"]["costlier"] = costlier_starts(
                             robot, runs["requests"], runs["cold"], runs[via])
                         print(robot, via, json.dumps(runs[f"{via}_summary"]))
-            with open(path, "w") as f:
-                json.dump(data, f, indent=1, default=float)
+            _write(path, data)
         return 0
-    out: dict = {"machine": {"cpus": os.cpu_count(), "loadavg": os.getloadavg()},
-                 "robots": {}}
+    out: dict = {"machine": machine_info(), "robots": {}}
     if os.path.exists(args.output):
         with open(args.output) as f:
             out["robots"] = json.load(f).get("robots", {})
@@ -498,10 +492,15 @@ def main(argv=None) -> int:
             runs["node_summary"] = summary(runs["cold"], runs["node"])
             print(json.dumps({robot: runs["node_summary"]}, indent=1), flush=True)
         out["robots"][robot] = runs
-        os.makedirs(os.path.dirname(args.output), exist_ok=True)
-        with open(args.output, "w") as f:
-            json.dump(out, f, indent=1, default=float)
+        _write(args.output, out)
     return 0
+
+
+def _write(path: str, data: dict) -> None:
+    """The result JSON (NaN kept as NaN: --cold-from and --summarize read it back)."""
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    with open(path, "w") as f:
+        json.dump(data, f, indent=1, default=float)
 
 
 if __name__ == "__main__":
