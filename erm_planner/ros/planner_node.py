@@ -242,6 +242,14 @@ class PlannerNode(Node):
         a module-level function, so that the worker process can unpickle it)."""
         super().__init__(NODE_NAME, **kwargs)
         self._destroyed = False
+        try:
+            self._start(defaults_file, planner, job_function)
+        except BaseException:
+            self._release_after_failed_start()
+            raise
+
+    def _start(self, defaults_file: str | None, planner: Planner | None,
+               job_function: JobFunction):
         yaml_file = defaults_file if defaults_file is not None else \
             package_config("planner.yaml")
         self._p = declare(self, PARAMETERS, load_yaml_parameters(NODE_NAME, yaml_file))
@@ -310,6 +318,20 @@ class PlannerNode(Node):
             f"action {self.resolve_topic_name('~/plan_trajectory')}, "
             f"queue_depth {self._p['queue_depth']}, solver isolation "
             f"{self._p['solver_isolation']}")
+
+    def _release_after_failed_start(self):
+        """A node that cannot start gives back what it made: its worker, its action
+        server and its rcl node. A node left to the garbage collector would, when
+        collected, unregister the /rosout publisher of a later node of the same name
+        (rcl keeps one per logger name), silencing that node's log on /rosout."""
+        self._destroyed = True
+        broker = getattr(self, "broker", None)
+        if broker is not None:
+            broker.stop()
+        action_server = getattr(self, "action_server", None)
+        if action_server is not None:
+            action_server.destroy()
+        Node.destroy_node(self)
 
     @property
     def solver(self):

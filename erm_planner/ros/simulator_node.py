@@ -173,6 +173,13 @@ class SimulatorNode(Node):
 
     def __init__(self, *, defaults_file: str | None = None, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
+        try:
+            self._start(defaults_file)
+        except BaseException:
+            self._release_after_failed_start()
+            raise
+
+    def _start(self, defaults_file: str | None):
         yaml_file = defaults_file if defaults_file is not None else \
             package_config("simulator.yaml")
         self._p = declare(self, PARAMETERS, load_yaml_parameters(NODE_NAME, yaml_file))
@@ -216,6 +223,20 @@ class SimulatorNode(Node):
             f"ready: replaying {self.plan_sub.topic_name} on frictions "
             f"{self._p['frictions']!r}, height offsets {self._p['height_offsets']!r}, "
             f"samples {self._p['samples']}; MCAP files in {self._p['output_dir']!r}")
+
+    def _release_after_failed_start(self):
+        """A node that cannot start gives back what it made (its replay worker, its live
+        view and its rcl node) rather than leaving them to the garbage collector, which
+        would unregister the /rosout publisher of a later node of the same name."""
+        replays = getattr(self, "_replays", None)
+        if replays is not None:
+            replays.stop()
+        for name in ("live_topics", "live"):
+            part = getattr(self, name, None)
+            if part is not None:
+                part.close()
+                setattr(self, name, None)
+        Node.destroy_node(self)
 
     def _log(self, level: str, text: str):
         logger = self.get_logger()

@@ -14,6 +14,7 @@ from starting, naming it. About 20 s in all.
 
 from __future__ import annotations
 
+import gc
 import tempfile
 from pathlib import Path
 
@@ -22,7 +23,9 @@ import pytest
 from action_msgs.msg import GoalStatus
 from erm_planner.message_yaml import message_from_yaml
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest, ReplayReport
+from rcl_interfaces.msg import Log
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 
 import erm_planner.robots as robots
 from erm_planner.planner import Planner
@@ -38,6 +41,9 @@ from support.ros_harness import Inbox, PlannerCalls
 # robots a test registers (descriptions loaded by the nodes it runs in this process) are
 # gone after it: conftest.robot_registry_restored
 pytestmark = pytest.mark.usefixtures("robot_registry_restored")
+ROSOUT_QOS = QoSProfile(depth=1000, history=QoSHistoryPolicy.KEEP_LAST,
+                        reliability=QoSReliabilityPolicy.RELIABLE,
+                        durability=QoSDurabilityPolicy.VOLATILE)
 
 LEG = str(config_dir() / "robots" / "leg.yaml")
 TIMEOUT = 120.0
@@ -190,3 +196,23 @@ def test_a_bad_robot_descriptions_entry_stops_the_node_naming_it(harness, node_t
     text = str(err.value)
     assert "robot_descriptions[1]" in text and "joint 'hip_pitch'" in text
     assert "not in the x-z plane" in text
+
+
+@pytest.mark.parametrize("node_type", [PlannerNode, SimulatorNode])
+def test_a_node_that_cannot_start_leaves_the_next_ones_log_on_rosout(harness, node_type):
+    """rcl keeps one /rosout publisher per logger name. A node whose start failed, were it
+    left to the garbage collector, would unregister that publisher when collected, and a
+    later node of its name would log nothing more on /rosout. It is released as its start
+    fails: the next node's lines still reach /rosout after the failed one is collected."""
+    logs = Inbox(harness.client, Log, "/rosout", ROSOUT_QOS)
+    with pytest.raises(ValueError) as failed:
+        node_type(context=harness.context, parameter_overrides=[
+            Parameter("robot_descriptions", value=[str(_short_dir() / "missing.yaml")])])
+    assert "robot_descriptions[0]" in str(failed.value)
+    node = harness.add(node_type(context=harness.context))
+    del failed                      # the failed node's last references (its traceback)
+    gc.collect()
+    line = f"{node_type.__name__} started after a failed start"
+    node.get_logger().info(line)
+    assert logs.wait_for(lambda m: m.name == node.get_name() and m.msg == line, 10.0), \
+        f"{node.get_name()}'s line did not reach /rosout"

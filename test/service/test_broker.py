@@ -256,7 +256,8 @@ def test_the_gains_are_computed_in_the_solver_worker_after_the_answer(planner):
         events.append(("gains", job.request_id, job.done.is_set()))
         gains_of[job.request_id] = (gains, why_not)
 
-    broker = RequestBroker(ProcessSolver(), queue_depth=2, on_answer=on_answer,
+    # room for all three jobs even before the worker takes the first one
+    broker = RequestBroker(ProcessSolver(), queue_depth=3, on_answer=on_answer,
                            on_gains=on_gains).start()
     try:
         jobs = []
