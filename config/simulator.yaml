@@ -24,6 +24,7 @@ erm_simulator:
     # mcap doctor --strict-message-order); replay: each replay written when simulated
     mcap_message_order: log_time
     joint_stops: false              # true: the joint limits are stops in the simulator's LCP
+    start_on_terrain: false         # true: each replay starts on the ground it replays
     bag_folder: false               # true: <output_dir>/<name>/<name>.mcap + metadata.yaml (rosbag2)
     # open-loop | tvlqr (the plan's time-varying LQR) | both (open and closed loop per terrain)
     controller: open-loop

@@ -132,6 +132,9 @@ class ReplaySettings:
     bag_folder: bool = False
     # the robot's joint limits as stops in the simulator's LCP (simulation/simulator.py)
     joint_stops: bool = False
+    # each replay starts on the ground it replays, not at the plan's first state
+    # (simulation/start.py)
+    start_on_terrain: bool = False
 
     def validate(self):
         for name in ("frictions", "height_offsets"):
@@ -313,7 +316,8 @@ class ReplayEngine:
                         gains = tvlqr(plan, model)
                     result = replay(plan, terrain, dt,
                                     controller=gains if controller == "tvlqr" else None,
-                                    joint_stops=s.joint_stops)
+                                    joint_stops=s.joint_stops,
+                                    start_on_terrain=s.start_on_terrain)
                 except Exception as exc:
                     batch.errors.append(f"replay {index} ({controller}) on "
                                         f"{terrain.label()}: {exc}")

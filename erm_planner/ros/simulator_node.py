@@ -133,6 +133,10 @@ PARAMETERS = [
     ParamSpec("joint_stops", False, "The robot's joint limits as stops in the simulator's "
               "contact LCP (semi-implicit integrator); false: a joint passes its limit and "
               "the replay's outcome is joint_limit."),
+    ParamSpec("start_on_terrain", False, "Start each replay on the ground it replays: the "
+              "plan's first state moved vertically so that its contacts on the planned "
+              "ground stand on the replayed ground (and its goal alike); false: the plan's "
+              "first state."),
     ParamSpec("bag_folder", False, "Record each plan into a rosbag2 bag folder "
               "<output_dir>/<name>/ (the .mcap and its metadata.yaml)."),
     ParamSpec("live_topics", True, "Publish each replay live on ROS topics while it is "
@@ -154,7 +158,8 @@ PARAMETERS = [
 SETTINGS_FIELDS = ("frictions", "height_offsets", "samples", "seed", "dt", "output_dir",
                    "record_mcap", "marker_period", "lane_spacing", "max_marker_lanes",
                    "frame_id", "replay_failed_plans", "mcap_chunk_size", "mcap_flush_period",
-                   "controller", "mcap_message_order", "bag_folder", "joint_stops")
+                   "controller", "mcap_message_order", "bag_folder", "joint_stops",
+                   "start_on_terrain")
 
 
 def settings_from(values: dict) -> ReplaySettings:

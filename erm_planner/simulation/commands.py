@@ -58,7 +58,8 @@ def _replay_command(args) -> int:
     results = replay_many(plan, terrains, dt=args.dt, workers=args.workers,
                           integrator=args.integrator, controller=args.closed_loop,
                           replan_every=args.replan_every, goal_tolerance=args.goal_tolerance,
-                          joint_stops=args.joint_stops)
+                          joint_stops=args.joint_stops,
+                          start_on_terrain=args.start_on_terrain)
     for r in results:
         print(r.summary())
         for solve in r.mpc.get("per_solve", []):
@@ -72,7 +73,8 @@ def _replay_command(args) -> int:
     if args.closed_loop:
         open_loop = replay_many(plan, terrains, dt=args.dt, workers=args.workers,
                                 integrator=args.integrator, goal_tolerance=args.goal_tolerance,
-                                joint_stops=args.joint_stops)
+                                joint_stops=args.joint_stops,
+                                start_on_terrain=args.start_on_terrain)
         print(loop_comparison(open_loop, results))
         extra = {"controller": args.closed_loop,
                  "open_loop_replays": [r.to_dict() for r in open_loop]}
@@ -83,7 +85,8 @@ def _replay_command(args) -> int:
                            "friction_sigma": friction_sigma, "height_sigma": height_sigma,
                            "friction_distribution": friction_law,
                            "height_distribution": height_law},
-        "dt": args.dt, "integrator": args.integrator})
+        "dt": args.dt, "integrator": args.integrator,
+        "start_on_terrain": args.start_on_terrain})
     print(f"outcomes over {len(results)} terrains (goal tolerance {args.goal_tolerance:g} m): "
           f"{outcome_summary(r.outcome for r in results)}")
     stats = error_stats([r.final_position_error for r in results])
@@ -173,5 +176,10 @@ def register(subparsers) -> None:
                    help="the robot's joint limits as stops in the simulator's LCP "
                         "(semi-implicit integrator); default: a joint passes its limit "
                         "and the replay is reported joint_limit")
+    p.add_argument("--start-on-terrain", action="store_true",
+                   help="start every replay on the ground it replays: the plan's first state "
+                        "moved vertically so that its contacts on the planned ground stand "
+                        "on the replayed ground, its goal alike (default: the plan's first "
+                        "state, feet inside raised ground, above lowered ground)")
     p.add_argument("--output", required=True, help="replay JSON path")
     p.set_defaults(func=_replay_command)

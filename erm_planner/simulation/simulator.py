@@ -649,6 +649,10 @@ class ReplayResult:
     stop_reason: str = ""
     stop_time: float = float("nan")
     joint_stops: bool = False           # the simulator had the joint limits as stops
+    # start_on_terrain: the vertical moves of the plan's first state ("start") and of
+    # its goal ("goal") onto the replayed ground (start.TerrainStart.to_dict); empty
+    # when the replay starts at the plan's first state
+    terrain_start: dict = field(default_factory=dict)
 
     ARRAYS = ("time", "q", "v", "u", "lambda_normal", "lambda_tangent", "gamma",
               "contact_distance", "lcp_residual", "lcp_pivots", "final_state", "goal_state")
@@ -738,7 +742,8 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
            simulator: Simulator | None = None, record_lcp: bool = False,
            integrator: str = "semi-implicit", controller=None,
            replan_every: int | None = None,
-           goal_tolerance: float = GOAL_TOLERANCE, joint_stops: bool = False) -> ReplayResult:
+           goal_tolerance: float = GOAL_TOLERANCE, joint_stops: bool = False,
+           start_on_terrain: bool = False) -> ReplayResult:
     """Replay ``plan``'s controls on ``terrain``: open loop, or closed loop around it.
 
     ``controller``: None or ``"open-loop"`` (the plan's controls held between knots),
@@ -748,8 +753,11 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
     :class:`~.mpc.RecedingHorizon` (``replan_every``: its re-solve interval in knots).
     Every result carries the tracking metrics (:func:`.tracking.tracking_metrics`).
 
-    Starts at the plan's first state and runs its whole horizon with the controls
-    held between knots; ``dt`` defaults to the plan's knot step and may be smaller
+    Starts at the plan's first state (with ``start_on_terrain``: that state moved
+    vertically so that its contacts standing on the planned ground stand on
+    ``terrain``, and the goal it is judged against moved alike: :mod:`.start`; the
+    moves are recorded in the result's ``terrain_start``) and runs its whole horizon
+    with the controls held between knots; ``dt`` defaults to the plan's knot step and may be smaller
     (not larger: a step longer than a knot interval would skip controls).
     ``integrator`` picks the simulator's (see :class:`Simulator`) unless
     ``simulator`` is given, and so does ``joint_stops`` (the joint limits as stops in
@@ -785,13 +793,16 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
         gains = tracking.tvlqr(plan, sim.model)
     control = gains.control if gains is not None else \
         horizon.control if horizon is not None else None
+    m = sim.model
+    q0 = np.asarray(plan.q[0], dtype=float)
+    goal = np.asarray(plan.request.goal_state, dtype=float)
+    moves: dict = {}
+    if start_on_terrain:
+        q0, goal, moves = _on_terrain(sim, plan, q0, goal, terrain)
     start = _time.perf_counter()
-    arrays = sim.simulate(plan.q[0], plan.v[0], plan.u, knot_times, terrain, dt, record_lcp,
+    arrays = sim.simulate(q0, plan.v[0], plan.u, knot_times, terrain, dt, record_lcp,
                           controller=control)
     wall = _time.perf_counter() - start
-    m = sim.model
-    goal = np.asarray(plan.request.goal_state,
-                      dtype=float)
     valid = np.flatnonzero(np.all(np.isfinite(arrays["q"]), axis=1))
     last = valid[-1]
     final = np.concatenate([arrays["q"][last], arrays["v"][last]])
@@ -807,6 +818,7 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
         final_position_error=error, joint_limit_violation=violation, plan=plan_info(plan),
         coordinate_names=list(m.coordinate_names), contact_names=list(m.contact_names),
         wall_time=wall, integrator=sim.integrator, joint_stops=sim.joint_stops,
+        terrain_start=moves,
         controller="tvlqr" if gains is not None else "mpc" if horizon is not None
         else "open-loop", **arrays)
     verdict = judge(m, arrays["time"], arrays["q"], terrain, goal[:m.nq], plan.q,
@@ -822,6 +834,22 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
         result.lcp_problems = extra["lcp_problems"]      # type: ignore[attr-defined]
         result.lcp_solutions = extra["lcp_solutions"]    # type: ignore[attr-defined]
     return result
+
+
+def _on_terrain(sim: Simulator, plan, q0: np.ndarray, goal: np.ndarray, terrain: Terrain
+                ) -> tuple[np.ndarray, np.ndarray, dict]:
+    """The start configuration and the goal state moved onto ``terrain`` (:mod:`.start`),
+    and the record of both moves."""
+    from .start import terrain_start
+    m = sim.model
+    planned = nominal_terrain(plan.request)
+    moves = {}
+    for key, q in (("start", q0), ("goal", goal[:m.nq])):
+        gap = sim.contact_distance(q, planned.height, planned)
+        moves[key] = terrain_start(m, q, gap, planned, terrain)
+    goal = goal.copy()
+    goal[:m.nq] = moves["goal"].apply(m, goal[:m.nq])
+    return moves["start"].apply(m, q0), goal, {k: v.to_dict() for k, v in moves.items()}
 
 
 def step_defects(plan, integrator: str = "implicit",
@@ -858,7 +886,8 @@ def step_defects(plan, integrator: str = "implicit",
 
 
 def _replay_serial(plan, terrains, dt, integrator, controller, replan_every,
-                   goal_tolerance=GOAL_TOLERANCE, joint_stops=False) -> list[ReplayResult]:
+                   goal_tolerance=GOAL_TOLERANCE, joint_stops=False,
+                   start_on_terrain=False) -> list[ReplayResult]:
     """``plan`` on each terrain in this process; a ``"tvlqr"`` controller's gains are
     computed once for all of them."""
     if controller == "tvlqr":
@@ -866,17 +895,19 @@ def _replay_serial(plan, terrains, dt, integrator, controller, replan_every,
         controller = tvlqr(plan, get_simulator(register_plan_robot(plan), integrator).model)
     return [replay(plan, t, dt, integrator=integrator, controller=controller,
                    replan_every=replan_every, goal_tolerance=goal_tolerance,
-                   joint_stops=joint_stops) for t in terrains]
+                   joint_stops=joint_stops, start_on_terrain=start_on_terrain)
+            for t in terrains]
 
 
 def _replay_chunk(plan_dict: dict, terrains: list[dict], dt, integrator="semi-implicit",
                   controller=None, replan_every=None, goal_tolerance=GOAL_TOLERANCE,
-                  joint_stops=False):
+                  joint_stops=False, start_on_terrain=False):
     from ..result import PlanResult
     plan = PlanResult.from_dict(plan_dict)
     return [r.to_dict() for r in _replay_serial(plan, [Terrain.from_dict(t) for t in terrains],
                                                 dt, integrator, controller, replan_every,
-                                                goal_tolerance, joint_stops)]
+                                                goal_tolerance, joint_stops,
+                                                start_on_terrain)]
 
 
 def replay_many(plan, terrains: Sequence[Terrain], dt: float | None = None,
@@ -884,18 +915,19 @@ def replay_many(plan, terrains: Sequence[Terrain], dt: float | None = None,
                 controller: str | None = None,
                 replan_every: int | None = None,
                 goal_tolerance: float = GOAL_TOLERANCE,
-                joint_stops: bool = False) -> list[ReplayResult]:
+                joint_stops: bool = False,
+                start_on_terrain: bool = False) -> list[ReplayResult]:
     """Replay ``plan`` on every terrain; ``workers > 1`` spreads them over processes.
 
     ``controller`` as :func:`replay` (a name: the gains are computed once per process);
-    ``goal_tolerance`` (m) and ``joint_stops`` as :func:`replay`.
+    ``goal_tolerance`` (m), ``joint_stops`` and ``start_on_terrain`` as :func:`replay`.
 
     The results are in the order of ``terrains`` and do not depend on ``workers``.
     """
     terrains = list(terrains)
     if workers is None or workers <= 1 or len(terrains) <= 1:
         return _replay_serial(plan, terrains, dt, integrator, controller, replan_every,
-                              goal_tolerance, joint_stops)
+                              goal_tolerance, joint_stops, start_on_terrain)
     import multiprocessing
 
     workers = min(int(workers), len(terrains))
@@ -905,7 +937,7 @@ def replay_many(plan, terrains: Sequence[Terrain], dt: float | None = None,
                              mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = [pool.submit(_replay_chunk, plan_dict, [t.to_dict() for t in c], dt,
                                integrator, controller, replan_every, goal_tolerance,
-                               joint_stops) for c in chunks]
+                               joint_stops, start_on_terrain) for c in chunks]
         parts = [f.result() for f in futures]
     out: list = [None] * len(terrains)
     for i, part in enumerate(parts):

@@ -54,6 +54,7 @@ def _study_command(args) -> int:
         max_solve_time=args.max_solve_time, erm_weight=args.erm_weight,
         contact_handling=args.contact_handling, formulation=args.formulation,
         closed_loop=args.closed_loop, joint_stops=args.joint_stops,
+        start_on_terrain=args.start_on_terrain,
         distribution=args.distribution,
         sample_distribution=args.sample_distribution, library=args.library,
         library_mb=args.library_mb, start=args.start,
@@ -168,6 +169,9 @@ def register(subparsers) -> None:
     s.add_argument("--joint-stops", action="store_true",
                    help="the robot's joint limits as stops in the replays' simulator "
                         "(see erm-plan replay --help)")
+    s.add_argument("--start-on-terrain", action="store_true",
+                   help="start every replay on the ground it replays (see erm-plan "
+                        "replay --help)")
     s.add_argument("--distribution", choices=sorted(DISTRIBUTIONS), default=None,
                    help="law of the uncertain height and friction: of every plan's ERM "
                         "terms and of the --samples terrains (default: the scenario's, "

@@ -129,6 +129,9 @@ class StudyConfig:
     formulation: str | None = None
     closed_loop: bool = False             # also replay under the plans' TVLQR
     joint_stops: bool = False             # the joint limits as stops in the replays
+    # each replay starts on the ground it replays (simulation/start.py), not at the
+    # plan's first state
+    start_on_terrain: bool = False
     # law of the uncertain height and friction of every plan (its ERM terms) and of the
     # sampled terrains; sample_distribution: of the sampled terrains only (None: the
     # plans'), to measure a plan against terrains of another law. None: the scenario's
@@ -293,12 +296,14 @@ def _in_dask_worker() -> bool:
 
 def replay_task(plan: dict, terrains: list, dt: float | None,
                 integrator: str = "semi-implicit", closed_loop: bool = False,
-                joint_stops: bool = False) -> list:
+                joint_stops: bool = False, start_on_terrain: bool = False) -> list:
     """Replay one plan on terrains (dicts); returns ReplayResult dicts.
 
     ``closed_loop``: each dict also carries, under ``"closed_loop"``, the replay on the
     same terrain under the plan's TVLQR; ``joint_stops``: the joint limits as stops in
-    the simulator (:class:`~erm_planner.simulation.simulator.Simulator`)."""
+    the simulator (:class:`~erm_planner.simulation.simulator.Simulator`);
+    ``start_on_terrain``: each replay starts on its terrain
+    (:func:`~erm_planner.simulation.simulator.replay`)."""
     from ..result import PlanResult
     from ..simulation.simulator import replay
     from ..simulation.tracking import tvlqr
@@ -308,10 +313,12 @@ def replay_task(plan: dict, terrains: list, dt: float | None,
     out = []
     for t in terrains:
         terrain = Terrain.from_dict(t)
-        r = replay(p, terrain, dt, integrator=integrator, joint_stops=joint_stops).to_dict()
+        r = replay(p, terrain, dt, integrator=integrator, joint_stops=joint_stops,
+                   start_on_terrain=start_on_terrain).to_dict()
         if gains is not None:
             r["closed_loop"] = replay(p, terrain, dt, integrator=integrator,
-                                      controller=gains, joint_stops=joint_stops).to_dict()
+                                      controller=gains, joint_stops=joint_stops,
+                                      start_on_terrain=start_on_terrain).to_dict()
         out.append(r)
     return out
 
@@ -456,7 +463,7 @@ def run_study(config: StudyConfig, output: str | os.PathLike | None = None,
             for j, part in enumerate(parts):
                 pending[engine.submit(replay_task, plan_dict, part, config.dt,
                                       config.integrator, config.closed_loop,
-                                      config.joint_stops)] = \
+                                      config.joint_stops, config.start_on_terrain)] = \
                     ("replay", label, j, len(parts))
 
         ref_future = engine.submit(plan_task, reference_req, None,
@@ -703,6 +710,8 @@ def study_command(config: StudyConfig, output) -> str:
         parts.append("--closed-loop")
     if config.joint_stops:
         parts.append("--joint-stops")
+    if config.start_on_terrain:
+        parts.append("--start-on-terrain")
     if not config.worst_case:
         parts.append("--no-worst-case")
     if config.scheduler:

@@ -112,6 +112,11 @@ def test_perturbation_parameters(harness, reference_plan, tmp_path):
     assert "stops" in node.describe_parameters(["joint_stops"])[0].description
     assert set_one("joint_stops", True).successful
     assert settings_from(node._p).joint_stops is True
+    # the start on the replayed ground: a boolean with a descriptor, off by default
+    assert node.get_parameter("start_on_terrain").value is False
+    assert "ground" in node.describe_parameters(["start_on_terrain"])[0].description
+    assert set_one("start_on_terrain", True).successful
+    assert settings_from(node._p).start_on_terrain is True
 
     plan = conv.result_from_trajectory(msg)
     plan.request.friction_sigma = 0.1
