@@ -18,7 +18,12 @@ erm_planner/simulation/outcomes.py) is counted per plan and controller; the JSON
 the counts, success rates, final errors and, for MPC, its re-solves (count, failures,
 IPOPT iterations, solve time), and per plan its ``step_defect`` (one simulator step
 from each knot against the plan's next knot, :func:`~erm_planner.simulation.simulator.
-step_defects`: where plan and simulation part).
+step_defects`: where plan and simulation part). With ``--start-on-terrain`` every replay
+starts on the ground it replays (the plan's first state moved vertically so that its
+standing contacts stand on it, the goal alike: erm_planner/simulation/start.py) instead
+of at the plan's first state; each plan's row then records the moves per terrain
+(``start_shift``, ``start_note``). MPC cells list every re-solve (``per_solve``: knot,
+status, iterations, solve time, real-time factor, the planner's message on a failure).
 """
 
 from __future__ import annotations
@@ -66,7 +71,8 @@ def _plans(model: str, sigmas, integrator: str, plans_dir: str | None) -> dict:
     return dict(study.plans)
 
 
-def _replays(plan, controller: str, terrains, integrator, dt, replan_every):
+def _replays(plan, controller: str, terrains, integrator, dt, replan_every,
+             start_on_terrain=False):
     results = []
     gains = {"tvlqr": lambda: tvlqr(plan), "tvlqr-schedule": lambda: tvlqr(plan, switching=False)}
     made = gains[controller]() if controller in gains else None
@@ -75,7 +81,8 @@ def _replays(plan, controller: str, terrains, integrator, dt, replan_every):
             RecedingHorizon(plan, replan_every=replan_every) if controller == "mpc" else \
             RecedingHorizon(plan, replan_every=replan_every, between="tvlqr",
                             fallback="tvlqr") if controller == "mpc-tvlqr" else None
-        results.append(replay(plan, terrain, dt=dt, integrator=integrator, controller=c))
+        results.append(replay(plan, terrain, dt=dt, integrator=integrator, controller=c,
+                              start_on_terrain=start_on_terrain))
     return results
 
 
@@ -90,6 +97,9 @@ def main(argv=None) -> None:
     parser.add_argument("--plans", default=None, help="a study's plans/ folder to reuse")
     parser.add_argument("--save-plans", default=None,
                         help="write the plans made here to this folder (for --plans)")
+    parser.add_argument("--start-on-terrain", action="store_true",
+                        help="start each replay on the ground it replays, not at the "
+                             "plan's first state")
     parser.add_argument("--output", default=str(result_path("closed-loop-outcomes.json")))
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
@@ -109,7 +119,8 @@ def main(argv=None) -> None:
     mpc_robots = {m for m in args.mpc.split(",") if m}
     data: dict = {"command": " ".join(["bench/closed_loop_outcomes.py", *argv]),
                   "host": machine_info(), "goal_tolerance": GOAL_TOLERANCE,
-                  "robots": {}}
+                  "start_on_terrain": args.start_on_terrain,
+                  "replan_every": args.replan_every, "robots": {}}
     for model, (sigmas, heights, integrator, fraction) in robots.items():
         start = time.monotonic()
         plans = _plans(model, sigmas, integrator, args.plans)
@@ -138,7 +149,11 @@ def main(argv=None) -> None:
                     continue
                 t0 = time.monotonic()
                 results = _replays(plan, controller, terrains, integrator, h * fraction,
-                                   args.replan_every)
+                                   args.replan_every, args.start_on_terrain)
+                if args.start_on_terrain and "start_shift" not in row:
+                    moves = [r.terrain_start["start"] for r in results]
+                    row["start_shift"] = [m["shift"] for m in moves]
+                    row["start_note"] = [m["note"] for m in moves]
                 outcomes = [r.outcome for r in results]
                 err = error_stats([r.final_position_error for r in results])
                 cell = {"outcomes": outcome_counts(outcomes),
@@ -152,6 +167,7 @@ def main(argv=None) -> None:
                                    for k in ("solves", "failures", "iterations")}
                     cell["mpc"]["solve_time"] = float(np.sum([r.mpc["solve_time"]
                                                               for r in results]))
+                    cell["mpc"]["per_solve"] = [r.mpc["per_solve"] for r in results]
                 row[controller] = cell
                 print(f"{model} {label} {controller}: {cell['outcomes']} "
                       f"({cell['wall_time']:.1f} s)", flush=True)
