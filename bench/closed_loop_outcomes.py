@@ -94,6 +94,9 @@ def main(argv=None) -> None:
     parser.add_argument("--mpc", default="config/robots/leg.yaml",
                         help="comma list of the robots also replayed under MPC")
     parser.add_argument("--replan-every", type=int, default=4)
+    parser.add_argument("--controllers", default=",".join(CONTROLLERS),
+                        help=f"comma list of the controllers replayed (default all: "
+                             f"{','.join(CONTROLLERS)})")
     parser.add_argument("--plans", default=None, help="a study's plans/ folder to reuse")
     parser.add_argument("--save-plans", default=None,
                         help="write the plans made here to this folder (for --plans)")
@@ -117,6 +120,10 @@ def main(argv=None) -> None:
             fraction = float(parts[4]) if len(parts) > 4 else base[3]
             robots[model] = (sigmas, heights, integrator, fraction)
     mpc_robots = {m for m in args.mpc.split(",") if m}
+    controllers = [c for c in args.controllers.split(",") if c]
+    unknown = sorted(set(controllers) - set(CONTROLLERS))
+    if unknown:
+        parser.error(f"--controllers: unknown {unknown}; expected some of {list(CONTROLLERS)}")
     data: dict = {"command": " ".join(["bench/closed_loop_outcomes.py", *argv]),
                   "host": machine_info(), "goal_tolerance": GOAL_TOLERANCE,
                   "start_on_terrain": args.start_on_terrain,
@@ -144,7 +151,7 @@ def main(argv=None) -> None:
                          "step_defect": {"max": defects["max"], "knot": defects["knot"],
                                          "median": defects["median"],
                                          "failures": len(defects["failures"])}}
-            for controller in CONTROLLERS:
+            for controller in controllers:
                 if controller.startswith("mpc") and model not in mpc_robots:
                     continue
                 t0 = time.monotonic()
