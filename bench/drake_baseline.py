@@ -161,14 +161,15 @@ class Case:
     def __init__(self, planner, request, warm_start=None):
         from erm_planner.optimization.treatments import get_contact_handling
         from erm_planner.request import resolve_request
+        from erm_planner.solve_plan import Start
 
         self.planner, self.request, self.warm_start = planner, request, warm_start
         req = resolve_request(request)
         self.req = req
         model = planner.model(req.model)
-        usable_warm = warm_start is not None
-        stages = req.plan.stages_for(from_plan=usable_warm, stored=False,
-                                     same_handling=False, method=req.method)
+        start = Start.given(warm_start, req.knots) if warm_start is not None \
+            else Start.cold()
+        stages = req.plan.stages_for(start, req.method)
         if len(stages) != 1:
             raise SystemExit(f"drake_baseline: {request.model} {request.method} has "
                              f"{len(stages)} stages; only single-stage cases are mirrored")

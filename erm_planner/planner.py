@@ -22,8 +22,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .diagnostics import contact_diagnostics, weight_scale
-from .library import (SOURCE_COLD, SOURCE_LIBRARY, SOURCE_PLAN, PlanLibrary, StartReport,
-                      mapped_iterate)
+from .library import PlanLibrary, StartReport
 from .optimization.solver import (CachedSolver, IterationInfo, SolveOutcome, SolverCache,
                                   SolverTooLarge, estimated_solver_bytes)
 from .optimization.transcription import Iterate, transcription_of
@@ -33,7 +32,7 @@ from .robots import RobotModel, get_robot, robot_names
 from .request import InvalidRequestError, PlanRequest, ResolvedRequest, resolve_request
 from .result import PlanResult, StageReport
 from .scenario import Scenario
-from .solve_plan import FALLBACK_STAGE_PREFIX, Stage
+from .solve_plan import FALLBACK_STAGE_PREFIX, Stage, Start
 
 # the label prefix of a plan's stages solved without the actuator bounds, before the plan
 # went beyond a limit and was solved again with them (Planner.plan)
@@ -97,14 +96,6 @@ class Planner:
         return get_robot(name).model()
 
     # -- stages ---------------------------------------------------------------------
-    @staticmethod
-    def _stages_from(req: ResolvedRequest, start: _Start) -> list[Stage]:
-        """The stages of ``req``'s solve plan that ``start`` runs (SolvePlan.stages_for)."""
-        return req.plan.stages_for(
-            from_plan=start.kind != SOURCE_COLD,
-            stored=start.kind in (SOURCE_LIBRARY, SOURCE_PLAN) and start.mapped,
-            same_handling=start.same_handling, method=req.method)
-
     def _solver(self, model: RobotModel, req: ResolvedRequest, stage: Stage,
                 options: dict) -> CachedSolver:
         """The cached solver of ``stage``'s NLP shape with ``options``."""
@@ -204,10 +195,11 @@ class Planner:
         Where the solve starts (``result.start`` says which, :class:`StartReport`):
 
         * ``warm_start`` (a converged plan of the same knots, or an :class:`Iterate`):
-          from that point, as given (an ERM plan then skips its reference);
+          from that point, as given (``Start.given``: an ERM plan then skips its
+          reference);
         * ``start_plan`` (a plan of the same robot, e.g. a receding-horizon solve's
-          shifted previous plan): mapped onto the request (library.mapped_iterate) and
-          solved through the stages a stored plan needs (``library.stages``);
+          shifted previous plan): mapped onto the request and solved through the stages
+          a stored plan needs (``Start.stored_plan``, the scenario's ``library.stages``);
         * else by the request's ``start``: ``library`` from the nearest plan of the
           planner's library, falling back to the cold chain (and saying so) when there
           is none or its solve does not converge; ``cold`` from the initial guess;
@@ -219,14 +211,9 @@ class Planner:
             resolve_request(request, scenario)
         run = _Runner(self, req, on_progress, should_stop)
         if warm_start is not None:
-            iterate = _usable_iterate(warm_start, req.knots)
-            result = run(_Start(SOURCE_PLAN, iterate) if iterate is not None
-                         else _Start(SOURCE_COLD))
-            result.start.note = "" if iterate is not None else \
-                "the given warm start is not usable (failed, or other knots): solved cold"
+            result = run(Start.given(warm_start, req.knots))
         elif start_plan is not None:
-            result = run(_Start(SOURCE_PLAN, mapped_iterate(start_plan, req), mapped=True,
-                                same_handling=_same_handling(start_plan.request, req)))
+            result = run(Start.stored_plan(start_plan, req))
         else:
             result = self._plan_from_library(req, run)
         result.start.mode = req.start
@@ -239,18 +226,16 @@ class Planner:
         matches = self.library.starts_for(req, self.library.candidates) \
             if self.library is not None and req.start != "cold" else []
         if not matches:
-            result = run(_Start(SOURCE_COLD))
-            if req.start != "cold":
-                result.start.note = ("the planner has no plan library" if self.library is None
-                                     else "no library plan of this robot and scenario")
-            return result
+            return run(Start.cold("" if req.start == "cold" else
+                                  "the planner has no plan library" if self.library is None
+                                  else "no library plan of this robot and scenario"))
         entry, distance = matches[0]
         from_library = self._plan_from_entries(req, run, matches)
         if req.start == "library" and from_library.success:
             return from_library
         if not run.time_left():
             return from_library
-        cold = run(_Start(SOURCE_COLD))
+        cold = run(Start.cold())
         if not from_library.success:
             cold.start.note = (f"the start from library entry {entry.id} (distance "
                                f"{distance:.3g}) ended {from_library.status.value} "
@@ -278,9 +263,8 @@ class Planner:
         for entry, distance in matches:
             if tries and not run.time_left():
                 break
-            tries.append(run(_Start(SOURCE_LIBRARY, mapped_iterate(entry.plan, req),
-                                    mapped=True, entry=entry.id, distance=distance,
-                                    same_handling=_same_handling(entry.plan.request, req))))
+            tries.append(run(Start.stored_plan(entry.plan, req, entry=entry.id,
+                                               distance=distance)))
         converged = [r for r in tries if r.success]
         if len(tries) == 1 or not converged:
             return tries[0]
@@ -292,7 +276,7 @@ class Planner:
                       f"{r.iterations} iterations" for r in others)
         return answer
 
-    def _plan_within_limits(self, req: ResolvedRequest, start: _Start, *,
+    def _plan_within_limits(self, req: ResolvedRequest, start: Start, *,
                             on_progress: Callable[[Progress], None] | None = None,
                             should_stop: Callable[[], bool] | None = None) -> PlanResult:
         """Solve ``req`` from ``start`` within its actuator limits (``control_limits``).
@@ -342,7 +326,7 @@ class Planner:
                            + f" ({bounded.solver_status})")
         return bounded
 
-    def _plan_once(self, req: ResolvedRequest, start: _Start, *,
+    def _plan_once(self, req: ResolvedRequest, start: Start, *,
                    on_progress: Callable[[Progress], None] | None = None,
                    should_stop: Callable[[], bool] | None = None,
                    control_limits: list | None = None,
@@ -359,7 +343,7 @@ class Planner:
         deadline = started + req.max_solve_time if req.max_solve_time > 0 else None
 
         iterate = start.iterate
-        stages = self._stages_from(req, start)
+        stages = req.plan.stages_for(start, req.method)
         if iterate is None:
             iterate = Iterate(self.initial_guess(model, req, stages[0].friction))
         blocks = iterate.blocks
@@ -436,8 +420,8 @@ class Planner:
         result = self._result(req, model, solver,
                               self._parameters(solver.transcription, req, last), outcome,
                               reports, time.monotonic() - started, multipliers)
-        result.start = StartReport(source=start.kind, entry=start.entry,
-                                   distance=start.distance)
+        result.start = StartReport(source=start.source, entry=start.entry,
+                                   distance=start.distance, note=start.note)
         result.message = f"{UNSETTLED_FEASIBILITY} ({unsettled})" if unsettled \
             else result.message
         return result
@@ -536,21 +520,6 @@ def _pick(value, default):
     return default if value is None else value
 
 
-@dataclass
-class _Start:
-    """Where one solve starts: ``kind`` (library.SOURCE_*), its point (None: the initial
-    guess), whether that point was mapped from a stored plan (so the stages a stored
-    plan needs apply), whether that plan is of the request's method and contact
-    handling, and the library entry with its distance."""
-
-    kind: str
-    iterate: Iterate | None = None
-    mapped: bool = False
-    same_handling: bool = False
-    entry: str = ""
-    distance: float = float("nan")
-
-
 class _Runner:
     """One request's solves from one start or another, sharing its time limit."""
 
@@ -564,7 +533,7 @@ class _Runner:
         return not stopped and (self.req.max_solve_time <= 0
                                 or self.used < self.req.max_solve_time)
 
-    def __call__(self, start: _Start) -> PlanResult:
+    def __call__(self, start: Start) -> PlanResult:
         req = self.req
         if req.max_solve_time > 0 and self.used > 0:
             req = dataclasses.replace(req, max_solve_time=max(
@@ -576,30 +545,12 @@ class _Runner:
         return result
 
 
-def _same_handling(a, b) -> bool:
-    """Whether requests ``a`` and ``b`` (ResolvedRequest) plan with the same method and
-    contact handling."""
-    return (a.method, a.contact_handling) == (b.method, b.contact_handling)
-
-
 def _alternative(result: PlanResult) -> dict:
     """What an answer reports of the start it did not answer with."""
     return {"source": result.start.source, "entry": result.start.entry,
             "status": result.status.value, "solver_status": result.solver_status,
             "cost": result.cost, "iterations": result.iterations,
             "solve_time": result.solve_time}
-
-
-def _usable_iterate(warm_start: PlanResult | Iterate | None, knots: int) -> Iterate | None:
-    """The warm start as an Iterate, or None when there is none to use: a failed plan, or
-    one with another number of knots."""
-    if isinstance(warm_start, PlanResult):
-        if not warm_start.success or warm_start.q is None:
-            return None
-        warm_start = warm_start.iterate()
-    if warm_start is None or warm_start.knots != knots:
-        return None
-    return warm_start
 
 
 _DEFAULT_PLANNER: Planner | None = None

@@ -16,8 +16,12 @@ reads a plan knows exactly how it was solved.
 * :class:`SolvePlan`: the problem, the method's chain of stages (the reference part
   marked), the polish a final stage gets when its point misses the strict
   complementarity, and the ERM chain's second try. :meth:`SolvePlan.stages_for` is the
-  one rule of which stages a start runs (the initial guess, a given warm start, a
-  stored plan of the library).
+  one rule of which stages a start runs.
+* :class:`Start`: where one solve starts: the initial guess (:meth:`Start.cold`), a
+  converged plan of the request's knots given as it is (:meth:`Start.given`), or a
+  stored plan mapped onto the request (:meth:`Start.stored_plan`: a library entry, a
+  receding-horizon re-solve's shifted plan). The planner makes one, asks the plan for
+  its stages and runs them.
 
 IPOPT options are layered in :func:`layered_options` only (later wins): the library's
 defaults (optimization.solver.DEFAULT_SOLVER_OPTIONS), the scenario's ``solver``, the
@@ -31,9 +35,11 @@ request's own ``solver_options`` (the one plan's choice).
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
-from .optimization.transcription import ProblemShape
+from .library import SOURCE_COLD, SOURCE_LIBRARY, SOURCE_PLAN, mapped_iterate
+from .optimization.transcription import Iterate, ProblemShape
 from .optimization.treatments import CONTACT_HANDLINGS, get_contact_handling, handlings_for
 
 # IPOPT's option to start from given multipliers as well as from a given point
@@ -150,19 +156,17 @@ class SolvePlan:
     stored_plan_stages: str = "final"
     version: int = PLAN_VERSION
 
-    def stages_for(self, *, from_plan: bool, stored: bool, same_handling: bool,
-                   method: str) -> list[Stage]:
-        """The stages a start runs: from the initial guess (``from_plan`` False) the
-        whole chain; from a given plan an ERM plan skips its reference; from a stored
-        plan (``stored``: mapped from the library or a receding-horizon re-solve's
-        shifted plan) also, and with ``stored_plan_stages: final`` only the chain's last
-        stage runs (of an ERM chain only when the stored plan is of the same contact
-        handling)."""
+    def stages_for(self, start: Start, method: str) -> list[Stage]:
+        """The stages ``start`` runs of this plan of a ``method`` request: from the
+        initial guess the whole chain; from a given plan an ERM plan skips its
+        reference; from a stored plan also, and with ``stored_plan_stages: final`` only
+        the chain's last stage runs (of an ERM chain only when the stored plan is of
+        the same method and contact handling)."""
         stages = list(self.stages)
-        if from_plan and method == "erm":
+        if start.iterate is not None and method == "erm":
             stages = [s for s in stages if not s.reference]
-        if stored and self.stored_plan_stages == "final" and (method != "erm"
-                                                              or same_handling):
+        if start.stored and self.stored_plan_stages == "final" and (
+                method != "erm" or start.same_handling):
             return stages[-1:]
         return stages
 
@@ -187,6 +191,60 @@ class SolvePlan:
                              f"({PLAN_VERSION})")
         return cls(problem=Problem(**data.pop("problem")),
                    stages=tuple(Stage.from_dict(s) for s in data.pop("stages")), **data)
+
+
+# why a given warm start was set aside (Start.given)
+UNUSABLE_WARM_START = "the given warm start is not usable (failed, or other knots): solved cold"
+
+
+@dataclass(frozen=True)
+class Start:
+    """Where one solve starts (see the module's docstring), as its answer reports it.
+
+    ``source``: library.SOURCE_* (cold, a plan the caller gave, a library entry).
+    ``iterate``: the start point (None: the scenario's initial guess). ``stored``: the
+    point is a stored plan mapped onto the request (library.mapped_iterate), not a
+    converged plan of the request's own knots taken as it is. ``same_handling``: that
+    stored plan is of the request's method and contact handling. ``entry``,
+    ``distance``: the library entry and library.request_distance to it. ``note``: why
+    the start is not the one asked for ("" when it is).
+    """
+
+    source: str = SOURCE_COLD
+    iterate: Iterate | None = None
+    stored: bool = False
+    same_handling: bool = False
+    entry: str = ""
+    distance: float = math.nan
+    note: str = ""
+
+    @classmethod
+    def cold(cls, note: str = "") -> Start:
+        """From the scenario's initial guess: the whole chain."""
+        return cls(note=note)
+
+    @classmethod
+    def given(cls, warm_start, knots: int) -> Start:
+        """From ``warm_start`` (a PlanResult or an Iterate) as it is; cold, saying so,
+        when it is not usable: a failed plan, or one of other knots than ``knots``."""
+        if warm_start is not None and not isinstance(warm_start, Iterate):  # a PlanResult
+            warm_start = warm_start.iterate() \
+                if warm_start.success and warm_start.q is not None else None
+        if warm_start is None or warm_start.knots != knots:
+            return cls.cold(UNUSABLE_WARM_START)
+        return cls(SOURCE_PLAN, warm_start)
+
+    @classmethod
+    def stored_plan(cls, plan, req, entry: str = "",
+                    distance: float = math.nan) -> Start:
+        """From ``plan`` (a converged PlanResult of the same robot) mapped onto ``req``
+        (a ResolvedRequest): a library entry's when ``entry`` names it, else a plan the
+        caller gave (a receding-horizon re-solve's shifted plan)."""
+        stored = plan.request
+        return cls(SOURCE_LIBRARY if entry else SOURCE_PLAN, mapped_iterate(plan, req),
+                   stored=True, entry=entry, distance=distance,
+                   same_handling=(stored.method, stored.contact_handling)
+                   == (req.method, req.contact_handling))
 
 
 def _with_options(stage: Stage, label: str, options: dict) -> Stage:

@@ -8,8 +8,10 @@ import pytest
 from erm_planner.library import PlanLibrary
 from erm_planner.planner import Planner, PlanRequest
 from erm_planner.request import ResolvedRequest, resolve_request
-from erm_planner.solve_plan import (DEFAULT_SOLVER_OPTIONS, WARM_START_INIT_POINT, SolvePlan,
-                                    Stage, layered_options)
+from erm_planner.outcome import Outcome
+from erm_planner.solve_plan import (DEFAULT_SOLVER_OPTIONS, UNUSABLE_WARM_START,
+                                    WARM_START_INIT_POINT, SolvePlan, Stage, Start,
+                                    layered_options)
 
 KNOTS = 11
 
@@ -39,18 +41,46 @@ def test_the_plan_is_typed_frozen_and_survives_json():
 
 
 def test_the_start_rule_is_the_plans():
-    req = resolve_request(PlanRequest(model="block", method="erm", friction_sigma=0.1))
+    planner = Planner()
+    near = PlanRequest(model="block", method="erm", friction_sigma=0.1, knots=KNOTS)
+    req = resolve_request(near)
     plan = req.plan
-    cold = plan.stages_for(from_plan=False, stored=False, same_handling=False, method="erm")
-    warm = plan.stages_for(from_plan=True, stored=False, same_handling=False, method="erm")
-    other = plan.stages_for(from_plan=True, stored=True, same_handling=False, method="erm")
-    same = plan.stages_for(from_plan=True, stored=True, same_handling=True, method="erm")
+    erm = planner.plan(near)
+    reference = planner.plan(PlanRequest(model="block", method="reference", knots=KNOTS))
+    assert erm.success and reference.success
+    cold = plan.stages_for(Start.cold(), "erm")
+    warm = plan.stages_for(Start.given(erm, KNOTS), "erm")
+    other = plan.stages_for(Start.stored_plan(reference, req), "erm")
+    same = plan.stages_for(Start.stored_plan(erm, req), "erm")
     assert cold == list(plan.stages)
     assert warm == other == [s for s in plan.stages if not s.reference]
     assert same == list(plan.stages[-1:])
     everything = dataclasses.replace(plan, stored_plan_stages="all")
-    assert everything.stages_for(from_plan=True, stored=True, same_handling=True,
-                                 method="erm") == warm
+    assert everything.stages_for(Start.stored_plan(erm, req), "erm") == warm
+
+
+def test_a_start_names_what_it_starts_from():
+    planner = Planner()
+    req = resolve_request(PlanRequest(model="block", knots=KNOTS))
+    plan = planner.plan(req)
+    assert plan.success
+    given = Start.given(plan, KNOTS)
+    assert (given.source, given.stored, given.note) == ("plan", False, "")
+    assert given.iterate is not None and given.iterate.knots == KNOTS
+    # a warm start of other knots, or a failed plan, is not used: cold, saying so
+    for unusable in (Start.given(plan, KNOTS + 2),
+                     Start.given(dataclasses.replace(plan, status=Outcome.MAX_ITERATIONS),
+                                 KNOTS)):
+        assert (unusable.source, unusable.iterate) == ("cold", None)
+        assert unusable.note == UNUSABLE_WARM_START
+    stored = Start.stored_plan(plan, resolve_request(PlanRequest(model="block", knots=21)),
+                               entry="e1", distance=0.5)
+    assert (stored.source, stored.stored, stored.same_handling) == ("library", True, True)
+    assert (stored.entry, stored.distance) == ("e1", 0.5)
+    assert stored.iterate is not None and stored.iterate.knots == 21
+    shifted = Start.stored_plan(plan, resolve_request(PlanRequest(model="block", method="erm",
+                                                                  knots=KNOTS)))
+    assert (shifted.source, shifted.stored, shifted.same_handling) == ("plan", True, False)
 
 
 def test_the_planner_runs_the_plans_stages_from_each_start():
@@ -64,8 +94,8 @@ def test_the_planner_runs_the_plans_stages_from_each_start():
     near = planner.plan(PlanRequest(model="block", method="erm", friction_sigma=0.2,
                                     knots=KNOTS))
     assert near.success and near.start.source == "library"
-    final = near.request.plan.stages_for(from_plan=True, stored=True, same_handling=True,
-                                         method="erm")
+    final = near.request.plan.stages_for(
+        Start.stored_plan(cold, near.request, entry=near.start.entry), "erm")
     assert [s.label for s in near.stages] == [s.label for s in final] == \
         [near.request.plan.stages[-1].label]
 
