@@ -23,6 +23,7 @@ erm_planner:
     plan_library: true
     plan_library_dir: ""            # "" = the solver worker's memory (lost when it restarts)
     plan_library_mb: 256.0          # MB of stored plans (their JSON); least recently used evicted
+    plan_library_candidates: 1      # nearest plans each request is solved from (cheapest kept)
     # Robots from URDF (docs/robots.md): description files loaded at start-up, e.g.
     # [robots/leg.yaml] (relative: the working directory, else the package's config/)
     robot_descriptions: []

@@ -12,7 +12,8 @@ import argparse
 import sys
 
 from .request import METHODS, InvalidRequestError, PlanRequest
-from .library import DEFAULT_MAX_BYTES, START_MODES, LibrarySettings, PlanLibrary
+from .library import (DEFAULT_MAX_BYTES, START_MODES, LibrarySettings, PlanLibrary,
+                      checked_candidates)
 from .optimization.distributions import DISTRIBUTIONS
 from .optimization.treatments import FORMULATIONS
 from .robots import model_argument, robot_names
@@ -135,8 +136,19 @@ def add_plan_parser(subparsers) -> None:
     p.set_defaults(func=_plan_command)
 
 
+def _candidates(text: str) -> int:
+    """An argparse type: the number of library entries each request is solved from."""
+    try:
+        return checked_candidates(int(text), "--library-candidates")
+    except ValueError as exc:
+        message = str(exc) if "--library-candidates" in str(exc) else \
+            f"--library-candidates: expected a whole number, got {text!r}"
+        raise argparse.ArgumentTypeError(message) from None
+
+
 def add_library_arguments(p) -> None:
-    """``--library DIR`` and ``--library-mb`` (erm_planner.library)."""
+    """``--library DIR``, ``--library-mb`` and ``--library-candidates``
+    (erm_planner.library)."""
     p.add_argument("--library", default=None, metavar="DIR",
                    help="plan library directory: requests start from its nearest plan of "
                         "the same robot and scenario, and converged plans are added to it "
@@ -144,13 +156,17 @@ def add_library_arguments(p) -> None:
     p.add_argument("--library-mb", type=float, default=DEFAULT_MAX_BYTES / 1e6,
                    help="budget (MB) of the library's stored plans; the least recently "
                         "used are evicted beyond it")
+    p.add_argument("--library-candidates", type=_candidates, default=1, metavar="K",
+                   help="solve each request from its K nearest library plans and answer "
+                        "the cheapest converged one (default 1: the nearest only)")
 
 
 def library_settings(args) -> LibrarySettings | None:
     """The plan library a command's ``--library`` names (None: no library)."""
     if not getattr(args, "library", None):
         return None
-    return LibrarySettings(args.library, int(args.library_mb * 1e6))
+    return LibrarySettings(args.library, int(args.library_mb * 1e6),
+                           args.library_candidates)
 
 
 def library_argument(args) -> PlanLibrary | None:

@@ -270,6 +270,15 @@ def shifted_plan(plan, knot: int, state=None):
 
 
 # ---------------------------------------------------------------- the library
+def checked_candidates(value, name: str = "candidates") -> int:
+    """``value`` as the number of library entries a request is solved from; a
+    ValueError naming ``name`` (the field, flag or parameter it came from) below 1."""
+    if isinstance(value, bool) or int(value) != value or int(value) < 1:
+        raise ValueError(f"{name}: must be a whole number of at least 1 (the nearest "
+                         f"library plans each request is solved from), got {value}")
+    return int(value)
+
+
 @dataclass(frozen=True)
 class LibrarySettings:
     """How a process that plans opens its library (picklable: the node's solver worker
@@ -279,6 +288,9 @@ class LibrarySettings:
     directory: str = ""
     max_bytes: int = DEFAULT_MAX_BYTES
     candidates: int = 1
+
+    def __post_init__(self):
+        checked_candidates(self.candidates)
 
     def open(self) -> PlanLibrary:
         return PlanLibrary(self.directory or None, max_bytes=self.max_bytes,
@@ -317,12 +329,10 @@ class PlanLibrary:
     def __init__(self, directory: str | os.PathLike | None = None,
                  max_bytes: int = DEFAULT_MAX_BYTES, max_distance: float = math.inf,
                  candidates: int = 1):
-        if int(candidates) < 1:
-            raise ValueError(f"plan library: candidates must be at least 1, got {candidates}")
+        self.candidates = checked_candidates(candidates)
         self.directory = Path(directory).expanduser() if directory else None
         self.max_bytes = int(max_bytes)
         self.max_distance = float(max_distance)
-        self.candidates = int(candidates)
         self._entries: dict[str, LibraryEntry] = {}
         self._lock = threading.RLock()
         self._seen: dict[str, tuple[int, int]] = {}     # file name -> (mtime_ns, size)
@@ -418,6 +428,7 @@ class PlanLibrary:
         with self._lock:
             return {"entries": len(self._entries), "bytes": self.bytes,
                     "max_bytes": self.max_bytes, "evictions": self.evictions,
+                    "candidates": self.candidates,
                     "directory": str(self.directory) if self.directory else ""}
 
     # -- writing -----------------------------------------------------------------------

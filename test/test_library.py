@@ -362,6 +362,40 @@ def test_a_study_plans_from_its_library_directory(tmp_path):
 
 
 @pytest.mark.heavy
+def test_plan_and_study_solve_from_their_library_candidates(tmp_path, capsys):
+    """``--library-candidates K`` (erm-plan plan and study; StudyConfig.library_candidates,
+    which the study's workers open their library with): each request solved from its K
+    nearest library plans, the cheapest answered; K < 1 refused, naming the flag or field."""
+    from erm_planner.cli import main
+    from erm_planner.study import StudyConfig, run_study
+
+    library = tmp_path / "plans"
+    seed = Planner(library=PlanLibrary(library))
+    for x in (4.5, 5.5):
+        assert seed.plan(PlanRequest(model="block", knots=21, goal_state=_goal(x))).success
+    out = tmp_path / "a.json"
+    assert main(["plan", "--model", "block", "--knots", "21", "--library", str(library),
+                 "--library-candidates", "2", "--output", str(out)]) == 0
+    answer = PlanResult.from_json(out)
+    assert answer.start.source == "library"
+    assert "cheapest of 2 library starts" in answer.start.note
+    config = StudyConfig(model="block", sigmas=[0.1], frictions=[0.5], height_offsets=[0.0],
+                         workers=1, knots=21, worst_case=False, figures=False,
+                         library=str(library), library_candidates=2)
+    study = run_study(config, tmp_path / "study", progress=lambda line: None)
+    assert "cheapest of 2 library starts" in study.plans["reference"].start.note
+    with pytest.raises(ValueError, match="^library_candidates: must be a whole number"):
+        dataclasses.replace(config, library_candidates=0).resolved()
+    capsys.readouterr()
+    for command in ("plan", "study"):
+        with pytest.raises(SystemExit):
+            main([command, "--model", "block", "--library", str(library),
+                  "--library-candidates", "0", "--output", str(tmp_path / "refused")])
+        assert "--library-candidates: must be a whole number of at least 1" in \
+            capsys.readouterr().err
+
+
+@pytest.mark.heavy
 def test_an_erm_request_starts_from_a_reference_plan_unless_its_own_is_stored():
     planner = Planner(library=PlanLibrary())
     reference = planner.plan(PlanRequest(**BLOCK))
@@ -419,7 +453,7 @@ def test_a_library_of_two_candidates_answers_the_cheaper_of_both_starts():
     """With ``candidates=2`` a request is solved from its two nearest plans and answers
     the cheaper, naming the other; each start solved alone (from that plan, by a planner
     without a library) gives the same two plans."""
-    with pytest.raises(ValueError, match="candidates"):
+    with pytest.raises(ValueError, match="^candidates: must be a whole number"):
         PlanLibrary(candidates=0)
     planner = Planner(library=PlanLibrary(candidates=2))
     for x in (5.0, 4.0):

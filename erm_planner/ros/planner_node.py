@@ -218,6 +218,10 @@ PARAMETERS = [
     ParamSpec("plan_library_mb", 256.0, "Budget (MB) of the plan library's stored plans "
               "(their JSON size); the least recently used are evicted beyond it "
               "(read-only).", 0.01, 1e6, read_only=True),
+    ParamSpec("plan_library_candidates", 1, "How many of its nearest library plans each "
+              "request is solved from; the cheapest converged plan is answered and the "
+              "others named in its start note (1 = the nearest only; each more costs its "
+              "solve) (read-only).", 1, 1000, read_only=True),
     ParamSpec("max_request_values", conv.MAX_REQUEST_VALUES, "Most values an array field "
               "of a request may hold; a longer one is refused (read-only).", 1, 10000000,
               read_only=True),
@@ -259,7 +263,8 @@ class PlannerNode(Node):
             self._p["robot_descriptions"])
 
         library = LibrarySettings(str(self._p["plan_library_dir"]),
-                                  int(float(self._p["plan_library_mb"]) * 1e6)) \
+                                  int(float(self._p["plan_library_mb"]) * 1e6),
+                                  int(self._p["plan_library_candidates"])) \
             if self._p["plan_library"] else None
         self.planner = planner or Planner(library=library.open() if library else None)
         cache_bytes = int(float(self._p["solver_cache_mb"]) * 1e6)

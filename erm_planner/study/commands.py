@@ -56,7 +56,8 @@ def _study_command(args) -> int:
         closed_loop=args.closed_loop, joint_stops=args.joint_stops,
         distribution=args.distribution,
         sample_distribution=args.sample_distribution, library=args.library,
-        library_mb=args.library_mb, start=args.start,
+        library_mb=args.library_mb, library_candidates=args.library_candidates,
+        start=args.start,
         worker_memory_mb=args.worker_memory_mb or None)
     result = run_study(config, args.output)
     print(format_table(result.table))

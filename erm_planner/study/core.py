@@ -57,7 +57,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..jsonio import write_json_atomic
-from ..library import DEFAULT_MAX_BYTES, LibrarySettings
+from ..library import DEFAULT_MAX_BYTES, LibrarySettings, checked_candidates
 from ..optimization.distributions import DISTRIBUTIONS
 from ..robots import get_robot, is_description_path, robot_names
 from ..scenario import load_scenario
@@ -136,9 +136,12 @@ class StudyConfig:
     sample_distribution: str | None = None
     # the plan library directory the plans start from and are added to (None: none; the
     # ERM plans start from the study's own reference either way); start: every
-    # request's start (PlanRequest.start; cold reproduces a study without a library)
+    # request's start (PlanRequest.start; cold reproduces a study without a library);
+    # library_candidates: the nearest library plans each request is solved from, the
+    # cheapest converged one kept (PlanLibrary's candidates)
     library: str | None = None
     library_mb: float = DEFAULT_MAX_BYTES / 1e6
+    library_candidates: int = 1
     start: str | None = None
     # MB each local worker may hold above its baseline (measured; None: no budget)
     worker_memory_mb: float | None = 1024.0
@@ -147,7 +150,9 @@ class StudyConfig:
     def library_settings(self) -> LibrarySettings | None:
         if not self.library:
             return None
-        return LibrarySettings(str(self.library), int(self.library_mb * 1e6))
+        return LibrarySettings(str(self.library), int(self.library_mb * 1e6),
+                               checked_candidates(self.library_candidates,
+                                                  "library_candidates"))
 
     def resolved(self) -> StudyConfig:
         if self.model not in robot_names() and not is_description_path(self.model):
@@ -165,6 +170,7 @@ class StudyConfig:
         if self.joint_stops and self.integrator != "semi-implicit":
             raise ValueError(f"joint_stops: the stops are rows of the semi-implicit step's "
                              f"LCP; use integrator semi-implicit, not {self.integrator!r}")
+        checked_candidates(self.library_candidates, "library_candidates")
         defaults = get_robot(self.model).study
         out = StudyConfig(**asdict(self))
         if out.sigmas is None:

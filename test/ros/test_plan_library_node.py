@@ -11,6 +11,7 @@ from erm_planner.message_yaml import message_from_yaml
 from erm_planner_msgs.action import PlanTrajectory as PlanTrajectoryAction
 from erm_planner_msgs.msg import PlannedTrajectory, PlanRequest
 from rclpy.action import ActionClient
+from rclpy.exceptions import InvalidParameterValueException
 
 from erm_planner.library import PlanLibrary
 from erm_planner.planner import Planner
@@ -58,6 +59,22 @@ def test_the_worker_keeps_its_library_and_every_answer_names_its_start(harness, 
     assert len(library) >= 3
     doc = json.loads((tmp_path / f"{near.start_entry}.json").read_text())
     assert doc["plan"]["start"]["source"] == "cold"
+
+
+def test_the_node_solves_each_request_from_its_library_candidates(harness):
+    """plan_library_candidates K: the worker's library solves a request from its K nearest
+    plans and answers the cheapest; K < 1 is refused at start-up, naming it."""
+    with pytest.raises(InvalidParameterValueException, match="plan_library_candidates"):
+        add_planner(harness, plan_library_candidates=0)
+    add_planner(harness, plan_library_candidates=2)
+    calls = PlannerCalls(harness)
+    for x in (5.0, 4.0):
+        assert calls.call(NEAR % (f"seed-{x:g}", x, "")).error_code == PlannedTrajectory.NONE
+    between = calls.call(NEAR % ("between", 4.6, ""))
+    assert between.error_code == PlannedTrajectory.NONE, between.error_msg
+    assert between.start_source == "library"
+    assert "cheapest of 2 library starts" in between.start_note
+    assert calls.status()["worker"]["cache"]["library"]["candidates"] == 2
 
 
 def test_an_unknown_start_is_answered_invalid_naming_the_field(harness):
