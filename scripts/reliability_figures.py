@@ -102,7 +102,7 @@ def run_tests(figures: Path, extra: list[str]) -> tuple[int, float, str]:
 def markdown(fig: dict, gil: list[dict], rc: int, seconds: float, outcome: str) -> str:
     g = fig.get
     lines = [f"Produced by `.venv/bin/python scripts/reliability_figures.py --write "
-             f"docs/reliability.md` on {time.strftime('%Y-%m-%d')} "
+             f"docs/reliability.md` "
              f"({platform.machine()}, {os.cpu_count()} cores; the machine was shared, so "
              f"timings are indicative). Test run: `{outcome}` in {seconds:.0f} s "
              f"(exit {rc}).", ""]

@@ -174,6 +174,34 @@ def test_no_issue_numbers_or_work_period_labels_in_code_docs_or_config():
                        "label:\n" + "\n".join(found))
 
 
+# Where and when something was measured is the notebook's (docs/notebook/): elsewhere a
+# calendar date, "before this" followed by release or change, or the commit a result was
+# made at dates the text (the flagged examples below are spelt in parts).
+_DATED = re.compile("|".join([
+    r"\b20\d\d-[01]\d-[0-3]\d\b", r"\bbefore this (release|change)\b",
+    r"\bat commit [0-9a-f]{7,40}\b"]), re.IGNORECASE)
+
+
+def test_no_dated_provenance_outside_the_notebook():
+    found = []
+    for root, path in _project_text_files():
+        if path.relative_to(root).parts[:2] == ("docs", "notebook"):
+            continue
+        for number, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+            if _DATED.search(line):
+                found.append(f"{path.relative_to(root)}:{number}: {line.strip()[:100]}")
+    assert not found, ("say what holds now and move the dated measurement to "
+                       "docs/notebook/:\n" + "\n".join(found))
+
+
+@pytest.mark.parametrize("text,flagged", [
+    ("measured on " + "2026" + "-12-16", True), ("the default before this " + "release", True),
+    ("made at commit " + "ba65111", True), ("sigma 0.05-0.28", False),
+    ("a commit message", False), ("tol 1e-8 at s = 1e-2", False)])
+def test_the_dated_pattern_flags_dates_and_nothing_else(text, flagged):
+    assert bool(_DATED.search(text)) is flagged
+
+
 # the flagged examples are spelt in parts, so that this file passes its own scan
 @pytest.mark.parametrize("text,flagged", [
     ("as " + "issue" + " 13 asked", True), ("Issue" + " 12's cost", True),
