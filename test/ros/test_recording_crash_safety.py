@@ -15,6 +15,7 @@ import json
 import os
 import signal
 import struct
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -128,23 +129,33 @@ def publish_plan(harness, msg):
     return pub
 
 
-def test_sigkill_mid_recording_leaves_every_chunk_readable(tmp_path, plan):
-    result, msg = plan
+@contextmanager
+def recording_under_way(tmp_path, msg, replays: int = 3):
+    """A simulator_node process sent the plan ``msg``, once at least ``replays`` of its
+    replays are complete in its recording (or it has exited): yields (process, the
+    recording's path); on leaving, the publishing node is closed and the process killed
+    if it still runs."""
     out = tmp_path / "out"
     proc = start_simulator(tmp_path, out)
     harness = NodeHarness()
-    path = out / f"{safe_name('crash-safe')}.mcap"
+    path = out / f"{safe_name(msg.request_id)}.mcap"
     try:
         publish_plan(harness, msg)
-        assert wait_until(lambda: replays_readable(path) >= 3 or proc.poll() is not None,
+        assert wait_until(lambda: replays_readable(path) >= replays or proc.poll() is not None,
                           TIMEOUT), (tmp_path / "simulator_node.log").read_text()[-3000:]
-        before = replays_readable(path)
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(30)
+        yield proc, path
     finally:
         harness.close()
         if proc.poll() is None:
             proc.kill()
+
+
+def test_sigkill_mid_recording_leaves_every_chunk_readable(tmp_path, plan):
+    result, msg = plan
+    with recording_under_way(tmp_path, msg) as (proc, path):
+        before = replays_readable(path)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(30)
     assert proc.returncode == -signal.SIGKILL
 
     messages, footer = stream_read(path)
@@ -181,19 +192,8 @@ def test_sigkill_mid_recording_leaves_every_chunk_readable(tmp_path, plan):
 
 def test_sigint_mid_recording_finalizes_the_file(tmp_path, plan):
     _, msg = plan
-    out = tmp_path / "out"
-    proc = start_simulator(tmp_path, out)
-    harness = NodeHarness()
-    path = out / f"{safe_name('crash-safe')}.mcap"
-    try:
-        publish_plan(harness, msg)
-        assert wait_until(lambda: replays_readable(path) >= 3 or proc.poll() is not None,
-                          TIMEOUT), (tmp_path / "simulator_node.log").read_text()[-3000:]
+    with recording_under_way(tmp_path, msg) as (proc, path):
         code = stop_node(proc, timeout=30.0)                  # SIGINT
-    finally:
-        harness.close()
-        if proc.poll() is None:
-            proc.kill()
     log = (tmp_path / "simulator_node.log").read_text()
     assert code == 0, log[-3000:]
     assert "finalized as interrupted" in log
