@@ -27,6 +27,13 @@ round-off, not to the accumulated error of the pivots.
 :func:`solve_with_basis` checks a guessed complementary basis with one small linear
 solve; a time-stepping simulator whose contact mode rarely changes uses it as a
 warm start and falls back to :func:`lemke` when the guess does not hold.
+
+:func:`solve_lcp` is Lemke's method with fallbacks for nearly dependent rows (two
+contacts of one flat foot: their tangent rows equal to round-off), where the pivots of
+the first path end in an ill-conditioned basis: Lemke again with other covering
+vectors (each a different pivot path, ending at a solution the final basis is polished
+to), then on the regularized matrix ``M + eps I``, whose solution is kept only if it
+solves the *true* LCP within the tolerance. It says which of them answered.
 """
 
 from __future__ import annotations
@@ -64,6 +71,47 @@ class LCPStatus:
 
     def __bool__(self) -> bool:  # ``if status:`` reads as "solved"
         return self.ok
+
+
+# Covering vectors tried after d = 1: a decreasing ramp and a smooth perturbation of 1,
+# each its own pivot path, so that round-off ties of the first path are not repeated.
+def _covering_vectors(n: int) -> list[np.ndarray]:
+    i = np.arange(n)
+    return [np.linspace(2.0, 1.0, n), 1.0 + 0.1 * np.sin(i + 1.0), 1.0 + i / max(n, 1)]
+
+
+REGULARIZATIONS = (1e-12, 1e-10, 1e-8)
+
+# how solve_lcp answered
+FIRST_PATH = "lemke"
+OTHER_COVERING = "covering_vector"
+REGULARIZED = "regularized"
+
+
+def solve_lcp(M, q, tol: float, feas_tol: float = 1e-10):
+    """LCP(M, q) by :func:`lemke` with fallbacks; returns ``(z, w, status, how)``.
+
+    ``how`` is :data:`FIRST_PATH` (Lemke with d = 1 solved it), :data:`OTHER_COVERING`
+    (another covering vector's path did) or :data:`REGULARIZED` (the LCP of ``M + eps
+    I``, ``eps`` relative to ``max |M|``, did, and its solution's
+    :func:`complementarity_residual` against ``(M, q)`` is within ``tol``). When none
+    did, the first path's failure is returned (NaN ``z``) with ``how`` empty.
+    """
+    M = np.asarray(M, dtype=float)
+    q = np.asarray(q, dtype=float).ravel()
+    z, w, status = lemke(M, q, feas_tol=feas_tol)
+    if status.ok or status.code == INVALID_INPUT:
+        return z, w, status, FIRST_PATH if status.ok else ""
+    for d in _covering_vectors(q.shape[0]):
+        zd, wd, st = lemke(M, q, d=d, feas_tol=feas_tol)
+        if st.ok:
+            return zd, wd, st, OTHER_COVERING
+    scale = 1.0 + float(np.abs(M).max())
+    for eps in REGULARIZATIONS:
+        zr, _, st = lemke(M + eps * scale * np.eye(q.shape[0]), q, feas_tol=feas_tol)
+        if st.ok and complementarity_residual(M, q, zr) <= tol:
+            return zr, M @ zr + q, st, REGULARIZED
+    return z, w, status, ""
 
 
 def complementarity_residual(M, q, z, w=None) -> float:

@@ -64,7 +64,7 @@ import numpy as np
 from ..outcome import ReplayOutcome
 from ..jsonio import nan_to_none, none_to_nan, read_json, write_json_atomic
 from ..robots import RobotModel, get_robot, robot_names
-from .lcp import complementarity_residual, lemke
+from .lcp import FIRST_PATH, complementarity_residual, lemke, solve_lcp
 from .outcomes import (GOAL_TOLERANCE, STOP_DIVERGED, STOP_LCP, judge, outcome_counts,
                        success_rate)
 from ..terrain_profile import contact_frames
@@ -74,6 +74,15 @@ from .terrain import Terrain, nominal_terrain
 # solutions are re-solved exactly from their basis, so both paths end at round-off.
 FEASIBILITY_TOL = 1e-10
 REGULARIZATIONS = (1e-10, 1e-8, 1e-6)
+# The implicit step is solved when the max-norm of its equations' residual (the momentum
+# balance in N s, the natural residual min(z, w) of the complementarity conditions) is
+# within this; a step that cannot reach it by any fallback fails.
+IMPLICIT_TOL = 1e-8
+# the implicit step's last fallback: up to this many halvings of the step (2^n sub-steps)
+MAX_HALVINGS = 2
+# fallback names (StepResult.fallback, ReplayResult.step_fallbacks)
+LINE_SEARCH = "line_search"
+SUB_STEPS = "sub_steps"
 # A replay whose state grows past this is stopped and reported as diverged.
 DIVERGENCE = 1e6
 
@@ -93,6 +102,9 @@ class StepResult:
     pivots: int              # Lemke pivots (0: the warm-start basis held)
     basis: np.ndarray        # complementary basis of z (1.0 where z is basic)
     failure: str = ""        # non-empty when Lemke failed on the true LCP
+    # the implicit step's fallbacks that solved it (space-separated names: LINE_SEARCH,
+    # SUB_STEPS, and lcp.OTHER_COVERING / lcp.REGULARIZED for one of its LCPs)
+    fallback: str = ""
 
 
 INTEGRATORS = ("semi-implicit", "implicit")
@@ -111,7 +123,7 @@ def _input_layout(nq: int, nu: int, nc: int, n: int,
     """The step kernel's input ``x``: each part's slice, and the size of ``x`` (``n``: the
     LCP's size)."""
     layout = [("q", nq), ("v", nq), ("u", nu), ("dt", 1), ("mu", 1), ("height", 1),
-              ("s", n), ("v_hat", nq), ("p_hat", 3 * nc), ("newton", 1)]
+              ("s", n), ("v_hat", nq), ("z_hat", 4 * nc), ("newton", 1)]
     if profile_samples:
         # a concrete terrain profile (terrain.Terrain.profile): the contacts see its
         # height, slope and friction at their x; the scalar mu and height are unused
@@ -172,7 +184,8 @@ class _Kernel:
         x = ca.SX.sym("x", size)
         q, v, u = x[sl["q"]], x[sl["v"]], x[sl["u"]]
         dt, mu, height = x[sl["dt"]], x[sl["mu"]], x[sl["height"]]
-        s, v_hat, p_hat, newton = x[sl["s"]], x[sl["v_hat"]], x[sl["p_hat"]], x[sl["newton"]]
+        s, v_hat, z_hat, newton = x[sl["s"]], x[sl["v_hat"]], x[sl["z_hat"]], x[sl["newton"]]
+        p_hat = z_hat[:3 * nc]
         Bu = ca.DM(m.B) @ u
         self.profile_samples = profile_samples
         profile = _profile_inputs(x, sl, profile_samples) if profile_samples else None
@@ -239,6 +252,17 @@ class _Kernel:
             v_free = v_hat - ca.solve(H, R_hat + G.T @ p_hat)
             phi = distance(q_hat)
             b_normal = phi / dt + JN @ (v_free - v_hat)
+            # The residual of the planner's equations at the iterate itself (v_hat, z_hat):
+            # the momentum balance R(v_hat) - G^T p_hat and the natural residual min(z, w)
+            # of the complementarity conditions with w at q_hat (phi / dt, gamma +- J_T v,
+            # mu p_N - p_T+ - p_T-). Zero exactly at a solution of the step.
+            gamma_hat = z_hat[3 * nc:]
+            slide = JT @ v_hat
+            mu_hat = ca.diag(frames_of(q_hat).friction_mean) if profile is not None \
+                else mu * ca.SX.eye(nc)
+            w_hat = ca.vertcat(phi / dt, gamma_hat + slide, gamma_hat - slide,
+                               mu_hat @ p_hat[:nc] - p_hat[nc:2 * nc] - p_hat[2 * nc:])
+            equations = ca.vertcat(R_hat, ca.fmin(z_hat, w_hat))
         I, Z = ca.SX.eye(nc), ca.SX.zeros(nc, nc)
         if profile is not None:
             # friction at each contact's x (at q_k, or q_hat when implicit)
@@ -271,13 +295,15 @@ class _Kernel:
         pieces = [("A", ca.vec(A)), ("b", b), ("v_free", v_free), ("W", ca.vec(W)),
                   ("phi", phi), ("z", zg), ("v_next", v_next), ("q_next", q_next),
                   ("residual", residual)]
+        if implicit:
+            pieces.append(("merit", ca.mmax(ca.fabs(equations))))
         self.out_slices = _output_layout(pieces)
         out = ca.densify(ca.vertcat(*[e for _, e in pieces]))
         kind = "implicit" if implicit else "semi_implicit"
         self.function = ca.Function(f"{m.name}_{kind}_step", [x], [out], ["x"], ["out"])
         self.input_slices = sl
         self.in_order = tuple(sl[k] for k in ("q", "v", "u", "dt", "mu", "height", "s",
-                                              "v_hat", "p_hat", "newton"))
+                                              "v_hat", "z_hat", "newton"))
         self.profile_slices = tuple(sl[k] for k in ("profile_x", "profile_height",
                                                     "profile_friction", "profile_smoothing")
                                     ) if profile_samples else ()
@@ -307,7 +333,8 @@ class Simulator:
 
     def __init__(self, model: RobotModel | str, feasibility_tol: float = FEASIBILITY_TOL,
                  integrator: str = "semi-implicit", max_newton: int = 30,
-                 newton_tol: float = 1e-9, joint_stops: bool = False):
+                 newton_tol: float = 1e-9, joint_stops: bool = False,
+                 implicit_tol: float = IMPLICIT_TOL):
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator: expected one of {INTEGRATORS}, got {integrator!r}")
         self.model = get_robot(model).model() if isinstance(model, str) else model
@@ -315,6 +342,7 @@ class Simulator:
         self.integrator = integrator
         self.max_newton = int(max_newton)
         self.newton_tol = float(newton_tol)
+        self.implicit_tol = float(implicit_tol)
         m = self.model
         self.joint_stops = bool(joint_stops)
         self.stops = np.array(
@@ -364,8 +392,8 @@ class Simulator:
                 k.out[k.out_slices["b"]].copy())
 
     @staticmethod
-    def _load(kernel, q, v, u, dt, terrain, basis, v_hat=None, p_hat=None, newton=1.0):
-        buf, (sq, sv, su, sdt, smu, sh, ss, svh, sph, sn) = kernel.x, kernel.in_order
+    def _load(kernel, q, v, u, dt, terrain, basis, v_hat=None, z_hat=None, newton=1.0):
+        buf, (sq, sv, su, sdt, smu, sh, ss, svh, szh, sn) = kernel.x, kernel.in_order
         buf[sq] = q
         buf[sv] = v
         buf[su] = u
@@ -375,7 +403,7 @@ class Simulator:
         buf[ss] = basis
         if v_hat is not None:
             buf[svh] = v_hat
-            buf[sph] = p_hat
+            buf[szh] = z_hat
             buf[sn] = newton
         if kernel.profile_slices:
             profile = terrain.profile
@@ -394,56 +422,253 @@ class Simulator:
         """
         if basis is None:
             basis = np.zeros(self.n_lcp)
-        q = np.asarray(q, dtype=float)
+        return self._advance(np.asarray(q, dtype=float), np.asarray(v, dtype=float),
+                             u, dt, terrain, basis, 0)
+
+    def _advance(self, q, v, u, dt, terrain, basis, halvings: int) -> StepResult:
+        """One step: the semi-implicit one, and from it the implicit one if that is the
+        integrator (sub-stepped ``halvings`` times already)."""
         semi_kernel, implicit_kernel = self._kernels(terrain)
         self._kernel = semi_kernel
         result = self._solve(semi_kernel, q, v, u, dt, terrain, basis)
-        if implicit_kernel is None or result.failure:
+        if implicit_kernel is None:
             return result
-        kernel = implicit_kernel
+        return self._implicit_step(implicit_kernel, q, v, u, dt, terrain, result, halvings,
+                                   basis)
+
+    def _implicit_step(self, kernel, q, v, u, dt, terrain, semi: StepResult,
+                       halvings: int, previous=None) -> StepResult:
+        """The planner's backward-Euler step, from the semi-implicit step ``semi``.
+
+        0. the choice among solutions: Newton's iteration in the previous step's contact
+           mode (its complementary basis ``previous``, held fixed), from ``semi``: if it
+           converges to a solution of the step's equations (within ``implicit_tol``, so
+           z >= 0 and w >= 0 in that mode), that is the step. Where the step has several
+           solutions the contacts keep their mode (a sliding foot slides on, a sticking
+           one sticks) as long as the equations allow it;
+        1. else Newton's iteration with full steps, each LCP from the iterate's basis or by
+           Lemke's method (a fixed-point iteration once Lemke fails on Newton's LCP), until
+           v changes by less than ``newton_tol``;
+        2. where that ends without convergence, or at a point whose residual of the step's
+           equations (the kernel's ``merit``) is above ``implicit_tol``: the same
+           iteration globalized, each step damped (halved up to 6 times) until the
+           merit decreases, from the iterate of least merit so far;
+        3. where that fails too: two steps of dt / 2, each by 1-3 (up to
+           ``MAX_HALVINGS`` times);
+        4. else the step fails (residual NaN): the replay stops as ``lcp_failed``.
+
+        The fallbacks taken are named in the result's ``fallback``.
+        """
         self._kernel = kernel
-        semi = result
+        n = self.n_lcp
+        if not (np.all(np.isfinite(semi.v)) and np.all(np.isfinite(semi.z))):
+            # the semi-implicit LCP unsolved: start from the free motion, no force
+            semi = StepResult(q + dt * v, v.copy(), np.zeros(n), float("nan"), 0,
+                              np.zeros(n), semi.failure)
+        if previous is not None and np.any(previous):
+            kept = self._mode_continuation(kernel, q, v, u, dt, terrain, semi, previous)
+            if kept is not None:
+                return kept
+        result, change, best, fallbacks = self._full_newton(kernel, q, v, u, dt, terrain,
+                                                            semi)
+        if math.isnan(best[0]):            # converged, and solves the step
+            result.fallback = " ".join(dict.fromkeys(fallbacks))
+            return result
+        damped = self._damped_iteration(kernel, q, v, u, dt, terrain, best[1])
+        if damped is not None:
+            damped.fallback = " ".join(dict.fromkeys(fallbacks + [LINE_SEARCH]
+                                                     + damped.fallback.split()))
+            return damped
+        if halvings < MAX_HALVINGS:
+            halved = self._sub_steps(kernel, q, v, u, dt, terrain, semi, halvings)
+            if halved is not None:
+                return halved
+        self._kernel = kernel
+        detail = (f"last change of v {change:.1e}" if math.isfinite(change)
+                  else "no iteration solved its LCP")
+        return StepResult(np.full_like(q, np.nan), np.full_like(q, np.nan), np.full(n, np.nan),
+                          float("nan"), 0, np.zeros(n),
+                          f"implicit step: no solution of the step's equations within "
+                          f"{self.implicit_tol:g} ({detail}; least residual {best[0]:.1e}), "
+                          f"neither damped nor in {2 ** MAX_HALVINGS} sub-steps")
+
+    def _full_newton(self, kernel, q, v, u, dt, terrain, semi: StepResult):
+        """Newton's iteration with full steps from ``semi`` (fixed point once Lemke fails
+        on Newton's LCP). Returns ``(result, change, best, fallbacks)``: the last iterate,
+        its last change of v, ``(NaN, result)`` if it converged to a solution of the step
+        or else ``(merit, point)`` of the iterate of least merit, and the LCP fallbacks
+        its iterations took."""
+        fallbacks: list[str] = []
+        result = semi
+        best = (float("inf"), semi)
         newton = 1.0
         change = float("inf")
         for _ in range(self.max_newton):
-            v_hat, p_hat = result.v, result.z[:self.n_impulse]
-            trial = self._solve(kernel, q, v, u, dt, terrain, result.basis, v_hat, p_hat,
+            v_hat, z_hat = result.v, result.z
+            trial = self._solve(kernel, q, v, u, dt, terrain, result.basis, v_hat, z_hat,
                                 newton)
+            merit = float(kernel.out[kernel.out_slices["merit"]][0])
+            if merit < best[0]:
+                best = (merit, result)
             if trial.failure and newton:
                 newton = 0.0      # Lemke failed on Newton's LCP: go on by fixed point
                 continue
             if trial.failure:
                 break
+            fallbacks += trial.fallback.split()
             result = trial
             change = float(np.max(np.abs(result.v - v_hat)))
             if change <= self.newton_tol * (1.0 + float(np.max(np.abs(result.v)))):
-                return result
-        if not math.isfinite(change):
-            semi.failure = ("implicit step: no iteration solved its LCP; "
-                            "kept the semi-implicit step")
-            self._kernel = semi_kernel
-            return semi
-        result.failure = (f"implicit step: no convergence in {self.max_newton} iterations "
-                          f"(last change of v {change:.1e}); kept the last iterate")
-        return result
+                merit = self._merit(kernel, q, v, u, dt, terrain, result)
+                if merit <= self.implicit_tol:
+                    return result, change, (float("nan"), result), fallbacks
+                if merit < best[0]:
+                    best = (merit, result)
+                break
+        return result, change, best, fallbacks
 
-    def _solve(self, kernel, q, v, u, dt, terrain, basis, v_hat=None, p_hat=None,
+    def _sub_steps(self, kernel, q, v, u, dt, terrain, semi: StepResult,
+                   halvings: int) -> StepResult | None:
+        """The step as two implicit steps of dt / 2 (each with its own fallbacks); None if
+        either fails."""
+        half = 0.5 * dt
+        first = self._advance(q, v, u, half, terrain, semi.basis, halvings + 1)
+        if first.failure:
+            return None
+        second = self._advance(first.q, first.v, u, half, terrain, first.basis, halvings + 1)
+        if second.failure:
+            return None
+        # the step's impulses are the sub-steps' sums; gamma is the last one's
+        impulses = first.z + second.z
+        impulses[3 * self.model.nc:] = second.z[3 * self.model.nc:]
+        # leave the semi-implicit kernel at this step's start (phi of q_k)
+        self._solve(self._kernels(terrain)[0], q, v, u, dt, terrain, semi.basis)
+        self._kernel = kernel
+        return StepResult(second.q, second.v, impulses, max(first.residual, second.residual),
+                          first.pivots + second.pivots, second.basis,
+                          fallback=" ".join(dict.fromkeys(
+                              [SUB_STEPS] + first.fallback.split() + second.fallback.split())))
+
+    def _mode_continuation(self, kernel, q, v, u, dt, terrain, start: StepResult,
+                           basis) -> StepResult | None:
+        """Newton's iteration on the step's equations with the complementary basis
+        ``basis`` held (each iteration the kernel's guessed-basis solve), from ``start``;
+        the converged point if it solves the step (merit within ``implicit_tol``), else
+        None."""
+        basis = np.asarray(basis, dtype=float).copy()
+        out, sl = kernel.out, kernel.out_slices
+        point = start
+        for _ in range(self.max_newton):
+            self._load(kernel, q, v, u, dt, terrain, basis, point.v, point.z, 1.0)
+            residual = float(out[sl["residual"]][0])
+            z = out[sl["z"]].copy()
+            if not (np.all(np.isfinite(z)) and math.isfinite(residual)):
+                return None
+            if residual <= self.feasibility_tol:
+                z = np.maximum(z, 0.0)
+            trial = StepResult(out[sl["q_next"]].copy(), out[sl["v_next"]].copy(), z,
+                               residual, 0, basis.copy())
+            change = float(np.max(np.abs(trial.v - point.v)))
+            point = trial
+            if change <= self.newton_tol * (1.0 + float(np.max(np.abs(trial.v)))):
+                merit = self._merit(kernel, q, v, u, dt, terrain, point)
+                return point if merit <= self.implicit_tol else None
+        return None
+
+    def _merit(self, kernel, q, v, u, dt, terrain, point: StepResult, newton=1.0) -> float:
+        """The residual of the implicit step's equations at ``point`` (its v and z); the
+        kernel is left holding the step's LCP linearized there."""
+        self._load(kernel, q, v, u, dt, terrain, point.basis, point.v, point.z, newton)
+        return float(kernel.out[kernel.out_slices["merit"]][0])
+
+    def _damped_iteration(self, kernel, q, v, u, dt, terrain, start: StepResult):
+        """Newton's iteration with a backtracking line search on the step's merit (the
+        max-norm of its equations' residual), from ``start``: each iteration's LCP
+        solution gives the direction (v+ - v_hat, z - z_hat) and the step is halved until
+        the merit falls by a share of the step (Armijo); a direction that does not
+        descend is tried again from the fixed-point iteration's LCP. None if it ends
+        without reaching ``implicit_tol``."""
+        newton = 1.0
+        point = start
+        merit = self._merit(kernel, q, v, u, dt, terrain, point, newton)
+        fallbacks: list[str] = []
+        for _ in range(self.max_newton):
+            if merit <= self.implicit_tol:
+                point.residual = merit
+                point.fallback = " ".join(dict.fromkeys(fallbacks))
+                return point
+            trial = self._solve_loaded(kernel, q, dt, point.basis)
+            accepted = None
+            if not trial.failure:
+                fallbacks += trial.fallback.split()
+                dv, dz = trial.v - point.v, trial.z - point.z
+                alpha = 1.0
+                for _ in range(7):
+                    candidate = StepResult(q + dt * (point.v + alpha * dv),
+                                           point.v + alpha * dv, point.z + alpha * dz,
+                                           float("nan"), trial.pivots, trial.basis)
+                    value = self._merit(kernel, q, v, u, dt, terrain, candidate, newton)
+                    if value <= (1.0 - 1e-4 * alpha) * merit:
+                        accepted = (candidate, value)
+                        break
+                    alpha *= 0.5
+            if accepted is None:
+                if not newton:
+                    return None
+                newton = 0.0
+                merit = self._merit(kernel, q, v, u, dt, terrain, point, newton)
+                continue
+            point, merit = accepted
+        return None
+
+    def _solve(self, kernel, q, v, u, dt, terrain, basis, v_hat=None, z_hat=None,
                newton=1.0) -> StepResult:
-        self._load(kernel, q, v, u, dt, terrain, basis, v_hat, p_hat, newton)
+        self._load(kernel, q, v, u, dt, terrain, basis, v_hat, z_hat, newton)
+        return self._solve_loaded(kernel, q, dt, basis)
+
+    def _solve_loaded(self, kernel, q, dt, basis) -> StepResult:
+        """The step's LCP as the kernel last evaluated it: the guessed basis's solution if
+        it holds, else Lemke's."""
         out, sl = kernel.out, kernel.out_slices
         residual = out[sl["residual"]][0]
         if residual <= self.feasibility_tol:
             z = np.maximum(out[sl["z"]], 0.0)
             return StepResult(out[sl["q_next"]].copy(), out[sl["v_next"]].copy(), z,
                               float(residual), 0, np.asarray(basis, dtype=float).copy())
+        if "merit" in kernel.out_slices:         # the implicit kernel
+            return self._robust_lemke_step(kernel, q, dt)
         return self._lemke_step(kernel, q, dt)
 
-    def _lemke_step(self, kernel, q, dt) -> StepResult:
+    def _lcp_parts(self, kernel):
         out, sl, n = kernel.out, kernel.out_slices, self.n_lcp
         A = out[sl["A"]].reshape((n, n), order="F").copy()
         b = out[sl["b"]].copy()
         v_free = out[sl["v_free"]].copy()
         W = out[sl["W"]].reshape((self.model.nq, -1), order="F").copy()
+        return A, b, v_free, W
+
+    def _robust_lemke_step(self, kernel, q, dt) -> StepResult:
+        """The implicit iteration's LCP by :func:`.lcp.solve_lcp` (Lemke, other covering
+        vectors, a regularized matrix whose solution solves the true LCP within
+        ``feasibility_tol``); a failure when none of them solves it."""
+        A, b, v_free, W = self._lcp_parts(kernel)
+        n = self.n_lcp
+        z, _, status, how = solve_lcp(A, b, self.feasibility_tol)
+        if not how:
+            return StepResult(np.full_like(q, np.nan), np.full_like(q, np.nan),
+                              np.full(n, np.nan), float("nan"), status.pivots, np.zeros(n),
+                              f"Lemke: {status.code} after {status.pivots} pivots "
+                              f"({status.message}), with other covering vectors and "
+                              f"regularized too")
+        v_next = v_free + W @ z[:W.shape[1]]
+        basis = np.asarray(status.basis, dtype=float) if status.basis else (z > 0).astype(float)
+        return StepResult(q + dt * v_next, v_next, z, complementarity_residual(A, b, z),
+                          max(status.pivots, 1), basis,
+                          fallback="" if how == FIRST_PATH else how)
+
+    def _lemke_step(self, kernel, q, dt) -> StepResult:
+        A, b, v_free, W = self._lcp_parts(kernel)
+        n = self.n_lcp
         z, w, status = lemke(A, b)
         failure = ""
         if not status.ok:
@@ -509,6 +734,7 @@ class Simulator:
         residuals = np.full(K, np.nan)
         pivots = np.zeros(K, dtype=int)
         failures = []
+        fallbacks: dict[str, int] = {}
         q[0], v[0] = q0, v0
         basis = np.zeros(self.n_lcp)
         # zero-order hold: the knot interval containing each step's start time
@@ -547,6 +773,8 @@ class Simulator:
                 status = STATUS_ABORTED
                 stop_reason, done = STOP_DIVERGED, i
                 break
+            for name in step.fallback.split():
+                fallbacks[name] = fallbacks.get(name, 0) + 1
             q[i + 1], v[i + 1] = step.q, step.v
             z_all[i] = step.z
             residuals[i] = step.residual
@@ -567,7 +795,8 @@ class Simulator:
             "gamma": z_all[:, 3 * nc:4 * nc],
             "contact_distance": phi,
             "lcp_residual": residuals, "lcp_pivots": pivots,
-            "lcp_failures": failures, "status": status, "stop_reason": stop_reason,
+            "lcp_failures": failures, "step_fallbacks": fallbacks,
+            "status": status, "stop_reason": stop_reason,
             "stop_time": float(times[done]) if stop_reason else float("nan"),
         }
         if record_lcp:
@@ -649,6 +878,9 @@ class ReplayResult:
     stop_reason: str = ""
     stop_time: float = float("nan")
     joint_stops: bool = False           # the simulator had the joint limits as stops
+    # steps the implicit integrator solved by a fallback, per fallback (Simulator's
+    # _implicit_step: line_search, sub_steps, covering_vector, regularized)
+    step_fallbacks: dict = field(default_factory=dict)
 
     ARRAYS = ("time", "q", "v", "u", "lambda_normal", "lambda_tangent", "gamma",
               "contact_distance", "lcp_residual", "lcp_pivots", "final_state", "goal_state")
@@ -837,8 +1069,9 @@ def step_defects(plan, integrator: str = "implicit",
     otherwise (the step's contact problem may have more than one solution) or a step it
     cannot solve (``failures``, as :attr:`ReplayResult.lcp_failures`).
 
-    Returns ``defect`` (per interval), ``max``, ``knot`` (of the largest), ``median``
-    and ``failures`` ``[(knot, message)]``.
+    Returns ``defect`` (per interval), ``max``, ``knot`` (of the largest), ``median``,
+    ``failures`` ``[(knot, message)]`` and ``fallbacks`` ``{name: [knot, ...]}`` (the
+    implicit step's fallbacks that solved a step, :attr:`StepResult.fallback`).
     """
     model_name = register_plan_robot(plan)
     sim = simulator or get_simulator(model_name, integrator)
@@ -846,15 +1079,18 @@ def step_defects(plan, integrator: str = "implicit",
     t = np.asarray(plan.time, dtype=float)
     defect = np.zeros(len(t) - 1)
     failures = []
+    fallbacks: dict[str, list[int]] = {}
     for k in range(len(t) - 1):
         r = sim.step(plan.q[k], plan.v[k], plan.u[k], float(t[k + 1] - t[k]), terrain)
         defect[k] = max(float(np.max(np.abs(r.q - plan.q[k + 1]))),
                         float(np.max(np.abs(r.v - plan.v[k + 1]))))
         if r.failure:
             failures.append((k, r.failure))
+        for name in r.fallback.split():
+            fallbacks.setdefault(name, []).append(k)
     finite = np.where(np.isfinite(defect), defect, np.inf)
     return {"defect": defect, "max": float(np.max(finite)), "knot": int(np.argmax(finite)),
-            "median": float(np.median(finite)), "failures": failures}
+            "median": float(np.median(finite)), "failures": failures, "fallbacks": fallbacks}
 
 
 def _replay_serial(plan, terrains, dt, integrator, controller, replan_every,
