@@ -440,8 +440,9 @@ class Simulator:
                        halvings: int, previous=None) -> StepResult:
         """The planner's backward-Euler step, from the semi-implicit step ``semi``.
 
-        0. the choice among solutions: Newton's iteration in the previous step's contact
-           mode (its complementary basis ``previous``, held fixed), from ``semi``: if it
+        0. the choice among solutions: where a contact pushed in the previous step,
+           Newton's iteration in the previous step's contact mode (its complementary
+           basis ``previous``, held fixed), from ``semi``: if it contracts and
            converges to a solution of the step's equations (within ``implicit_tol``, so
            z >= 0 and w >= 0 in that mode), that is the step. Where the step has several
            solutions the contacts keep their mode (a sliding foot slides on, a sticking
@@ -465,7 +466,7 @@ class Simulator:
             # the semi-implicit LCP unsolved: start from the free motion, no force
             semi = StepResult(q + dt * v, v.copy(), np.zeros(n), float("nan"), 0,
                               np.zeros(n), semi.failure)
-        if previous is not None and np.any(previous):
+        if previous is not None and np.any(previous[:self.model.nc]):
             kept = self._mode_continuation(kernel, q, v, u, dt, terrain, semi, previous)
             if kept is not None:
                 return kept
@@ -554,10 +555,11 @@ class Simulator:
         """Newton's iteration on the step's equations with the complementary basis
         ``basis`` held (each iteration the kernel's guessed-basis solve), from ``start``;
         the converged point if it solves the step (merit within ``implicit_tol``), else
-        None."""
+        None (also as soon as an iteration changes v no less than the one before)."""
         basis = np.asarray(basis, dtype=float).copy()
         out, sl = kernel.out, kernel.out_slices
         point = start
+        last_change = float("inf")
         for _ in range(self.max_newton):
             self._load(kernel, q, v, u, dt, terrain, basis, point.v, point.z, 1.0)
             residual = float(out[sl["residual"]][0])
@@ -573,6 +575,11 @@ class Simulator:
             if change <= self.newton_tol * (1.0 + float(np.max(np.abs(trial.v)))):
                 merit = self._merit(kernel, q, v, u, dt, terrain, point)
                 return point if merit <= self.implicit_tol else None
+            if change >= last_change:
+                # not contracting: the mode's equations have no solution near the start
+                # (their roots far away are no motion of this step)
+                return None
+            last_change = change
         return None
 
     def _merit(self, kernel, q, v, u, dt, terrain, point: StepResult, newton=1.0) -> float:
@@ -1056,14 +1063,51 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
     return result
 
 
+def contact_mode(z, slide, tol: float = 1e-6) -> np.ndarray:
+    """The complementary basis (1.0: z_i basic) of a step's contact solution ``z = (p_N,
+    p_T+, p_T-, gamma)`` with the contacts' sliding speeds ``slide = J_T v+``: what a
+    step continuing it guesses (:meth:`Simulator.step`'s ``basis``).
+
+    Per contact: p_N basic where it pushes (> ``tol``); a contact sliding (gamma >
+    ``tol``) or in the air has gamma basic (gamma = |slide|) and the friction impulse
+    opposing the slide (p_T- for slide >= 0, else p_T+); a sticking contact has the
+    larger of p_T+ and p_T- basic.
+    """
+    z = np.asarray(z, dtype=float)
+    slide = np.asarray(slide, dtype=float).ravel()
+    nc = slide.size
+    p_n, p_plus, p_minus, gamma = (z[i * nc:(i + 1) * nc] for i in range(4))
+    basis = np.zeros(4 * nc)
+    for c in range(nc):
+        pushing = p_n[c] > tol
+        basis[c] = float(pushing)
+        if pushing and gamma[c] <= tol:                   # sticking
+            basis[(2 if p_minus[c] > p_plus[c] else 1) * nc + c] = 1.0
+        else:                                             # sliding, or in the air
+            basis[3 * nc + c] = 1.0
+            basis[(2 if slide[c] >= 0 else 1) * nc + c] = 1.0
+    return basis
+
+
+def _plan_impulses(plan, k: int) -> np.ndarray:
+    """The plan's contact solution on knot interval k, in a step's units (impulses)."""
+    h = float(plan.time[k + 1] - plan.time[k])
+    scale = 1.0 if plan.force_units == "impulse" else h
+    return np.concatenate([np.asarray(plan.lambda_normal[k]) * scale,
+                           np.asarray(plan.lambda_tangent_pos[k]) * scale,
+                           np.asarray(plan.lambda_tangent_neg[k]) * scale,
+                           np.asarray(plan.gamma[k])])
+
+
 def step_defects(plan, integrator: str = "implicit",
                  simulator: Simulator | None = None) -> dict:
     """Does the simulator agree with ``plan``, one knot interval at a time?
 
     From each knot k of the plan (its state, its control, the plan's own terrain) one
-    simulator step of the knot step; its defect is the largest difference of the
-    state it reaches from the plan's knot k+1 (``max |q - q_plan|``, ``max |v -
-    v_plan|``). A plan that satisfies the simulator's equations (the implicit
+    simulator step of the knot step, continuing the plan's contact mode of the interval
+    before (:func:`contact_mode`, the guess a replay's step makes); its defect is the
+    largest difference of the state it reaches from the plan's knot k+1 (``max |q -
+    q_plan|``, ``max |v - v_plan|``). A plan that satisfies the simulator's equations (the implicit
     integrator is the planner's backward Euler) has defects at the planner's tolerance;
     large ones say where plan and simulation part: a contact the simulator resolves
     otherwise (the step's contact problem may have more than one solution) or a step it
@@ -1080,8 +1124,16 @@ def step_defects(plan, integrator: str = "implicit",
     defect = np.zeros(len(t) - 1)
     failures = []
     fallbacks: dict[str, list[int]] = {}
+    m = sim.model
+    previous = None
     for k in range(len(t) - 1):
-        r = sim.step(plan.q[k], plan.v[k], plan.u[k], float(t[k + 1] - t[k]), terrain)
+        if k and plan.lambda_normal is not None:
+            # the step continues the plan's contact mode on the interval before
+            slide = np.asarray(m.tangent_jacobian(plan.q[k]), dtype=float) @ plan.v[k]
+            previous = contact_mode(_plan_impulses(plan, k - 1), slide)
+            previous = np.concatenate([previous, np.zeros(sim.n_lcp - previous.size)])
+        r = sim.step(plan.q[k], plan.v[k], plan.u[k], float(t[k + 1] - t[k]), terrain,
+                     previous)
         defect[k] = max(float(np.max(np.abs(r.q - plan.q[k + 1]))),
                         float(np.max(np.abs(r.v - plan.v[k + 1]))))
         if r.failure:
