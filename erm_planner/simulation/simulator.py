@@ -46,6 +46,12 @@ Lemke cannot solve is retried on a slightly regularized matrix (A + eps I) and
 *recorded* in ``lcp_failures`` with its time and reason (and its residual against
 the true LCP in ``lcp_residual``); if the regularized problem fails too the replay
 stops there (status ``aborted``). No step is ever silently given zero force.
+
+The implicit integrator's step (:meth:`Simulator._implicit_step`) is solved to a
+residual of its own equations (``IMPLICIT_TOL``): its fallbacks (a damped iteration,
+sub-steps, Lemke's other covering vectors) are counted per replay, a step none of them
+solves stops the replay (``lcp_failed``), and where the step has several solutions it
+takes the one continuing the previous step's contact mode.
 """
 
 from __future__ import annotations
@@ -574,7 +580,10 @@ class Simulator:
             point = trial
             if change <= self.newton_tol * (1.0 + float(np.max(np.abs(trial.v)))):
                 merit = self._merit(kernel, q, v, u, dt, terrain, point)
-                return point if merit <= self.implicit_tol else None
+                if merit > self.implicit_tol:
+                    return None
+                point.z = np.maximum(point.z, 0.0)     # -z <= merit: round-off
+                return point
             if change >= last_change:
                 # not contracting: the mode's equations have no solution near the start
                 # (their roots far away are no motion of this step)
