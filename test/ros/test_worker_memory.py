@@ -96,7 +96,11 @@ def test_status_reports_measured_memory_beside_the_cache_count_and_the_budget(ha
     assert memory["over_budget"] is False
     # read now from outside, equal to what the system says (the worker is idle)
     assert abs(memory["rss_now_bytes"] - rss_bytes(worker["pid"])) < 2_000_000
-    assert memory["rss_now_bytes"] == pytest.approx(memory["rss_bytes"], abs=2e6)
+    # the report's figure is a measurement of this process: the worker measured it just
+    # before it sent its reply (pickling the plan and ending the job's thread then take
+    # a few MB more that the allocator may keep), so the idle worker holds at least
+    # that much and at most a few MB more
+    assert -2e6 <= memory["rss_now_bytes"] - memory["rss_bytes"] <= 8e6, memory
     assert memory["allocator"].startswith("glibc") == memory["returns_freed_memory"]
     node = state["node"]
     assert node["rss_bytes"] > 0 and node["action_result_timeout"] == 5.0
