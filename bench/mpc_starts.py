@@ -18,6 +18,15 @@ the replays' outcomes. ``--between tvlqr`` tracks the latest solution with its T
 between re-solves instead of applying its controls open loop (the hopper, open-loop
 unstable, leaves its joint limits within one interval of open-loop controls). Iterations do not
 depend on the host; times and real-time factors do (the machine's load is recorded).
+
+``--window H`` compares instead, in one run, the shrinking horizon (each re-solve to the
+plan's goal over the plan's remaining knots) with a fixed window of H knots to the plan's
+state at the window's last knot (``RecedingHorizon(window=H)``), both started from the
+shifted previous solution, re-solving at the same knots (the robot's interval, at most
+H - 1): per horizon, the solvers its first pass built (each on a planner of its own) and
+the medians and ratios over the timed pass; written to ``mpc-window-<robot>.json``::
+
+    .venv/bin/python bench/mpc_starts.py --robots leg --window 8
 """
 
 from __future__ import annotations
@@ -46,22 +55,25 @@ CASES = {
 }
 
 
-def run(robot: str, start: str, planner: Planner, between: str = "open-loop") -> dict:
-    fields, every, terrains = CASES[robot]
+def run(robot: str, start: str, planner: Planner, between: str = "open-loop",
+        window: int | None = None, every: int | None = None) -> dict:
+    fields, case_every, terrains = CASES[robot]
+    every = every or case_every
     model = get_robot(LEG).name if robot == "leg" else robot
     plan = planner.plan(PlanRequest(model=model, method="reference", start="cold", **fields))
     assert plan.success, plan.message
     replays = []
     for friction, height in terrains:
         horizon = RecedingHorizon(plan, planner=planner, replan_every=every, start=start,
-                                   between=between)
+                                   between=between, window=window)
         result = replay(plan, Terrain(friction=friction, height=height), controller=horizon)
         summary = horizon.summary()
         replays.append({"friction": friction, "height": height,
                         "outcome": getattr(result, "outcome", ""),
                         "final_position_error": result.final_position_error,
                         "per_solve": summary["per_solve"]})
-        print(f"{robot} {start} mu={friction} h={height}: "
+        print(f"{robot} {start} window={window} mu={friction} h={height} "
+              f"{replays[-1]['outcome']}: "
               + ", ".join(f"k{s['knot']} {s['status']} {s['iterations']} it "
                           f"rtf {s['real_time_factor']:.2g}" for s in summary["per_solve"]),
               flush=True)
@@ -69,7 +81,14 @@ def run(robot: str, start: str, planner: Planner, between: str = "open-loop") ->
     solves = [s for r in replays for s in r["per_solve"]
               if not (s["status"] == "success" and s["iterations"] == 0)]
     good = [s for s in solves if s["status"] == "success"]
-    return {"replan_every": every, "between": between, "replays": replays,
+    return {"replan_every": every, "between": between, "window": window,
+            "replays": replays,
+            "outcomes": [r["outcome"] for r in replays],
+            "median_solve_time": statistics.median(s["solve_time"] for s in good)
+            if good else None,
+            # a re-solve keeps up when it takes less than the motion between re-solves
+            "median_solve_over_interval": statistics.median(s["solve_time"] for s in good)
+            / (every * float(plan.time[1] - plan.time[0])) if good else None,
             "resolves": len(solves), "failed": len(solves) - len(good),
             "failed_statuses": sorted({s["status"] for s in solves} - {"success"}),
             "median_iterations": statistics.median(s["iterations"] for s in good)
@@ -85,9 +104,18 @@ def main(argv=None) -> int:
     ap.add_argument("--between", default="open-loop", choices=["open-loop", "tvlqr"],
                     help="between re-solves: the latest solution's controls open loop, "
                          "or tracked with its TVLQR")
-    ap.add_argument("--output", default=str(result_path("mpc-starts.json")))
+    ap.add_argument("--window", type=int, default=None,
+                    help="compare the shrinking horizon with a fixed window of this many "
+                         "knots (writes mpc-window-<robot>.json unless --output)")
+    ap.add_argument("--output", default=None)
     args = ap.parse_args(argv)
     get_robot(LEG)
+    if args.window is not None:
+        for robot in args.robots:
+            out = {"machine": machine_info(), "robot": robot,
+                   "window": compare_window(robot, args.window, args.between)}
+            write_result(args.output or str(result_path(f"mpc-window-{robot}.json")), out)
+        return 0
     out: dict = {"machine": machine_info(), "robots": {}}
     for robot in args.robots:
         planner = Planner()
@@ -100,8 +128,39 @@ def main(argv=None) -> int:
             print(f"{robot} {start}: {r['resolves']} re-solves, {r['failed']} failed, "
                   f"median {r['median_iterations']} iterations, median real-time factor "
                   f"{r['median_real_time_factor']}", flush=True)
-    write_result(args.output, out)
+    write_result(args.output or str(result_path("mpc-starts.json")), out)
     return 0
+
+
+def compare_window(robot: str, window: int, between: str) -> dict:
+    """The shrinking horizon and a window of ``window`` knots on ``robot``'s terrains,
+    re-solving at the same knots; the first pass builds, the second is timed."""
+    every = min(CASES[robot][1], window - 1)
+    horizons = {"shrinking": None, f"window-{window}": window}
+    planners = {name: Planner() for name in horizons}
+    builds = {}
+    for name, w in horizons.items():
+        run(robot, "shifted", planners[name], between, w, every)
+        builds[name] = planners[name].solvers.builds
+    out: dict = {"replan_every": every, "between": between}
+    for name, w in horizons.items():
+        before = planners[name].solvers.builds
+        out[name] = run(robot, "shifted", planners[name], between, w, every)
+        out[name]["solvers_built"] = builds[name]
+        out[name]["solvers_built_timed_pass"] = planners[name].solvers.builds - before
+        r = out[name]
+        print(f"{robot} {name}: {r['resolves']} re-solves, {r['failed']} failed, built "
+              f"{builds[name]} solvers, median {r['median_iterations']} iterations, "
+              f"median solve {r['median_solve_time']} s, median real-time factor "
+              f"{r['median_real_time_factor']}, outcomes {r['outcomes']}", flush=True)
+    s, w = out["shrinking"], out[f"window-{window}"]
+    out["ratios_window_over_shrinking"] = {
+        key: (w[key] / s[key] if w[key] is not None and s[key] else None)
+        for key in ("median_iterations", "median_solve_time", "median_real_time_factor",
+                    "median_solve_over_interval", "total_iterations")}
+    print(f"{robot} window {window} / shrinking: {out['ratios_window_over_shrinking']}",
+          flush=True)
+    return out
 
 
 if __name__ == "__main__":

@@ -55,8 +55,24 @@ def _replay_command(args) -> int:
                                parse_values(args.height_offsets), args.samples or 0, args.seed,
                                friction_sigma, height_sigma, friction_distribution=friction_law,
                                height_distribution=height_law)
+    controller = args.closed_loop
+    if args.mpc_window is not None:
+        if args.closed_loop != "mpc":
+            print("erm-plan replay: --mpc-window: a window of the MPC's re-solves; use it "
+                  "with --closed-loop mpc")
+            return 2
+        import functools
+
+        from .mpc import RecedingHorizon, checked_settings
+        try:
+            every, window = checked_settings(args.replan_every, args.mpc_window,
+                                             ("--replan-every", "--mpc-window"))
+        except ValueError as exc:
+            print(f"erm-plan replay: {exc}")
+            return 2
+        controller = functools.partial(RecedingHorizon, replan_every=every, window=window)
     results = replay_many(plan, terrains, dt=args.dt, workers=args.workers,
-                          integrator=args.integrator, controller=args.closed_loop,
+                          integrator=args.integrator, controller=controller,
                           replan_every=args.replan_every, goal_tolerance=args.goal_tolerance,
                           joint_stops=args.joint_stops)
     for r in results:
@@ -165,6 +181,10 @@ def register(subparsers) -> None:
                         "open_loop_replays the others")
     p.add_argument("--replan-every", type=positive_integer, default=None,
                    help="with --closed-loop mpc: knots between re-solves (default 10)")
+    p.add_argument("--mpc-window", type=int, default=None,
+                   help="with --closed-loop mpc: knots of every re-solve (at least 3; "
+                        "default: the plan's whole remaining horizon); --replan-every "
+                        "defaults to the window's length - 1, at most 10")
     p.add_argument("--goal-tolerance", type=positive_number, default=GOAL_TOLERANCE,
                    help="a replay has reached its goal when every point of the robot "
                         "(contacts, link origins and ends) ends within this many metres "

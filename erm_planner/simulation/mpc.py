@@ -20,6 +20,24 @@ own TVLQR (``between="tvlqr"``, :func:`.tracking.tvlqr`, following the reported 
 state). A re-solve that does not converge is counted in ``failures``; until the next
 re-solve the previous solution's controls are kept (``fallback="hold"``, the default)
 or the robot is tracked back to the plan by the plan's TVLQR (``fallback="tvlqr"``).
+
+Fixed window (``window=H``; None, the default, is the shrinking horizon above): each
+re-solve plans H knots (fewer only where fewer remain), over (H - 1) h, from the
+simulated state at knot k to the plan's own state at knot k + H - 1 as the window's goal
+(the plan's goal once the window reaches it), with the plan's request otherwise. The
+window's goal is the request's goal: a fixed terminal state (the transcription's bounds
+pin the last knot to it) and the target of the running cost. Where the simulated state
+cannot reach it within the window (or the actuator limits), IPOPT ends without a
+converged solution: the re-solve is counted in ``failures`` with its status and the
+fallback applies; it is never recorded as a success. Windows of one length are one NLP
+shape, so the planner's solver cache builds one solver for all of them (and one more for
+each shorter window at the plan's end). Each window starts from the previous solution
+shifted to its knot, continued beyond that solution's end by the plan itself (the
+solution's last state is the plan's state there, the window's goal), so the applied
+solution always reaches the plan's end. A window's solution covers H - 1 intervals, so
+``replan_every`` is at most ``window - 1``; the first re-solve, at knot 0, is solved as
+well (the plan's first H knots are not the window's optimum: the running cost's target
+is the window's goal).
 """
 
 from __future__ import annotations
@@ -69,7 +87,8 @@ class RecedingHorizon:
 
     plan: Any                 # a PlanResult
     planner: Any = None       # a Planner (default: this process's)
-    replan_every: int = REPLAN_EVERY
+    # knots between re-solves; None: REPLAN_EVERY, at most window - 1 (default_replan_every)
+    replan_every: int | None = None
     solves: list = field(default_factory=list)
     # after a failed re-solve: "tvlqr" (track the plan) or "hold" (the last controls)
     fallback: str = "hold"
@@ -78,10 +97,13 @@ class RecedingHorizon:
     # where each re-solve starts: "shifted" (the previous solution shifted to its knot)
     # or "cold" (the scenario's initial guess, the whole chain: what the shift saves)
     start: str = "shifted"
+    # knots of every re-solve (fewer only where fewer remain); None: the plan's whole
+    # remaining horizon (a shrinking horizon)
+    window: int | None = None
 
     def __post_init__(self):
-        if int(self.replan_every) < 1:
-            raise ValueError(f"replan_every: must be at least 1, got {self.replan_every}")
+        self._every, self.window = checked_settings(self.replan_every, self.window)
+        self.replan_every = self._every
         if self.fallback not in FALLBACKS:
             raise ValueError(f"fallback: expected one of {FALLBACKS}, got {self.fallback!r}")
         if self.between not in BETWEEN:
@@ -115,7 +137,7 @@ class RecedingHorizon:
         k = int(k)
         if k >= self._next and N - k >= MIN_KNOTS:
             self._resolve(k, np.concatenate([np.asarray(q, float), np.asarray(v, float)]))
-            self._next = k + int(self.replan_every)
+            self._next = k + self._every
         if self._failed and self.fallback == "tvlqr":
             if self._gains is None:
                 from .tracking import tvlqr
@@ -141,13 +163,19 @@ class RecedingHorizon:
         offset = k - self._start
         guess = {name: np.array(block[:, offset:], dtype=float)
                  for name, block in self._blocks.items()}
-        horizon = (N - 1 - k) * self._h
+        knots = N - k if self.window is None else min(self.window, N - k)
+        horizon = (knots - 1) * self._h
+        # the window's goal: the plan's own state at its last knot (the plan's goal
+        # where the window reaches the plan's end)
+        goal = list(req.goal_state) if k + knots == N else \
+            [float(x) for x in np.concatenate([self.plan.q[k + knots - 1],
+                                               self.plan.v[k + knots - 1]])]
         request = PlanRequest(
             model=req.model, method=req.method, contact_handling=req.contact_handling,
             friction_mean=req.friction_mean, friction_sigma=req.friction_sigma,
             height_mean=req.height_mean, height_sigma=req.height_sigma,
             erm_weight=req.erm_weight, initial_state=[float(x) for x in state],
-            goal_state=list(req.goal_state), duration=horizon, knots=N - k,
+            goal_state=goal, duration=horizon, knots=knots,
             worst_case_frictions=list(req.worst_case_frictions),
             control_limits=list(req.control_limits) or None, formulation=req.formulation,
             hessian=req.hessian, height_distribution=req.height_distribution,
@@ -156,8 +184,8 @@ class RecedingHorizon:
             start="cold" if self.start == "cold" else None)
         first = np.concatenate([np.asarray(self._solution.q[offset], dtype=float),
                                 np.asarray(self._solution.v[offset], dtype=float)])
-        if self.start == "shifted" and offset == 0 and np.allclose(state, first, rtol=0.0,
-                                                                    atol=1e-9):
+        if self.start == "shifted" and self.window is None and offset == 0 and \
+                np.allclose(state, first, rtol=0.0, atol=1e-9):
             # the state is the solution's own start: the re-solve's problem is the one
             # that solution solved (the controller's terrain model is the plan's), so it
             # is its answer already
@@ -167,8 +195,8 @@ class RecedingHorizon:
             if self.start == "cold":
                 result = self.planner.plan(request)
             else:
-                result = self.planner.plan(request, start_plan=shifted_plan(
-                    self._solution, offset, state))
+                result = self.planner.plan(request, start_plan=_first_knots(
+                    shifted_plan(self._solution, offset, state), knots))
         except InvalidRequestError as exc:
             # the simulated state is not a start the planner accepts (a contact deeper in
             # the terrain the controller believes in than its tolerance): a failed
@@ -188,8 +216,10 @@ class RecedingHorizon:
         self._failed = not result.success
         self._tracker = None
         if result.success:
-            self._blocks = _plan_blocks(result)
-            self._solution = result
+            # a window's solution continued by the plan to the plan's end
+            self._solution = result if k + knots == N else \
+                _continued(result, self.plan, k + knots)
+            self._blocks = _plan_blocks(self._solution)
             self._start = k
             if self.between == "tvlqr":
                 from .tracking import tvlqr
@@ -203,7 +233,8 @@ class RecedingHorizon:
 
     def summary(self) -> dict:
         """What a replay records of its MPC: re-solves, failures, iterations, time."""
-        return {"replan_every": int(self.replan_every), "solves": len(self.solves),
+        return {"replan_every": self._every, "window": self.window,
+                "solves": len(self.solves),
                 "fallback": self.fallback, "between": self.between,
                 "failures": self.failures,
                 "iterations": int(sum(s.iterations for s in self.solves)),
@@ -221,3 +252,86 @@ def _plan_blocks(plan) -> dict[str, np.ndarray]:
     n_int = len(plan.time) - 1
     return {name: np.asarray(block if name == "x" else block[:, :n_int], dtype=float)
             for name, block in plan.iterate().blocks.items()}
+
+
+def horizon_for(plan, controller, replan_every: int | None = None):
+    """The RecedingHorizon a replay's ``controller`` asks for: itself, ``"mpc"`` (one
+    re-solving every ``replan_every`` knots) or what a callable makes from ``plan``
+    (e.g. ``functools.partial(RecedingHorizon, window=8)``); None for any other."""
+    if isinstance(controller, RecedingHorizon):
+        return controller
+    if isinstance(controller, str):
+        return RecedingHorizon(plan, replan_every=replan_every) if controller == "mpc" \
+            else None
+    if callable(controller):
+        horizon = controller(plan)
+        if not isinstance(horizon, RecedingHorizon):
+            raise ValueError(f"controller: a callable controller must make a RecedingHorizon "
+                             f"from the plan, made {type(horizon).__name__}")
+        return horizon
+    return None
+
+
+def default_replan_every(window: int | None = None) -> int:
+    """Knots between re-solves when none is given: REPLAN_EVERY, at most window - 1 (a
+    window's solution covers window - 1 intervals)."""
+    return REPLAN_EVERY if window is None else min(REPLAN_EVERY, int(window) - 1)
+
+
+def checked_settings(replan_every, window, names=("replan_every", "window")
+                     ) -> tuple[int, int | None]:
+    """(replan_every, window) checked, replan_every None as default_replan_every; a
+    ValueError naming the field (``names``: the fields, flags or parameters they came
+    from) and the fix."""
+    window = None if window is None else checked_window(window, names[1])
+    every = default_replan_every(window) if replan_every is None else replan_every
+    if isinstance(every, bool) or int(every) != every or int(every) < 1:
+        raise ValueError(f"{names[0]}: must be a whole number of at least 1, got {every}")
+    if window is not None and int(every) > window - 1:
+        raise ValueError(f"{names[0]}: at most {names[1]} - 1 = {window - 1} (a window's "
+                         f"solution covers {names[1]} - 1 intervals), got {every}; "
+                         f"re-solve more often or widen the window")
+    return int(every), window
+
+
+def checked_window(value, name: str = "window") -> int:
+    """``value`` as a re-solve window in knots; a ValueError naming ``name`` (the field,
+    flag or parameter it came from) below MIN_KNOTS."""
+    if isinstance(value, bool) or int(value) != value or int(value) < MIN_KNOTS:
+        raise ValueError(f"{name}: must be a whole number of at least {MIN_KNOTS} knots "
+                         f"(the knots each re-solve plans), got {value}")
+    return int(value)
+
+
+_TRAJECTORIES = ("u", "lambda_normal", "lambda_tangent_pos", "lambda_tangent_neg", "gamma")
+
+
+def _first_knots(plan, knots: int):
+    """``plan``'s first ``knots`` knots (and their intervals): a window's start."""
+    import dataclasses
+
+    n = int(knots)
+    return dataclasses.replace(
+        plan, time=np.asarray(plan.time, dtype=float)[:n], q=np.asarray(plan.q)[:n],
+        v=np.asarray(plan.v)[:n], multipliers=None,
+        **{name: np.asarray(getattr(plan, name))[:n - 1] for name in _TRAJECTORIES})
+
+
+def _continued(solution, plan, knot: int):
+    """``solution`` (a window's, its time from 0, its last state the plan's at knot
+    ``knot`` - 1) followed by ``plan``'s knots from ``knot`` on and its intervals from
+    ``knot`` - 1 on, on one time axis."""
+    import dataclasses
+
+    j = int(knot)
+    t_plan = np.asarray(plan.time, dtype=float)
+    time_ = np.concatenate([np.asarray(solution.time, dtype=float),
+                            float(solution.time[-1]) + t_plan[j:] - t_plan[j - 1]])
+    join = {name: np.concatenate([np.asarray(getattr(solution, name), dtype=float),
+                                  np.asarray(getattr(plan, name), dtype=float)[j - 1:]])
+            for name in _TRAJECTORIES}
+    return dataclasses.replace(
+        solution, time=time_, multipliers=None,
+        q=np.concatenate([np.asarray(solution.q, float), np.asarray(plan.q, float)[j:]]),
+        v=np.concatenate([np.asarray(solution.v, float), np.asarray(plan.v, float)[j:]]),
+        **join)

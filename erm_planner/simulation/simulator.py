@@ -993,7 +993,9 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
     ``"tvlqr"`` (a time-varying LQR around the plan on its planned contact modes,
     saturated: :mod:`.tracking`), or a :class:`~.tracking.TrackingGains`, or ``"mpc"``
     (re-solving the plan's problem from the simulated state: :mod:`.mpc`) or a
-    :class:`~.mpc.RecedingHorizon` (``replan_every``: its re-solve interval in knots).
+    :class:`~.mpc.RecedingHorizon` (``replan_every``: its re-solve interval in knots), or
+    a picklable callable that makes one from the plan (``functools.partial(RecedingHorizon,
+    window=8)``: one per replay, also across :func:`replay_many`'s workers).
     Every result carries the tracking metrics (:func:`.tracking.tracking_metrics`).
 
     Starts at the plan's first state and runs its whole horizon with the controls
@@ -1018,15 +1020,9 @@ def replay(plan, terrain: Terrain, dt: float | None = None, *,
     if dt > h * (1 + 1e-9):
         raise ValueError(f"dt: {dt} is longer than the plan's knot step {h}")
     from . import mpc, tracking
-    gains = None
-    horizon = None
-    if isinstance(controller, tracking.TrackingGains):
-        gains = controller
-    elif isinstance(controller, mpc.RecedingHorizon):
-        horizon = controller
-    elif controller == "mpc":
-        horizon = mpc.RecedingHorizon(plan, replan_every=replan_every or mpc.REPLAN_EVERY)
-    elif controller not in (None, "open-loop"):
+    gains = controller if isinstance(controller, tracking.TrackingGains) else None
+    horizon = None if gains is not None else mpc.horizon_for(plan, controller, replan_every)
+    if gains is None and horizon is None and controller not in (None, "open-loop"):
         if controller != "tvlqr":
             raise ValueError(f"controller: expected one of {tracking.CONTROLLERS}, "
                              f"got {controller!r}")
