@@ -19,14 +19,15 @@ between re-solves instead of applying its controls open loop (the hopper, open-l
 unstable, leaves its joint limits within one interval of open-loop controls). Iterations do not
 depend on the host; times and real-time factors do (the machine's load is recorded).
 
-``--window H`` compares instead, in one run, the shrinking horizon (each re-solve to the
+``--window H [H ...]`` compares instead, in one run, the shrinking horizon (each re-solve to the
 plan's goal over the plan's remaining knots) with a fixed window of H knots to the plan's
 state at the window's last knot (``RecedingHorizon(window=H)``), both started from the
 shifted previous solution, re-solving at the same knots (the robot's interval, at most
 H - 1): per horizon, the solvers its first pass built (each on a planner of its own) and
 the medians and ratios over the timed pass; written to ``mpc-window-<robot>.json``::
 
-    .venv/bin/python bench/mpc_starts.py --robots leg --window 8
+    .venv/bin/python bench/mpc_starts.py --robots leg --window 5 8
+    .venv/bin/python bench/mpc_starts.py --robots solo12 --window 8
 """
 
 from __future__ import annotations
@@ -45,23 +46,27 @@ from erm_planner.simulation.simulator import replay
 from erm_planner.simulation.terrain import Terrain
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-LEG = os.path.join(os.path.dirname(HERE), "config", "robots", "leg.yaml")
+ROBOTS_DIR = os.path.join(os.path.dirname(HERE), "config", "robots")
+LEG = os.path.join(ROBOTS_DIR, "leg.yaml")
+# robots from a description: robot -> its description
+DESCRIPTIONS = {"leg": LEG, "solo12": os.path.join(ROBOTS_DIR, "solo12.yaml")}
 
 # robot -> (request fields, re-solve interval in knots, terrains as (friction, height))
 CASES = {
     "block": ({}, 10, [(0.3, 0.0), (0.7, 0.0)]),
     "leg": ({}, 3, [(1.0, -0.01), (0.8, 0.0)]),
     "hopper": ({"knots": 31}, 5, [(0.4, 0.0), (0.5, -0.01)]),
+    # the ground at most 4 mm low: the re-solves' start check accepts a contact up to
+    # 5 mm inside the terrain the controller believes in
+    "solo12": ({}, 5, [(0.7, 0.0), (1.0, -0.004)]),
 }
 
 
 def run(robot: str, start: str, planner: Planner, between: str = "open-loop",
-        window: int | None = None, every: int | None = None) -> dict:
+        window: int | None = None, every: int | None = None, plan=None) -> dict:
     fields, case_every, terrains = CASES[robot]
     every = every or case_every
-    model = get_robot(LEG).name if robot == "leg" else robot
-    plan = planner.plan(PlanRequest(model=model, method="reference", start="cold", **fields))
-    assert plan.success, plan.message
+    plan = plan or reference_plan(robot, planner)
     replays = []
     for friction, height in terrains:
         horizon = RecedingHorizon(plan, planner=planner, replan_every=every, start=start,
@@ -98,18 +103,28 @@ def run(robot: str, start: str, planner: Planner, between: str = "open-loop",
             if good else None}
 
 
+def reference_plan(robot: str, planner: Planner):
+    fields = CASES[robot][0]
+    model = get_robot(DESCRIPTIONS[robot]).name if robot in DESCRIPTIONS else robot
+    plan = planner.plan(PlanRequest(model=model, method="reference", start="cold", **fields))
+    assert plan.success, plan.message
+    return plan
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--robots", nargs="+", default=list(CASES), choices=list(CASES))
+    ap.add_argument("--robots", nargs="+", default=["block", "leg", "hopper"],
+                    choices=list(CASES))
     ap.add_argument("--between", default="open-loop", choices=["open-loop", "tvlqr"],
                     help="between re-solves: the latest solution's controls open loop, "
                          "or tracked with its TVLQR")
-    ap.add_argument("--window", type=int, default=None,
-                    help="compare the shrinking horizon with a fixed window of this many "
+    ap.add_argument("--window", type=int, nargs="+", default=None,
+                    help="compare the shrinking horizon with fixed windows of these many "
                          "knots (writes mpc-window-<robot>.json unless --output)")
     ap.add_argument("--output", default=None)
     args = ap.parse_args(argv)
-    get_robot(LEG)
+    for description in DESCRIPTIONS.values():
+        get_robot(description)
     if args.window is not None:
         for robot in args.robots:
             out = {"machine": machine_info(), "robot": robot,
@@ -132,20 +147,21 @@ def main(argv=None) -> int:
     return 0
 
 
-def compare_window(robot: str, window: int, between: str) -> dict:
-    """The shrinking horizon and a window of ``window`` knots on ``robot``'s terrains,
+def compare_window(robot: str, windows: list[int], between: str) -> dict:
+    """The shrinking horizon and windows of ``windows`` knots on ``robot``'s terrains,
     re-solving at the same knots; the first pass builds, the second is timed."""
-    every = min(CASES[robot][1], window - 1)
-    horizons = {"shrinking": None, f"window-{window}": window}
+    every = min([CASES[robot][1]] + [w - 1 for w in windows])
+    horizons: dict = {"shrinking": None} | {f"window-{w}": w for w in windows}
+    plan = reference_plan(robot, Planner())
     planners = {name: Planner() for name in horizons}
     builds = {}
     for name, w in horizons.items():
-        run(robot, "shifted", planners[name], between, w, every)
+        run(robot, "shifted", planners[name], between, w, every, plan)
         builds[name] = planners[name].solvers.builds
     out: dict = {"replan_every": every, "between": between}
     for name, w in horizons.items():
         before = planners[name].solvers.builds
-        out[name] = run(robot, "shifted", planners[name], between, w, every)
+        out[name] = run(robot, "shifted", planners[name], between, w, every, plan)
         out[name]["solvers_built"] = builds[name]
         out[name]["solvers_built_timed_pass"] = planners[name].solvers.builds - before
         r = out[name]
@@ -153,13 +169,15 @@ def compare_window(robot: str, window: int, between: str) -> dict:
               f"{builds[name]} solvers, median {r['median_iterations']} iterations, "
               f"median solve {r['median_solve_time']} s, median real-time factor "
               f"{r['median_real_time_factor']}, outcomes {r['outcomes']}", flush=True)
-    s, w = out["shrinking"], out[f"window-{window}"]
-    out["ratios_window_over_shrinking"] = {
-        key: (w[key] / s[key] if w[key] is not None and s[key] else None)
-        for key in ("median_iterations", "median_solve_time", "median_real_time_factor",
-                    "median_solve_over_interval", "total_iterations")}
-    print(f"{robot} window {window} / shrinking: {out['ratios_window_over_shrinking']}",
-          flush=True)
+    s = out["shrinking"]
+    out["ratios_over_shrinking"] = {}
+    for name in list(horizons)[1:]:
+        w = out[name]
+        out["ratios_over_shrinking"][name] = ratios = {
+            key: (w[key] / s[key] if w[key] is not None and s[key] else None)
+            for key in ("median_iterations", "median_solve_time", "median_real_time_factor",
+                        "median_solve_over_interval", "total_iterations", "solvers_built")}
+        print(f"{robot} {name} / shrinking: {ratios}", flush=True)
     return out
 
 
