@@ -97,3 +97,26 @@ def test_replay_command_mpc_window(block_reference, tmp_path, capsys):
     assert main(["replay", "--plan", str(path), "--mpc-window", "6",
                  "--output", str(out)]) == 2
     assert "use it with --closed-loop mpc" in capsys.readouterr().out
+
+
+def test_window_goal_out_of_reach_is_a_failed_resolve(planner):
+    """The block's plan with its force limited to 1.02 x the largest it uses, replayed on
+    more friction (mu 0.9 against the plan's 0.5): the block lags, and a window of two
+    intervals cannot bring it to the plan's state at the window's end within the limit.
+    Each such re-solve is counted as failed with the planner's status, never as success."""
+    from erm_planner.planner import PlanRequest
+
+    free = planner.plan(PlanRequest(model="block", method="reference", knots=21))
+    limit = 1.02 * float(np.max(np.abs(free.u)))
+    plan = planner.plan(PlanRequest(model="block", method="reference", knots=21,
+                                    control_limits=[limit]))
+    assert plan.success
+    horizon = RecedingHorizon(plan, planner=planner, window=3, replan_every=2)
+    result = replay(plan, Terrain(friction=0.9, height=0.0), controller=horizon)
+    failed = [s for s in horizon.solves if s.status != "success"]
+    assert len(failed) >= len(horizon.solves) // 2
+    assert {s.status for s in failed} == {"infeasible"}
+    assert all("control_limits" in s.message for s in failed)
+    assert result.mpc["failures"] == horizon.failures == len(failed)
+    assert result.outcome != "reached"
+    assert np.all(np.abs(result.u) <= limit + 1e-9)
