@@ -24,8 +24,11 @@ plan's goal over the plan's remaining knots) with a fixed window of H knots to t
 state at the window's last knot (``RecedingHorizon(window=H)``), both started from the
 shifted previous solution, re-solving at the same knots (the robot's interval, at most
 H - 1): per horizon, the solvers its first pass built (each on a planner of its own) and
-the medians and ratios over the timed pass; written to ``mpc-window-<robot>.json``::
+the medians and ratios over the timed pass (``later``: over the re-solves after the first,
+at the knots both re-solve at; the shrinking horizon's first is the plan itself); written
+to ``mpc-window-<robot>.json``::
 
+    .venv/bin/python bench/mpc_starts.py --robots block --window 11 21
     .venv/bin/python bench/mpc_starts.py --robots leg --window 5 8
     .venv/bin/python bench/mpc_starts.py --robots solo12 --window 8
 """
@@ -94,6 +97,9 @@ def run(robot: str, start: str, planner: Planner, between: str = "open-loop",
             # a re-solve keeps up when it takes less than the motion between re-solves
             "median_solve_over_interval": statistics.median(s["solve_time"] for s in good)
             / (every * float(plan.time[1] - plan.time[0])) if good else None,
+            # the re-solves after the first (knot 0: the plan itself for the shrinking
+            # horizon, a solve for a window): the knots both horizons re-solve at
+            "later": _medians([s for s in good if s["knot"] > 0]),
             "resolves": len(solves), "failed": len(solves) - len(good),
             "failed_statuses": sorted({s["status"] for s in solves} - {"success"}),
             "median_iterations": statistics.median(s["iterations"] for s in good)
@@ -101,6 +107,13 @@ def run(robot: str, start: str, planner: Planner, between: str = "open-loop",
             "total_iterations": sum(s["iterations"] for s in solves),
             "median_real_time_factor": statistics.median(s["real_time_factor"] for s in good)
             if good else None}
+
+
+def _medians(solves: list) -> dict:
+    keys = ("iterations", "solve_time", "real_time_factor")
+    return {"resolves": len(solves)} | {
+        f"median_{key}": statistics.median(s[key] for s in solves) if solves else None
+        for key in keys}
 
 
 def reference_plan(robot: str, planner: Planner):
@@ -177,6 +190,10 @@ def compare_window(robot: str, windows: list[int], between: str) -> dict:
             key: (w[key] / s[key] if w[key] is not None and s[key] else None)
             for key in ("median_iterations", "median_solve_time", "median_real_time_factor",
                         "median_solve_over_interval", "total_iterations", "solvers_built")}
+        ratios["later"] = {
+            key: (w["later"][key] / s["later"][key]
+                  if w["later"][key] is not None and s["later"][key] else None)
+            for key in ("median_iterations", "median_solve_time", "median_real_time_factor")}
         print(f"{robot} {name} / shrinking: {ratios}", flush=True)
     return out
 
