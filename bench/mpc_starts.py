@@ -18,6 +18,19 @@ the replays' outcomes. ``--between tvlqr`` tracks the latest solution with its T
 between re-solves instead of applying its controls open loop (the hopper, open-loop
 unstable, leaves its joint limits within one interval of open-loop controls). Iterations do not
 depend on the host; times and real-time factors do (the machine's load is recorded).
+
+``--window H [H ...]`` compares instead, in one run, the shrinking horizon (each re-solve to the
+plan's goal over the plan's remaining knots) with a fixed window of H knots to the plan's
+state at the window's last knot (``RecedingHorizon(window=H)``), both started from the
+shifted previous solution, re-solving at the same knots (the robot's interval, at most
+H - 1): per horizon, the solvers its first pass built (each on a planner of its own) and
+the medians and ratios over the timed pass (``later``: over the re-solves after the first,
+at the knots both re-solve at; the shrinking horizon's first is the plan itself); written
+to ``mpc-window-<robot>.json``::
+
+    .venv/bin/python bench/mpc_starts.py --robots block --window 11 21
+    .venv/bin/python bench/mpc_starts.py --robots leg --window 5 8
+    .venv/bin/python bench/mpc_starts.py --robots solo12 --window 8
 """
 
 from __future__ import annotations
@@ -36,32 +49,39 @@ from erm_planner.simulation.simulator import replay
 from erm_planner.simulation.terrain import Terrain
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-LEG = os.path.join(os.path.dirname(HERE), "config", "robots", "leg.yaml")
+ROBOTS_DIR = os.path.join(os.path.dirname(HERE), "config", "robots")
+LEG = os.path.join(ROBOTS_DIR, "leg.yaml")
+# robots from a description: robot -> its description
+DESCRIPTIONS = {"leg": LEG, "solo12": os.path.join(ROBOTS_DIR, "solo12.yaml")}
 
 # robot -> (request fields, re-solve interval in knots, terrains as (friction, height))
 CASES = {
     "block": ({}, 10, [(0.3, 0.0), (0.7, 0.0)]),
     "leg": ({}, 3, [(1.0, -0.01), (0.8, 0.0)]),
     "hopper": ({"knots": 31}, 5, [(0.4, 0.0), (0.5, -0.01)]),
+    # the ground at most 4 mm low: the re-solves' start check accepts a contact up to
+    # 5 mm inside the terrain the controller believes in
+    "solo12": ({}, 5, [(0.7, 0.0), (1.0, -0.004)]),
 }
 
 
-def run(robot: str, start: str, planner: Planner, between: str = "open-loop") -> dict:
-    fields, every, terrains = CASES[robot]
-    model = get_robot(LEG).name if robot == "leg" else robot
-    plan = planner.plan(PlanRequest(model=model, method="reference", start="cold", **fields))
-    assert plan.success, plan.message
+def run(robot: str, start: str, planner: Planner, between: str = "open-loop",
+        window: int | None = None, every: int | None = None, plan=None) -> dict:
+    fields, case_every, terrains = CASES[robot]
+    every = every or case_every
+    plan = plan or reference_plan(robot, planner)
     replays = []
     for friction, height in terrains:
         horizon = RecedingHorizon(plan, planner=planner, replan_every=every, start=start,
-                                   between=between)
+                                   between=between, window=window)
         result = replay(plan, Terrain(friction=friction, height=height), controller=horizon)
         summary = horizon.summary()
         replays.append({"friction": friction, "height": height,
                         "outcome": getattr(result, "outcome", ""),
                         "final_position_error": result.final_position_error,
                         "per_solve": summary["per_solve"]})
-        print(f"{robot} {start} mu={friction} h={height}: "
+        print(f"{robot} {start} window={window} mu={friction} h={height} "
+              f"{replays[-1]['outcome']}: "
               + ", ".join(f"k{s['knot']} {s['status']} {s['iterations']} it "
                           f"rtf {s['real_time_factor']:.2g}" for s in summary["per_solve"]),
               flush=True)
@@ -69,7 +89,17 @@ def run(robot: str, start: str, planner: Planner, between: str = "open-loop") ->
     solves = [s for r in replays for s in r["per_solve"]
               if not (s["status"] == "success" and s["iterations"] == 0)]
     good = [s for s in solves if s["status"] == "success"]
-    return {"replan_every": every, "between": between, "replays": replays,
+    return {"replan_every": every, "between": between, "window": window,
+            "replays": replays,
+            "outcomes": [r["outcome"] for r in replays],
+            "median_solve_time": statistics.median(s["solve_time"] for s in good)
+            if good else None,
+            # a re-solve keeps up when it takes less than the motion between re-solves
+            "median_solve_over_interval": statistics.median(s["solve_time"] for s in good)
+            / (every * float(plan.time[1] - plan.time[0])) if good else None,
+            # the re-solves after the first (knot 0: the plan itself for the shrinking
+            # horizon, a solve for a window): the knots both horizons re-solve at
+            "later": _medians([s for s in good if s["knot"] > 0]),
             "resolves": len(solves), "failed": len(solves) - len(good),
             "failed_statuses": sorted({s["status"] for s in solves} - {"success"}),
             "median_iterations": statistics.median(s["iterations"] for s in good)
@@ -79,15 +109,41 @@ def run(robot: str, start: str, planner: Planner, between: str = "open-loop") ->
             if good else None}
 
 
+def _medians(solves: list) -> dict:
+    keys = ("iterations", "solve_time", "real_time_factor")
+    return {"resolves": len(solves)} | {
+        f"median_{key}": statistics.median(s[key] for s in solves) if solves else None
+        for key in keys}
+
+
+def reference_plan(robot: str, planner: Planner):
+    fields = CASES[robot][0]
+    model = get_robot(DESCRIPTIONS[robot]).name if robot in DESCRIPTIONS else robot
+    plan = planner.plan(PlanRequest(model=model, method="reference", start="cold", **fields))
+    assert plan.success, plan.message
+    return plan
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--robots", nargs="+", default=list(CASES), choices=list(CASES))
+    ap.add_argument("--robots", nargs="+", default=["block", "leg", "hopper"],
+                    choices=list(CASES))
     ap.add_argument("--between", default="open-loop", choices=["open-loop", "tvlqr"],
                     help="between re-solves: the latest solution's controls open loop, "
                          "or tracked with its TVLQR")
-    ap.add_argument("--output", default=str(result_path("mpc-starts.json")))
+    ap.add_argument("--window", type=int, nargs="+", default=None,
+                    help="compare the shrinking horizon with fixed windows of these many "
+                         "knots (writes mpc-window-<robot>.json unless --output)")
+    ap.add_argument("--output", default=None)
     args = ap.parse_args(argv)
-    get_robot(LEG)
+    for description in DESCRIPTIONS.values():
+        get_robot(description)
+    if args.window is not None:
+        for robot in args.robots:
+            out = {"machine": machine_info(), "robot": robot,
+                   "window": compare_window(robot, args.window, args.between)}
+            write_result(args.output or str(result_path(f"mpc-window-{robot}.json")), out)
+        return 0
     out: dict = {"machine": machine_info(), "robots": {}}
     for robot in args.robots:
         planner = Planner()
@@ -100,8 +156,46 @@ def main(argv=None) -> int:
             print(f"{robot} {start}: {r['resolves']} re-solves, {r['failed']} failed, "
                   f"median {r['median_iterations']} iterations, median real-time factor "
                   f"{r['median_real_time_factor']}", flush=True)
-    write_result(args.output, out)
+    write_result(args.output or str(result_path("mpc-starts.json")), out)
     return 0
+
+
+def compare_window(robot: str, windows: list[int], between: str) -> dict:
+    """The shrinking horizon and windows of ``windows`` knots on ``robot``'s terrains,
+    re-solving at the same knots; the first pass builds, the second is timed."""
+    every = min([CASES[robot][1]] + [w - 1 for w in windows])
+    horizons: dict = {"shrinking": None} | {f"window-{w}": w for w in windows}
+    plan = reference_plan(robot, Planner())
+    planners = {name: Planner() for name in horizons}
+    builds = {}
+    for name, w in horizons.items():
+        run(robot, "shifted", planners[name], between, w, every, plan)
+        builds[name] = planners[name].solvers.builds
+    out: dict = {"replan_every": every, "between": between}
+    for name, w in horizons.items():
+        before = planners[name].solvers.builds
+        out[name] = run(robot, "shifted", planners[name], between, w, every, plan)
+        out[name]["solvers_built"] = builds[name]
+        out[name]["solvers_built_timed_pass"] = planners[name].solvers.builds - before
+        r = out[name]
+        print(f"{robot} {name}: {r['resolves']} re-solves, {r['failed']} failed, built "
+              f"{builds[name]} solvers, median {r['median_iterations']} iterations, "
+              f"median solve {r['median_solve_time']} s, median real-time factor "
+              f"{r['median_real_time_factor']}, outcomes {r['outcomes']}", flush=True)
+    s = out["shrinking"]
+    out["ratios_over_shrinking"] = {}
+    for name in list(horizons)[1:]:
+        w = out[name]
+        out["ratios_over_shrinking"][name] = ratios = {
+            key: (w[key] / s[key] if w[key] is not None and s[key] else None)
+            for key in ("median_iterations", "median_solve_time", "median_real_time_factor",
+                        "median_solve_over_interval", "total_iterations", "solvers_built")}
+        ratios["later"] = {
+            key: (w["later"][key] / s["later"][key]
+                  if w["later"][key] is not None and s["later"][key] else None)
+            for key in ("median_iterations", "median_solve_time", "median_real_time_factor")}
+        print(f"{robot} {name} / shrinking: {ratios}", flush=True)
+    return out
 
 
 if __name__ == "__main__":
