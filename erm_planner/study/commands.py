@@ -57,7 +57,8 @@ def _study_command(args) -> int:
         start_on_terrain=args.start_on_terrain,
         distribution=args.distribution,
         sample_distribution=args.sample_distribution, library=args.library,
-        library_mb=args.library_mb, start=args.start,
+        library_mb=args.library_mb, library_candidates=args.library_candidates,
+        start=args.start,
         worker_memory_mb=args.worker_memory_mb or None)
     result = run_study(config, args.output)
     print(format_table(result.table))
