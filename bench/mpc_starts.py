@@ -31,6 +31,15 @@ to ``mpc-window-<robot>.json``::
     .venv/bin/python bench/mpc_starts.py --robots block --window 11 21
     .venv/bin/python bench/mpc_starts.py --robots leg --window 5 8
     .venv/bin/python bench/mpc_starts.py --robots solo12 --window 8
+
+``--terrain plan contacts`` compares instead, in one run, the terrains the re-solves plan on
+(``RecedingHorizon(terrain=...)``): the plan's terrain model against the plan's moved to the
+ground the contacts in contact measure, both shrinking horizons from the shifted previous
+solution on the robot's terrains: per terrain model the refused re-solves (the start
+check's ``invalid_state``), the failed ones, the measured offsets and the replays'
+outcomes; written to ``mpc-terrain-<robot>.json``::
+
+    .venv/bin/python bench/mpc_starts.py --robots leg --terrain plan contacts
 """
 
 from __future__ import annotations
@@ -66,21 +75,22 @@ CASES = {
 
 
 def run(robot: str, start: str, planner: Planner, between: str = "open-loop",
-        window: int | None = None, every: int | None = None, plan=None) -> dict:
+        window: int | None = None, every: int | None = None, plan=None,
+        terrain: str = "plan") -> dict:
     fields, case_every, terrains = CASES[robot]
     every = every or case_every
     plan = plan or reference_plan(robot, planner)
     replays = []
     for friction, height in terrains:
         horizon = RecedingHorizon(plan, planner=planner, replan_every=every, start=start,
-                                   between=between, window=window)
+                                   between=between, window=window, terrain=terrain)
         result = replay(plan, Terrain(friction=friction, height=height), controller=horizon)
         summary = horizon.summary()
         replays.append({"friction": friction, "height": height,
                         "outcome": getattr(result, "outcome", ""),
                         "final_position_error": result.final_position_error,
                         "per_solve": summary["per_solve"]})
-        print(f"{robot} {start} window={window} mu={friction} h={height} "
+        print(f"{robot} {start} window={window} terrain={terrain} mu={friction} h={height} "
               f"{replays[-1]['outcome']}: "
               + ", ".join(f"k{s['knot']} {s['status']} {s['iterations']} it "
                           f"rtf {s['real_time_factor']:.2g}" for s in summary["per_solve"]),
@@ -90,7 +100,7 @@ def run(robot: str, start: str, planner: Planner, between: str = "open-loop",
               if not (s["status"] == "success" and s["iterations"] == 0)]
     good = [s for s in solves if s["status"] == "success"]
     return {"replan_every": every, "between": between, "window": window,
-            "replays": replays,
+            "terrain": terrain, "replays": replays,
             "outcomes": [r["outcome"] for r in replays],
             "median_solve_time": statistics.median(s["solve_time"] for s in good)
             if good else None,
@@ -101,6 +111,8 @@ def run(robot: str, start: str, planner: Planner, between: str = "open-loop",
             # horizon, a solve for a window): the knots both horizons re-solve at
             "later": _medians([s for s in good if s["knot"] > 0]),
             "resolves": len(solves), "failed": len(solves) - len(good),
+            # re-solves the planner's start check refused
+            "refused": sum(1 for s in solves if s["status"] == "invalid_state"),
             "failed_statuses": sorted({s["status"] for s in solves} - {"success"}),
             "median_iterations": statistics.median(s["iterations"] for s in good)
             if good else None,
@@ -134,6 +146,10 @@ def main(argv=None) -> int:
     ap.add_argument("--window", type=int, nargs="+", default=None,
                     help="compare the shrinking horizon with fixed windows of these many "
                          "knots (writes mpc-window-<robot>.json unless --output)")
+    ap.add_argument("--terrain", nargs="+", default=None, choices=["plan", "contacts"],
+                    help="compare the terrains the re-solves plan on: the plan's, or the "
+                         "plan's moved to the ground the contacts measure (writes "
+                         "mpc-terrain-<robot>.json unless --output)")
     ap.add_argument("--output", default=None)
     args = ap.parse_args(argv)
     for description in DESCRIPTIONS.values():
@@ -143,6 +159,12 @@ def main(argv=None) -> int:
             out = {"machine": machine_info(), "robot": robot,
                    "window": compare_window(robot, args.window, args.between)}
             write_result(args.output or str(result_path(f"mpc-window-{robot}.json")), out)
+        return 0
+    if args.terrain is not None:
+        for robot in args.robots:
+            out = {"machine": machine_info(), "robot": robot,
+                   "terrain": compare_terrain(robot, args.terrain, args.between)}
+            write_result(args.output or str(result_path(f"mpc-terrain-{robot}.json")), out)
         return 0
     out: dict = {"machine": machine_info(), "robots": {}}
     for robot in args.robots:
@@ -195,6 +217,21 @@ def compare_window(robot: str, windows: list[int], between: str) -> dict:
                   if w["later"][key] is not None and s["later"][key] else None)
             for key in ("median_iterations", "median_solve_time", "median_real_time_factor")}
         print(f"{robot} {name} / shrinking: {ratios}", flush=True)
+    return out
+
+
+def compare_terrain(robot: str, terrains: list[str], between: str) -> dict:
+    """The shrinking horizon on ``robot``'s terrains with each of ``terrains`` as the
+    re-solves' terrain model, one planner each (iterations are compared, not times)."""
+    plan = reference_plan(robot, Planner())
+    out: dict = {"replan_every": CASES[robot][1], "between": between}
+    for name in terrains:
+        out[name] = r = run(robot, "shifted", Planner(), between, plan=plan, terrain=name)
+        r["terrain_offsets"] = [[s["terrain_offset"] for s in rep["per_solve"]]
+                                for rep in r["replays"]]
+        print(f"{robot} terrain={name}: {r['resolves']} re-solves, {r['refused']} refused, "
+              f"{r['failed']} failed ({r['failed_statuses']}), median "
+              f"{r['median_iterations']} iterations, outcomes {r['outcomes']}", flush=True)
     return out
 
 

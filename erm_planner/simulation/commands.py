@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 
 from ..optimization.distributions import DISTRIBUTIONS
+from .mpc import TERRAINS
 from .outcomes import GOAL_TOLERANCE, outcome_summary
 from .simulator import INTEGRATORS, error_stats
 from .terrain import nominal_terrain, parse_values, profile_terrain_set, terrain_set
@@ -56,9 +57,10 @@ def _replay_command(args) -> int:
                                friction_sigma, height_sigma, friction_distribution=friction_law,
                                height_distribution=height_law)
     controller = args.closed_loop
-    if args.mpc_window is not None:
+    if args.mpc_window is not None or args.mpc_terrain is not None:
         if args.closed_loop != "mpc":
-            print("erm-plan replay: --mpc-window: a window of the MPC's re-solves; use it "
+            flag = "--mpc-window" if args.mpc_window is not None else "--mpc-terrain"
+            print(f"erm-plan replay: {flag}: a setting of the MPC's re-solves; use it "
                   "with --closed-loop mpc")
             return 2
         import functools
@@ -70,7 +72,8 @@ def _replay_command(args) -> int:
         except ValueError as exc:
             print(f"erm-plan replay: {exc}")
             return 2
-        controller = functools.partial(RecedingHorizon, replan_every=every, window=window)
+        controller = functools.partial(RecedingHorizon, replan_every=every, window=window,
+                                       terrain=args.mpc_terrain or "plan")
     results = replay_many(plan, terrains, dt=args.dt, workers=args.workers,
                           integrator=args.integrator, controller=controller,
                           replan_every=args.replan_every, goal_tolerance=args.goal_tolerance,
@@ -185,6 +188,10 @@ def register(subparsers) -> None:
                    help="with --closed-loop mpc: knots of every re-solve (at least 3; "
                         "default: the plan's whole remaining horizon); --replan-every "
                         "defaults to the window's length - 1, at most 10")
+    p.add_argument("--mpc-terrain", choices=TERRAINS, default=None,
+                   help="with --closed-loop mpc: the terrain each re-solve plans on: plan "
+                        "(the plan's terrain model, the default) or contacts (the plan's "
+                        "moved to the ground height the contacts in contact measure)")
     p.add_argument("--goal-tolerance", type=positive_number, default=GOAL_TOLERANCE,
                    help="a replay has reached its goal when every point of the robot "
                         "(contacts, link origins and ends) ends within this many metres "

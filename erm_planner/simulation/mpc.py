@@ -9,8 +9,20 @@ state replaced by the simulated one (at k = 0: from the plan itself), through th
 planner's start from a stored plan (``Planner.plan(start_plan=...)``: mapped onto the
 re-solve's request and solved through the stages such a start needs, as a plan library
 start is). The solution's controls are applied, held per knot, until the next re-solve.
-The controller models the terrain as the plan does (it does not know the true one): it
-only sees the state the true terrain produced, as a robot would.
+The controller models the terrain as the plan does (``terrain="plan"``, the default: it
+does not know the true one): it only sees the state the true terrain produced, as a robot
+would. With ``terrain="contacts"`` a robot standing on the ground knows where the ground is
+under its feet: before each re-solve, each contact the simulator reports in contact (a
+normal force above CONTACT_FORCE in the step before) measures the ground's height there
+(its height, from the robot's contact kinematics at the simulated q, above the plan's
+terrain mean at its position), and the controller's terrain is the plan's moved along the
+vertical axis by the lowest of these offsets (:func:`ground_offset`), so that no contact
+starts inside it: a flat terrain's ``height_mean``, or a terrain profile's height means,
+shifted, the sigmas kept. The goal moves with the ground: the coordinate that moves every
+contact straight up (a floating base's height, :func:`vertical_coordinate`) of the goal
+(and of a window's goal) is shifted by the same offset (a robot without one keeps its
+goal). Without a contact in contact (in the air, or before the first step) the belief
+stays as it was.
 
 Each distinct number of knots is a new NLP (one build per re-solve, cached by the
 planner), so a re-solve every knot of a 101-knot plan builds 100 solvers; the default
@@ -52,6 +64,11 @@ REPLAN_EVERY = 10
 STARTS = ("shifted", "cold")
 FALLBACKS = ("tvlqr", "hold")
 BETWEEN = ("tvlqr", "open-loop")
+TERRAINS = ("plan", "contacts")
+# a contact is in contact (a measurement of the ground's height) when its normal force in
+# the step before exceeds this (N): above the contact solution's round-off, far below any
+# share of a robot's weight
+CONTACT_FORCE = 1e-6
 # the last re-solve is at a knot with at least this many knots left (the planner's
 # minimum is 2)
 MIN_KNOTS = 3
@@ -69,6 +86,8 @@ class SolveRecord:
     solve_time: float
     horizon: float = 0.0
     start: str = ""
+    # the controller's terrain: its height offset from the plan's (m; 0 with terrain="plan")
+    terrain_offset: float = 0.0
     # why a re-solve failed or was refused (the planner's message), empty on success
     message: str = ""
 
@@ -100,6 +119,9 @@ class RecedingHorizon:
     # knots of every re-solve (fewer only where fewer remain); None: the plan's whole
     # remaining horizon (a shrinking horizon)
     window: int | None = None
+    # the terrain each re-solve plans on: "plan" (the plan's terrain model) or "contacts"
+    # (the plan's moved to the ground height the feet in contact measure)
+    terrain: str = "plan"
 
     def __post_init__(self):
         self._every, self.window = checked_settings(self.replan_every, self.window)
@@ -110,6 +132,8 @@ class RecedingHorizon:
             raise ValueError(f"between: expected one of {BETWEEN}, got {self.between!r}")
         if self.start not in STARTS:
             raise ValueError(f"start: expected one of {STARTS}, got {self.start!r}")
+        if self.terrain not in TERRAINS:
+            raise ValueError(f"terrain: expected one of {TERRAINS}, got {self.terrain!r}")
         self._gains = None                    # the plan's TVLQR, built on the first failure
         self._failed = False                  # the latest re-solve failed
         self._tracker = None                  # the TVLQR of the latest solution
@@ -125,17 +149,30 @@ class RecedingHorizon:
         self._next = 0                        # the knot of the next re-solve
         from .tracking import control_limits
         self._lower, self._upper = control_limits(plan)
+        self._offset = 0.0                    # the believed terrain's height over the plan's
+        self._model = None                    # the robot's model (terrain="contacts")
+        self._vertical: int | None = None     # its vertical base coordinate, if any
+        if self.terrain == "contacts":
+            from ..robots import get_robot
+            self._model = get_robot(plan.request.model).model()
+            self._vertical = vertical_coordinate(self._model, plan.q[-1])
 
     @property
     def failures(self) -> int:
         return sum(1 for s in self.solves if s.status != "success")
 
     def control(self, k: int, t: float, q, v, contact=None) -> np.ndarray:
-        """The controller callback; ``contact`` is unused (each re-solve finds the
-        contact modes from the simulated state itself)."""
+        """The controller callback; ``contact`` (the simulator's ContactReport of the step
+        before, None at the first step) is the terrain measurement with
+        terrain="contacts" (each re-solve finds the contact modes from the simulated
+        state itself)."""
         N = self._time.size
         k = int(k)
         if k >= self._next and N - k >= MIN_KNOTS:
+            if self.terrain == "contacts":
+                measured = ground_offset(self._model, self.plan.request, q, contact)
+                if measured is not None:
+                    self._offset = measured
             self._resolve(k, np.concatenate([np.asarray(q, float), np.asarray(v, float)]))
             self._next = k + self._every
         if self._failed and self.fallback == "tvlqr":
@@ -167,29 +204,38 @@ class RecedingHorizon:
         horizon = (knots - 1) * self._h
         # the window's goal: the plan's own state at its last knot (the plan's goal
         # where the window reaches the plan's end)
-        goal = list(req.goal_state) if k + knots == N else \
-            [float(x) for x in np.concatenate([self.plan.q[k + knots - 1],
-                                               self.plan.v[k + knots - 1]])]
+        goal = np.asarray(req.goal_state, dtype=float) if k + knots == N else \
+            np.concatenate([self.plan.q[k + knots - 1], self.plan.v[k + knots - 1]])
+        ground = self._offset
+        terrain_profile = req.terrain_profile
+        if ground != 0.0:
+            # the controller's terrain and the goal moved to the measured ground
+            goal = np.array(goal, dtype=float)
+            if self._vertical is not None:
+                goal[self._vertical] += ground
+            if terrain_profile is not None:
+                terrain_profile = dict(terrain_profile, height_mean=[
+                    float(z) + ground for z in terrain_profile["height_mean"]])
         request = PlanRequest(
             model=req.model, method=req.method, contact_handling=req.contact_handling,
             friction_mean=req.friction_mean, friction_sigma=req.friction_sigma,
-            height_mean=req.height_mean, height_sigma=req.height_sigma,
+            height_mean=req.height_mean + ground, height_sigma=req.height_sigma,
             erm_weight=req.erm_weight, initial_state=[float(x) for x in state],
-            goal_state=goal, duration=horizon, knots=knots,
+            goal_state=[float(x) for x in goal], duration=horizon, knots=knots,
             worst_case_frictions=list(req.worst_case_frictions),
             control_limits=list(req.control_limits) or None, formulation=req.formulation,
             hessian=req.hessian, height_distribution=req.height_distribution,
             friction_distribution=req.friction_distribution,
-            terrain_profile=req.terrain_profile, request_id=f"{req.request_id}-mpc{k}",
+            terrain_profile=terrain_profile, request_id=f"{req.request_id}-mpc{k}",
             start="cold" if self.start == "cold" else None)
         first = np.concatenate([np.asarray(self._solution.q[offset], dtype=float),
                                 np.asarray(self._solution.v[offset], dtype=float)])
         if self.start == "shifted" and self.window is None and offset == 0 and \
-                np.allclose(state, first, rtol=0.0, atol=1e-9):
+                ground == 0.0 and np.allclose(state, first, rtol=0.0, atol=1e-9):
             # the state is the solution's own start: the re-solve's problem is the one
             # that solution solved (the controller's terrain model is the plan's), so it
             # is its answer already
-            self.solves.append(SolveRecord(k, "success", 0, 0.0, horizon, "plan"))
+            self.solves.append(SolveRecord(k, "success", 0, 0.0, horizon, "plan", ground))
             return
         try:
             if self.start == "cold":
@@ -201,7 +247,8 @@ class RecedingHorizon:
             # the simulated state is not a start the planner accepts (a contact deeper in
             # the terrain the controller believes in than its tolerance): a failed
             # re-solve, the previous controls kept
-            self.solves.append(SolveRecord(k, exc.code.value, 0, 0.0, horizon, "", str(exc)))
+            self.solves.append(SolveRecord(k, exc.code.value, 0, 0.0, horizon, "", ground,
+                                           str(exc)))
             self._failed, self._tracker = True, None
             guess["x"][:, 0] = state
             self._blocks = guess
@@ -211,7 +258,7 @@ class RecedingHorizon:
         self.solves.append(SolveRecord(k, str(getattr(result.status, "value", result.status)),
                                        int(sum(s.iterations for s in result.stages)),
                                        float(result.solve_time), horizon,
-                                       result.start.source,
+                                       result.start.source, ground,
                                        "" if result.success else result.message))
         self._failed = not result.success
         self._tracker = None
@@ -233,7 +280,7 @@ class RecedingHorizon:
 
     def summary(self) -> dict:
         """What a replay records of its MPC: re-solves, failures, iterations, time."""
-        return {"replan_every": self._every, "window": self.window,
+        return {"replan_every": self._every, "window": self.window, "terrain": self.terrain,
                 "solves": len(self.solves),
                 "fallback": self.fallback, "between": self.between,
                 "failures": self.failures,
@@ -242,8 +289,51 @@ class RecedingHorizon:
                 "per_solve": [{"knot": s.knot, "status": s.status,
                                "iterations": s.iterations, "solve_time": s.solve_time,
                                "real_time_factor": s.real_time_factor,
+                               "terrain_offset": s.terrain_offset,
                                "message": s.message}
                               for s in self.solves]}
+
+
+def ground_offset(model, request, q, contact) -> float | None:
+    """The ground's height under the contacts in contact above the terrain of ``request``
+    (a ResolvedRequest: flat at ``height_mean``, or its profile's height means), along the
+    vertical axis (the last row of the model's contact positions; the profile's along the
+    first): the lowest over the contacts whose normal force in ``contact`` (a
+    ContactReport) exceeds CONTACT_FORCE, so none lies inside the terrain moved by it;
+    None without a contact in contact (or without a report)."""
+    if contact is None:
+        return None
+    touching = np.asarray(contact.normal_force, dtype=float).reshape(-1) > CONTACT_FORCE
+    if not touching.any():
+        return None
+    positions = np.asarray(model.contact_positions(np.asarray(q, dtype=float)), dtype=float)
+    positions = positions.reshape(-1, model.nc)
+    along, height = positions[0], positions[-1]
+    profile = request.profile
+    surface = np.full(height.shape, float(request.height_mean)) if profile is None else \
+        np.asarray(profile.evaluate("height_mean", along), dtype=float).reshape(-1)
+    return float(np.min((height - surface)[touching]))
+
+
+def vertical_coordinate(model, q) -> int | None:
+    """The coordinate that moves every contact straight up by its own change (a floating
+    base's height: contact positions exactly linear in it), checked at ``q``; None if the
+    robot has none."""
+    q = np.asarray(q, dtype=float)
+    here = np.asarray(model.contact_positions(q), dtype=float).reshape(-1, model.nc)
+    up = np.zeros_like(here)
+    up[-1] = 1.0
+    for i in range(model.nq):
+        for step in (1.0, -0.5):
+            moved = q.copy()
+            moved[i] += step
+            change = np.asarray(model.contact_positions(moved),
+                                dtype=float).reshape(-1, model.nc) - here
+            if not np.allclose(change, step * up, rtol=0.0, atol=1e-9):
+                break
+        else:
+            return i
+    return None
 
 
 def _plan_blocks(plan) -> dict[str, np.ndarray]:
