@@ -13,7 +13,9 @@ The controller models the terrain as the plan does (``terrain="plan"``, the defa
 does not know the true one): it only sees the state the true terrain produced, as a robot
 would. With ``terrain="contacts"`` a robot standing on the ground knows where the ground is
 under its feet: before each re-solve, each contact the simulator reports in contact (a
-normal force above CONTACT_FORCE in the step before) measures the ground's height there
+normal force above CONTACT_FORCE) in the step before and the one before that (a landed
+contact: a touchdown step's contact may still be closing its gap, the contact model's
+first-order prediction of it) measures the ground's height there
 (its height, from the robot's contact kinematics at the simulated q, above the plan's
 terrain mean at its position), and the controller's terrain is the plan's moved along the
 vertical axis by the lowest of these offsets (:func:`ground_offset`), so that no contact
@@ -21,8 +23,8 @@ starts inside it: a flat terrain's ``height_mean``, or a terrain profile's heigh
 shifted, the sigmas kept. The goal moves with the ground: the coordinate that moves every
 contact straight up (a floating base's height, :func:`vertical_coordinate`) of the goal
 (and of a window's goal) is shifted by the same offset (a robot without one keeps its
-goal). Without a contact in contact (in the air, or before the first step) the belief
-stays as it was.
+goal). Without a landed contact (in the air, at touchdown, or before the first steps) the
+belief stays as it was.
 
 Each distinct number of knots is a new NLP (one build per re-solve, cached by the
 planner), so a re-solve every knot of a 101-knot plan builds 100 solvers; the default
@@ -152,6 +154,7 @@ class RecedingHorizon:
         self._offset = 0.0                    # the believed terrain's height over the plan's
         self._model = None                    # the robot's model (terrain="contacts")
         self._vertical: int | None = None     # its vertical base coordinate, if any
+        self._touching = None                 # the contacts in contact in the step before
         if self.terrain == "contacts":
             from ..robots import get_robot
             self._model = get_robot(plan.request.model).model()
@@ -168,9 +171,16 @@ class RecedingHorizon:
         state itself)."""
         N = self._time.size
         k = int(k)
+        landed = None
+        if self.terrain == "contacts":
+            # in contact in the step before and the one before that
+            touching = in_contact(contact)
+            if touching is not None and self._touching is not None:
+                landed = touching & self._touching
+            self._touching = touching
         if k >= self._next and N - k >= MIN_KNOTS:
             if self.terrain == "contacts":
-                measured = ground_offset(self._model, self.plan.request, q, contact)
+                measured = ground_offset(self._model, self.plan.request, q, landed)
                 if measured is not None:
                     self._offset = measured
             self._resolve(k, np.concatenate([np.asarray(q, float), np.asarray(v, float)]))
@@ -294,18 +304,23 @@ class RecedingHorizon:
                               for s in self.solves]}
 
 
-def ground_offset(model, request, q, contact) -> float | None:
-    """The ground's height under the contacts in contact above the terrain of ``request``
-    (a ResolvedRequest: flat at ``height_mean``, or its profile's height means), along the
-    vertical axis (the last row of the model's contact positions; the profile's along the
-    first): the lowest over the contacts whose normal force in ``contact`` (a
-    ContactReport) exceeds CONTACT_FORCE, so none lies inside the terrain moved by it;
-    None without a contact in contact (or without a report)."""
+def in_contact(contact) -> np.ndarray | None:
+    """The contacts in contact in a ContactReport (normal force above CONTACT_FORCE), as a
+    mask; None without a report."""
     if contact is None:
         return None
-    touching = np.asarray(contact.normal_force, dtype=float).reshape(-1) > CONTACT_FORCE
-    if not touching.any():
+    return np.asarray(contact.normal_force, dtype=float).reshape(-1) > CONTACT_FORCE
+
+
+def ground_offset(model, request, q, touching) -> float | None:
+    """The ground's height under the contacts ``touching`` (a mask, or None) at ``q`` above
+    the terrain of ``request`` (a ResolvedRequest: flat at ``height_mean``, or its
+    profile's height means), along the vertical axis (the last row of the model's contact
+    positions; the profile's along the first): the lowest over those contacts, so none
+    lies inside the terrain moved by it; None without one."""
+    if touching is None or not np.any(touching):
         return None
+    touching = np.asarray(touching, dtype=bool)
     positions = np.asarray(model.contact_positions(np.asarray(q, dtype=float)), dtype=float)
     positions = positions.reshape(-1, model.nc)
     along, height = positions[0], positions[-1]

@@ -11,7 +11,8 @@ import pytest
 
 from erm_planner.planner import Planner
 from erm_planner.robots import get_robot
-from erm_planner.simulation.mpc import RecedingHorizon, ground_offset, vertical_coordinate
+from erm_planner.simulation.mpc import (
+    RecedingHorizon, ground_offset, in_contact, vertical_coordinate)
 from erm_planner.simulation.simulator import ContactReport, replay
 from erm_planner.simulation.terrain import Terrain
 
@@ -86,9 +87,12 @@ def test_ground_offset_measures_only_contacts_in_contact(block_reference):
     plan = block_reference[0]
     model = get_robot("block").model()
     q = np.array([1.0, 0.5 - 0.02])           # the bottom 2 cm below the plan's ground
+    assert in_contact(None) is None
     assert ground_offset(model, plan.request, q, None) is None
-    assert ground_offset(model, plan.request, q, ContactReport(3, np.zeros(1))) is None
-    measured = ground_offset(model, plan.request, q, ContactReport(3, np.array([9.8])))
+    assert ground_offset(model, plan.request, q, in_contact(ContactReport(3, np.zeros(1)))) \
+        is None
+    touching = in_contact(ContactReport(3, np.array([9.8])))
+    measured = ground_offset(model, plan.request, q, touching)
     assert measured == pytest.approx(-0.02, abs=1e-12)
     # on a terrain profile: the offset from the profile's height mean under the contact
     profile = {"x": [0.0, 2.0], "height_mean": [0.0, 0.1], "height_sigma": [0.0, 0.0],
@@ -96,7 +100,7 @@ def test_ground_offset_measures_only_contacts_in_contact(block_reference):
                "interpolation": "linear"}
     sloped = dataclasses.replace(plan.request, terrain_profile=profile)
     surface = float(sloped.profile.evaluate("height_mean", np.array([1.0]))[0])
-    measured = ground_offset(model, sloped, q, ContactReport(3, np.array([9.8])))
+    measured = ground_offset(model, sloped, q, touching)
     assert measured == pytest.approx(0.5 - 0.02 - 0.5 - surface, abs=1e-12)
     # the block's height coordinate moves its contact straight up
     assert vertical_coordinate(model, q) == 1
@@ -105,3 +109,46 @@ def test_ground_offset_measures_only_contacts_in_contact(block_reference):
 def test_terrain_setting_is_checked(block_reference):
     with pytest.raises(ValueError, match="terrain: expected one of"):
         RecedingHorizon(block_reference[0], planner=Planner(), terrain="true")
+
+
+def test_replay_command_mpc_terrain(block_reference, tmp_path, capsys):
+    from erm_planner.cli import main
+    from erm_planner.simulation.simulator import read_replays
+
+    plan, path = block_reference
+    out = tmp_path / "r.json"
+    assert main(["replay", "--plan", str(path), "--frictions", str(plan.request.friction_mean),
+                 "--height-offsets", str(-DROP), "--closed-loop", "mpc", "--replan-every",
+                 str(EVERY), "--mpc-terrain", "contacts", "--output", str(out)]) == 0
+    replays, _ = read_replays(out)
+    mpc = replays[0].mpc
+    assert mpc["terrain"] == "contacts" and mpc["failures"] == 0
+    assert mpc["per_solve"][-1]["terrain_offset"] == pytest.approx(-DROP, abs=1e-3)
+    capsys.readouterr()
+    assert main(["replay", "--plan", str(path), "--mpc-terrain", "contacts",
+                 "--output", str(out)]) == 2
+    assert "--mpc-terrain: a setting of the MPC's re-solves; use it with --closed-loop mpc" \
+        in capsys.readouterr().out
+
+
+def test_a_touchdown_step_alone_is_no_measurement(block_reference):
+    """A contact in contact only in the step before may still be closing its gap (the
+    contact model's first-order prediction): the ground is measured by contacts in contact
+    in the two steps before a re-solve."""
+    plan = block_reference[0]
+    nq = plan.q.shape[1]
+    q = np.array(plan.q[EVERY], dtype=float)
+    q[1] -= DROP                              # standing on the lowered ground
+    v = np.zeros(nq)
+    t = float(plan.time[EVERY])
+    offsets = {}
+    for before in (0.0, 9.8):
+        horizon = RecedingHorizon(plan, planner=Planner(), replan_every=EVERY,
+                                  terrain="contacts")
+        horizon.control(0, 0.0, plan.q[0], plan.v[0], None)
+        horizon.control(EVERY - 1, t, q, v, ContactReport(EVERY - 2, np.array([before])))
+        horizon.control(EVERY, t, q, v, ContactReport(EVERY - 1, np.array([9.8])))
+        offsets[before] = horizon.solves[-1]
+    assert offsets[0.0].terrain_offset == 0.0 and offsets[0.0].status == "invalid_state"
+    assert offsets[9.8].terrain_offset == pytest.approx(-DROP, abs=1e-6)
+    assert offsets[9.8].status == "success"
