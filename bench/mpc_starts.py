@@ -39,7 +39,11 @@ solution on the robot's terrains: per terrain model the refused re-solves (the s
 check's ``invalid_state``), the failed ones, the measured offsets and the replays'
 outcomes; written to ``mpc-terrain-<robot>.json``::
 
-    .venv/bin/python bench/mpc_starts.py --robots leg --terrain plan contacts
+    .venv/bin/python bench/mpc_starts.py --robots leg --terrain plan contacts \
+        --heights -0.02 -0.01 0.0 0.01 0.02
+
+(``--heights``: the ground at these heights, with the plan's friction, instead of the
+robot's terrains.)
 """
 
 from __future__ import annotations
@@ -76,8 +80,9 @@ CASES = {
 
 def run(robot: str, start: str, planner: Planner, between: str = "open-loop",
         window: int | None = None, every: int | None = None, plan=None,
-        terrain: str = "plan") -> dict:
-    fields, case_every, terrains = CASES[robot]
+        terrain: str = "plan", terrains: list | None = None) -> dict:
+    fields, case_every, case_terrains = CASES[robot]
+    terrains = terrains or case_terrains
     every = every or case_every
     plan = plan or reference_plan(robot, planner)
     replays = []
@@ -150,6 +155,9 @@ def main(argv=None) -> int:
                     help="compare the terrains the re-solves plan on: the plan's, or the "
                          "plan's moved to the ground the contacts measure (writes "
                          "mpc-terrain-<robot>.json unless --output)")
+    ap.add_argument("--heights", type=float, nargs="+", default=None,
+                    help="with --terrain: replay on the ground at these heights (m), with "
+                         "the plan's friction, instead of the robot's terrains")
     ap.add_argument("--output", default=None)
     args = ap.parse_args(argv)
     for description in DESCRIPTIONS.values():
@@ -163,7 +171,8 @@ def main(argv=None) -> int:
     if args.terrain is not None:
         for robot in args.robots:
             out = {"machine": machine_info(), "robot": robot,
-                   "terrain": compare_terrain(robot, args.terrain, args.between)}
+                   "terrain": compare_terrain(robot, args.terrain, args.between,
+                                              args.heights)}
             write_result(args.output or str(result_path(f"mpc-terrain-{robot}.json")), out)
         return 0
     out: dict = {"machine": machine_info(), "robots": {}}
@@ -220,13 +229,18 @@ def compare_window(robot: str, windows: list[int], between: str) -> dict:
     return out
 
 
-def compare_terrain(robot: str, terrains: list[str], between: str) -> dict:
-    """The shrinking horizon on ``robot``'s terrains with each of ``terrains`` as the
-    re-solves' terrain model, one planner each (iterations are compared, not times)."""
+def compare_terrain(robot: str, terrains: list[str], between: str,
+                    heights: list[float] | None = None) -> dict:
+    """The shrinking horizon on ``robot``'s terrains (or the ground at ``heights``, with
+    the plan's friction) with each of ``terrains`` as the re-solves' terrain model, one
+    planner each (iterations are compared, not times)."""
     plan = reference_plan(robot, Planner())
+    grounds = None if heights is None else \
+        [(plan.request.friction_mean, float(h)) for h in heights]
     out: dict = {"replan_every": CASES[robot][1], "between": between}
     for name in terrains:
-        out[name] = r = run(robot, "shifted", Planner(), between, plan=plan, terrain=name)
+        out[name] = r = run(robot, "shifted", Planner(), between, plan=plan, terrain=name,
+                            terrains=grounds)
         r["terrain_offsets"] = [[s["terrain_offset"] for s in rep["per_solve"]]
                                 for rep in r["replays"]]
         print(f"{robot} terrain={name}: {r['resolves']} re-solves, {r['refused']} refused, "
