@@ -152,3 +152,16 @@ def test_a_touchdown_step_alone_is_no_measurement(block_reference):
     assert offsets[0.0].terrain_offset == 0.0 and offsets[0.0].status == "invalid_state"
     assert offsets[9.8].terrain_offset == pytest.approx(-DROP, abs=1e-6)
     assert offsets[9.8].status == "success"
+
+
+def test_the_legs_slider_is_its_vertical_coordinate(robot_registry_restored):
+    """The leg (config/robots/leg.yaml): its slider moves the foot straight up, its hip
+    and knee do not; the block's x moves its contact along the ground."""
+    from pathlib import Path
+
+    description = Path(__file__).resolve().parents[2] / "config" / "robots" / "leg.yaml"
+    leg = get_robot(str(description)).model()
+    q = np.array([0.8, 0.3, -0.6])[:leg.nq]
+    assert leg.coordinate_names[vertical_coordinate(leg, q)] == "slider_z"
+    block = get_robot("block").model()
+    assert vertical_coordinate(block, np.array([1.0, 0.5])) != 0
