@@ -20,8 +20,8 @@ first-order prediction of it) measures the ground's height there
 terrain mean at its position), and the controller's terrain is the plan's moved along the
 vertical axis by the lowest of these offsets (:func:`ground_offset`), so that no contact
 starts inside it: a flat terrain's ``height_mean``, or a terrain profile's height means,
-shifted, the sigmas kept. The goal moves with the ground: the coordinate that moves every
-contact straight up (a floating base's height, :func:`vertical_coordinate`) of the goal
+shifted, the sigmas kept. The goal moves with the ground: the coordinate that moves the
+whole robot straight up (a floating base's height, :func:`.start.vertical_coordinate`) of the goal
 (and of a window's goal) is shifted by the same offset (a robot without one keeps its
 goal). Without a landed contact (in the air, at touchdown, or before the first steps) the
 belief stays as it was.
@@ -60,6 +60,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+from .start import vertical_coordinate
 
 
 REPLAN_EVERY = 10
@@ -328,27 +330,6 @@ def ground_offset(model, request, q, touching) -> float | None:
     surface = np.full(height.shape, float(request.height_mean)) if profile is None else \
         np.asarray(profile.evaluate("height_mean", along), dtype=float).reshape(-1)
     return float(np.min((height - surface)[touching]))
-
-
-def vertical_coordinate(model, q) -> int | None:
-    """The coordinate that moves every contact straight up by its own change (a floating
-    base's height: contact positions exactly linear in it), checked at ``q``; None if the
-    robot has none."""
-    q = np.asarray(q, dtype=float)
-    here = np.asarray(model.contact_positions(q), dtype=float).reshape(-1, model.nc)
-    up = np.zeros_like(here)
-    up[-1] = 1.0
-    for i in range(model.nq):
-        for step in (1.0, -0.5):
-            moved = q.copy()
-            moved[i] += step
-            change = np.asarray(model.contact_positions(moved),
-                                dtype=float).reshape(-1, model.nc) - here
-            if not np.allclose(change, step * up, rtol=0.0, atol=1e-9):
-                break
-        else:
-            return i
-    return None
 
 
 def _plan_blocks(plan) -> dict[str, np.ndarray]:
