@@ -72,15 +72,17 @@ def _plans(model: str, sigmas, integrator: str, plans_dir: str | None) -> dict:
 
 
 def _replays(plan, controller: str, terrains, integrator, dt, replan_every,
-             start_on_terrain=False):
+             start_on_terrain=False, mpc_terrain="plan"):
     results = []
     gains = {"tvlqr": lambda: tvlqr(plan), "tvlqr-schedule": lambda: tvlqr(plan, switching=False)}
     made = gains[controller]() if controller in gains else None
     for terrain in terrains:
         c = made if made is not None else \
-            RecedingHorizon(plan, replan_every=replan_every) if controller == "mpc" else \
+            RecedingHorizon(plan, replan_every=replan_every,
+                            terrain=mpc_terrain) if controller == "mpc" else \
             RecedingHorizon(plan, replan_every=replan_every, between="tvlqr",
-                            fallback="tvlqr") if controller == "mpc-tvlqr" else None
+                            fallback="tvlqr", terrain=mpc_terrain) \
+            if controller == "mpc-tvlqr" else None
         results.append(replay(plan, terrain, dt=dt, integrator=integrator, controller=c,
                               start_on_terrain=start_on_terrain))
     return results
@@ -103,6 +105,9 @@ def main(argv=None) -> None:
     parser.add_argument("--start-on-terrain", action="store_true",
                         help="start each replay on the ground it replays, not at the "
                              "plan's first state")
+    parser.add_argument("--mpc-terrain", choices=("plan", "contacts"), default="plan",
+                        help="the MPC's terrain model: the plan's, or the plan's moved to "
+                             "the ground its landed contacts measure")
     parser.add_argument("--output", default=str(result_path("closed-loop-outcomes.json")))
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
@@ -126,7 +131,7 @@ def main(argv=None) -> None:
         parser.error(f"--controllers: unknown {unknown}; expected some of {list(CONTROLLERS)}")
     data: dict = {"command": " ".join(["bench/closed_loop_outcomes.py", *argv]),
                   "host": machine_info(), "goal_tolerance": GOAL_TOLERANCE,
-                  "start_on_terrain": args.start_on_terrain,
+                  "start_on_terrain": args.start_on_terrain, "mpc_terrain": args.mpc_terrain,
                   "replan_every": args.replan_every, "robots": {}}
     for model, (sigmas, heights, integrator, fraction) in robots.items():
         start = time.monotonic()
@@ -156,7 +161,8 @@ def main(argv=None) -> None:
                     continue
                 t0 = time.monotonic()
                 results = _replays(plan, controller, terrains, integrator, h * fraction,
-                                   args.replan_every, args.start_on_terrain)
+                                   args.replan_every, args.start_on_terrain,
+                                   args.mpc_terrain)
                 if args.start_on_terrain and "start_shift" not in row:
                     moves = [r.terrain_start["start"] for r in results]
                     row["start_shift"] = [m["shift"] for m in moves]
