@@ -25,6 +25,7 @@ if _TEST_DIR not in sys.path:
     sys.path.insert(0, _TEST_DIR)
 
 from erm_planner.planner import Planner, PlanRequest  # noqa: E402  (after the sys.path entry)
+from support.robot_registry import registry_restored  # noqa: E402
 
 ROS_DIR = Path(_TEST_DIR) / "ros"
 
@@ -114,11 +115,5 @@ def block_reference(planner, tmp_path_factory):
 def robot_registry_restored():
     """Robots a test registers (robot descriptions) are gone after it, so other tests see
     only the built-in robots."""
-    from erm_planner import robots
-
-    saved, by_path = dict(robots.ROBOTS), dict(robots._BY_PATH)
-    yield
-    robots.ROBOTS.clear()
-    robots.ROBOTS.update(saved)
-    robots._BY_PATH.clear()
-    robots._BY_PATH.update(by_path)
+    with registry_restored():
+        yield

@@ -18,6 +18,7 @@ from erm_planner.simulation.outcomes import (BASE_HEIGHT_FRACTION, GOAL_TOLERANC
                                              STOP_DIVERGED, judge)
 from erm_planner.simulation.simulator import replay
 from erm_planner.simulation.terrain import Terrain
+from support.robot_registry import registry_restored
 
 REPO = Path(__file__).resolve().parents[2]
 LEG = str(REPO / "config" / "robots" / "leg.yaml")
@@ -30,17 +31,11 @@ HIP_LIMITS, KNEE_LIMITS = (-1.5, 1.5), (-2.5, 0.0)
 def leg_plans(planner):
     """The leg's reference and its distance ERM at sigma_phi = 0.1 m (the scenario's
     16 knots); the leg is unregistered after the module."""
-    from erm_planner import robots
-
-    saved, by_path = dict(robots.ROBOTS), dict(robots._BY_PATH)
-    reference = planner.plan(PlanRequest(model=LEG, method="reference"))
-    erm = planner.plan(PlanRequest(model=LEG, method="erm", height_sigma=0.1))
-    assert reference.success and erm.success
-    yield reference, erm
-    robots.ROBOTS.clear()
-    robots.ROBOTS.update(saved)
-    robots._BY_PATH.clear()
-    robots._BY_PATH.update(by_path)
+    with registry_restored():
+        reference = planner.plan(PlanRequest(model=LEG, method="reference"))
+        erm = planner.plan(PlanRequest(model=LEG, method="erm", height_sigma=0.1))
+        assert reference.success and erm.success
+        yield reference, erm
 
 
 def leg_points(q):

@@ -16,6 +16,7 @@ from erm_planner.simulation.start import (TOUCH_TOLERANCE, terrain_start,
                                           vertical_coordinate)
 from erm_planner.simulation.terrain import Terrain
 from erm_planner.terrain_profile import TerrainProfile
+from support.robot_registry import registry_restored
 
 LEG = str(Path(__file__).resolve().parents[2] / "config" / "robots" / "leg.yaml")
 LINK = 0.5          # the leg's thigh and shank (m)
@@ -32,16 +33,10 @@ def foot_height(q) -> float:
 def leg_plan(planner):
     """The leg's reference step (its scenario's 16 knots); the leg is unregistered after
     the module."""
-    from erm_planner import robots
-
-    saved, by_path = dict(robots.ROBOTS), dict(robots._BY_PATH)
-    plan = planner.plan(PlanRequest(model=LEG, method="reference"))
-    assert plan.success
-    yield plan
-    robots.ROBOTS.clear()
-    robots.ROBOTS.update(saved)
-    robots._BY_PATH.clear()
-    robots._BY_PATH.update(by_path)
+    with registry_restored():
+        plan = planner.plan(PlanRequest(model=LEG, method="reference"))
+        assert plan.success
+        yield plan
 
 
 @pytest.mark.heavy

@@ -11,6 +11,7 @@ from erm_planner.simulation.simulator import ContactReport, replay
 from erm_planner.simulation.terrain import Terrain
 from erm_planner.simulation.tracking import MODE_NONE, TrackingGains, tvlqr
 from erm_planner.terrain_profile import TerrainProfile
+from support.robot_registry import registry_restored
 
 LEG = str(Path(__file__).resolve().parents[2] / "config" / "robots" / "leg.yaml")
 
@@ -19,16 +20,10 @@ LEG = str(Path(__file__).resolve().parents[2] / "config" / "robots" / "leg.yaml"
 def leg_step(planner):
     """The leg's step at 31 knots (its scenario's horizon, twice the knots); the leg is
     unregistered after the module."""
-    from erm_planner import robots
-
-    saved, by_path = dict(robots.ROBOTS), dict(robots._BY_PATH)
-    plan = planner.plan(PlanRequest(model=LEG, method="reference", knots=31))
-    assert plan.success
-    yield plan
-    robots.ROBOTS.clear()
-    robots.ROBOTS.update(saved)
-    robots._BY_PATH.clear()
-    robots._BY_PATH.update(by_path)
+    with registry_restored():
+        plan = planner.plan(PlanRequest(model=LEG, method="reference", knots=31))
+        assert plan.success
+        yield plan
 
 
 def landing_step(dz: float) -> Terrain:
