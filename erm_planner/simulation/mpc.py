@@ -61,7 +61,8 @@ from typing import Any
 
 import numpy as np
 
-from .start import vertical_coordinate
+from .start import ground_height, vertical_coordinate
+from .terrain import Terrain
 
 
 REPLAN_EVERY = 10
@@ -326,10 +327,8 @@ def ground_offset(model, request, q, touching) -> float | None:
     positions = np.asarray(model.contact_positions(np.asarray(q, dtype=float)), dtype=float)
     positions = positions.reshape(-1, model.nc)
     along, height = positions[0], positions[-1]
-    profile = request.profile
-    surface = np.full(height.shape, float(request.height_mean)) if profile is None else \
-        np.asarray(profile.evaluate("height_mean", along), dtype=float).reshape(-1)
-    return float(np.min((height - surface)[touching]))
+    believed = Terrain(height=float(request.height_mean), profile=request.profile)
+    return float(np.min((height - ground_height(believed, along))[touching]))
 
 
 def _plan_blocks(plan) -> dict[str, np.ndarray]:
